@@ -1,0 +1,1 @@
+"""Turns a trained recogniser into ONNX graphs plus one bundle.json."""

@@ -1,0 +1,1 @@
+"""The serial protocol that carries intents to the wheelchair's motor microcontroller."""

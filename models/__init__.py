@@ -1,0 +1,1 @@
+"""Default bundles shipped with the package (data only: ONNX graphs and JSON)."""

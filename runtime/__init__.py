@@ -1,0 +1,1 @@
+"""The minimal edge runtime: numpy, OpenCV, onnxruntime and pyserial only."""

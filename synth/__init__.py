@@ -1,0 +1,1 @@
+"""Synthetic labelled scenes: rendered heads and hands moving as labelled."""

@@ -1,0 +1,1 @@
+"""Model building: fits skin models, eigenspaces, templates, classifiers and thresholds; evaluates them."""

@@ -1,0 +1,3 @@
+from wheelintent.cli import main
+
+raise SystemExit(main())
