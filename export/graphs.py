@@ -1,0 +1,234 @@
+"""ONNX graphs (opset 17, built with ``onnx.helper``) that mirror the numpy reference maths.
+
+Each builder returns an ``onnx.ModelProto`` whose inputs and outputs are named as
+:data:`GRAPH_IO` states; ``bundle_writer`` records them in bundle.json. The graphs are
+1:1 transcriptions of ``wheelintent.core``:
+
+- :func:`head_features_graph`: ``core.features.head_frame_features`` (symmetry curve eq 3-17,
+  COG eq 3-18, least-squares line eq 3-19/3-20, pose-class distances eq 3-35,
+  reconstruction distance eq 3-16), crop (S, S) float32 -> features (7,) float32.
+- :func:`face_distance_graph`: ``core.eigenspace.reconstruction_distance`` on one crop,
+  the eigenface check that ``core.face.observe_head`` calls per candidate box.
+- :func:`template_match_graph`: best normalised cross-correlation (eq 3-45/3-46,
+  ``core.ncc.best_match``) of the crop with each stored template.
+- :func:`sklearn_graph`: a fitted scikit-learn classifier or k-means through skl2onnx,
+  ``zipmap`` off, so the outputs are plain tensors (label, scores).
+
+The symmetry curve is one MatMul with a fixed +1/-1 selection matrix: every column of the
+product is exactly one difference I[:, x-w] - I[:, x+w] (the zero terms add nothing), so
+it is bit-identical to the numpy slices; the remaining sums may differ in rounding only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from wheelintent.core.eigenspace import Eigenspace
+from wheelintent.core.features import HEAD_FEATURE_NAMES, HeadFeatureModel, curve_positions
+from wheelintent.export.schema import ONNX_IR_VERSION, ONNX_OPSET
+
+PRODUCER = "wheelintent.export"
+
+
+class _Builder:
+    """A tiny helper around onnx.helper: named constants and nodes with fresh output names."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.nodes: list[onnx.NodeProto] = []
+        self.inits: list[onnx.TensorProto] = []
+        self._n = 0
+
+    def fresh(self, stem: str) -> str:
+        self._n += 1
+        return f"{stem}_{self._n}"
+
+    def const(self, value: np.ndarray | float | list, stem: str = "c", dtype=np.float32) -> str:
+        name = self.fresh(stem)
+        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype=dtype), name))
+        return name
+
+    def op(self, op_type: str, *inputs: str, out: str | None = None, **attrs) -> str:
+        name = out or self.fresh(op_type.lower())
+        self.nodes.append(helper.make_node(op_type, list(inputs), [name], **attrs))
+        return name
+
+    def model(self, inputs: list[onnx.ValueInfoProto], outputs: list[onnx.ValueInfoProto],
+              doc: str = "") -> onnx.ModelProto:
+        graph = helper.make_graph(self.nodes, self.name, inputs, outputs, initializer=self.inits)
+        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
+                                  producer_name=PRODUCER, doc_string=doc)
+        model.ir_version = ONNX_IR_VERSION
+        onnx.checker.check_model(model, full_check=True)
+        return model
+
+
+def symmetry_matrix(width: int, k: int) -> np.ndarray:
+    """The (X, k*n) +1/-1 matrix M with (I @ M)[:, (w-1)*n + j] = I[:, k+j-w] - I[:, k+j+w] (eq 3-17)."""
+    n = width - 2 * k
+    m = np.zeros((width, k * n), dtype=np.float32)
+    for w in range(1, k + 1):
+        for j in range(n):
+            m[k + j - w, (w - 1) * n + j] += 1.0
+            m[k + j + w, (w - 1) * n + j] -= 1.0
+    return m
+
+
+def _symmetry_curve(b: _Builder, crop: str, size: int, k: int) -> str:
+    """Nodes of eq 3-17: mean over rows and w of |I[r, x-w] - I[r, x+w]|; output shape (n,)."""
+    n = size - 2 * k
+    diffs = b.op("MatMul", crop, b.const(symmetry_matrix(size, k), "sym_matrix"))
+    col = b.op("ReduceSum", b.op("Abs", diffs), b.const([0], "axis0", np.int64), keepdims=0)
+    per_w = b.op("Reshape", col, b.const([k, n], "shape_kn", np.int64))
+    total = b.op("ReduceSum", per_w, b.const([0], "axis0", np.int64), keepdims=0)
+    return b.op("Mul", total, b.const(1.0 / (size * k), "inv_rows_k"), out="symmetry_curve")
+
+
+def _rms_norm(b: _Builder, vec: str, dim: int) -> str:
+    """sqrt(w . w / D) as a (1,) tensor (the distances of core.eigenspace)."""
+    sq = b.op("ReduceSumSquare", vec, keepdims=1)
+    return b.op("Sqrt", b.op("Mul", sq, b.const(1.0 / dim, "inv_dim")))
+
+
+def _class_distance(b: _Builder, flat: str, space: Eigenspace) -> str:
+    """Eq 3-35: ||V_m^T (Gamma - Psi_m)|| / sqrt(D) as a (1,) tensor."""
+    phi = b.op("Sub", flat, b.const(space.mean, "mean"))
+    w = b.op("MatMul", b.const(space.basis, "basis"), phi)
+    return _rms_norm(b, w, space.dim)
+
+
+def _reconstruction_distance(b: _Builder, flat: str, space: Eigenspace) -> str:
+    """Eq 3-16: sqrt(max(||phi||^2 - ||V phi||^2, 0) / D) as a (1,) tensor (same formula as numpy)."""
+    phi = b.op("Sub", flat, b.const(space.mean, "mean"))
+    w = b.op("MatMul", b.const(space.basis, "basis"), phi)
+    r2 = b.op("Sub", b.op("ReduceSumSquare", phi, keepdims=1), b.op("ReduceSumSquare", w, keepdims=1))
+    r2 = b.op("Max", r2, b.const([0.0], "zero"))
+    return b.op("Sqrt", b.op("Mul", r2, b.const(1.0 / space.dim, "inv_dim")))
+
+
+def _tensor(name: str, shape: list) -> onnx.ValueInfoProto:
+    return helper.make_tensor_value_info(name, TensorProto.FLOAT, shape)
+
+
+#: input and output names of each builder (bundle.json records them with their shapes)
+GRAPH_IO = {
+    "head_features": (("crop",), ("features",)),
+    "face_distance": (("crop",), ("distance",)),
+    "template_match": (("crop",), ("scores",)),
+}
+
+
+def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
+    """``core.features.head_frame_features`` as ONNX: crop (S, S) -> features (len(HEAD_FEATURE_NAMES),)."""
+    s, k = model.crop_size, model.k
+    b = _Builder("head_features")
+    curve = _symmetry_curve(b, "crop", s, k)
+    u = curve_positions(s, k)
+    um = float(u.mean())
+    du = (u - np.float32(um)).astype(np.float32)
+    # COG (eq 3-18), with the reference's fallback mean(u) when the curve sums to <= 0
+    total = b.op("ReduceSum", curve, keepdims=1)
+    weighted = b.op("ReduceSum", b.op("Mul", curve, b.const(u, "u")), keepdims=1)
+    safe = b.op("Where", b.op("Greater", total, b.const([0.0], "zero")), total, b.const([1.0], "one"))
+    cog = b.op("Where", b.op("Greater", total, b.const([0.0], "zero")),
+               b.op("Div", weighted, safe), b.const([um], "u_mean"))
+    # least-squares line (eq 3-19/3-20): slope = sum(du (f - fm)) / sum(du^2), b1 = fm - slope um
+    fm = b.op("ReduceMean", curve, axes=[0], keepdims=1)
+    num = b.op("ReduceSum", b.op("Mul", b.const(du, "du"), b.op("Sub", curve, fm)), keepdims=1)
+    slope = b.op("Div", num, b.const([float((du * du).sum())], "sum_du2"))
+    intercept = b.op("Sub", fm, b.op("Mul", slope, b.const([um], "u_mean")))
+    flat = b.op("Reshape", "crop", b.const([-1], "flat", np.int64))
+    nan = [np.nan]
+    parts = [cog, intercept, slope]
+    if len(model.vertical) == 3:
+        parts += [_class_distance(b, flat, sp) for sp in model.vertical]
+    else:
+        parts += [b.const(nan, "nan")] * 3
+    parts.append(_reconstruction_distance(b, flat, model.face) if model.face is not None
+                 else b.const(nan, "nan"))
+    b.op("Concat", *parts, axis=0, out="features")
+    return b.model([_tensor("crop", [s, s])], [_tensor("features", [len(HEAD_FEATURE_NAMES)])],
+                   doc="core.features.head_frame_features: " + ", ".join(HEAD_FEATURE_NAMES))
+
+
+def face_distance_graph(space: Eigenspace, crop_size: int) -> onnx.ModelProto:
+    """``core.eigenspace.reconstruction_distance`` as ONNX: crop (S, S) -> distance (1,) (eq 3-16)."""
+    b = _Builder("face_distance")
+    flat = b.op("Reshape", "crop", b.const([-1], "flat", np.int64))
+    d = _reconstruction_distance(b, flat, space)
+    b.op("Identity", d, out="distance")
+    return b.model([_tensor("crop", [crop_size, crop_size])], [_tensor("distance", [1])],
+                   doc="core.eigenspace.reconstruction_distance (eq 3-16)")
+
+
+def template_match_graph(templates: list[np.ndarray], crop_size: int) -> onnx.ModelProto:
+    """Best NCC (eq 3-45/3-46) of the crop with each template: crop (S, S) -> scores (T,).
+
+    Correlation coefficient at each placement: sum t' I / sqrt(sum t'^2 (sum I^2 - (sum I)^2 / n)),
+    with t' the mean-removed template (so sum t' Ibar = 0); the three sums are convolutions.
+    Flat image regions (variance ~ 0) score 0, as in ``core.ncc.ncc_map_reference``.
+    """
+    if not templates:
+        raise ValueError("template_match_graph needs at least one template")
+    shapes = {t.shape for t in templates}
+    if len(shapes) != 1:
+        raise ValueError(f"template_match_graph: templates differ in shape: {sorted(shapes)}")
+    h, w = templates[0].shape
+    if h > crop_size or w > crop_size:
+        raise ValueError(f"template {h}x{w} is larger than the crop {crop_size}x{crop_size}")
+    tc = np.stack([t.astype(np.float64) - t.astype(np.float64).mean() for t in templates])
+    t_energy = (tc * tc).sum(axis=(1, 2))
+    if np.any(t_energy < 1e-12):
+        raise ValueError("template_match_graph: a template is flat (zero variance)")
+    n = h * w
+    b = _Builder("template_match")
+    img = b.op("Reshape", "crop", b.const([1, 1, crop_size, crop_size], "nchw", np.int64))
+    num = b.op("Conv", img, b.const(tc[:, None].astype(np.float32), "templates"))  # (1, T, H', W')
+    ones = b.const(np.ones((1, 1, h, w), np.float32), "box")
+    s1 = b.op("Conv", img, ones)
+    s2 = b.op("Conv", b.op("Mul", img, img), ones)
+    var = b.op("Sub", s2, b.op("Mul", b.op("Mul", s1, s1), b.const(1.0 / n, "inv_n")))  # (1, 1, H', W')
+    var = b.op("Max", var, b.const(0.0, "zero"))
+    den = b.op("Sqrt", b.op("Mul", var, b.const(t_energy.reshape(1, -1, 1, 1).astype(np.float32), "t_energy")))
+    ok = b.op("Greater", var, b.const(1e-6 * n, "flat_eps"))
+    ncc = b.op("Where", ok, b.op("Div", num, b.op("Max", den, b.const(1e-12, "tiny"))), b.const(0.0, "zero"))
+    best = b.op("ReduceMax", ncc, axes=[2, 3], keepdims=0)  # (1, T)
+    b.op("Reshape", best, b.const([-1], "flat", np.int64), out="scores")
+    return b.model([_tensor("crop", [crop_size, crop_size])], [_tensor("scores", [len(templates)])],
+                   doc="core.ncc.best_match per template (eq 3-45/3-46)")
+
+
+def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.ModelProto:
+    """A fitted scikit-learn classifier or KMeans through skl2onnx, zipmap off (opset 17, ai.onnx.ml 3).
+
+    Input ``features`` (N, n_features) float32; outputs ``label`` (N,) and ``scores``
+    (N, classes) for classifiers (probabilities when the estimator has them), or
+    ``label`` and ``scores`` (distances to the centres) for k-means.
+    """
+    from skl2onnx import convert_sklearn
+    from skl2onnx.common.data_types import FloatTensorType
+
+    options = None
+    if hasattr(estimator, "classes_"):
+        options = {id(estimator): {"zipmap": False}}
+    model = convert_sklearn(
+        estimator, name=name,
+        initial_types=[("features", FloatTensorType([None, n_features]))],
+        target_opset={"": ONNX_OPSET, "ai.onnx.ml": 3},
+        options=options,
+        final_types=None,
+    )
+    # expose the outputs under the bundle's convention (label, scores) through Identity nodes
+    outs = [o.name for o in model.graph.output]
+    if len(outs) != 2:
+        raise ValueError(f"skl2onnx gave {len(outs)} outputs {outs} for {type(estimator).__name__}, expected 2")
+    for old, new in zip(outs, ("label", "scores"), strict=True):
+        model.graph.node.append(helper.make_node("Identity", [old], [new]))
+        for o in model.graph.output:
+            if o.name == old:
+                o.name = new
+    model.ir_version = ONNX_IR_VERSION
+    onnx.checker.check_model(model)
+    return model
