@@ -1,0 +1,511 @@
+"""Held-out-subject evaluation of recognition Methods: pose and intent accuracy, confusions, report.
+
+``wheelintent evaluate --bundle STATE_DIR --data DIR --report OUT_DIR`` loads the trained methods,
+checks that no evaluation subject was a training subject, scores every method on every task the
+data has labels for (single frames of frames.csv = level ``pose``; 10-frame windows of
+sequences.csv = level ``intent``), runs the frame-skipping experiment of section 5.4 and, with
+clips.csv, counts the intents fired per minute on long clips; then writes report.json,
+report.md and the figures (training/report.py).
+
+A method that cannot decide returns None: it is counted as wrong, in a ``none`` column of the
+confusion matrix, never guessed for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from wheelintent.dataset import (
+    Dataset,
+    DatasetError,
+    FrameRecord,
+    ImageReadError,
+    SequenceRecord,
+    load_dataset,
+    read_image,
+    read_window,
+)
+from wheelintent.dataset.format import LABELS
+from wheelintent.training.methods import TASK_FAMILY, TASK_POSES, Method
+
+NONE = "none"
+TASKS = tuple(TASK_POSES)
+FAMILY_TASK = {family: task for task, family in TASK_FAMILY.items()}
+
+#: Motion class -> the intent it expresses (THESIS_NOTES "Intents"; tables 5-3 and 5-5 count
+#: these three intents per family): a back motion counts as the opposite direction.
+MOTION_INTENT: dict[str, str] = {
+    "centre": "centre",
+    "centre_to_right": "right", "left_to_centre": "right",
+    "centre_to_left": "left", "right_to_centre": "left",
+    "centre_to_up": "up", "down_to_centre": "up",
+    "centre_to_down": "down", "up_to_centre": "down",
+}
+TASK_INTENTS: dict[str, tuple[str, ...]] = {
+    "head_rotation": ("centre", "right", "left"),
+    "head_vertical": ("centre", "up", "down"),
+}
+
+
+class EvaluationError(ValueError):
+    """Evaluation input that would give a meaningless or dishonest number."""
+
+
+@runtime_checkable
+class CurveMethod(Protocol):
+    """Optional extension of :class:`Method`: the intention curves behind ``predict_intent``.
+
+    Methods built on per-frame features (the symmetry-curve and eigenspace methods) expose the
+    10 x F curve of each window and decide from curves, so that the frame-skipping experiment
+    (section 5.4) can thin and refill the curve itself, and figures can show the curves.
+    """
+
+    name: str
+    task: str
+    feature_names: tuple[str, ...]
+
+    def intent_curves(self, windows: Sequence[Sequence[np.ndarray]]) -> list[np.ndarray | None]:
+        """The (10, F) float curve of each window, None where a frame could not be measured."""
+        ...
+
+    def predict_curves(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
+        """Motion class of each curve (None in, None out)."""
+        ...
+
+
+# ---------------------------------------------------------------------------------------------
+# scoring
+
+
+def score(method: str, task: str, level: str, truth: Sequence[str], pred: Sequence[str | None],
+          labels: Sequence[str]) -> dict[str, Any]:
+    """Accuracy, per-class counts and confusion (rows true, columns predicted + none)."""
+    if len(truth) != len(pred):
+        raise EvaluationError(f"{method}: {len(pred)} predictions for {len(truth)} items")
+    labels = list(labels)
+    cols = [*labels, NONE]
+    matrix = np.zeros((len(labels), len(cols)), dtype=int)
+    for t, p in zip(truth, pred, strict=True):
+        if t not in labels:
+            raise EvaluationError(f"{method}: true label {t!r} is not one of {labels}")
+        col = cols.index(p) if p in labels else len(labels)
+        if p is not None and p not in labels:
+            raise EvaluationError(f"{method}: predicted {p!r}, not one of {labels} (or None)")
+        matrix[labels.index(t), col] += 1
+    present = [i for i, _ in enumerate(labels) if matrix[i].sum() > 0]
+    correct = int(sum(matrix[i, i] for i in range(len(labels))))
+    n = int(matrix.sum())
+    out: dict[str, Any] = {
+        "method": method, "task": task, "level": level, "n": n,
+        "accuracy": correct / n if n else None,
+        "undecided": int(matrix[:, -1].sum()),
+        "per_class": {labels[i]: {"n": int(matrix[i].sum()), "correct": int(matrix[i, i])} for i in present},
+        "confusion": {"rows": [labels[i] for i in present], "columns": cols,
+                      "matrix": [matrix[i].tolist() for i in present]},
+    }
+    if level == "intent":
+        intents = TASK_INTENTS[task]
+        ti = [MOTION_INTENT[t] for t in truth]
+        pi = [MOTION_INTENT.get(p) if p is not None else None for p in pred]
+        sub = score(method, task, "intent3", ti, pi, intents)
+        out["intent_accuracy"] = sub["accuracy"]
+        out["per_intent"] = sub["per_class"]
+        out["intent_confusion"] = sub["confusion"]
+    return out
+
+
+def require_classes(labels: Iterable[str], what: str) -> None:
+    """Refuse a labelled set with fewer than two classes: its accuracy would mean nothing."""
+    found = sorted(set(labels))
+    if len(found) < 2:
+        raise EvaluationError(
+            f"{what}: only one class ({', '.join(found) or 'none'}) in the evaluation data; "
+            "an accuracy over a single class is meaningless: add data of the other classes")
+
+
+def require_held_out(train_subjects: Iterable[str] | None, eval_subjects: Iterable[str]) -> None:
+    """Refuse evaluation subjects that were also training subjects (results are per held-out subject)."""
+    if train_subjects is None:
+        return
+    both = sorted(set(train_subjects) & set(eval_subjects))
+    if both:
+        raise EvaluationError(
+            f"subject(s) {', '.join(both)} are in the evaluation data and also in the training data "
+            "recorded in the bundle: results must be on held-out subjects only")
+
+
+# ---------------------------------------------------------------------------------------------
+# data
+
+
+@dataclass
+class EvalData:
+    """What an evaluation reads: labelled frames and windows per task, clips, and their source."""
+
+    datasets: list[Dataset]
+    frames: dict[str, list[FrameRecord]] = field(default_factory=dict)
+    windows: dict[str, list[SequenceRecord]] = field(default_factory=dict)
+
+    @property
+    def subjects(self) -> list[str]:
+        return sorted({s for d in self.datasets for s in d.subjects})
+
+    @property
+    def clips(self) -> list[tuple[Dataset, Any]]:
+        return [(d, c) for d in self.datasets for c in d.clips if c.indicator == "head"]
+
+
+def load_eval_data(dirs: Sequence[str | Path], indicator: str = "head") -> EvalData:
+    """Load the evaluation datasets and sort their labelled rows into tasks."""
+    datasets = []
+    for d in dirs:
+        try:
+            datasets.append(load_dataset(d))
+        except DatasetError as exc:
+            raise EvaluationError(f"{d}: {exc}") from exc
+    data = EvalData(datasets)
+    for task in TASKS:
+        poses = TASK_POSES[task]
+        family = TASK_FAMILY[task]
+        data.frames[task] = [f for ds in datasets for f in ds.frames
+                             if f.indicator == indicator and f.pose in poses]
+        data.windows[task] = [s for ds in datasets for s in ds.sequences
+                              if s.indicator == indicator and s.family == family]
+        # a task is labelled only if the data has its own classes, not just the shared centre
+        if {f.pose for f in data.frames[task]} <= {"centre"}:
+            data.frames[task] = []
+        if {s.label for s in data.windows[task]} <= {"centre"}:
+            data.windows[task] = []
+    return data
+
+
+def _read_frame(rec: FrameRecord) -> np.ndarray:
+    try:
+        return read_image(rec.path)
+    except ImageReadError as exc:
+        raise EvaluationError(f"frames.csv line {rec.line}: {exc}") from exc
+
+
+def _read_seq(rec: SequenceRecord) -> list[np.ndarray]:
+    try:
+        return read_window(rec.frames)
+    except ImageReadError as exc:
+        raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
+
+
+def batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
+    """Consecutive slices of at most ``size`` items (so that images never all sit in memory)."""
+    for i in range(0, len(items), size):
+        yield items[i:i + size]
+
+
+def _progress(total: int, desc: str, enabled: bool) -> Any:
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, desc=desc, file=sys.stderr, disable=not enabled, leave=False)
+
+
+def _check_predictions(method: Method, got: Sequence[Any], want: int, what: str) -> list[Any]:
+    got = list(got)
+    if len(got) != want:
+        raise EvaluationError(f"method {method.name}: {what} returned {len(got)} answers for {want} items")
+    return got
+
+
+def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 32,
+                  progress: bool = False) -> list[str | None]:
+    """Run ``method.predict_pose`` over frames.csv rows in batches."""
+    out: list[str | None] = []
+    bar = _progress(len(records), f"{method.name} pose", progress)
+    for chunk in batches(records, batch):
+        images = [_read_frame(r) for r in chunk]
+        out.extend(_check_predictions(method, method.predict_pose(images), len(images), "predict_pose"))
+        if bar is not None:
+            bar.update(len(chunk))
+    if bar is not None:
+        bar.close()
+    return out
+
+
+def window_curves(method: CurveMethod, records: Sequence[SequenceRecord], batch: int = 8,
+                  progress: bool = False) -> list[np.ndarray | None]:
+    """The intention curve of each window, through the method's own feature extraction."""
+    out: list[np.ndarray | None] = []
+    bar = _progress(len(records), f"{method.name} curves", progress)
+    for chunk in batches(records, batch):
+        wins = [_read_seq(r) for r in chunk]
+        out.extend(_check_predictions(method, method.intent_curves(wins), len(wins), "intent_curves"))
+        if bar is not None:
+            bar.update(len(chunk))
+    if bar is not None:
+        bar.close()
+    return out
+
+
+def predict_windows(method: Method, records: Sequence[SequenceRecord], batch: int = 8,
+                    progress: bool = False,
+                    transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None) -> list[str | None]:
+    """Run ``method.predict_intent`` over sequences.csv rows in batches (optionally transformed)."""
+    out: list[str | None] = []
+    bar = _progress(len(records), f"{method.name} intent", progress)
+    for chunk in batches(records, batch):
+        wins = [_read_seq(r) for r in chunk]
+        if transform is not None:
+            wins = [transform(w) for w in wins]
+        out.extend(_check_predictions(method, method.predict_intent(wins), len(wins), "predict_intent"))
+        if bar is not None:
+            bar.update(len(chunk))
+    if bar is not None:
+        bar.close()
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the evaluation
+
+
+@dataclass
+class CurveCache:
+    """Intention curves per (feature source, task), computed once and shared between methods."""
+
+    store: dict[tuple[int, str], list[np.ndarray | None]] = field(default_factory=dict)
+
+    def get(self, method: CurveMethod, task: str, records: Sequence[SequenceRecord],
+            progress: bool) -> list[np.ndarray | None]:
+        source = getattr(method, "curve_source", method)
+        key = (id(source), task)
+        if key not in self.store:
+            self.store[key] = window_curves(method, records, progress=progress)
+        return self.store[key]
+
+
+def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (1, 2, 3, 4, 5),
+             seed: int = 0, nominal_rate: float = 25.0, clip_stride: int = 5,
+             curves_per_class: int = 5, progress: bool = False) -> dict[str, Any]:
+    """Score every method on every labelled task of ``data``; return the report dictionary."""
+    from wheelintent.training import clip_eval, frame_skip
+
+    for m in methods:
+        if not isinstance(m, Method):
+            raise EvaluationError(f"{m!r} does not implement training.methods.Method")
+        if m.task not in TASKS:
+            raise EvaluationError(f"method {m.name}: task {m.task!r} is not one of {TASKS}")
+    results: list[dict[str, Any]] = []
+    skip_rows: list[dict[str, Any]] = []
+    figures: dict[str, Any] = {}
+    cache = CurveCache()
+    tasks_seen = []
+    for task in TASKS:
+        frames = data.frames[task]
+        windows = data.windows[task]
+        task_methods = [m for m in methods if m.task == task]
+        if not (frames or windows) or not task_methods:
+            continue
+        tasks_seen.append(task)
+        if frames:
+            require_classes((f.pose for f in frames), f"{task} single frames (frames.csv)")
+        if windows:
+            require_classes((s.label for s in windows), f"{task} windows (sequences.csv)")
+        for m in task_methods:
+            if frames:
+                pred = predict_poses(m, frames, progress=progress)
+                results.append(score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task]))
+            if not windows:
+                continue
+            truth = [s.label for s in windows]
+            labels = LABELS[TASK_FAMILY[task]]
+            curves = None
+            if isinstance(m, CurveMethod):
+                curves = cache.get(m, task, windows, progress)
+                pred = _check_predictions(m, m.predict_curves(curves), len(curves), "predict_curves")
+                figures.setdefault(task, {"feature_names": list(m.feature_names),
+                                          "curves": _pick_curves(curves, truth, curves_per_class)})
+            else:
+                pred = predict_windows(m, windows, progress=progress)
+            entry = score(m.name, task, "intent", truth, pred, labels)
+            results.append(entry)
+            for n in skips:
+                if n == 1:
+                    acc, mode = entry["accuracy"], "none"
+                    iacc = entry["intent_accuracy"]
+                elif curves is not None:
+                    thinned = frame_skip.skip_curves(curves, n, seed=seed)
+                    sp = m.predict_curves(thinned)
+                    s = score(m.name, task, "intent", truth, sp, labels)
+                    acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "curve"
+                else:
+                    rng = np.random.default_rng(seed)
+                    sp = predict_windows(m, windows, progress=progress,
+                                         transform=lambda w, n=n, rng=rng: frame_skip.skip_frames(w, n, rng))
+                    s = score(m.name, task, "intent", truth, sp, labels)
+                    acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "frame_blend"
+                skip_rows.append({"method": m.name, "task": task, "n": n,
+                                  "kept_frames": frame_skip.kept_count(n), "accuracy": acc,
+                                  "intent_accuracy": iacc, "refill": mode})
+    clips = data.clips
+    clip_rows: list[dict[str, Any]] = []
+    if clips:
+        clip_rows = clip_eval.evaluate_clips(methods, clips, nominal_rate=nominal_rate,
+                                             stride=clip_stride, results=results, progress=progress)
+    if not results and not clip_rows:
+        raise EvaluationError(
+            "nothing to evaluate: the data has no labelled head frames or windows and no head clips "
+            f"for the methods given ({', '.join(sorted({m.task for m in methods}))})")
+    return {
+        "format": "wheelintent.report/1",
+        "subjects": data.subjects,
+        "datasets": [str(d.root) for d in data.datasets],
+        "tasks": tasks_seen,
+        "results": results,
+        "frame_skipping": skip_rows,
+        "clips": clip_rows,
+        "seed": seed,
+        "_figures": figures,
+    }
+
+
+def _pick_curves(curves: Sequence[np.ndarray | None], truth: Sequence[str], k: int) -> dict[str, list]:
+    """The first ``k`` measurable curves of each class (figures 3-10 / 3-13)."""
+    out: dict[str, list] = {}
+    for c, t in zip(curves, truth, strict=True):
+        if c is not None and len(out.setdefault(t, [])) < k:
+            out[t].append(np.asarray(c, dtype=float).tolist())
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# loading trained methods
+
+
+def read_state_meta(bundle: Path) -> dict[str, Any]:
+    """state.json (training state) or bundle.json (exported bundle) of a bundle/state directory."""
+    for name in ("state.json", "bundle.json"):
+        p = bundle / name
+        if p.is_file():
+            try:
+                meta = json.loads(p.read_text(encoding="utf-8"))
+            except ValueError as exc:
+                raise EvaluationError(f"{p}: not valid JSON: {exc}") from exc
+            if not isinstance(meta, dict):
+                raise EvaluationError(f"{p}: top level is not an object")
+            return meta
+    raise EvaluationError(f"{bundle}: holds neither state.json nor bundle.json")
+
+
+def training_subjects(meta: dict[str, Any]) -> list[str] | None:
+    """The training subjects a state/bundle records (None when it records none)."""
+    for key in ("training_subjects", "train_subjects", "subjects"):
+        v = meta.get(key)
+        if isinstance(v, list) and all(isinstance(s, str) for s in v):
+            return list(v)
+    training = meta.get("training")
+    if isinstance(training, dict):
+        return training_subjects(training)
+    return None
+
+
+def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tuple[list[Method], dict[str, Any]]:
+    """Build every trained Method from a state directory (training/head_methods.py)."""
+    bundle = Path(bundle)
+    if not bundle.is_dir():
+        raise EvaluationError(f"{bundle}: not a directory")
+    meta = read_state_meta(bundle)
+    try:
+        from wheelintent.training import head_methods
+    except ImportError as exc:
+        raise EvaluationError(f"the head methods are not available ({exc})") from exc
+    methods: list[Method] = list(head_methods.load_methods(bundle))
+    from wheelintent.training import curve_classifier
+
+    methods.extend(curve_classifier.load_learned_methods(bundle, methods))
+    if names:
+        known = {m.name for m in methods}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; the bundle has {', '.join(sorted(known))}")
+        methods = [m for m in methods if m.name in names]
+    return methods, meta
+
+
+# ---------------------------------------------------------------------------------------------
+# command line
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``wheelintent evaluate``."""
+    p = sub.add_parser(
+        "evaluate",
+        help="score trained head methods on held-out subjects and write a report",
+        description=(
+            "Evaluate every trained method of a state/bundle directory on labelled data of subjects "
+            "never seen in training: single-frame pose (frames.csv) and 10-frame intent "
+            "(sequences.csv) accuracy with per-class counts and confusions in the layout of the "
+            "thesis's tables 5-2..5-5, the frame-skipping experiment of section 5.4, and, with "
+            "clips.csv, intents fired per minute on long clips. Writes OUT_DIR/report.json, "
+            "report.md and PNG figures. Refuses subjects that are also training subjects and "
+            "data with a single class."),
+    )
+    p.add_argument("--bundle", required=True, metavar="STATE_OR_BUNDLE_DIR",
+                   help="directory written by `wheelintent train` (state.json + arrays)")
+    p.add_argument("--data", required=True, action="append", metavar="DIR",
+                   help="evaluation dataset (repeat for several); docs/DATASET.md")
+    p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write the report")
+    p.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
+    p.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
+                   metavar="N", help="frame-skipping steps to run, 1..5 (default: all)")
+    p.add_argument("--learned-train", action="append", metavar="DIR",
+                   help="fit the learned curve classifier on this training data when the bundle "
+                        "holds none (its subjects then count as training subjects too)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random refill of section 5.4")
+    p.add_argument("--clip-stride", type=int, default=5, metavar="FRAMES",
+                   help="frames between successive windows slid over a clip (default 5)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.training import report as report_mod
+
+    try:
+        data = load_eval_data(args.data)
+        methods, meta = load_methods(args.bundle, None)
+        train_subj = training_subjects(meta)
+        if train_subj is None:
+            print(f"warning: {args.bundle} records no training subjects: cannot check that the "
+                  "evaluation subjects are held out", file=sys.stderr)
+        require_held_out(train_subj, data.subjects)
+        if args.learned_train:
+            from wheelintent.training import curve_classifier
+
+            extra = curve_classifier.fit_learned_methods(methods, args.learned_train,
+                                                         eval_subjects=data.subjects)
+            methods = [m for m in methods if m.name not in {e.name for e in extra}] + extra
+        if args.methods:
+            known = {m.name for m in methods}
+            unknown = [n for n in args.methods if n not in known]
+            if unknown:
+                raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; available: "
+                                      f"{', '.join(sorted(known))}")
+            methods = [m for m in methods if m.name in args.methods]
+        rate = float(meta.get("frame_rate") or meta.get("nominal_rate") or 25.0)
+        rep = evaluate(methods, data, skips=sorted(set(args.skip)), seed=args.seed,
+                       nominal_rate=rate, clip_stride=args.clip_stride, progress=not args.quiet)
+        rep["bundle"] = str(args.bundle)
+        rep["training_subjects"] = train_subj
+        out = report_mod.write_report(rep, args.report)
+    except (EvaluationError, DatasetError) as exc:
+        raise CliError(str(exc)) from exc
+    print(report_mod.summary_text(rep))
+    print(f"report written to {out}")
+    return 0
