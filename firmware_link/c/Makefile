@@ -17,7 +17,7 @@ wil_runner: wil_runner.c wheelintent_link.c wheelintent_link.h
 	$(CC) $(CFLAGS) -o $@ wil_runner.c wheelintent_link.c
 
 test: wil_runner
-	cd ../.. && $(PYTHON) -m wheelintent.firmware_link.c_runner firmware_link/c/wil_runner firmware_link/vectors.json
+	$(PYTHON) -m wheelintent.firmware_link.c_runner ./wil_runner ../vectors.json
 
 clean:
 	rm -f wil_runner wheelintent_link.o libwheelintent_link.a
