@@ -66,7 +66,7 @@ class CRunner:
     """A running wil_runner process, one request per line."""
 
     def __init__(self, exe: Path) -> None:
-        self._proc = subprocess.Popen([str(exe)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        self._proc = subprocess.Popen([str(Path(exe).resolve())], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       text=True, bufsize=1)
 
     def _ask(self, line: str) -> str:
