@@ -1,0 +1,584 @@
+"""The comparison method of Jia and Hu (thesis 3.5): Haar cascades, CamShift, nose templates.
+
+Per frame (see docs/JIA_HU.md for every choice written out):
+
+1. **Viola-Jones detection** (3.5.1) with OpenCV's pretrained Haar cascades
+   (``cv2.data.haarcascades``): frontal ``haarcascade_frontalface_alt2.xml`` and profile
+   ``haarcascade_profileface.xml``. The profile cascade finds faces whose nose points to
+   the image's LEFT edge, which in an unmirrored camera is a subject turned to their OWN
+   RIGHT; the image is flipped left-right to find the subject's own left (the boxes are
+   mapped back). Detection runs on a copy of the frame scaled to ``work_height`` rows;
+   minimum/maximum face sizes are fractions of the frame height.
+2. **CamShift tracking** (3.5.2, table 3-5) on the hue back-projection of the face's hue
+   histogram (pixels of low saturation or value masked out), started from the detection of
+   the window's first frame.
+3. **Second layer** (table 3-6): the three cascades run again inside the search window Phi,
+   the CamShift box grown by ``search_margin`` on each side. Frontal -> centre (and nose
+   templates for the vertical pose); only one profile -> that side; both -> the larger box
+   (equal -> centre). A frame where no cascade fires in Phi gives no pose (None).
+4. **Nose templates** (3.5.3, eq 3-44..3-47): the face box is cut, grey, area-resized to
+   ``face_size`` squared; three nose templates (centre, up, down: the mean nose patch of ONE
+   training subject for each pose) are matched by normalised cross-correlation
+   (``core.ncc``, values in [-1, 1]) over the face crop; the pose is the best template if its
+   score reaches the threshold. The printed threshold 2.5 cannot hold for a measure in
+   [-1, 1]; the threshold is learned: the ``nose_quantile`` (5%) quantile of the best score
+   over the training subjects' frontal faces (so 95% of true faces pass).
+
+Intent from a 10-frame window:
+
+- **original** (Jia and Hu): the last frame's pose only; pose ``p`` -> ``centre_to_p``,
+  centre -> ``centre``. It therefore reads every back motion (``right_to_centre``...) as
+  ``centre`` by construction; that is the point of the comparison.
+- **modified** (the thesis's 10-frame version): three score curves per window, where a
+  higher score means closer to that pose, and the rule :func:`score_curve_rule`:
+
+  * rotation (eq 3-48, 3-49, rule 3-38): the classifier margins of the frontal, right and
+    left cascades in Phi. The margin of a cascade is its **number of neighbours**: the raw
+    windows that passed the whole cascade (``detectMultiScale3`` with ``minNeighbors=0``)
+    in the cluster of its best detection, 0 when it did not fire; each window's three
+    curves are divided by their joint maximum (so they lie in [0, 1]; a window where no
+    cascade ever fired gives None). Printed lambda = 0.8.
+  * vertical (rule 3-50, lost in the text, rebuilt): the three nose-template best scores
+    M_centre(i), M_up(i), M_down(i) over the tracked face; printed lambda = 0.35.
+
+Rule 3-50 as rebuilt here (also used as 3-38 on the margins; a distance d is score -d):
+  delta_m = S_m(1) - S_m(10)            (eq 3-37; the printed sum telescopes to this)
+  e_s     = delta_centre - delta_s      for each side s (how much more the side's score
+                                         rose than the centre's over the window)
+  s*      = argmax_s |e_s|
+  |e_s*| <  lambda  -> centre            (no motion)
+  e_s*   >= lambda  -> centre_to_s*      (the face moved towards side s*)
+  e_s*   <= -lambda -> s*_to_centre      (the face came back from side s*)
+
+A window is None (cannot decide) when its first frame has no face or the track is lost
+and no face is found again; the evaluator counts None as wrong.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from wheelintent.core.ncc import best_match
+from wheelintent.training.methods import PoseSample, WindowSample
+
+Box = tuple[int, int, int, int]
+FRONTAL_CASCADE = "haarcascade_frontalface_alt2.xml"
+PROFILE_CASCADE = "haarcascade_profileface.xml"
+#: the order of the rotation score curves (centre, side A, side B) and the vertical ones
+ROTATION_CURVES = ("centre", "right", "left")
+VERTICAL_CURVES = ("centre", "up", "down")
+#: thesis's printed lambdas: 0.8 for rule 3-38, 0.35 for rule 3-50
+LAMBDA_ROTATION = 0.8
+LAMBDA_VERTICAL = 0.35
+
+_CASCADES: dict[str, cv2.CascadeClassifier] = {}
+
+
+def load_cascade(name: str) -> cv2.CascadeClassifier:
+    """One of OpenCV's shipped Haar cascades by file name (cached per process)."""
+    if name not in _CASCADES:
+        path = cv2.data.haarcascades + name
+        c = cv2.CascadeClassifier(path)
+        if c.empty():
+            raise FileNotFoundError(f"OpenCV Haar cascade {path!r} could not be loaded")
+        _CASCADES[name] = c
+    return _CASCADES[name]
+
+
+@dataclass(frozen=True)
+class JiaHuParams:
+    """Detection and tracking parameters; sizes are fractions of the frame height."""
+
+    work_height: int = 288
+    scale_factor: float = 1.1
+    min_neighbors: int = 3
+    min_face_frac: float = 0.12
+    max_face_frac: float = 0.9
+    search_margin: float = 0.35
+    face_size: int = 64
+    nose_box: tuple[float, float, float, float] = (0.28, 0.36, 0.44, 0.42)  # x, y, w, h of face
+    hue_bins: int = 32
+    min_saturation: int = 40
+    min_value: int = 40
+    nose_quantile: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.work_height < 48:
+            raise ValueError(f"JiaHuParams.work_height = {self.work_height}: must be at least 48")
+        if not 1.0 < self.scale_factor < 2.0:
+            raise ValueError(f"JiaHuParams.scale_factor = {self.scale_factor}: must be in (1, 2)")
+        if not 0.0 < self.min_face_frac < self.max_face_frac <= 1.0:
+            raise ValueError("JiaHuParams: need 0 < min_face_frac < max_face_frac <= 1")
+
+
+@dataclass(frozen=True)
+class CascadeAnswer:
+    """One cascade in one region: best detection (frame pixels) or None, and its margin."""
+
+    box: Box | None
+    margin: float  # neighbours of the best cluster (raw full-cascade windows); 0 if none
+
+    @property
+    def area(self) -> int:
+        return 0 if self.box is None else self.box[2] * self.box[3]
+
+
+@dataclass(frozen=True)
+class JiaHuObservation:
+    """One frame through the method: detections, table 3-6 pose, margins and nose scores."""
+
+    ok: bool
+    reason: str  # "ok", "no_face", "lost", "no_detection"
+    box: Box | None = None
+    frontal: CascadeAnswer | None = None
+    right: CascadeAnswer | None = None  # the subject's own right (nose to the image's left)
+    left: CascadeAnswer | None = None  # the subject's own left (found on the flipped image)
+    rotation_pose: str | None = None
+    nose_scores: np.ndarray | None = None  # (3,) centre, up, down, or None without templates
+    patch: np.ndarray | None = None  # the face patch (face_size^2 float32 grey) the scores come from
+
+    def margins(self) -> np.ndarray:
+        """(3,) classifier margins in ROTATION_CURVES order (centre, right, left)."""
+        return np.array([a.margin if a is not None else 0.0 for a in (self.frontal, self.right, self.left)])
+
+
+def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
+    """Cluster raw detections as detectMultiScale does (eps 0.2); best cluster and its size."""
+    if rects is None or len(rects) == 0:
+        return None, 0
+    raw = [tuple(int(v) for v in r) for r in rects]
+    grouped, weights = cv2.groupRectangles(raw + raw, 1, 0.2)  # doubled: keeps singletons
+    if len(grouped) == 0:
+        return None, 0
+    counts = np.asarray(weights).reshape(-1) // 2
+    i = int(np.argmax(counts))
+    n = int(counts[i])
+    box = tuple(int(v) for v in grouped[i])
+    return (box if n >= min_neighbors else None), n
+
+
+def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuParams,
+                min_size: int, max_size: int, flip: bool = False) -> CascadeAnswer:
+    """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes back."""
+    img = cv2.flip(grey, 1) if flip else grey
+    side = min(img.shape[:2])
+    if side < min_size:
+        return CascadeAnswer(None, 0.0)
+    rects, _levels, _weights = cascade.detectMultiScale3(
+        img, scaleFactor=params.scale_factor, minNeighbors=0, minSize=(min_size, min_size),
+        maxSize=(max_size, max_size), outputRejectLevels=True)
+    box, n = _group(np.asarray(rects), params.min_neighbors)
+    if box is not None and flip:
+        x, y, w, h = box
+        box = (img.shape[1] - x - w, y, w, h)
+    return CascadeAnswer(box, float(n))
+
+
+def table_3_6(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
+    """Table 3-6: frontal -> centre; one profile -> that side; both -> the larger; none -> None."""
+    if frontal.box is not None:
+        return "centre"
+    if right.box is not None and left.box is None:
+        return "right"
+    if left.box is not None and right.box is None:
+        return "left"
+    if left.box is not None and right.box is not None:
+        if left.area > right.area:
+            return "left"
+        if left.area < right.area:
+            return "right"
+        return "centre"
+    return None
+
+
+def score_curve_rule(curves: np.ndarray, lam: float, sides: tuple[str, str]) -> tuple[str, float]:
+    """Rebuilt rule 3-50 (and 3-38 on scores): the five classes from three score curves (module doc).
+
+    ``curves`` is (3, N): centre, side A, side B, higher = closer to that pose. Returns the
+    motion class and the evidence |e_s*|.
+    """
+    c = np.asarray(curves, dtype=np.float64)
+    if c.ndim != 2 or c.shape[0] != 3 or c.shape[1] < 2:
+        raise ValueError(f"score_curve_rule needs a (3, N>=2) array, got {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise ValueError("score_curve_rule: curves hold NaN or inf")
+    delta = c[:, 0] - c[:, -1]  # eq 3-37 telescoped
+    e = delta[0] - delta[1:]  # rise of each side's score relative to the centre's
+    s = int(np.argmax(np.abs(e)))
+    strength = float(abs(e[s]))
+    if strength < lam:
+        return "centre", strength
+    side = sides[s]
+    return (f"centre_to_{side}" if e[s] > 0 else f"{side}_to_centre"), strength
+
+
+def _grow(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
+    x, y, w, h = box
+    H, W = shape[:2]
+    x0, y0 = max(0, int(x - margin * w)), max(0, int(y - margin * h))
+    x1, y1 = min(W, int(np.ceil(x + w + margin * w))), min(H, int(np.ceil(y + h + margin * h)))
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def face_patch(grey: np.ndarray, box: Box, size: int) -> np.ndarray | None:
+    """The face box cut from a grey image, clipped, area-resized to size x size float32."""
+    x, y, w, h = box
+    H, W = grey.shape[:2]
+    x0, y0, x1, y1 = max(0, x), max(0, y), min(W, x + w), min(H, y + h)
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return None
+    return cv2.resize(grey[y0:y1, x0:x1], (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+
+
+def nose_region(face: np.ndarray, nose_box: tuple[float, float, float, float]) -> np.ndarray:
+    """The nose template's region of a face patch (fractions x, y, w, h of the patch)."""
+    s = face.shape[0]
+    x, y, w, h = (int(round(v * s)) for v in nose_box)
+    return face[y:y + h, x:x + w]
+
+
+def nose_scores(face: np.ndarray, templates: Sequence[np.ndarray]) -> np.ndarray | None:
+    """Eq 3-46: the best NCC of each nose template over the face patch (None on a flat patch)."""
+    if float(face.std()) < 1e-3:
+        return None
+    return np.array([best_match(face, t)[0] for t in templates], dtype=np.float64)
+
+
+class JiaHuTracker:
+    """Frame-by-frame state of the method: the CamShift window and the face's hue histogram."""
+
+    def __init__(self, params: JiaHuParams, templates: Sequence[np.ndarray] | None = None,
+                 cascades: tuple[object, object] | None = None) -> None:
+        self.params = params
+        self.templates = list(templates) if templates is not None else None
+        front, prof = cascades if cascades is not None else (load_cascade(FRONTAL_CASCADE),
+                                                             load_cascade(PROFILE_CASCADE))
+        self._frontal = front
+        self._profile = prof
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next frame is searched whole)."""
+        self._hist: np.ndarray | None = None
+        self._window: Box | None = None  # CamShift window, work pixels
+        self._face_wh: tuple[int, int] | None = None  # last detected face size, work pixels
+
+    def _detect(self, grey: np.ndarray, region: Box) -> tuple[CascadeAnswer, CascadeAnswer, CascadeAnswer]:
+        p = self.params
+        x, y, w, h = region
+        sub = grey[y:y + h, x:x + w]
+        lo = max(20, int(round(p.min_face_frac * grey.shape[0])))
+        hi = max(lo + 1, int(round(p.max_face_frac * grey.shape[0])))
+        out = []
+        for casc, flip in ((self._frontal, False), (self._profile, False), (self._profile, True)):
+            a = run_cascade(casc, sub, p, lo, hi, flip=flip)
+            if a.box is not None:
+                a = CascadeAnswer((a.box[0] + x, a.box[1] + y, a.box[2], a.box[3]), a.margin)
+            out.append(a)
+        return out[0], out[1], out[2]
+
+    def _start_track(self, hsv: np.ndarray, box: Box) -> None:
+        p = self.params
+        x, y, w, h = box
+        roi = hsv[y:y + h, x:x + w]
+        mask = cv2.inRange(roi, (0, p.min_saturation, p.min_value), (180, 255, 255))
+        hist = cv2.calcHist([roi], [0], mask, [p.hue_bins], [0, 180])
+        cv2.normalize(hist, hist, 0, 255, cv2.NORM_MINMAX)
+        self._hist = hist
+        self._window = box
+        self._face_wh = (w, h)
+
+    def step(self, frame_bgr: np.ndarray) -> JiaHuObservation:
+        """Process the next frame of a sequence (thesis tables 3-5 and 3-6)."""
+        if frame_bgr is None or frame_bgr.size == 0:
+            raise ValueError("JiaHuTracker.step: empty frame")
+        if frame_bgr.dtype != np.uint8:
+            raise ValueError(f"JiaHuTracker.step: frame must be uint8, got {frame_bgr.dtype}")
+        p = self.params
+        H, W = frame_bgr.shape[:2]
+        f = p.work_height / H
+        small = cv2.resize(frame_bgr, (max(1, int(round(W * f))), p.work_height), interpolation=cv2.INTER_AREA)
+        colour = small.ndim == 3 and small.shape[2] == 3
+        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY) if colour else small.reshape(small.shape[:2])
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if colour else None
+        reason = "ok"
+        if self._window is not None and hsv is not None and self._hist is not None:
+            back = cv2.calcBackProject([hsv], [0], self._hist, [0, 180], 1)
+            crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 1)
+            _rot, win = cv2.CamShift(back, self._window, crit)
+            win = tuple(int(v) for v in win)
+            if win[2] < 4 or win[3] < 4:
+                self.reset()
+                reason = "lost"
+            else:
+                self._window = win
+        elif self._window is not None and hsv is None:
+            pass  # grey frames: no hue to track, the last box is the search window
+        if self._window is None:
+            fr, ri, le = self._detect(grey, (0, 0, grey.shape[1], grey.shape[0]))
+        else:
+            fr, ri, le = self._detect(grey, _grow(self._window, p.search_margin, grey.shape))
+        pose = table_3_6(fr, ri, le)
+        face: Box | None = None
+        for a in (fr, ri, le):
+            if a.box is not None and (face is None or (a is fr)):
+                face = a.box
+                if a is fr:
+                    break
+        if face is not None:
+            if self._window is None and hsv is not None:
+                self._start_track(hsv, face)
+            elif self._window is None:
+                self._window, self._face_wh = face, (face[2], face[3])
+            else:
+                self._face_wh = (face[2], face[3])
+        elif self._window is not None and self._face_wh is not None:
+            cx = self._window[0] + self._window[2] / 2.0
+            cy = self._window[1] + self._window[3] / 2.0
+            w, h = self._face_wh
+            face = (int(round(cx - w / 2)), int(round(cy - h / 2)), w, h)
+        if face is None:
+            return JiaHuObservation(False, "lost" if reason == "lost" else "no_face", None, fr, ri, le)
+        patch = face_patch(grey, face, p.face_size)
+        scores = None
+        if self.templates is not None and patch is not None:
+            scores = nose_scores(patch, self.templates)
+        s = 1.0 / f
+        full_box = (int(round(face[0] * s)), int(round(face[1] * s)), int(round(face[2] * s)), int(round(face[3] * s)))
+        return JiaHuObservation(True, "ok" if pose is not None else "no_detection", full_box, fr, ri, le, pose,
+                                scores, patch)
+
+
+def observe_window(frames: Sequence[np.ndarray], tracker: JiaHuTracker) -> list[JiaHuObservation]:
+    """Run a fresh track through a window: detection on frame 1, CamShift + second layer after."""
+    tracker.reset()
+    return [tracker.step(fr) for fr in frames]
+
+
+def original_intent(obs: Sequence[JiaHuObservation], task: str, threshold: float | None = None) -> str | None:
+    """Jia and Hu's decision from the LAST frame only: pose p -> centre_to_p, centre -> centre."""
+    if not obs:
+        raise ValueError("original_intent: empty window")
+    last = obs[-1]
+    if not last.ok or last.rotation_pose is None:
+        return None
+    if task == "head_rotation":
+        return "centre" if last.rotation_pose == "centre" else f"centre_to_{last.rotation_pose}"
+    if last.rotation_pose != "centre":
+        return None  # table 3-6: nose templates only on a frontal face
+    pose = vertical_pose(last.nose_scores, threshold)
+    if pose is None:
+        return None
+    return "centre" if pose == "centre" else f"centre_to_{pose}"
+
+
+def vertical_pose(scores: np.ndarray | None, threshold: float | None) -> str | None:
+    """Eq 3-47: the template of the highest NCC, if it reaches the threshold."""
+    if scores is None:
+        return None
+    i = int(np.argmax(scores))
+    if threshold is not None and scores[i] < threshold:
+        return None
+    return VERTICAL_CURVES[i]
+
+
+def rotation_curves(obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
+    """Eq 3-48/3-49: (3, N) margins (centre, right, left) divided by their joint maximum, or None."""
+    if not obs or not all(o.frontal is not None for o in obs):
+        return None
+    m = np.stack([o.margins() for o in obs], axis=1)
+    top = float(m.max())
+    if top <= 0.0:
+        return None
+    return m / top
+
+
+def vertical_curves(obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
+    """The nose-match curves M_m(i) (3, N) (centre, up, down); None if a frame has no scores."""
+    if not obs or any(o.nose_scores is None for o in obs):
+        return None
+    return np.stack([o.nose_scores for o in obs], axis=1)
+
+
+def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]) -> float:
+    """The lambda of score_curve_rule that classifies the training windows best (ties: the larger)."""
+    if not curves:
+        raise ValueError("learn_lambda: no training windows with curves")
+    strengths = []
+    for c in curves:
+        d = c[:, 0] - c[:, -1]
+        strengths.append(float(np.max(np.abs(d[0] - d[1:]))))
+    grid = np.unique(np.concatenate([[0.0], np.asarray(strengths) + 1e-9]))
+    best, best_acc = 0.0, -1.0
+    for lam in grid:
+        acc = np.mean([score_curve_rule(c, float(lam), sides)[0] == y for c, y in zip(curves, labels, strict=True)])
+        if acc >= best_acc:
+            best, best_acc = float(lam), float(acc)
+    return best
+
+
+@dataclass
+class _Base:
+    modified: bool = False
+    params: JiaHuParams = field(default_factory=JiaHuParams)
+    lam: float | None = None  # None: the printed value; see learn
+    learn: bool = False  # learn lambda (modified) from the training windows instead
+
+    @property
+    def name(self) -> str:
+        return ("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
+
+    def _tracker(self) -> JiaHuTracker:
+        return JiaHuTracker(self.params, getattr(self, "templates_", None))
+
+
+def _check_images(images: Sequence[np.ndarray], what: str) -> None:
+    for i, im in enumerate(images):
+        if im is None or not isinstance(im, np.ndarray) or im.size == 0:
+            raise ValueError(f"{what}: image {i} is empty or not an array")
+
+
+@dataclass
+class JiaHuRotation(_Base):
+    """Jia and Hu's head rotation (direction) recogniser, original or modified (3.5)."""
+
+    task: str = "head_rotation"
+
+    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuRotation:
+        """Pretrained cascades: only lambda (modified, learn=True) is learned from training windows."""
+        self.lambda_ = self.lam if self.lam is not None else LAMBDA_ROTATION
+        if self.modified and self.learn:
+            tr = self._tracker()
+            cs, ys = [], []
+            for w in windows:
+                if w.family != "rotation":
+                    continue
+                c = rotation_curves(observe_window(w.frames, tr))
+                if c is not None:
+                    cs.append(c)
+                    ys.append(w.label)
+            self.lambda_ = learn_lambda(cs, ys, ("right", "left"))
+        return self
+
+    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
+        """Table 3-6 on each image on its own (full-frame detection)."""
+        _check_images(images, "JiaHuRotation.predict_pose")
+        tr = self._tracker()
+        out = []
+        for im in images:
+            tr.reset()
+            out.append(tr.step(im).rotation_pose)
+        return out
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
+        """Original: last frame's pose; modified: rule 3-38 on the margin curves."""
+        tr = self._tracker()
+        out: list[str | None] = []
+        for w in windows:
+            _check_images(w, "JiaHuRotation.predict_intent")
+            obs = observe_window(w, tr)
+            if not self.modified:
+                out.append(original_intent(obs, self.task))
+                continue
+            if not obs[0].ok:
+                out.append(None)
+                continue
+            c = rotation_curves(obs)
+            out.append(None if c is None else score_curve_rule(c, self.lambda_, ("right", "left"))[0])
+        return out
+
+
+@dataclass
+class JiaHuVertical(_Base):
+    """Jia and Hu's head vertical (speed) recogniser with nose templates, original or modified (3.5.3)."""
+
+    task: str = "head_vertical"
+    template_subject: str | None = None  # None: chosen on the training subjects (see fit)
+
+    def _patches(self, images: Sequence[np.ndarray]) -> list[np.ndarray | None]:
+        """The face patch of each image whose face the frontal cascade finds, else None."""
+        tr = JiaHuTracker(self.params, None)
+        out = []
+        for im in images:
+            tr.reset()
+            o = tr.step(im)
+            out.append(o.patch if o.ok and o.rotation_pose == "centre" else None)
+        return out
+
+    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuVertical:
+        """Nose templates from one training subject, the NCC threshold, and lambda (if learn)."""
+        vp = [p for p in poses if p.pose in VERTICAL_CURVES]
+        if not vp:
+            raise ValueError("JiaHuVertical.fit: no training frames with pose centre/up/down")
+        patches = self._patches([p.image for p in vp])
+        by_subject: dict[str, dict[str, list[np.ndarray]]] = {}
+        for p, f in zip(vp, patches, strict=True):
+            if f is not None:
+                by_subject.setdefault(p.subject, {}).setdefault(p.pose, []).append(f)
+        candidates = [s for s, d in by_subject.items() if all(len(d.get(k, [])) > 0 for k in VERTICAL_CURVES)]
+        if self.template_subject is not None:
+            if self.template_subject not in candidates:
+                raise ValueError(f"JiaHuVertical.fit: template subject {self.template_subject!r} has no "
+                                 "detected frontal face in every pose (centre, up, down)")
+            candidates = [self.template_subject]
+        if not candidates:
+            raise ValueError("JiaHuVertical.fit: no training subject has a detected frontal face in all of "
+                             "centre, up and down: cannot cut nose templates")
+        best = None
+        for s in candidates:
+            tpl = [np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
+                   for k in VERTICAL_CURVES]
+            others = [(p.pose, f) for p, f in zip(vp, patches, strict=True) if f is not None and (p.subject != s or len(candidates) == 1)]
+            sc = [(y, nose_scores(f, tpl)) for y, f in others]
+            sc = [(y, v) for y, v in sc if v is not None]
+            acc = float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc])) if sc else 0.0
+            if best is None or acc > best[0]:
+                best = (acc, s, tpl, sc)
+        _, self.template_subject_, self.templates_, sc = best
+        tops = np.array([float(v.max()) for _, v in sc])
+        self.threshold_ = float(np.quantile(tops, self.params.nose_quantile)) if len(tops) else -1.0
+        self.lambda_ = self.lam if self.lam is not None else LAMBDA_VERTICAL
+        if self.modified and self.learn:
+            tr = self._tracker()
+            cs, ys = [], []
+            for w in windows:
+                if w.family != "vertical":
+                    continue
+                c = vertical_curves(observe_window(w.frames, tr))
+                if c is not None:
+                    cs.append(c)
+                    ys.append(w.label)
+            self.lambda_ = learn_lambda(cs, ys, ("up", "down"))
+        return self
+
+    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
+        """Frontal face (table 3-6) then eq 3-47 on the nose templates; None otherwise."""
+        _check_images(images, "JiaHuVertical.predict_pose")
+        tr = self._tracker()
+        out = []
+        for im in images:
+            tr.reset()
+            o = tr.step(im)
+            out.append(vertical_pose(o.nose_scores, self.threshold_) if o.ok and o.rotation_pose == "centre" else None)
+        return out
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
+        """Original: last frame's nose pose; modified: rule 3-50 on the nose-match curves."""
+        tr = self._tracker()
+        out: list[str | None] = []
+        for w in windows:
+            _check_images(w, "JiaHuVertical.predict_intent")
+            obs = observe_window(w, tr)
+            if not self.modified:
+                out.append(original_intent(obs, self.task, self.threshold_))
+                continue
+            if not obs[0].ok:
+                out.append(None)
+                continue
+            c = vertical_curves(obs)
+            out.append(None if c is None else score_curve_rule(c, self.lambda_, ("up", "down"))[0])
+        return out
