@@ -1,0 +1,245 @@
+"""Write a bundle directory: ONNX graphs + one bundle.json (docs/BUNDLE.md).
+
+``write_bundle(state, out_dir, provenance=...)`` takes a trained ``HeadRecogniser`` (or the
+directory its ``save`` wrote) and writes:
+
+- ``head_features.onnx`` (role ``frame_features``): ``core.features.head_frame_features``,
+- ``face_distance.onnx`` (role ``face_distance``): the eigenface check of ``observe_head``,
+- any extra graphs given (template matching, scikit-learn classifiers through skl2onnx),
+- ``bundle.json``: the stage and its parameters (localisation, skin model), the graphs with
+  their SHA-256, inputs, outputs and roles, the feature names and the parity tolerance,
+  the decision rules, order and command mapping, the safety policy, and the provenance.
+
+Before it returns, the writer loads the bundle back through the runtime's verifier and
+checks on random crops that the ONNX features match the numpy reference within the stated
+tolerance; a bundle that fails is not left behind. No pickles: graphs and JSON only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+
+from wheelintent.core.face import HeadParams
+from wheelintent.core.features import HEAD_FEATURE_NAMES, HeadFeatureModel, head_frame_features
+from wheelintent.core.intents import DIRECTION, SPEED
+from wheelintent.core.skin import SkinModel
+from wheelintent.export import graphs
+from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
+
+#: max |ONNX - numpy| per feature allowed, relative to max(1, |numpy|) (float32 sums in another order)
+FEATURE_TOLERANCE = 1e-4
+
+#: the safety policy a bundle gets unless the caller gives another (docs/BUNDLE.md)
+DEFAULT_POLICY: dict[str, Any] = {
+    "on_no_observation": "stop",
+    "on_low_confidence": "hold",
+    "min_confidence": 0.1,
+    "confirm_windows": 2,
+    "frame_timeout_s": 0.5,
+    "neutral_seconds": 2.0,
+}
+
+_ONNX_DTYPES = {1: "float32", 11: "float64", 7: "int64", 6: "int32", 2: "uint8", 9: "bool", 8: "string"}
+
+
+class ExportError(ValueError):
+    """A state that cannot be turned into a bundle (names the field and the problem)."""
+
+
+@dataclass(frozen=True)
+class ExtraGraph:
+    """A further graph to ship: its name, role (schema GRAPH_ROLES) and model."""
+
+    name: str
+    role: str
+    model: onnx.ModelProto
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class HeadState:
+    """What a head bundle needs from training (plain values; see :func:`head_state_of`)."""
+
+    params: HeadParams
+    skin: SkinModel | None
+    features: HeadFeatureModel
+    rules: dict[str, Any]
+    frame_rate: float = 25.0
+    window: int = 10
+    image_size: tuple[int, int] = (576, 768)
+
+
+def _package_version() -> str:
+    from wheelintent import __version__
+
+    return __version__
+
+
+def _tensors(values) -> list[dict[str, Any]]:
+    out = []
+    for v in values:
+        t = v.type.tensor_type
+        dims = []
+        for d in t.shape.dim:
+            dims.append(int(d.dim_value) if d.HasField("dim_value") else (d.dim_param or None))
+        out.append({"name": v.name, "dtype": _ONNX_DTYPES.get(t.elem_type, str(t.elem_type)), "shape": dims})
+    return out
+
+
+def graph_entry(name: str, role: str, model: onnx.ModelProto, data: bytes, description: str = "") -> dict[str, Any]:
+    """The bundle.json entry of one graph file: file, SHA-256 of its bytes, role, inputs, outputs."""
+    entry = {
+        "name": name, "file": f"{name}.onnx", "sha256": hashlib.sha256(data).hexdigest(), "role": role,
+        "inputs": _tensors(model.graph.input), "outputs": _tensors(model.graph.output),
+        "producer": f"{model.producer_name} {model.producer_version}".strip(),
+    }
+    if description:
+        entry["description"] = description
+    return entry
+
+
+def dataset_sha256(root: str | Path) -> str:
+    """SHA-256 over a dataset's dataset.json, CSVs and every file under it (sorted relative paths)."""
+    root = Path(root)
+    h = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        rel = path.relative_to(root).as_posix()
+        h.update(rel.encode("utf-8") + b"\0")
+        with path.open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _check_rules(rules: dict[str, Any]) -> None:
+    if not isinstance(rules, dict) or "rotation" not in rules:
+        raise ExportError("rules: a head bundle needs at least a 'rotation' rule")
+    try:
+        json.dumps(rules, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ExportError(f"rules: not JSON-able: {exc}") from None
+
+
+def _json_safe(obj: Any) -> Any:
+    """numpy scalars and arrays -> plain JSON values."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: int = 0) -> float:
+    """Max relative |ONNX - numpy| of the features on ``n`` random normalised crops (raises if > tolerance)."""
+    from wheelintent.runtime.bundle import load_bundle
+    from wheelintent.runtime.recogniser import OnnxRecogniser
+
+    rec = OnnxRecogniser(load_bundle(bundle_dir))
+    rng = np.random.default_rng(seed)
+    s = state.features.crop_size
+    worst = 0.0
+    for _ in range(n):
+        crop = rng.normal(size=(s, s)).astype(np.float32)
+        crop = (crop - crop.mean()) / crop.std()
+        ref = head_frame_features(crop, state.features)
+        got = rec.features_of_crop(crop)
+        if not np.array_equal(np.isnan(ref), np.isnan(got)):
+            raise ExportError(f"parity: NaN features differ (numpy {ref}, ONNX {got})")
+        ok = ~np.isnan(ref)
+        err = np.abs(got[ok] - ref[ok]) / np.maximum(1.0, np.abs(ref[ok]))
+        worst = max(worst, float(err.max()) if err.size else 0.0)
+    if worst > FEATURE_TOLERANCE:
+        raise ExportError(f"parity: ONNX features differ from numpy by {worst:.3g} > {FEATURE_TOLERANCE}")
+    return worst
+
+
+def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
+                      evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
+                      extra_graphs: Sequence[ExtraGraph] = ()) -> Path:
+    """Write a head bundle from plain state; verify it and check parity; return ``out_dir``."""
+    _check_rules(state.rules)
+    if state.features.crop_size != state.params.crop_size:
+        raise ExportError(f"features.crop_size {state.features.crop_size} differs from "
+                          f"params.crop_size {state.params.crop_size}")
+    if state.params.face_threshold is not None and state.features.face is None:
+        raise ExportError("params.face_threshold is set but the state has no face eigenspace")
+    built: list[tuple[str, str, onnx.ModelProto, str]] = [
+        ("head_features", "frame_features", graphs.head_features_graph(state.features),
+         "core.features.head_frame_features"),
+    ]
+    if state.features.face is not None:
+        built.append(("face_distance", "face_distance",
+                      graphs.face_distance_graph(state.features.face, state.params.crop_size),
+                      "core.eigenspace.reconstruction_distance (eigenface check)"))
+    for g in extra_graphs:
+        built.append((g.name, g.role, g.model, g.description))
+    names = [b[0] for b in built]
+    if len(set(names)) != len(names):
+        raise ExportError(f"graph names must be unique, got {names}")
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
+        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        entries = []
+        for name, role, model, desc in built:
+            data = model.SerializeToString(deterministic=True)
+            (tmp / f"{name}.onnx").write_bytes(data)
+            entries.append(graph_entry(name, role, model, data, desc))
+        prov = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                "package_version": _package_version(), "training_data": [], "evaluation": evaluation}
+        prov.update(_json_safe(provenance))
+        if evaluation is not None:
+            prov["evaluation"] = _json_safe(evaluation)
+        meta = {
+            "schema": SCHEMA_VERSION,
+            "indicator": "head",
+            "onnx_opset": ONNX_OPSET,
+            "frames": {"nominal_frame_rate": float(state.frame_rate), "window": int(state.window),
+                       "image_size": [int(state.image_size[0]), int(state.image_size[1])]},
+            "stage": {"name": "observe_head",
+                      "params": {"head": state.params.to_dict(),
+                                 "skin": state.skin.to_dict() if state.skin is not None else None},
+                      "face_distance_graph": "face_distance" if state.features.face is not None else None},
+            "graphs": entries,
+            "features": {"graph": "head_features", "names": list(HEAD_FEATURE_NAMES),
+                         "tolerance": FEATURE_TOLERANCE},
+            "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
+                         "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+                                      **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}},
+            "policy": {**DEFAULT_POLICY, **(policy or {})},
+            "provenance": prov,
+        }
+        from wheelintent.runtime.jsoncheck import check
+
+        errors = check(meta, BUNDLE_SCHEMA)
+        if errors:
+            raise ExportError("bundle.json would not follow the schema: " + "; ".join(errors[:5]))
+        text = json.dumps(meta, indent=2, allow_nan=False, sort_keys=False)
+        (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
+        parity_check(state, tmp)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

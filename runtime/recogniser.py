@@ -1,0 +1,150 @@
+"""The bundle's recogniser at run time: the per-frame stage, ONNX features, the window decision.
+
+Per frame: the stage the bundle names (``observe_head``: ``core.face.observe_head`` with the
+bundle's localisation parameters and skin model, its eigenface check through the bundle's
+``face_distance`` graph) gives a crop; the ``frame_features`` graph turns it into the
+feature vector ``features.names``. Per window: the decision function of the stage's
+indicator (``core.decision.decide`` for the head, rotation first then vertical: the order
+the bundle states) with the bundle's rules and the user's neutral vector.
+
+Adding the hand means one more entry in :data:`STAGES`; the bundle schema and the loop
+do not change.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wheelintent.core.decision import Decision, decide
+from wheelintent.core.face import HeadParams, TrackState, observe_head
+from wheelintent.core.features import HEAD_FEATURE_NAMES
+from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
+from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One frame through the stage and the feature graph."""
+
+    ok: bool
+    reason: str
+    box: tuple[int, int, int, int] | None
+    features: np.ndarray | None
+    observe_s: float
+    features_s: float
+
+
+class _Graph:
+    """One onnxruntime session with its single input name and first output name from bundle.json."""
+
+    def __init__(self, bundle: Bundle, name: str) -> None:
+        spec = bundle.graphs[name]
+        self.session = bundle.sessions[name]
+        self.input = spec.inputs[0].name
+        self.output = spec.outputs[0].name
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.session.run([self.output], {self.input: x})[0]
+
+
+class HeadStage:
+    """``observe_head`` with the bundle's params, skin model and ONNX eigenface check."""
+
+    names = HEAD_FEATURE_NAMES
+    order = ("rotation", "vertical")
+
+    def __init__(self, bundle: Bundle) -> None:
+        params = bundle.meta["stage"]["params"]
+        try:
+            self.params = HeadParams.from_dict(params.get("head", {}))
+        except (TypeError, ValueError) as exc:
+            raise BundleError(BUNDLE_JSON, f"stage.params.head: {exc}") from None
+        try:
+            self.skin = SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+        except (SkinModelError, TypeError, KeyError, ValueError) as exc:
+            raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
+        dist = bundle.meta["stage"].get("face_distance_graph")
+        self._dist_graph = _Graph(bundle, dist) if dist else None
+        self.face_distance: Callable[[np.ndarray], float] | None = (
+            (lambda crop: float(self._dist_graph(crop)[0])) if self._dist_graph else None)
+        if self.params.face_threshold is not None and self.face_distance is None:
+            raise BundleError(BUNDLE_JSON, "stage.params.head.face_threshold is set but the bundle "
+                                           "has no stage.face_distance_graph")
+        self.track = TrackState()
+
+    @property
+    def crop_shape(self) -> tuple[int, int]:
+        return self.params.crop_size, self.params.crop_size
+
+    def reset(self) -> None:
+        self.track = TrackState()
+
+    def observe(self, image: np.ndarray) -> tuple[bool, str, Any, np.ndarray | None]:
+        obs, self.track = observe_head(image, self.params, self.track, self.face_distance, self.skin)
+        return obs.ok, obs.reason, obs.box, obs.crop
+
+    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+        return decide(window, rules, neutral)
+
+
+#: per-frame stage name -> its run-time implementation
+STAGES: dict[str, type] = {"observe_head": HeadStage}
+
+
+class OnnxRecogniser:
+    """A verified bundle made runnable: ``frame(image)`` per frame, ``decide(window)`` per window."""
+
+    def __init__(self, bundle: Bundle) -> None:
+        self.bundle = bundle
+        stage_name = bundle.stage
+        if stage_name not in STAGES:
+            raise BundleError(BUNDLE_JSON, f"stage {stage_name!r}: this runtime implements "
+                                           f"{', '.join(STAGES)}")
+        self.stage = STAGES[stage_name](bundle)
+        names = tuple(bundle.feature_names)
+        if names != tuple(self.stage.names):
+            raise BundleError(BUNDLE_JSON, f"features.names {list(names)} differ from what stage "
+                                           f"{stage_name!r} computes {list(self.stage.names)}")
+        order = tuple(bundle.meta["decision"]["order"])
+        if order != tuple(self.stage.order)[:len(order)] or not order:
+            raise BundleError(BUNDLE_JSON, f"decision.order {list(order)}: stage {stage_name!r} "
+                                           f"decides in the order {list(self.stage.order)}")
+        fspec = bundle.graphs[bundle.meta["features"]["graph"]]
+        crop_shape = tuple(fspec.inputs[0].shape)
+        if crop_shape != self.stage.crop_shape:
+            raise BundleError(fspec.file, f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
+                                          f"the stage cuts {list(self.stage.crop_shape)} crops")
+        self._features = _Graph(bundle, fspec.name)
+        self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
+        self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
+
+    def reset(self) -> None:
+        """Forget tracking (after a stall)."""
+        self.stage.reset()
+
+    def frame(self, image: np.ndarray | None, reason: str = "unreadable") -> FrameResult:
+        """Observe one frame and compute its features through ONNX (None image = unreadable)."""
+        if image is None:
+            self.stage.reset()
+            return FrameResult(False, reason or "unreadable", None, None, 0.0, 0.0)
+        t0 = time.perf_counter()
+        ok, why, box, crop = self.stage.observe(image)
+        t1 = time.perf_counter()
+        if not ok or crop is None:
+            return FrameResult(False, why, box, None, t1 - t0, 0.0)
+        feats = np.asarray(self._features(np.ascontiguousarray(crop, dtype=np.float32)), dtype=np.float32)
+        t2 = time.perf_counter()
+        return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)
+
+    def features_of_crop(self, crop: np.ndarray) -> np.ndarray:
+        """The ONNX feature vector of one crop (for parity checks)."""
+        return np.asarray(self._features(np.ascontiguousarray(crop, dtype=np.float32)))
+
+    def decide(self, window: np.ndarray, neutral: np.ndarray | None = None) -> Decision:
+        """The raw decision of one (N, F) window, judged against the user's neutral vector."""
+        return self.stage.decide(window, self.rules, neutral)

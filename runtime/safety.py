@@ -1,0 +1,167 @@
+"""The safety gate between a window's raw decision and the command sent to the chair.
+
+Policy (from the bundle's ``policy``, docs/BUNDLE.md):
+
+- a window that is not valid (no face or hand, lost tracking, an unreadable frame, a gap,
+  still calibrating the neutral pose) gives ``on_no_observation`` ("stop" or "hold"),
+  never the last guess;
+- an undecided window (motion class None) or one below ``min_confidence`` gives
+  ``on_low_confidence``;
+- an intent (any motion class but "centre") becomes a command only after
+  ``confirm_windows`` consecutive windows agree on it; it fires once per run of agreeing
+  windows (edge-triggered), so one head turn is one command;
+- "centre" (a still head) fires nothing.
+
+Actions: ``"drive"`` (send the confirmed intent), ``"none"`` (safe, nothing new to send),
+``"hold"`` (unsure: send nothing new, report tracking lost), ``"stop"`` (stop the chair).
+The :class:`Watchdog` stops the chair if the loop sees no frame for ``frame_timeout_s``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+ACTIONS = ("drive", "none", "hold", "stop")
+
+
+@dataclass(frozen=True)
+class Policy:
+    """The stop/hold policy and the confirmation count (bundle.json ``policy``)."""
+
+    on_no_observation: str = "stop"
+    on_low_confidence: str = "hold"
+    min_confidence: float = 0.0
+    confirm_windows: int = 2
+    frame_timeout_s: float = 0.5
+    neutral_seconds: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("on_no_observation", "on_low_confidence"):
+            if getattr(self, name) not in ("stop", "hold"):
+                raise ValueError(f"policy.{name} = {getattr(self, name)!r}: must be 'stop' or 'hold'")
+        if self.confirm_windows < 1:
+            raise ValueError(f"policy.confirm_windows = {self.confirm_windows}: must be >= 1")
+        if self.frame_timeout_s <= 0:
+            raise ValueError(f"policy.frame_timeout_s = {self.frame_timeout_s}: must be > 0")
+        if not 0.0 <= self.min_confidence <= 1.0:
+            raise ValueError(f"policy.min_confidence = {self.min_confidence}: must be in [0, 1]")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Policy:
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the gate lets through for one window."""
+
+    action: str
+    reason: str
+    motion_class: str | None = None
+    direction: str | None = None
+    speed: str | None = None
+    confidence: float = 0.0
+    streak: int = 0
+
+    @property
+    def fired(self) -> bool:
+        return self.action == "drive"
+
+
+class SafetyGate:
+    """Turns each window's (validity, raw decision) into a :class:`Command` under a :class:`Policy`."""
+
+    def __init__(self, policy: Policy, commands: dict[str, dict[str, str]]) -> None:
+        self.policy = policy
+        self.commands = commands
+        self._class: str | None = None
+        self._streak = 0
+
+    def reset(self) -> None:
+        """Forget the confirmation streak (after a stall, a recentre or an unsafe window)."""
+        self._class = None
+        self._streak = 0
+
+    def step(self, valid: bool, reason: str, motion_class: str | None = None,
+             confidence: float = 0.0) -> Command:
+        """The command for one window: ``valid`` and ``reason`` from the window, the raw decision after."""
+        p = self.policy
+        if not valid:
+            self.reset()
+            return Command(p.on_no_observation, reason or "no_observation")
+        if motion_class is None:
+            self.reset()
+            return Command(p.on_low_confidence, reason or "unsure", confidence=confidence)
+        if confidence < p.min_confidence:
+            self.reset()
+            return Command(p.on_low_confidence, "low_confidence", motion_class, confidence=confidence)
+        if motion_class == "centre":
+            self.reset()
+            return Command("none", "no_intent", "centre", confidence=confidence)
+        if motion_class not in self.commands:
+            self.reset()
+            return Command("stop", f"no command for motion class {motion_class!r}", motion_class,
+                           confidence=confidence)
+        self._streak = self._streak + 1 if motion_class == self._class else 1
+        self._class = motion_class
+        n = p.confirm_windows
+        if self._streak < n:
+            return Command("none", f"confirming {self._streak}/{n}", motion_class,
+                           confidence=confidence, streak=self._streak)
+        if self._streak > n:
+            return Command("none", "already_fired", motion_class, confidence=confidence,
+                           streak=self._streak)
+        cmd = self.commands[motion_class]
+        return Command("drive", "confirmed", motion_class, cmd["direction"], cmd["speed"],
+                       confidence, self._streak)
+
+
+class Watchdog:
+    """Calls ``on_stall(reason)`` once when ``kick`` has not been called for ``timeout_s`` seconds.
+
+    It runs on its own thread so a stalled camera *and* a stalled loop both stop the chair
+    within ``timeout_s`` + ``period_s``. After a stall it re-arms at the next ``kick``.
+    """
+
+    def __init__(self, timeout_s: float, on_stall: Callable[[str], None], *,
+                 period_s: float | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout_s = timeout_s
+        self.period_s = period_s if period_s is not None else min(0.05, timeout_s / 4)
+        self._on_stall = on_stall
+        self._clock = clock
+        self._last = clock()
+        self._stalled = False
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.stalls = 0
+        self._thread = threading.Thread(target=self._run, name="watchdog", daemon=True)
+        self._thread.start()
+
+    def kick(self) -> None:
+        """A frame arrived: the camera and the loop are alive."""
+        with self._lock:
+            self._last = self._clock()
+            self._stalled = False
+
+    @property
+    def stalled(self) -> bool:
+        with self._lock:
+            return self._stalled
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period_s):
+            fire = False
+            with self._lock:
+                if not self._stalled and self._clock() - self._last > self.timeout_s:
+                    self._stalled = True
+                    self.stalls += 1
+                    fire = True
+            if fire:
+                self._on_stall("frame_timeout")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
