@@ -1,0 +1,590 @@
+"""The head recogniser of thesis chapter 3, fitted from labelled data (sklearn-style).
+
+``HeadRecogniser(**params).fit(datasets)`` (or ``fit_samples(poses, windows)``) learns:
+
+- ``skin_``: the skin model (3.2.1/3.2.2) chosen on held-out labelled pixels (frames.csv
+  masks) among the fixed Chai & Ngan rule, the HSV histogram and the AdaBoost discs;
+  without masks the fixed rule,
+- ``head_params_``: localisation parameters with the learned eigenface threshold,
+- ``feature_model_``: symmetry k, the face eigenspace (M' = 15) and the three per-pose
+  eigenspaces (M' = 10),
+- ``rules_``: every single-frame and window rule of core.decision, JSON-able,
+- ``summary_``: counts, training subjects and skin accuracies.
+
+``save(dir)`` writes ``state.json`` and ``.npy`` arrays (no pickles); ``load(dir)``
+reads them back. Every method name the wrappers of head_methods.py use is a key of
+``rules_["rotation_pose"]``, ``rules_["rotation_intent"]``, ``rules_["vertical_pose"]``
+or ``rules_["vertical_intent"]``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wheelintent.core.curves import intention_curve, tendency
+from wheelintent.core.decision import (
+    Decision,
+    classify_rotation_intent,
+    classify_rotation_pose,
+    classify_vertical_intent,
+    classify_vertical_pose,
+    decide,
+    vertical_scores,
+)
+from wheelintent.core.eigenspace import Eigenspace, reconstruction_distance
+from wheelintent.core.face import HeadObservation, HeadParams, TrackState, observe_head
+from wheelintent.core.features import (
+    FEATURE_INDEX,
+    HEAD_FEATURE_NAMES,
+    VERTICAL_POSES,
+    HeadFeatureModel,
+    head_frame_features,
+    scaled_k,
+)
+from wheelintent.core.intents import ROTATION_GROUPS
+from wheelintent.core.skin import SkinModel, default_skin_model
+from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
+from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace
+from wheelintent.training.methods import PoseSample, WindowSample
+
+STATE_FORMAT = "wheelintent.head_state/1"
+ROTATION_FEATURES = ("cog", "intercept")
+ROTATION_POSES = ("centre", "left", "right")
+ROTATION_CLASSES = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
+VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
+#: pose at the start and end of each motion class
+_ENDS = {
+    "centre": ("centre", "centre"),
+    "centre_to_right": ("centre", "right"), "centre_to_left": ("centre", "left"),
+    "right_to_centre": ("right", "centre"), "left_to_centre": ("left", "centre"),
+    "centre_to_up": ("centre", "up"), "centre_to_down": ("centre", "down"),
+    "up_to_centre": ("up", "centre"), "down_to_centre": ("down", "centre"),
+}
+
+
+class HeadTrainingError(ValueError):
+    """Training data the head recogniser cannot learn from (the message says why)."""
+
+
+def _progress(it: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
+    if not enabled:
+        return it
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return it
+    return tqdm(it, total=total, desc=desc, file=sys.stderr, leave=False)
+
+
+def _is_grey(img: np.ndarray) -> bool:
+    if img.ndim == 2:
+        return True
+    small = img[::7, ::7]
+    return bool(np.array_equal(small[..., 0], small[..., 1]) and np.array_equal(small[..., 1], small[..., 2]))
+
+
+class _LazyPoses(Sequence):
+    """frames.csv rows read on access as PoseSample (so a large dataset is never all in memory)."""
+
+    def __init__(self, records: list) -> None:
+        self.records = records
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __getitem__(self, i):  # type: ignore[override]
+        r = self.records[i]
+        return PoseSample(read_image(r.path), r.subject, r.pose)
+
+
+class _LazyWindows(Sequence):
+    """sequences.csv rows read on access as WindowSample."""
+
+    def __init__(self, records: list) -> None:
+        self.records = records
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __getitem__(self, i):  # type: ignore[override]
+        r = self.records[i]
+        return WindowSample(read_window(r.frames), r.subject, r.family, r.label)
+
+
+def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> list[Dataset]:
+    items = [data] if isinstance(data, (Dataset, str, Path)) else list(data)
+    return [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
+
+
+def _stats(values: Sequence[float]) -> tuple[float, float]:
+    v = np.asarray(values, dtype=np.float64)
+    return float(v.mean()), float(max(v.std(ddof=1) if len(v) > 1 else 0.0, 1e-6))
+
+
+class HeadRecogniser:
+    """Every head method of chapter 3: localisation, per-frame features, frame and window rules."""
+
+    def __init__(
+        self,
+        crop_size: int = 64,
+        seg_width: int = 192,
+        k: int | None = None,
+        skin: str = "auto",
+        localise: str = "auto",
+        n_face_components: int = 15,
+        n_vertical_components: int = 10,
+        verify_face: bool = True,
+        face_quantile: float = 0.995,
+        face_margin: float = 1.15,
+        deadband_quantile: float = 0.98,
+        deadband_margin: float = 1.1,
+        vertical_quantile: float = 0.98,
+        vertical_margin: float = 1.1,
+        pose_lambda_quantile: float = 0.995,
+        pose_lambda_margin: float = 1.5,
+        max_eigen_images: int = 600,
+        max_skin_images: int = 120,
+        seed: int = 0,
+        progress: bool = False,
+    ) -> None:
+        self.crop_size = crop_size
+        self.seg_width = seg_width
+        self.k = k
+        self.skin = skin
+        self.localise = localise
+        self.n_face_components = n_face_components
+        self.n_vertical_components = n_vertical_components
+        self.verify_face = verify_face
+        self.face_quantile = face_quantile
+        self.face_margin = face_margin
+        self.deadband_quantile = deadband_quantile
+        self.deadband_margin = deadband_margin
+        self.vertical_quantile = vertical_quantile
+        self.vertical_margin = vertical_margin
+        self.pose_lambda_quantile = pose_lambda_quantile
+        self.pose_lambda_margin = pose_lambda_margin
+        self.max_eigen_images = max_eigen_images
+        self.max_skin_images = max_skin_images
+        self.seed = seed
+        self.progress = progress
+
+    # ------------------------------------------------------------------ parameters
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters (sklearn style)."""
+        names = self.__init__.__code__.co_varnames[1 : self.__init__.__code__.co_argcount]
+        return {n: getattr(self, n) for n in names}
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> HeadRecogniser:
+        """Fit on every head row of one or more datasets (all their subjects are training subjects)."""
+        datasets = _as_datasets(data)
+        frames = [r for ds in datasets for r in ds.frames if r.indicator == "head"]
+        seqs = [r for ds in datasets for r in ds.sequences if r.indicator == "head"]
+        if not frames and not seqs:
+            raise HeadTrainingError("the data holds no head frames (frames.csv) and no head windows (sequences.csv)")
+        skin_pixels = None
+        masked = [r for r in frames if r.mask is not None]
+        if masked and self.skin != "default":
+            skin_pixels = self._read_skin_pixels(masked)
+        return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels)
+
+    def _read_skin_pixels(self, records: list) -> dict[str, list]:
+        from wheelintent.training.skin_fit import sample_pixels
+
+        rng = np.random.default_rng(self.seed)
+        pick = sorted(rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False))
+        out: dict[str, list] = {}
+        for i in _progress(pick, len(pick), "skin pixels", self.progress):
+            r = records[int(i)]
+            img = read_image(r.path)
+            mask = read_image(r.mask, grey=True)
+            if mask.shape != img.shape[:2]:
+                raise HeadTrainingError(f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {r.path} is {img.shape[1]}x{img.shape[0]}")
+            s, b = sample_pixels([img], [mask], seed=int(i))
+            out.setdefault(r.subject, []).append((s, b))
+        return out
+
+    def _fit_skin(self, skin_pixels: dict[str, list] | None) -> None:
+        from wheelintent.training.skin_fit import evaluate_skin, fit_adaboost, fit_hsv_hist
+
+        self.skin_report_: dict[str, Any] = {}
+        default = default_skin_model()
+        if self.skin == "default" or not skin_pixels:
+            if self.skin in ("hsv_hist", "adaboost"):
+                raise HeadTrainingError(f"skin = {self.skin!r} needs frames.csv rows with a skin mask; the data has none")
+            self.skin_ = default
+            self.skin_models_ = {"ycrcb_rule": default}
+            return
+        subjects = sorted(skin_pixels)
+        # hold out every other subject's pixels to choose the model; refit on all afterwards
+        held = set(subjects[1::2]) if len(subjects) > 1 else set()
+
+        def stack(subs: Iterable[str]) -> tuple[np.ndarray, np.ndarray]:
+            pairs = [p for s in subs for p in skin_pixels[s]]
+            if not pairs:
+                return np.zeros((0, 3), np.uint8), np.zeros((0, 3), np.uint8)
+            return np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs])
+
+        tr_s, tr_b = stack([s for s in subjects if s not in held] if held else subjects)
+        te_s, te_b = stack(held) if held else (tr_s, tr_b)
+        candidates = {
+            "ycrcb_rule": default,
+            "hsv_hist": fit_hsv_hist(tr_s, tr_b),
+            "adaboost": fit_adaboost(tr_s, tr_b, seed=self.seed),
+        }
+        for name, model in candidates.items():
+            self.skin_report_[name] = evaluate_skin(model, te_s, te_b)
+        self.skin_report_["held_out_subjects"] = sorted(held)
+        all_s, all_b = stack(subjects)
+        self.skin_models_ = {"ycrcb_rule": default, "hsv_hist": fit_hsv_hist(all_s, all_b), "adaboost": fit_adaboost(all_s, all_b, seed=self.seed)}
+        if self.skin == "auto":
+            best = max(candidates, key=lambda n: self.skin_report_[n]["balanced_accuracy"])
+        elif self.skin in self.skin_models_:
+            best = self.skin
+        else:
+            raise HeadTrainingError(f"skin = {self.skin!r} is not one of auto, default, ycrcb_rule, hsv_hist, adaboost")
+        self.skin_report_["chosen"] = best
+        self.skin_ = self.skin_models_[best]
+
+    def _observe_window(self, frames: Sequence[np.ndarray], verify: bool) -> list[HeadObservation]:
+        track = TrackState()
+        obs = []
+        dist = self._face_distance if verify else None
+        for f in frames:
+            o, track = observe_head(f, self.head_params_, track, dist, self.skin_)
+            obs.append(o)
+        return obs
+
+    def _face_distance(self, crop: np.ndarray) -> float:
+        return reconstruction_distance(crop, self.feature_model_.face)  # type: ignore[arg-type]
+
+    def fit_samples(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample], skin_pixels: dict[str, list] | None = None) -> HeadRecogniser:
+        """Fit from labelled still frames and 10-frame windows (images in memory or read lazily)."""
+        if len(poses) == 0 and len(windows) == 0:
+            raise HeadTrainingError("no training frames and no training windows")
+        self._fit_skin(skin_pixels)
+        first = poses[0].image if len(poses) else windows[0].frames[0]
+        localise = self.localise
+        if localise == "auto":
+            localise = "none" if _is_grey(first) else "skin"
+        k = self.k if self.k is not None else scaled_k(self.crop_size)
+        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise)
+        self.feature_model_ = HeadFeatureModel(self.crop_size, k)
+
+        # pass 1: localise the pose frames (or the ends of windows) without verification
+        pose_crops: dict[str, list[np.ndarray]] = {}
+        pose_subjects: dict[str, list[str]] = {}
+        n_lost = 0
+        subjects: set[str] = set()
+        for ps in _progress(poses, len(poses), "pose frames", self.progress):
+            subjects.add(ps.subject)
+            o, _ = observe_head(ps.image, self.head_params_, None, None, self.skin_)
+            if o.ok:
+                pose_crops.setdefault(ps.pose, []).append(o.crop)
+                pose_subjects.setdefault(ps.pose, []).append(ps.subject)
+            else:
+                n_lost += 1
+        if not pose_crops and len(windows):
+            for ws in _progress(windows, len(windows), "window ends", self.progress):
+                start, end = _ENDS[ws.label]
+                obs = self._observe_window(ws.frames, verify=False)
+                for o, pose in ((obs[0], start), (obs[-1], end)):
+                    if o.ok:
+                        pose_crops.setdefault(pose, []).append(o.crop)
+        if not pose_crops:
+            raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
+        all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
+        face_space = fit_eigenspace(all_crops, self.n_face_components, self.max_eigen_images, self.seed)
+        vertical: tuple[Eigenspace, ...] = ()
+        if all(p in pose_crops and len(pose_crops[p]) >= 2 for p in VERTICAL_POSES):
+            vertical = tuple(fit_eigenspace(np.stack(pose_crops[p]), self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES)
+        self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical)
+        threshold = None
+        if self.verify_face and localise == "skin":
+            threshold = face_threshold(all_crops, face_space, self.face_quantile, self.face_margin)
+        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, face_threshold=threshold)
+
+        # per-frame features of the pose crops -> single-frame rules
+        pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in pose_crops.items()}
+        rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
+        rot_poses = [p for p in ROTATION_POSES if p in pose_feats]
+        if len(rot_poses) >= 2:
+            for feat in ROTATION_FEATURES:
+                j = FEATURE_INDEX[feat]
+                stats = [_stats(pose_feats[p][:, j]) for p in rot_poses]
+                for kind in ("mean", "gauss"):
+                    rules["rotation_pose"][f"{feat}_{kind}"] = {
+                        "feature": feat, "kind": kind, "classes": rot_poses,
+                        "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats]}
+        if vertical:
+            dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
+            own = np.concatenate([pose_feats[p][:, dcols].min(axis=1) for p in VERTICAL_POSES])
+            rules["vertical_pose"]["pca"] = {"lambda": float(np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin)}
+
+        # pass 2: windows -> per-frame features with tracking and verification -> window rules
+        win_feats: list[np.ndarray] = []
+        win_labels: list[tuple[str, str]] = []
+        n_bad_windows = 0
+        for ws in _progress(windows, len(windows), "windows", self.progress):
+            subjects.add(ws.subject)
+            w = self.window_features(ws.frames)
+            if np.isnan(w[:, :3]).any():
+                n_bad_windows += 1
+                continue
+            win_feats.append(w)
+            win_labels.append((ws.family, ws.label))
+        centre_level = {feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]])) if "centre" in pose_feats else 0.0 for feat in ROTATION_FEATURES}
+        rot = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "rotation"]
+        if rot:
+            self._fit_rotation_intent(rules, rot, centre_level)
+        ver = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "vertical"]
+        if ver and vertical:
+            self._fit_vertical_intent(rules, ver)
+        if not any(rules.values()):
+            raise HeadTrainingError("nothing could be trained: the data needs at least two poses or two motion classes of a family")
+        rules["default"] = self._choose_defaults(rules, rot, ver)
+        self.rules_ = rules
+        self.summary_ = {
+            "training_subjects": sorted(subjects),
+            "pose_frames": {p: len(cs) for p, cs in pose_crops.items()},
+            "pose_frames_lost": n_lost,
+            "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": n_bad_windows},
+            "skin": getattr(self, "skin_report_", {}),
+        }
+        return self
+
+    def _fit_rotation_intent(self, rules: dict, rot: list, centre_level: dict[str, float]) -> None:
+        labels = {lab for _, lab in rot}
+        groups = [g for g, members in ROTATION_GROUPS.items() if labels & set(members)]
+        if len(groups) < 2:
+            raise HeadTrainingError(f"rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two classes")
+        for feat in ROTATION_FEATURES:
+            curves = [(intention_curve(w, feat), lab) for w, lab in rot]
+            for tend in ("printed", "robust"):
+                deltas = {g: [tendency(v, tend) for v, lab in curves if lab in ROTATION_GROUPS[g]] for g in groups}
+                stats = [_stats(deltas[g]) for g in groups]
+                suffix = "" if tend == "printed" else "_robust"
+                for kind in ("mean", "gauss"):
+                    rules["rotation_intent"][f"{feat}_{kind}{suffix}"] = {
+                        "feature": feat, "kind": kind, "tendency": tend, "groups": groups,
+                        "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats],
+                        "centre_level": centre_level[feat], "n_end": 3}
+            # beyond the thesis: a dead band learned on the centre windows, robust tendency
+            still = [abs(tendency(v, "robust")) for v, lab in curves if lab == "centre"]
+            right = [tendency(v, "robust") for v, lab in curves if lab in ROTATION_GROUPS["right"]]
+            left = [tendency(v, "robust") for v, lab in curves if lab in ROTATION_GROUPS["left"]]
+            if right:
+                sign = 1.0 if np.median(right) > 0 else -1.0
+            else:
+                sign = -1.0 if np.median(left) > 0 else 1.0
+            if still:
+                tau = float(np.quantile(still, self.deadband_quantile) * self.deadband_margin)
+            else:  # no still windows: half the smallest typical motion
+                moving = np.abs(np.concatenate([right, left]))
+                tau = float(0.5 * np.quantile(moving, 0.05))
+            rules["rotation_intent"][f"{feat}_deadband"] = {
+                "feature": feat, "kind": "deadband", "tendency": "robust", "deadband": tau,
+                "right_sign": sign, "centre_level": centre_level[feat], "n_end": 3}
+
+    def _fit_vertical_intent(self, rules: dict, ver: list) -> None:
+        labels = sorted({lab for _, lab in ver})
+        if len(labels) < 2:
+            raise HeadTrainingError(f"vertical windows hold one class only ({labels[0]}): need at least two classes")
+        dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
+        for tend in ("printed", "robust"):
+            deltas = np.array([[tendency(w[:, c], tend) for c in dcols] for w, _ in ver])
+            labs = np.array([lab for _, lab in ver])
+            scores = np.array([vertical_scores(d).max() for d in deltas])
+            still = scores[labs == "centre"]
+            if len(still):
+                lam = float(max(np.quantile(still, self.vertical_quantile), 0.0) * self.vertical_margin)
+            else:
+                lam = float(0.5 * np.quantile(scores, 0.05))
+            suffix = "" if tend == "printed" else "_robust"
+            rules["vertical_intent"][f"pca{suffix}"] = {"kind": "towards", "tendency": tend, "lambda": lam}
+            mu = [deltas[labs == lab].mean(axis=0).tolist() for lab in labels]
+            scale = deltas.std(axis=0).tolist()
+            rules["vertical_intent"][f"pca_mean{suffix}"] = {"kind": "mean", "tendency": tend, "classes": labels, "mu": mu, "scale": scale}
+
+    def _choose_defaults(self, rules: dict, rot: list, ver: list) -> dict[str, str | None]:
+        """Default rule per family: best training accuracy among rules that keep >= 99% of still windows still."""
+        out: dict[str, str | None] = {"rotation": None, "vertical": None}
+        for fam, items, table, fn in (
+            ("rotation", rot, rules["rotation_intent"], lambda w, r: classify_rotation_intent(intention_curve(w, r["feature"]), r)[0]),
+            ("vertical", ver, rules["vertical_intent"], lambda w, r: classify_vertical_intent(w[:, 3:6], r)[0]),
+        ):
+            best, best_key = None, None
+            for name, rule in table.items():
+                pred = [fn(w, rule) for w, _ in items]
+                acc = float(np.mean([p == lab for p, (_, lab) in zip(pred, items, strict=True)]))
+                still = [p == "centre" for p, (_, lab) in zip(pred, items, strict=True) if lab == "centre"]
+                still_ok = float(np.mean(still)) if still else 1.0
+                key = (still_ok >= 0.99, acc)
+                if best_key is None or key > best_key:
+                    best, best_key = name, key
+            out[fam] = best
+        return out
+
+    # ------------------------------------------------------------------ applying
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "rules_"):
+            raise RuntimeError("HeadRecogniser is not fitted: call fit() or load() first")
+
+    def observe(self, image: np.ndarray, track: TrackState | None = None) -> tuple[HeadObservation, TrackState]:
+        """Localise (track) the face in one frame with the learned skin model and eigenface check."""
+        self._check_fitted()
+        dist = self._face_distance if self.head_params_.face_threshold is not None else None
+        return observe_head(image, self.head_params_, track, dist, self.skin_)
+
+    def frame_features(self, image: np.ndarray, track: TrackState | None = None) -> tuple[np.ndarray | None, TrackState]:
+        """Per-frame HEAD_FEATURE_NAMES of one frame, or None when no face is found."""
+        o, track = self.observe(image, track)
+        if not o.ok:
+            return None, track
+        return head_frame_features(o.crop, self.feature_model_), track
+
+    def window_features(self, frames: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, F) per-frame features of a window, tracked frame to frame; NaN rows where the face is lost."""
+        track: TrackState | None = None
+        rows = []
+        for f in frames:
+            v, track = self.frame_features(f, track)
+            rows.append(v if v is not None else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32))
+        return np.stack(rows)
+
+    def pose_from_features(self, feats: np.ndarray | None, method: str) -> str | None:
+        """Single-frame pose of one feature vector by the named method (cog_mean, ..., pca)."""
+        if feats is None:
+            return None
+        if method in self.rules_["rotation_pose"]:
+            rule = self.rules_["rotation_pose"][method]
+            return classify_rotation_pose(float(feats[FEATURE_INDEX[rule["feature"]]]), rule)[0]
+        if method in self.rules_["vertical_pose"]:
+            return classify_vertical_pose(feats[3:6], self.rules_["vertical_pose"][method])[0]
+        raise KeyError(f"no single-frame rule {method!r}; known: {', '.join(self.pose_methods())}")
+
+    def intent_from_features(self, window: np.ndarray, method: str) -> str | None:
+        """Motion class of an (N, F) feature window by the named window rule."""
+        if method in self.rules_["rotation_intent"]:
+            rule = self.rules_["rotation_intent"][method]
+            return classify_rotation_intent(intention_curve(window, rule["feature"]), rule)[0]
+        if method in self.rules_["vertical_intent"]:
+            return classify_vertical_intent(window[:, 3:6], self.rules_["vertical_intent"][method])[0]
+        raise KeyError(f"no window rule {method!r}; known: {', '.join(self.intent_methods())}")
+
+    def pose_methods(self) -> list[str]:
+        self._check_fitted()
+        return [*self.rules_["rotation_pose"], *self.rules_["vertical_pose"]]
+
+    def intent_methods(self) -> list[str]:
+        self._check_fitted()
+        return [*self.rules_["rotation_intent"], *self.rules_["vertical_intent"]]
+
+    def predict_pose(self, images: Sequence[np.ndarray], method: str) -> list[str | None]:
+        """Single-frame pose of each whole frame (None where no face is found)."""
+        self._check_fitted()
+        return [self.pose_from_features(self.frame_features(img)[0], method) for img in images]
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]], method: str) -> list[str | None]:
+        """Motion class of each window of whole frames (None where the face is lost)."""
+        self._check_fitted()
+        return [self.intent_from_features(self.window_features(w), method) for w in windows]
+
+    def decision_rules(self, rotation: str | None = None, vertical: str | None = None) -> dict[str, Any]:
+        """The ``rules`` argument of core.decision.decide: the named (or default) rotation and vertical rules."""
+        self._check_fitted()
+        r = rotation or self.rules_["default"]["rotation"]
+        v = vertical or self.rules_["default"]["vertical"]
+        if r is None:
+            raise RuntimeError("no rotation window rule was trained")
+        return {"rotation": self.rules_["rotation_intent"][r], "vertical": self.rules_["vertical_intent"][v] if v else None}
+
+    def decide(self, frames: Sequence[np.ndarray], neutral: np.ndarray | None = None) -> Decision:
+        """The decision of 3.1 on a window of whole frames with the default rules."""
+        return decide(self.window_features(frames), self.decision_rules(), neutral)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, out_dir: str | Path) -> Path:
+        """Write state.json and the eigenspace arrays (.npy) to out_dir; no pickles."""
+        self._check_fitted()
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, str] = {}
+
+        def put(name: str, arr: np.ndarray) -> str:
+            fname = f"{name}.npy"
+            np.save(out / fname, np.ascontiguousarray(arr, dtype=np.float32), allow_pickle=False)
+            arrays[name] = fname
+            return fname
+
+        fm = self.feature_model_
+        if fm.face is not None:
+            put("face_mean", fm.face.mean)
+            put("face_basis", fm.face.basis)
+        for pose, space in zip(VERTICAL_POSES, fm.vertical, strict=False):
+            put(f"vertical_{pose}_mean", space.mean)
+            put(f"vertical_{pose}_basis", space.basis)
+        state = {
+            "format": STATE_FORMAT,
+            "indicator": "head",
+            "params": self.get_params(),
+            "head_params": self.head_params_.to_dict(),
+            "feature_names": list(HEAD_FEATURE_NAMES),
+            "vertical_poses": list(VERTICAL_POSES),
+            "crop_size": fm.crop_size,
+            "k": fm.k,
+            "crop_normalisation": "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance",
+            "skin": self.skin_.to_dict(),
+            "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
+            "rules": self.rules_,
+            "arrays": arrays,
+            "training_subjects": self.summary_["training_subjects"],
+            "summary": self.summary_,
+        }
+        (out / "state.json").write_text(json.dumps(state, indent=1, default=float), encoding="utf-8")
+        return out
+
+    @classmethod
+    def load(cls, state_dir: str | Path) -> HeadRecogniser:
+        """Read a state directory written by :meth:`save`."""
+        d = Path(state_dir)
+        path = d / "state.json"
+        if not path.is_file():
+            raise HeadTrainingError(f"{path}: no such file (not a head state directory)")
+        try:
+            state = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError as exc:
+            raise HeadTrainingError(f"{path}: not valid JSON ({exc})") from exc
+        if state.get("format") != STATE_FORMAT:
+            raise HeadTrainingError(f"{path}: format is {state.get('format')!r}, expected {STATE_FORMAT!r}")
+        params = {k: v for k, v in state.get("params", {}).items() if k in cls().get_params()}
+        rec = cls(**params)
+
+        def get(name: str) -> np.ndarray:
+            fname = state["arrays"].get(name)
+            if fname is None or not (d / fname).is_file():
+                raise HeadTrainingError(f"{d}: array {name!r} is missing")
+            return np.load(d / fname, allow_pickle=False)
+
+        face = Eigenspace(get("face_mean"), get("face_basis")) if "face_mean" in state["arrays"] else None
+        vertical = tuple(Eigenspace(get(f"vertical_{p}_mean"), get(f"vertical_{p}_basis")) for p in VERTICAL_POSES) if f"vertical_{VERTICAL_POSES[0]}_mean" in state["arrays"] else ()
+        rec.feature_model_ = HeadFeatureModel(int(state["crop_size"]), int(state["k"]), face, vertical)
+        rec.head_params_ = HeadParams.from_dict(state["head_params"])
+        rec.skin_ = SkinModel.from_dict(state["skin"])
+        rec.skin_models_ = {n: SkinModel.from_dict(m) for n, m in state.get("skin_models", {}).items()}
+        rec.rules_ = state["rules"]
+        rec.summary_ = state.get("summary", {"training_subjects": state.get("training_subjects", [])})
+        return rec
+
+
+def iter_windows(dataset: Dataset, family: str | None = None) -> Iterator[WindowSample]:
+    """The head windows of a dataset (optionally one family), read one at a time."""
+    for r in dataset.sequences:
+        if r.indicator == "head" and (family is None or r.family == family):
+            yield WindowSample(read_window(r.frames), r.subject, r.family, r.label)
