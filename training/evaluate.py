@@ -317,10 +317,11 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
         if windows:
             require_classes((s.label for s in windows), f"{task} windows (sequences.csv)")
         for m in task_methods:
-            if frames:
+            levels = getattr(m, "levels", ("pose", "intent"))
+            if frames and "pose" in levels:
                 pred = predict_poses(m, frames, progress=progress)
                 results.append(score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task]))
-            if not windows:
+            if not windows or "intent" not in levels:
                 continue
             truth = [s.label for s in windows]
             labels = LABELS[TASK_FAMILY[task]]
