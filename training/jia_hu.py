@@ -13,7 +13,8 @@ Per frame (see docs/JIA_HU.md for every choice written out):
    histogram (pixels of low saturation or value masked out), started from the detection of
    the window's first frame.
 3. **Second layer** (table 3-6): the three cascades run again inside the search window Phi,
-   the CamShift box grown by ``search_margin`` on each side. Frontal -> centre (and nose
+   the CamShift box grown by ``search_margin`` on each side, at face sizes ``track_scale`` times
+   the last detected face. Frontal -> centre (and nose
    templates for the vertical pose); only one profile -> that side; both -> the larger box
    (equal -> centre). A frame where no cascade fires in Phi gives no pose (None).
 4. **Nose templates** (3.5.3, eq 3-44..3-47): the face box is cut, grey, area-resized to
@@ -99,6 +100,7 @@ class JiaHuParams:
     min_face_frac: float = 0.12
     max_face_frac: float = 0.9
     search_margin: float = 0.35
+    track_scale: tuple[float, float] = (0.7, 1.5)  # second layer: face sizes around the tracked one
     face_size: int = 64
     nose_box: tuple[float, float, float, float] = (0.28, 0.36, 0.44, 0.42)  # x, y, w, h of face
     hue_bins: int = 32
@@ -267,12 +269,17 @@ class JiaHuTracker:
         self._window: Box | None = None  # CamShift window, work pixels
         self._face_wh: tuple[int, int] | None = None  # last detected face size, work pixels
 
-    def _detect(self, grey: np.ndarray, region: Box) -> tuple[CascadeAnswer, CascadeAnswer, CascadeAnswer]:
+    def _detect(self, grey: np.ndarray, region: Box,
+                face_side: int | None = None) -> tuple[CascadeAnswer, CascadeAnswer, CascadeAnswer]:
+        """The three cascades in a region; ``face_side`` (tracking) limits the sizes around it."""
         p = self.params
         x, y, w, h = region
         sub = grey[y:y + h, x:x + w]
         lo = max(20, int(round(p.min_face_frac * grey.shape[0])))
         hi = max(lo + 1, int(round(p.max_face_frac * grey.shape[0])))
+        if face_side is not None:
+            lo = max(lo, int(round(p.track_scale[0] * face_side)))
+            hi = max(lo + 1, min(hi, int(round(p.track_scale[1] * face_side))))
         out = []
         for casc, flip in ((self._frontal, False), (self._profile, False), (self._profile, True)):
             a = run_cascade(casc, sub, p, lo, hi, flip=flip)
@@ -321,7 +328,8 @@ class JiaHuTracker:
         if self._window is None:
             fr, ri, le = self._detect(grey, (0, 0, grey.shape[1], grey.shape[0]))
         else:
-            fr, ri, le = self._detect(grey, _grow(self._window, p.search_margin, grey.shape))
+            side = max(self._face_wh) if self._face_wh is not None else None
+            fr, ri, le = self._detect(grey, _grow(self._window, p.search_margin, grey.shape), side)
         pose = table_3_6(fr, ri, le)
         face: Box | None = None
         for a in (fr, ri, le):
