@@ -243,3 +243,51 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out_dir
+
+
+def head_state_of(recogniser: Any, *, rotation_rule: str | None = None, vertical_rule: str | None = None,
+                  frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768)) -> HeadState:
+    """The :class:`HeadState` of a fitted ``training.head_recogniser.HeadRecogniser``.
+
+    The decision rules are the recogniser's ``decision_rules(rotation_rule, vertical_rule)``
+    (its defaults unless named), with the chosen rule names under ``rules["chosen"]``.
+    """
+    for attr in ("head_params_", "feature_model_", "rules_", "skin_"):
+        if not hasattr(recogniser, attr):
+            raise ExportError(f"the recogniser has no {attr!r}: it is not fitted")
+    rules = dict(recogniser.decision_rules(rotation_rule, vertical_rule))
+    default = recogniser.rules_.get("default", {})
+    rules["chosen"] = {"rotation": rotation_rule or default.get("rotation"),
+                       "vertical": vertical_rule or default.get("vertical") if rules.get("vertical") else None}
+    skin = recogniser.skin_
+    return HeadState(params=recogniser.head_params_, skin=skin, features=recogniser.feature_model_,
+                     rules=rules, frame_rate=frame_rate, image_size=image_size)
+
+
+def state_sha256(state_dir: str | Path) -> str:
+    """SHA-256 over a saved state directory (state.json and its arrays)."""
+    return dataset_sha256(state_dir)
+
+
+def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] | None = None,
+                 evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
+                 rotation_rule: str | None = None, vertical_rule: str | None = None,
+                 frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
+                 extra_graphs: Sequence[ExtraGraph] = ()) -> Path:
+    """Write a bundle from a ``HeadRecogniser``, its saved state directory, or a :class:`HeadState`.
+
+    ``provenance`` may give ``training_data`` (a list of ``{"name", "sha256"}``; see
+    :func:`dataset_sha256`) and ``command``; ``created`` and ``package_version`` are filled in.
+    """
+    prov = dict(provenance or {})
+    if isinstance(state, (str, Path)):
+        from wheelintent.training.head_recogniser import HeadRecogniser
+
+        prov.setdefault("state_sha256", state_sha256(state))
+        state = HeadRecogniser.load(state)
+    if not isinstance(state, HeadState):
+        state = head_state_of(state, rotation_rule=rotation_rule, vertical_rule=vertical_rule,
+                              frame_rate=frame_rate, image_size=image_size)
+    prov.setdefault("training_data", [])
+    return write_head_bundle(state, out_dir, provenance=prov, evaluation=evaluation, policy=policy,
+                             extra_graphs=extra_graphs)
