@@ -175,3 +175,25 @@ def test_methods_follow_the_interface_and_say_none_without_a_face() -> None:
 def test_vertical_fit_refuses_data_without_vertical_poses() -> None:
     with pytest.raises(ValueError, match="centre/up/down"):
         JiaHuVertical().fit([], [])
+
+
+def test_save_and_load_round_trip(tmp_path) -> None:
+    from wheelintent.training.jia_hu import load_method, load_methods
+
+    rot = JiaHuRotation(modified=True, lam=0.6).fit([], [])
+    rot.save(tmp_path)
+    ver = JiaHuVertical(modified=True)
+    ver.templates_ = [np.arange(12, dtype=np.float32).reshape(3, 4) * (i + 1) for i in range(3)]
+    ver.threshold_, ver.template_subject_, ver.lambda_ = 0.42, "s01", 0.35
+    ver.save(tmp_path)
+    got = {m.task: m for m in load_methods(tmp_path)}
+    assert got["head_rotation"].lambda_ == 0.6 and got["head_rotation"].modified
+    v = got["head_vertical"]
+    assert v.threshold_ == 0.42 and v.template_subject_ == "s01" and v.name == "jia_hu_modified"
+    np.testing.assert_array_equal(v.templates_[2], ver.templates_[2])
+    assert v.params == ver.params
+    (tmp_path / "jia_hu__bad.json").write_text('{"format": "other"}')
+    with pytest.raises(ValueError, match="not a wheelintent.jia_hu/1"):
+        load_method(tmp_path / "jia_hu__bad.json")
+    with pytest.raises(ValueError, match="fit before save"):
+        JiaHuRotation().save(tmp_path)

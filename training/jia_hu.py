@@ -57,8 +57,11 @@ and no face is found again; the evaluator counts None as wrong.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -75,6 +78,7 @@ VERTICAL_CURVES = ("centre", "up", "down")
 #: thesis's printed lambdas: 0.8 for rule 3-38, 0.35 for rule 3-50
 LAMBDA_ROTATION = 0.8
 LAMBDA_VERTICAL = 0.35
+STATE_FORMAT = "wheelintent.jia_hu/1"
 
 _CASCADES: dict[str, cv2.CascadeClassifier] = {}
 
@@ -443,6 +447,29 @@ class _Base:
     def _tracker(self) -> JiaHuTracker:
         return JiaHuTracker(self.params, getattr(self, "templates_", None))
 
+    @property
+    def state_stem(self) -> str:
+        """File stem of the saved state: ``<name>__<task>``."""
+        return f"{self.name}__{self.task}"
+
+    def save(self, directory: str | Path) -> Path:
+        """Write the learned state as ``<stem>.json`` (+ ``<stem>.templates.npy``); no pickles."""
+        if not hasattr(self, "lambda_"):
+            raise ValueError(f"{self.name}: fit before save")
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        state: dict[str, Any] = {
+            "format": STATE_FORMAT, "class": type(self).__name__, "modified": self.modified,
+            "learn": self.learn, "lam": self.lam, "params": asdict(self.params), "lambda": self.lambda_,
+        }
+        if isinstance(self, JiaHuVertical):
+            state.update(threshold=self.threshold_, template_subject=self.template_subject_,
+                         templates=f"{self.state_stem}.templates.npy")
+            np.save(d / state["templates"], np.stack(self.templates_).astype(np.float32), allow_pickle=False)
+        path = d / f"{self.state_stem}.json"
+        path.write_text(json.dumps(state, indent=2), encoding="utf-8")
+        return path
+
 
 def _check_images(images: Sequence[np.ndarray], what: str) -> None:
     for i, im in enumerate(images):
@@ -590,3 +617,135 @@ class JiaHuVertical(_Base):
             c = vertical_curves(obs)
             out.append(None if c is None else score_curve_rule(c, self.lambda_, ("up", "down"))[0])
         return out
+
+
+def jia_hu_methods(params: JiaHuParams | None = None, learn: bool = False) -> list[_Base]:
+    """The four Jia and Hu methods: rotation and vertical, original and modified."""
+    p = params or JiaHuParams()
+    return [JiaHuRotation(modified=False, params=p), JiaHuRotation(modified=True, params=p, learn=learn),
+            JiaHuVertical(modified=False, params=p), JiaHuVertical(modified=True, params=p, learn=learn)]
+
+
+def load_method(path: str | Path) -> _Base:
+    """Rebuild a fitted method from the ``<stem>.json`` that :meth:`save` wrote."""
+    path = Path(path)
+    try:
+        st = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot read Jia and Hu state: {exc}") from exc
+    if not isinstance(st, dict) or st.get("format") != STATE_FORMAT:
+        raise ValueError(f"{path}: not a {STATE_FORMAT} state (format {st.get('format') if isinstance(st, dict) else None!r})")
+    try:
+        raw = dict(st["params"])
+        raw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+        params = JiaHuParams(**raw)
+        cls = {"JiaHuRotation": JiaHuRotation, "JiaHuVertical": JiaHuVertical}[st["class"]]
+        m = cls(modified=bool(st["modified"]), params=params, lam=st["lam"], learn=bool(st["learn"]))
+        m.lambda_ = float(st["lambda"])
+        if isinstance(m, JiaHuVertical):
+            m.threshold_ = float(st["threshold"])
+            m.template_subject_ = st["template_subject"]
+            tpl = np.load(path.parent / st["templates"], allow_pickle=False)
+            if tpl.ndim != 3 or tpl.shape[0] != len(VERTICAL_CURVES):
+                raise ValueError(f"templates array has shape {tpl.shape}, expected (3, h, w)")
+            m.templates_ = [t for t in tpl]
+    except (KeyError, TypeError, OSError) as exc:
+        raise ValueError(f"{path}: bad Jia and Hu state: {exc!r}") from exc
+    return m
+
+
+def load_methods(directory: str | Path) -> list[_Base]:
+    """Every Jia and Hu method saved in a directory (files ``jia_hu*__*.json``)."""
+    return [load_method(p) for p in sorted(Path(directory).glob("jia_hu*__*.json"))]
+
+
+def _samples(data_dirs: Sequence[str | Path], subjects: set[str] | None = None,
+             limit: int | None = None) -> tuple[list[PoseSample], list[WindowSample]]:
+    """Labelled head frames and windows of datasets (optionally only some subjects), read into memory."""
+    from wheelintent.dataset import load_dataset, read_image, read_window
+
+    poses: list[PoseSample] = []
+    windows: list[WindowSample] = []
+    for d in data_dirs:
+        ds = load_dataset(d)
+        frames = [f for f in ds.frames if f.indicator == "head" and (subjects is None or f.subject in subjects)]
+        seqs = [s for s in ds.sequences if s.indicator == "head" and (subjects is None or s.subject in subjects)]
+        for f in frames[:limit]:
+            poses.append(PoseSample(read_image(f.path), f.subject, f.pose))
+        for s in seqs[:limit]:
+            windows.append(WindowSample(read_window(s.frames), s.subject, s.family, s.label))
+    return poses, windows
+
+
+def detection_rates(images: Sequence[np.ndarray], labels: Sequence[str], params: JiaHuParams) -> dict[str, dict[str, int]]:
+    """Per true pose: how many frames, and on how many each cascade (and any) fired (full frame)."""
+    tr = JiaHuTracker(params)
+    out: dict[str, dict[str, int]] = {}
+    for im, y in zip(images, labels, strict=True):
+        tr.reset()
+        o = tr.step(im)
+        r = out.setdefault(y, {"n": 0, "any": 0, "frontal": 0, "right": 0, "left": 0})
+        r["n"] += 1
+        r["any"] += int(o.rotation_pose is not None)
+        for k, a in (("frontal", o.frontal), ("right", o.right), ("left", o.left)):
+            r[k] += int(a is not None and a.box is not None)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects."""
+    import argparse
+
+    from wheelintent.training.evaluate import require_held_out, score
+    from wheelintent.training.methods import TASK_POSES
+
+    ap = argparse.ArgumentParser(description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
+                                 "score it on held-out subjects (pose and intent level).")
+    ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")
+    ap.add_argument("--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)")
+    ap.add_argument("--learn", action="store_true", help="also learn lambda of the modified rules on training windows")
+    ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
+    ap.add_argument("--save", default=None, help="directory to save the fitted states in")
+    ap.add_argument("--json", default=None, help="write the results to this JSON file")
+    args = ap.parse_args(argv)
+    tr_poses, tr_windows = _samples(args.train, limit=args.limit)
+    te_poses, te_windows = _samples(args.test, limit=args.limit)
+    require_held_out({p.subject for p in tr_poses} | {w.subject for w in tr_windows},
+                     {p.subject for p in te_poses} | {w.subject for w in te_windows})
+    params = JiaHuParams()
+    results: list[dict[str, Any]] = []
+    rates = detection_rates([p.image for p in te_poses], [p.pose for p in te_poses], params)
+    print("detection on held-out frames (full frame): " + json.dumps(rates))
+    variants = jia_hu_methods(params) + ([JiaHuRotation(modified=True, params=params, learn=True),
+                                          JiaHuVertical(modified=True, params=params, learn=True)]
+                                         if args.learn else [])
+    for m in variants:
+        fam = "rotation" if m.task == "head_rotation" else "vertical"
+        m.fit([p for p in tr_poses if p.pose in TASK_POSES[m.task]], [w for w in tr_windows if w.family == fam])
+        if args.save:
+            m.save(args.save)
+        ps = [p for p in te_poses if p.pose in TASK_POSES[m.task]]
+        ws = [w for w in te_windows if w.family == fam]
+        extra = f" lambda={m.lambda_:.3f}" + (f" ncc_threshold={m.threshold_:.3f} template_subject={m.template_subject_}"
+                                             if isinstance(m, JiaHuVertical) else "")
+        if ps:
+            r = score(m.name, m.task, "pose", [p.pose for p in ps], m.predict_pose([p.image for p in ps]),
+                      TASK_POSES[m.task])
+            results.append(r)
+            print(f"{m.name:24s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}{extra}")
+        if ws:
+            from wheelintent.dataset.format import LABELS
+
+            r = score(m.name, m.task, "intent", [w.label for w in ws], m.predict_intent([w.frames for w in ws]),
+                      LABELS[fam])
+            results.append(r)
+            print(f"{m.name:24s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
+                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
+            print("    " + json.dumps(r["per_class"]))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"detection": rates, "results": results}, indent=2), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
