@@ -225,10 +225,19 @@ def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.
     if len(outs) != 2:
         raise ValueError(f"skl2onnx gave {len(outs)} outputs {outs} for {type(estimator).__name__}, expected 2")
     for old, new in zip(outs, ("label", "scores"), strict=True):
+        if old == new:
+            continue
         model.graph.node.append(helper.make_node("Identity", [old], [new]))
         for o in model.graph.output:
             if o.name == old:
                 o.name = new
+    # skl2onnx writes the lowest opset its operators need; bring the default domain up to the
+    # bundle's pinned opset with onnx's version converter (it rewrites changed operators)
+    default = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), None)
+    if default is not None and default != ONNX_OPSET:
+        from onnx import version_converter
+
+        model = version_converter.convert_version(model, ONNX_OPSET)
     model.ir_version = ONNX_IR_VERSION
     onnx.checker.check_model(model)
     return model
