@@ -33,12 +33,14 @@ class FrameTimeout(TimeoutError):
 
 @dataclass(frozen=True)
 class Frame:
-    """One frame: its index in the source, its time (s, source clock), the image or None if unreadable."""
+    """One frame: its index, its time (s, source clock), the image (None = unreadable), and
+    ``received``: the ``time.monotonic()`` when it was captured or read (link time stamps)."""
 
     index: int
     t: float
     image: np.ndarray | None
     reason: str = ""
+    received: float = 0.0
 
 
 class FileSource:
@@ -61,7 +63,7 @@ class FileSource:
         more, image, reason = self._next()
         if not more:
             return None
-        frame = Frame(self._index, self._index / self.frame_rate, image, reason)
+        frame = Frame(self._index, self._index / self.frame_rate, image, reason, time.monotonic())
         self._index += 1
         return frame
 
@@ -166,7 +168,8 @@ class LatestFrameGrabber:
             with self._cond:
                 if not self._taken:
                     self.dropped += 1
-                self._latest = Frame(self._index, t, image, "" if image is not None else "unreadable: camera read failed")
+                self._latest = Frame(self._index, t, image,
+                                     "" if image is not None else "unreadable: camera read failed", time.monotonic())
                 self._index += 1
                 self._taken = False
                 self._cond.notify_all()

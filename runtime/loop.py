@@ -88,7 +88,7 @@ class Runtime:
         t_in = time.perf_counter()
         self._apply_recentre()
         if self._last_t is not None and frame.t <= self._last_t:
-            frame = Frame(frame.index, self._last_t + 1e-6, frame.image, frame.reason)
+            frame = Frame(frame.index, self._last_t + 1e-6, frame.image, frame.reason, frame.received)
         self._last_t = frame.t
         result = self.recogniser.frame(frame.image, frame.reason)
         t_feat = time.perf_counter()
@@ -112,7 +112,7 @@ class Runtime:
                               {"observe_ms": _ms(result.observe_s), "features_ms": _ms(result.features_s),
                                "decide_ms": _ms(t_dec - t_feat), "frame_ms": _ms(t_dec - t_in)})
         for sink in self.sinks:
-            sink.window(record, command)
+            sink.window(record, command, frame.received)
         for obs in self.observers:
             obs(frame, result, win, record)
         self._count(command, dropped)

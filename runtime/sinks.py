@@ -7,7 +7,8 @@
   a confirmed intent is sent, an unsafe window sends stop (every window, idempotent, so a
   lost message is repeated), anything else a heartbeat that says whether tracking is on.
 - :class:`LoggingLink` is a placeholder link with that interface that only logs what it
-  would send (``--port log:``), for running without hardware.
+  would send (``--port log:``), for running without hardware; any other URL opens
+  ``wheelintent.firmware_link.HostLink`` (pyserial URLs: ``/dev/ttyUSB0``, ``loop://``, ...).
 
 Every method may be called from the watchdog thread as well as the loop: they lock.
 """
@@ -18,6 +19,7 @@ import json
 import logging
 import sys
 import threading
+import time
 from typing import IO, Any, Protocol
 
 from wheelintent.runtime.safety import Command
@@ -26,7 +28,7 @@ log = logging.getLogger("wheelintent.runtime")
 
 
 class Sink(Protocol):
-    def window(self, record: dict[str, Any], command: Command) -> None: ...
+    def window(self, record: dict[str, Any], command: Command, received: float) -> None: ...
     def stop(self, reason: str) -> None: ...
     def close(self) -> None: ...
 
@@ -46,7 +48,7 @@ class JsonLinesSink:
             self._stream.flush()
             self.lines += 1
 
-    def window(self, record: dict[str, Any], command: Command) -> None:
+    def window(self, record: dict[str, Any], command: Command, received: float = 0.0) -> None:
         self._write(record)
 
     def stop(self, reason: str) -> None:
@@ -85,30 +87,49 @@ class LoggingLink:
 
 
 class LinkSink:
-    """Sends each window's command over a link (HostLink or LoggingLink)."""
+    """Sends each window's command over a link (HostLink or LoggingLink), per docs/PROTOCOL.md.
 
-    def __init__(self, link: Any, frame_rate: float) -> None:
+    Every frame sends a HEARTBEAT (tracking = the frame's face was found and the gate is not
+    stopping), so a stalled loop is a silent link that the MCU's watchdog stops. "stop" sends
+    STOP when it starts (and every ``stop_repeat_s`` while it lasts); "drive" sends the INTENT
+    after the heartbeat, stamped with the monotonic time its window's last frame arrived.
+    With the link, "hold" on lost tracking still reports tracking lost: the MCU then stops
+    the chair (its rule is stricter than the bundle's hold).
+    """
+
+    def __init__(self, link: Any, frame_rate: float, stop_repeat_s: float = 0.5) -> None:
         self.link = link
         self.frame_rate = frame_rate
+        self.stop_repeat_s = stop_repeat_s
         self._lock = threading.Lock()
+        self._last_stop: float | None = None
         self.failures = 0
 
-    def window(self, record: dict[str, Any], command: Command) -> None:
+    def _stop(self, reason: str, now: float) -> None:
+        if self._last_stop is None or now - self._last_stop >= self.stop_repeat_s:
+            self.link.stop(reason)
+            self._last_stop = now
+
+    def window(self, record: dict[str, Any], command: Command, received: float = 0.0) -> None:
+        now = time.monotonic()
         with self._lock:
+            tracking = bool(record.get("observation", {}).get("ok")) and command.action != "stop"
+            self.link.heartbeat(tracking, self.frame_rate)
+            if command.action == "stop":
+                self._stop(command.reason, now)
+                return
+            self._last_stop = None
             if command.action == "drive":
                 ok = self.link.send_intent(command.direction, command.speed, float(command.confidence),
-                                           command.motion_class, float(record["t"]))
+                                           command.motion_class, float(received or now))
                 if not ok:
                     self.failures += 1
-                    log.warning("link: intent %s not acknowledged", command.motion_class)
-            elif command.action == "stop":
-                self.link.stop(command.reason)
-            else:
-                self.link.heartbeat(command.action == "none", self.frame_rate)
+                    log.warning("link: intent %s not applied", command.motion_class)
 
     def stop(self, reason: str) -> None:
         with self._lock:
             self.link.stop(reason)
+            self._last_stop = time.monotonic()
 
     def close(self) -> None:
         with self._lock:
@@ -122,9 +143,6 @@ def open_link(url: str) -> Any:
     """The link for ``--port URL``: ``log:`` gives the logging placeholder, anything else HostLink."""
     if url in ("log", "log:"):
         return LoggingLink(url)
-    try:
-        from wheelintent.firmware_link import HostLink  # type: ignore[attr-defined]
-    except ImportError:
-        raise RuntimeError(f"--port {url}: wheelintent.firmware_link.HostLink is not available; "
-                           "use --port log: for the logging placeholder") from None
+    from wheelintent.firmware_link import HostLink
+
     return HostLink.open(url)
