@@ -12,6 +12,7 @@ from wheelintent.training.jia_hu import (
     JiaHuRotation,
     JiaHuTracker,
     JiaHuVertical,
+    largest_margin,
     learn_lambda,
     original_intent,
     rotation_curves,
@@ -79,6 +80,10 @@ def test_table_3_6() -> None:
     assert table_3_6(none, big, small) == "right"
     assert table_3_6(none, small, small) == "centre"
     assert table_3_6(none, none, none) is None
+    # the variant: the largest margin among the cascades that fired (ties -> centre)
+    assert largest_margin(small, big, none) == "right" and largest_margin(big, small, small) == "centre"
+    assert largest_margin(none, small, CascadeAnswer((0, 0, 5, 5), 3)) == "centre"
+    assert largest_margin(none, none, none) is None
 
 
 def _curve(a: float, b: float, n: int = 10) -> np.ndarray:

@@ -111,12 +111,15 @@ class JiaHuParams:
     min_saturation: int = 40
     min_value: int = 40
     nose_quantile: float = 0.05
+    second_layer: str = "table_3_6"  # or "largest_margin" (a variant, not the thesis's)
 
     def __post_init__(self) -> None:
         if self.work_height < 48:
             raise ValueError(f"JiaHuParams.work_height = {self.work_height}: must be at least 48")
         if not 1.0 < self.scale_factor < 2.0:
             raise ValueError(f"JiaHuParams.scale_factor = {self.scale_factor}: must be in (1, 2)")
+        if self.second_layer not in ("table_3_6", "largest_margin"):
+            raise ValueError(f"JiaHuParams.second_layer = {self.second_layer!r}: 'table_3_6' or 'largest_margin'")
         if not 0.0 < self.min_face_frac < self.max_face_frac <= 1.0:
             raise ValueError("JiaHuParams: need 0 < min_face_frac < max_face_frac <= 1")
 
@@ -182,6 +185,17 @@ def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuP
         x, y, w, h = box
         box = (img.shape[1] - x - w, y, w, h)
     return CascadeAnswer(box, float(n))
+
+
+def largest_margin(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
+    """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin wins."""
+    fired = [(a.margin, k) for k, a in (("centre", frontal), ("right", right), ("left", left)) if a.box is not None]
+    if not fired:
+        return None
+    fired.sort(key=lambda t: -t[0])
+    if len(fired) > 1 and fired[0][0] == fired[1][0]:
+        return "centre"
+    return fired[0][1]
 
 
 def table_3_6(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
@@ -334,7 +348,7 @@ class JiaHuTracker:
         else:
             side = max(self._face_wh) if self._face_wh is not None else None
             fr, ri, le = self._detect(grey, _grow(self._window, p.search_margin, grey.shape), side)
-        pose = table_3_6(fr, ri, le)
+        pose = (table_3_6 if p.second_layer == "table_3_6" else largest_margin)(fr, ri, le)
         face: Box | None = None
         for a in (fr, ri, le):
             if a.box is not None and (face is None or (a is fr)):
@@ -442,7 +456,8 @@ class _Base:
 
     @property
     def name(self) -> str:
-        return ("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
+        return (("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
+                + ("_margin" if self.params.second_layer == "largest_margin" else ""))
 
     def _tracker(self) -> JiaHuTracker:
         return JiaHuTracker(self.params, getattr(self, "templates_", None))
@@ -705,6 +720,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)")
     ap.add_argument("--learn", action="store_true", help="also learn lambda of the modified rules on training windows")
     ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
+    ap.add_argument("--second-layer", choices=("table_3_6", "largest_margin"), default="table_3_6",
+                    help="pose decision of the second layer: table 3-6 as printed (default) or the largest margin")
     ap.add_argument("--save", default=None, help="directory to save the fitted states in")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
     args = ap.parse_args(argv)
@@ -712,7 +729,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     te_poses, te_windows = _samples(args.test, limit=args.limit)
     require_held_out({p.subject for p in tr_poses} | {w.subject for w in tr_windows},
                      {p.subject for p in te_poses} | {w.subject for w in te_windows})
-    params = JiaHuParams()
+    params = JiaHuParams(second_layer=args.second_layer)
     results: list[dict[str, Any]] = []
     rates = detection_rates([p.image for p in te_poses], [p.pose for p in te_poses], params)
     print("detection on held-out frames (full frame): " + json.dumps(rates))
