@@ -1,0 +1,101 @@
+"""The safety gate and the watchdog: stop/hold, confirmation, no last guess, bounded stop on a stall."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from wheelintent.core.intents import DIRECTION, SPEED
+from wheelintent.runtime.safety import Policy, SafetyGate, Watchdog
+
+COMMANDS = {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+            **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}
+
+
+def gate(**kw) -> SafetyGate:
+    return SafetyGate(Policy(**kw), COMMANDS)
+
+
+def test_intent_fires_only_after_n_consecutive_windows_and_once() -> None:
+    g = gate(confirm_windows=3)
+    actions = [g.step(True, "rotation", "centre_to_right", 0.9).action for _ in range(6)]
+    assert actions == ["none", "none", "drive", "none", "none", "none"]
+    cmd = gate(confirm_windows=1).step(True, "rotation", "centre_to_right", 0.9)
+    assert (cmd.action, cmd.direction, cmd.speed) == ("drive", "right", "keep")
+
+
+def test_back_motion_maps_to_the_opposite_intent() -> None:
+    cmd = gate(confirm_windows=1).step(True, "rotation", "right_to_centre", 0.9)
+    assert cmd.direction == "left"
+    cmd = gate(confirm_windows=1).step(True, "vertical", "up_to_centre", 0.9)
+    assert (cmd.direction, cmd.speed) == ("straight", "faster")
+
+
+def test_a_different_class_restarts_the_count() -> None:
+    g = gate(confirm_windows=2)
+    seq = [("centre_to_right", "none"), ("centre_to_left", "none"), ("centre_to_right", "none"),
+           ("centre_to_right", "drive")]
+    for cls, want in seq:
+        assert g.step(True, "r", cls, 0.9).action == want
+
+
+@pytest.mark.parametrize("policy", ["stop", "hold"])
+def test_no_observation_gives_the_policy_never_the_last_guess(policy: str) -> None:
+    g = gate(confirm_windows=2, on_no_observation=policy)
+    g.step(True, "r", "centre_to_right", 0.9)
+    lost = g.step(False, "lost")
+    assert lost.action == policy and lost.reason == "lost" and lost.direction is None
+    # the streak was broken: one more agreeing window does not fire
+    assert g.step(True, "r", "centre_to_right", 0.9).action == "none"
+
+
+def test_low_confidence_and_unsure() -> None:
+    g = gate(confirm_windows=1, min_confidence=0.5, on_low_confidence="stop")
+    assert g.step(True, "r", "centre_to_right", 0.4).action == "stop"
+    assert g.step(True, "rotation_undecided", None, 0.0).action == "stop"
+    assert g.step(True, "r", "centre_to_right", 0.6).action == "drive"
+
+
+def test_still_head_fires_nothing() -> None:
+    g = gate(confirm_windows=1)
+    assert all(not g.step(True, "still", "centre", 1.0).fired for _ in range(50))
+
+
+def test_unknown_class_stops() -> None:
+    assert gate(confirm_windows=1).step(True, "r", "somersault", 0.9).action == "stop"
+
+
+def test_policy_refuses_bad_values() -> None:
+    with pytest.raises(ValueError, match="on_no_observation"):
+        Policy(on_no_observation="guess")
+    with pytest.raises(ValueError, match="confirm_windows"):
+        Policy(confirm_windows=0)
+
+
+def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
+    fired: list[float] = []
+    event = threading.Event()
+
+    def on_stall(reason: str) -> None:
+        assert reason == "frame_timeout"
+        fired.append(time.monotonic())
+        event.set()
+
+    dog = Watchdog(0.1, on_stall, period_s=0.01)
+    try:
+        for _ in range(10):  # frames every 20 ms: no stall
+            dog.kick()
+            time.sleep(0.02)
+        assert not fired
+        t_last = time.monotonic()
+        assert event.wait(1.0)
+        assert fired[0] - t_last <= 0.1 + 0.01 + 0.1  # timeout + period + scheduling slack
+        time.sleep(0.15)
+        assert len(fired) == 1  # once per stall
+        dog.kick()
+        event.clear()
+        assert event.wait(1.0) and len(fired) == 2
+    finally:
+        dog.close()
