@@ -81,6 +81,70 @@ class CurveMethod(Protocol):
         ...
 
 
+@runtime_checkable
+class FeatureMethod(Protocol):
+    """Optional extension of :class:`Method`: single-frame pose from per-frame feature vectors.
+
+    Methods that share one feature extractor (``curve_source``) are measured once per frame.
+    """
+
+    name: str
+    task: str
+
+    def pose_features(self, images: Sequence[np.ndarray]) -> list[np.ndarray | None]:
+        """The per-frame feature vector of each image (None where no face is found)."""
+        ...
+
+    def predict_pose_features(self, features: Sequence[np.ndarray | None]) -> list[str | None]:
+        """Single-frame pose of each feature vector (None in, None out)."""
+        ...
+
+
+class HeadCurveAdapter:
+    """A ``training.head_methods.HeadMethod`` seen as a Curve- and FeatureMethod.
+
+    Curves and frame features come from the method's shared HeadRecogniser (its
+    ``window_features`` / ``frame_features``), decisions from the method's own rules, so
+    every head method is measured once per frame and thresholded by its own rule.
+    """
+
+    def __init__(self, method: Any) -> None:
+        from wheelintent.core.features import HEAD_FEATURE_NAMES
+
+        self.method = method
+        self.name: str = method.name
+        self.task: str = method.task
+        self.curve_source = method.recogniser_
+        self.feature_names = tuple(HEAD_FEATURE_NAMES)
+
+    def fit(self, poses: Sequence[Any], windows: Sequence[Any]) -> HeadCurveAdapter:
+        self.method.fit(poses, windows)
+        self.curve_source = self.method.recogniser_
+        return self
+
+    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
+        return self.method.predict_pose(images)
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
+        return self.method.predict_intent(windows)
+
+    def intent_curves(self, windows: Sequence[Sequence[np.ndarray]]) -> list[np.ndarray | None]:
+        return [self.curve_source.window_features(w) for w in windows]
+
+    def predict_curves(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
+        if self.method.intent_rule not in self.curve_source.intent_methods():
+            return [None] * len(curves)
+        return [None if c is None else self.method.intent_from_features(np.asarray(c)) for c in curves]
+
+    def pose_features(self, images: Sequence[np.ndarray]) -> list[np.ndarray | None]:
+        return [self.curve_source.frame_features(im)[0] for im in images]
+
+    def predict_pose_features(self, features: Sequence[np.ndarray | None]) -> list[str | None]:
+        if self.method.pose_rule not in self.curve_source.pose_methods():
+            return [None] * len(features)
+        return [self.method.pose_from_features(f) for f in features]
+
+
 # ---------------------------------------------------------------------------------------------
 # scoring
 
@@ -279,6 +343,23 @@ class CurveCache:
     """Intention curves per (feature source, task), computed once and shared between methods."""
 
     store: dict[tuple[int, str], list[np.ndarray | None]] = field(default_factory=dict)
+    poses: dict[tuple[int, str], list[np.ndarray | None]] = field(default_factory=dict)
+
+    def get_pose(self, method: FeatureMethod, task: str, records: Sequence[FrameRecord],
+                 progress: bool) -> list[np.ndarray | None]:
+        key = (id(getattr(method, "curve_source", method)), task)
+        if key not in self.poses:
+            out: list[np.ndarray | None] = []
+            bar = _progress(len(records), f"{method.name} frame features", progress)
+            for chunk in batches(records, 32):
+                images = [_read_frame(r) for r in chunk]
+                out.extend(_check_predictions(method, method.pose_features(images), len(images), "pose_features"))
+                if bar is not None:
+                    bar.update(len(chunk))
+            if bar is not None:
+                bar.close()
+            self.poses[key] = out
+        return self.poses[key]
 
     def get(self, method: CurveMethod, task: str, records: Sequence[SequenceRecord],
             progress: bool) -> list[np.ndarray | None]:
@@ -319,7 +400,11 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
         for m in task_methods:
             levels = getattr(m, "levels", ("pose", "intent"))
             if frames and "pose" in levels:
-                pred = predict_poses(m, frames, progress=progress)
+                if isinstance(m, FeatureMethod):
+                    feats = cache.get_pose(m, task, frames, progress)
+                    pred = _check_predictions(m, m.predict_pose_features(feats), len(feats), "predict_pose_features")
+                else:
+                    pred = predict_poses(m, frames, progress=progress)
                 results.append(score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task]))
             if not windows or "intent" not in levels:
                 continue
@@ -379,7 +464,7 @@ def _pick_curves(curves: Sequence[np.ndarray | None], truth: Sequence[str], k: i
     """The first ``k`` measurable curves of each class (figures 3-10 / 3-13)."""
     out: dict[str, list] = {}
     for c, t in zip(curves, truth, strict=True):
-        if c is not None and len(out.setdefault(t, [])) < k:
+        if c is not None and np.all(np.isfinite(c)) and len(out.setdefault(t, [])) < k:
             out[t].append(np.asarray(c, dtype=float).tolist())
     return out
 
@@ -421,14 +506,17 @@ def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tupl
     if not bundle.is_dir():
         raise EvaluationError(f"{bundle}: not a directory")
     meta = read_state_meta(bundle)
-    try:
-        from wheelintent.training import head_methods
-    except ImportError as exc:
-        raise EvaluationError(f"the head methods are not available ({exc})") from exc
-    methods: list[Method] = list(head_methods.load_methods(bundle))
-    from wheelintent.training import curve_classifier
+    if not (bundle / "state.json").is_file():
+        raise EvaluationError(f"{bundle}: an exported bundle without state.json; evaluate the state "
+                              "directory `wheelintent train` wrote (the bundle's source)")
+    from wheelintent.training import curve_classifier, head_methods
+    from wheelintent.training.head_recogniser import HeadTrainingError
 
-    methods.extend(curve_classifier.load_learned_methods(bundle, methods))
+    try:
+        methods: list[Method] = [HeadCurveAdapter(m) for m in head_methods.load_methods(bundle)]
+        methods.extend(curve_classifier.load_learned_methods(bundle, methods))
+    except (HeadTrainingError, curve_classifier.CurveClassifierError, KeyError) as exc:
+        raise EvaluationError(f"{bundle}: cannot load the trained methods: {exc}") from exc
     if names:
         known = {m.name for m in methods}
         unknown = [n for n in names if n not in known]
@@ -436,6 +524,33 @@ def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tupl
             raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; the bundle has {', '.join(sorted(known))}")
         methods = [m for m in methods if m.name in names]
     return methods, meta
+
+
+def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]) -> list[Method]:
+    """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on train_dirs."""
+    from wheelintent.training.jia_hu import JiaHuRotation, JiaHuVertical
+    from wheelintent.training.methods import PoseSample
+
+    out: list[Method] = [JiaHuRotation(modified=False).fit([], []), JiaHuRotation(modified=True).fit([], [])]
+    if not train_dirs:
+        print("note: --comparison without --train-data: Jia and Hu's vertical method (nose templates "
+              "from a training subject) is left out", file=sys.stderr)
+        return out
+    datasets = []
+    for d in train_dirs:
+        try:
+            datasets.append(load_dataset(d))
+        except DatasetError as exc:
+            raise EvaluationError(f"{d}: {exc}") from exc
+    require_held_out(sorted({s for ds in datasets for s in ds.subjects}), eval_subjects)
+    poses = [PoseSample(_read_frame(f), f.subject, f.pose) for ds in datasets for f in ds.frames
+             if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]]
+    for modified in (False, True):
+        try:
+            out.append(JiaHuVertical(modified=modified).fit(poses, []))
+        except ValueError as exc:
+            raise EvaluationError(f"Jia and Hu vertical: {exc}") from exc
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -464,9 +579,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
     p.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
                    metavar="N", help="frame-skipping steps to run, 1..5 (default: all)")
-    p.add_argument("--learned-train", action="append", metavar="DIR",
-                   help="fit the learned curve classifier on this training data when the bundle "
-                        "holds none (its subjects then count as training subjects too)")
+    p.add_argument("--train-data", action="append", metavar="DIR",
+                   help="training data for the methods the bundle does not hold: the learned curve "
+                        "classifier (when the bundle has no learned_*.json) and, with --comparison, "
+                        "Jia and Hu; its subjects count as training subjects in the held-out check")
+    p.add_argument("--comparison", action="store_true",
+                   help="also evaluate Jia and Hu's method (3.5), original and modified (slow: Haar "
+                        "cascades on every frame); the vertical one needs --train-data")
     p.add_argument("--seed", type=int, default=0, help="seed of the random refill of section 5.4")
     p.add_argument("--clip-stride", type=int, default=5, metavar="FRAMES",
                    help="frames between successive windows slid over a clip (default 5)")
@@ -486,12 +605,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"warning: {args.bundle} records no training subjects: cannot check that the "
                   "evaluation subjects are held out", file=sys.stderr)
         require_held_out(train_subj, data.subjects)
-        if args.learned_train:
+        if args.train_data:
             from wheelintent.training import curve_classifier
 
-            extra = curve_classifier.fit_learned_methods(methods, args.learned_train,
-                                                         eval_subjects=data.subjects)
-            methods = [m for m in methods if m.name not in {e.name for e in extra}] + extra
+            have = {m.name for m in methods}
+            extra = [m for m in curve_classifier.fit_learned_methods(methods, args.train_data,
+                                                                     eval_subjects=data.subjects)
+                     if m.name not in have]
+            methods = methods + extra
+        if args.comparison:
+            methods = methods + fit_comparison_methods(args.train_data or [], data.subjects)
         if args.methods:
             known = {m.name for m in methods}
             unknown = [n for n in args.methods if n not in known]
