@@ -104,7 +104,9 @@ class McuSim:
         self.firmware = firmware
         self.clock = clock
         self.defaults = defaults or Config()
-        self._decoder = FrameDecoder(versions=frozenset(range(min_version, max_version + 1)), accept=HOST_TYPES)
+        # HELLO and STOP always travel in version 1 (frozen layouts); the rest in the negotiated one.
+        versions = frozenset(range(min_version, max_version + 1)) | {PROTOCOL_VERSION}
+        self._decoder = FrameDecoder(versions=versions, accept=HOST_TYPES)
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
         self._running = False
@@ -249,8 +251,11 @@ class McuSim:
                 self.nacks["BAD_VALUE"] += 1
                 self._send(Nack(result.seq, result.type, NackReason.BAD_VALUE))
             return
-        self.rx_ok += 1
         msg, seq = result.msg, result.seq
+        if result.version != self.version and not isinstance(msg, (Hello, Stop)):
+            self.dropped[DropReason.VERSION.value] += 1
+            return
+        self.rx_ok += 1
         key = (seq, int(msg.TYPE), result.crc)
         if msg.TYPE in _ANSWERED and key in self.history:
             self.ignored["duplicate"] += 1
