@@ -1,0 +1,96 @@
+"""``wheelintent synth`` and ``wheelintent contact-sheet``: make synthetic data and look at it."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+SMALL = {"frames_per_pose": 3, "sequences_per_class": 2, "clips": 1, "clip_seconds": 3.0}
+
+
+def _size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"size {text!r} is not HxW, e.g. 576x768")
+    return int(m.group(1)), int(m.group(2))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "synth", help="render a synthetic labelled dataset (heads or hands)",
+        description=(
+            "Render a labelled dataset of synthetic scenes in the project's format (docs/DATASET.md): "
+            "single-frame poses (frames.csv), labelled 10-frame windows of every motion class "
+            "(sequences.csv), long clips (clips.csv), and per-frame ground truth (truth.csv). "
+            "Heads and hands come from a shaded 3-D model; see docs/SYNTH.md. The same arguments "
+            "always write the same bytes."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--indicator", choices=("head", "hand"), default="head", help="what the subjects move")
+    p.add_argument("--subjects", type=int, default=4, help="number of synthetic people")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same data)")
+    p.add_argument("--out", required=True, type=Path, help="output directory (empty, or a previous synthetic set)")
+    p.add_argument("--frames-per-pose", type=int, default=None, help="single frames per pose and subject (default 20)")
+    p.add_argument("--sequences-per-class", type=int, default=None,
+                   help="10-frame windows per motion class and subject (default 10)")
+    p.add_argument("--clips", type=int, default=None, help="long clips per subject (default 2)")
+    p.add_argument("--clip-seconds", type=float, default=None, help="length of each long clip (default 8)")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate; motions are defined in seconds")
+    p.add_argument("--size", type=_size, default=(576, 768), help="frame size HxW")
+    p.add_argument("--subject-offset", type=int, default=0,
+                   help="number of the first subject: disjoint ranges give disjoint people (train/test)")
+    p.add_argument("--small", action="store_true",
+                   help="a tiny set for a smoke test: 3 frames per pose, 2 windows per class, one 3 s clip")
+    p.set_defaults(func=_synth)
+
+    c = sub.add_parser(
+        "contact-sheet", help="draw one labelled row of frames per motion class of a dataset",
+        description=("Write a PNG with one row per motion class (both families) showing the 10 frames of "
+                     "one window of that class, labelled with the class and the subject, so a person can "
+                     "check that the data moves as labelled (subject's own left/right)."))
+    c.add_argument("--data", required=True, type=Path, help="dataset directory")
+    c.add_argument("--out", required=True, type=Path, help="PNG file to write")
+    c.add_argument("--subject", default=None, help="take the windows of this subject (default: the first)")
+    c.add_argument("--width", type=int, default=1600, help="sheet width in pixels")
+    c.set_defaults(func=_contact_sheet)
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.synth.generate import generate_dataset
+
+    opts = dict(frames_per_pose=20, sequences_per_class=10, clips=2, clip_seconds=8.0)
+    if args.small:
+        opts.update(SMALL)
+    for key in opts:
+        v = getattr(args, key)
+        if v is not None:
+            opts[key] = v
+    t0 = time.perf_counter()
+    try:
+        out = generate_dataset(args.out, args.indicator, args.subjects, args.seed, frame_rate=args.fps,
+                               size=args.size, subject_offset=args.subject_offset, progress=True, **opts)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    from wheelintent.dataset import load_dataset
+
+    ds = load_dataset(out, check_files=False)
+    print(f"wrote {out}: {len(ds.subjects) if hasattr(ds, 'subjects') else args.subjects} subjects, "
+          f"{len(ds.frames)} frames, {len(ds.sequences)} sequences, {len(ds.clips)} clips "
+          f"in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _contact_sheet(args: argparse.Namespace) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.dataset import DatasetError
+    from wheelintent.synth.contact_sheet import write_contact_sheet
+
+    try:
+        path = write_contact_sheet(args.data, args.out, subject=args.subject, width=args.width)
+    except (DatasetError, ValueError, OSError) as exc:
+        raise CliError(str(exc)) from exc
+    print(f"wrote {path}", file=sys.stderr)
+    return 0

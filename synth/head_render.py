@@ -1,0 +1,186 @@
+"""Render one camera frame of a posed synthetic head in its scene, with its ground truth."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
+from wheelintent.synth.render import rasterize, shade, srgb_encode
+from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, clothing
+from wheelintent.synth.subjects import Subject
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of one frame: pose, the head/hand box and the nose tip/fingertip in pixels."""
+
+    yaw_deg: float
+    pitch_deg: float
+    box: tuple[int, int, int, int] | None      # x, y, w, h of the visible head (or hand); None if out of view
+    point: tuple[float, float] | None          # nose tip (or middle fingertip) image position
+    visible: float                              # fraction of the object inside the frame
+
+
+@dataclass(frozen=True)
+class Expression:
+    """Small involuntary/face motions of a frame: eye closure, mouth opening, head shift."""
+
+    blink: float = 0.0            # 0 open .. 1 closed
+    mouth: float = 0.0            # 0 closed .. 1 open (talking)
+    roll_deg: float = 0.0
+    shift_cm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@lru_cache(maxsize=8)
+def _base(scene: SceneConfig, clothes_rgb: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(background with clothing, bare background, clothing, clothing alpha), cached per scene."""
+    bg = background(scene)
+    cloth, alpha = clothing(scene, clothes_rgb)
+    ca = alpha[..., None]
+    dressed = (bg.astype(np.float32) * (1 - ca) + cloth.astype(np.float32) * ca + 0.5).astype(np.uint8)
+    return dressed, bg, cloth, alpha
+
+
+def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
+                rng: np.random.Generator, expr: Expression | None = None,
+                noise: bool = True) -> tuple[np.ndarray, Truth]:
+    """Render the subject's head at (yaw, pitch) in the scene: a BGR uint8 frame and its truth."""
+    expr = expr or Expression()
+    m = build_head(subject)
+    nv, nn, nw, ntris = build_neck(subject)
+    h, w = scene.size
+    cam = scene.camera
+    R = rotation(yaw_deg, pitch_deg, expr.roll_deg)
+    pos = scene.head_position() + np.asarray(expr.shift_cm, np.float32)
+    head_w = (m.verts - PIVOT) @ R.T + PIVOT + pos
+    head_n = m.normals @ R.T
+    # the neck bends: its top follows the head, its base stays on the shoulders
+    neck_rot = (nv - PIVOT) @ R.T + PIVOT + pos
+    neck_still = nv + pos
+    neck_w = neck_rot * nw[:, None] + neck_still * (1 - nw[:, None])
+    neck_nrm = (nn @ R.T) * nw[:, None] + nn * (1 - nw[:, None])
+    verts = np.concatenate([head_w, neck_w])
+    normals = np.concatenate([head_n, neck_nrm])
+    nh = len(m.verts)
+    tris = np.concatenate([m.tris, ntris + nh])
+    n_head_tris = len(m.tris)
+    xy, depth = cam.project(verts)
+    # attributes: normal(3), uv(2), ao, neck flag, local position(3)
+    neck_ao = np.clip(0.4 + (1 - nw) * 0.9, 0.4, 1.0)
+    attr = np.concatenate([
+        normals,
+        np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
+        np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
+        np.concatenate([np.zeros(nh, np.float32), np.ones(len(nv), np.float32)])[:, None],
+        np.concatenate([m.verts, nv]),
+    ], axis=1).astype(np.float32)
+    # render box: the projected head and neck, clipped to the frame
+    x0 = int(np.clip(np.floor(xy[:, 0].min()) - 2, 0, w))
+    x1 = int(np.clip(np.ceil(xy[:, 0].max()) + 3, 0, w))
+    y0 = int(np.clip(np.floor(xy[:, 1].min()) - 2, 0, h))
+    y1 = int(np.clip(np.ceil(xy[:, 1].max()) + 3, 0, h))
+    dressed, bg, cloth, calpha = _base(scene, subject.clothes_rgb)
+    sx, sy = expr.shift_cm[0], expr.shift_cm[1]
+    if abs(sx) > 1.0 or abs(sy) > 1.0:  # the body moves too (leaning out of view): move the clothes
+        k = scene.px_per_cm()
+        mat = np.float32([[1, 0, sx * k], [0, 1, -sy * k]])
+        cloth = cv2.warpAffine(cloth, mat, (w, h), flags=cv2.INTER_LINEAR)
+        calpha = cv2.warpAffine(calpha, mat, (w, h), flags=cv2.INTER_LINEAR)
+        ca = calpha[..., None]
+        dressed = (bg.astype(np.float32) * (1 - ca) + cloth.astype(np.float32) * ca + 0.5).astype(np.uint8)
+    frame = dressed.copy()
+    nose_w = (m.nose_tip - PIVOT) @ R.T + PIVOT + pos
+    nose_xy, _ = cam.project(nose_w[None, :])
+    point: tuple[float, float] | None = (float(nose_xy[0, 0]), float(nose_xy[0, 1]))
+    if not (0 <= point[0] < w and 0 <= point[1] < h):
+        point = None
+    box = None
+    visible = 0.0
+    if x1 - x0 > 2 and y1 - y0 > 2:
+        fr = rasterize(xy, depth, tris, (x0, y0, x1 - x0, y1 - y0))
+        mask = fr.mask
+        a = fr.interpolate(tris, attr)
+        nrm = a[:, 0:3] / np.maximum(np.linalg.norm(a[:, 0:3], axis=1, keepdims=True), 1e-6)
+        is_neck = fr.tri[mask] >= n_head_tris
+        mx = np.full(mask.shape, -1, np.float32)
+        my = np.full(mask.shape, -1, np.float32)
+        mx[mask] = a[:, 3]
+        my[mask] = a[:, 4]
+        alb = cv2.remap(m.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[mask]
+        gloss = cv2.remap(m.gloss, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[mask]
+        skin = np.asarray(subject.skin, np.float32)
+        alb[is_neck] = skin * 0.96
+        gloss[is_neck] = 0.04
+        local = a[:, 7:10]
+        _face_motion(alb, local, ~is_neck, subject, m, expr)
+        view = -verts_mean_dir(head_w)
+        col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
+                    a[:, 5], gloss, shininess=22.0)
+        rgb = srgb_encode(col)
+        region = bg[y0:y1, x0:x1].astype(np.float32)
+        layer = np.zeros_like(region)
+        layer[mask] = rgb[:, ::-1]
+        cov = mask.astype(np.float32)
+        if scene.blur_sigma > 0:
+            layer = cv2.GaussianBlur(layer * cov[..., None], (0, 0), scene.blur_sigma)
+            cov_b = cv2.GaussianBlur(cov, (0, 0), scene.blur_sigma)
+            layer = layer / np.maximum(cov_b, 1e-3)[..., None]
+            cov = np.clip(cov_b, 0, 1)
+        region = region * (1 - cov[..., None]) + layer * cov[..., None]
+        ca = calpha[y0:y1, x0:x1, None]
+        region = region * (1 - ca) + cloth[y0:y1, x0:x1].astype(np.float32) * ca
+        frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
+        head_px = np.zeros(mask.shape, bool)
+        head_px[mask] = ~is_neck
+        head_px &= calpha[y0:y1, x0:x1] < 0.5
+        ys, xs = np.nonzero(head_px)
+        if ys.size:
+            box = (int(xs.min() + x0), int(ys.min() + y0), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1))
+        # visible fraction: head pixels in the frame vs the projected head's extent
+        hx = xy[:nh]
+        full = (hx[:, 0].max() - hx[:, 0].min()) * (hx[:, 1].max() - hx[:, 1].min())
+        inside = (np.clip(hx[:, 0].max(), 0, w) - np.clip(hx[:, 0].min(), 0, w)) * \
+                 (np.clip(hx[:, 1].max(), 0, h) - np.clip(hx[:, 1].min(), 0, h))
+        visible = float(np.clip(inside / max(full, 1e-6), 0, 1))
+    if noise:
+        frame = add_sensor_noise(frame, scene, rng)
+    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)
+
+
+def verts_mean_dir(v: np.ndarray) -> np.ndarray:
+    """Unit direction from the camera (origin) to the mean of some world points."""
+    c = v.mean(axis=0)
+    return (c / np.linalg.norm(c)).astype(np.float32)
+
+
+def _face_motion(alb: np.ndarray, local: np.ndarray, head: np.ndarray, s: Subject, m, expr: Expression) -> None:
+    """Blinks (lids over the eyeballs) and talking (a dark mouth opening), painted per pixel in place."""
+    g = m.geom
+    skin = np.asarray(s.skin, np.float32)
+    if expr.blink > 0.02:
+        ex, ey, ez = g.eye_l
+        ax = np.abs(local[:, 0])
+        q = local - np.array([ex, ey, ez], np.float32) * np.array([1, 1, 1], np.float32)
+        q[:, 0] = ax - ex
+        d = np.linalg.norm(q, axis=1)
+        eye = head & (d < g.eye_radius + 0.1) & (q[:, 2] > 0)
+        if eye.any():
+            yu, yl = eye_aperture(ax[eye], g, s)
+            lid = yu - expr.blink * (yu - yl)
+            y = local[eye, 1]
+            covered = y > lid
+            sub = alb[eye]
+            sub[covered] = skin * 0.88
+            edge = np.abs(y - lid) < 0.08
+            sub[edge] *= 0.25
+            alb[eye] = sub
+    if expr.mouth > 0.02:
+        mx, my, mz = g.mouth
+        x = local[:, 0] / g.mouth_half_width
+        open_h = 0.45 * expr.mouth * np.clip(1 - x * x, 0, 1) * s.lip_fullness
+        inside = head & (np.abs(local[:, 1] - my) < open_h) & (local[:, 2] > mz - 2.0)
+        alb[inside] = np.array([0.03, 0.008, 0.008], np.float32)

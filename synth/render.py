@@ -1,0 +1,202 @@
+"""A small vectorised z-buffer triangle rasteriser and shading helpers (numpy only).
+
+Meshes are projected with a pinhole camera; each triangle is rasterised at pixel centres
+over its bounding box, the nearest fragment per pixel wins, and per-pixel attributes
+(normals, texture coordinates, local positions) come from barycentric interpolation.
+This is the renderer behind the synthetic heads and hands; it is not from the thesis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera at the origin looking down -z (world y up, x right)."""
+
+    focal: float
+    cx: float
+    cy: float
+
+    def project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points (N,3) to pixel coordinates (N,2) and depths (N,) (pinhole model)."""
+        depth = -pts[:, 2]
+        depth = np.maximum(depth, 1e-3)
+        x = self.cx + self.focal * pts[:, 0] / depth
+        y = self.cy - self.focal * pts[:, 1] / depth
+        return np.stack([x, y], axis=1), depth
+
+
+@dataclass
+class Fragments:
+    """The winning fragment per pixel of a region: triangle index (-1 = none) and barycentrics."""
+
+    x0: int
+    y0: int
+    tri: np.ndarray  # (h, w) int32, -1 where empty
+    bary: np.ndarray  # (h, w, 3) float32
+
+    @property
+    def mask(self) -> np.ndarray:
+        return self.tri >= 0
+
+    def interpolate(self, tris: np.ndarray, attr: np.ndarray) -> np.ndarray:
+        """Interpolate per-vertex attributes (N,C) at the covered pixels; returns (K,C) in mask order."""
+        m = self.mask
+        t = tris[self.tri[m]]
+        b = self.bary[m]
+        return (attr[t[:, 0]] * b[:, 0:1] + attr[t[:, 1]] * b[:, 1:2] + attr[t[:, 2]] * b[:, 2:3]).astype(np.float32)
+
+
+def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[int, int, int, int],
+              cull_back: bool = True) -> Fragments:
+    """Rasterise triangles into the pixel box (x0, y0, w, h) with a z-buffer (nearest wins).
+
+    Front-facing triangles have a positive signed area in image coordinates (y down).
+    """
+    x0, y0, bw, bh = box
+    X = np.ascontiguousarray(xy[:, 0], dtype=np.float64)
+    Y = np.ascontiguousarray(xy[:, 1], dtype=np.float64)
+    i0, i1, i2 = tris[:, 0], tris[:, 1], tris[:, 2]
+    ax, ay, bx, by, cx, cy = X[i0], Y[i0], X[i1], Y[i1], X[i2], Y[i2]
+    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    keep = area > 1e-9 if cull_back else np.abs(area) > 1e-9
+    tri_buf = np.full(bh * bw, -1, dtype=np.int32)
+    bary_buf = np.zeros((bh * bw, 3), dtype=np.float32)
+    idx = np.nonzero(keep)[0]
+    ax, ay, bx, by, cx, cy = ax[idx], ay[idx], bx[idx], by[idx], cx[idx], cy[idx]
+    xmin = np.maximum(np.ceil(np.minimum(np.minimum(ax, bx), cx)), x0).astype(np.int64)
+    xmax = np.minimum(np.floor(np.maximum(np.maximum(ax, bx), cx)), x0 + bw - 1).astype(np.int64)
+    ymin = np.maximum(np.ceil(np.minimum(np.minimum(ay, by), cy)), y0).astype(np.int64)
+    ymax = np.minimum(np.floor(np.maximum(np.maximum(ay, by), cy)), y0 + bh - 1).astype(np.int64)
+    ok_t = (xmax >= xmin) & (ymax >= ymin)
+    if not ok_t.all():
+        sel_t = np.nonzero(ok_t)[0]
+        idx, ax, ay, bx, by, cx, cy = idx[sel_t], ax[sel_t], ay[sel_t], bx[sel_t], by[sel_t], cx[sel_t], cy[sel_t]
+        xmin, xmax, ymin, ymax = xmin[sel_t], xmax[sel_t], ymin[sel_t], ymax[sel_t]
+    if idx.size == 0:
+        return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
+    # barycentrics and depth are affine in the pixel offset (ox, oy) from the box corner
+    den = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
+    a0 = (by - cy) / den
+    b0 = (cx - bx) / den
+    a1 = (cy - ay) / den
+    b1 = (ax - cx) / den
+    fx = xmin - cx
+    fy = ymin - cy
+    c0 = a0 * fx + b0 * fy
+    c1 = a1 * fx + b1 * fy
+    z0, z1, z2 = depth[tris[idx, 0]], depth[tris[idx, 1]], depth[tris[idx, 2]]
+    az = a0 * (z0 - z2) + a1 * (z1 - z2)
+    bz = b0 * (z0 - z2) + b1 * (z1 - z2)
+    cz = c0 * (z0 - z2) + c1 * (z1 - z2) + z2
+    coef = np.stack([a0, b0, c0, a1, b1, c1], axis=1).astype(np.float32)
+    # bucket triangles by the power-of-two size of their pixel box, per axis
+    wx = xmax - xmin + 1
+    wy = ymax - ymin + 1
+    bxk = np.ceil(np.log2(wx)).astype(np.int64)
+    byk = np.ceil(np.log2(wy)).astype(np.int64)
+    key = bxk * 64 + byk
+    order_t = np.argsort(key, kind="stable")
+    ks = key[order_t]
+    starts = np.nonzero(np.r_[True, ks[1:] != ks[:-1]])[0]
+    ends = np.r_[starts[1:], ks.size]
+    pix_all, z_all, t_all, l0_all, l1_all = [], [], [], [], []
+    eps = np.float32(-1e-5)
+    one = np.float32(1.0) - eps
+    for st, en in zip(starts, ends, strict=True):
+        loc = order_t[st:en]
+        sx = 1 << int(ks[st] // 64)
+        sy = 1 << int(ks[st] % 64)
+        oy, ox = np.divmod(np.arange(sx * sy, dtype=np.int64), sx)
+        oxf = ox.astype(np.float32)[None, :]
+        oyf = oy.astype(np.float32)[None, :]
+        k = coef[loc]
+        l0 = k[:, 0:1] * oxf + k[:, 1:2] * oyf + k[:, 2:3]
+        l1 = k[:, 3:4] * oxf + k[:, 4:5] * oyf + k[:, 5:6]
+        ok = (l0 >= eps) & (l1 >= eps) & (l0 + l1 <= one)
+        ok &= (ox[None, :] < wx[loc, None]) & (oy[None, :] < wy[loc, None])
+        r, c = np.nonzero(ok)
+        if r.size == 0:
+            continue
+        lr = loc[r]
+        oxs = ox[c]
+        oys = oy[c]
+        z_all.append(az[lr] * oxs + bz[lr] * oys + cz[lr])
+        pix_all.append((ymin[lr] + oys - y0) * bw + (xmin[lr] + oxs - x0))
+        t_all.append(idx[lr])
+        l0_all.append(l0[r, c])
+        l1_all.append(l1[r, c])
+    if not pix_all:
+        return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
+    pix = np.concatenate(pix_all)
+    z = np.concatenate(z_all)
+    t = np.concatenate(t_all)
+    f0 = np.concatenate(l0_all)
+    f1 = np.concatenate(l1_all)
+    # one integer key per fragment: pixel, then quantised depth (nearest first)
+    zq = ((z - z.min()) / max(float(z.max() - z.min()), 1e-9) * (2 ** 24 - 1)).astype(np.int64)
+    order = np.argsort((pix.astype(np.int64) << 24) | zq, kind="stable")
+    ps = pix[order]
+    first = np.ones(ps.size, dtype=bool)
+    first[1:] = ps[1:] != ps[:-1]
+    win = order[first]
+    tri_buf[pix[win]] = t[win].astype(np.int32)
+    bary_buf[pix[win], 0] = f0[win]
+    bary_buf[pix[win], 1] = f1[win]
+    bary_buf[pix[win], 2] = 1.0 - f0[win] - f1[win]
+    return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
+
+
+def grid_triangles(rows: int, cols: int, flip: bool = False) -> np.ndarray:
+    """Triangles (2(rows-1)(cols-1), 3) of a rows x cols vertex grid, vertex id = r*cols + c."""
+    r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
+    v00 = (r * cols + c).ravel()
+    v01 = v00 + 1
+    v10 = v00 + cols
+    v11 = v10 + 1
+    t = np.concatenate([np.stack([v00, v10, v01], 1), np.stack([v01, v10, v11], 1)])
+    if flip:
+        t = t[:, ::-1]
+    return np.ascontiguousarray(t, dtype=np.int64)
+
+
+def grid_normals(p: np.ndarray, outward_hint: np.ndarray | None = None) -> np.ndarray:
+    """Unit normals of a parametric surface sampled on a grid (R,C,3) from its two tangents."""
+    du = np.gradient(p, axis=1)
+    dv = np.gradient(p, axis=0)
+    n = np.cross(du, dv)
+    ln = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = n / np.maximum(ln, 1e-9)
+    if outward_hint is not None:
+        s = np.sign(np.sum(n * outward_hint, axis=-1, keepdims=True))
+        s[s == 0] = 1
+        n = n * s
+    return n
+
+
+def srgb_encode(lin: np.ndarray) -> np.ndarray:
+    """Linear light in [0,1] to 8-bit sRGB-like values (gamma 1/2.2)."""
+    return np.clip(np.power(np.clip(lin, 0, 1), 1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def srgb_decode(v: np.ndarray) -> np.ndarray:
+    """8-bit sRGB-like values to linear light in [0,1] (gamma 2.2)."""
+    return np.power(np.asarray(v, dtype=np.float32) / 255.0, 2.2)
+
+
+def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: np.ndarray,
+          light_rgb: np.ndarray, ambient_rgb: np.ndarray, ao: np.ndarray, spec: np.ndarray,
+          shininess: float | np.ndarray = 24.0, wrap: float = 0.35) -> np.ndarray:
+    """Wrapped-Lambert diffuse + Blinn-Phong specular + ambient with occlusion, linear RGB (K,3)."""
+    ndl = normal @ light_dir
+    diff = np.clip((ndl + wrap) / (1.0 + wrap), 0.0, 1.0)[:, None]
+    h = light_dir[None, :] + view
+    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-6)
+    ndh = np.clip(np.sum(normal * h, axis=1), 0.0, 1.0)
+    sp = (np.power(ndh, shininess) * spec * (ndl > 0))[:, None]
+    a = ao[:, None]
+    return albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * diff * (0.55 + 0.45 * a)) + sp * light_rgb[None, :]
