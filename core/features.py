@@ -27,6 +27,8 @@ HEAD_FEATURE_NAMES: tuple[str, ...] = ("cog", "intercept", "slope", "d_centre", 
 FEATURE_INDEX = {n: i for i, n in enumerate(HEAD_FEATURE_NAMES)}
 #: the vertical poses of the three per-pose eigenspaces (3.4), in the order of d_centre, d_up, d_down
 VERTICAL_POSES: tuple[str, ...] = ("centre", "up", "down")
+#: what d_centre, d_up, d_down measure (HeadFeatureModel.vertical_distance)
+VERTICAL_DISTANCES = ("in_space", "residual")
 
 
 def scaled_k(crop_width: int, k_ref: int = 9, ref_width: int = 200) -> int:
@@ -81,13 +83,25 @@ class HeadFeatureModel:
     """What the per-frame features need: k, the face eigenspace and the three pose eigenspaces.
 
     ``face`` is None when no eigenface model was trained (face_dist is then NaN);
-    ``vertical`` maps each of VERTICAL_POSES to its eigenspace, or is empty (d_* are NaN).
+    ``vertical`` holds the eigenspaces of VERTICAL_POSES in order, or is empty (d_* are NaN).
+    ``vertical_distance`` says what d_m is: ``"in_space"`` = eq 3-35 as printed,
+    ||V_m^T (Gamma - Psi_m)|| (core.eigenspace.class_distance); ``"residual"`` = the
+    distance from pose m's eigenspace, eq 3-16 in that space (Turk & Pentland's
+    per-class distance; core.eigenspace.reconstruction_distance). The in-space distance
+    measures a face's spread along the directions its own class varies most, so on
+    held-out subjects it ranks the poses wrongly; the trained default is "residual"
+    (docs/HEAD_METHODS.md).
     """
 
     crop_size: int
     k: int
     face: Eigenspace | None = None
     vertical: tuple[Eigenspace, ...] = ()
+    vertical_distance: str = "in_space"
+
+    def __post_init__(self) -> None:
+        if self.vertical_distance not in VERTICAL_DISTANCES:
+            raise ValueError(f"HeadFeatureModel.vertical_distance = {self.vertical_distance!r}: must be one of {', '.join(VERTICAL_DISTANCES)}")
 
 
 def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray:
@@ -103,8 +117,9 @@ def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray
     out[1] = intercept
     out[2] = slope
     if len(model.vertical) == len(VERTICAL_POSES):
+        dist = class_distance if model.vertical_distance == "in_space" else reconstruction_distance
         for i, space in enumerate(model.vertical):
-            out[3 + i] = class_distance(img, space)
+            out[3 + i] = dist(img, space)
     if model.face is not None:
         out[6] = reconstruction_distance(img, model.face)
     return out

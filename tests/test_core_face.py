@@ -38,10 +38,21 @@ def draw_head(yaw: float = 0.0, pitch: float = 0.0, skin: tuple[int, int, int] =
         cv2.ellipse(img, (ex, int(cy - 0.12 * b + dy)), (max(3, a // 7), max(2, a // 14)), 0, 0, 360, eye, -1)
     cv2.ellipse(img, (int(cx + 1.3 * dx), int(cy + 0.15 * b + dy)), (a // 10, b // 7), 0, 0, 360, tuple(int(v) for v in sk * 0.7), -1)
     cv2.ellipse(img, (int(cx + dx), int(cy + 0.5 * b + dy)), (a // 3, a // 12), 0, 0, 360, (60, 60, 150), -1)
-    rng = np.random.default_rng(seed)
     img = cv2.GaussianBlur(img, (5, 5), 1.2)
-    noise = rng.normal(0, 3, img.shape)
-    return np.clip(img + noise, 0, 255).astype(np.uint8)
+    return _add_noise(img, seed)
+
+
+_NOISE: dict[tuple[int, ...], np.ndarray] = {}
+
+
+def _add_noise(img: np.ndarray, seed: int) -> np.ndarray:
+    """Add +-3 grey-level sensor noise from a cached tile, shifted by the seed (fast)."""
+    tile = _NOISE.get(img.shape)
+    if tile is None:
+        tile = np.random.default_rng(0).integers(-3, 4, img.shape).astype(np.int16)
+        _NOISE[img.shape] = tile
+    shifted = np.roll(tile, (seed * 7919) % img.shape[0], axis=0)
+    return np.clip(img.astype(np.int16) + shifted, 0, 255).astype(np.uint8)
 
 
 def test_face_found_on_drawn_frame_and_box_covers_head() -> None:

@@ -37,13 +37,41 @@ def fit_eigenspace(images: np.ndarray, n_components: int, max_images: int = 600,
     return Eigenspace(psi.astype(np.float32), np.ascontiguousarray(v.T, dtype=np.float32))
 
 
-def face_threshold(crops: np.ndarray, space: Eigenspace, quantile: float = 0.995, margin: float = 1.15) -> float:
+def face_threshold(crops: np.ndarray, space: Eigenspace | None = None, quantile: float = 0.995, margin: float = 1.15,
+                   distances: np.ndarray | None = None) -> float:
     """The eigenface acceptance threshold lambda_d (3.2.3.3) learned from training faces.
 
-    A high quantile of the training faces' reconstruction distances (eq 3-16) times a
-    margin, instead of the thesis's fixed 1.85 (whose scale depended on its images).
+    A high quantile of the faces' reconstruction distances (eq 3-16; pass the
+    leave-subject-out ``distances`` of :func:`held_out_distances`, or a space to measure
+    the crops in) times a margin, instead of the thesis's fixed 1.85.
     """
-    d = np.array([reconstruction_distance(c, space) for c in crops])
+    if distances is None:
+        if space is None:
+            raise ValueError("face_threshold: give the eigenspace or the distances")
+        distances = np.array([reconstruction_distance(c, space) for c in crops])
+    d = np.asarray(distances, dtype=np.float64)
     if len(d) == 0:
         raise ValueError("face_threshold: no training faces")
     return float(np.quantile(d, quantile) * margin)
+
+
+def held_out_distances(crops: np.ndarray, subjects: list[str], n_components: int, max_images: int = 600, seed: int = 0, max_folds: int = 8) -> np.ndarray:
+    """Reconstruction distances (eq 3-16) of each subject's faces in an eigenspace fitted without them.
+
+    In-sample distances are biased low (the eigenfaces fit the training faces); the
+    threshold for new users is learned from these leave-subject-out distances. With one
+    subject, the in-sample distances are returned.
+    """
+    x = np.asarray(crops, dtype=np.float32).reshape(len(crops), -1)
+    subs = np.asarray(subjects)
+    uniq = sorted(set(subjects))
+    if len(uniq) < 2:
+        space = fit_eigenspace(x, n_components, max_images, seed)
+        return np.array([reconstruction_distance(c, space) for c in x])
+    folds = [uniq[i::max_folds] for i in range(min(max_folds, len(uniq)))]
+    out = []
+    for held in folds:
+        test = np.isin(subs, held)
+        space = fit_eigenspace(x[~test], n_components, max_images, seed)
+        out.extend(reconstruction_distance(c, space) for c in x[test])
+    return np.array(out)

@@ -38,7 +38,7 @@ from wheelintent.core.decision import (
     vertical_scores,
 )
 from wheelintent.core.eigenspace import Eigenspace, reconstruction_distance
-from wheelintent.core.face import HeadObservation, HeadParams, TrackState, observe_head
+from wheelintent.core.face import HeadObservation, HeadParams, TrackState, cut_crop, observe_head
 from wheelintent.core.features import (
     FEATURE_INDEX,
     HEAD_FEATURE_NAMES,
@@ -50,7 +50,7 @@ from wheelintent.core.features import (
 from wheelintent.core.intents import ROTATION_GROUPS
 from wheelintent.core.skin import SkinModel, default_skin_model
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
-from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace
+from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
 from wheelintent.training.methods import PoseSample, WindowSample
 
 STATE_FORMAT = "wheelintent.head_state/1"
@@ -122,6 +122,21 @@ def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) ->
     return [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
 
 
+def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, size: int) -> list[np.ndarray]:
+    """Crops the size of the face box from the four corners of the frame that miss the face (negatives)."""
+    if box is None:
+        return []
+    H, W = image.shape[:2]
+    x, y, w, h = box
+    out = []
+    for cx, cy in ((0, 0), (W - w, 0), (0, H - h), (W - w, H - h)):
+        if cx + w <= x or cx >= x + w or cy + h <= y or cy >= y + h:
+            c = cut_crop(image, (cx, cy, w, h), size)
+            if c is not None:
+                out.append(c)
+    return out
+
+
 def _stats(values: Sequence[float]) -> tuple[float, float]:
     v = np.asarray(values, dtype=np.float64)
     return float(v.mean()), float(max(v.std(ddof=1) if len(v) > 1 else 0.0, 1e-6))
@@ -139,6 +154,7 @@ class HeadRecogniser:
         localise: str = "auto",
         n_face_components: int = 15,
         n_vertical_components: int = 10,
+        vertical_distance: str = "residual",
         verify_face: bool = True,
         face_quantile: float = 0.995,
         face_margin: float = 1.15,
@@ -160,6 +176,7 @@ class HeadRecogniser:
         self.localise = localise
         self.n_face_components = n_face_components
         self.n_vertical_components = n_vertical_components
+        self.vertical_distance = vertical_distance
         self.verify_face = verify_face
         self.face_quantile = face_quantile
         self.face_margin = face_margin
@@ -280,6 +297,7 @@ class HeadRecogniser:
         # pass 1: localise the pose frames (or the ends of windows) without verification
         pose_crops: dict[str, list[np.ndarray]] = {}
         pose_subjects: dict[str, list[str]] = {}
+        neg_crops: list[np.ndarray] = []
         n_lost = 0
         subjects: set[str] = set()
         for ps in _progress(poses, len(poses), "pose frames", self.progress):
@@ -288,6 +306,8 @@ class HeadRecogniser:
             if o.ok:
                 pose_crops.setdefault(ps.pose, []).append(o.crop)
                 pose_subjects.setdefault(ps.pose, []).append(ps.subject)
+                if len(neg_crops) < 200:
+                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size))
             else:
                 n_lost += 1
         if not pose_crops and len(windows):
@@ -297,6 +317,9 @@ class HeadRecogniser:
                 for o, pose in ((obs[0], start), (obs[-1], end)):
                     if o.ok:
                         pose_crops.setdefault(pose, []).append(o.crop)
+                        pose_subjects.setdefault(pose, []).append(ws.subject)
+                        if len(neg_crops) < 200:
+                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size))
         if not pose_crops:
             raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
         all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
@@ -304,10 +327,20 @@ class HeadRecogniser:
         vertical: tuple[Eigenspace, ...] = ()
         if all(p in pose_crops and len(pose_crops[p]) >= 2 for p in VERTICAL_POSES):
             vertical = tuple(fit_eigenspace(np.stack(pose_crops[p]), self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES)
-        self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical)
+        self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical, self.vertical_distance)
         threshold = None
+        self.face_report_: dict[str, Any] = {}
         if self.verify_face and localise == "skin":
-            threshold = face_threshold(all_crops, face_space, self.face_quantile, self.face_margin)
+            subs = [s for p in pose_crops for s in pose_subjects[p]]
+            held = held_out_distances(all_crops, subs, self.n_face_components, self.max_eigen_images, self.seed)
+            threshold = face_threshold(all_crops, quantile=self.face_quantile, margin=self.face_margin, distances=held)
+            neg = np.array([reconstruction_distance(c, face_space) for c in neg_crops])
+            self.face_report_ = {
+                "held_out_face_distance_q50_q99": [float(np.quantile(held, 0.5)), float(np.quantile(held, 0.99))],
+                "threshold": threshold,
+                "background_crops": len(neg),
+                "background_rejected": float(np.mean(neg >= threshold)) if len(neg) else None,
+            }
         self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, face_threshold=threshold)
 
         # per-frame features of the pose crops -> single-frame rules
@@ -323,8 +356,12 @@ class HeadRecogniser:
                         "feature": feat, "kind": kind, "classes": rot_poses,
                         "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats]}
         if vertical:
-            dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
-            own = np.concatenate([pose_feats[p][:, dcols].min(axis=1) for p in VERTICAL_POSES])
+            # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones are biased low)
+            if self.vertical_distance == "residual":
+                own = np.concatenate([held_out_distances(np.stack(pose_crops[p]), pose_subjects.get(p, ["?"] * len(pose_crops[p])),
+                                                         self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES])
+            else:
+                own = np.concatenate([pose_feats[p][:, FEATURE_INDEX[f"d_{p}"]] for p in VERTICAL_POSES])
             rules["vertical_pose"]["pca"] = {"lambda": float(np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin)}
 
         # pass 2: windows -> per-frame features with tracking and verification -> window rules
@@ -356,6 +393,7 @@ class HeadRecogniser:
             "pose_frames_lost": n_lost,
             "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": n_bad_windows},
             "skin": getattr(self, "skin_report_", {}),
+            "face": self.face_report_,
         }
         return self
 
@@ -432,13 +470,13 @@ class HeadRecogniser:
         return out
 
     # ------------------------------------------------------------------ applying
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "rules_"):
+    def _check_fitted(self, localisation_only: bool = False) -> None:
+        if not hasattr(self, "feature_model_") or not (localisation_only or hasattr(self, "rules_")):
             raise RuntimeError("HeadRecogniser is not fitted: call fit() or load() first")
 
     def observe(self, image: np.ndarray, track: TrackState | None = None) -> tuple[HeadObservation, TrackState]:
         """Localise (track) the face in one frame with the learned skin model and eigenface check."""
-        self._check_fitted()
+        self._check_fitted(localisation_only=True)
         dist = self._face_distance if self.head_params_.face_threshold is not None else None
         return observe_head(image, self.head_params_, track, dist, self.skin_)
 
@@ -539,6 +577,7 @@ class HeadRecogniser:
             "vertical_poses": list(VERTICAL_POSES),
             "crop_size": fm.crop_size,
             "k": fm.k,
+            "vertical_distance": fm.vertical_distance,
             "crop_normalisation": "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance",
             "skin": self.skin_.to_dict(),
             "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
@@ -574,7 +613,8 @@ class HeadRecogniser:
 
         face = Eigenspace(get("face_mean"), get("face_basis")) if "face_mean" in state["arrays"] else None
         vertical = tuple(Eigenspace(get(f"vertical_{p}_mean"), get(f"vertical_{p}_basis")) for p in VERTICAL_POSES) if f"vertical_{VERTICAL_POSES[0]}_mean" in state["arrays"] else ()
-        rec.feature_model_ = HeadFeatureModel(int(state["crop_size"]), int(state["k"]), face, vertical)
+        rec.feature_model_ = HeadFeatureModel(int(state["crop_size"]), int(state["k"]), face, vertical,
+                                              str(state.get("vertical_distance", "in_space")))
         rec.head_params_ = HeadParams.from_dict(state["head_params"])
         rec.skin_ = SkinModel.from_dict(state["skin"])
         rec.skin_models_ = {n: SkinModel.from_dict(m) for n, m in state.get("skin_models", {}).items()}
