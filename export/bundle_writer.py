@@ -48,6 +48,7 @@ DEFAULT_POLICY: dict[str, Any] = {
     "confirm_windows": 2,
     "frame_timeout_s": 0.5,
     "neutral_seconds": 2.0,
+    "refractory_windows": 9,
 }
 
 _ONNX_DTYPES = {1: "float32", 11: "float64", 7: "int64", 6: "int32", 2: "uint8", 9: "bool", 8: "string"}
@@ -179,9 +180,10 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
                           f"params.crop_size {state.params.crop_size}")
     if state.params.face_threshold is not None and state.features.face is None:
         raise ExportError("params.face_threshold is set but the state has no face eigenspace")
+    vkind = getattr(state.features, "vertical_distance", "in_space")
     built: list[tuple[str, str, onnx.ModelProto, str]] = [
         ("head_features", "frame_features", graphs.head_features_graph(state.features),
-         "core.features.head_frame_features"),
+         f"core.features.head_frame_features (vertical_distance={vkind})"),
     ]
     if state.features.face is not None:
         built.append(("face_distance", "face_distance",

@@ -5,8 +5,9 @@ Each builder returns an ``onnx.ModelProto`` whose inputs and outputs are named a
 1:1 transcriptions of ``wheelintent.core``:
 
 - :func:`head_features_graph`: ``core.features.head_frame_features`` (symmetry curve eq 3-17,
-  COG eq 3-18, least-squares line eq 3-19/3-20, pose-class distances eq 3-35,
-  reconstruction distance eq 3-16), crop (S, S) float32 -> features (7,) float32.
+  COG eq 3-18, least-squares line eq 3-19/3-20, pose-class distances eq 3-35 in either of
+  the model's ``vertical_distance`` kinds, reconstruction distance eq 3-16),
+  crop (S, S) float32 -> features (7,) float32.
 - :func:`face_distance_graph`: ``core.eigenspace.reconstruction_distance`` on one crop,
   the eigenface check that ``core.face.observe_head`` calls per candidate box.
 - :func:`template_match_graph`: best normalised cross-correlation (eq 3-45/3-46,
@@ -143,14 +144,23 @@ def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
     nan = [np.nan]
     parts = [cog, intercept, slope]
     if len(model.vertical) == 3:
-        parts += [_class_distance(b, flat, sp) for sp in model.vertical]
+        # d_m: eq 3-35 as printed ("in_space") or the distance from pose m's space ("residual")
+        kind = getattr(model, "vertical_distance", "in_space")
+        if kind == "in_space":
+            parts += [_class_distance(b, flat, sp) for sp in model.vertical]
+        elif kind == "residual":
+            parts += [_reconstruction_distance(b, flat, sp) for sp in model.vertical]
+        else:
+            raise ValueError(f"head_features_graph: unknown vertical_distance {kind!r}")
     else:
         parts += [b.const(nan, "nan")] * 3
     parts.append(_reconstruction_distance(b, flat, model.face) if model.face is not None
                  else b.const(nan, "nan"))
     b.op("Concat", *parts, axis=0, out="features")
+    kind = getattr(model, "vertical_distance", "in_space")
     return b.model([_tensor("crop", [s, s])], [_tensor("features", [len(HEAD_FEATURE_NAMES)])],
-                   doc="core.features.head_frame_features: " + ", ".join(HEAD_FEATURE_NAMES))
+                   doc=f"core.features.head_frame_features (vertical_distance={kind}): "
+                       + ", ".join(HEAD_FEATURE_NAMES))
 
 
 def face_distance_graph(space: Eigenspace, crop_size: int) -> onnx.ModelProto:

@@ -21,7 +21,7 @@ def _space(rng: np.random.Generator, dim: int, n: int, mean: np.ndarray) -> Eige
 
 
 def handmade_head_state(crop_size: int = 32, seed: int = 0, *, face_threshold: float | None = 10.0,
-                        vertical: bool = True) -> HeadState:
+                        vertical: bool = True, n_face: int = 8, n_vertical: int = 6) -> HeadState:
     """A complete, deterministic HeadState with random eigenspaces (see module docstring)."""
     rng = np.random.default_rng(seed)
     s = crop_size
@@ -30,8 +30,8 @@ def handmade_head_state(crop_size: int = 32, seed: int = 0, *, face_threshold: f
     base = np.exp(-((xx - 0.5) ** 2 + (yy - 0.5) ** 2) / 0.08).reshape(-1)
     base = (base - base.mean()) / base.std()
     k = scaled_k(s)
-    face = _space(rng, d, 8, base)
-    spaces = tuple(_space(rng, d, 6, base + 0.1 * rng.normal(size=d)) for _ in range(3)) if vertical else ()
+    face = _space(rng, d, n_face, base)
+    spaces = tuple(_space(rng, d, n_vertical, base + 0.1 * rng.normal(size=d)) for _ in range(3)) if vertical else ()
     u = curve_positions(s, k)
     rules = {
         "rotation": {"feature": "cog", "kind": "deadband", "tendency": "robust", "deadband": 0.02,

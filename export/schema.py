@@ -147,6 +147,7 @@ BUNDLE_SCHEMA: dict = {
                 "confirm_windows": {"type": "integer", "minimum": 1},
                 "frame_timeout_s": {"type": "number", "exclusiveMinimum": 0},
                 "neutral_seconds": {"type": "number", "minimum": 0},
+                "refractory_windows": {"type": "integer", "minimum": 0},
             },
         },
         "provenance": {

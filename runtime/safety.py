@@ -9,7 +9,11 @@ Policy (from the bundle's ``policy``, docs/BUNDLE.md):
   ``on_low_confidence``;
 - an intent (any motion class but "centre") becomes a command only after
   ``confirm_windows`` consecutive windows agree on it; it fires once per run of agreeing
-  windows (edge-triggered), so one head turn is one command;
+  windows (edge-triggered), so one head turn is one command; after a command fires, the
+  next ``refractory_windows`` windows (default: the window length - 1, i.e. until no window
+  shares a frame with the one that fired) fire nothing, because the overlapping windows
+  sliding over one motion see it as its neighbouring classes too (centre->right, then
+  right->centre as the window leaves it);
 - "centre" (a still head) fires nothing.
 
 Actions: ``"drive"`` (send the confirmed intent), ``"none"`` (safe, nothing new to send),
@@ -37,11 +41,14 @@ class Policy:
     confirm_windows: int = 2
     frame_timeout_s: float = 0.5
     neutral_seconds: float = 2.0
+    refractory_windows: int = 9
 
     def __post_init__(self) -> None:
         for name in ("on_no_observation", "on_low_confidence"):
             if getattr(self, name) not in ("stop", "hold"):
                 raise ValueError(f"policy.{name} = {getattr(self, name)!r}: must be 'stop' or 'hold'")
+        if self.refractory_windows < 0:
+            raise ValueError(f"policy.refractory_windows = {self.refractory_windows}: must be >= 0")
         if self.confirm_windows < 1:
             raise ValueError(f"policy.confirm_windows = {self.confirm_windows}: must be >= 1")
         if self.frame_timeout_s <= 0:
@@ -79,6 +86,7 @@ class SafetyGate:
         self.commands = commands
         self._class: str | None = None
         self._streak = 0
+        self._since_fire: int | None = None
 
     def reset(self) -> None:
         """Forget the confirmation streak (after a stall, a recentre or an unsafe window)."""
@@ -89,6 +97,10 @@ class SafetyGate:
              confidence: float = 0.0) -> Command:
         """The command for one window: ``valid`` and ``reason`` from the window, the raw decision after."""
         p = self.policy
+        if self._since_fire is not None:
+            self._since_fire += 1
+            if self._since_fire > p.refractory_windows:
+                self._since_fire = None
         if not valid:
             self.reset()
             return Command(p.on_no_observation, reason or "no_observation")
@@ -105,6 +117,10 @@ class SafetyGate:
             self.reset()
             return Command("stop", f"no command for motion class {motion_class!r}", motion_class,
                            confidence=confidence)
+        if self._since_fire is not None:
+            self.reset()
+            return Command("none", f"refractory {self._since_fire}/{p.refractory_windows}", motion_class,
+                           confidence=confidence)
         self._streak = self._streak + 1 if motion_class == self._class else 1
         self._class = motion_class
         n = p.confirm_windows
@@ -115,6 +131,7 @@ class SafetyGate:
             return Command("none", "already_fired", motion_class, confidence=confidence,
                            streak=self._streak)
         cmd = self.commands[motion_class]
+        self._since_fire = 0
         return Command("drive", "confirmed", motion_class, cmd["direction"], cmd["speed"],
                        confidence, self._streak)
 

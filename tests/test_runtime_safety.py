@@ -99,3 +99,15 @@ def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
         assert event.wait(1.0) and len(fired) == 2
     finally:
         dog.close()
+
+
+def test_refractory_after_a_fire_then_fires_again() -> None:
+    g = gate(confirm_windows=1, refractory_windows=3)
+    got = [g.step(True, "r", cls, 0.9).action
+           for cls in ["centre_to_right", "right_to_centre", "right_to_centre", "right_to_centre",
+                       "right_to_centre", "centre_to_left"]]
+    assert got == ["drive", "none", "none", "none", "drive", "none"]
+    # an unsafe window during the refractory period still stops at once
+    g = gate(confirm_windows=1, refractory_windows=5)
+    g.step(True, "r", "centre_to_right", 0.9)
+    assert g.step(False, "lost").action == "stop"
