@@ -26,20 +26,17 @@ def cobs_encode(data: bytes) -> bytes:
 
 def cobs_decode(encoded: bytes) -> bytes:
     """Decode one COBS block sequence (without its 0x00 delimiter); raise CobsError if malformed."""
+    if 0 in encoded:
+        raise CobsError(f"zero byte inside a COBS frame at offset {encoded.index(0)}")
     out = bytearray()
     i = 0
     n = len(encoded)
     while i < n:
         code = encoded[i]
-        if code == 0:
-            raise CobsError(f"zero byte inside a COBS frame at offset {i}")
         end = i + code
         if end > n:
             raise CobsError(f"COBS block at offset {i} runs {end - n} byte(s) past the end")
-        block = encoded[i + 1 : end]
-        if 0 in block:
-            raise CobsError("zero byte inside a COBS block")
-        out += block
+        out += encoded[i + 1 : end]
         i = end
         if code != 0xFF and i < n:
             out.append(0)

@@ -47,7 +47,7 @@ class DropReason(str, Enum):
     PAYLOAD = "payload"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Frame:
     """A frame that passed every receiver check."""
 
@@ -57,7 +57,7 @@ class Frame:
     crc: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class BadFrame:
     """A dropped frame: the reason, a human detail, and the header when the CRC vouched for it."""
 
@@ -141,59 +141,93 @@ def _exact(payload: bytes, size: int, name: str) -> None:
         raise PayloadError(f"{name} payload is {len(payload)} bytes, must be {size}")
 
 
+_DIRECTIONS = tuple(Direction)
+_SPEEDS = tuple(Speed)
+_STATES = tuple(McuState)
+_PRINTABLE = bytes(range(0x20, 0x7F))
+
+
+def _d_intent(payload: bytes) -> Message:
+    if not 8 <= len(payload) <= 8 + MAX_MOTION_CLASS:
+        raise PayloadError(f"INTENT payload is {len(payload)} bytes, must be 8..{8 + MAX_MOTION_CLASS}")
+    direction, speed, conf, ts = _INTENT.unpack_from(payload)
+    if direction > 2:
+        raise PayloadError(f"INTENT direction {direction} is not 0..2")
+    if speed > 2:
+        raise PayloadError(f"INTENT speed {speed} is not 0..2")
+    if conf > 10000:
+        raise PayloadError(f"INTENT confidence_e4 {conf} is above 10000")
+    cls = payload[8:]
+    if cls.translate(None, _PRINTABLE):
+        raise PayloadError("INTENT motion_class is not printable ASCII")
+    return Intent(_DIRECTIONS[direction], _SPEEDS[speed], conf, ts, cls.decode("ascii"))
+
+
+def _d_heartbeat(payload: bytes) -> Message:
+    _exact(payload, _HEARTBEAT.size, "HEARTBEAT")
+    flags, cfps, ts = _HEARTBEAT.unpack(payload)
+    if flags & 0xFE:
+        raise PayloadError(f"HEARTBEAT flags 0x{flags:02x} has reserved bits set")
+    return Heartbeat(flags == 1, cfps, ts)
+
+
+def _d_stop(payload: bytes) -> Message:
+    return Stop(payload.decode("utf-8", "replace"))
+
+
+def _d_status(payload: bytes) -> Message:
+    _exact(payload, _STATUS.size, "STATUS")
+    values = _STATUS.unpack(payload)
+    if values[0] > 3:
+        raise PayloadError(f"STATUS state {values[0]} is not 0..3")
+    return Status(_STATES[values[0]], *values[1:])
+
+
+def _d_ack(payload: bytes) -> Message:
+    _exact(payload, _ACK.size, "ACK")
+    return Ack(*_ACK.unpack(payload))
+
+
+def _d_nack(payload: bytes) -> Message:
+    _exact(payload, _NACK.size, "NACK")
+    seq, typ, reason = _NACK.unpack(payload)
+    if reason not in NackReason._value2member_map_:
+        raise PayloadError(f"NACK reason {reason} is unknown")
+    return Nack(seq, typ, NackReason(reason))
+
+
+def _d_config(payload: bytes) -> Message:
+    _exact(payload, _CONFIG.size, "CONFIG")
+    cfg = Config(*_CONFIG.unpack(payload))
+    problems = cfg.problems()
+    if problems:
+        raise PayloadError("CONFIG " + "; ".join(problems))
+    return cfg
+
+
+def _d_hello(payload: bytes) -> Message:
+    _exact(payload, _HELLO.size, "HELLO")
+    return Hello(*_HELLO.unpack(payload))
+
+
+def _d_caps(payload: bytes) -> Message:
+    _exact(payload, _CAPS.size, "CAPS")
+    return Caps(*_CAPS.unpack(payload))
+
+
+_DECODERS = {
+    int(MsgType.INTENT): _d_intent, int(MsgType.HEARTBEAT): _d_heartbeat, int(MsgType.STOP): _d_stop,
+    int(MsgType.STATUS): _d_status, int(MsgType.ACK): _d_ack, int(MsgType.NACK): _d_nack,
+    int(MsgType.CONFIG): _d_config, int(MsgType.HELLO): _d_hello, int(MsgType.CAPS): _d_caps,
+}
+
+
 def decode_payload(msg_type: int, payload: bytes) -> Message:
     """The message of type ``msg_type`` in ``payload``; raise PayloadError if size or a field is wrong."""
-    if msg_type == MsgType.INTENT:
-        if not 8 <= len(payload) <= 8 + MAX_MOTION_CLASS:
-            raise PayloadError(f"INTENT payload is {len(payload)} bytes, must be 8..{8 + MAX_MOTION_CLASS}")
-        direction, speed, conf, ts = _INTENT.unpack_from(payload)
-        if direction > 2:
-            raise PayloadError(f"INTENT direction {direction} is not 0..2")
-        if speed > 2:
-            raise PayloadError(f"INTENT speed {speed} is not 0..2")
-        if conf > 10000:
-            raise PayloadError(f"INTENT confidence_e4 {conf} is above 10000")
-        cls = payload[8:]
-        if any(b < 0x20 or b > 0x7E for b in cls):
-            raise PayloadError("INTENT motion_class is not printable ASCII")
-        return Intent(Direction(direction), Speed(speed), conf, ts, cls.decode("ascii"))
-    if msg_type == MsgType.HEARTBEAT:
-        _exact(payload, _HEARTBEAT.size, "HEARTBEAT")
-        flags, cfps, ts = _HEARTBEAT.unpack(payload)
-        if flags & 0xFE:
-            raise PayloadError(f"HEARTBEAT flags 0x{flags:02x} has reserved bits set")
-        return Heartbeat(bool(flags & 1), cfps, ts)
-    if msg_type == MsgType.STOP:
-        return Stop(payload.decode("utf-8", "replace"))
-    if msg_type == MsgType.STATUS:
-        _exact(payload, _STATUS.size, "STATUS")
-        values = _STATUS.unpack(payload)
-        if values[0] > 3:
-            raise PayloadError(f"STATUS state {values[0]} is not 0..3")
-        return Status(McuState(values[0]), *values[1:])
-    if msg_type == MsgType.ACK:
-        _exact(payload, _ACK.size, "ACK")
-        return Ack(*_ACK.unpack(payload))
-    if msg_type == MsgType.NACK:
-        _exact(payload, _NACK.size, "NACK")
-        seq, typ, reason = _NACK.unpack(payload)
-        if reason not in NackReason._value2member_map_:
-            raise PayloadError(f"NACK reason {reason} is unknown")
-        return Nack(seq, typ, NackReason(reason))
-    if msg_type == MsgType.CONFIG:
-        _exact(payload, _CONFIG.size, "CONFIG")
-        cfg = Config(*_CONFIG.unpack(payload))
-        problems = cfg.problems()
-        if problems:
-            raise PayloadError("CONFIG " + "; ".join(problems))
-        return cfg
-    if msg_type == MsgType.HELLO:
-        _exact(payload, _HELLO.size, "HELLO")
-        return Hello(*_HELLO.unpack(payload))
-    if msg_type == MsgType.CAPS:
-        _exact(payload, _CAPS.size, "CAPS")
-        return Caps(*_CAPS.unpack(payload))
-    raise PayloadError(f"unknown message type 0x{msg_type:02x}")
+    decoder = _DECODERS.get(msg_type)
+    if decoder is None:
+        raise PayloadError(f"unknown message type 0x{msg_type:02x}")
+    return decoder(payload)
 
 
 def encode_frame(msg: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes:

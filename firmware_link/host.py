@@ -362,7 +362,18 @@ class HostLink:
     def _try_reconnect(self) -> None:
         caps = self._caps
         if caps is not None and caps.hello_seq == self._last_hello_seq:
-            self._accept_caps(caps)
+            wanted = self._config
+            self._accept_caps(caps)  # the MCU is back on its default CONFIG
+            if self._up and wanted != self._config:
+                # re-apply the limits this host had set (e.g. a lower top speed) before driving
+                reply = self._command(wanted)
+                if isinstance(reply, Ack):
+                    self._config = wanted
+                else:
+                    self._config = wanted  # keep wanting it on the next attempt
+                    self._mark_down("could not re-apply CONFIG after reconnecting")
+                    self._caps = None
+                    return
             if self._up:
                 self.stats["reconnects"] += 1
                 return

@@ -121,6 +121,8 @@ class McuSim:
         self.tx_seq = 0
         self.tx_errors = 0
         self.on_frame: Callable[[float, Frame | BadFrame], None] | None = None
+        self.speed = 0.0      # actual speed, per-mille of full speed
+        self.steering = 0.0   # actual steering, -1000 (full left) .. +1000 (full right)
         self._reset_session(session=False)
         self._last_step: float | None = None
         self._last_status = -1e9
@@ -133,8 +135,6 @@ class McuSim:
         self.version = version
         self.config = self.defaults
         self.level = 0
-        self.speed = getattr(self, "speed", 0.0)
-        self.steering = getattr(self, "steering", 0.0)
         self.steer_target = 0.0
         self.steer_until = 0.0
         self.stopping = self.speed > 0

@@ -81,7 +81,7 @@ class Capability(IntFlag):
 ALL_CAPABILITIES = int(Capability.CONFIG | Capability.STATUS | Capability.TRACKING_HEARTBEAT)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Hello:
     TYPE: ClassVar[MsgType] = MsgType.HELLO
     min_version: int = PROTOCOL_VERSION
@@ -90,7 +90,7 @@ class Hello:
     host_time_ms: int = 0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Heartbeat:
     TYPE: ClassVar[MsgType] = MsgType.HEARTBEAT
     tracking: bool
@@ -98,7 +98,7 @@ class Heartbeat:
     host_time_ms: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Intent:
     TYPE: ClassVar[MsgType] = MsgType.INTENT
     direction: Direction
@@ -108,7 +108,7 @@ class Intent:
     motion_class: str = ""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Stop:
     TYPE: ClassVar[MsgType] = MsgType.STOP
     reason: str = ""
@@ -130,7 +130,7 @@ CONFIG_FIELDS: tuple[tuple[str, str, int, int, int], ...] = (
 )
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Config:
     TYPE: ClassVar[MsgType] = MsgType.CONFIG
     max_level: int = 5
@@ -160,7 +160,7 @@ class Config:
 CONFIG_NAMES = tuple(f.name for f in fields(Config))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Caps:
     TYPE: ClassVar[MsgType] = MsgType.CAPS
     hello_seq: int
@@ -173,14 +173,14 @@ class Caps:
     firmware: int = 1
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Ack:
     TYPE: ClassVar[MsgType] = MsgType.ACK
     acked_seq: int
     acked_type: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Nack:
     TYPE: ClassVar[MsgType] = MsgType.NACK
     acked_seq: int
@@ -188,7 +188,7 @@ class Nack:
     reason: NackReason
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Status:
     TYPE: ClassVar[MsgType] = MsgType.STATUS
     state: McuState

@@ -56,7 +56,7 @@ def message_from_fields(type_name: str, values: dict[str, Any]) -> Message:
     kwargs: dict[str, Any] = {}
     for f in fields(cls):
         value = values[f.name]
-        if f.name in _ENUM_FIELDS and isinstance(value, str) and not (cls is Stop):
+        if f.name in _ENUM_FIELDS and isinstance(value, str) and cls is not Stop:
             value = _ENUM_FIELDS[f.name][value.upper()]
         if f.name == "tracking":
             value = bool(value)

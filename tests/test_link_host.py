@@ -203,6 +203,17 @@ def test_mcu_reset_is_detected_by_nack_not_ready_and_the_link_reconnects(vline):
         assert vline.sim.session
 
 
+def test_reconnect_re_applies_the_hosts_config_before_driving(vline):
+    with HostLink.open(vline.url, **FAST) as link:
+        assert link.send_config(max_speed_pm=300, max_level=3)
+        with vline.sim._lock:
+            vline.sim._reset_session(session=False)  # reboot: the MCU is back on full-speed defaults
+        assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
+        assert wait_for(lambda: (link.heartbeat(True, 30), link.is_up)[1], timeout=3.0, step=0.02)
+        assert vline.sim.config.max_speed_pm == 300 and vline.sim.config.max_level == 3
+        assert link.config == vline.sim.config
+
+
 def test_silence_from_the_mcu_marks_the_link_down(vline):
     link = HostLink.open(vline.url, silence_timeout=0.4, **FAST)
     try:

@@ -228,6 +228,19 @@ def test_stop_is_accepted_and_stops_from_every_state(rig, state):
     assert rig.sim.state in (McuState.IDLE, McuState.NO_SESSION)
 
 
+def test_a_new_hello_while_driving_stops_the_chair(rig):
+    rig.hello()
+    rig.heartbeat()
+    rig.advance(0.03)
+    assert isinstance(rig.intent(speed=Speed.FASTER), Ack)
+    rig.drive(0.5)
+    assert rig.sim.speed > 0
+    rig.hello()
+    assert rig.sim.level == 0 and rig.sim.stopping
+    rig.drive(0.5)
+    assert rig.sim.speed == 0 and rig.sim.state is McuState.IDLE
+
+
 def test_watchdog_stops_within_its_deadline_and_never_resumes_alone(rig):
     rig.hello()
     rig.heartbeat()
