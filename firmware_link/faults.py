@@ -214,3 +214,32 @@ def new_line(name: str | None = None) -> Line:
 
 
 _NAMES = itertools.count(1)
+
+
+class FaultyPort:
+    """A pyserial-compatible wrapper that applies a :class:`FaultModel` to what is written.
+
+    For ports you cannot replace by a :class:`Line` (a pty, a real UART). Drops, corruption,
+    noise, duplicates and truncation apply at once; delay, jitter and reorder need the
+    :class:`Line` (the wrapper has no clock of its own) and are ignored here.
+    """
+
+    def __init__(self, inner: Any, model: FaultModel) -> None:
+        self.inner = inner
+        self.model = model
+
+    def write(self, data: bytes) -> int:
+        """Write ``data`` as the fault model lets it through; reports the full length written."""
+        for _release, chunk in self.model.apply(bytes(data), 0.0):
+            if chunk:
+                self.inner.write(chunk)
+        return len(data)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in ("inner", "model"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.inner, name, value)

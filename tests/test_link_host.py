@@ -10,7 +10,7 @@ import pytest
 
 from wheelintent.firmware_link import HostLink, LinkError, McuSim, PtyPort, new_line
 from wheelintent.firmware_link.codec import FrameDecoder
-from wheelintent.firmware_link.faults import FaultModel
+from wheelintent.firmware_link.faults import FaultModel, FaultyPort
 from wheelintent.firmware_link.messages import (
     Ack,
     Config,
@@ -35,7 +35,8 @@ def wait_for(predicate, timeout=2.0, step=0.005):
 
 
 class Transport:
-    """A started McuSim and the URL a host opens to reach it."""
+    """A started McuSim and the URL a host opens to reach it; ``set_mcu_faults`` spoils what the
+    MCU sends (a FaultyPort on the pty, the line's own fault model on a vline)."""
 
     def __init__(self, kind: str, **sim_kwargs) -> None:
         self.kind = kind
@@ -43,12 +44,19 @@ class Transport:
         self.pty = None
         if kind == "pty":
             self.pty = PtyPort()
-            self.sim = McuSim(self.pty, **sim_kwargs).start()
+            self.faulty = FaultyPort(self.pty, FaultModel(active=False))
+            self.sim = McuSim(self.faulty, **sim_kwargs).start()
             self.url = self.pty.slave_path
         else:
             self.line = new_line()
             self.sim = McuSim(self.line.port("b"), **sim_kwargs).start()
             self.url = f"vline://{self.line.name}?end=a"
+
+    def set_mcu_faults(self, model):
+        if self.line is not None:
+            self.line.set_faults("b", model)
+        else:
+            self.faulty.model = model or FaultModel(active=False)
 
     def close(self) -> None:
         self.sim.close()
@@ -144,36 +152,36 @@ class DropAcks(FaultModel):
         return [(now, data)]
 
 
-def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(vline):
-    with HostLink.open(vline.url, **FAST) as link:
+def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(transport):
+    with HostLink.open(transport.url, **FAST) as link:
         link.heartbeat(True, 30)
-        vline.line.set_faults("b", DropAcks(2))
+        transport.set_mcu_faults(DropAcks(2))
         t0 = time.perf_counter()
         assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
         took = time.perf_counter() - t0
         print(f"\nINTENT ACKed on the 3rd attempt after {took * 1000:.0f} ms (ack_timeout 100 ms)")
         assert link.stats["retries"] == 2
-        assert vline.sim.ignored["duplicate"] == 2
-        assert len(vline.applied(Intent)) == 1 and vline.sim.level == 1
+        assert transport.sim.ignored["duplicate"] == 2
+        assert len(transport.applied(Intent)) == 1 and transport.sim.level == 1
         assert 0.15 <= took < 1.0
 
 
-def test_config_is_retried_too_and_applies_only_once_acked(vline):
-    with HostLink.open(vline.url, **FAST) as link:
-        vline.line.set_faults("b", DropAcks(1, MsgType.CONFIG))
+def test_config_is_retried_too_and_applies_only_once_acked(transport):
+    with HostLink.open(transport.url, **FAST) as link:
+        transport.set_mcu_faults(DropAcks(1, MsgType.CONFIG))
         assert link.send_config(max_level=4)
-        assert link.stats["retries"] == 1 and len(vline.applied(Config)) == 1
-        vline.line.set_faults("b", DropAcks(10, MsgType.CONFIG))
+        assert link.stats["retries"] == 1 and len(transport.applied(Config)) == 1
+        transport.set_mcu_faults(DropAcks(10, MsgType.CONFIG))
         assert not link.send_config(max_level=2)
         assert link.config.max_level == 4  # the host does not believe an un-ACKed CONFIG
         assert not link.is_up
 
 
-def test_retries_exhausted_send_stop_mark_down_then_recover(vline):
-    with HostLink.open(vline.url, **FAST) as link:
+def test_retries_exhausted_send_stop_mark_down_then_recover(transport):
+    with HostLink.open(transport.url, **FAST) as link:
         link.heartbeat(True, 30)
         assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
-        vline.line.set_faults("b", FaultModel(drop=1.0))  # the MCU is heard no more
+        transport.set_mcu_faults(FaultModel(drop=1.0))  # the MCU is heard no more
         time.sleep(0.01)
         t0 = time.perf_counter()
         assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
@@ -181,14 +189,14 @@ def test_retries_exhausted_send_stop_mark_down_then_recover(vline):
         print(f"\nINTENT given up after {took * 1000:.0f} ms (4 attempts x 100 ms), link: {link.down_reason}")
         assert not link.is_up and "no ACK for INTENT after 4 attempt(s)" in link.down_reason
         assert 0.35 <= took < 2.0
-        assert wait_for(lambda: vline.applied(Stop) and vline.applied(Stop)[-1] == Stop("link down"))
-        assert vline.sim.level == 0
+        assert wait_for(lambda: transport.applied(Stop) and transport.applied(Stop)[-1] == Stop("link down"))
+        assert transport.sim.level == 0
         assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())  # refused, no wait
-        vline.line.set_faults("b", None)  # the line heals
+        transport.set_mcu_faults(None)  # the line heals
         t0 = time.monotonic()
         assert wait_for(lambda: (link.heartbeat(True, 30), link.is_up)[1], timeout=3.0, step=0.02)
         print(f"link back up {time.monotonic() - t0:.2f} s after the line healed")
-        assert link.stats["reconnects"] == 1 and vline.sim.level == 0
+        assert link.stats["reconnects"] == 1 and transport.sim.level == 0
         time.sleep(0.01)
         assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
 
