@@ -58,6 +58,7 @@ and no face is found again; the evaluator counts None as wrong.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -385,20 +386,21 @@ def observe_window(frames: Sequence[np.ndarray], tracker: JiaHuTracker) -> list[
     return [tracker.step(fr) for fr in frames]
 
 
-def original_intent(obs: Sequence[JiaHuObservation], task: str, threshold: float | None = None) -> str | None:
+def original_intent(obs: Sequence[JiaHuObservation], task: str, threshold: float | None = None,
+                    second_layer: str = "table_3_6") -> str | None:
     """Jia and Hu's decision from the LAST frame only: pose p -> centre_to_p, centre -> centre."""
     if not obs:
         raise ValueError("original_intent: empty window")
     last = obs[-1]
-    if not last.ok or last.rotation_pose is None:
-        return None
-    if task == "head_rotation":
-        return "centre" if last.rotation_pose == "centre" else f"centre_to_{last.rotation_pose}"
-    if last.rotation_pose != "centre":
-        return None  # table 3-6: nose templates only on a frontal face
-    pose = vertical_pose(last.nose_scores, threshold)
+    pose = frame_pose(last, second_layer)
     if pose is None:
         return None
+    if task == "head_vertical":
+        if pose != "centre":
+            return None  # table 3-6: nose templates only on a frontal face
+        pose = vertical_pose(last.nose_scores, threshold)
+        if pose is None:
+            return None
     return "centre" if pose == "centre" else f"centre_to_{pose}"
 
 
@@ -447,6 +449,13 @@ def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tup
     return best
 
 
+def frame_pose(o: JiaHuObservation, second_layer: str = "table_3_6") -> str | None:
+    """The rotation pose of an observed frame by the given second-layer decision."""
+    if not o.ok or o.frontal is None or o.right is None or o.left is None:
+        return None
+    return (table_3_6 if second_layer == "table_3_6" else largest_margin)(o.frontal, o.right, o.left)
+
+
 @dataclass
 class _Base:
     modified: bool = False
@@ -459,8 +468,77 @@ class _Base:
         return (("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
                 + ("_margin" if self.params.second_layer == "largest_margin" else ""))
 
+    @property
+    def family(self) -> str:
+        return "rotation" if self.task == "head_rotation" else "vertical"
+
+    @property
+    def sides(self) -> tuple[str, str]:
+        return ("right", "left") if self.task == "head_rotation" else ("up", "down")
+
     def _tracker(self) -> JiaHuTracker:
         return JiaHuTracker(self.params, getattr(self, "templates_", None))
+
+    def curves(self, obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
+        """The modified version's three score curves of an observed window (None if unavailable)."""
+        if not obs or not obs[0].ok:
+            return None
+        return rotation_curves(obs) if self.task == "head_rotation" else vertical_curves(obs)
+
+    def fit_lambda(self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]) -> None:
+        """Set lambda_: the printed value, or (learn and modified) the best on observed training windows."""
+        printed = LAMBDA_ROTATION if self.task == "head_rotation" else LAMBDA_VERTICAL
+        self.lambda_ = self.lam if self.lam is not None else printed
+        if self.modified and self.learn:
+            cs, ys = [], []
+            for obs, y in zip(observed, labels, strict=True):
+                c = self.curves(obs)
+                if c is not None:
+                    cs.append(c)
+                    ys.append(y)
+            self.lambda_ = learn_lambda(cs, ys, self.sides)
+
+    def _observe_training_windows(self, windows: Sequence[WindowSample]) -> tuple[list, list[str]]:
+        tr = self._tracker()
+        ws = [w for w in windows if w.family == self.family]
+        if not (self.modified and self.learn):
+            return [], []
+        return [observe_window(w.frames, tr) for w in ws], [w.label for w in ws]
+
+    def decide_intent(self, obs: Sequence[JiaHuObservation]) -> str | None:
+        """Motion class of an observed window: original (last frame) or modified (rule on curves)."""
+        if not obs:
+            raise ValueError(f"{self.name}: empty window")
+        if not self.modified:
+            return original_intent(obs, self.task, getattr(self, "threshold_", None), self.params.second_layer)
+        c = self.curves(obs)
+        return None if c is None else score_curve_rule(c, self.lambda_, self.sides)[0]
+
+    def decide_pose(self, o: JiaHuObservation) -> str | None:
+        """Single-frame pose of an observed frame (rotation: table 3-6; vertical: nose on a frontal face)."""
+        pose = frame_pose(o, self.params.second_layer)
+        if self.task == "head_rotation" or pose is None:
+            return pose
+        return vertical_pose(o.nose_scores, self.threshold_) if pose == "centre" else None
+
+    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
+        """Each image on its own: full-frame detection, then decide_pose; None without a face."""
+        _check_images(images, f"{self.name}.predict_pose")
+        tr = self._tracker()
+        out = []
+        for im in images:
+            tr.reset()
+            out.append(self.decide_pose(tr.step(im)))
+        return out
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
+        """Each window tracked from its first frame, then decide_intent; None when undecidable."""
+        tr = self._tracker()
+        out: list[str | None] = []
+        for w in windows:
+            _check_images(w, f"{self.name}.predict_intent")
+            out.append(self.decide_intent(observe_window(w, tr)))
+        return out
 
     @property
     def state_stem(self) -> str:
@@ -500,46 +578,8 @@ class JiaHuRotation(_Base):
 
     def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuRotation:
         """Pretrained cascades: only lambda (modified, learn=True) is learned from training windows."""
-        self.lambda_ = self.lam if self.lam is not None else LAMBDA_ROTATION
-        if self.modified and self.learn:
-            tr = self._tracker()
-            cs, ys = [], []
-            for w in windows:
-                if w.family != "rotation":
-                    continue
-                c = rotation_curves(observe_window(w.frames, tr))
-                if c is not None:
-                    cs.append(c)
-                    ys.append(w.label)
-            self.lambda_ = learn_lambda(cs, ys, ("right", "left"))
+        self.fit_lambda(*self._observe_training_windows(windows))
         return self
-
-    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
-        """Table 3-6 on each image on its own (full-frame detection)."""
-        _check_images(images, "JiaHuRotation.predict_pose")
-        tr = self._tracker()
-        out = []
-        for im in images:
-            tr.reset()
-            out.append(tr.step(im).rotation_pose)
-        return out
-
-    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
-        """Original: last frame's pose; modified: rule 3-38 on the margin curves."""
-        tr = self._tracker()
-        out: list[str | None] = []
-        for w in windows:
-            _check_images(w, "JiaHuRotation.predict_intent")
-            obs = observe_window(w, tr)
-            if not self.modified:
-                out.append(original_intent(obs, self.task))
-                continue
-            if not obs[0].ok:
-                out.append(None)
-                continue
-            c = rotation_curves(obs)
-            out.append(None if c is None else score_curve_rule(c, self.lambda_, ("right", "left"))[0])
-        return out
 
 
 @dataclass
@@ -549,22 +589,17 @@ class JiaHuVertical(_Base):
     task: str = "head_vertical"
     template_subject: str | None = None  # None: chosen on the training subjects (see fit)
 
-    def _patches(self, images: Sequence[np.ndarray]) -> list[np.ndarray | None]:
-        """The face patch of each image whose face the frontal cascade finds, else None."""
-        tr = JiaHuTracker(self.params, None)
-        out = []
-        for im in images:
-            tr.reset()
-            o = tr.step(im)
-            out.append(o.patch if o.ok and o.rotation_pose == "centre" else None)
-        return out
-
-    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuVertical:
-        """Nose templates from one training subject, the NCC threshold, and lambda (if learn)."""
+    def fit_templates(self, poses: Sequence[PoseSample]) -> JiaHuVertical:
+        """Nose templates from one training subject and the learned NCC threshold (3.5.3)."""
         vp = [p for p in poses if p.pose in VERTICAL_CURVES]
         if not vp:
             raise ValueError("JiaHuVertical.fit: no training frames with pose centre/up/down")
-        patches = self._patches([p.image for p in vp])
+        tr = JiaHuTracker(self.params, None)
+        patches = []
+        for p in vp:
+            tr.reset()
+            o = tr.step(p.image)
+            patches.append(o.patch if frame_pose(o, "table_3_6") == "centre" else None)
         by_subject: dict[str, dict[str, list[np.ndarray]]] = {}
         for p, f in zip(vp, patches, strict=True):
             if f is not None:
@@ -579,10 +614,11 @@ class JiaHuVertical(_Base):
             raise ValueError("JiaHuVertical.fit: no training subject has a detected frontal face in all of "
                              "centre, up and down: cannot cut nose templates")
         best = None
-        for s in candidates:
+        for s in sorted(candidates):
             tpl = [np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
                    for k in VERTICAL_CURVES]
-            others = [(p.pose, f) for p, f in zip(vp, patches, strict=True) if f is not None and (p.subject != s or len(candidates) == 1)]
+            others = [(p.pose, f) for p, f in zip(vp, patches, strict=True)
+                      if f is not None and (p.subject != s or len(candidates) == 1)]
             sc = [(y, nose_scores(f, tpl)) for y, f in others]
             sc = [(y, v) for y, v in sc if v is not None]
             acc = float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc])) if sc else 0.0
@@ -591,47 +627,13 @@ class JiaHuVertical(_Base):
         _, self.template_subject_, self.templates_, sc = best
         tops = np.array([float(v.max()) for _, v in sc])
         self.threshold_ = float(np.quantile(tops, self.params.nose_quantile)) if len(tops) else -1.0
-        self.lambda_ = self.lam if self.lam is not None else LAMBDA_VERTICAL
-        if self.modified and self.learn:
-            tr = self._tracker()
-            cs, ys = [], []
-            for w in windows:
-                if w.family != "vertical":
-                    continue
-                c = vertical_curves(observe_window(w.frames, tr))
-                if c is not None:
-                    cs.append(c)
-                    ys.append(w.label)
-            self.lambda_ = learn_lambda(cs, ys, ("up", "down"))
         return self
 
-    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
-        """Frontal face (table 3-6) then eq 3-47 on the nose templates; None otherwise."""
-        _check_images(images, "JiaHuVertical.predict_pose")
-        tr = self._tracker()
-        out = []
-        for im in images:
-            tr.reset()
-            o = tr.step(im)
-            out.append(vertical_pose(o.nose_scores, self.threshold_) if o.ok and o.rotation_pose == "centre" else None)
-        return out
-
-    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
-        """Original: last frame's nose pose; modified: rule 3-50 on the nose-match curves."""
-        tr = self._tracker()
-        out: list[str | None] = []
-        for w in windows:
-            _check_images(w, "JiaHuVertical.predict_intent")
-            obs = observe_window(w, tr)
-            if not self.modified:
-                out.append(original_intent(obs, self.task, self.threshold_))
-                continue
-            if not obs[0].ok:
-                out.append(None)
-                continue
-            c = vertical_curves(obs)
-            out.append(None if c is None else score_curve_rule(c, self.lambda_, ("up", "down"))[0])
-        return out
+    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuVertical:
+        """Nose templates from one training subject, the NCC threshold, and lambda (if learn)."""
+        self.fit_templates(poses)
+        self.fit_lambda(*self._observe_training_windows(windows))
+        return self
 
 
 def jia_hu_methods(params: JiaHuParams | None = None, learn: bool = False) -> list[_Base]:
@@ -674,43 +676,39 @@ def load_methods(directory: str | Path) -> list[_Base]:
     return [load_method(p) for p in sorted(Path(directory).glob("jia_hu*__*.json"))]
 
 
-def _samples(data_dirs: Sequence[str | Path], subjects: set[str] | None = None,
-             limit: int | None = None) -> tuple[list[PoseSample], list[WindowSample]]:
-    """Labelled head frames and windows of datasets (optionally only some subjects), read into memory."""
-    from wheelintent.dataset import load_dataset, read_image, read_window
+def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple[list, list]:
+    """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per dataset)."""
+    from wheelintent.dataset import load_dataset
 
-    poses: list[PoseSample] = []
-    windows: list[WindowSample] = []
+    frames, seqs = [], []
     for d in data_dirs:
         ds = load_dataset(d)
-        frames = [f for f in ds.frames if f.indicator == "head" and (subjects is None or f.subject in subjects)]
-        seqs = [s for s in ds.sequences if s.indicator == "head" and (subjects is None or s.subject in subjects)]
-        for f in frames[:limit]:
-            poses.append(PoseSample(read_image(f.path), f.subject, f.pose))
-        for s in seqs[:limit]:
-            windows.append(WindowSample(read_window(s.frames), s.subject, s.family, s.label))
-    return poses, windows
+        frames += [f for f in ds.frames if f.indicator == "head"][:limit]
+        seqs += [s for s in ds.sequences if s.indicator == "head"][:limit]
+    return frames, seqs
 
 
-def detection_rates(images: Sequence[np.ndarray], labels: Sequence[str], params: JiaHuParams) -> dict[str, dict[str, int]]:
+def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str]) -> dict[str, dict[str, int]]:
     """Per true pose: how many frames, and on how many each cascade (and any) fired (full frame)."""
-    tr = JiaHuTracker(params)
     out: dict[str, dict[str, int]] = {}
-    for im, y in zip(images, labels, strict=True):
-        tr.reset()
-        o = tr.step(im)
+    for o, y in zip(observed, labels, strict=True):
         r = out.setdefault(y, {"n": 0, "any": 0, "frontal": 0, "right": 0, "left": 0})
         r["n"] += 1
-        r["any"] += int(o.rotation_pose is not None)
+        r["any"] += int(frame_pose(o) is not None)
         for k, a in (("frontal", o.frontal), ("right", o.right), ("left", o.left)):
             r[k] += int(a is not None and a.box is not None)
     return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects."""
+    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects.
+
+    Every variant is scored on the same observations (each frame and window is tracked once).
+    """
     import argparse
 
+    from wheelintent.dataset import read_image, read_window
+    from wheelintent.dataset.format import LABELS
     from wheelintent.training.evaluate import require_held_out, score
     from wheelintent.training.methods import TASK_POSES
 
@@ -718,49 +716,73 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  "score it on held-out subjects (pose and intent level).")
     ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")
     ap.add_argument("--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)")
-    ap.add_argument("--learn", action="store_true", help="also learn lambda of the modified rules on training windows")
     ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
-    ap.add_argument("--second-layer", choices=("table_3_6", "largest_margin"), default="table_3_6",
-                    help="pose decision of the second layer: table 3-6 as printed (default) or the largest margin")
     ap.add_argument("--save", default=None, help="directory to save the fitted states in")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
     args = ap.parse_args(argv)
-    tr_poses, tr_windows = _samples(args.train, limit=args.limit)
-    te_poses, te_windows = _samples(args.test, limit=args.limit)
-    require_held_out({p.subject for p in tr_poses} | {w.subject for w in tr_windows},
-                     {p.subject for p in te_poses} | {w.subject for w in te_windows})
-    params = JiaHuParams(second_layer=args.second_layer)
-    results: list[dict[str, Any]] = []
-    rates = detection_rates([p.image for p in te_poses], [p.pose for p in te_poses], params)
-    print("detection on held-out frames (full frame): " + json.dumps(rates))
-    variants = jia_hu_methods(params) + ([JiaHuRotation(modified=True, params=params, learn=True),
-                                          JiaHuVertical(modified=True, params=params, learn=True)]
-                                         if args.learn else [])
-    for m in variants:
-        fam = "rotation" if m.task == "head_rotation" else "vertical"
-        m.fit([p for p in tr_poses if p.pose in TASK_POSES[m.task]], [w for w in tr_windows if w.family == fam])
+    tr_frames, tr_seqs = _records(args.train, args.limit)
+    te_frames, te_seqs = _records(args.test, args.limit)
+    require_held_out({r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs})
+    params = JiaHuParams()
+    methods: list[_Base] = []
+    for sl in ("table_3_6", "largest_margin"):
+        p = JiaHuParams(second_layer=sl)
+        methods += jia_hu_methods(p) + [JiaHuRotation(modified=True, params=p, learn=True),
+                                        JiaHuVertical(modified=True, params=p, learn=True)]
+    t0 = time.perf_counter()
+    vert = [PoseSample(read_image(r.path), r.subject, r.pose) for r in tr_frames if r.pose in VERTICAL_CURVES]
+    ref = JiaHuVertical(params=params).fit_templates(vert)
+    del vert
+    for m in methods:
+        if isinstance(m, JiaHuVertical):
+            m.templates_, m.threshold_, m.template_subject_ = ref.templates_, ref.threshold_, ref.template_subject_
+    tracker = JiaHuTracker(params, ref.templates_)
+    print(f"templates from {ref.template_subject_}, NCC threshold {ref.threshold_:.3f} "
+          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+
+    def observe_seqs(seqs: list) -> list[list[JiaHuObservation]]:
+        return [observe_window(read_window(r.frames), tracker) for r in seqs]
+
+    def observe_frames(frames: list) -> list[JiaHuObservation]:
+        out = []
+        for r in frames:
+            tracker.reset()
+            out.append(tracker.step(read_image(r.path)))
+        return out
+
+    tr_obs = observe_seqs(tr_seqs)
+    for m in methods:
+        sel = [i for i, r in enumerate(tr_seqs) if r.family == m.family]
+        m.fit_lambda([tr_obs[i] for i in sel], [tr_seqs[i].label for i in sel])
         if args.save:
             m.save(args.save)
-        ps = [p for p in te_poses if p.pose in TASK_POSES[m.task]]
-        ws = [w for w in te_windows if w.family == fam]
-        extra = f" lambda={m.lambda_:.3f}" + (f" ncc_threshold={m.threshold_:.3f} template_subject={m.template_subject_}"
-                                             if isinstance(m, JiaHuVertical) else "")
-        if ps:
-            r = score(m.name, m.task, "pose", [p.pose for p in ps], m.predict_pose([p.image for p in ps]),
-                      TASK_POSES[m.task])
+    te_fobs = observe_frames(te_frames)
+    te_obs = observe_seqs(te_seqs)
+    print(f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
+          f"windows ({time.perf_counter() - t0:.0f} s)", flush=True)
+    rates = detection_rates(te_fobs, [r.pose for r in te_frames])
+    print("detection on held-out frames (full frame): " + json.dumps(rates))
+    results: list[dict[str, Any]] = []
+    for m in methods:
+        extra = f" lambda={m.lambda_:.3f}"
+        fi = [i for i, r in enumerate(te_frames) if r.pose in TASK_POSES[m.task]]
+        if {te_frames[i].pose for i in fi} - {"centre"}:
+            r = score(m.name, m.task, "pose", [te_frames[i].pose for i in fi],
+                      [m.decide_pose(te_fobs[i]) for i in fi], TASK_POSES[m.task])
             results.append(r)
-            print(f"{m.name:24s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}{extra}")
-        if ws:
-            from wheelintent.dataset.format import LABELS
-
-            r = score(m.name, m.task, "intent", [w.label for w in ws], m.predict_intent([w.frames for w in ws]),
-                      LABELS[fam])
+            print(f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}")
+        si = [i for i, r in enumerate(te_seqs) if r.family == m.family]
+        if si:
+            r = score(m.name, m.task, "intent", [te_seqs[i].label for i in si],
+                      [m.decide_intent(te_obs[i]) for i in si], LABELS[m.family])
             results.append(r)
-            print(f"{m.name:24s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
+            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
                   f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
-            print("    " + json.dumps(r["per_class"]))
+            print("    " + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()}))
     if args.json:
-        Path(args.json).write_text(json.dumps({"detection": rates, "results": results}, indent=2), encoding="utf-8")
+        Path(args.json).write_text(json.dumps({"detection": rates, "template_subject": ref.template_subject_,
+                                               "ncc_threshold": ref.threshold_, "results": results}, indent=2),
+                                   encoding="utf-8")
     return 0
 
 
