@@ -85,10 +85,10 @@ def geometry(s: Subject) -> HeadGeometry:
     return HeadGeometry(
         eye_l=(ex, 0.9, 6.55 * s.head_depth), eye_r=(-ex, 0.9, 6.55 * s.head_depth),
         eye_radius=1.2 * s.eye_size,
-        nose_tip=(0.0, -2.7 * s.nose_length, (9.1 + 1.4 * (s.nose_projection - 1)) * s.head_depth + 0.9),
-        mouth=(0.0, -5.3 * s.head_height, 8.15 * s.head_depth),
+        nose_tip=(0.0, -2.55 * s.nose_length, (9.1 + 1.4 * (s.nose_projection - 1)) * s.head_depth + 0.9),
+        mouth=(0.0, -4.95 * s.head_height, 8.2 * s.head_depth),
         mouth_half_width=2.3 * s.mouth_width,
-        brow_y=2.35 * s.brow_height, chin_y=-10.0 * s.head_height * s.chin ** 0.3,
+        brow_y=2.35 * s.brow_height, chin_y=-9.4 * s.head_height * s.chin ** 0.3,
     )
 
 
@@ -109,13 +109,13 @@ def head_sdf(p: np.ndarray, s: Subject) -> np.ndarray:
     """Signed distance (cm) of points (...,3) to the subject's bare head surface (no hair)."""
     w, hh, d = s.head_width, s.head_height, s.head_depth
     g = geometry(s)
-    cran = _ellipsoid(p, (0, 2.4 * hh, -0.9 * d), (7.3 * w, 8.7 * hh, 9.5 * d))
-    face = _ellipsoid(p, (0, -1.6 * hh, 2.6 * d), (6.0 * w, 6.6 * hh, 6.4 * d))
-    jaw = _ellipsoid(p, (0, -5.9 * hh, 2.7 * d), (4.7 * w * s.jaw_width, 3.6 * hh, 5.4 * d))
+    cran = _ellipsoid(p, (0, 2.3 * hh, -0.9 * d), (7.3 * w, 8.4 * hh, 9.5 * d))
+    face = _ellipsoid(p, (0, -1.4 * hh, 2.6 * d), (6.5 * w, 6.4 * hh, 6.4 * d))
+    jaw = _ellipsoid(p, (0, -5.5 * hh, 2.6 * d), (5.4 * w * s.jaw_width, 3.5 * hh, 5.5 * d))
     chin = _ellipsoid(p, (0, g.chin_y + 1.6, 6.1 * d * s.chin ** 0.2), (2.4 * s.chin, 1.6, 2.2))
     px = np.abs(p[..., 0:1])
     pm = np.concatenate([px, p[..., 1:]], axis=-1)  # mirrored: features built on x > 0
-    cheek = _ellipsoid(pm, (4.1 * w, -0.8 * hh, 5.6 * d), (2.4 * w, 1.7 * s.cheek, 2.1 * s.cheek))
+    cheek = _ellipsoid(pm, (3.9 * w, -1.4 * hh, 5.3 * d), (2.7 * w, 2.3 * s.cheek, 2.5 * s.cheek))
     brow = _ellipsoid(pm, (2.6 * w, g.brow_y, 7.05 * d), (2.9 * w, 1.25, 1.7), _rz(-8.0))
     glab = _ellipsoid(p, (0, 1.9 * hh, 7.7 * d), (1.6, 1.8, 1.4))
     dist = _smin(cran, face, 2.4)
@@ -124,20 +124,15 @@ def head_sdf(p: np.ndarray, s: Subject) -> np.ndarray:
     dist = _smin(dist, cheek, 1.6)
     dist = _smin(dist, brow, 1.2)
     dist = _smin(dist, glab, 1.0)
-    # temples: a slight hollow
-    temple = _ellipsoid(pm, (7.0 * w, 2.4, 3.8 * d), (1.6, 2.6, 2.4))
-    dist = _smax(dist, -temple, 1.2)
     # eye sockets carved, then eyeballs
     ex, ey, ez = g.eye_l
-    sock = _ellipsoid(pm, (ex, ey + 0.1, ez + 1.35), (1.95 * s.eye_size, 1.45 * s.eye_size, 1.35))
-    dist = _smax(dist, -sock, 0.7)
+    sock = _ellipsoid(pm, (ex, ey + 0.15, ez + 1.2), (1.75 * s.eye_size, 1.2 * s.eye_size, 1.05))
+    dist = _smax(dist, -sock, 0.55)
     rad = np.linalg.norm(pm - np.array([ex, ey, ez], np.float32), axis=-1)
-    dist = _smin(dist, rad - g.eye_radius, 0.25)
-    # eyelids: a shell just over the eyeball, open in an almond-shaped aperture
-    yu, yl = eye_aperture(pm[..., 0], g, s)
-    outside = np.maximum(pm[..., 1] - yu, yl - pm[..., 1])
-    lids = np.maximum(rad - g.eye_radius - 0.13, -outside)
-    dist = _smin(dist, lids, 0.35)
+    dist = _smin(dist, rad - g.eye_radius, 0.4)
+    # eyelids: a low bulge over the eyeball around the opening (the opening itself is painted)
+    lids = _ellipsoid(pm, (ex, ey + 0.55, ez + 0.2), (1.5 * s.eye_size, 0.7, 1.15))
+    dist = _smin(dist, lids, 0.4)
     # nose: bridge, tip, wings (alae)
     nx, ny, nz = g.nose_tip
     nl = s.nose_length
@@ -271,14 +266,21 @@ def _albedo(p: np.ndarray, n: np.ndarray, s: Subject, g: HeadGeometry, rng: np.r
     spec = np.full((H, W), 0.05, np.float32)
     spec += 0.06 * np.exp(-(x ** 2 / 3.0 + (y - 5.0) ** 2 / 6.0)) * (z > 4)   # forehead shine
     spec += 0.08 * nose * 1.0
-    # lips
+    # lips: a cupid's-bow upper lip (darker, it faces down) and a fuller lower lip
     mx, my, mz = g.mouth
-    lipd = ((x / (g.mouth_half_width * 1.02)) ** 2 + ((y - my) / (1.15 * s.lip_fullness)) ** 2)
-    lip = np.clip((1.0 - lipd) / 0.25, 0, 1) * (z > mz - 2.0)
-    col = col * (1 - lip[..., None]) + np.array(s.lip_rgb, np.float32) * lip[..., None]
+    xn = x / (g.mouth_half_width * 1.02)
+    lf = s.lip_fullness
+    top = my + (0.55 + 0.12 * np.exp(-((np.abs(xn) - 0.22) / 0.14) ** 2) - 0.1 * np.exp(-(xn / 0.1) ** 2)) * lf
+    bot = my - 0.62 * lf
+    prof = np.clip(1 - xn ** 2, 0, 1) ** 0.5
+    lip = np.clip(np.minimum((top * prof + my * (1 - prof) - y) / 0.12, (y - (bot * prof + my * (1 - prof))) / 0.12), 0, 1)
+    lip = lip * (np.abs(xn) < 1) * (z > mz - 2.0)
+    lipc = 0.55 * np.array(s.lip_rgb, np.float32) + 0.45 * skin
+    lipc = np.where((y > my)[..., None], lipc * 0.85, lipc)
+    col = col * (1 - lip[..., None]) + lipc * lip[..., None]
     spec += 0.08 * lip
-    line = np.exp(-((y - my) / 0.12) ** 2) * np.clip(1 - (x / g.mouth_half_width) ** 2, 0, 1) * (z > mz - 2)
-    col = col * (1 - 0.75 * line[..., None])
+    line = np.exp(-((y - my) / 0.09) ** 2) * np.clip(1 - xn ** 2, 0, 1) * (z > mz - 2)
+    col = col * (1 - 0.7 * line[..., None])
     # stubble / beard
     if s.beard > 0:
         jaw = np.clip(((-y - 3.5) / 1.5), 0, 1) * (z > -1.5) * (1 - lip)
@@ -286,16 +288,14 @@ def _albedo(p: np.ndarray, n: np.ndarray, s: Subject, g: HeadGeometry, rng: np.r
         dots = np.clip((_value_noise(rng, H, W, 2) - 0.35) * 2.5, 0, 1)
         bmix = (s.beard * 0.8 * jaw * (0.6 + 0.4 * dots))[..., None]
         col = col * (1 - bmix) + np.array(s.hair_rgb, np.float32) * bmix
-    # brows: a tapered band on the brow ridge
-    bx = (ax - 2.65 * s.eye_spacing * s.head_width) / 1.9
-    by = y - (g.brow_y + 0.35 - 0.25 * bx ** 2 + 0.15 * bx)
-    bw = 0.32 * s.brow_thickness * (1.2 - 0.5 * np.clip(bx, -1, 1))
-    brow = np.clip(1.0 - (by / bw) ** 2, 0, 1) * np.clip((1.25 - np.abs(bx)) * 3, 0, 1) * (z > 5)
-    hairs = 0.85 + 0.3 * (_value_noise(rng, H, W, 3) - 0.5)
-    brow = np.clip(brow * hairs, 0, 1)[..., None]
-    bc = np.array(s.hair_rgb, np.float32) * 0.8 if np.mean(s.hair_rgb) < 0.15 else np.array([0.05, 0.035, 0.025], np.float32)
-    col = col * (1 - 0.9 * brow) + bc * 0.9 * brow
-    # eyes: sclera, iris, pupil on the eyeball; lids and lashes around it
+    # brows: a tapered arch on the brow ridge, thicker at the inner end
+    bx = (ax - 2.7 * s.eye_spacing * s.head_width) / 1.85
+    by = y - (g.brow_y + 0.25 - 0.3 * bx ** 2 + 0.1 * bx)
+    bw = 0.27 * s.brow_thickness * (1.15 - 0.45 * np.clip(bx, -1, 1))
+    brow = np.clip((1.0 - (by / bw) ** 2) * 2.5, 0, 1) * np.clip((1.15 - np.abs(bx)) * 4, 0, 1) * (z > 5)
+    brow = np.clip(brow * (0.85 + 0.3 * (_value_noise(rng, H, W, 4) - 0.5)), 0, 1)[..., None]
+    bc = np.minimum(np.array(s.hair_rgb, np.float32), skin * 0.35)
+    col = col * (1 - 0.8 * brow) + bc * 0.8 * brow
     yu, yl = eye_aperture(ax, g, s)
     for sx in (1.0, -1.0):
         c = np.array([sx * ex, ey, ez], np.float32)
@@ -345,7 +345,15 @@ def build_head(s: Subject) -> HeadModel:
     r_h = r + thick * hairvol * (0.75 + 0.25 * np.clip(u[..., 1] + 0.6, 0, 1))
     p = u * r_h[..., None]
     # close the mesh at the neck: the lowest rows collapse into the neck (hidden)
-    n = grid_normals(p, outward_hint=u)
+    n_grid = grid_normals(p, outward_hint=u)
+    # exact normals of the bare head from the distance field's gradient; the grid's on hair
+    e = 0.03
+    grad = np.stack([sdf(p0 + np.array(v, np.float32) * e) - sdf(p0 - np.array(v, np.float32) * e)
+                     for v in ((1, 0, 0), (0, 1, 0), (0, 0, 1))], axis=-1)
+    n_sdf = grad / np.maximum(np.linalg.norm(grad, axis=-1, keepdims=True), 1e-9)
+    hw = np.clip(hairvol * 3, 0, 1)[..., None]
+    n = n_sdf * (1 - hw) + n_grid * hw
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
     # ambient occlusion from the distance field (bare head; hair counts as open)
     ao = np.ones(r.shape, np.float32)
     for i, dd in enumerate((0.25, 0.6, 1.3, 2.6)):

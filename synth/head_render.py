@@ -66,18 +66,11 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     verts = np.concatenate([head_w, neck_w])
     normals = np.concatenate([head_n, neck_nrm])
     nh = len(m.verts)
-    tris = np.concatenate([m.tris, ntris + nh])
+    tris, static, local_all = _assembly(subject)
     n_head_tris = len(m.tris)
     xy, depth = cam.project(verts)
-    # attributes: normal(3), uv(2), ao, neck flag, local position(3)
-    neck_ao = np.clip(0.4 + (1 - nw) * 0.9, 0.4, 1.0)
-    attr = np.concatenate([
-        normals,
-        np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
-        np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
-        np.concatenate([np.zeros(nh, np.float32), np.ones(len(nv), np.float32)])[:, None],
-        np.concatenate([m.verts, nv]),
-    ], axis=1).astype(np.float32)
+    # per-vertex attributes: normal(3), then the static uv(2), ao(1)
+    attr = np.concatenate([normals.astype(np.float32), static], axis=1)
     # render box: the projected head and neck, clipped to the frame
     x0 = int(np.clip(np.floor(xy[:, 0].min()) - 2, 0, w))
     x1 = int(np.clip(np.ceil(xy[:, 0].max()) + 3, 0, w))
@@ -105,7 +98,8 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         mask = fr.mask
         a = fr.interpolate(tris, attr)
         nrm = a[:, 0:3] / np.maximum(np.linalg.norm(a[:, 0:3], axis=1, keepdims=True), 1e-6)
-        is_neck = fr.tri[mask] >= n_head_tris
+        tri_ids = fr.tri[mask]
+        is_neck = tri_ids >= n_head_tris
         mx = np.full(mask.shape, -1, np.float32)
         my = np.full(mask.shape, -1, np.float32)
         mx[mask] = a[:, 3]
@@ -115,8 +109,9 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         skin = np.asarray(subject.skin, np.float32)
         alb[is_neck] = skin * 0.96
         gloss[is_neck] = 0.04
-        local = a[:, 7:10]
-        _face_motion(alb, local, ~is_neck, subject, m, expr)
+        if expr.blink > 0.02 or expr.mouth > 0.02:
+            local = fr.interpolate(tris, local_all)
+            _face_motion(alb, local, ~is_neck, subject, m, expr)
         view = -verts_mean_dir(head_w)
         col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
                     a[:, 5], gloss, shininess=22.0)
@@ -149,6 +144,22 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
     return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)
+
+
+@lru_cache(maxsize=16)
+def _assembly(s: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Head + neck triangles, their static attributes (uv, ao) and local positions, per subject."""
+    m = build_head(s)
+    nv, _, nw, ntris = build_neck(s)
+    nh = len(m.verts)
+    tris = np.concatenate([m.tris, ntris + nh])
+    neck_ao = np.clip(0.4 + (1 - nw) * 0.9, 0.4, 1.0)
+    static = np.concatenate([
+        np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
+        np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
+    ], axis=1).astype(np.float32)
+    local = np.concatenate([m.verts, nv]).astype(np.float32)
+    return tris, static, local
 
 
 def verts_mean_dir(v: np.ndarray) -> np.ndarray:

@@ -45,10 +45,14 @@ class Fragments:
 
     def interpolate(self, tris: np.ndarray, attr: np.ndarray) -> np.ndarray:
         """Interpolate per-vertex attributes (N,C) at the covered pixels; returns (K,C) in mask order."""
-        m = self.mask
-        t = tris[self.tri[m]]
-        b = self.bary[m]
-        return (attr[t[:, 0]] * b[:, 0:1] + attr[t[:, 1]] * b[:, 1:2] + attr[t[:, 2]] * b[:, 2:3]).astype(np.float32)
+        idx = np.flatnonzero(self.tri.ravel() >= 0)
+        t = np.take(tris, self.tri.ravel()[idx], axis=0)
+        b = self.bary.reshape(-1, 3)[idx]
+        attr = np.asarray(attr, np.float32)
+        out = np.take(attr, t[:, 0], axis=0) * b[:, 0:1]
+        out += np.take(attr, t[:, 1], axis=0) * b[:, 1:2]
+        out += np.take(attr, t[:, 2], axis=0) * b[:, 2:3]
+        return out
 
 
 def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[int, int, int, int],

@@ -74,8 +74,8 @@ class SceneConfig:
     distance_cm: float = 62.0                  # camera to head centre
     head_offset_cm: tuple[float, float] = (0.0, 1.5)   # head centre off the optical axis (x right, y up)
     light_dir: tuple[float, float, float] = (0.45, 0.45, 0.77)   # towards the key light, camera frame
-    light_level: float = 1.45
-    ambient_level: float = 0.38
+    light_level: float = 1.1
+    ambient_level: float = 0.3
     colour_temp_k: float = 4500.0
     awb: float = 0.7                           # 1 = the camera removes the light's tint entirely
     noise_sigma: float = 2.5                   # sensor noise, 8-bit levels
@@ -124,7 +124,7 @@ class SceneConfig:
             size=size, seed=int(rng.integers(2**31)), focal_px=float(rng.uniform(780, 920)),
             distance_cm=float(rng.uniform(58, 70)),
             head_offset_cm=(float(rng.uniform(-3.5, 3.5)), float(rng.uniform(1.5, 5.0))),
-            light_dir=d, light_level=float(rng.uniform(0.9, 1.9)), ambient_level=float(rng.uniform(0.22, 0.5)),
+            light_dir=d, light_level=float(rng.uniform(0.75, 1.35)), ambient_level=float(rng.uniform(0.2, 0.4)),
             colour_temp_k=float(rng.uniform(2700, 6500)), awb=float(rng.uniform(0.45, 0.9)),
             noise_sigma=float(rng.uniform(1.0, 4.5)), blur_sigma=float(rng.uniform(0.35, 0.9)),
             jpeg_quality=int(rng.integers(82, 95)),
@@ -234,19 +234,19 @@ def clothing(scene: SceneConfig, clothes_rgb: tuple[float, float, float]) -> tup
 
 
 @lru_cache(maxsize=4)
-def _noise_tile(h: int, w: int, seed: int) -> np.ndarray:
+def _noise_tile(h: int, w: int, seed: int, sigma_centi: int) -> np.ndarray:
     rng = np.random.default_rng([seed, 17])
-    return rng.standard_normal((h + 32, w + 32, 3)).astype(np.float32)
+    n = rng.standard_normal((h + 32, w + 32, 3)) * (sigma_centi / 100.0)
+    return np.round(n).astype(np.int16)
 
 
 def add_sensor_noise(img: np.ndarray, scene: SceneConfig, rng: np.random.Generator) -> np.ndarray:
     """Add per-frame Gaussian sensor noise (a randomly shifted window of a cached noise tile)."""
     h, w = img.shape[:2]
-    tile = _noise_tile(h, w, scene.seed % 1000)
+    tile = _noise_tile(h, w, scene.seed % 1000, int(round(scene.noise_sigma * 100)))
     dy, dx = (int(v) for v in rng.integers(0, 32, size=2))
     n = tile[dy:dy + h, dx:dx + w]
-    out = img.astype(np.float32) + n * scene.noise_sigma
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    return cv2.add(img, n, dtype=cv2.CV_8U)
 
 
 def encode_jpeg(img: np.ndarray, quality: int) -> bytes:

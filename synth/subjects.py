@@ -99,7 +99,9 @@ def make_subject(index: int, seed: int, indicator: str = "head") -> Subject:
     base = np.array(_hex_to_linear(MONK_SCALE[tone - 1]))
     # Swatches are display colours of lit skin; albedo is a little lower, with jitter in
     # brightness and in the red/yellow balance.
-    skin = base * rng.uniform(0.62, 0.78) * np.array([1.0, rng.uniform(0.93, 1.03), rng.uniform(0.88, 1.02)])
+    # lit skin is more saturated than the flat swatch: more so for the lightest tones
+    warm = np.array([1.0, 0.90, 0.80]) ** (1.0 if tone <= 5 else 0.5)
+    skin = base * warm * rng.uniform(0.62, 0.76) * np.array([1.0, rng.uniform(0.94, 1.02), rng.uniform(0.9, 1.02)])
     n = rng.normal
 
     def f(sd: float) -> float:
