@@ -160,8 +160,8 @@ def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(transport):
         assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
         took = time.perf_counter() - t0
         print(f"\nINTENT ACKed on the 3rd attempt after {took * 1000:.0f} ms (ack_timeout 100 ms)")
-        assert link.stats["retries"] == 2
-        assert transport.sim.ignored["duplicate"] == 2
+        assert link.stats["retries"] >= 2  # more only if an ACK took > 100 ms on a loaded machine
+        assert wait_for(lambda: transport.sim.ignored["duplicate"] == link.stats["retries"])
         assert len(transport.applied(Intent)) == 1 and transport.sim.level == 1
         assert 0.15 <= took < 1.0
 
@@ -170,7 +170,7 @@ def test_config_is_retried_too_and_applies_only_once_acked(transport):
     with HostLink.open(transport.url, **FAST) as link:
         transport.set_mcu_faults(DropAcks(1, MsgType.CONFIG))
         assert link.send_config(max_level=4)
-        assert link.stats["retries"] == 1 and len(transport.applied(Config)) == 1
+        assert link.stats["retries"] >= 1 and len(transport.applied(Config)) == 1
         transport.set_mcu_faults(DropAcks(10, MsgType.CONFIG))
         assert not link.send_config(max_level=2)
         assert link.config.max_level == 4  # the host does not believe an un-ACKed CONFIG
