@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from wheelintent.firmware_link.cobs import cobs_decode, cobs_encode
 from wheelintent.firmware_link.codec import Frame, FrameDecoder, encode_frame
@@ -318,3 +320,79 @@ def test_corrupted_frames_are_counted_by_reason_and_never_applied(rig):
     assert rig.sim.level == 0 and not rig.replies((Ack, Nack))
     rig.advance(0.11)
     assert rig.replies(Status)[-1].rx_dropped == 4
+
+
+_actions = st.one_of(
+    st.tuples(st.just("advance"), st.floats(0.001, 0.4)),
+    st.tuples(st.just("hb"), st.booleans(), st.sampled_from([0, 300, 3000])),
+    st.tuples(st.just("intent"), st.sampled_from(Direction), st.sampled_from(Speed), st.integers(-300, 900)),
+    st.tuples(st.just("dup_last")),
+    st.tuples(st.just("flip_last"), st.integers(0, 10_000)),
+    st.tuples(st.just("stop")),
+    st.tuples(st.just("config"), st.integers(1, 10), st.integers(0, 1000), st.integers(20, 500)),
+    st.tuples(st.just("garbage"), st.binary(max_size=40)),
+    st.tuples(st.just("hello")),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_actions, max_size=40))
+def test_safety_invariants_hold_for_any_host_behaviour(actions):
+    """Whatever the host (or the line) does, the chair stays within its limits, stops within the
+    watchdog deadline, never applies a damaged frame and never applies an older window."""
+    r = Rig()
+    try:
+        last_wire = b""
+        last_intents: list[int] = []
+        for action in actions:
+            kind = action[0]
+            applied_before = len(r.sim.applied)
+            if kind == "advance":
+                r.advance(action[1])
+            elif kind == "hb":
+                r.heartbeat(action[1], action[2])
+            elif kind == "intent":
+                msg = Intent(action[1], action[2], 5000, (r.host_ms - action[3]) & 0xFFFFFFFF, "p")
+                last_wire = encode_frame(msg, r.seq)
+                r.seq = (r.seq + 1) & 0xFF
+                r.host.write(last_wire)
+            elif kind == "dup_last" and last_wire:
+                r.host.write(last_wire)
+            elif kind == "flip_last" and last_wire:
+                bad = bytearray(last_wire)
+                bit = action[1] % ((len(bad) - 1) * 8)
+                bad[bit // 8] ^= 1 << (bit % 8)
+                r.host.write(b"\x00" + bytes(bad) + b"\x00")
+                r.sim.step()
+                assert len(r.sim.applied) == applied_before, "a damaged frame was applied"
+            elif kind == "stop":
+                r.send(Stop("p"))
+            elif kind == "config":
+                r.send(Config(max_level=action[1], max_speed_pm=action[2], watchdog_ms=action[3]))
+            elif kind == "garbage":
+                r.host.write(action[1] + b"\x00")
+                r.sim.step()
+            elif kind == "hello":
+                r.send(Hello(1, 1, 7, r.host_ms))
+                last_intents.clear()
+            r.sim.step()
+            sim, cfg = r.sim, r.sim.config
+            assert 0 <= sim.level <= cfg.max_level
+            assert 0 <= sim.speed <= 1000
+            assert abs(sim.steering) <= 1000
+            if sim.faults & (Fault.TRACKING_LOST | Fault.LOW_FRAME_RATE | Fault.WATCHDOG):
+                assert sim.level == 0
+            if sim.last_feed is not None and sim.session:
+                silent = r.clock.t - sim.last_feed
+                if silent > cfg.watchdog_ms / 1000 + 1000 / cfg.stop_decel_pm_s + 0.02:
+                    assert sim.speed == 0, f"still moving {silent:.3f} s after the last valid frame"
+            new = [m for _t, _s, m in sim.applied[applied_before:] if isinstance(m, Intent)]
+            for m in new:
+                if last_intents:
+                    assert wrap_diff(m.window_timestamp_ms, last_intents[-1]) > 0, "older window applied"
+                last_intents.append(m.window_timestamp_ms)
+            if any(isinstance(m, Hello) for _t, _s, m in sim.applied[applied_before:]):
+                last_intents.clear()
+    finally:
+        r.sim.close()
+        r.line.close()
