@@ -137,6 +137,17 @@ def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, 
     return out
 
 
+def _still_threshold(values: Sequence[float], quantile: float, z: float, margin: float) -> float:
+    """A dead band from still windows: max(quantile, mean + z std) of the values, times a margin.
+
+    The mean + z std term keeps the band from shrinking to the sample maximum when there
+    are few still windows; the quantile covers heavy tails.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    sd = float(v.std(ddof=1)) if len(v) > 1 else abs(float(v[0]))
+    return float(max(float(np.quantile(v, quantile)), float(v.mean()) + z * sd, 0.0) * margin)
+
+
 def _stats(values: Sequence[float]) -> tuple[float, float]:
     v = np.asarray(values, dtype=np.float64)
     return float(v.mean()), float(max(v.std(ddof=1) if len(v) > 1 else 0.0, 1e-6))
@@ -160,6 +171,7 @@ class HeadRecogniser:
         face_margin: float = 1.15,
         deadband_quantile: float = 0.98,
         deadband_margin: float = 1.1,
+        deadband_z: float = 3.0,
         vertical_quantile: float = 0.98,
         vertical_margin: float = 1.1,
         pose_lambda_quantile: float = 0.995,
@@ -182,6 +194,7 @@ class HeadRecogniser:
         self.face_margin = face_margin
         self.deadband_quantile = deadband_quantile
         self.deadband_margin = deadband_margin
+        self.deadband_z = deadband_z
         self.vertical_quantile = vertical_quantile
         self.vertical_margin = vertical_margin
         self.pose_lambda_quantile = pose_lambda_quantile
@@ -322,6 +335,10 @@ class HeadRecogniser:
                             neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size))
         if not pose_crops:
             raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
+        labels_seen = set(pose_crops)
+        if not len(windows) and len(labels_seen) < 2:
+            raise HeadTrainingError(f"the training frames hold one pose only ({', '.join(sorted(labels_seen))}): "
+                                    "a head task needs at least two poses (or windows of two motion classes)")
         all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
         face_space = fit_eigenspace(all_crops, self.n_face_components, self.max_eigen_images, self.seed)
         vertical: tuple[Eigenspace, ...] = ()
@@ -422,7 +439,7 @@ class HeadRecogniser:
             else:
                 sign = -1.0 if np.median(left) > 0 else 1.0
             if still:
-                tau = float(np.quantile(still, self.deadband_quantile) * self.deadband_margin)
+                tau = _still_threshold(still, self.deadband_quantile, self.deadband_z, self.deadband_margin)
             else:  # no still windows: half the smallest typical motion
                 moving = np.abs(np.concatenate([right, left]))
                 tau = float(0.5 * np.quantile(moving, 0.05))
@@ -441,7 +458,7 @@ class HeadRecogniser:
             scores = np.array([vertical_scores(d).max() for d in deltas])
             still = scores[labs == "centre"]
             if len(still):
-                lam = float(max(np.quantile(still, self.vertical_quantile), 0.0) * self.vertical_margin)
+                lam = _still_threshold(still, self.vertical_quantile, self.deadband_z, self.vertical_margin)
             else:
                 lam = float(0.5 * np.quantile(scores, 0.05))
             suffix = "" if tend == "printed" else "_robust"
@@ -451,7 +468,9 @@ class HeadRecogniser:
             rules["vertical_intent"][f"pca_mean{suffix}"] = {"kind": "mean", "tendency": tend, "classes": labels, "mu": mu, "scale": scale}
 
     def _choose_defaults(self, rules: dict, rot: list, ver: list) -> dict[str, str | None]:
-        """Default rule per family: best training accuracy among rules that keep >= 99% of still windows still."""
+        """Default rule per family: among the rules whose threshold is learned on still windows (the
+        rotation dead bands, the vertical "towards" rules), the best on the training windows,
+        preferring those that keep >= 99% of the still training windows still."""
         out: dict[str, str | None] = {"rotation": None, "vertical": None}
         for fam, items, table, fn in (
             ("rotation", rot, rules["rotation_intent"], lambda w, r: classify_rotation_intent(intention_curve(w, r["feature"]), r)[0]),
@@ -459,6 +478,8 @@ class HeadRecogniser:
         ):
             best, best_key = None, None
             for name, rule in table.items():
+                if rule["kind"] not in ("deadband", "towards"):
+                    continue
                 pred = [fn(w, rule) for w, _ in items]
                 acc = float(np.mean([p == lab for p, (_, lab) in zip(pred, items, strict=True)]))
                 still = [p == "centre" for p, (_, lab) in zip(pred, items, strict=True) if lab == "centre"]

@@ -136,3 +136,29 @@ def evaluate_skin(model: SkinModel, skin: np.ndarray, background: np.ndarray) ->
         "tnr": float((~pred[len(skin) :]).mean()) if len(background) else float("nan"),
         "balanced_accuracy": balanced_accuracy(pred, len(skin)),
     }
+
+
+def box_pixels(image: np.ndarray, box: tuple[int, int, int, int], per_image: int = 400, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Weak pixel labels from a head box when no mask exists: cheeks/nose as skin, far background as not.
+
+    Skin: the box's central 40% of width and rows 40-75% of its height (cheeks, nose;
+    eyes and mouth are the few wrong labels). Background: pixels outside the box grown
+    by 25%, except the band below it (the neck). Documented in docs/HEAD_METHODS.md.
+    """
+    h_img, w_img = image.shape[:2]
+    x, y, w, h = box
+    mask = np.full((h_img, w_img), 128, np.uint8)  # 128 = unlabelled
+    gx, gy = int(0.25 * w), int(0.25 * h)
+    bg = np.ones((h_img, w_img), bool)
+    bg[max(0, y - gy) : y + h + gy, max(0, x - gx) : x + w + gx] = False
+    bg[y:, max(0, x - gx) : x + w + gx] = False  # neck and shoulders below the head
+    mask[bg] = 0
+    mask[y + int(0.40 * h) : y + int(0.75 * h), x + int(0.30 * w) : x + int(0.70 * w)] = 255
+    rng = np.random.default_rng(seed)
+    flat = image.reshape(-1, 3)
+    m = mask.reshape(-1)
+    out = []
+    for value in (255, 0):
+        sel = np.flatnonzero(m == value)
+        out.append(flat[rng.choice(sel, size=min(per_image, len(sel)), replace=False)] if len(sel) else np.zeros((0, 3), np.uint8))
+    return out[0], out[1]
