@@ -1,0 +1,151 @@
+"""The loop end to end on drawn frames: JSON lines, stop on no face / unreadable frames, recentre, stalls."""
+
+from __future__ import annotations
+
+import io
+import json
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("onnx")
+
+from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
+from wheelintent.export.handmade import handmade_head_state  # noqa: E402
+from wheelintent.runtime.bundle import load_bundle  # noqa: E402
+from wheelintent.runtime.capture import Frame, LatestFrameGrabber  # noqa: E402
+from wheelintent.runtime.loop import Runtime, run  # noqa: E402
+from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
+from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, LoggingLink  # noqa: E402
+
+
+def head_frame(dx: int = 0, turn: int = 0) -> np.ndarray:
+    """A skin-coloured ellipse with eyes; ``turn`` moves the eyes and nose off the axis (a turned head)."""
+    img = np.full((240, 320, 3), (70, 80, 60), np.uint8)
+    cv2.ellipse(img, (160 + dx, 110), (40, 55), 0, 0, 360, (110, 140, 195), -1)
+    cv2.circle(img, (145 + dx + turn, 95), 5, (40, 40, 40), -1)
+    cv2.circle(img, (175 + dx + turn, 95), 5, (40, 40, 40), -1)
+    cv2.line(img, (160 + dx + turn, 100), (160 + dx + turn, 125), (60, 80, 130), 3)
+    return img
+
+
+BLANK = np.full((240, 320, 3), (70, 80, 60), np.uint8)
+
+
+@pytest.fixture(scope="module")
+def bundle_dir(tmp_path_factory) -> Path:
+    return write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b",
+                             provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+
+
+def runtime(bundle_dir: Path, **kw) -> tuple[Runtime, io.StringIO, LoggingLink]:
+    out = io.StringIO()
+    link = LoggingLink()
+    rt = Runtime(OnnxRecogniser(load_bundle(bundle_dir)), [JsonLinesSink(out), LinkSink(link, 25.0)],
+                 source_rate=25.0, **kw)
+    return rt, out, link
+
+
+def test_records_calibrate_then_decide_and_are_json(bundle_dir: Path) -> None:
+    rt, out, _ = runtime(bundle_dir)
+    recs = [rt.process(Frame(i, i / 25.0, head_frame())) for i in range(30)]
+    lines = [json.loads(x) for x in out.getvalue().splitlines()]
+    assert len(lines) == 30 and lines[-1] == recs[-1]
+    assert all(r["command"]["action"] == "stop" and r["reason"] == "calibrating" for r in recs[:10])
+    assert recs[-1]["neutral"] == "ready" and recs[-1]["raw"] is not None
+    for key in ("raw", "command", "reason", "timing", "fired", "window", "observation"):
+        assert key in recs[-1]
+    assert set(recs[-1]["timing"]) == {"observe_ms", "features_ms", "decide_ms", "frame_ms"}
+    assert not any(r["fired"] for r in recs)  # a still head fires nothing
+
+
+@pytest.mark.parametrize("bad", ["no_face", "unreadable"])
+def test_lost_face_or_unreadable_frame_stops_never_the_last_guess(bundle_dir: Path, bad: str) -> None:
+    rt, _, link = runtime(bundle_dir)
+    for i in range(25):
+        rt.process(Frame(i, i / 25.0, head_frame()))
+    img = BLANK if bad == "no_face" else None
+    rec = rt.process(Frame(25, 1.0, img, "unreadable: test"))
+    assert rec["command"]["action"] == "stop" and rec["raw"] is None
+    assert rec["reason"] in ("no_skin", "lost", "unreadable: test")
+    assert ("stop", rec["reason"]) in link.sent
+    # the next 9 windows still hold the bad frame: all stop
+    recs = [rt.process(Frame(26 + i, 1.04 + i / 25.0, head_frame())) for i in range(9)]
+    assert all(r["command"]["action"] == "stop" for r in recs)
+    assert rt.process(Frame(35, 1.4, head_frame()))["command"]["action"] != "stop"
+
+
+def test_recentre_relearns_the_neutral_pose(bundle_dir: Path) -> None:
+    rt, _, _ = runtime(bundle_dir)
+    for i in range(20):
+        rt.process(Frame(i, i / 25.0, head_frame()))
+    first = rt.neutral.value.copy()
+    rt.recentre()
+    recs = [rt.process(Frame(20 + i, (20 + i) / 25.0, head_frame(turn=12))) for i in range(12)]
+    assert recs[0]["reason"] == "calibrating"
+    assert rt.neutral.ready and rt.neutral.sessions == 2
+    assert not np.allclose(first[:3], rt.neutral.value[:3])
+
+
+def test_a_stalled_camera_stops_the_chair_within_the_timeout(bundle_dir: Path) -> None:
+    rt, out, link = runtime(bundle_dir)
+    gate = threading.Event()
+    state = {"n": 0}
+
+    def grab():
+        state["n"] += 1
+        if state["n"] > 15:
+            gate.wait(3.0)  # the camera stops delivering
+            return False, None
+        time.sleep(0.01)
+        return True, head_frame()
+
+    src = LatestFrameGrabber(grab, name="fake", frame_rate=25.0)
+    t0 = time.monotonic()
+    done = threading.Thread(target=lambda: run(rt, src, max_frames=200))
+    done.start()
+    while not any(s[0] == "stop" and s[1] == "frame_timeout" for s in link.sent):
+        assert time.monotonic() - t0 < 3.0, "no stop after the camera stalled"
+        time.sleep(0.01)
+    t_stop = time.monotonic()
+    gate.set()
+    src.close()
+    done.join(5.0)
+    # 15 frames at ~10 ms, then the stop within frame_timeout_s (0.5) + slack
+    assert t_stop - t0 < 0.15 + 0.5 + 0.5
+    assert any(json.loads(x).get("event") == "stop" for x in out.getvalue().splitlines())
+
+
+def test_file_sources_are_processed_every_frame_once_by_the_cli(bundle_dir: Path, tmp_path: Path) -> None:
+    from wheelintent.cli import main
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(30):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), head_frame())
+    out = tmp_path / "out.jsonl"
+    video = tmp_path / "ann.mp4"
+    assert main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", str(out),
+                 "--annotate", str(video), "--confirm", "3"]) == 0
+    recs = [json.loads(x) for x in out.read_text().splitlines()]
+    assert [r["frame"] for r in recs] == list(range(30))
+    assert not any(r["fired"] for r in recs)
+    cap = cv2.VideoCapture(str(video))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
+
+
+def test_cli_refuses_a_tampered_bundle(bundle_dir: Path, tmp_path: Path, capsys) -> None:
+    import shutil
+
+    from wheelintent.cli import main
+
+    b = tmp_path / "b"
+    shutil.copytree(bundle_dir, b)
+    (b / "head_features.onnx").write_bytes(b"garbage")
+    assert main(["run", "--bundle", str(b), "--source", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "bundle refused" in err and "head_features.onnx" in err and "SHA-256" in err
