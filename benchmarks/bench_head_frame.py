@@ -137,17 +137,16 @@ def dataset_frames(root: str, n: int) -> list[np.ndarray]:
 
 
 def synth_frames(n: int) -> tuple[list[np.ndarray], str]:
-    """Frames from wheelintent.synth.generate_dataset (a small set in a temp dir), or drawn ones."""
+    """Frames from wheelintent.synth.generate_dataset (one subject, every pose), or drawn ones."""
     try:
-        from wheelintent.synth import generate_dataset  # type: ignore[attr-defined]
+        from wheelintent.synth import generate_dataset
     except ImportError as e:
         return drawn_frames(n), f"drawn frames (wheelintent.synth.generate_dataset unavailable: {e})"
     tmp = tempfile.mkdtemp(prefix="bench_synth_")
-    try:
-        generate_dataset(tmp, n_subjects=2, seed=0)  # type: ignore[call-arg]
-    except TypeError:
-        generate_dataset(tmp)
-    return dataset_frames(tmp, n), f"wheelintent.synth.generate_dataset ({tmp})"
+    per_pose = max(1, -(-n // 5))
+    generate_dataset(Path(tmp), subjects=2, seed=0, frames_per_pose=max(1, -(-per_pose // 2)),
+                     sequences_per_class=0, clips=0)
+    return dataset_frames(tmp, n), f"wheelintent.synth.generate_dataset, 2 subjects ({tmp})"
 
 
 def fit_spaces(crops: list[np.ndarray], size: int) -> tuple[Eigenspace, tuple[Eigenspace, ...]]:
@@ -329,8 +328,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         frames, source = synth_frames(args.frames)
     print(f"{len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]} from {source}; "
-          f"pinned to CPU {cpu}, cv2 threads {cv2.getNumThreads()}, {args.repeats} repeats", flush=True)
-    res = {"source": source, "cpu": cpu, "core": bench_core(frames, args.repeats)}
+          f"pinned to CPU {cpu}, cv2 threads {cv2.getNumThreads()}, {args.repeats} repeats; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (other work inflates every time)",
+          flush=True)
+    res = {"source": source, "cpu": cpu, "load_average": os.getloadavg()[0], "core": bench_core(frames, args.repeats)}
     c = res["core"]
     print("core head pipeline, median ms per frame:")
     for k in ("skin_ms", "localisation_ms", "features_ms", "stages_sum_ms", "total_full_search_ms", "total_tracked_ms"):

@@ -202,3 +202,29 @@ def test_save_and_load_round_trip(tmp_path) -> None:
         load_method(tmp_path / "jia_hu__bad.json")
     with pytest.raises(ValueError, match="fit before save"):
         JiaHuRotation().save(tmp_path)
+
+
+def _render(yaws: list[float], pitch: float = 0.0, subject: int = 0) -> list[np.ndarray]:
+    synth = pytest.importorskip("wheelintent.synth", reason="wheelintent.synth (the renderer) is missing")
+    rng = np.random.default_rng(0)
+    s = synth.make_subject(subject, 0)
+    scene = synth.SceneConfig.random(np.random.default_rng(3))
+    return [synth.render_head(s, y, pitch, scene, rng)[0] for y in yaws]
+
+
+def test_real_cascades_on_rendered_heads_give_the_subjects_own_side() -> None:
+    centre, right, left = _render([0.0, 45.0, -45.0])  # yaw > 0: turned to the subject's own right
+    tr = JiaHuTracker(JiaHuParams())
+    got = []
+    for im in (centre, right, left):
+        tr.reset()
+        got.append(tr.step(im))
+    assert [o.rotation_pose for o in got] == ["centre", "right", "left"]
+    assert got[1].right.margin > got[1].left.margin and got[2].left.margin > got[2].right.margin
+
+
+def test_back_motion_on_rendered_window() -> None:
+    frames = _render(list(np.linspace(45.0, 0.0, 10)))  # right_to_centre
+    orig, mod = JiaHuRotation(modified=False).fit([], []), JiaHuRotation(modified=True).fit([], [])
+    assert orig.predict_intent([frames]) == ["centre"]  # the last frame is centred: misread
+    assert mod.predict_intent([frames]) == ["right_to_centre"]
