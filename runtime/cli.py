@@ -49,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="frame rate of the source (a folder of frames, or a video whose header lies)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    p.add_argument("--stdin-commands", action="store_true",
+                   help="read control lines from stdin: 'recentre' relearns the neutral pose, 'quit' ends the run "
+                        "(for an accessibility switch or a helper app piping into the runtime)")
     p.add_argument("--summary", action="store_true", help="print a JSON summary of the run to stderr at the end")
     p.add_argument("-v", "--verbose", action="store_true", help="log link traffic to stderr")
     p.set_defaults(func=_run)
@@ -102,6 +105,8 @@ def _run(args: argparse.Namespace) -> int:
                               str(bundle.meta["decision"]["rules"].get("rotation", {}).get("feature", "cog")))
         observers.append(annotator)
     runtime = Runtime(recogniser, sinks, policy=policy, source_rate=source.frame_rate, observers=observers)
+    if args.stdin_commands:
+        _start_stdin_commands(runtime, source)
     try:
         summary = run(runtime, source, max_frames=args.max_frames, handle_signals=True)
     finally:
@@ -113,3 +118,21 @@ def _run(args: argparse.Namespace) -> int:
     if args.summary:
         print(json.dumps({"summary": summary.as_dict()}), file=sys.stderr)
     return 0
+
+
+def _start_stdin_commands(runtime, source) -> None:
+    """A daemon thread that turns stdin lines into runtime requests ('recentre', 'quit')."""
+    import threading
+
+    def reader() -> None:
+        for line in sys.stdin:
+            cmd = line.strip().lower()
+            if cmd == "recentre":
+                runtime.recentre()
+            elif cmd == "quit":
+                source.close()
+                return
+            elif cmd:
+                print(f"wheelintent run: unknown stdin command {cmd!r} (recentre, quit)", file=sys.stderr)
+
+    threading.Thread(target=reader, name="stdin-commands", daemon=True).start()
