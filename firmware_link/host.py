@@ -229,26 +229,31 @@ class HostLink:
                     self.stats["stray_replies"] += 1
             self._cond.notify_all()
 
-    def _command(self, msg: Message) -> Ack | Nack | None:
-        """Send an ACKed message with bounded retries of the identical frame; None if never answered."""
+    def _command(self, msg: Message, *, exclusive: bool = True) -> Ack | Nack | None:
+        """Send an ACKed message with bounded retries of the identical frame; None if never answered.
+
+        INTENT and CONFIG are ``exclusive`` (one at a time, in order); STOP is not, so that it
+        goes out at once even while another thread waits for an INTENT's ACK.
+        """
+        if exclusive:
+            with self._cmd_lock:
+                return self._send_and_wait(msg)
+        return self._send_and_wait(msg)
+
+    def _send_and_wait(self, msg: Message) -> Ack | Nack | None:
         waiter = _Waiter(msg.TYPE)
-        with self._cmd_lock:
-            seq = None
+        with self._tx_lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) & 0xFF
+        with self._cond:
+            self._waiters[seq] = waiter
+        try:
             for attempt in range(self.retries + 1):
-                with self._cond:
-                    if seq is not None:
-                        self._waiters[seq] = waiter
                 try:
-                    if seq is None:
-                        with self._tx_lock:
-                            seq = self._seq
-                            self._seq = (self._seq + 1) & 0xFF
-                            with self._cond:
-                                self._waiters[seq] = waiter
                     self._write(msg, seq=seq)
                 except OSError as exc:
                     self._mark_down(f"serial port error: {exc}")
-                    break
+                    return None
                 if attempt:
                     self.stats["retries"] += 1
                 deadline = self.clock() + self.ack_timeout
@@ -256,12 +261,11 @@ class HostLink:
                     while waiter.reply is None and self.clock() < deadline:
                         self._cond.wait(max(0.0, deadline - self.clock()))
                     if waiter.reply is not None:
-                        self._waiters.pop(seq, None)
                         return waiter.reply
+            return None
+        finally:
             with self._cond:
-                if seq is not None:
-                    self._waiters.pop(seq, None)
-        return None
+                self._waiters.pop(seq, None)
 
     def _mark_down(self, reason: str) -> None:
         with self._cond:
@@ -389,7 +393,7 @@ class HostLink:
         Never raises: a STOP that cannot be delivered marks the link down.
         """
         try:
-            reply = self._command(Stop(reason))
+            reply = self._command(Stop(reason), exclusive=False)
         except Exception as exc:  # noqa: BLE001 - STOP must never throw into the caller
             self._mark_down(f"STOP failed: {exc}")
             return

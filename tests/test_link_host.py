@@ -294,3 +294,24 @@ def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
             assert wait_for(lambda: link.last_status.faults & Fault.WATCHDOG, timeout=1.0)
     finally:
         t.close()
+
+
+def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
+    import threading
+
+    with HostLink.open(vline.url, **FAST) as link:
+        link.heartbeat(True, 30)
+        vline.line.set_faults("b", DropAcks(100))  # INTENT ACKs never arrive: 4 x 100 ms of retries
+        result = {}
+        worker = threading.Thread(target=lambda: result.setdefault(
+            "ok", link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())))
+        worker.start()
+        time.sleep(0.05)
+        t0 = time.perf_counter()
+        link.stop("user pressed stop")
+        took = time.perf_counter() - t0
+        worker.join()
+        print(f"\nSTOP ACKed {took * 1000:.1f} ms after stop() while an INTENT was being retried")
+        assert link.stats["stop_acked"] == 1 and took < 0.15
+        assert Stop("user pressed stop") in vline.applied(Stop)
+        assert result["ok"] is False and not link.is_up
