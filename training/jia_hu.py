@@ -14,9 +14,12 @@ Per frame (see docs/JIA_HU.md for every choice written out):
    the window's first frame.
 3. **Second layer** (table 3-6): the three cascades run again inside the search window Phi,
    the CamShift box grown by ``search_margin`` on each side, at face sizes ``track_scale`` times
-   the last detected face. Frontal -> centre (and nose
-   templates for the vertical pose); only one profile -> that side; both -> the larger box
-   (equal -> centre). A frame where no cascade fires in Phi gives no pose (None).
+   the last detected face. Frontal -> centre (and nose templates for the vertical pose); only
+   one profile -> that side; both -> the larger box (equal -> centre). A frame where no
+   cascade fires in Phi gives no pose (None). OpenCV's frontal cascade still fires on faces
+   turned 30 degrees, so the frontal-first table reads many turned faces as centre; the
+   variant ``JiaHuParams(second_layer="largest_margin")`` (not the thesis's; method names end
+   in ``_margin``) takes the fired cascade with the largest margin instead.
 4. **Nose templates** (3.5.3, eq 3-44..3-47): the face box is cut, grey, area-resized to
    ``face_size`` squared; three nose templates (centre, up, down: the mean nose patch of ONE
    training subject for each pose) are matched by normalised cross-correlation
@@ -51,8 +54,14 @@ Rule 3-50 as rebuilt here (also used as 3-38 on the margins; a distance d is sco
   e_s*   >= lambda  -> centre_to_s*      (the face moved towards side s*)
   e_s*   <= -lambda -> s*_to_centre      (the face came back from side s*)
 
+With ``learn=True`` (names ``*_learned``) lambda is the value that classifies the training
+windows best instead of the printed one.
+
 A window is None (cannot decide) when its first frame has no face or the track is lost
 and no face is found again; the evaluator counts None as wrong.
+
+Held-out evaluation of every variant on the same tracking pass:
+``python -m wheelintent.training.jia_hu --train TRAIN_DIR --test TEST_DIR``.
 """
 
 from __future__ import annotations
