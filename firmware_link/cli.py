@@ -34,8 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m = lsub.add_parser("mcu-sim", help="be the motor microcontroller on a port",
                         description="Run the simulated motor microcontroller (speed levels, steering, ramps, "
                         "watchdog, faults) on a port and print its state. --port pty makes a pseudo-terminal "
-                        "and prints its path for the host to open.")
-    m.add_argument("--port", required=True, help=_PORT_HELP + ", or 'pty'")
+                        "and prints its path for the host to open; --port tcp:HOST:PORT waits for one host "
+                        "connecting with socket://HOST:PORT.")
+    m.add_argument("--port", required=True, help=_PORT_HELP + ", 'pty', or tcp:HOST:PORT (listen)")
     m.add_argument("--duration", type=float, default=0.0, help="seconds to run (default: until Ctrl-C)")
     m.add_argument("--every", type=float, default=1.0, help="print the state every this many seconds (default 1)")
     m.add_argument("--json", action="store_true", help="print the state as JSON lines")
@@ -205,6 +206,18 @@ def _mcu_sim(args: argparse.Namespace) -> int:
         pty = PtyPort()
         port: Any = pty
         print(f"simulated MCU on {pty.slave_path} (open this path on the host)", flush=True)
+    elif args.port.startswith("tcp:"):
+        from .ports import SocketPort
+
+        host, _sep, tcp_port = args.port[4:].rpartition(":")
+        if not tcp_port.isdigit():
+            raise _error(f"--port {args.port!r}: expected tcp:HOST:PORT, e.g. tcp:127.0.0.1:5555")
+        print(f"simulated MCU waiting for a host on socket://{host or '0.0.0.0'}:{tcp_port}", flush=True)
+        try:
+            port = SocketPort.listen(host or "0.0.0.0", int(tcp_port),
+                                     accept_timeout=args.duration if args.duration > 0 else None)
+        except OSError as exc:
+            raise _error(str(exc)) from exc
     else:
         port = args.port
     try:

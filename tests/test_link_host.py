@@ -315,3 +315,36 @@ def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
         assert link.stats["stop_acked"] == 1 and took < 0.15
         assert Stop("user pressed stop") in vline.applied(Stop)
         assert result["ok"] is False and not link.is_up
+
+
+def test_host_over_socket_url_to_a_simulator_listening_on_tcp():
+    import socket
+    import threading
+
+    from wheelintent.firmware_link.ports import SocketPort
+
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    tcp_port = probe.getsockname()[1]
+    probe.close()
+    sims = []
+    server = threading.Thread(
+        target=lambda: sims.append(McuSim(SocketPort.listen("127.0.0.1", tcp_port, accept_timeout=5.0)).start()))
+    server.start()
+    link = None
+    deadline = time.monotonic() + 5.0
+    while link is None:
+        try:
+            link = HostLink.open(f"socket://127.0.0.1:{tcp_port}", **FAST)
+        except LinkError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)  # the listener is not up yet
+    server.join()
+    try:
+        with link:
+            link.heartbeat(True, 30)
+            assert link.send_intent("right", "faster", 0.8, "tilt", time.monotonic())
+            assert sims[0].level == 1 and sims[0].steer_target == 500
+    finally:
+        sims[0].close()
