@@ -59,7 +59,8 @@ def non_skin_colour(rng: np.random.Generator, sat: tuple[float, float] = (0.0, 0
         rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].astype(np.float32) / 255.0
         lin = rgb ** 2.2
         seen = lin if tint is None else lin * tint
-        if not bool(is_skin_like(lin)) and not bool(is_skin_like(seen / max(float(seen.max()), 1e-6) * float(lin.max()))):
+        looks = [np.clip(seen * k, 0, 1) for k in (0.3, 0.5, 0.7, 0.9, 1.1, 1.4)]
+        if not bool(is_skin_like(lin)) and not any(bool(is_skin_like(c)) for c in looks):
             return lin.astype(np.float32)
     return np.array([0.05, 0.06, 0.08], np.float32)
 
@@ -200,7 +201,21 @@ def background(scene: SceneConfig) -> np.ndarray:
     vig = 1.0 - 0.25 * (((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2) / 2
     img *= vig[..., None]
     img *= scene.tint * (0.35 + 0.45 * scene.light_level) * 1.1
-    return np.ascontiguousarray(srgb_encode(img)[..., ::-1])
+    return np.ascontiguousarray(_remove_skin_tones(srgb_encode(img))[..., ::-1])
+
+
+def _remove_skin_tones(rgb: np.ndarray) -> np.ndarray:
+    """Turn any skin-like pixel (a warm grey wall under warm light, say) into a cool grey of its lightness."""
+    lin = (rgb.astype(np.float32) / 255.0) ** 2.2
+    mask = is_skin_like(lin).astype(np.uint8)
+    if not mask.any():
+        return rgb
+    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8)).astype(bool)
+    y = (0.299 * rgb[..., 0] + 0.587 * rgb[..., 1] + 0.114 * rgb[..., 2]).astype(np.float32)
+    cool = np.stack([y - 6, y, y + 8], axis=-1)
+    out = rgb.copy()
+    out[mask] = np.clip(cool[mask], 0, 255).astype(np.uint8)
+    return out
 
 
 @lru_cache(maxsize=8)
