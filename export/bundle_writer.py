@@ -5,6 +5,8 @@ directory its ``save`` wrote) and writes:
 
 - ``head_features.onnx`` (role ``frame_features``): ``core.features.head_frame_features``,
 - ``face_distance.onnx`` (role ``face_distance``): the eigenface check of ``observe_head``,
+- ``learned_<task>.onnx`` (role ``curve_classifier``) for each learned curve classifier of
+  the state directory (``training.curve_classifier``), used when a family's rule is "learned",
 - any extra graphs given (template matching, scikit-learn classifiers through skl2onnx),
 - ``bundle.json``: the stage and its parameters (localisation, skin model), the graphs with
   their SHA-256, inputs, outputs and roles, the feature names and the parity tolerance,
@@ -79,6 +81,8 @@ class HeadState:
     frame_rate: float = 25.0
     window: int = 10
     image_size: tuple[int, int] = (576, 768)
+    #: learned curve classifiers (``training.curve_classifier`` JSON states) by task
+    learned: dict[str, dict[str, Any]] | None = None
 
 
 def _package_version() -> str:
@@ -170,6 +174,37 @@ def parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: int = 0) 
     return worst
 
 
+def learned_probabilities(lstate: dict[str, Any], window: np.ndarray) -> np.ndarray:
+    """Numpy reference of a learned curve classifier's calibrated probabilities for one (N, F) window."""
+    names = list(lstate["feature_names"])
+    sel = np.asarray(window, np.float64)[:, [names.index(f) for f in lstate["features"]]]
+    desc = (np.asarray(lstate["descriptor_weights"]).T @ sel).T.reshape(-1)
+    x = (desc - np.asarray(lstate["scaler_mean"])) / np.asarray(lstate["scaler_scale"])
+    z = np.asarray(lstate["coef"]) @ x + np.asarray(lstate["intercept"])
+    e = np.exp(z - z.max())
+    return e / e.sum()
+
+
+def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: int = 1) -> float:
+    """Max |ONNX - numpy| of the learned classifiers' probabilities on random windows (raises if > 1e-4)."""
+    if not state.learned:
+        return 0.0
+    from wheelintent.runtime.bundle import load_bundle
+
+    bundle = load_bundle(bundle_dir)
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for task, lstate in state.learned.items():
+        sess = bundle.sessions[f"learned_{task}"]
+        for _ in range(n):
+            w = rng.normal(size=(state.window, len(HEAD_FEATURE_NAMES))).astype(np.float32)
+            got = sess.run(None, {"window": w})[0]
+            worst = max(worst, float(np.abs(got - learned_probabilities(lstate, w)).max()))
+    if worst > FEATURE_TOLERANCE:
+        raise ExportError(f"parity: learned classifier probabilities differ by {worst:.3g} > {FEATURE_TOLERANCE}")
+    return worst
+
+
 def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
                       evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
                       extra_graphs: Sequence[ExtraGraph] = ()) -> Path:
@@ -189,6 +224,10 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         built.append(("face_distance", "face_distance",
                       graphs.face_distance_graph(state.features.face, state.params.crop_size),
                       "core.eigenspace.reconstruction_distance (eigenface check)"))
+    for task, lstate in sorted((state.learned or {}).items()):
+        built.append((f"learned_{task}", "curve_classifier",
+                      graphs.learned_curve_graph(lstate, len(HEAD_FEATURE_NAMES)),
+                      f"training.curve_classifier {task}: {', '.join(lstate['classes'])}"))
     for g in extra_graphs:
         built.append((g.name, g.role, g.model, g.description))
     names = [b[0] for b in built]
@@ -238,6 +277,7 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         text = json.dumps(meta, indent=2, allow_nan=False, sort_keys=False)
         (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
         parity_check(state, tmp)
+        learned_parity_check(state, tmp)
         if out_dir.exists():
             shutil.rmtree(out_dir)
         tmp.rename(out_dir)
@@ -248,22 +288,46 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
 
 
 def head_state_of(recogniser: Any, *, rotation_rule: str | None = None, vertical_rule: str | None = None,
-                  frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768)) -> HeadState:
+                  frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
+                  learned: dict[str, dict[str, Any]] | None = None) -> HeadState:
     """The :class:`HeadState` of a fitted ``training.head_recogniser.HeadRecogniser``.
 
     The decision rules are the recogniser's ``decision_rules(rotation_rule, vertical_rule)``
-    (its defaults unless named), with the chosen rule names under ``rules["chosen"]``.
+    (its defaults unless named), with the chosen rule names under ``rules["chosen"]``. The
+    rule name ``"learned"`` picks the learned curve classifier of that family (from
+    ``learned``, by task ``head_rotation`` / ``head_vertical``): the rule then names its graph.
     """
     for attr in ("head_params_", "feature_model_", "rules_", "skin_"):
         if not hasattr(recogniser, attr):
             raise ExportError(f"the recogniser has no {attr!r}: it is not fitted")
-    rules = dict(recogniser.decision_rules(rotation_rule, vertical_rule))
+    learned = learned or {}
+    picks = {"rotation": rotation_rule, "vertical": vertical_rule}
+    rules = dict(recogniser.decision_rules(None if rotation_rule == "learned" else rotation_rule,
+                                           None if vertical_rule == "learned" else vertical_rule))
     default = recogniser.rules_.get("default", {})
-    rules["chosen"] = {"rotation": rotation_rule or default.get("rotation"),
-                       "vertical": vertical_rule or default.get("vertical") if rules.get("vertical") else None}
-    skin = recogniser.skin_
-    return HeadState(params=recogniser.head_params_, skin=skin, features=recogniser.feature_model_,
-                     rules=rules, frame_rate=frame_rate, image_size=image_size)
+    chosen = {fam: (picks[fam] or default.get(fam)) if rules.get(fam) else None for fam in picks}
+    for fam, task in (("rotation", "head_rotation"), ("vertical", "head_vertical")):
+        if picks[fam] == "learned":
+            if task not in learned:
+                raise ExportError(f"{fam} rule 'learned': the state has no learned_{task}.json")
+            ls = learned[task]
+            rules[fam] = {"kind": "learned", "graph": f"learned_{task}", "classes": list(ls["classes"]),
+                          "min_confidence": float(ls["min_confidence"])}
+            chosen[fam] = "learned"
+    rules["chosen"] = chosen
+    return HeadState(params=recogniser.head_params_, skin=recogniser.skin_, features=recogniser.feature_model_,
+                     rules=rules, frame_rate=frame_rate, image_size=image_size, learned=learned or None)
+
+
+def read_learned(state_dir: str | Path) -> dict[str, dict[str, Any]]:
+    """The learned curve classifier states (``learned_<task>.json``) of a state directory."""
+    out = {}
+    for p in sorted(Path(state_dir).glob("learned_*.json")):
+        try:
+            out[p.stem[len("learned_"):]] = json.loads(p.read_text(encoding="utf-8"))
+        except ValueError as exc:
+            raise ExportError(f"{p}: not valid JSON: {exc}") from None
+    return out
 
 
 def state_sha256(state_dir: str | Path) -> str:
@@ -282,14 +346,16 @@ def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] 
     :func:`dataset_sha256`) and ``command``; ``created`` and ``package_version`` are filled in.
     """
     prov = dict(provenance or {})
+    learned = None
     if isinstance(state, (str, Path)):
         from wheelintent.training.head_recogniser import HeadRecogniser
 
         prov.setdefault("state_sha256", state_sha256(state))
+        learned = read_learned(state)
         state = HeadRecogniser.load(state)
     if not isinstance(state, HeadState):
         state = head_state_of(state, rotation_rule=rotation_rule, vertical_rule=vertical_rule,
-                              frame_rate=frame_rate, image_size=image_size)
+                              frame_rate=frame_rate, image_size=image_size, learned=learned)
     prov.setdefault("training_data", [])
     return write_head_bundle(state, out_dir, provenance=prov, evaluation=evaluation, policy=policy,
                              extra_graphs=extra_graphs)

@@ -251,3 +251,37 @@ def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.
     model.ir_version = ONNX_IR_VERSION
     onnx.checker.check_model(model)
     return model
+
+
+def learned_curve_graph(state: dict, n_features: int) -> onnx.ModelProto:
+    """A learned intention-curve classifier (``training.curve_classifier`` JSON state) as ONNX.
+
+    Input ``window`` (N, F) per-frame features; the descriptor (its ``descriptor_weights``
+    applied to each of the state's feature columns, feature-major), the standard scaler and
+    the (temperature-folded) logistic regression; output ``probabilities`` (classes,).
+    """
+    try:
+        names = list(state["feature_names"])
+        idx = [names.index(f) for f in state["features"]]
+        w = np.asarray(state["descriptor_weights"], dtype=np.float32)  # (N, D)
+        mean = np.asarray(state["scaler_mean"], dtype=np.float32)
+        scale = np.asarray(state["scaler_scale"], dtype=np.float32)
+        coef = np.asarray(state["coef"], dtype=np.float32)
+        intercept = np.asarray(state["intercept"], dtype=np.float32)
+        classes = list(state["classes"])
+    except (KeyError, ValueError, TypeError) as exc:
+        raise ValueError(f"learned curve classifier state: {exc}") from None
+    length, d = w.shape
+    if mean.shape != (len(idx) * d,) or coef.shape != (len(classes), mean.shape[0]):
+        raise ValueError(f"learned curve classifier state: scaler {mean.shape} / coef {coef.shape} do not "
+                         f"match {len(idx)} features x {d} descriptors")
+    b = _Builder("learned_curve")
+    sel = b.op("Gather", "window", b.const(idx, "feature_idx", np.int64), axis=1)  # (N, k)
+    desc = b.op("MatMul", b.const(w.T, "descriptor_weights"), sel)  # (D, k)
+    flat = b.op("Reshape", b.op("Transpose", desc, perm=[1, 0]), b.const([1, -1], "row", np.int64))
+    x = b.op("Div", b.op("Sub", flat, b.const(mean, "scaler_mean")), b.const(scale, "scaler_scale"))
+    logits = b.op("Add", b.op("MatMul", x, b.const(coef.T, "coef_t")), b.const(intercept, "intercept"))
+    probs = b.op("Softmax", logits, axis=1)
+    b.op("Reshape", probs, b.const([-1], "flat", np.int64), out="probabilities")
+    return b.model([_tensor("window", [length, n_features])], [_tensor("probabilities", [len(classes)])],
+                   doc=f"training.curve_classifier {state.get('task')}: classes {', '.join(classes)}")

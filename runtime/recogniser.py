@@ -20,9 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from wheelintent.core.decision import Decision, decide
+from wheelintent.core.decision import (
+    Decision,
+    decide,
+    rotation_intent_of_window,
+    vertical_intent_of_window,
+)
 from wheelintent.core.face import HeadParams, TrackState, observe_head
 from wheelintent.core.features import HEAD_FEATURE_NAMES
+from wheelintent.core.intents import command_for
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
 from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
 
@@ -76,6 +82,21 @@ class HeadStage:
             raise BundleError(BUNDLE_JSON, "stage.params.head.face_threshold is set but the bundle "
                                            "has no stage.face_distance_graph")
         self.track = TrackState()
+        self._learned: dict[str, _Graph] = {}
+        rules = bundle.meta["decision"]["rules"]
+        for fam in ("rotation", "vertical"):
+            rule = rules.get(fam)
+            if isinstance(rule, dict) and rule.get("kind") == "learned":
+                g = rule.get("graph")
+                if g not in bundle.graphs or bundle.graphs[g].role != "curve_classifier":
+                    raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: graph {g!r} is not a "
+                                                   "curve_classifier graph of the bundle")
+                spec = bundle.graphs[g]
+                if spec.outputs[0].shape and spec.outputs[0].shape[-1] != len(rule.get("classes", [])):
+                    raise BundleError(spec.file, f"output {spec.outputs[0].name!r} has "
+                                                 f"{spec.outputs[0].shape[-1]} classes, decision.rules.{fam} "
+                                                 f"names {len(rule.get('classes', []))}")
+                self._learned[fam] = _Graph(bundle, g)
 
     @property
     def crop_shape(self) -> tuple[int, int]:
@@ -89,7 +110,46 @@ class HeadStage:
         return obs.ok, obs.reason, obs.box, obs.crop
 
     def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
-        return decide(window, rules, neutral)
+        """``core.decision.decide``; with a learned family rule, the same order with its ONNX graph."""
+        if not self._learned:
+            return decide(window, rules, neutral)
+        return self._decide_with_learned(np.asarray(window, dtype=np.float64), rules, neutral)
+
+    def _learned_class(self, fam: str, window: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
+        """Learned curve classifier: the most probable class if it reaches min_confidence, else None."""
+        p = np.asarray(self._learned[fam](window.astype(np.float32)), dtype=np.float64)
+        if not np.all(np.isfinite(p)):
+            return None, 0.0
+        i = int(np.argmax(p))
+        if p[i] < float(rule["min_confidence"]):
+            return None, 0.0
+        return str(rule["classes"][i]), float(p[i])
+
+    def _decide_with_learned(self, w: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+        """The decision order of core.decision.decide (3.1), each family by its rule or its learned graph."""
+        rrule = rules["rotation"]
+        if "rotation" in self._learned:
+            rot, rconf = self._learned_class("rotation", w, rrule)
+        else:
+            rot, rconf = rotation_intent_of_window(w, rrule, neutral)
+        if rot is None:
+            return Decision(None, None, 0.0, None, None, "rotation_undecided")
+        if rot != "centre":
+            d, s = command_for("rotation", rot)
+            return Decision(rot, "rotation", rconf, d, s, "rotation")
+        vrule = rules.get("vertical")
+        if vrule is None:
+            return Decision("centre", None, rconf, "straight", "keep", "no_vertical_rule")
+        if "vertical" in self._learned:
+            ver, vconf = self._learned_class("vertical", w, vrule)
+        else:
+            ver, vconf = vertical_intent_of_window(w, vrule)
+        if ver is None:
+            return Decision(None, None, 0.0, None, None, "vertical_undecided")
+        if ver != "centre":
+            d, s = command_for("vertical", ver)
+            return Decision(ver, "vertical", vconf, d, s, "vertical")
+        return Decision("centre", None, min(rconf, vconf), "straight", "keep", "still")
 
 
 #: per-frame stage name -> its run-time implementation
