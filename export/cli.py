@@ -27,8 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", action="append", default=[], metavar="DIR",
                    help="training dataset(s) the state was fitted on: their SHA-256 goes into the provenance")
     p.add_argument("--evaluation", metavar="FILE.json", help="evaluation figures (JSON object) to record")
-    p.add_argument("--rotation-rule", default=None, help="rotation window rule name (default: the state's default)")
-    p.add_argument("--vertical-rule", default=None, help="vertical window rule name (default: the state's default)")
+    p.add_argument("--rotation-rule", default=None, help="rotation window rule name, or 'learned' for the state's learned curve classifier "
+                        "(default: the state's default)")
+    p.add_argument("--vertical-rule", default=None, help="vertical window rule name, or 'learned' (default: the state's default)")
     p.add_argument("--frame-rate", type=float, default=25.0, help="nominal frame rate of the training windows")
     p.add_argument("--confirm", type=int, default=None, help="policy.confirm_windows")
     p.add_argument("--on-no-observation", choices=["stop", "hold"], default=None, help="policy.on_no_observation")
