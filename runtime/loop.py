@@ -16,6 +16,7 @@ the :class:`~wheelintent.runtime.safety.Watchdog` if the loop itself stalls.
 
 from __future__ import annotations
 
+import logging
 import signal
 import threading
 import time
@@ -31,6 +32,8 @@ from wheelintent.runtime.recogniser import FrameResult, OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy, SafetyGate, Watchdog
 from wheelintent.runtime.sinks import Sink
 from wheelintent.runtime.window import FeatureWindow, FrameFeatures, Window
+
+log = logging.getLogger("wheelintent.runtime")
 
 
 def _ms(seconds: float) -> float:
@@ -90,7 +93,12 @@ class Runtime:
         if self._last_t is not None and frame.t <= self._last_t:
             frame = Frame(frame.index, self._last_t + 1e-6, frame.image, frame.reason, frame.received)
         self._last_t = frame.t
-        result = self.recogniser.frame(frame.image, frame.reason)
+        try:
+            result = self.recogniser.frame(frame.image, frame.reason)
+        except Exception as exc:  # noqa: BLE001 - a frame that breaks the pipeline stops the chair
+            log.warning("frame %d: %s: %s", frame.index, type(exc).__name__, exc)
+            self.recogniser.reset()
+            result = FrameResult(False, f"error: {type(exc).__name__}", None, None, 0.0, 0.0)
         t_feat = time.perf_counter()
         calibrating = not self.neutral.ready
         if calibrating:

@@ -33,6 +33,17 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
+def _finite(obj: Any) -> Any:
+    """``obj`` with every NaN or infinite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 class JsonLinesSink:
     """One JSON object per line: each window's record, and ``{"event": "stop", ...}`` on a stall."""
 
@@ -43,8 +54,12 @@ class JsonLinesSink:
         self.lines = 0
 
     def _write(self, obj: dict[str, Any]) -> None:
+        try:
+            text = json.dumps(obj, separators=(",", ":"), allow_nan=False)
+        except ValueError:  # a NaN or infinity: write null rather than break the loop
+            text = json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False)
         with self._lock:
-            self._stream.write(json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n")
+            self._stream.write(text + "\n")
             self._stream.flush()
             self.lines += 1
 

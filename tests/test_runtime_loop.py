@@ -149,3 +149,17 @@ def test_cli_refuses_a_tampered_bundle(bundle_dir: Path, tmp_path: Path, capsys)
     assert main(["run", "--bundle", str(b), "--source", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert "bundle refused" in err and "head_features.onnx" in err and "SHA-256" in err
+
+
+def test_a_frame_that_breaks_the_pipeline_stops_instead_of_crashing(bundle_dir: Path) -> None:
+    rt, _, _ = runtime(bundle_dir)
+    for i in range(25):
+        rt.process(Frame(i, i / 25.0, head_frame()))
+    rec = rt.process(Frame(25, 1.0, np.zeros((0, 0, 3), np.uint8)))  # an empty image
+    assert rec["command"]["action"] == "stop" and rec["reason"].startswith("error")
+
+
+def test_json_sink_writes_null_for_nan() -> None:
+    out = io.StringIO()
+    JsonLinesSink(out).window({"x": float("nan"), "y": [1.0, float("inf")]}, None)  # type: ignore[arg-type]
+    assert json.loads(out.getvalue()) == {"x": None, "y": [1.0, None]}
