@@ -163,3 +163,19 @@ def test_json_sink_writes_null_for_nan() -> None:
     out = io.StringIO()
     JsonLinesSink(out).window({"x": float("nan"), "y": [1.0, float("inf")]}, None)  # type: ignore[arg-type]
     assert json.loads(out.getvalue()) == {"x": None, "y": [1.0, None]}
+
+
+def test_a_30fps_video_is_resampled_to_the_bundles_rate(bundle_dir: Path, tmp_path: Path) -> None:
+    from wheelintent.cli import main
+
+    path = tmp_path / "v30.avi"
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (320, 240))
+    for _ in range(36):
+        vw.write(head_frame())
+    vw.release()
+    out = tmp_path / "o.jsonl"
+    assert main(["run", "--bundle", str(bundle_dir), "--source", str(path), "--out", str(out)]) == 0
+    recs = [json.loads(x) for x in out.read_text().splitlines()]
+    assert len(recs) == 36 and all(r["window"]["resampled"] for r in recs)
+    # 10 frames at 25 fps span 0.36 s = 10.8 frames at 30 fps: the first full window ends at frame 11
+    assert [r["window"]["reason"] for r in recs[:11]] == ["filling"] * 11 and recs[11]["window"]["valid"]
