@@ -219,7 +219,8 @@ def load_bundle(root: str | Path, *, threads: int = 1) -> Bundle:
         if digest != spec.sha256:
             raise BundleError(path, f"wrong SHA-256 {digest}, bundle.json says {spec.sha256}")
         try:
-            opset = opset_imports(data).get("", opset_imports(data).get("ai.onnx"))
+            imports = opset_imports(data)
+            opset = imports.get("", imports.get("ai.onnx"))
         except OnnxFormatError as exc:
             raise BundleError(path, f"not an ONNX model: {exc}") from None
         if opset != ONNX_OPSET:
