@@ -37,7 +37,7 @@ def fit_eigenspace(images: np.ndarray, n_components: int, max_images: int = 600,
     return Eigenspace(psi.astype(np.float32), np.ascontiguousarray(v.T, dtype=np.float32))
 
 
-def face_threshold(crops: np.ndarray, space: Eigenspace | None = None, quantile: float = 0.995, margin: float = 1.15,
+def face_threshold(crops: np.ndarray, space: Eigenspace | None = None, quantile: float = 0.995, margin: float = 1.0,
                    distances: np.ndarray | None = None) -> float:
     """The eigenface acceptance threshold lambda_d (3.2.3.3) learned from training faces.
 

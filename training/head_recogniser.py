@@ -168,7 +168,7 @@ class HeadRecogniser:
         vertical_distance: str = "residual",
         verify_face: bool = True,
         face_quantile: float = 0.995,
-        face_margin: float = 1.15,
+        face_margin: float = 1.0,
         deadband_quantile: float = 0.98,
         deadband_margin: float = 1.1,
         deadband_z: float = 3.0,
@@ -219,13 +219,13 @@ class HeadRecogniser:
         if not frames and not seqs:
             raise HeadTrainingError("the data holds no head frames (frames.csv) and no head windows (sequences.csv)")
         skin_pixels = None
-        masked = [r for r in frames if r.mask is not None]
-        if masked and self.skin != "default":
-            skin_pixels = self._read_skin_pixels(masked)
+        labelled = [r for r in frames if r.mask is not None] or [r for r in frames if r.crop is not None]
+        if labelled and self.skin != "default":
+            skin_pixels = self._read_skin_pixels(labelled)
         return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels)
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:
-        from wheelintent.training.skin_fit import sample_pixels
+        from wheelintent.training.skin_fit import box_pixels, sample_pixels
 
         rng = np.random.default_rng(self.seed)
         pick = sorted(rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False))
@@ -233,6 +233,10 @@ class HeadRecogniser:
         for i in _progress(pick, len(pick), "skin pixels", self.progress):
             r = records[int(i)]
             img = read_image(r.path)
+            if r.mask is None:  # weak labels from the head box of the crop column
+                s, b = box_pixels(img, r.crop, seed=int(i))
+                out.setdefault(r.subject, []).append((s, b))
+                continue
             mask = read_image(r.mask, grey=True)
             if mask.shape != img.shape[:2]:
                 raise HeadTrainingError(f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {r.path} is {img.shape[1]}x{img.shape[0]}")
