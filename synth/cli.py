@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-SMALL = {"frames_per_pose": 3, "sequences_per_class": 2, "clips": 1, "clip_seconds": 3.0}
+SMALL = {"frames_per_pose": 2, "sequences_per_class": 1, "clips": 1, "clip_seconds": 2.0}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--subject-offset", type=int, default=0,
                    help="number of the first subject: disjoint ranges give disjoint people (train/test)")
     p.add_argument("--small", action="store_true",
-                   help="a tiny set for a smoke test: 3 frames per pose, 2 windows per class, one 3 s clip")
+                   help="a tiny set for a smoke test: 2 frames per pose, 1 window per class, one 2 s clip")
     p.set_defaults(func=_synth)
 
     c = sub.add_parser(

@@ -185,7 +185,7 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
     sid = s.subject_id
     code = 1 if indicator == "head" else 2
     rng = np.random.default_rng([seed, k, code, 1])
-    sessions = [SceneConfig.random(rng, size) for _ in range(2)]
+    sessions = [SceneConfig.random(rng, size, indicator) for _ in range(2)]
     # single-frame poses
     for pose in POSES:
         for j in range(frames_per_pose):
@@ -221,7 +221,7 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
     for c in range(clips):
         r = np.random.default_rng([seed, k, code, 4, c])
         kind = CLIP_KINDS[(k * max(clips, 1) + c) % len(CLIP_KINDS)]
-        scene = SceneConfig.random(r, size)
+        scene = SceneConfig.random(r, size, indicator)
         tr = clip_track(kind, clip_seconds, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
         rel = f"clips/{sid}-{c:02d}-{kind}{VIDEO_EXT}"
         (out / "clips").mkdir(parents=True, exist_ok=True)

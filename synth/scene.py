@@ -82,6 +82,7 @@ class SceneConfig:
     noise_sigma: float = 2.5                   # sensor noise, 8-bit levels
     blur_sigma: float = 0.6                    # lens blur on the subject, px
     jpeg_quality: int = 90
+    indicator: str = "head"                    # what the camera looks at: a head (a headrest behind) or a hand
 
     @property
     def camera(self) -> Camera:
@@ -116,7 +117,7 @@ class SceneConfig:
         return self.camera.focal / self.distance_cm
 
     @classmethod
-    def random(cls, rng: np.random.Generator, size: tuple[int, int] = (576, 768)) -> SceneConfig:
+    def random(cls, rng: np.random.Generator, size: tuple[int, int] = (576, 768), indicator: str = "head") -> SceneConfig:
         """A random scene: light from any upper/side direction, 2700-6500 K, dim to bright."""
         az = np.radians(rng.uniform(-65, 65))
         el = np.radians(rng.uniform(5, 55))
@@ -128,7 +129,7 @@ class SceneConfig:
             light_dir=d, light_level=float(rng.uniform(0.75, 1.35)), ambient_level=float(rng.uniform(0.2, 0.4)),
             colour_temp_k=float(rng.uniform(2700, 6500)), awb=float(rng.uniform(0.45, 0.9)),
             noise_sigma=float(rng.uniform(1.0, 4.5)), blur_sigma=float(rng.uniform(0.35, 0.9)),
-            jpeg_quality=int(rng.integers(82, 95)),
+            jpeg_quality=int(rng.integers(82, 95)), indicator=indicator,
         )
 
     def with_(self, **kw: object) -> SceneConfig:
@@ -193,7 +194,7 @@ def background(scene: SceneConfig) -> np.ndarray:
     hx = cam.cx + cam.focal * head[0] / -head[2]
     hy = cam.cy - cam.focal * head[1] / -head[2]
     k = cam.focal / (scene.distance_cm + 12.0)
-    if rng.random() < 0.6:
+    if rng.random() < 0.6 and scene.indicator == "head":
         pad = non_skin_colour(rng, tint=scene.tint, sat=(0.0, 0.2), val=(0.03, 0.18))
         cv2.ellipse(img, (int(hx), int(hy + 3 * k)), (int(13 * k), int(9 * k)), 0, 0, 360,
                     tuple(float(c) for c in pad), -1, cv2.LINE_AA)
