@@ -49,7 +49,12 @@ def centroid(img: np.ndarray) -> tuple[float, float]:
 
 
 def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = ("rotation", "vertical"),
-                 frames_per_pose: int = 3, seqs_per_class: int = 2, clips: Sequence[str] = ()) -> Path:
+                 frames_per_pose: int = 3, seqs_per_class: int = 2, clips: Sequence[str] = (),
+                 grey: bool = False) -> Path:
+    """A tiny labelled set of blob scenes; grey images make the head recogniser use the whole image."""
+    def save(rel: str, img: np.ndarray) -> None:
+        cv2.imwrite(str(root / rel), img[..., 0] if grey else img)
+
     w = DatasetWriter(root, "fake", "tests", "MIT", 25)
     rng = np.random.default_rng(0)
     (root / "img").mkdir(parents=True, exist_ok=True)
@@ -60,7 +65,7 @@ def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = 
                 rel = f"img/{s}_{p}_{k}.png"
                 off = OFFSETS[p] + rng.uniform(-1, 1)
                 dx, dy = (off, 0.0) if p in ("left", "right", "centre") else (0.0, off)
-                cv2.imwrite(str(root / rel), blob(dx, dy))
+                save(rel, blob(dx, dy))
                 w.add_frame(rel, s, "head", p)
         for fam in families:
             labels = [lbl for lbl, (a, b) in MOTION_ENDS.items()
@@ -74,7 +79,7 @@ def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = 
                         off = OFFSETS[a] * (1 - t) + OFFSETS[b] * t
                         dx, dy = (off, 0.0) if fam == "rotation" else (0.0, off)
                         rel = f"img/{s}_{fam}_{lbl}_{k}_{i}.png"
-                        cv2.imwrite(str(root / rel), blob(dx, dy))
+                        save(rel, blob(dx, dy))
                         rels.append(rel)
                     w.add_sequence(f"{s}-{fam}-{lbl}-{k}", s, "head", fam, lbl, rels)
     for i, content in enumerate(clips):
@@ -313,3 +318,45 @@ def test_clip_windows_resample_other_rates(tmp_path: Path) -> None:
     # 100 frames at 50 fps = 50 frames at 25 fps -> windows start at 0, 5, ..., 40
     assert len(wins) == 9 and wins[1][0] == pytest.approx(0.2)
     assert all(len(w) == 10 for _, w in wins)
+
+
+def cmu_like(root: Path, subjects: int = 4, per_pose: int = 6) -> Path:
+    """Grey 32x30 whole scenes of a cartoon face whose eyes and nose move with the pose."""
+    rng = np.random.default_rng(5)
+    w = DatasetWriter(root, "cmu-like", "tests", "MIT", 25)
+    (root / "img").mkdir(parents=True, exist_ok=True)
+    shift = {"centre": (0, 0), "left": (4, 0), "right": (-4, 0), "up": (0, -3)}
+    for s in range(subjects):
+        cx0 = 16 + rng.integers(-1, 2)
+        for pose, (sx, sy) in shift.items():
+            for k in range(per_pose):
+                img = rng.integers(10, 25, (30, 32)).astype(np.uint8)
+                cx, cy = cx0 + rng.integers(-1, 2), 13
+                cv2.ellipse(img, (int(cx + sx), cy), (7, 9), 0, 0, 360, 170, -1)
+                for ex in (-3, 3):
+                    cv2.circle(img, (int(cx + ex + sx), cy - 2 + sy), 1, 60, -1)
+                cv2.line(img, (int(cx + sx), cy + sy), (int(cx + 1.5 * sx), cy + 3 + sy), 110, 1)
+                rel = f"img/s{s}_{pose}_{k}.pgm"
+                cv2.imwrite(str(root / rel), img)
+                w.add_frame(rel, f"s{s}", "head", pose)
+    w.close()
+    return root
+
+
+def test_cmu_leave_one_subject_out(tmp_path: Path) -> None:
+    from wheelintent.training import cmu_eval
+
+    root = cmu_like(tmp_path / "cmu")
+    rep = cmu_eval.loso(cmu_eval.load_samples(root), crop_size=32, k=3)
+    res = {r["method"]: r for r in rep["results"]}
+    assert set(cmu_eval.ROTATION_METHODS) | set(cmu_eval.UP_RULES) | {cmu_eval.LEARNED} <= set(res)
+    assert res["cog_mean"]["n"] == 4 * 3 * 6 and res["pca_reconstruction"]["n"] == 4 * 2 * 6
+    assert res["cog_mean+pca_reconstruction"]["n"] == 4 * 4 * 6
+    assert max(res[m]["accuracy"] for m in cmu_eval.ROTATION_METHODS) > 0.6  # chance is 1/3
+    assert set(res["cog_mean"]["per_subject"]) == {"s0", "s1", "s2", "s3"}
+    assert "Leave-one-subject-out" in cmu_eval.render_markdown(rep)
+    with pytest.raises(EvaluationError, match="two subjects"):
+        cmu_eval.loso([s for s in cmu_eval.load_samples(root) if s.subject == "s0"])
+    (root / "img" / "s1_up_2.pgm").write_bytes(b"")
+    with pytest.raises(EvaluationError, match="s1_up_2.pgm"):
+        cmu_eval.load_samples(root)

@@ -40,6 +40,15 @@ ROTATION_POSES = ("centre", "left", "right")
 UP_POSES = ("centre", "up")
 POSES4 = ("centre", "left", "right", "up")
 UP_RULES = ("pca_within", "pca_reconstruction")
+#: beyond the thesis, for reference against Mitchell's network: a linear classifier of the pixels
+LEARNED = "learned_pixels"
+
+
+def pixel_classifier(crops: np.ndarray, labels: Sequence[str], c: float = 0.01) -> Any:
+    """Multinomial logistic regression on the normalised crop's pixels (reference, not a thesis method)."""
+    from sklearn.linear_model import LogisticRegression
+
+    return LogisticRegression(C=c, max_iter=3000).fit(crops.reshape(len(crops), -1), list(labels))
 
 
 def up_straight(crop: np.ndarray, spaces: Sequence[Any], rule: str) -> str:
@@ -62,6 +71,7 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
     subj_of: list[str] = []
     pred: dict[str, list[str | None]] = {m: [] for m in ROTATION_METHODS}
     pred.update({r: [] for r in UP_RULES})
+    pred[LEARNED] = []
     used_k = None
     for i, held in enumerate(subjects):
         if progress:
@@ -74,6 +84,8 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
         crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
                  for p in UP_POSES}
         spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
+        tr_obs = [(rec.observe(s.image)[0], s.pose) for s in train]
+        clf = pixel_classifier(np.stack([o.crop for o, _ in tr_obs if o.ok]), [p for o, p in tr_obs if o.ok])
         for s in test:
             obs, _ = rec.observe(s.image)
             truth.append(s.pose)
@@ -83,6 +95,7 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
                 pred[m].append(rec.pose_from_features(feats, m))
             for r in UP_RULES:
                 pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
+            pred[LEARNED].append(str(clf.predict(obs.crop.reshape(1, -1))[0]) if obs.ok else None)
     results: list[dict[str, Any]] = []
     rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
     up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
@@ -99,6 +112,9 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
                 res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
                 res["per_subject"] = _per_subject(truth, four, subj_of)
                 results.append(res)
+    learned = score(LEARNED, "head_pose4", "pose", truth, pred[LEARNED], sorted(set(truth), key=POSES4.index))
+    learned["per_subject"] = _per_subject(truth, pred[LEARNED], subj_of)
+    results.append(learned)
     for r in results:
         if r["task"] == "head_rotation":
             r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
