@@ -165,8 +165,8 @@ def build_hand(s: Subject) -> HandModel:
         parts.append((*tube(p, rw, rt), f"finger{i}"))
         tips.append(p[-1])
     # thumb: from the radial side near the wrist, forward and slightly down
-    tb = np.array([2.2 * L, 3.3 * W + 0.3 * W, -0.4])
-    td = np.array([0.78, 0.45, -0.42])
+    tb = np.array([2.4 * L, 3.2 * W + 0.3 * W, -0.1])
+    td = np.array([0.82, 0.42, -0.22])
     p, rw, rt = _finger(tb, td, (4.2 * L, 3.1 * L, 2.8 * L), 2.1 * W, (8.0, 14.0, 10.0), 1.9 * ft)
     rw = rw * np.linspace(1.25, 1.0, len(rw))
     parts.append((*tube(p, rw, rt), "thumb"))
