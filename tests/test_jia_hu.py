@@ -12,6 +12,7 @@ from wheelintent.training.jia_hu import (
     JiaHuRotation,
     JiaHuTracker,
     JiaHuVertical,
+    frame_pose,
     largest_margin,
     learn_lambda,
     original_intent,
@@ -144,8 +145,10 @@ def test_vertical_original_and_modified_on_nose_scores() -> None:
     assert original_intent(obs_down, "head_vertical", threshold=0.95) is None
     # not frontal in the last frame: the nose templates are not used (table 3-6)
     assert original_intent(obs_down[:-1] + [_obs("left", (0, 0, 5), (0.1, 0.9, 0.1))], "head_vertical", 0.3) is None
-    # a frame without nose scores: no curve
-    assert vertical_curves(obs[:-1] + [_obs("centre", (10, 0, 0))]) is None
+    # a frame without nose scores is interpolated from its neighbours; three missing: no curve
+    gap = obs[:4] + [_obs("centre", (10, 0, 0))] + obs[5:]
+    np.testing.assert_allclose(vertical_curves(gap)[:, 4], [0.66, 0.70, 0.4])
+    assert vertical_curves(obs[:7] + [_obs("centre", (10, 0, 0))] * 3) is None
 
 
 def test_learn_lambda_separates_still_from_moving() -> None:
@@ -213,14 +216,17 @@ def _render(yaws: list[float], pitch: float = 0.0, subject: int = 0) -> list[np.
 
 
 def test_real_cascades_on_rendered_heads_give_the_subjects_own_side() -> None:
-    centre, right, left = _render([0.0, 45.0, -45.0])  # yaw > 0: turned to the subject's own right
+    # yaw > 0: turned to the subject's own right (nose towards the image's left)
+    centre, right, left = _render([0.0, 45.0, -45.0], subject=2)
     tr = JiaHuTracker(JiaHuParams())
     got = []
     for im in (centre, right, left):
         tr.reset()
         got.append(tr.step(im))
-    assert [o.rotation_pose for o in got] == ["centre", "right", "left"]
-    assert got[1].right.margin > got[1].left.margin and got[2].left.margin > got[2].right.margin
+    assert [frame_pose(o, "largest_margin") for o in got] == ["centre", "right", "left"]
+    assert got[0].rotation_pose == "centre"  # table 3-6: the frontal cascade fires on the centred face
+    assert got[1].right.margin > 3 * max(1.0, got[1].left.margin)
+    assert got[2].left.margin > 3 * max(1.0, got[2].right.margin)
 
 
 def test_back_motion_on_rendered_window() -> None:

@@ -57,8 +57,9 @@ Rule 3-50 as rebuilt here (also used as 3-38 on the margins; a distance d is sco
 With ``learn=True`` (names ``*_learned``) lambda is the value that classifies the training
 windows best instead of the printed one.
 
-A window is None (cannot decide) when its first frame has no face or the track is lost
-and no face is found again; the evaluator counts None as wrong.
+A window is None (cannot decide): original, when its last frame has no pose; modified,
+when fewer than ``min_face_frames`` (8) of its 10 frames have a face (nose scores of a
+missing frame are interpolated from its neighbours). The evaluator counts None as wrong.
 
 Held-out evaluation of every variant on the same tracking pass:
 ``python -m wheelintent.training.jia_hu --train TRAIN_DIR --test TEST_DIR``.
@@ -122,6 +123,7 @@ class JiaHuParams:
     min_value: int = 40
     nose_quantile: float = 0.05
     second_layer: str = "table_3_6"  # or "largest_margin" (a variant, not the thesis's)
+    min_face_frames: int = 8  # modified version: a window needs a face in this many frames
 
     def __post_init__(self) -> None:
         if self.work_height < 48:
@@ -423,9 +425,17 @@ def vertical_pose(scores: np.ndarray | None, threshold: float | None) -> str | N
     return VERTICAL_CURVES[i]
 
 
-def rotation_curves(obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
-    """Eq 3-48/3-49: (3, N) margins (centre, right, left) divided by their joint maximum, or None."""
-    if not obs or not all(o.frontal is not None for o in obs):
+def _enough_faces(obs: Sequence[JiaHuObservation], min_face_frames: int) -> bool:
+    return bool(obs) and sum(o.ok for o in obs) >= min(min_face_frames, len(obs))
+
+
+def rotation_curves(obs: Sequence[JiaHuObservation], min_face_frames: int = 8) -> np.ndarray | None:
+    """Eq 3-48/3-49: (3, N) margins (centre, right, left) divided by their joint maximum, or None.
+
+    Every observed frame has margins (0 where a cascade found nothing); the window needs a
+    face in at least ``min_face_frames`` frames and some margin above 0.
+    """
+    if not _enough_faces(obs, min_face_frames) or not all(o.frontal is not None for o in obs):
         return None
     m = np.stack([o.margins() for o in obs], axis=1)
     top = float(m.max())
@@ -434,11 +444,18 @@ def rotation_curves(obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
     return m / top
 
 
-def vertical_curves(obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
-    """The nose-match curves M_m(i) (3, N) (centre, up, down); None if a frame has no scores."""
-    if not obs or any(o.nose_scores is None for o in obs):
+def vertical_curves(obs: Sequence[JiaHuObservation], min_face_frames: int = 8) -> np.ndarray | None:
+    """The nose-match curves M_m(i) (3, N) (centre, up, down), or None.
+
+    Needs nose scores in at least ``min_face_frames`` frames; a frame without them takes the
+    scores linearly interpolated from its neighbours (the nearest one at the ends).
+    """
+    have = [i for i, o in enumerate(obs) if o.nose_scores is not None]
+    if not obs or len(have) < min(min_face_frames, len(obs)):
         return None
-    return np.stack([o.nose_scores for o in obs], axis=1)
+    known = np.stack([obs[i].nose_scores for i in have], axis=1)
+    idx = np.arange(len(obs))
+    return np.stack([np.interp(idx, have, known[m]) for m in range(known.shape[0])])
 
 
 def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]) -> float:
@@ -490,9 +507,8 @@ class _Base:
 
     def curves(self, obs: Sequence[JiaHuObservation]) -> np.ndarray | None:
         """The modified version's three score curves of an observed window (None if unavailable)."""
-        if not obs or not obs[0].ok:
-            return None
-        return rotation_curves(obs) if self.task == "head_rotation" else vertical_curves(obs)
+        k = self.params.min_face_frames
+        return rotation_curves(obs, k) if self.task == "head_rotation" else vertical_curves(obs, k)
 
     def fit_lambda(self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]) -> None:
         """Set lambda_: the printed value, or (learn and modified) the best on observed training windows."""
