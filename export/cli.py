@@ -62,7 +62,7 @@ def _export(args: argparse.Namespace) -> int:
             raise CliError(f"--data {d}: not a directory")
         print(f"hashing {d} ...", file=sys.stderr)
         data.append({"name": Path(d).name, "sha256": dataset_sha256(d)})
-    provenance = {"training_data": data, "command": "wheelintent " + " ".join(sys.argv[1:])}
+    provenance = {"training_data": data, "command": _command_line(args)}
     if args.handmade:
         from wheelintent.export.handmade import handmade_head_state
 
@@ -81,3 +81,18 @@ def _export(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {', '.join(g['file'] for g in meta['graphs'])} + bundle.json "
           f"(schema {meta['schema']}, opset {meta['onnx_opset']}, rules {meta['decision']['rules'].get('chosen')})")
     return 0
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The export command that reproduces this bundle (for its provenance)."""
+    parts = ["wheelintent", "export", "--handmade" if args.handmade else f"--state {args.state}",
+             f"--out {args.out}"]
+    parts += [f"--data {d}" for d in args.data]
+    for opt in ("evaluation", "rotation_rule", "vertical_rule", "confirm", "on_no_observation",
+                "on_low_confidence", "min_confidence", "neutral_seconds", "frame_timeout"):
+        value = getattr(args, opt)
+        if value is not None:
+            parts.append(f"--{opt.replace('_', '-')} {value}")
+    if args.frame_rate != 25.0:
+        parts.append(f"--frame-rate {args.frame_rate}")
+    return " ".join(parts)

@@ -1,0 +1,44 @@
+"""``wheelintent export``: writes a verified bundle with the policy and evaluation asked for; clear errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("onnx")
+
+from wheelintent.cli import main  # noqa: E402
+from wheelintent.runtime.bundle import load_bundle  # noqa: E402
+
+
+def test_export_handmade_with_policy_and_evaluation(tmp_path: Path) -> None:
+    ev = tmp_path / "eval.json"
+    ev.write_text(json.dumps({"rotation_intent_accuracy": 0.93, "fired_per_minute_stationary": 0.0}))
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "dataset.json").write_text("{}")
+    out = tmp_path / "bundle"
+    assert main(["export", "--handmade", "--out", str(out), "--evaluation", str(ev), "--confirm", "3",
+                 "--on-low-confidence", "stop", "--data", str(data)]) == 0
+    meta = load_bundle(out).meta
+    assert meta["policy"]["confirm_windows"] == 3 and meta["policy"]["on_low_confidence"] == "stop"
+    assert meta["provenance"]["evaluation"]["rotation_intent_accuracy"] == 0.93
+    assert meta["provenance"]["training_data"][0]["name"] == "data"
+    assert len(meta["provenance"]["training_data"][0]["sha256"]) == 64
+    assert "wheelintent export" in meta["provenance"]["command"]
+    # exporting again over the same bundle replaces it
+    assert main(["export", "--handmade", "--out", str(out)]) == 0
+    assert load_bundle(out).meta["policy"]["confirm_windows"] == 2
+
+
+def test_export_errors(tmp_path: Path, capsys) -> None:
+    assert main(["export", "--state", str(tmp_path / "nope"), "--out", str(tmp_path / "b")]) == 1
+    assert "no state.json" in capsys.readouterr().err
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "notes.txt").write_text("mine")
+    assert main(["export", "--handmade", "--out", str(busy)]) == 1
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert (busy / "notes.txt").is_file()
