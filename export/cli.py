@@ -42,6 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _export(args: argparse.Namespace) -> int:
     from wheelintent.cli import CliError
+
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        raise CliError("wheelintent export needs the training extras (onnx): pip install '.[train]'") from None
     from wheelintent.export.bundle_writer import ExportError, dataset_sha256, write_bundle
 
     policy = {k: v for k, v in (
