@@ -38,14 +38,16 @@ class Annotator:
         h, w = img.shape[:2]
         x0, y0, cw, ch = 10, h - 110, min(220, w - 20), 90
         cv2.rectangle(img, (x0, y0), (x0 + cw, y0 + ch), (40, 40, 40), -1)
-        cv2.putText(img, f"{self.curve_name} curve", (x0 + 4, y0 + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                    (220, 220, 220), 1, cv2.LINE_AA)
         if not win.ok or win.features is None:
+            cv2.putText(img, f"{self.curve_name} curve: no window", (x0 + 4, y0 + 14), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.4, (220, 220, 220), 1, cv2.LINE_AA)
             return
         v = win.features[:, self.curve_index].astype(np.float64)
         if not np.all(np.isfinite(v)):
             return
         lo, hi = float(v.min()), float(v.max())
+        cv2.putText(img, f"{self.curve_name} curve, span {hi - lo:.4f}", (x0 + 4, y0 + 14),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, (220, 220, 220), 1, cv2.LINE_AA)
         span = max(hi - lo, 1e-6)
         pts = [(x0 + 8 + int(i * (cw - 16) / max(1, len(v) - 1)),
                 y0 + ch - 8 - int((val - lo) / span * (ch - 30))) for i, val in enumerate(v)]
@@ -69,7 +71,7 @@ class Annotator:
         cmd = record["command"]
         action = cmd["action"]
         raw = record.get("raw") or {}
-        text = f"{action.upper()}"
+        text = {"none": "no new command", "hold": "HOLD", "stop": "STOP"}.get(action, action.upper())
         if action == "drive":
             text += f" {cmd['direction']}/{cmd['speed']} ({cmd['motion_class']})"
         cv2.putText(img, text, (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.9, _ACTION_COLOURS.get(action, (255, 255, 255)),
