@@ -54,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", required=True, type=Path, help="PNG file to write")
     c.add_argument("--subject", default=None, help="take the windows of this subject (default: the first)")
     c.add_argument("--width", type=int, default=1600, help="sheet width in pixels")
+    c.add_argument("--mix-subjects", action="store_true", help="take each row from the next subject in turn")
     c.set_defaults(func=_contact_sheet)
 
 
@@ -89,7 +90,8 @@ def _contact_sheet(args: argparse.Namespace) -> int:
     from wheelintent.synth.contact_sheet import write_contact_sheet
 
     try:
-        path = write_contact_sheet(args.data, args.out, subject=args.subject, width=args.width)
+        path = write_contact_sheet(args.data, args.out, subject=args.subject, width=args.width,
+                                   mix_subjects=args.mix_subjects)
     except (DatasetError, ValueError, OSError) as exc:
         raise CliError(str(exc)) from exc
     print(f"wrote {path}", file=sys.stderr)

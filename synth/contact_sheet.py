@@ -42,7 +42,8 @@ def _window_crop(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int],
     return x, y, int(bw), int(bh)
 
 
-def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None = None, width: int = 1600) -> Path:
+def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None = None, width: int = 1600,
+                        mix_subjects: bool = False) -> Path:
     """Draw one row per motion class (rotation, then vertical) with the 10 frames of one of its windows."""
     ds = load_dataset(data)
     if not ds.sequences:
@@ -58,6 +59,8 @@ def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None =
     rows = []
     for family, labels in LABELS.items():
         for label in labels:
+            if mix_subjects:  # a different person on each row, to show the variety
+                subj = subjects[len(rows) % len(subjects)]
             seqs = [s for s in ds.sequences if s.subject == subj and s.family == family and s.label == label]
             if not seqs:
                 seqs = [s for s in ds.sequences if s.family == family and s.label == label]

@@ -126,6 +126,8 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
             layer = layer / np.maximum(cov_b, 1e-3)[..., None]
             cov = np.clip(cov_b, 0, 1)
         region = region * (1 - cov[..., None]) + layer * cov[..., None]
+        if subject.glasses:
+            region = _draw_glasses(region, subject, m, R, pos, cam, (x0, y0), scene, yaw_deg)
         ca = calpha[y0:y1, x0:x1, None]
         region = region * (1 - ca) + cloth[y0:y1, x0:x1].astype(np.float32) * ca
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
@@ -144,6 +146,60 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
     return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)
+
+
+def _glasses_lines(s: Subject, m) -> list[tuple[np.ndarray, int]]:
+    """Polylines (head-local cm) of a pair of glasses: two rims, the bridge and the two temple arms.
+
+    Each comes with the side it belongs to (+1 the subject's left, -1 right, 0 middle).
+    """
+    g = m.geom
+    ex, ey, ez = g.eye_l
+    zf = ez + g.eye_radius + 1.0
+    rw, rh = 1.75 * s.eye_size, 1.25 + 0.25 * s.glasses_round
+    a = np.linspace(0, 2 * np.pi, 40)
+    p = 2.0 + 6.0 * (1 - s.glasses_round)            # superellipse exponent: round .. rectangular
+    cx = np.sign(np.cos(a)) * np.abs(np.cos(a)) ** (2 / p)
+    cy = np.sign(np.sin(a)) * np.abs(np.sin(a)) ** (2 / p)
+    lines = []
+    for side in (1, -1):
+        rim = np.stack([side * ex + rw * cx, ey - 0.15 + rh * cy, zf - 0.35 * (cx * side) ** 2], axis=1)
+        lines.append((rim, side))
+        hinge = np.array([side * (ex + rw), ey + 0.4, zf - 0.4])
+        ear = np.array([side * 7.3 * s.head_width, ey + 0.2, -0.5])
+        arm = np.stack([hinge + (ear - hinge) * t for t in np.linspace(0, 1, 12)])
+        lines.append((arm, side))
+    bridge = np.stack([np.array([ex - rw * 0.95 - t * 2 * (ex - rw * 0.95), ey + 0.35 + 0.25 * np.sin(np.pi * t),
+                                 zf - 0.1]) for t in np.linspace(0, 1, 8)])
+    lines.append((bridge, 0))
+    return lines
+
+
+def _draw_glasses(region: np.ndarray, s: Subject, m, R: np.ndarray, pos: np.ndarray, cam, origin: tuple[int, int],
+                  scene: SceneConfig, yaw_deg: float) -> np.ndarray:
+    """Draw the glasses' frame over the rendered head region; the arm behind the head is hidden."""
+    x0, y0 = origin
+    k = scene.px_per_cm()
+    thick = max(1, int(round(0.22 * k)))
+    col = srgb_encode(np.asarray(s.glasses_rgb, np.float32) * scene.light_rgb * 0.8 + 0.02)[::-1]
+    colour = tuple(int(c) for c in col)
+    for pts, side in _glasses_lines(s, m):
+        w = (pts.astype(np.float32) - PIVOT) @ R.T + PIVOT + pos
+        xy, _ = cam.project(w)
+        xy = xy - np.array([x0, y0], np.float32)
+        if pts.shape[0] == 12:  # a temple arm: hidden by the head on the side turned away
+            visible = side * yaw_deg > -8 if side else True   # yaw > 0 shows the subject's left (x > 0)
+            if not visible:
+                xy = xy[:3]
+        poly = np.round(xy * 8).astype(np.int32).reshape(-1, 1, 2)
+        closed = pts.shape[0] == 40
+        cv2.polylines(region, [poly], closed, colour, thick, cv2.LINE_AA, shift=3)
+        if closed:  # a faint reflection on the lens
+            lens = np.zeros(region.shape[:2], np.uint8)
+            cv2.fillPoly(lens, [poly], 1, cv2.LINE_AA, shift=3)
+            sel = lens > 0
+            region[sel] = region[sel] * 0.93 + 255 * 0.07
+    return region
 
 
 @lru_cache(maxsize=16)
