@@ -66,6 +66,10 @@ class HeadStage:
 
     def __init__(self, bundle: Bundle) -> None:
         params = bundle.meta["stage"]["params"]
+        unknown = sorted(set(params.get("head") or {}) - set(HeadParams.__dataclass_fields__))
+        if unknown:  # a newer bundle: silently dropping a parameter would change what the crop is
+            raise BundleError(BUNDLE_JSON, f"stage.params.head: unknown parameter(s) {', '.join(unknown)} "
+                                           "(a newer bundle than this runtime)")
         try:
             self.params = HeadParams.from_dict(params.get("head", {}))
         except (TypeError, ValueError) as exc:

@@ -157,3 +157,13 @@ def test_pristine_bundle_runs(bundle: Path) -> None:
     rec = OnnxRecogniser(load_bundle(bundle))
     crop = np.random.default_rng(0).normal(size=(24, 24)).astype(np.float32)
     assert rec.features_of_crop(crop).shape == (7,)
+
+
+def test_unknown_stage_parameter_is_refused(bundle: Path) -> None:
+    from wheelintent.runtime.recogniser import OnnxRecogniser
+
+    meta = _meta(bundle)
+    meta["stage"]["params"]["head"]["warp_drive"] = 9
+    _save(bundle, meta)
+    with pytest.raises(BundleError, match="warp_drive"):
+        OnnxRecogniser(load_bundle(bundle))
