@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from wheelintent.core.decision import Decision
 from wheelintent.runtime.capture import Frame, FrameTimeout
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import FrameResult, OnnxRecogniser
@@ -110,7 +111,11 @@ class Runtime:
         elif not win.ok:
             command = self.gate.step(False, win.reason)
         else:
-            decision = self.recogniser.decide(win.features, self.neutral.value)
+            try:
+                decision = self.recogniser.decide(win.features, self.neutral.value)
+            except Exception as exc:  # noqa: BLE001 - a rule that fails is "cannot decide": stop
+                log.warning("frame %d: decision failed: %s: %s", frame.index, type(exc).__name__, exc)
+                decision = Decision(None, None, 0.0, None, None, f"error: {type(exc).__name__}")
             raw = {"motion_class": decision.motion_class, "family": decision.family,
                    "confidence": round(float(decision.confidence), 4), "direction": decision.direction,
                    "speed": decision.speed, "reason": decision.reason}

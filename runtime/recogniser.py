@@ -186,6 +186,21 @@ class OnnxRecogniser:
         self._features = _Graph(bundle, fspec.name)
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
+        self._check_rules()
+
+    def _check_rules(self) -> None:
+        """Run the rules once on a still window of the right shape: a malformed rule is refused at load."""
+        crop = np.zeros(self.stage.crop_shape, np.float32)
+        crop[:, : crop.shape[1] // 2] = 1.0
+        feats = self.features_of_crop(crop)
+        window = np.repeat(feats[None, :], self.bundle.window, axis=0)
+        try:
+            d = self.decide(window, None)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise BundleError(BUNDLE_JSON, f"decision.rules cannot be applied: {type(exc).__name__}: {exc}") from None
+        for cls in (d.motion_class,) if d.motion_class else ():
+            if cls not in self.commands:
+                raise BundleError(BUNDLE_JSON, f"decision.commands has no command for motion class {cls!r}")
 
     def reset(self) -> None:
         """Forget tracking (after a stall)."""

@@ -167,3 +167,13 @@ def test_unknown_stage_parameter_is_refused(bundle: Path) -> None:
     _save(bundle, meta)
     with pytest.raises(BundleError, match="warp_drive"):
         OnnxRecogniser(load_bundle(bundle))
+
+
+def test_malformed_rule_is_refused_at_load(bundle: Path) -> None:
+    from wheelintent.runtime.recogniser import OnnxRecogniser
+
+    meta = _meta(bundle)
+    meta["decision"]["rules"]["rotation"]["kind"] = "astrology"
+    _save(bundle, meta)
+    with pytest.raises(BundleError, match="decision.rules"):
+        OnnxRecogniser(load_bundle(bundle))
