@@ -91,11 +91,10 @@ def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None =
             lab = lab if lab.shape[0] == tile_h else cv2.resize(lab, (label_w, tile_h))
             rows.append(np.hstack([lab] + tiles))
     head = np.full((40, rows[0].shape[1], 3), 255, np.uint8)
-    what = ("a turn to the subject's right moves the nose to the image's left"
-            if ds.sequences[0].indicator == "head" else
-            "right = the back of the hand turns to the subject's right; up = it tilts up")
-    cv2.putText(head, f"{ds.name}: one window per motion class; left/right are the subject's own ({what})",
-                (8, 26), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    what = ("own right turn: nose to the image's left" if ds.sequences[0].indicator == "head" else
+            "right: back of the hand turns to the subject's right; up: it tilts up")
+    cv2.putText(head, f"{ds.name}: one window per class; subject's own left/right ({what})",
+                (8, 26), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     sheet = np.vstack([head] + rows)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

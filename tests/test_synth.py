@@ -276,3 +276,29 @@ def test_synth_command_writes_a_checked_set(tmp_path: Path) -> None:
     assert main(["data", "check", str(out)]) == 0
     with pytest.raises(SystemExit):
         main(["synth", "--out", str(out), "--size", "bad"])
+
+
+def test_still_heads_look_alive_but_stay_still() -> None:
+    from wheelintent.synth.motion import involuntary
+
+    t = np.arange(250) / 25.0
+    tr = involuntary(t, np.random.default_rng(3), sway_deg=1.0, blink_rate=0.4, talk_prob=1.0)
+    assert tr.blink.max() > 0.9                 # it blinks
+    assert tr.mouth.max() > 0.2                 # it talks
+    assert 0.3 < np.ptp(tr.yaw) < 5 and 0.3 < np.ptp(tr.pitch) < 5   # it sways, a few degrees at most
+
+
+def test_a_leaving_subject_goes_out_of_view() -> None:
+    from wheelintent.synth.head_render import Expression
+    from wheelintent.synth.motion import clip_track
+
+    tr = clip_track("leaves", 8.0, 25.0, np.random.default_rng(0))
+    i = int(np.argmax(np.abs(tr.shift[:, 0])))
+    assert abs(tr.shift[i, 0]) > 40
+    s = make_subject(1, 0)
+    scene = SceneConfig(size=SIZE)
+    _, gone = render_head(s, float(tr.yaw[i]), float(tr.pitch[i]), scene, np.random.default_rng(0),
+                          Expression(shift_cm=tuple(float(v) for v in tr.shift[i])))  # type: ignore[arg-type]
+    _, here = render_head(s, float(tr.yaw[0]), float(tr.pitch[0]), scene, np.random.default_rng(0))
+    assert here.visible == 1.0 and here.box is not None
+    assert gone.visible < 0.2
