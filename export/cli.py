@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "provenance (training data hashes, date, package version, evaluation figures). The "
             "bundle is verified and its ONNX features checked against the numpy reference before "
             "the command returns. `wheelintent run --bundle BUNDLE_DIR` runs it."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--state", metavar="STATE_DIR", help="state directory written by `wheelintent train`")
     src.add_argument("--handmade", action="store_true",
@@ -30,13 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rotation-rule", default=None, help="rotation window rule name, or 'learned' for the state's learned curve classifier "
                         "(default: the state's default)")
     p.add_argument("--vertical-rule", default=None, help="vertical window rule name, or 'learned' (default: the state's default)")
-    p.add_argument("--frame-rate", type=float, default=25.0, help="nominal frame rate of the training windows")
-    p.add_argument("--confirm", type=int, default=None, help="policy.confirm_windows")
-    p.add_argument("--on-no-observation", choices=["stop", "hold"], default=None, help="policy.on_no_observation")
-    p.add_argument("--on-low-confidence", choices=["stop", "hold"], default=None, help="policy.on_low_confidence")
-    p.add_argument("--min-confidence", type=float, default=None, help="policy.min_confidence")
-    p.add_argument("--neutral-seconds", type=float, default=None, help="policy.neutral_seconds")
-    p.add_argument("--frame-timeout", type=float, default=None, help="policy.frame_timeout_s")
+    p.add_argument("--frame-rate", type=float, default=25.0, help="nominal frame rate of the training windows (default 25)")
+    p.add_argument("--confirm", type=int, default=None, help="policy.confirm_windows: windows that must agree before an intent is sent (default 2)")
+    p.add_argument("--on-no-observation", choices=["stop", "hold"], default=None, help="policy.on_no_observation: no face / lost / unreadable frame (default stop)")
+    p.add_argument("--on-low-confidence", choices=["stop", "hold"], default=None, help="policy.on_low_confidence: undecided or unsure window (default hold)")
+    p.add_argument("--min-confidence", type=float, default=None, help="policy.min_confidence in [0, 1] (default 0.1)")
+    p.add_argument("--neutral-seconds", type=float, default=None, help="policy.neutral_seconds: neutral pose learned at start (default 2)")
+    p.add_argument("--frame-timeout", type=float, default=None, help="policy.frame_timeout_s: no frame this long stops the chair (default 0.5)")
     p.set_defaults(func=_export)
 
 

@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "lost tracking or an unreadable frame stops the chair). One JSON line per window on "
             "stdout (or --out). The first seconds learn the user's neutral pose; send SIGUSR1 "
             "(kill -USR1 PID) to recentre."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    )
     p.add_argument("--bundle", default=None,
                    help="bundle directory (bundle.json + ONNX graphs); default: the shipped models/head-default")
     p.add_argument("--source", required=True,
@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=None,
                    help="frame rate of the source (a folder of frames, or a video whose header lies)")
     p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
-    p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
     p.add_argument("--stdin-commands", action="store_true",
                    help="read control lines from stdin: 'recentre' relearns the neutral pose, 'quit' ends the run "
                         "(for an accessibility switch or a helper app piping into the runtime)")
