@@ -138,7 +138,7 @@ def _check_rules(rules: dict[str, Any]) -> None:
 
 
 def _json_safe(obj: Any) -> Any:
-    """numpy scalars and arrays -> plain JSON values."""
+    """numpy scalars and arrays -> plain JSON values; NaN and infinities -> null."""
     if isinstance(obj, dict):
         return {str(k): _json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -146,7 +146,9 @@ def _json_safe(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return _json_safe(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        return _json_safe(obj.item())
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None  # JSON has no NaN / infinity (an evaluation figure that could not be measured)
     return obj
 
 

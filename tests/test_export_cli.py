@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("onnx")
@@ -42,3 +43,13 @@ def test_export_errors(tmp_path: Path, capsys) -> None:
     assert main(["export", "--handmade", "--out", str(busy)]) == 1
     assert "refusing to overwrite" in capsys.readouterr().err
     assert (busy / "notes.txt").is_file()
+
+
+def test_evaluation_with_nan_is_recorded_as_null(tmp_path: Path) -> None:
+    from wheelintent.export.bundle_writer import write_head_bundle
+    from wheelintent.export.handmade import handmade_head_state
+
+    out = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "b", provenance={},
+                            evaluation={"fired_per_minute": float("nan"), "acc": np.float32(0.5)})
+    ev = load_bundle(out).meta["provenance"]["evaluation"]
+    assert ev == {"fired_per_minute": None, "acc": 0.5}
