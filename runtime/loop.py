@@ -51,6 +51,7 @@ class RunSummary:
     stops: int = 0
     timeouts: int = 0
     dropped: int = 0
+    sink_errors: int = 0
     actions: dict[str, int] = field(default_factory=dict)
     fired_classes: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
@@ -106,8 +107,9 @@ class Runtime:
             self.neutral.update(result.features if result.ok else None)
         win = self.window.push(FrameFeatures(frame.index, frame.t, result.ok, result.reason, result.features))
         raw = None
-        if calibrating:
-            command = self.gate.step(False, "calibrating")
+        if calibrating:  # always stop while learning the neutral pose, whatever the hold policy
+            self.gate.reset()
+            command = Command("stop", "calibrating")
         elif not win.ok:
             command = self.gate.step(False, win.reason)
         else:
@@ -124,12 +126,23 @@ class Runtime:
         record = self._record(frame, result, win, raw, command, dropped,
                               {"observe_ms": _ms(result.observe_s), "features_ms": _ms(result.features_s),
                                "decide_ms": _ms(t_dec - t_feat), "frame_ms": _ms(t_dec - t_in)})
-        for sink in self.sinks:
-            sink.window(record, command, frame.received)
+        for sink in self.sinks:  # one failing sink must not keep the command from the others
+            try:
+                sink.window(record, command, frame.received)
+            except Exception as exc:  # noqa: BLE001
+                self._sink_error(sink, exc)
         for obs in self.observers:
-            obs(frame, result, win, record)
+            try:
+                obs(frame, result, win, record)
+            except Exception as exc:  # noqa: BLE001
+                self._sink_error(obs, exc)
         self._count(command, dropped)
         return record
+
+    def _sink_error(self, sink: Any, exc: Exception) -> None:
+        self.summary.sink_errors += 1
+        if self.summary.sink_errors <= 3:
+            log.error("%s failed: %s: %s", type(sink).__name__, type(exc).__name__, exc)
 
     def _record(self, frame: Frame, result: FrameResult, win: Window, raw: dict | None,
                 command: Command, dropped: int, timing: dict[str, float]) -> dict[str, Any]:
@@ -165,7 +178,10 @@ class Runtime:
     def stall(self, reason: str) -> None:
         """The source stopped delivering frames: stop the chair and forget the window and tracking."""
         for sink in self.sinks:
-            sink.stop(reason)
+            try:
+                sink.stop(reason)
+            except Exception as exc:  # noqa: BLE001
+                self._sink_error(sink, exc)
         self.window.clear()
         self.gate.reset()
         self.recogniser.reset()

@@ -179,3 +179,33 @@ def test_a_30fps_video_is_resampled_to_the_bundles_rate(bundle_dir: Path, tmp_pa
     assert len(recs) == 36 and all(r["window"]["resampled"] for r in recs)
     # 10 frames at 25 fps span 0.36 s = 10.8 frames at 30 fps: the first full window ends at frame 11
     assert [r["window"]["reason"] for r in recs[:11]] == ["filling"] * 11 and recs[11]["window"]["valid"]
+
+
+def test_recentre_stops_even_with_a_hold_policy_and_a_failing_sink_does_not_block_the_link(
+        bundle_dir: Path) -> None:
+    from dataclasses import replace
+
+    from wheelintent.runtime.safety import Policy
+
+    class Broken:
+        def window(self, *a):
+            raise OSError("disk full")
+
+        def stop(self, reason):
+            raise OSError("disk full")
+
+        def close(self):
+            pass
+
+    link = LoggingLink()
+    rec = OnnxRecogniser(load_bundle(bundle_dir))
+    policy = replace(Policy.from_dict(rec.bundle.policy), on_no_observation="hold")
+    rt = Runtime(rec, [Broken(), LinkSink(link, 25.0)], policy=policy, source_rate=25.0)
+    for i in range(20):
+        rt.process(Frame(i, i / 25.0, head_frame()))
+    rt.recentre()
+    r = rt.process(Frame(20, 0.8, head_frame()))
+    assert r["command"]["action"] == "stop" and r["reason"] == "calibrating"
+    assert ("stop", "calibrating") in link.sent and rt.summary.sink_errors == 21
+    rt.stall("frame_timeout")
+    assert link.sent[-1] == ("stop", "frame_timeout")
