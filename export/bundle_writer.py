@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 from collections.abc import Sequence
@@ -241,6 +242,9 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700: a bundle is read by other users too
     try:
         entries = []
         for name, role, model, desc in built:
