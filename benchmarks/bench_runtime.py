@@ -2,11 +2,11 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_runtime.py [--bundle DIR] [--frames 200] [--source CLIP]
+    .venv/bin/python benchmarks/bench_runtime.py [--bundle DIR] [--frames 200] [--source CLIP | --drawn]
 
-Frames are 576x768 (the thesis's size): a synthetic head clip from ``wheelintent.synth`` when
-it is available, else drawn head-like frames, written to a temporary MJPG clip and read
-back by the runtime's own capture. The measurement runs in a child process that imports
+Frames are 576x768 (the thesis's size): a stationary synthetic head clip of a new subject
+rendered by ``wheelintent.synth`` (``--drawn``: simple drawn head-like frames instead), or
+``--source CLIP``, written to a temporary MJPG clip and read back by the runtime's own capture. The measurement runs in a child process that imports
 only the runtime (no torch, scikit-learn, skl2onnx or onnx: checked), pinned to one CPU,
 with ``cv2.setNumThreads(1)``, one onnxruntime intra-op thread and one BLAS thread.
 Printed figures:
@@ -149,37 +149,38 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
     print(json.dumps(out))
 
 
-def _frames(n: int):
+def _synth_frames(n: int) -> tuple[list, str] | None:
+    """Frames of a stationary synthetic clip (one new subject), looped to n; None if synth is missing."""
+    import cv2
+
+    try:
+        from wheelintent.dataset import load_dataset
+        from wheelintent.synth import generate_dataset
+    except ImportError:
+        return None
+    tmp = Path(tempfile.mkdtemp(prefix="bench_rt_synth_"))
+    print("rendering a synthetic clip (about half a minute) ...", file=sys.stderr)
+    generate_dataset(tmp, "head", subjects=1, seed=5, frames_per_pose=1, sequences_per_class=1, clips=1,
+                     clip_seconds=max(2.0, n / 25.0), subject_offset=80)
+    ds = load_dataset(tmp)
+    cap = cv2.VideoCapture(str(ds.clips[0].path))
+    frames = []
+    while len(frames) < n:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f if f.shape[:2] == (576, 768) else cv2.resize(f, (768, 576)))
+    if not frames:
+        return None
+    while len(frames) < n:
+        frames += frames[: n - len(frames)]
+    return frames, f"synthetic {ds.clips[0].content} clip {ds.clips[0].path.name}"
+
+
+def _drawn_frames(n: int) -> tuple[list, str]:
     import cv2
     import numpy as np
 
-    try:
-        from wheelintent.synth import generate_dataset  # type: ignore[attr-defined]  # noqa: F401
-        have_synth = True
-    except ImportError:
-        have_synth = False
-    if have_synth:
-        try:
-            tmp = Path(tempfile.mkdtemp(prefix="bench_rt_synth_"))
-            from wheelintent.dataset import load_dataset
-            from wheelintent.synth import generate_dataset
-
-            generate_dataset(tmp, indicator="head", subjects=1, seed=3, small=True)  # type: ignore[call-arg]
-            ds = load_dataset(tmp)
-            if ds.clips:
-                cap = cv2.VideoCapture(str(ds.clips[0].path))
-                frames = []
-                while len(frames) < n:
-                    ok, f = cap.read()
-                    if not ok:
-                        break
-                    frames.append(cv2.resize(f, (768, 576)) if f.shape[:2] != (576, 768) else f)
-                if len(frames) >= 20:
-                    while len(frames) < n:
-                        frames += frames[: n - len(frames)]
-                    return frames, f"synthetic clip {ds.clips[0].path.name}"
-        except Exception as exc:  # noqa: BLE001 - fall back to drawn frames
-            print(f"(synth unavailable: {exc}; using drawn frames)", file=sys.stderr)
     rng = np.random.default_rng(0)
     frames = []
     for i in range(n):
@@ -199,6 +200,7 @@ def main() -> int:
     ap.add_argument("--bundle", default=None, help="bundle directory (default: models/head-default or a hand-made one)")
     ap.add_argument("--source", default=None, help="a video clip to use instead of generated frames")
     ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--drawn", action="store_true", help="drawn head-like frames instead of a synthetic clip")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--child", nargs=3, metavar=("BUNDLE", "CLIP", "T_LAUNCH"), help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -222,7 +224,8 @@ def main() -> int:
     else:
         import cv2
 
-        frames, source = _frames(args.frames)
+        got = None if args.drawn else _synth_frames(args.frames)
+        frames, source = got if got is not None else _drawn_frames(args.frames)
         clip = str(tmp / "clip.avi")
         vw = cv2.VideoWriter(clip, cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (768, 576))
         for f in frames:
