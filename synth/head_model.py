@@ -198,7 +198,9 @@ def _hair_amount(p: np.ndarray, s: Subject) -> np.ndarray:
                     side + (back - side) * np.clip((a - 0.45) / 0.4, 0, 1))
     # keep the ears and the area just in front of them bare for short styles
     near_ear = np.exp(-((np.abs(x) - 7.2) ** 2 / 2.0 + (y + 0.4) ** 2 / 9.0 + (z + 0.8) ** 2 / 5.0))
-    cov = np.clip((y - line) / 0.6 + 0.5, 0, 1)
+    # a slightly irregular hairline: small bumps along its length, a sharp-ish edge
+    jag = 0.06 * np.sin(az * 23.0 + 1.3) + 0.04 * np.sin(az * 41.0 + 0.4) + 0.15 * np.sin(az * 7.0)
+    cov = np.clip((y - line - jag * (a < 0.5)) / 0.45 + 0.5, 0, 1)
     if s.hair_style in ("buzz", "short"):
         cov = cov * (1 - near_ear)
     return cov.astype(np.float32)
@@ -341,7 +343,7 @@ def build_head(s: Subject) -> HeadModel:
     # hair thickness over the scalp
     cov_v = _hair_amount(p0, s)
     thick = _hair_thickness(s)
-    hairvol = cv2.GaussianBlur(cov_v, (0, 0), 1.5)
+    hairvol = cv2.GaussianBlur(cov_v, (0, 0), 1.5) * np.clip(cov_v * 2, 0, 1)
     r_h = r + thick * hairvol * (0.75 + 0.25 * np.clip(u[..., 1] + 0.6, 0, 1))
     p = u * r_h[..., None]
     # close the mesh at the neck: the lowest rows collapse into the neck (hidden)
@@ -367,7 +369,7 @@ def build_head(s: Subject) -> HeadModel:
     pt = ut * rt[..., None]
     cov_t = _hair_amount(pt, s)
     nt = cv2.resize(n.reshape(rows, cols, 3), (TEX_W, TEX_H), interpolation=cv2.INTER_LINEAR)
-    tex, gloss = _albedo(pt, nt, s, g, rng, cov_t)
+    tex, gloss = _albedo(pt, nt, s, g, rng, np.clip(cov_t * 2.0, 0, 1))  # hair colour covers the shell edge
     uv = np.stack([(ph + np.pi) / (2 * np.pi) * (TEX_W - 1), (th + np.pi / 2) / np.pi * (TEX_H - 1)], axis=-1)
     tris = grid_triangles(rows, cols)
     # nose tip: the most forward point near the midline

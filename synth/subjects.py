@@ -121,7 +121,7 @@ def make_subject(index: int, seed: int, indicator: str = "head") -> Subject:
         chin=f(0.15), cheek=f(0.12), nose_length=f(0.08), nose_width=f(0.12),
         nose_projection=f(0.12), lip_fullness=f(0.18), mouth_width=f(0.08), eye_size=f(0.07),
         eye_spacing=f(0.04), brow_height=f(0.08), brow_thickness=f(0.25), ear_size=f(0.08),
-        hair_style=style, hair_rgb=hair, hairline=float(rng.uniform(6.6, 8.4)), beard=beard,  # type: ignore[arg-type]
+        hair_style=style, hair_rgb=hair, hairline=float(rng.uniform(5.9, 7.5)), beard=beard,  # type: ignore[arg-type]
         iris_rgb=_IRIS[int(rng.integers(len(_IRIS)))] if tone <= 5 else _IRIS[int(rng.integers(2))],
         lip_rgb=lip, glasses=glasses, glasses_rgb=gl[int(rng.integers(len(gl)))],  # type: ignore[arg-type]
         glasses_round=float(rng.uniform(0, 1)),
