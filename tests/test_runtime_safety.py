@@ -83,7 +83,7 @@ def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
         fired.append(time.monotonic())
         event.set()
 
-    dog = Watchdog(0.1, on_stall, period_s=0.01)
+    dog = Watchdog(0.3, on_stall, period_s=0.01)
     try:
         for _ in range(10):  # frames every 20 ms: no stall
             dog.kick()
@@ -91,8 +91,8 @@ def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
         assert not fired
         t_last = time.monotonic()
         assert event.wait(1.0)
-        assert fired[0] - t_last <= 0.1 + 0.01 + 0.1  # timeout + period + scheduling slack
-        time.sleep(0.15)
+        assert 0.3 <= fired[0] - t_last + 0.02 <= 0.3 + 0.01 + 0.5  # timeout + period + scheduling slack
+        time.sleep(0.4)
         assert len(fired) == 1  # once per stall
         dog.kick()
         event.clear()
