@@ -118,16 +118,21 @@ def drawn_frames(n: int, seed: int = 0) -> list[np.ndarray]:
 
 
 def dataset_frames(root: str, n: int) -> list[np.ndarray]:
-    """Up to n colour 576x768 frames from a dataset's frames.csv (resized if needed)."""
-    from wheelintent.dataset import load_dataset, read_image
+    """Up to n colour 576x768 frames of a dataset: consecutive window frames from sequences.csv
+    (so that tracking sees real motion), else frames.csv images (resized if needed)."""
+    from wheelintent.dataset import load_dataset, read_image, read_window
 
     ds = load_dataset(root)
-    if not ds.frames:
-        raise SystemExit(f"{root}: frames.csv has no frames to time")
-    step = max(1, len(ds.frames) // n)
+    if ds.sequences:
+        step = max(1, len(ds.sequences) // max(1, -(-n // 10)))
+        images = [im for s in ds.sequences[::step] for im in read_window(s.frames)][:n]
+    elif ds.frames:
+        step = max(1, len(ds.frames) // n)
+        images = [read_image(fr.path) for fr in ds.frames[::step][:n]]
+    else:
+        raise SystemExit(f"{root}: neither sequences.csv nor frames.csv has frames to time")
     out = []
-    for fr in ds.frames[::step][:n]:
-        im = read_image(fr.path)
+    for im in images:
         if im.ndim == 2:
             im = cv2.cvtColor(im, cv2.COLOR_GRAY2BGR)
         if im.shape[:2] != FRAME_SHAPE:
