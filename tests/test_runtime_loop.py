@@ -99,9 +99,10 @@ def test_a_stalled_camera_stops_the_chair_within_the_timeout(bundle_dir: Path) -
     def grab():
         state["n"] += 1
         if state["n"] > 15:
-            gate.wait(3.0)  # the camera stops delivering
+            gate.wait(5.0)  # the camera stops delivering
             return False, None
         time.sleep(0.01)
+        state["t_last"] = time.monotonic()
         return True, head_frame()
 
     src = LatestFrameGrabber(grab, name="fake", frame_rate=25.0)
@@ -109,14 +110,14 @@ def test_a_stalled_camera_stops_the_chair_within_the_timeout(bundle_dir: Path) -
     done = threading.Thread(target=lambda: run(rt, src, max_frames=200))
     done.start()
     while not any(s[0] == "stop" and s[1] == "frame_timeout" for s in link.sent):
-        assert time.monotonic() - t0 < 3.0, "no stop after the camera stalled"
+        assert time.monotonic() - t0 < 5.0, "no stop after the camera stalled"
         time.sleep(0.01)
     t_stop = time.monotonic()
     gate.set()
     src.close()
     done.join(5.0)
-    # 15 frames at ~10 ms, then the stop within frame_timeout_s (0.5) + slack
-    assert t_stop - t0 < 0.15 + 0.5 + 0.5
+    # the stop comes frame_timeout_s (0.5) after the last frame, plus scheduling slack
+    assert 0.4 <= t_stop - state["t_last"] < 0.5 + 0.5
     assert any(json.loads(x).get("event") == "stop" for x in out.getvalue().splitlines())
 
 
