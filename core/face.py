@@ -5,7 +5,8 @@ Pipeline of :func:`observe_head` on one BGR frame:
 1. segment skin at reduced resolution (the frame is area-downscaled so that its width is
    ``params.seg_width``; the thesis's 576x768 frames are segmented at 144x192),
 2. erode, then dilate (3.2.3.1, 3.2.3.2; the thesis's 3x3 and 10x10 squares at 768 pixels
-   wide, scaled to the segmentation width, at least 3x3),
+   wide, scaled to the segmentation width: at 192 wide no erosion (1x1, the area
+   downscale already removes pixel noise) and a 3x3 dilation),
 3. 8-connected components, keep the largest (eq 3-6); too small -> ``"no_skin"``,
 4. the face box: the region's bounding box, its height capped at ``box_aspect`` times its
    width (cuts the neck), mapped back to full resolution,
@@ -54,8 +55,12 @@ class HeadParams:
     scan_shift: float = 0.12
     track_margin: float = 0.5
     localise: str = "skin"
+    illumination: str = "none"
+    box_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.illumination not in ILLUMINATIONS:
+            raise ValueError(f"HeadParams.illumination = {self.illumination!r}: must be one of {', '.join(ILLUMINATIONS)}")
         if self.crop_size < 8:
             raise ValueError(f"HeadParams.crop_size = {self.crop_size}: must be at least 8")
         if self.seg_width < 16:
@@ -94,12 +99,27 @@ class HeadObservation:
 def kernel_sizes(params: HeadParams, seg_width: int) -> tuple[int, int]:
     """Erosion and dilation square sizes (3.2.3.1/3.2.3.2) scaled to the segmentation width."""
     f = seg_width / params.ref_width
-    return max(3, int(round(params.erode_ref * f))), max(3, int(round(params.dilate_ref * f)))
+    return max(1, int(round(params.erode_ref * f))), max(3, int(np.ceil(params.dilate_ref * f)))
 
 
-def normalise_crop(grey: np.ndarray, size: int) -> np.ndarray | None:
-    """Area-resize a grey patch to size x size, float32, zero mean and unit variance (None if flat)."""
+ILLUMINATIONS = ("none", "log_highpass")
+
+
+def normalise_crop(grey: np.ndarray, size: int, illumination: str = "none") -> np.ndarray | None:
+    """Area-resize a grey patch to size x size, float32, zero mean and unit variance (None if flat).
+
+    ``illumination="log_highpass"`` first removes smooth shading: log(1 + I) minus its
+    Gaussian blur (sigma = size / 8), a Retinex-style normalisation, so that a face lit
+    from one side is not read as turned (docs/HEAD_METHODS.md).
+    """
     patch = cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    if illumination == "log_highpass":
+        if float(patch.max() - patch.min()) < 1e-3:
+            return None
+        lp = np.log1p(patch)
+        patch = lp - cv2.GaussianBlur(lp, (0, 0), size / 8.0)
+    elif illumination != "none":
+        raise ValueError(f"illumination {illumination!r} is not one of {', '.join(ILLUMINATIONS)}")
     mean, std = cv2.meanStdDev(patch)
     s = float(std[0, 0])
     if s < 1e-3:
@@ -113,7 +133,7 @@ def _grey(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
 
 
-def cut_crop(frame_bgr: np.ndarray, box: Box, size: int) -> np.ndarray | None:
+def cut_crop(frame_bgr: np.ndarray, box: Box, size: int, illumination: str = "none") -> np.ndarray | None:
     """The normalised crop of ``box`` (clipped to the frame) from a BGR or grey frame."""
     x, y, w, h = box
     H, W = frame_bgr.shape[:2]
@@ -121,7 +141,7 @@ def cut_crop(frame_bgr: np.ndarray, box: Box, size: int) -> np.ndarray | None:
     x1, y1 = min(W, x + w), min(H, y + h)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
-    return normalise_crop(_grey(frame_bgr[y0:y1, x0:x1]), size)
+    return normalise_crop(_grey(frame_bgr[y0:y1, x0:x1]), size, illumination)
 
 
 def largest_skin_region(mask: np.ndarray, params: HeadParams) -> tuple[Box, int] | None:
@@ -143,6 +163,17 @@ def face_box_from_region(region: Box, scale: float, aspect: float) -> Box:
     x, y, w, h = region
     h = min(h, int(np.ceil(aspect * w)))
     return (int(round(x * scale)), int(round(y * scale)), max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+
+
+def smooth_box(last: Box, new: Box, keep: float) -> Box:
+    """Tracking: blend the new box with the last one (``keep`` of the last), centre and size separately."""
+    lx, ly, lw, lh = last
+    nx, ny, nw, nh = new
+    w = keep * lw + (1 - keep) * nw
+    h = keep * lh + (1 - keep) * nh
+    cx = keep * (lx + lw / 2) + (1 - keep) * (nx + nw / 2)
+    cy = keep * (ly + lh / 2) + (1 - keep) * (ny + nh / 2)
+    return int(round(cx - w / 2)), int(round(cy - h / 2)), max(1, int(round(w))), max(1, int(round(h)))
 
 
 def _window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
@@ -185,7 +216,7 @@ def observe_head(
     if params.localise == "none":
         H, W = frame_bgr.shape[:2]
         box = (0, 0, W, H)
-        crop = cut_crop(frame_bgr, box, params.crop_size)
+        crop = cut_crop(frame_bgr, box, params.crop_size, params.illumination)
         if crop is None:
             return HeadObservation(False, "flat_crop", box), state
         return HeadObservation(True, "ok", box, crop), TrackState(box, 0)
@@ -209,7 +240,9 @@ def observe_head(
         return HeadObservation(False, fail_reason), TrackState(None, state.misses + 1)
     fx, fy, fw, fh = face_box_from_region(found[0], scale, params.box_aspect)
     box = (fx + wx, fy + wy, fw, fh)
-    crop = cut_crop(frame_bgr, box, params.crop_size)
+    if state.box is not None and params.box_smoothing > 0:
+        box = smooth_box(state.box, box, params.box_smoothing)
+    crop = cut_crop(frame_bgr, box, params.crop_size, params.illumination)
     if crop is None:
         return HeadObservation(False, "flat_crop", box), TrackState(None, state.misses + 1)
     dist: float | None = None
@@ -218,7 +251,7 @@ def observe_head(
         if dist >= params.face_threshold:
             best = (dist, box, crop)
             for cand in _candidates(box, params.scan_shift):
-                c = cut_crop(frame_bgr, cand, params.crop_size)
+                c = cut_crop(frame_bgr, cand, params.crop_size, params.illumination)
                 if c is None:
                     continue
                 dc = float(face_distance(c))

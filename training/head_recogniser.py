@@ -45,7 +45,6 @@ from wheelintent.core.features import (
     VERTICAL_POSES,
     HeadFeatureModel,
     head_frame_features,
-    scaled_k,
 )
 from wheelintent.core.intents import ROTATION_GROUPS
 from wheelintent.core.skin import SkinModel, default_skin_model
@@ -122,7 +121,7 @@ def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) ->
     return [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
 
 
-def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, size: int) -> list[np.ndarray]:
+def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, size: int, illumination: str = "none") -> list[np.ndarray]:
     """Crops the size of the face box from the four corners of the frame that miss the face (negatives)."""
     if box is None:
         return []
@@ -131,7 +130,7 @@ def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, 
     out = []
     for cx, cy in ((0, 0), (W - w, 0), (0, H - h), (W - w, H - h)):
         if cx + w <= x or cx >= x + w or cy + h <= y or cy >= y + h:
-            c = cut_crop(image, (cx, cy, w, h), size)
+            c = cut_crop(image, (cx, cy, w, h), size, illumination)
             if c is not None:
                 out.append(c)
     return out
@@ -161,8 +160,11 @@ class HeadRecogniser:
         crop_size: int = 64,
         seg_width: int = 192,
         k: int | None = None,
+        k_frac: float = 0.25,
         skin: str = "auto",
         localise: str = "auto",
+        illumination: str = "log_highpass",
+        box_smoothing: float = 0.5,
         n_face_components: int = 15,
         n_vertical_components: int = 10,
         vertical_distance: str = "residual",
@@ -184,8 +186,11 @@ class HeadRecogniser:
         self.crop_size = crop_size
         self.seg_width = seg_width
         self.k = k
+        self.k_frac = k_frac
         self.skin = skin
         self.localise = localise
+        self.illumination = illumination
+        self.box_smoothing = box_smoothing
         self.n_face_components = n_face_components
         self.n_vertical_components = n_vertical_components
         self.vertical_distance = vertical_distance
@@ -307,8 +312,9 @@ class HeadRecogniser:
         localise = self.localise
         if localise == "auto":
             localise = "none" if _is_grey(first) else "skin"
-        k = self.k if self.k is not None else scaled_k(self.crop_size)
-        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise)
+        k = self.k if self.k is not None else max(1, int(round(self.k_frac * self.crop_size)))
+        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, illumination=self.illumination,
+                                       box_smoothing=self.box_smoothing)
         self.feature_model_ = HeadFeatureModel(self.crop_size, k)
 
         # pass 1: localise the pose frames (or the ends of windows) without verification
@@ -324,7 +330,7 @@ class HeadRecogniser:
                 pose_crops.setdefault(ps.pose, []).append(o.crop)
                 pose_subjects.setdefault(ps.pose, []).append(ps.subject)
                 if len(neg_crops) < 200:
-                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size))
+                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size, self.illumination))
             else:
                 n_lost += 1
         if not pose_crops and len(windows):
@@ -336,7 +342,7 @@ class HeadRecogniser:
                         pose_crops.setdefault(pose, []).append(o.crop)
                         pose_subjects.setdefault(pose, []).append(ws.subject)
                         if len(neg_crops) < 200:
-                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size))
+                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size, self.illumination))
         if not pose_crops:
             raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
         labels_seen = set(pose_crops)
@@ -362,7 +368,9 @@ class HeadRecogniser:
                 "background_crops": len(neg),
                 "background_rejected": float(np.mean(neg >= threshold)) if len(neg) else None,
             }
-        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, face_threshold=threshold)
+        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise,
+                                       face_threshold=threshold, illumination=self.illumination,
+                                       box_smoothing=self.box_smoothing)
 
         # per-frame features of the pose crops -> single-frame rules
         pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in pose_crops.items()}
