@@ -52,6 +52,16 @@ CLIP_CONTENT = {"stationary": "stationary", "rotation": "rotation", "vertical": 
 Renderer = Callable[[Subject, float, float, SceneConfig, np.random.Generator, Expression], tuple[np.ndarray, Truth]]
 
 
+def auto_exposure(scene: SceneConfig, s: Subject) -> SceneConfig:
+    """The camera's face-priority auto exposure: brighter for darker skin, a little darker for light skin.
+
+    Scales the light (so the whole frame, background too) by (0.2 / mean skin albedo)^0.3,
+    kept within 0.85-1.6.
+    """
+    f = float(np.clip((0.2 / max(float(np.mean(s.skin)), 1e-3)) ** 0.3, 0.85, 1.6))
+    return scene.with_(light_level=scene.light_level * f, ambient_level=scene.ambient_level * f)
+
+
 def _renderer(indicator: str) -> Renderer:
     if indicator == "head":
         return lambda s, y, p, sc, rng, ex: render_head(s, y, p, sc, rng, ex)
@@ -185,7 +195,7 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
     sid = s.subject_id
     code = 1 if indicator == "head" else 2
     rng = np.random.default_rng([seed, k, code, 1])
-    sessions = [SceneConfig.random(rng, size, indicator) for _ in range(2)]
+    sessions = [auto_exposure(SceneConfig.random(rng, size, indicator), s) for _ in range(2)]
     # single-frame poses
     for pose in POSES:
         for j in range(frames_per_pose):
@@ -221,7 +231,7 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
     for c in range(clips):
         r = np.random.default_rng([seed, k, code, 4, c])
         kind = CLIP_KINDS[(k * max(clips, 1) + c) % len(CLIP_KINDS)]
-        scene = SceneConfig.random(r, size, indicator)
+        scene = auto_exposure(SceneConfig.random(r, size, indicator), s)
         tr = clip_track(kind, clip_seconds, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
         rel = f"clips/{sid}-{c:02d}-{kind}{VIDEO_EXT}"
         (out / "clips").mkdir(parents=True, exist_ok=True)

@@ -128,7 +128,7 @@ def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float
     p = np.array(pts)
     n = len(p)
     prof = np.linspace(0, 1, n)
-    knuckle = 1 + 0.1 * np.exp(-((prof - 0.0) / 0.05) ** 2) + 0.06 * np.exp(-((prof - 0.42) / 0.05) ** 2) \
+    knuckle = 1 + 0.03 * np.exp(-((prof - 0.0) / 0.05) ** 2) + 0.06 * np.exp(-((prof - 0.42) / 0.05) ** 2) \
         + 0.04 * np.exp(-((prof - 0.72) / 0.05) ** 2)
     rw = width / 2 * (1 - 0.22 * prof) * knuckle
     rt = thick / 2 * (1 - 0.25 * prof) * knuckle
@@ -148,15 +148,16 @@ def build_hand(s: Subject) -> HandModel:
     # palm: a tube along x with a wide flat section, closed at both ends
     xs = np.linspace(0.3, 9.6 * L, 24)
     prof = xs / xs[-1]
-    palm_w = W * (3.2 + 0.9 * np.sin(np.pi * np.clip(prof * 0.9 + 0.1, 0, 1)) ** 0.7)
-    palm_t = 1.25 + 0.25 * np.sin(np.pi * prof)
+    ramp = np.clip(prof / 0.55, 0, 1)
+    palm_w = W * (2.75 + 1.3 * ramp * ramp * (3 - 2 * ramp)) * s.forearm_width ** 0.3
+    palm_t = 1.7 * s.forearm_width - (1.7 * s.forearm_width - 1.3) * ramp
     centres = np.stack([xs, np.full_like(xs, 0.3 * W), 0.15 - 0.25 * prof ** 2], axis=1)
     parts.append((*tube(centres, palm_w, palm_t), "palm"))
     # fingers: index (towards the thumb, +y) .. little
     spec = [(+2.55, 1.00, 1.85), (+0.8, 1.08, 1.9), (-0.95, 1.02, 1.82), (-2.6, 0.82, 1.62)]
     tips = []
     for i, (y, lf, wdt) in enumerate(spec):
-        base = np.array([9.3 * L - 0.25 * abs(y) ** 1.5, y * W + 0.3 * W, 0.05])
+        base = np.array([9.3 * L - 0.25 * abs(y) ** 1.5, y * W + 0.3 * W, -0.2])
         lens = tuple(FL * lf * k for k in (0.43, 0.31, 0.26))
         curl = tuple(float(c + rng.uniform(-3, 3)) for c in (6 + 2 * i, 12 + 2 * i, 8 + 2 * i))
         spread = np.radians((y - 0.5) * 2.2 + rng.uniform(-1.0, 1.0))
@@ -165,8 +166,8 @@ def build_hand(s: Subject) -> HandModel:
         parts.append((*tube(p, rw, rt), f"finger{i}"))
         tips.append(p[-1])
     # thumb: from the radial side near the wrist, forward and slightly down
-    tb = np.array([2.4 * L, 3.2 * W + 0.3 * W, -0.1])
-    td = np.array([0.82, 0.42, -0.22])
+    tb = np.array([2.6 * L, 3.0 * W + 0.3 * W, 0.1])
+    td = np.array([0.8, 0.5, -0.12])
     p, rw, rt = _finger(tb, td, (4.2 * L, 3.1 * L, 2.8 * L), 2.1 * W, (8.0, 14.0, 10.0), 1.9 * ft)
     rw = rw * np.linspace(1.25, 1.0, len(rw))
     parts.append((*tube(p, rw, rt), "thumb"))

@@ -343,7 +343,7 @@ def build_head(s: Subject) -> HeadModel:
     # hair thickness over the scalp
     cov_v = _hair_amount(p0, s)
     thick = _hair_thickness(s)
-    hairvol = cv2.GaussianBlur(cov_v, (0, 0), 1.5) * np.clip(cov_v * 2, 0, 1)
+    hairvol = np.clip((cv2.GaussianBlur(cov_v, (0, 0), 2.0) - 0.45) * 2.2, 0, 1)  # tapers to the hairline
     r_h = r + thick * hairvol * (0.75 + 0.25 * np.clip(u[..., 1] + 0.6, 0, 1))
     p = u * r_h[..., None]
     # close the mesh at the neck: the lowest rows collapse into the neck (hidden)
@@ -393,7 +393,7 @@ def build_neck(s: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     tt, aa = np.meshgrid(t, a, indexing="ij")
     rx = 5.5 * s.head_width * (1 + 0.35 * tt ** 3)
     rz = 5.3 * s.head_depth * (1 + 0.1 * tt)
-    y = -4.0 - 17.0 * tt
+    y = -4.0 - 13.8 * tt
     zc = -1.6 - 0.8 * tt
     v = np.stack([rx * np.sin(aa), y, zc + rz * np.cos(aa)], axis=-1)
     n = np.stack([np.sin(aa) / rx, np.zeros_like(aa), np.cos(aa) / rz], axis=-1)
