@@ -155,6 +155,10 @@ def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed
     h, w = (int(v) for v in size)
     if h < 96 or w < 128:
         raise ValueError(f"size {size!r} is too small (at least 96x128)")
+    if h % 2 or w % 2:
+        raise ValueError(f"size {size!r}: height and width must be even (the clips' video codec needs it)")
+    if frames_per_pose == 0 and sequences_per_class == 0 and clips == 0:
+        raise ValueError("nothing to write: frames_per_pose, sequences_per_class and clips are all 0")
     render = _renderer(indicator)
     _prepare(out)
     writer = DatasetWriter(

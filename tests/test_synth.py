@@ -227,10 +227,12 @@ def test_subject_offset_gives_disjoint_subjects(tmp_path: Path) -> None:
 
 
 def test_backgrounds_hold_no_skin_coloured_clutter() -> None:
+    from wheelintent.synth.hand_render import _hand_base
+
     rng = np.random.default_rng(1)
-    for _ in range(6):
-        scene = SceneConfig.random(rng, SIZE)
-        bg = background(scene)
+    for i in range(8):
+        scene = SceneConfig.random(rng, SIZE, "head" if i % 2 else "hand")
+        bg = background(scene) if scene.indicator == "head" else _hand_base(scene)
         lin = (bg[..., ::-1].astype(np.float32) / 255.0) ** 2.2
         frac = float(is_skin_like(lin).mean())
         assert frac < 0.01, f"{frac:.1%} of a background is skin-like"
@@ -246,6 +248,10 @@ def test_bad_arguments_are_refused(tmp_path: Path) -> None:
         generate_dataset(other, "head", subjects=1)
     with pytest.raises(ValueError, match="frame_rate"):
         generate_dataset(tmp_path / "y", "head", frame_rate=0)
+    with pytest.raises(ValueError, match="even"):
+        generate_dataset(tmp_path / "z", "head", size=(191, 256))
+    with pytest.raises(ValueError, match="nothing to write"):
+        generate_dataset(tmp_path / "w", "head", frames_per_pose=0, sequences_per_class=0, clips=0)
 
 
 def test_overwrites_a_previous_synthetic_set(small_set: Path, tmp_path: Path) -> None:
