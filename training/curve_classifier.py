@@ -16,7 +16,8 @@ regularisation C is chosen by leave-subjects-out cross-validation, and the confi
 calibrated by temperature scaling on the out-of-fold probabilities; the temperature is folded
 into the coefficients, so the exported model is a plain logistic regression
 (skl2onnx-convertible, ``options={id(model): {"zipmap": False}}``). A window whose highest
-calibrated probability is below ``min_confidence`` gets None (unsure: hold).
+calibrated probability *of its intent* (the argmax class plus the class giving the same command,
+e.g. centre->right + left->centre = "right") is below ``min_confidence`` gets None (unsure: hold).
 
 State is JSON only (no pickles): ``learned_<task>.json`` in the state directory.
 """
@@ -168,15 +169,28 @@ class CurveClassifier:
             out[ok] = self.model_.predict_proba(x[ok])
         return out
 
+    def intent_confidence(self, proba: np.ndarray) -> np.ndarray:
+        """Probability of the argmax class's *intent* (its class plus the one giving the same command).
+
+        Centre->right and left->centre both mean "right": the command is what must be sure,
+        so the confidence of a window is the summed probability of its intent group.
+        """
+        from wheelintent.training.evaluate import MOTION_INTENT
+
+        intents = np.array([MOTION_INTENT[c] for c in self.classes_])
+        top = intents[np.nan_to_num(proba, nan=-1.0).argmax(axis=1)]
+        return np.array([row[intents == t].sum() for row, t in zip(proba, top, strict=True)])
+
     def predict(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
-        """Motion class per curve, None where unmeasured or less confident than min_confidence."""
+        """Motion class per curve, None where unmeasured or its intent is less sure than min_confidence."""
         idx = [i for i, c in enumerate(curves) if c is not None]
         out: list[str | None] = [None] * len(curves)
         if not idx:
             return out
         p = self.predict_proba(np.stack([np.asarray(curves[i], dtype=np.float64) for i in idx]))
-        for i, row in zip(idx, p, strict=True):
-            if np.all(np.isfinite(row)) and row.max() >= self.min_confidence:
+        conf = self.intent_confidence(p)
+        for i, row, c in zip(idx, p, conf, strict=True):
+            if np.all(np.isfinite(row)) and c >= self.min_confidence:
                 out[i] = self.classes_[int(row.argmax())]
         return out
 
