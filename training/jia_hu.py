@@ -361,16 +361,19 @@ class JiaHuTracker:
             side = max(self._face_wh) if self._face_wh is not None else None
             fr, ri, le = self._detect(grey, _grow(self._window, p.search_margin, grey.shape), side)
         pose = (table_3_6 if p.second_layer == "table_3_6" else largest_margin)(fr, ri, le)
-        # the face box: the frontal detection, else the larger profile one
-        face: Box | None = fr.box
-        if face is None:
-            prof = max((a for a in (ri, le) if a.box is not None), key=lambda a: a.area, default=None)
-            face = prof.box if prof is not None else None
+        face: Box | None = None
+        for a in (fr, ri, le):
+            if a.box is not None and (face is None or (a is fr)):
+                face = a.box
+                if a is fr:
+                    break
         if face is not None:
             if self._window is None and hsv is not None:
                 self._start_track(hsv, face)
-            else:  # re-anchor the track on the second layer's detection (no drift onto the neck)
+            elif self._window is None:
                 self._window, self._face_wh = face, (face[2], face[3])
+            else:
+                self._face_wh = (face[2], face[3])
         elif self._window is not None and self._face_wh is not None:
             cx = self._window[0] + self._window[2] / 2.0
             cy = self._window[1] + self._window[3] / 2.0
