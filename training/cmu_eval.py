@@ -10,6 +10,8 @@ on every other subject's frames and the held-out subject's frames are classified
   and up, M' components each; the class whose distance ||Omega^m - Omega_m|| is smallest), and,
   beyond the thesis, the same with the distance from each pose space (reconstruction distance,
   eq 3-16),
+- for reference (not a thesis method), HOG + logistic regression on the 4-way pose, held out by
+  subject and, as Mitchell did, on a random half split of the images,
 - the 4-way pose (centre / left / right / up) by the decision order of 3.1: the rotation
   method first, the up/straight rule only when it says centre. T. Mitchell's textbook network
   reached 90% on this 4-way task with a random (not subject-held-out) split.
@@ -40,15 +42,40 @@ ROTATION_POSES = ("centre", "left", "right")
 UP_POSES = ("centre", "up")
 POSES4 = ("centre", "left", "right", "up")
 UP_RULES = ("pca_within", "pca_reconstruction")
-#: beyond the thesis, for reference against Mitchell's network: a linear classifier of the pixels
-LEARNED = "learned_pixels"
+#: beyond the thesis, for reference against Mitchell's network: HOG + logistic regression
+LEARNED = "learned_hog"
 
 
-def pixel_classifier(crops: np.ndarray, labels: Sequence[str], c: float = 0.01) -> Any:
-    """Multinomial logistic regression on the normalised crop's pixels (reference, not a thesis method)."""
+def hog_features(image: np.ndarray) -> np.ndarray:
+    """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells, 9 bins."""
+    import cv2
+
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    hog = cv2.HOGDescriptor((32, 32), (8, 8), (4, 4), (4, 4), 9)
+    return hog.compute(cv2.resize(grey, (32, 32), interpolation=cv2.INTER_AREA)).ravel()
+
+
+def hog_classifier(images: Sequence[np.ndarray], labels: Sequence[str], c: float = 0.003) -> Any:
+    """Standardised HOG + multinomial logistic regression (a reference, not a thesis method)."""
     from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
 
-    return LogisticRegression(C=c, max_iter=3000).fit(crops.reshape(len(crops), -1), list(labels))
+    x = np.stack([hog_features(im) for im in images])
+    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=3000)).fit(x, list(labels))
+
+
+def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float:
+    """The reference classifier on Mitchell's kind of split: images halved at random (subjects shared)."""
+    rng = np.random.default_rng(seed)
+    idx = rng.permutation(len(samples))
+    half = len(idx) // 2
+    accs = []
+    for tr, te in ((idx[:half], idx[half:]), (idx[half:], idx[:half])):
+        clf = hog_classifier([samples[i].image for i in tr], [samples[i].pose for i in tr])
+        pred = clf.predict(np.stack([hog_features(samples[i].image) for i in te]))
+        accs.append(float(np.mean(pred == np.array([samples[i].pose for i in te]))))
+    return float(np.mean(accs))
 
 
 def up_straight(crop: np.ndarray, spaces: Sequence[Any], rule: str) -> str:
@@ -84,8 +111,7 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
         crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
                  for p in UP_POSES}
         spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
-        tr_obs = [(rec.observe(s.image)[0], s.pose) for s in train]
-        clf = pixel_classifier(np.stack([o.crop for o, _ in tr_obs if o.ok]), [p for o, p in tr_obs if o.ok])
+        clf = hog_classifier([s.image for s in train], [s.pose for s in train])
         for s in test:
             obs, _ = rec.observe(s.image)
             truth.append(s.pose)
@@ -95,7 +121,7 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
                 pred[m].append(rec.pose_from_features(feats, m))
             for r in UP_RULES:
                 pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
-            pred[LEARNED].append(str(clf.predict(obs.crop.reshape(1, -1))[0]) if obs.ok else None)
+            pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
     results: list[dict[str, Any]] = []
     rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
     up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
@@ -120,7 +146,10 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
             r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
                                             [subj_of[j] for j in rot_idx])
     return {"format": "wheelintent.cmu_report/1", "subjects": subjects, "n_images": len(truth),
-            "crop_size": crop_size, "k": used_k, "components": components, "results": results}
+            "crop_size": crop_size, "k": used_k, "components": components, "results": results,
+            "reference_random_split": {"method": LEARNED, "accuracy": random_split_accuracy(samples),
+                                       "note": "images halved at random, subjects in both halves "
+                                               "(Mitchell's setting); not a held-out result"}}
 
 
 def _per_subject(truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]) -> dict[str, float]:
@@ -160,6 +189,10 @@ def render_markdown(rep: dict[str, Any]) -> str:
         worst = min(ps.items(), key=lambda kv: kv[1]) if ps else None
         w = f"{worst[0]} {100 * worst[1]:.0f}%" if worst else ""
         lines.append(f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |")
+    ref = rep.get("reference_random_split")
+    if ref:
+        lines += ["", f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
+                  f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%."]
     return "\n".join(lines) + "\n"
 
 
