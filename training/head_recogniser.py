@@ -163,7 +163,7 @@ class HeadRecogniser:
         k_frac: float = 0.25,
         skin: str = "auto",
         localise: str = "auto",
-        illumination: str = "log_highpass",
+        illumination: str = "auto",
         box_smoothing: float = 0.5,
         n_face_components: int = 15,
         n_vertical_components: int = 10,
@@ -312,8 +312,12 @@ class HeadRecogniser:
         localise = self.localise
         if localise == "auto":
             localise = "none" if _is_grey(first) else "skin"
+        illumination = self.illumination
+        if illumination == "auto":  # shading normalisation for skin-localised colour faces only
+            illumination = "none" if localise == "none" else "log_highpass"
+        self.illumination_ = illumination
         k = self.k if self.k is not None else max(1, int(round(self.k_frac * self.crop_size)))
-        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, illumination=self.illumination,
+        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, illumination=illumination,
                                        box_smoothing=self.box_smoothing)
         self.feature_model_ = HeadFeatureModel(self.crop_size, k)
 
@@ -330,7 +334,7 @@ class HeadRecogniser:
                 pose_crops.setdefault(ps.pose, []).append(o.crop)
                 pose_subjects.setdefault(ps.pose, []).append(ps.subject)
                 if len(neg_crops) < 200:
-                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size, self.illumination))
+                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size, illumination))
             else:
                 n_lost += 1
         if not pose_crops and len(windows):
@@ -342,7 +346,7 @@ class HeadRecogniser:
                         pose_crops.setdefault(pose, []).append(o.crop)
                         pose_subjects.setdefault(pose, []).append(ws.subject)
                         if len(neg_crops) < 200:
-                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size, self.illumination))
+                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size, illumination))
         if not pose_crops:
             raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
         labels_seen = set(pose_crops)
@@ -369,7 +373,7 @@ class HeadRecogniser:
                 "background_rejected": float(np.mean(neg >= threshold)) if len(neg) else None,
             }
         self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise,
-                                       face_threshold=threshold, illumination=self.illumination,
+                                       face_threshold=threshold, illumination=illumination,
                                        box_smoothing=self.box_smoothing)
 
         # per-frame features of the pose crops -> single-frame rules
