@@ -16,7 +16,10 @@ Pipeline of :func:`observe_head` on one BGR frame:
    ``params.face_threshold`` (learned from training faces); otherwise a few shifted and
    scaled boxes are tried (the thesis's scan, kept small) and the best is kept, else
    ``"not_a_face"``,
-7. tracking: with a face in ``track_state`` the search is restricted to a window
+7. a face whose box or skin region touches the frame's left, right or top border (within
+   ``edge_margin``) gives ``"at_edge"``: a face entering or leaving changes its crop as a
+   turn would,
+8. tracking: with a face in ``track_state`` the search is restricted to a window
    ``track_margin`` times the last box larger on each side; a miss there gives ``"lost"``
    and the next frame searches the whole frame again.
 
@@ -36,7 +39,7 @@ import numpy as np
 from wheelintent.core.skin import SkinModel, default_skin_model, skin_mask
 
 #: reasons an observation can fail
-REASONS = ("ok", "no_skin", "not_a_face", "lost", "flat_crop", "no_colour")
+REASONS = ("ok", "no_skin", "not_a_face", "lost", "flat_crop", "no_colour", "at_edge")
 Box = tuple[int, int, int, int]  # x, y, w, h in full-frame pixels
 
 
@@ -57,6 +60,7 @@ class HeadParams:
     localise: str = "skin"
     illumination: str = "none"
     box_smoothing: float = 0.0
+    edge_margin: float = 0.005
 
     def __post_init__(self) -> None:
         if self.illumination not in ILLUMINATIONS:
@@ -165,6 +169,18 @@ def face_box_from_region(region: Box, scale: float, aspect: float) -> Box:
     return (int(round(x * scale)), int(round(y * scale)), max(1, int(round(w * scale))), max(1, int(round(h * scale))))
 
 
+def _at_edge(box: Box, region: Box, scale: float, wx: int, wy: int, shape: tuple[int, ...], margin: float) -> bool:
+    """Whether the face box or its skin region's top/sides touch the frame's border (within margin)."""
+    H, W = shape[:2]
+    mx, my = margin * W, margin * H
+    x, y, w, h = box
+    rx, ry, rw, _ = region
+    left = min(x, wx + rx * scale)
+    right = max(x + w, wx + (rx + rw) * scale)
+    top = min(y, wy + ry * scale)
+    return left <= mx or right >= W - mx or top <= my
+
+
 def smooth_box(last: Box, new: Box, keep: float) -> Box:
     """Tracking: blend the new box with the last one (``keep`` of the last), centre and size separately."""
     lx, ly, lw, lh = last
@@ -242,6 +258,9 @@ def observe_head(
     box = (fx + wx, fy + wy, fw, fh)
     if state.box is not None and params.box_smoothing > 0:
         box = smooth_box(state.box, box, params.box_smoothing)
+    if params.edge_margin >= 0 and _at_edge(box, found[0], scale, wx, wy, frame_bgr.shape, params.edge_margin):
+        # a face cut by the frame's edge gives a crop that changes as it enters or leaves: unsure
+        return HeadObservation(False, "at_edge", box), TrackState(None, state.misses + 1)
     crop = cut_crop(frame_bgr, box, params.crop_size, params.illumination)
     if crop is None:
         return HeadObservation(False, "flat_crop", box), TrackState(None, state.misses + 1)

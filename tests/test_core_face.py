@@ -124,3 +124,10 @@ def test_bad_input() -> None:
     assert normalise_crop(np.full((20, 20), 7, np.uint8), 16) is None
     with pytest.raises(ValueError, match="crop_size"):
         HeadParams(crop_size=2)
+
+
+def test_face_cut_by_the_frame_edge_is_unsure() -> None:
+    obs, state = observe_head(draw_head(centre=(40, 270)), HeadParams())
+    assert not obs.ok and obs.reason == "at_edge" and state.box is None
+    obs, _ = observe_head(draw_head(centre=(384, 270)), HeadParams(edge_margin=-1))
+    assert obs.ok
