@@ -366,8 +366,13 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
 
 
 def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Path],
-                        eval_subjects: Sequence[str] = ()) -> list[LearnedCurveMethod]:
-    """Fit a learned classifier per task on training data, through the loaded methods' curves."""
+                        eval_subjects: Sequence[str] = (), still_clips: bool = True,
+                        min_confidence: float = 0.5) -> list[LearnedCurveMethod]:
+    """Fit a learned classifier per task on training data, through the loaded methods' curves.
+
+    With ``still_clips``, windows slid over the training subjects' stationary clips are added
+    as extra ``centre`` examples.
+    """
     from wheelintent.dataset import load_dataset, read_window
     from wheelintent.training.evaluate import EvaluationError, require_held_out
 
@@ -388,14 +393,14 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
             curves += list(src.intent_curves([read_window(s.frames) for s in seqs[i:i + 8]]))
         labels = [s.label for s in seqs]
         groups = [s.subject for s in seqs]
-        for d in datasets:
+        for d in datasets if still_clips else []:
             w, subj = _still_windows(d)
             for i in range(0, len(w), 8):
                 curves += list(src.intent_curves(w[i:i + 8]))
             labels += ["centre"] * len(w)
             groups += subj
         try:
-            out.append(LearnedCurveMethod(src, task).fit_curves(curves, labels, groups))
+            out.append(LearnedCurveMethod(src, task, min_confidence).fit_curves(curves, labels, groups))
         except CurveClassifierError as exc:
             raise EvaluationError(str(exc)) from exc
     return out
