@@ -39,6 +39,8 @@ def test_evaluate_writes_the_report(trained: dict[str, Path], capsys: pytest.Cap
         assert r["confusion"]["columns"][-1] == "none"
     assert sorted({r["n"] for r in rep["frame_skipping"]}) == [1, 3]
     assert {r["content"] for r in rep["clips"]} == {"stationary", "rotation"}
+    d = rep["default_rules"]  # the bundle's default decision pair runs on the clips too
+    assert f"{d['rotation']}+{d['vertical']}" in {r["method"] for r in rep["clips"]}
     assert rep["training_subjects"] == ["a1", "a2", "a3"]
     md = (out / "report.md").read_text()
     assert "Table 5-2" in md and "Table 5-5" in md

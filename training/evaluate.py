@@ -372,8 +372,13 @@ class CurveCache:
 
 def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (1, 2, 3, 4, 5),
              seed: int = 0, nominal_rate: float = 25.0, clip_stride: int = 5,
-             curves_per_class: int = 5, progress: bool = False) -> dict[str, Any]:
-    """Score every method on every labelled task of ``data``; return the report dictionary."""
+             curves_per_class: int = 5, progress: bool = False,
+             extra_pairs: Sequence[tuple[str, str]] = ()) -> dict[str, Any]:
+    """Score every method on every labelled task of ``data``; return the report dictionary.
+
+    ``extra_pairs`` adds (rotation, vertical) systems to the clip evaluation, e.g. the
+    bundle's default rules, beside the best pair and the learned pair.
+    """
     from wheelintent.training import clip_eval, frame_skip
 
     for m in methods:
@@ -441,8 +446,10 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
     clips = data.clips
     clip_rows: list[dict[str, Any]] = []
     if clips:
-        clip_rows = clip_eval.evaluate_clips(methods, clips, nominal_rate=nominal_rate,
-                                             stride=clip_stride, results=results, progress=progress)
+        pairs = clip_eval.default_pairs(methods, results)
+        pairs += [p for p in extra_pairs if p not in pairs]
+        clip_rows = clip_eval.evaluate_clips(methods, clips, nominal_rate=nominal_rate, stride=clip_stride,
+                                             results=results, pairs=pairs, progress=progress)
     if not results and not clip_rows:
         raise EvaluationError(
             "nothing to evaluate: the data has no labelled head frames or windows and no head clips "
@@ -623,8 +630,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                                       f"{', '.join(sorted(known))}")
             methods = [m for m in methods if m.name in args.methods]
         rate = float(meta.get("frame_rate") or meta.get("nominal_rate") or 25.0)
+        default = (meta.get("rules") or {}).get("default") or {}
+        extra = [(default["rotation"], default["vertical"])] if default.get("rotation") and default.get("vertical") else []
         rep = evaluate(methods, data, skips=sorted(set(args.skip)), seed=args.seed,
-                       nominal_rate=rate, clip_stride=args.clip_stride, progress=not args.quiet)
+                       nominal_rate=rate, clip_stride=args.clip_stride, progress=not args.quiet,
+                       extra_pairs=extra)
+        rep["default_rules"] = default or None
         rep["bundle"] = str(args.bundle)
         rep["training_subjects"] = train_subj
         out = report_mod.write_report(rep, args.report)
