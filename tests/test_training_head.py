@@ -220,3 +220,13 @@ def test_synthetic_train_cli_then_held_out_subject(synth_data: dict[str, Path], 
 
 def accuracy(rec: HeadRecogniser, name: str, items: list) -> float:
     return float(np.mean([rec.intent_from_features(w, name) == r.label for w, r in items]))
+
+
+def test_windows_only_training_uses_the_window_ends(drawn: dict) -> None:
+    _, wins = drawn["train"]
+    rec = HeadRecogniser(**THESIS_PARAMS).fit_samples([], wins)
+    assert set(rec.summary_["pose_frames"]) == {"centre", "left", "right", "up", "down"}
+    assert "cog_deadband" in rec.rules_["rotation_intent"] and "pca" in rec.rules_["vertical_intent"]
+    one_subject = [w for w in wins if w.subject == "d0"]
+    rec1 = HeadRecogniser(**THESIS_PARAMS).fit_samples([], one_subject)
+    assert rec1.head_params_.face_threshold is None and "one training subject" in rec1.summary_["face"]["why"]

@@ -361,8 +361,11 @@ class HeadRecogniser:
         self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical, self.vertical_distance)
         threshold = None
         self.face_report_: dict[str, Any] = {}
-        if self.verify_face and localise == "skin":
-            subs = [s for p in pose_crops for s in pose_subjects[p]]
+        subs = [s for p in pose_crops for s in pose_subjects.get(p, [])]
+        if self.verify_face and localise == "skin" and len(set(subs)) < 2:
+            # one subject: only in-sample distances, biased low -> no threshold that would hold for new users
+            self.face_report_ = {"threshold": None, "why": "one training subject: no held-out faces to learn the eigenface threshold from"}
+        elif self.verify_face and localise == "skin":
             held = held_out_distances(all_crops, subs, self.n_face_components, self.max_eigen_images, self.seed)
             threshold = face_threshold(all_crops, quantile=self.face_quantile, margin=self.face_margin, distances=held)
             neg = np.array([reconstruction_distance(c, face_space) for c in neg_crops])
@@ -409,8 +412,11 @@ class HeadRecogniser:
                 continue
             win_feats.append(w)
             win_labels.append((ws.family, ws.label))
+        self._n_bad_windows = n_bad_windows
         centre_level = {feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]])) if "centre" in pose_feats else 0.0 for feat in ROTATION_FEATURES}
         rot = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "rotation"]
+        if len(windows) and not win_feats:
+            raise HeadTrainingError(f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame")
         if rot:
             self._fit_rotation_intent(rules, rot, centre_level)
         ver = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "vertical"]
@@ -434,7 +440,8 @@ class HeadRecogniser:
         labels = {lab for _, lab in rot}
         groups = [g for g, members in ROTATION_GROUPS.items() if labels & set(members)]
         if len(groups) < 2:
-            raise HeadTrainingError(f"rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two classes")
+            raise HeadTrainingError(f"the usable rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two "
+                                    f"classes ({self._n_bad_windows} windows were unusable: the face was lost in a frame)")
         for feat in ROTATION_FEATURES:
             curves = [(intention_curve(w, feat), lab) for w, lab in rot]
             for tend in ("printed", "robust"):
@@ -466,7 +473,8 @@ class HeadRecogniser:
     def _fit_vertical_intent(self, rules: dict, ver: list) -> None:
         labels = sorted({lab for _, lab in ver})
         if len(labels) < 2:
-            raise HeadTrainingError(f"vertical windows hold one class only ({labels[0]}): need at least two classes")
+            raise HeadTrainingError(f"the usable vertical windows hold one class only ({labels[0]}): need at least two classes "
+                                    f"({self._n_bad_windows} windows were unusable: the face was lost in a frame)")
         dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
         for tend in ("printed", "robust"):
             deltas = np.array([[tendency(w[:, c], tend) for c in dcols] for w, _ in ver])
