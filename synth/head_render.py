@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
-from wheelintent.synth.render import rasterize, shade, srgb_encode
+from wheelintent.synth.render import rasterize, shade, shadow_factor, srgb_encode
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, clothing
 from wheelintent.synth.subjects import Subject
 
@@ -113,8 +113,15 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
             local = fr.interpolate(tris, local_all)
             _face_motion(alb, local, ~is_neck, subject, m, expr)
         view = -verts_mean_dir(head_w)
+        # cast shadows (nose on the cheek, brows over the eyes, the jaw on the neck)
+        lit = None
+        if scene.cast_shadows:
+            world_px = fr.interpolate(tris, verts)
+            lit_img = np.ones(mask.shape, np.float32)
+            lit_img[mask] = shadow_factor(verts, tris, world_px, scene.light_vector, nrm)
+            lit = 0.45 + 0.55 * cv2.GaussianBlur(lit_img, (0, 0), 1.6)[mask]    # soft penumbra; light bounces in
         col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
-                    a[:, 5], gloss, shininess=22.0)
+                    a[:, 5], gloss, shininess=22.0, lit=lit)
         rgb = srgb_encode(col)
         region = bg[y0:y1, x0:x1].astype(np.float32)
         layer = np.zeros_like(region)

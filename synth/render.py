@@ -194,8 +194,11 @@ def srgb_decode(v: np.ndarray) -> np.ndarray:
 
 def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: np.ndarray,
           light_rgb: np.ndarray, ambient_rgb: np.ndarray, ao: np.ndarray, spec: np.ndarray,
-          shininess: float | np.ndarray = 24.0, wrap: float = 0.35) -> np.ndarray:
-    """Wrapped-Lambert diffuse + Blinn-Phong specular + ambient with occlusion, linear RGB (K,3)."""
+          shininess: float | np.ndarray = 24.0, wrap: float = 0.35, lit: np.ndarray | None = None) -> np.ndarray:
+    """Wrapped-Lambert diffuse + Blinn-Phong specular + ambient with occlusion, linear RGB (K,3).
+
+    ``lit`` (K,) in [0,1] scales the direct light: 0 where a pixel is in a cast shadow.
+    """
     ndl = normal @ light_dir
     diff = np.clip((ndl + wrap) / (1.0 + wrap), 0.0, 1.0)[:, None]
     h = light_dir[None, :] + view
@@ -203,4 +206,59 @@ def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: n
     ndh = np.clip(np.sum(normal * h, axis=1), 0.0, 1.0)
     sp = (np.power(ndh, shininess) * spec * (ndl > 0))[:, None]
     a = ao[:, None]
+    if lit is not None:
+        diff = diff * lit[:, None]
+        sp = sp * lit[:, None]
     return albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * diff * (0.55 + 0.45 * a)) + sp * light_rgb[None, :]
+
+
+def light_frame(light_dir: np.ndarray) -> np.ndarray:
+    """Rows x, y, z of a right-handed frame whose z points at the light (a camera looking along -z from it)."""
+    z = np.asarray(light_dir, np.float64)
+    z = z / np.linalg.norm(z)
+    up = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.95 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z]).astype(np.float32)
+
+
+def shadow_factor(verts: np.ndarray, tris: np.ndarray, points: np.ndarray, light_dir: np.ndarray,
+                  normals: np.ndarray | None = None, texel_cm: float = 0.18, bias_cm: float = 0.25) -> np.ndarray:
+    """Fraction of direct light reaching each point (K,) from a directional light: a shadow map.
+
+    The mesh is rasterised orthographically from the light into a depth map; a point
+    farther from the light than the map's nearest surface (plus ``bias_cm``) is in shadow.
+    Four taps a texel apart soften the edge (percentage-closer filtering). Points are
+    pushed out along their ``normals`` and the bias grows at grazing light, against acne.
+    """
+    fr_ = light_frame(light_dir)
+    lv = verts @ fr_.T
+    bias = np.full(len(points), bias_cm, np.float32)
+    if normals is not None:
+        ndl = np.clip(normals @ np.asarray(light_dir, np.float32), 0.05, 1.0)
+        points = points + normals * 0.35
+        bias = bias + 0.25 * np.sqrt(1 - ndl * ndl) / ndl
+    lp = points @ fr_.T
+    lo = lv[:, :2].min(axis=0) - 2 * texel_cm
+    hi = lv[:, :2].max(axis=0) + 2 * texel_cm
+    w = int(np.ceil((hi[0] - lo[0]) / texel_cm)) + 1
+    h = int(np.ceil((hi[1] - lo[1]) / texel_cm)) + 1
+    if w * h > 4_000_000 or w < 2 or h < 2:
+        return np.ones(len(points), np.float32)
+
+    def tex(q: np.ndarray) -> np.ndarray:
+        return np.stack([(q[:, 0] - lo[0]) / texel_cm, (hi[1] - q[:, 1]) / texel_cm], axis=1).astype(np.float32)
+
+    dist = -lv[:, 2]                      # distance along the light's rays (smaller = nearer the light)
+    frag = rasterize(tex(lv), dist.astype(np.float32), tris, (0, 0, w, h))
+    depth = np.full((h, w), np.inf, np.float32)
+    depth[frag.mask] = frag.interpolate(tris, dist[:, None])[:, 0]
+    tp = tex(lp)
+    pd = -lp[:, 2]
+    lit = np.zeros(len(points), np.float32)
+    for dx, dy in ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)):
+        xi = np.clip(np.round(tp[:, 0] + dx).astype(np.int64), 0, w - 1)
+        yi = np.clip(np.round(tp[:, 1] + dy).astype(np.int64), 0, h - 1)
+        lit += (pd <= depth[yi, xi] + bias).astype(np.float32)
+    return lit / 4.0

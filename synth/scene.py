@@ -83,6 +83,7 @@ class SceneConfig:
     blur_sigma: float = 0.6                    # lens blur on the subject, px
     jpeg_quality: int = 90
     indicator: str = "head"                    # what the camera looks at: a head (a headrest behind) or a hand
+    cast_shadows: bool = False                 # shadow-mapped cast shadows on the head (off: see docs/SYNTH.md)
 
     @property
     def camera(self) -> Camera:

@@ -308,3 +308,19 @@ def test_a_leaving_subject_goes_out_of_view() -> None:
     _, here = render_head(s, float(tr.yaw[0]), float(tr.pitch[0]), scene, np.random.default_rng(0))
     assert here.visible == 1.0 and here.box is not None
     assert gone.visible < 0.2
+
+
+def test_cast_shadows_darken_the_side_away_from_a_side_light() -> None:
+    s = make_subject(4, 0)
+    light = (0.85, 0.25, 0.45)                       # from the image's right
+    plain = SceneConfig(size=SIZE, light_dir=light, noise_sigma=0.0)
+    shadowed = plain.with_(cast_shadows=True)
+    img0, t0 = render_head(s, 0.0, 0.0, plain, np.random.default_rng(0), noise=False)
+    img1, t1 = render_head(s, 0.0, 0.0, shadowed, np.random.default_rng(0), noise=False)
+    assert t0 == t1 and t0.box is not None
+    x, y, w, h = t0.box
+    diff = img0.astype(int).sum(axis=2) - img1.astype(int).sum(axis=2)   # > 0 where the shadow darkens
+    assert (diff >= -3).all()                        # shadows only ever darken
+    left = diff[y:y + h, x:x + w // 2].sum()
+    right = diff[y:y + h, x + w // 2:x + w].sum()
+    assert left > 2 * max(right, 1)                  # the nose and head shade the side away from the light
