@@ -244,9 +244,12 @@ def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
         for r in rows:
             if r["task"] == task and r["method"] not in methods:
                 methods.append(r["method"])
-        for m in methods:
+        colours = plt.get_cmap("tab20")
+        for i, m in enumerate(methods):
             got = sorted((r["n"], r["intent_accuracy"]) for r in rows if r["task"] == task and r["method"] == m)
-            ax.plot([g[0] for g in got], [100 * (g[1] or 0) for g in got], marker="o", label=m)
+            ax.plot([g[0] for g in got], [100 * (g[1] or 0) for g in got], marker="os^vD"[i % 5],
+                    linestyle=("-", "--", ":")[(i // 5) % 3], color=colours(i % 20), label=m)
+        ax.set_xticks(sorted({r["n"] for r in rows}))
         ax.set_xlabel("every n-th frame kept")
         ax.set_ylabel("intent accuracy (%)")
         ax.set_title(task.replace("_", " "))
