@@ -12,6 +12,7 @@ SMALL = {"frames_per_pose": 2, "sequences_per_class": 1, "clips": 1, "clip_secon
 
 
 def _size(text: str) -> tuple[int, int]:
+    """Parse an ``HxW`` size argument."""
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not m:
         raise argparse.ArgumentTypeError(f"size {text!r} is not HxW, e.g. 576x768")
@@ -19,6 +20,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``synth`` and ``contact-sheet`` subcommands."""
     p = sub.add_parser(
         "synth", help="render a synthetic labelled dataset (heads or hands)",
         description=(
@@ -59,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _synth(args: argparse.Namespace) -> int:
+    """Handler of ``wheelintent synth``."""
     from wheelintent.cli import CliError
     from wheelintent.synth.generate import generate_dataset
 
@@ -85,6 +88,7 @@ def _synth(args: argparse.Namespace) -> int:
 
 
 def _contact_sheet(args: argparse.Namespace) -> int:
+    """Handler of ``wheelintent contact-sheet``."""
     from wheelintent.cli import CliError
     from wheelintent.dataset import DatasetError
     from wheelintent.synth.contact_sheet import write_contact_sheet

@@ -63,6 +63,7 @@ def auto_exposure(scene: SceneConfig, s: Subject) -> SceneConfig:
 
 
 def _renderer(indicator: str) -> Renderer:
+    """The frame renderer of an indicator."""
     if indicator == "head":
         return lambda s, y, p, sc, rng, ex: render_head(s, y, p, sc, rng, ex)
     if indicator == "hand":
@@ -94,6 +95,7 @@ def _prepare(out: Path) -> None:
 
 
 def _truth_row(ref: str, subject: str, indicator: str, tr: Truth) -> dict:
+    """One row of truth.csv."""
     box = tr.box or ("", "", "", "")
     pt = tr.point or ("", "")
     return {"ref": ref, "subject": subject, "indicator": indicator, "yaw_deg": f"{tr.yaw_deg:.3f}",
@@ -103,11 +105,13 @@ def _truth_row(ref: str, subject: str, indicator: str, tr: Truth) -> dict:
 
 
 def _expr(track: Track, i: int) -> Expression:
+    """The face/hand motion of frame ``i`` of a track."""
     return Expression(blink=float(track.blink[i]), mouth=float(track.mouth[i]), roll_deg=float(track.roll[i]),
                       shift_cm=tuple(float(v) for v in track.shift[i]))  # type: ignore[arg-type]
 
 
 def _progress(total: int, enabled: bool, desc: str):
+    """A tqdm bar on stderr, or None when disabled or tqdm is missing."""
     if not enabled:
         return None
     try:
@@ -118,6 +122,7 @@ def _progress(total: int, enabled: bool, desc: str):
 
 
 def _write_jpeg(path: Path, img: np.ndarray, quality: int) -> None:
+    """Write a JPEG file (deterministic bytes), making its folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(encode_jpeg(img, quality))
 

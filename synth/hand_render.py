@@ -25,6 +25,7 @@ VIEW_ELEVATION_DEG = 55.0
 
 
 def _rot(axis: str, deg: float) -> np.ndarray:
+    """Rotation matrix about a coordinate axis (right-handed, degrees)."""
     a = np.radians(deg)
     c, s = np.cos(a), np.sin(a)
     if axis == "x":

@@ -207,6 +207,7 @@ def _hair_amount(p: np.ndarray, s: Subject) -> np.ndarray:
 
 
 def _hair_thickness(s: Subject) -> float:
+    """Thickness (cm) of the hair shell for the subject's style."""
     return {"bald": 0.0, "buzz": 0.15, "short": 0.9, "medium": 1.5, "long": 1.7}[s.hair_style]
 
 

@@ -134,10 +134,12 @@ class SceneConfig:
         )
 
     def with_(self, **kw: object) -> SceneConfig:
+        """A copy with some fields changed."""
         return replace(self, **kw)  # type: ignore[arg-type]
 
 
 def _value_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> np.ndarray:
+    """Smooth value noise in [0,1], features about ``cell`` px."""
     g = rng.random((h // cell + 3, w // cell + 3)).astype(np.float32)
     big = cv2.resize(g, ((w // cell + 3) * cell, (h // cell + 3) * cell), interpolation=cv2.INTER_CUBIC)
     return big[cell:cell + h, cell:cell + w]
@@ -252,6 +254,7 @@ def clothing(scene: SceneConfig, clothes_rgb: tuple[float, float, float]) -> tup
 
 @lru_cache(maxsize=4)
 def _noise_tile(h: int, w: int, seed: int, sigma_centi: int) -> np.ndarray:
+    """A cached tile of Gaussian sensor noise (int16 levels), a little larger than the frame."""
     rng = np.random.default_rng([seed, 17])
     n = rng.standard_normal((h + 32, w + 32, 3)) * (sigma_centi / 100.0)
     return np.round(n).astype(np.int16)
