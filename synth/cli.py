@@ -28,21 +28,20 @@ def register(sub: argparse._SubParsersAction) -> None:
             "single-frame poses (frames.csv), labelled 10-frame windows of every motion class "
             "(sequences.csv), long clips (clips.csv), and per-frame ground truth (truth.csv). "
             "Heads and hands come from a shaded 3-D model; see docs/SYNTH.md. The same arguments "
-            "always write the same bytes."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--indicator", choices=("head", "hand"), default="head", help="what the subjects move")
-    p.add_argument("--subjects", type=int, default=4, help="number of synthetic people")
-    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same data)")
+            "always write the same bytes."))
+    p.add_argument("--indicator", choices=("head", "hand"), default="head", help="what the subjects move (default: head)")
+    p.add_argument("--subjects", type=int, default=4, help="number of synthetic people (default: 4)")
+    p.add_argument("--seed", type=int, default=0, help="random seed: same seed, same data (default: 0)")
     p.add_argument("--out", required=True, type=Path, help="output directory (empty, or a previous synthetic set)")
-    p.add_argument("--frames-per-pose", type=int, default=None, help="single frames per pose and subject (default 20)")
+    p.add_argument("--frames-per-pose", type=int, default=None, help="single frames per pose and subject (default: 20)")
     p.add_argument("--sequences-per-class", type=int, default=None,
-                   help="10-frame windows per motion class and subject (default 10)")
-    p.add_argument("--clips", type=int, default=None, help="long clips per subject (default 2)")
-    p.add_argument("--clip-seconds", type=float, default=None, help="length of each long clip (default 8)")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate; motions are defined in seconds")
-    p.add_argument("--size", type=_size, default=(576, 768), help="frame size HxW")
+                   help="10-frame windows per motion class and subject (default: 10)")
+    p.add_argument("--clips", type=int, default=None, help="long clips per subject (default: 2)")
+    p.add_argument("--clip-seconds", type=float, default=None, help="seconds of each long clip (default: 8)")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate; motions are defined in seconds (default: 25)")
+    p.add_argument("--size", type=_size, default=(576, 768), help="frame size HxW, even numbers (default: 576x768)")
     p.add_argument("--subject-offset", type=int, default=0,
-                   help="number of the first subject: disjoint ranges give disjoint people (train/test)")
+                   help="number of the first subject: disjoint ranges give disjoint people, e.g. train/test (default: 0)")
     p.add_argument("--small", action="store_true",
                    help="a tiny set for a smoke test: 2 frames per pose, 1 window per class, one 2 s clip")
     p.set_defaults(func=_synth)
