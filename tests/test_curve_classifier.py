@@ -140,6 +140,10 @@ def test_learned_method_save_and_load(tmp_path: Path) -> None:
                                                           for c, s, lbl in zip(x, g, y, strict=True)])
     assert m.name == "learned_rotation" and m.curve_source is src and m.levels == ("intent",)
     m.save(tmp_path)
+    anyway = m.always_deciding()
+    assert anyway.name == "learned_rotation_any" and m.classifier_.min_confidence == 0.5
+    xt0, _, _ = rotation_curves(3, ["t0"], seed=9, noise=0.03)
+    assert None not in anyway.predict_intent(list(xt0))
     (loaded,) = load_learned_methods(tmp_path, [src])
     xt, yt, _ = rotation_curves(6, ["t1"], seed=8)
     assert loaded.predict_intent(list(xt)) == m.predict_intent(list(xt))

@@ -24,6 +24,7 @@ State is JSON only (no pickles): ``learned_<task>.json`` in the state directory.
 
 from __future__ import annotations
 
+import copy
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -311,6 +312,14 @@ class LearnedCurveMethod:
         """The learned classifier is of curves only: single frames are the rules' job (all None)."""
         return [None] * len(images)
 
+    def always_deciding(self) -> LearnedCurveMethod:
+        """The same fitted classifier without the confidence bar, named ``<name>_any``."""
+        if self.classifier_ is None:
+            raise CurveClassifierError(f"{self.name} is not fitted")
+        clf = copy.copy(self.classifier_)
+        clf.min_confidence = 0.0
+        return LearnedCurveMethod(self.source, self.task, 0.0, clf, name=f"{self.name}_any")
+
     def save(self, state_dir: str | Path) -> Path:
         if self.classifier_ is None:
             raise CurveClassifierError(f"{self.name} is not fitted")
@@ -367,11 +376,13 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
 
 def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Path],
                         eval_subjects: Sequence[str] = (), still_clips: bool = True,
-                        min_confidence: float = 0.5) -> list[LearnedCurveMethod]:
+                        min_confidence: float = 0.5, always_decide: bool = True) -> list[LearnedCurveMethod]:
     """Fit a learned classifier per task on training data, through the loaded methods' curves.
 
     With ``still_clips``, windows slid over the training subjects' stationary clips are added
-    as extra ``centre`` examples.
+    as extra ``centre`` examples. With ``always_decide``, each classifier also comes as
+    ``learned_<family>_any``: the same model without the confidence bar (it decides every
+    measured window, as the hand-set rules do), for a like-for-like comparison.
     """
     from wheelintent.dataset import load_dataset, read_window
     from wheelintent.training.evaluate import EvaluationError, require_held_out
@@ -400,9 +411,12 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
             labels += ["centre"] * len(w)
             groups += subj
         try:
-            out.append(LearnedCurveMethod(src, task, min_confidence).fit_curves(curves, labels, groups))
+            m = LearnedCurveMethod(src, task, min_confidence).fit_curves(curves, labels, groups)
         except CurveClassifierError as exc:
             raise EvaluationError(str(exc)) from exc
+        out.append(m)
+        if always_decide and min_confidence > 0:
+            out.append(m.always_deciding())
     return out
 
 
