@@ -94,6 +94,8 @@ def test_refuses_training_without_centre_or_features() -> None:
     keep = [i for i, lbl in enumerate(y) if lbl != "centre"]
     with pytest.raises(CurveClassifierError, match="centre"):
         CurveClassifier("head_rotation", NAMES).fit(x[keep], [y[i] for i in keep], [g[i] for i in keep])
+    assert CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).features == ("cog", "intercept", "slope", "yaw")
+    assert CurveClassifier("head_vertical", NAMES).features == ("d_centre", "d_up", "d_down")
     with pytest.raises(CurveClassifierError, match="cog"):
         CurveClassifier("head_rotation", ("d_centre", "d_up", "d_down"))
     with pytest.raises(CurveClassifierError, match="not rotation classes"):

@@ -1,8 +1,8 @@
 """Beyond the thesis: a learned classifier of intention curves beside the hand-set tendency rules.
 
 Input: the (10, F) window of per-frame head features (``core.features.HEAD_FEATURE_NAMES``)
-that the head recogniser measures. Of the task's features (rotation: cog, intercept, slope;
-vertical: d_centre, d_up, d_down) the classifier sees a **descriptor that is linear in the
+that the head recogniser measures. Of the task's features (rotation: cog, intercept, slope,
+and yaw when measured; vertical: d_centre, d_up, d_down, and pitch when measured) it sees a **descriptor that is linear in the
 curve**, so that export/ can compute it with one MatMul: for each feature v(1..10)
 
   start = mean v(1..3), end = mean v(8..10), end - start, mid = mean v(4..7) - (start + end)/2,
@@ -40,6 +40,8 @@ TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("cog", "intercept", "slope"),
     "head_vertical": ("d_centre", "d_up", "d_down"),
 }
+#: used as well when the recogniser measures them (core.pose: the learned per-frame head angles)
+OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {"head_rotation": ("yaw",), "head_vertical": ("pitch",)}
 DESCRIPTOR_NAMES = ("start", "end", "end_minus_start", "mid_bulge", "tendency_printed", "tendency_robust")
 STATE_FORMAT = "wheelintent.learned_curve/1"
 
@@ -92,13 +94,17 @@ class CurveClassifier:
     """Logistic regression over curve descriptors, with leave-subjects-out C and temperature."""
 
     def __init__(self, task: str, feature_names: Sequence[str], min_confidence: float = 0.5,
-                 cs: Sequence[float] = (0.1, 1.0, 10.0), folds: int = 4, seed: int = 0) -> None:
+                 cs: Sequence[float] = (0.1, 1.0, 10.0), folds: int = 4, seed: int = 0,
+                 features: Sequence[str] | None = None) -> None:
         if task not in TASK_FEATURES:
             raise CurveClassifierError(f"task {task!r} is not one of {', '.join(TASK_FEATURES)}")
-        missing = [f for f in TASK_FEATURES[task] if f not in feature_names]
+        if features is None:
+            features = [*TASK_FEATURES[task], *[f for f in OPTIONAL_FEATURES[task] if f in feature_names]]
+        missing = [f for f in (*TASK_FEATURES[task], *features) if f not in feature_names]
         if missing:
-            raise CurveClassifierError(f"{task}: the curves lack feature(s) {', '.join(missing)}")
+            raise CurveClassifierError(f"{task}: the curves lack feature(s) {', '.join(dict.fromkeys(missing))}")
         self.task = task
+        self.features = tuple(features)
         self.feature_names = tuple(feature_names)
         self.min_confidence = min_confidence
         self.cs = tuple(cs)
@@ -107,7 +113,7 @@ class CurveClassifier:
 
     @property
     def feature_idx(self) -> list[int]:
-        return [self.feature_names.index(f) for f in TASK_FEATURES[self.task]]
+        return [self.feature_names.index(f) for f in self.features]
 
     def _pipeline(self, c: float) -> Any:
         from sklearn.linear_model import LogisticRegression
@@ -201,7 +207,7 @@ class CurveClassifier:
         scaler, lr = self.model_[0], self.model_[-1]
         return {
             "format": STATE_FORMAT, "task": self.task, "feature_names": list(self.feature_names),
-            "features": list(TASK_FEATURES[self.task]), "descriptor": list(DESCRIPTOR_NAMES),
+            "features": list(self.features), "descriptor": list(DESCRIPTOR_NAMES),
             "descriptor_weights": descriptor_weights().tolist(),
             "min_confidence": self.min_confidence, "classes": list(self.classes_), "C": self.C_,
             "temperature": self.temperature_, "n_train": self.n_train_,
@@ -219,7 +225,8 @@ class CurveClassifier:
         if state.get("format") != STATE_FORMAT:
             raise CurveClassifierError(f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}")
         try:
-            self = cls(state["task"], state["feature_names"], float(state["min_confidence"]))
+            self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),
+                       features=state["features"])
             scaler = StandardScaler()
             scaler.mean_ = np.asarray(state["scaler_mean"], dtype=np.float64)
             scaler.scale_ = np.asarray(state["scaler_scale"], dtype=np.float64)
