@@ -270,6 +270,12 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
         assert fig in j["figures"]
 
 
+def test_duplicate_method_names_are_refused(test_data: Path) -> None:
+    data = load_eval_data([test_data])
+    with pytest.raises(EvaluationError, match="share the name"):
+        evaluate([FakeCurveMethod("head_rotation", "m"), FakeCurveMethod("head_vertical", "m")], data)
+
+
 def test_tasks_without_labels_are_left_out(tmp_path: Path) -> None:
     make_dataset(tmp_path, ["s1"], families=("rotation",), seqs_per_class=1)
     data = load_eval_data([tmp_path])

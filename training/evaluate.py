@@ -386,6 +386,10 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
             raise EvaluationError(f"{m!r} does not implement training.methods.Method")
         if m.task not in TASKS:
             raise EvaluationError(f"method {m.name}: task {m.task!r} is not one of {TASKS}")
+    names = [m.name for m in methods]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise EvaluationError(f"two methods share the name(s) {', '.join(dup)}: report names must be unique")
     results: list[dict[str, Any]] = []
     skip_rows: list[dict[str, Any]] = []
     figures: dict[str, Any] = {}
@@ -533,12 +537,32 @@ def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tupl
     return methods, meta
 
 
+class Renamed:
+    """A Method under another report name (Jia and Hu's rotation and vertical share one name)."""
+
+    def __init__(self, method: Any, name: str) -> None:
+        self.method = method
+        self.name = name
+        self.task: str = method.task
+
+    def fit(self, poses: Sequence[Any], windows: Sequence[Any]) -> Renamed:
+        self.method.fit(poses, windows)
+        return self
+
+    def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
+        return self.method.predict_pose(images)
+
+    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
+        return self.method.predict_intent(windows)
+
+
 def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]) -> list[Method]:
     """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on train_dirs."""
     from wheelintent.training.jia_hu import JiaHuRotation, JiaHuVertical
     from wheelintent.training.methods import PoseSample
 
-    out: list[Method] = [JiaHuRotation(modified=False).fit([], []), JiaHuRotation(modified=True).fit([], [])]
+    out: list[Method] = [Renamed(JiaHuRotation(modified=m).fit([], []), f"{JiaHuRotation(modified=m).name}_rotation")
+                         for m in (False, True)]
     if not train_dirs:
         print("note: --comparison without --train-data: Jia and Hu's vertical method (nose templates "
               "from a training subject) is left out", file=sys.stderr)
@@ -554,7 +578,8 @@ def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequ
              if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]]
     for modified in (False, True):
         try:
-            out.append(JiaHuVertical(modified=modified).fit(poses, []))
+            jh = JiaHuVertical(modified=modified).fit(poses, [])
+            out.append(Renamed(jh, f"{jh.name}_vertical"))
         except ValueError as exc:
             raise EvaluationError(f"Jia and Hu vertical: {exc}") from exc
     return out
