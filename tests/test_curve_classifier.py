@@ -96,6 +96,10 @@ def test_refuses_training_without_centre_or_features() -> None:
         CurveClassifier("head_rotation", NAMES).fit(x[keep], [y[i] for i in keep], [g[i] for i in keep])
     assert CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).features == ("cog", "intercept", "slope", "yaw")
     assert CurveClassifier("head_vertical", NAMES).features == ("d_centre", "d_up", "d_down")
+    # an optional feature that is not measured (NaN) is dropped at fit time
+    x9 = np.concatenate([x, np.full((len(x), 10, 2), np.nan)], axis=2)
+    clf = CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).fit(x9, y, g)
+    assert clf.features == ("cog", "intercept", "slope") and clf.predict(list(x9[:2]))[0] is not None
     with pytest.raises(CurveClassifierError, match="cog"):
         CurveClassifier("head_rotation", ("d_centre", "d_up", "d_down"))
     with pytest.raises(CurveClassifierError, match="not rotation classes"):

@@ -98,6 +98,7 @@ class CurveClassifier:
                  features: Sequence[str] | None = None) -> None:
         if task not in TASK_FEATURES:
             raise CurveClassifierError(f"task {task!r} is not one of {', '.join(TASK_FEATURES)}")
+        self.auto_features = features is None
         if features is None:
             features = [*TASK_FEATURES[task], *[f for f in OPTIONAL_FEATURES[task] if f in feature_names]]
         missing = [f for f in (*TASK_FEATURES[task], *features) if f not in feature_names]
@@ -130,6 +131,11 @@ class CurveClassifier:
         bad = sorted({lbl for lbl in labels if lbl not in classes})
         if bad:
             raise CurveClassifierError(f"{self.task}: label(s) {', '.join(bad)} are not {TASK_FAMILY[self.task]} classes")
+        curves = np.asarray(curves, dtype=np.float64)
+        if self.auto_features:  # an optional feature the recogniser does not measure is dropped
+            keep = [f for f in self.features if f in TASK_FEATURES[self.task] or
+                    np.isfinite(curves[:, :, self.feature_names.index(f)]).all(axis=1).mean() >= 0.9]
+            self.features = tuple(keep)
         x = curve_descriptors(curves, self.feature_idx)
         ok = np.all(np.isfinite(x), axis=1)
         x = x[ok]
