@@ -27,6 +27,23 @@ the highest-scoring of centre->up, centre->down, up->centre, down->centre if its
 exceeds lambda, else centre (``kind="towards"``). ``kind="mean"`` instead takes the
 nearest class mean of the vector (delta_c, delta_u, delta_d), scaled per component.
 
+Angle rules (``kind="angle"``, beyond the thesis; on the learned pose estimator's yaw or
+pitch in degrees, core.pose): per family, change = -(robust tendency) of the angle curve,
+i.e. (N - 1) x its least-squares slope, the degrees the head turned over the window
+(positive = towards the subject's right / up). A window with |change| <= tau is centre
+(still: talking, blinking, breathing, sway); tau is learned from the training subjects'
+still windows at a high quantile and is never below the rule's ``tau_floor`` degrees.
+Otherwise the sign of the change gives the side, and the window's start and end levels s, e
+(medians of its first and last ``n_end`` values) relative to the neutral angle c (the
+user's neutral pose when ``decide`` gets one, else the training centre) separate a motion
+away from centre (|e - c| >= |s - c|: centre->side) from a motion back (the opposite
+side->centre). Confidence = min(1, (|change| - tau) / tau) for a motion, 1 - |change| / tau
+for centre. Cross-talk guard (rotation): when the rule names an ``other_feature`` (pitch)
+and ``dominance`` d > 0, a yaw change smaller than d x the pitch change over the same
+window is centre too (a nod seen as a slight turn by the estimator does not steer).
+Single frame: |angle - c| <= the rule's ``pose_threshold`` is centre, else the
+sign gives the side.
+
 Decision order (3.1): rotation first; the vertical rule runs only if rotation is centre.
 """
 
@@ -44,8 +61,17 @@ from wheelintent.core.intents import command_for
 
 ROTATION_POSE_CLASSES = ("centre", "left", "right")
 ROTATION_INTENT_GROUPS = ("straight", "right", "left")
-ROTATION_KINDS = ("mean", "gauss", "deadband")
-VERTICAL_KINDS = ("towards", "mean")
+ROTATION_KINDS = ("mean", "gauss", "deadband", "angle")
+VERTICAL_KINDS = ("towards", "mean", "angle")
+#: per family: the angle feature, the side of a positive change, and the away / back classes of each side
+ANGLE_FAMILIES: dict[str, dict[str, Any]] = {
+    "rotation": {"feature": "yaw", "sides": ("right", "left"),
+                 "away": {"right": "centre_to_right", "left": "centre_to_left"},
+                 "back": {"right": "left_to_centre", "left": "right_to_centre"}},
+    "vertical": {"feature": "pitch", "sides": ("up", "down"),
+                 "away": {"up": "centre_to_up", "down": "centre_to_down"},
+                 "back": {"up": "down_to_centre", "down": "up_to_centre"}},
+}
 VERTICAL_MOTIONS = ("centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
 _AWAY = {"right": "centre_to_right", "left": "centre_to_left"}
 _BACK = {"right": "left_to_centre", "left": "right_to_centre"}
@@ -115,6 +141,53 @@ def classify_rotation_intent(curve: np.ndarray, rule: dict[str, Any], centre_lev
     return label, conf
 
 
+def angle_change(v: np.ndarray) -> float:
+    """Degrees an angle curve moves over the window: (N - 1) x its least-squares slope (= -robust tendency)."""
+    return -tendency(v, "robust")
+
+
+def classify_angle_intent(curve: np.ndarray, rule: dict[str, Any], neutral: float | None = None,
+                          other: np.ndarray | None = None) -> tuple[str | None, float]:
+    """Angle rule (module docstring): still within tau -> centre, else side by sign, away/back by start/end vs neutral.
+
+    ``other`` is the curve of the rule's ``other_feature`` for the cross-talk guard (None = no guard).
+    """
+    v = np.asarray(curve, dtype=np.float64)
+    if v.ndim != 1 or len(v) < 2 or not np.all(np.isfinite(v)):
+        return None, 0.0
+    fam = ANGLE_FAMILIES[rule["family"]]
+    tau = max(float(rule["tau"]), float(rule.get("tau_floor", 0.0)))
+    change = angle_change(v)
+    if abs(change) <= tau:
+        return "centre", float(1.0 - abs(change) / tau) if tau > 0 else 1.0
+    dom = float(rule.get("dominance", 0.0))
+    if other is not None and dom > 0:
+        o = np.asarray(other, dtype=np.float64)
+        if o.shape != v.shape or not np.all(np.isfinite(o)):
+            return None, 0.0
+        if abs(change) < dom * abs(angle_change(o)):
+            return "centre", 0.0
+    side = fam["sides"][0] if change > 0 else fam["sides"][1]
+    c = float(rule["centre_level"]) if neutral is None or not math.isfinite(float(neutral)) else float(neutral)
+    start, end = end_levels(v, int(rule.get("n_end", 3)))
+    label = fam["away"][side] if abs(end - c) >= abs(start - c) else fam["back"][side]
+    return label, float(min(1.0, (abs(change) - tau) / tau)) if tau > 0 else 1.0
+
+
+def classify_angle_pose(angle: float, rule: dict[str, Any], neutral: float | None = None) -> tuple[str | None, float]:
+    """Single-frame pose from an estimated angle: within pose_threshold of the neutral is centre, else its side."""
+    if not math.isfinite(angle):
+        return None, 0.0
+    fam = ANGLE_FAMILIES[rule["family"]]
+    c = float(rule["centre_level"]) if neutral is None or not math.isfinite(float(neutral)) else float(neutral)
+    d = float(angle) - c
+    thr = float(rule["pose_threshold"])
+    conf = float(min(1.0, abs(abs(d) - thr) / thr)) if thr > 0 else 1.0
+    if abs(d) <= thr:
+        return "centre", conf
+    return (fam["sides"][0] if d > 0 else fam["sides"][1]), conf
+
+
 def classify_vertical_pose(distances: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
     """Eq 3-35: the pose with the smallest eigenspace distance, if it is below lambda."""
     d = np.asarray(distances, dtype=np.float64)
@@ -160,12 +233,19 @@ def rotation_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral:
     """Rotation class of an (N, F) window of per-frame features with the rule's feature (cog/intercept)."""
     feature = rule["feature"]
     centre = None if neutral is None else float(np.asarray(neutral)[FEATURE_INDEX[feature]])
+    if rule["kind"] == "angle":
+        other = intention_curve(window, rule["other_feature"]) if rule.get("other_feature") else None
+        return classify_angle_intent(intention_curve(window, feature), rule, centre, other)
     return classify_rotation_intent(intention_curve(window, feature), rule, centre)
 
 
-def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
-    """Vertical class of an (N, F) window from its d_centre, d_up, d_down columns."""
+def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral: np.ndarray | None = None) -> tuple[str | None, float]:
+    """Vertical class of an (N, F) window from its d_centre, d_up, d_down columns (or its pitch: angle rule)."""
     w = np.asarray(window, dtype=np.float64)
+    if rule["kind"] == "angle":
+        feature = rule["feature"]
+        centre = None if neutral is None else float(np.asarray(neutral)[FEATURE_INDEX[feature]])
+        return classify_angle_intent(intention_curve(w, feature), rule, centre)
     cols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
     return classify_vertical_intent(w[:, cols], rule)
 
@@ -188,7 +268,7 @@ def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
         return Decision(rot, "rotation", rconf, d, s, "rotation")
     if "vertical" not in rules or rules["vertical"] is None:
         return Decision("centre", None, rconf, "straight", "keep", "no_vertical_rule")
-    ver, vconf = vertical_intent_of_window(w, rules["vertical"])
+    ver, vconf = vertical_intent_of_window(w, rules["vertical"], neutral)
     if ver is None:
         return Decision(None, None, 0.0, None, None, "vertical_undecided")
     if ver != "centre":

@@ -21,9 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from wheelintent.core.eigenspace import Eigenspace, class_distance, reconstruction_distance
+from wheelintent.core.pose import POSE_OUTPUTS, PoseNetWeights, pose_forward
 
+#: the thesis's per-frame features (the ``frame_features`` graph of a bundle), in this order
+THESIS_FEATURE_NAMES: tuple[str, ...] = ("cog", "intercept", "slope", "d_centre", "d_up", "d_down", "face_dist")
+#: the learned pose estimator's per-frame angles in degrees (the ``pose_net`` graph; NaN without one)
+POSE_FEATURE_NAMES: tuple[str, ...] = POSE_OUTPUTS
 #: the per-frame feature vector, in this order
-HEAD_FEATURE_NAMES: tuple[str, ...] = ("cog", "intercept", "slope", "d_centre", "d_up", "d_down", "face_dist")
+HEAD_FEATURE_NAMES: tuple[str, ...] = THESIS_FEATURE_NAMES + POSE_FEATURE_NAMES
 FEATURE_INDEX = {n: i for i, n in enumerate(HEAD_FEATURE_NAMES)}
 #: the vertical poses of the three per-pose eigenspaces (3.4), in the order of d_centre, d_up, d_down
 VERTICAL_POSES: tuple[str, ...] = ("centre", "up", "down")
@@ -98,14 +103,18 @@ class HeadFeatureModel:
     face: Eigenspace | None = None
     vertical: tuple[Eigenspace, ...] = ()
     vertical_distance: str = "in_space"
+    #: the learned pose CNN (core.pose); None = yaw and pitch are NaN
+    pose: PoseNetWeights | None = None
 
     def __post_init__(self) -> None:
         if self.vertical_distance not in VERTICAL_DISTANCES:
             raise ValueError(f"HeadFeatureModel.vertical_distance = {self.vertical_distance!r}: must be one of {', '.join(VERTICAL_DISTANCES)}")
+        if self.pose is not None and self.pose.crop_size != self.crop_size:
+            raise ValueError(f"HeadFeatureModel: the pose net takes {self.pose.crop_size}px crops, the model cuts {self.crop_size}px")
 
 
 def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray:
-    """The per-frame vector HEAD_FEATURE_NAMES of one normalised crop (eq 3-17..3-20, 3-16, 3-35)."""
+    """The per-frame vector HEAD_FEATURE_NAMES of one normalised crop (eq 3-17..3-20, 3-16, 3-35; yaw/pitch: core.pose)."""
     img = np.asarray(crop, dtype=np.float32)
     if img.shape != (model.crop_size, model.crop_size):
         raise ValueError(f"head_frame_features: crop is {img.shape}, the model expects {model.crop_size}x{model.crop_size}")
@@ -122,4 +131,6 @@ def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray
             out[3 + i] = dist(img, space)
     if model.face is not None:
         out[6] = reconstruction_distance(img, model.face)
+    if model.pose is not None:
+        out[len(THESIS_FEATURE_NAMES):] = pose_forward(img, model.pose)
     return out

@@ -223,6 +223,9 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         ("head_features", "frame_features", graphs.head_features_graph(state.features),
          f"core.features.head_frame_features (vertical_distance={vkind})"),
     ]
+    if state.features.pose is not None:
+        built.append(("pose_net", "pose_net", graphs.pose_net_graph(state.features.pose),
+                      f"core.pose.pose_forward: learned yaw/pitch CNN ({state.features.pose.n_params} parameters)"))
     if state.features.face is not None:
         built.append(("face_distance", "face_distance",
                       graphs.face_distance_graph(state.features.face, state.params.crop_size),
@@ -267,7 +270,8 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
                                  "skin": state.skin.to_dict() if state.skin is not None else None},
                       "face_distance_graph": "face_distance" if state.features.face is not None else None},
             "graphs": entries,
-            "features": {"graph": "head_features", "names": list(HEAD_FEATURE_NAMES),
+            "features": {"graph": "head_features", "pose_graph": "pose_net" if state.features.pose is not None else None,
+                         "names": list(HEAD_FEATURE_NAMES),
                          "tolerance": FEATURE_TOLERANCE},
             "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
                          "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},

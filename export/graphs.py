@@ -8,6 +8,8 @@ Each builder returns an ``onnx.ModelProto`` whose inputs and outputs are named a
   COG eq 3-18, least-squares line eq 3-19/3-20, pose-class distances eq 3-35 in either of
   the model's ``vertical_distance`` kinds, reconstruction distance eq 3-16),
   crop (S, S) float32 -> features (7,) float32.
+- :func:`pose_net_graph` (beyond the thesis): ``core.pose.pose_forward``, the learned pose CNN,
+  crop (S, S) float32 -> angles (2,) float32 (yaw_deg, pitch_deg).
 - :func:`face_distance_graph`: ``core.eigenspace.reconstruction_distance`` on one crop,
   the eigenface check that ``core.face.observe_head`` calls per candidate box.
 - :func:`template_match_graph`: best normalised cross-correlation (eq 3-45/3-46,
@@ -27,7 +29,8 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from wheelintent.core.eigenspace import Eigenspace
-from wheelintent.core.features import HEAD_FEATURE_NAMES, HeadFeatureModel, curve_positions
+from wheelintent.core.features import THESIS_FEATURE_NAMES, HeadFeatureModel, curve_positions
+from wheelintent.core.pose import POSE_OUTPUTS, PoseNetWeights
 from wheelintent.export.schema import ONNX_IR_VERSION, ONNX_OPSET
 
 PRODUCER = "wheelintent.export"
@@ -117,12 +120,16 @@ def _tensor(name: str, shape: list) -> onnx.ValueInfoProto:
 GRAPH_IO = {
     "head_features": (("crop",), ("features",)),
     "face_distance": (("crop",), ("distance",)),
+    "pose_net": (("crop",), ("angles",)),
     "template_match": (("crop",), ("scores",)),
 }
 
 
 def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
-    """``core.features.head_frame_features`` as ONNX: crop (S, S) -> features (len(HEAD_FEATURE_NAMES),)."""
+    """``core.features.head_frame_features`` as ONNX: crop (S, S) -> the thesis features (len(THESIS_FEATURE_NAMES),).
+
+    The learned angles (yaw, pitch) that complete the vector are the separate :func:`pose_net_graph`.
+    """
     s, k = model.crop_size, model.k
     b = _Builder("head_features")
     curve = _symmetry_curve(b, "crop", s, k)
@@ -158,9 +165,31 @@ def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
                  else b.const(nan, "nan"))
     b.op("Concat", *parts, axis=0, out="features")
     kind = getattr(model, "vertical_distance", "in_space")
-    return b.model([_tensor("crop", [s, s])], [_tensor("features", [len(HEAD_FEATURE_NAMES)])],
+    return b.model([_tensor("crop", [s, s])], [_tensor("features", [len(THESIS_FEATURE_NAMES)])],
                    doc=f"core.features.head_frame_features (vertical_distance={kind}): "
-                       + ", ".join(HEAD_FEATURE_NAMES))
+                       + ", ".join(THESIS_FEATURE_NAMES))
+
+
+def pose_net_graph(weights: PoseNetWeights) -> onnx.ModelProto:
+    """``core.pose.pose_forward`` as ONNX: crop (S, S) -> angles (2,) = (yaw_deg, pitch_deg) (learned pose CNN)."""
+    s = weights.crop_size
+    b = _Builder("pose_net")
+    x = b.op("Reshape", "crop", b.const([1, 1, s, s], "nchw", np.int64))
+    if weights.input_pool > 1:
+        p = weights.input_pool
+        x = b.op("AveragePool", x, kernel_shape=[p, p], strides=[p, p])
+    for w, bias in weights.convs:
+        x = b.op("Conv", x, b.const(w, "conv_w"), b.const(bias, "conv_b"), kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+        x = b.op("MaxPool", b.op("Relu", x), kernel_shape=[2, 2], strides=[2, 2])
+    v = b.op("Reshape", x, b.const([1, -1], "row", np.int64))
+    for i, (w, bias) in enumerate(weights.fcs):
+        v = b.op("Gemm", v, b.const(w, "fc_w"), b.const(bias, "fc_b"), transB=1)
+        if i < len(weights.fcs) - 1:
+            v = b.op("Relu", v)
+    b.op("Reshape", v, b.const([-1], "flat", np.int64), out="angles")
+    return b.model([_tensor("crop", [s, s])], [_tensor("angles", [len(POSE_OUTPUTS)])],
+                   doc=f"core.pose.pose_forward: learned pose CNN ({weights.n_params} parameters) -> "
+                       + ", ".join(f"{n}_deg" for n in POSE_OUTPUTS))
 
 
 def face_distance_graph(space: Eigenspace, crop_size: int) -> onnx.ModelProto:

@@ -25,6 +25,7 @@ ONNX_IR_VERSION = 8
 GRAPH_ROLES = (
     "face_distance",   # crop -> scalar distance from face space (eigenface verification, 3.2.3)
     "frame_features",  # crop -> the per-frame feature vector (features.names, in order)
+    "pose_net",        # crop -> (yaw_deg, pitch_deg), the learned pose estimator (features.pose_graph)
     "pose_classifier",  # feature vector -> class label / scores (MLP, SVM, k-means: 4.3)
     "curve_classifier",  # intention curve -> class scores (a learned curve classifier)
     "template_match",  # crop -> NCC scores against stored templates (3.5, 4.3.6)
@@ -120,6 +121,9 @@ BUNDLE_SCHEMA: dict = {
             "additionalProperties": False,
             "properties": {
                 "graph": _NAME,
+                "pose_graph": {"type": ["string", "null"], "pattern": _NAME["pattern"],
+                               "description": "a pose_net graph whose outputs follow the frame_features graph's "
+                                              "in features.names; null = those names are NaN"},
                 "names": {"type": "array", "minItems": 1, "items": {"type": "string", "minLength": 1}},
                 "tolerance": {"type": "number", "minimum": 0},
             },

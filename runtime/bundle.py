@@ -19,6 +19,7 @@ from typing import Any
 
 import onnxruntime as ort
 
+from wheelintent.core.features import POSE_FEATURE_NAMES
 from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.runtime.jsoncheck import check
 from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports
@@ -160,9 +161,24 @@ def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
         raise BundleError(BUNDLE_JSON, f"features.graph {fname!r} has role {fgraph.role!r}, "
                                        "expected 'frame_features'")
     width = fgraph.outputs[0].shape[-1] if fgraph.outputs[0].shape else None
-    if isinstance(width, int) and width != len(meta["features"]["names"]):
-        raise BundleError(BUNDLE_JSON, f"features.names has {len(meta['features']['names'])} names, "
-                                       f"graph {fname!r} outputs {width} features")
+    pname = meta["features"].get("pose_graph")
+    if pname is not None:  # the learned pose estimator's outputs follow the frame features in features.names
+        if pname not in graphs:
+            raise BundleError(BUNDLE_JSON, f"features.pose_graph {pname!r} is not a graph of the bundle")
+        if graphs[pname].role != "pose_net":
+            raise BundleError(BUNDLE_JSON, f"features.pose_graph {pname!r} has role {graphs[pname].role!r}, "
+                                           "expected 'pose_net'")
+        pwidth = graphs[pname].outputs[0].shape[-1] if graphs[pname].outputs[0].shape else None
+        if not isinstance(pwidth, int):
+            raise BundleError(graphs[pname].file, f"output {graphs[pname].outputs[0].name!r} has no fixed width")
+        if isinstance(width, int):
+            width += pwidth
+    names = list(meta["features"]["names"])
+    # without a pose graph, the pose estimator's names (yaw, pitch) may follow unfilled (NaN at run time)
+    unfilled = names[width:] if isinstance(width, int) and pname is None else []
+    if isinstance(width, int) and width != len(names) and unfilled != list(POSE_FEATURE_NAMES):
+        raise BundleError(BUNDLE_JSON, f"features.names has {len(names)} names, graph {fname!r}"
+                                       + (f" and {pname!r}" if pname else "") + f" output {width} features")
     dist = meta["stage"].get("face_distance_graph")
     if dist is not None:
         if dist not in graphs:

@@ -147,7 +147,7 @@ class HeadStage:
         if "vertical" in self._learned:
             ver, vconf = self._learned_class("vertical", w, vrule)
         else:
-            ver, vconf = vertical_intent_of_window(w, vrule)
+            ver, vconf = vertical_intent_of_window(w, vrule, neutral)
         if ver is None:
             return Decision(None, None, 0.0, None, None, "vertical_undecided")
         if ver != "centre":
@@ -184,6 +184,12 @@ class OnnxRecogniser:
             raise BundleError(fspec.file, f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
                                           f"the stage cuts {list(self.stage.crop_shape)} crops")
         self._features = _Graph(bundle, fspec.name)
+        pname = bundle.meta["features"].get("pose_graph")
+        self._pose = _Graph(bundle, pname) if pname else None
+        n_frame = fspec.outputs[0].shape[-1] if fspec.outputs[0].shape else None
+        #: NaN for the names no graph fills (a bundle without the learned pose estimator)
+        self._pad = len(names) - (n_frame if isinstance(n_frame, int) else len(names)) - (
+            bundle.graphs[pname].outputs[0].shape[-1] if pname else 0)
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
         self._check_rules()
@@ -216,13 +222,19 @@ class OnnxRecogniser:
         t1 = time.perf_counter()
         if not ok or crop is None:
             return FrameResult(False, why, box, None, t1 - t0, 0.0)
-        feats = np.asarray(self._features(np.ascontiguousarray(crop, dtype=np.float32)), dtype=np.float32)
+        feats = self.features_of_crop(crop)
         t2 = time.perf_counter()
         return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)
 
     def features_of_crop(self, crop: np.ndarray) -> np.ndarray:
-        """The ONNX feature vector of one crop (for parity checks)."""
-        return np.asarray(self._features(np.ascontiguousarray(crop, dtype=np.float32)))
+        """The ONNX feature vector of one crop: the frame_features graph, then the pose_net graph's angles."""
+        c = np.ascontiguousarray(crop, dtype=np.float32)
+        parts = [np.asarray(self._features(c), dtype=np.float32).reshape(-1)]
+        if self._pose is not None:
+            parts.append(np.asarray(self._pose(c), dtype=np.float32).reshape(-1))
+        if self._pad > 0:
+            parts.append(np.full(self._pad, np.nan, np.float32))
+        return np.concatenate(parts)
 
     def decide(self, window: np.ndarray, neutral: np.ndarray | None = None) -> Decision:
         """The raw decision of one (N, F) window, judged against the user's neutral vector."""

@@ -156,7 +156,9 @@ def test_pristine_bundle_runs(bundle: Path) -> None:
 
     rec = OnnxRecogniser(load_bundle(bundle))
     crop = np.random.default_rng(0).normal(size=(24, 24)).astype(np.float32)
-    assert rec.features_of_crop(crop).shape == (7,)
+    got = rec.features_of_crop(crop)
+    assert got.shape == (9,)  # 7 thesis features + yaw, pitch (NaN: this bundle has no pose_net graph)
+    assert np.isfinite(got[:7]).all() and np.isnan(got[7:]).all()
 
 
 def test_unknown_stage_parameter_is_refused(bundle: Path) -> None:

@@ -50,7 +50,9 @@ def test_head_features_graph_matches_numpy(size: int, vertical: bool, face: bool
     model = graphs.head_features_graph(fm)
     assert opset_imports(model.SerializeToString()) == {"": ONNX_OPSET}
     for crop in _crops(6, size):
-        ref = head_frame_features(crop, fm)
+        full = head_frame_features(crop, fm)
+        ref = full[:7]  # the thesis's features; yaw, pitch come from the pose_net graph (NaN without one)
+        assert np.isnan(full[7:]).all()
         (got,) = _run(model, crop=crop)
         assert got.shape == ref.shape == (7,)
         np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))

@@ -45,6 +45,14 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
                    help="skin model: auto picks the best on held-out labelled pixels (needs masks in frames.csv)")
     p.add_argument("--localise", default="auto", choices=["auto", "skin", "none"],
                    help="'none' uses the whole image as the crop (data already cropped, e.g. grey CMU faces); auto: none for grey data")
+    p.add_argument("--no-pose-net", action="store_true",
+                   help="do not train the learned yaw/pitch CNN (beyond the thesis; trained by default when the data "
+                        "gives angles: frames.csv yaw_deg/pitch_deg, synthetic truth.csv)")
+    p.add_argument("--pose-epochs", type=int, default=15, help="training epochs of the pose CNN (default 15)")
+    p.add_argument("--default-rules", default="angle", choices=["angle", "thesis"],
+                   help="decision rules the state (and so the bundle) uses by default: 'angle' = the angle rules on "
+                        "the learned yaw/pitch (default; the thesis's choice if there is no pose net), 'thesis' = the "
+                        "best still-safe thesis rule")
     p.add_argument("--seed", type=int, default=0, help="seed of every subsampling (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_train)
@@ -62,6 +70,7 @@ def _train(args: argparse.Namespace) -> int:
         except DatasetError as exc:
             raise CliError(f"{d}: {exc}") from exc
     rec = HeadRecogniser(crop_size=args.crop_size, k=args.k, skin=args.skin, localise=args.localise,
+                         pose_net=not args.no_pose_net, pose_epochs=args.pose_epochs, default_rules=args.default_rules,
                          seed=args.seed, progress=not args.quiet)
     try:
         rec.fit(datasets)
@@ -74,6 +83,10 @@ def _train(args: argparse.Namespace) -> int:
           f"{s['windows']['vertical']} vertical windows -> {out}/state.json")
     print(f"skin model: {rec.skin_.kind}; face threshold: {rec.head_params_.face_threshold}; "
           f"default rules: {json.dumps(rec.rules_['default'])}")
+    if s.get("pose_net"):
+        pn = s["pose_net"]
+        print(f"pose net: {pn['params']} parameters on {pn['crops']} crops, in-sample yaw/pitch MAE "
+              f"{pn['in_sample_mae_deg'][0]:.2f} / {pn['in_sample_mae_deg'][1]:.2f} deg")
     if s.get("skin"):
         for name in ("ycrcb_rule", "hsv_hist", "adaboost"):
             if name in s["skin"]:

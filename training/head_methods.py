@@ -13,6 +13,12 @@ eigenspaces and every rule once) and picks its own single-frame and window rule:
 | pca | head_vertical | three eigenspaces, eq 3-35 | rebuilt rule 3-38 on the printed tendency |
 | pca_robust | head_vertical | eq 3-35 | rebuilt rule 3-38 on the robust tendency |
 | pca_mean / pca_mean_robust | head_vertical | eq 3-35 | nearest class mean of the three deltas |
+| yaw_angle (beyond the thesis) | head_rotation | learned yaw within a threshold of the neutral | angle rule on the yaw curve (core.decision) |
+| pitch_angle (beyond the thesis) | head_vertical | learned pitch, the same | angle rule on the pitch curve |
+
+The angle methods need a pose net, which ``HeadRecogniser.fit`` trains when the data gives
+angles (frames.csv yaw_deg / pitch_deg, synthetic truth.csv); fitted through
+``Method.fit`` on bare samples (no angles) they predict None.
 """
 
 from __future__ import annotations
@@ -42,6 +48,9 @@ METHOD_TABLE: tuple[tuple[str, str, str, str], ...] = (
     ("pca_robust", "head_vertical", "pca", "pca_robust"),
     ("pca_mean", "head_vertical", "pca", "pca_mean"),
     ("pca_mean_robust", "head_vertical", "pca", "pca_mean_robust"),
+    # beyond the thesis: the learned pose net's yaw / pitch with the angle rules (the trained defaults)
+    ("yaw_angle", "head_rotation", "yaw_angle", "yaw_angle"),
+    ("pitch_angle", "head_vertical", "pitch_angle", "pitch_angle"),
 )
 METHOD_NAMES = tuple(m[0] for m in METHOD_TABLE)
 

@@ -8,7 +8,12 @@
 - ``head_params_``: localisation parameters with the learned eigenface threshold,
 - ``feature_model_``: symmetry k, the face eigenspace (M' = 15) and the three per-pose
   eigenspaces (M' = 10),
-- ``rules_``: every single-frame and window rule of core.decision, JSON-able,
+- ``pose_net_``: (beyond the thesis) the small CNN of training.pose_net regressing yaw and
+  pitch from the crop, trained on the frames whose angles the data gives (frames.csv
+  yaw_deg / pitch_deg; the window frames through the synthetic truth.csv); its numpy
+  weights are ``feature_model_.pose`` (the per-frame features ``yaw``, ``pitch``),
+- ``rules_``: every single-frame and window rule of core.decision, JSON-able (with the
+  angle rules ``yaw_angle`` / ``pitch_angle`` on the estimated angles; the defaults),
 - ``summary_``: counts, training subjects and skin accuracies.
 
 ``save(dir)`` writes ``state.json`` and ``.npy`` arrays (no pickles); ``load(dir)``
@@ -19,6 +24,8 @@ or ``rules_["vertical_intent"]``.
 
 from __future__ import annotations
 
+import csv
+import dataclasses
 import json
 import sys
 from collections.abc import Iterable, Iterator, Sequence
@@ -30,11 +37,15 @@ import numpy as np
 from wheelintent.core.curves import intention_curve, tendency
 from wheelintent.core.decision import (
     Decision,
+    angle_change,
+    classify_angle_pose,
     classify_rotation_intent,
     classify_rotation_pose,
     classify_vertical_intent,
     classify_vertical_pose,
     decide,
+    rotation_intent_of_window,
+    vertical_intent_of_window,
     vertical_scores,
 )
 from wheelintent.core.eigenspace import Eigenspace, reconstruction_distance
@@ -42,11 +53,13 @@ from wheelintent.core.face import HeadObservation, HeadParams, TrackState, cut_c
 from wheelintent.core.features import (
     FEATURE_INDEX,
     HEAD_FEATURE_NAMES,
+    THESIS_FEATURE_NAMES,
     VERTICAL_POSES,
     HeadFeatureModel,
     head_frame_features,
 )
 from wheelintent.core.intents import ROTATION_GROUPS
+from wheelintent.core.pose import PoseNetWeights
 from wheelintent.core.skin import SkinModel, default_skin_model
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
 from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
@@ -180,6 +193,15 @@ class HeadRecogniser:
         pose_lambda_margin: float = 1.5,
         max_eigen_images: int = 600,
         max_skin_images: int = 120,
+        pose_net: bool = True,
+        pose_epochs: int = 15,
+        pose_max_crops: int = 3000,
+        pose_threads: int = 1,
+        angle_quantile: float = 0.98,
+        angle_margin: float = 1.2,
+        angle_tau_floor: float = 3.0,
+        angle_dominance: float = 0.7,
+        default_rules: str = "angle",
         seed: int = 0,
         progress: bool = False,
     ) -> None:
@@ -206,6 +228,15 @@ class HeadRecogniser:
         self.pose_lambda_margin = pose_lambda_margin
         self.max_eigen_images = max_eigen_images
         self.max_skin_images = max_skin_images
+        self.pose_net = pose_net
+        self.pose_epochs = pose_epochs
+        self.pose_max_crops = pose_max_crops
+        self.pose_threads = pose_threads
+        self.angle_quantile = angle_quantile
+        self.angle_margin = angle_margin
+        self.angle_tau_floor = angle_tau_floor
+        self.angle_dominance = angle_dominance
+        self.default_rules = default_rules
         self.seed = seed
         self.progress = progress
 
@@ -227,7 +258,17 @@ class HeadRecogniser:
         labelled = [r for r in frames if r.mask is not None] or [r for r in frames if r.crop is not None]
         if labelled and self.skin != "default":
             skin_pixels = self._read_skin_pixels(labelled)
-        return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels)
+        truth: dict[tuple[str, int | None], tuple[float, float]] = {}
+        for ds in datasets:
+            truth.update(read_truth_angles(ds.root))
+        pose_angles = [(r.yaw_deg, r.pitch_deg) if r.yaw_deg is not None and r.pitch_deg is not None
+                       else truth.get((str(Path(r.path).resolve()), None)) for r in frames]
+        window_angles = []
+        for r in seqs:
+            got = [truth.get((str(Path(f.path).resolve()), f.index)) for f in r.frames]
+            window_angles.append(None if any(g is None for g in got) else np.asarray(got, np.float32))
+        return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels,
+                                pose_angles=pose_angles, window_angles=window_angles)
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:
         from wheelintent.training.skin_fit import box_pixels, sample_pixels
@@ -303,8 +344,19 @@ class HeadRecogniser:
     def _face_distance(self, crop: np.ndarray) -> float:
         return reconstruction_distance(crop, self.feature_model_.face)  # type: ignore[arg-type]
 
-    def fit_samples(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample], skin_pixels: dict[str, list] | None = None) -> HeadRecogniser:
-        """Fit from labelled still frames and 10-frame windows (images in memory or read lazily)."""
+    def fit_samples(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample], skin_pixels: dict[str, list] | None = None,
+                    pose_angles: Sequence[tuple[float, float] | None] | None = None,
+                    window_angles: Sequence[np.ndarray | None] | None = None) -> HeadRecogniser:
+        """Fit from labelled still frames and 10-frame windows (images in memory or read lazily).
+
+        ``pose_angles[i]`` = (yaw_deg, pitch_deg) of ``poses[i]`` and ``window_angles[j]`` = the
+        (N, 2) angles of ``windows[j]``'s frames (None where unknown) train the pose net;
+        without any, no pose net (yaw and pitch are NaN and the angle rules are not trained).
+        """
+        if pose_angles is not None and len(pose_angles) != len(poses):
+            raise HeadTrainingError(f"pose_angles has {len(pose_angles)} entries for {len(poses)} pose frames")
+        if window_angles is not None and len(window_angles) != len(windows):
+            raise HeadTrainingError(f"window_angles has {len(window_angles)} entries for {len(windows)} windows")
         if len(poses) == 0 and len(windows) == 0:
             raise HeadTrainingError("no training frames and no training windows")
         self._fit_skin(skin_pixels)
@@ -327,11 +379,19 @@ class HeadRecogniser:
         neg_crops: list[np.ndarray] = []
         n_lost = 0
         subjects: set[str] = set()
-        for ps in _progress(poses, len(poses), "pose frames", self.progress):
+        angle_crops: list[np.ndarray] = []  # crops with known angles (pose net training)
+        angle_truth: list[tuple[float, float]] = []
+        angle_subjects: list[str] = []
+        for i_pose, ps in enumerate(_progress(poses, len(poses), "pose frames", self.progress)):
             subjects.add(ps.subject)
             o, _ = observe_head(ps.image, self.head_params_, None, None, self.skin_)
             if o.ok:
                 pose_crops.setdefault(ps.pose, []).append(o.crop)
+                ang = pose_angles[i_pose] if pose_angles is not None else None
+                if ang is not None:
+                    angle_crops.append(o.crop)
+                    angle_truth.append((float(ang[0]), float(ang[1])))
+                    angle_subjects.append(ps.subject)
                 pose_subjects.setdefault(ps.pose, []).append(ps.subject)
                 if len(neg_crops) < 200:
                     neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size, illumination))
@@ -379,6 +439,40 @@ class HeadRecogniser:
                                        face_threshold=threshold, illumination=illumination,
                                        box_smoothing=self.box_smoothing)
 
+        # pass 2: windows -> per-frame features with tracking and verification (crops kept for the pose net)
+        win_feats: list[np.ndarray] = []
+        win_labels: list[tuple[str, str]] = []
+        win_crops: list[list[np.ndarray]] = []
+        win_subjects: list[str] = []
+        n_bad_windows = 0
+        keep_crops = self.pose_net and (bool(angle_crops) or (window_angles is not None and any(a is not None for a in window_angles)))
+        for i_win, ws in enumerate(_progress(windows, len(windows), "windows", self.progress)):
+            subjects.add(ws.subject)
+            crops = self._window_crops(ws.frames)
+            w = np.stack([head_frame_features(c, self.feature_model_) if c is not None
+                          else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32) for c in crops])
+            if np.isnan(w[:, :3]).any():
+                n_bad_windows += 1
+                continue
+            ang = window_angles[i_win] if window_angles is not None else None
+            if keep_crops and ang is not None:
+                angle_crops.extend(crops)
+                angle_truth.extend((float(a[0]), float(a[1])) for a in np.asarray(ang))
+                angle_subjects.extend([ws.subject] * len(crops))
+            win_feats.append(w)
+            win_labels.append((ws.family, ws.label))
+            win_crops.append(crops if keep_crops else [])
+            win_subjects.append(ws.subject)
+        self._n_bad_windows = n_bad_windows
+
+        # beyond the thesis: the pose net on every crop with known angles -> yaw, pitch features
+        if keep_crops and len(angle_crops) >= 8:
+            self._fit_pose_net(np.stack(angle_crops), np.asarray(angle_truth, np.float32))
+            for w, crops in zip(win_feats, win_crops, strict=True):
+                w[:, len(THESIS_FEATURE_NAMES):] = self.pose_net_.predict_torch(np.stack(crops))
+        elif hasattr(self, "pose_net_"):
+            del self.pose_net_
+
         # per-frame features of the pose crops -> single-frame rules
         pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in pose_crops.items()}
         rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
@@ -400,19 +494,6 @@ class HeadRecogniser:
                 own = np.concatenate([pose_feats[p][:, FEATURE_INDEX[f"d_{p}"]] for p in VERTICAL_POSES])
             rules["vertical_pose"]["pca"] = {"lambda": float(np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin)}
 
-        # pass 2: windows -> per-frame features with tracking and verification -> window rules
-        win_feats: list[np.ndarray] = []
-        win_labels: list[tuple[str, str]] = []
-        n_bad_windows = 0
-        for ws in _progress(windows, len(windows), "windows", self.progress):
-            subjects.add(ws.subject)
-            w = self.window_features(ws.frames)
-            if np.isnan(w[:, :3]).any():
-                n_bad_windows += 1
-                continue
-            win_feats.append(w)
-            win_labels.append((ws.family, ws.label))
-        self._n_bad_windows = n_bad_windows
         centre_level = {feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]])) if "centre" in pose_feats else 0.0 for feat in ROTATION_FEATURES}
         rot = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "rotation"]
         if len(windows) and not win_feats:
@@ -422,9 +503,19 @@ class HeadRecogniser:
         ver = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "vertical"]
         if ver and vertical:
             self._fit_vertical_intent(rules, ver)
+        if self.feature_model_.pose is not None:
+            self._fit_angle_rules(rules, pose_feats, rot, ver)
         if not any(rules.values()):
             raise HeadTrainingError("nothing could be trained: the data needs at least two poses or two motion classes of a family")
-        rules["default"] = self._choose_defaults(rules, rot, ver)
+        thesis_default = self._choose_defaults(rules, rot, ver)
+        rules["default_thesis"] = thesis_default
+        if self.default_rules == "angle":
+            rules["default"] = {"rotation": "yaw_angle" if "yaw_angle" in rules["rotation_intent"] else thesis_default["rotation"],
+                                "vertical": "pitch_angle" if "pitch_angle" in rules["vertical_intent"] else thesis_default["vertical"]}
+        elif self.default_rules == "thesis":
+            rules["default"] = thesis_default
+        else:
+            raise HeadTrainingError(f"default_rules = {self.default_rules!r} is not 'angle' or 'thesis'")
         self.rules_ = rules
         self.summary_ = {
             "training_subjects": sorted(subjects),
@@ -433,8 +524,74 @@ class HeadRecogniser:
             "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": n_bad_windows},
             "skin": getattr(self, "skin_report_", {}),
             "face": self.face_report_,
+            "pose_net": getattr(self, "pose_report_", None),
         }
         return self
+
+    def _window_crops(self, frames: Sequence[np.ndarray]) -> list[np.ndarray | None]:
+        """The crops of a window's frames, tracked frame to frame with the eigenface check (None = lost)."""
+        track: TrackState | None = None
+        out: list[np.ndarray | None] = []
+        for f in frames:
+            o, track = self.observe(f, track)
+            out.append(o.crop if o.ok else None)
+        return out
+
+    def _fit_pose_net(self, crops: np.ndarray, angles: np.ndarray) -> None:
+        """Train training.pose_net.PoseNet on at most pose_max_crops crops (seeded subsample)."""
+        from wheelintent.training.pose_net import PoseNet
+
+        rng = np.random.default_rng(self.seed)
+        if len(crops) > self.pose_max_crops:
+            pick = np.sort(rng.choice(len(crops), size=self.pose_max_crops, replace=False))
+            crops, angles = crops[pick], angles[pick]
+        net = PoseNet(epochs=self.pose_epochs, seed=self.seed, num_threads=self.pose_threads, progress=self.progress)
+        net.fit(crops, angles)
+        self.pose_net_ = net
+        self.feature_model_ = dataclasses.replace(self.feature_model_, pose=net.weights_)
+        fitted = net.predict_torch(crops)
+        self.pose_report_ = {"crops": int(len(crops)), "params": net.weights_.n_params, "epochs": self.pose_epochs,
+                             "final_loss": net.loss_curve_[-1] if net.loss_curve_ else None,
+                             "in_sample_mae_deg": np.abs(fitted - angles).mean(axis=0).tolist()}
+
+    def _fit_angle_rules(self, rules: dict, pose_feats: dict[str, np.ndarray], rot: list, ver: list) -> None:
+        """The angle rules of core.decision (kind "angle") on the estimated yaw / pitch.
+
+        Neutral level: the mean estimated angle of the centre pose frames (else of the centre
+        windows). tau: _still_threshold of |change| over the still windows (the centre
+        windows of both families), at
+        ``angle_quantile`` x ``angle_margin``, never below ``angle_tau_floor`` degrees. Pose
+        threshold: the one in 2..20 degrees with the best balanced accuracy on the pose frames.
+        Rotation also gets the cross-talk guard (``angle_dominance``; core.decision).
+        """
+        for fam, feat, name, sides, items, others in (
+            ("rotation", "yaw", "yaw_angle", ("right", "left"), rot, ver),
+            ("vertical", "pitch", "pitch_angle", ("up", "down"), ver, rot),
+        ):
+            j = FEATURE_INDEX[feat]
+            if "centre" in pose_feats:
+                centre = float(np.mean(pose_feats["centre"][:, j]))
+            else:
+                cw = [w[:, j].mean() for w, lab in items if lab == "centre"]
+                centre = float(np.mean(cw)) if cw else 0.0
+            still = [abs(angle_change(w[:, j])) for w, lab in [*items, *others] if lab == "centre"]
+            tau = _still_threshold(still, self.angle_quantile, self.deadband_z, self.angle_margin) if still else 0.0
+            rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust", "tau": max(tau, self.angle_tau_floor),
+                    "tau_learned": tau, "tau_floor": self.angle_tau_floor, "centre_level": centre, "n_end": 3}
+            if fam == "rotation" and self.angle_dominance > 0:
+                rule.update(other_feature="pitch", dominance=self.angle_dominance)
+            if items:
+                rules[f"{fam}_intent"][name] = rule
+            poses = [p for p in ("centre", *sides) if p in pose_feats]
+            if len(poses) >= 2:
+                best, best_acc = 8.0, -1.0
+                for thr in np.arange(2.0, 20.01, 0.5):
+                    r = {**rule, "pose_threshold": float(thr)}
+                    acc = np.mean([np.mean([classify_angle_pose(float(v), r)[0] == p for v in pose_feats[p][:, j]]) for p in poses])
+                    if acc > best_acc + 1e-9:
+                        best, best_acc = float(thr), float(acc)
+                rules[f"{fam}_pose"][name] = {"kind": "angle", "family": fam, "feature": feat, "centre_level": centre,
+                                              "pose_threshold": best}
 
     def _fit_rotation_intent(self, rules: dict, rot: list, centre_level: dict[str, float]) -> None:
         labels = {lab for _, lab in rot}
@@ -502,7 +659,7 @@ class HeadRecogniser:
         ):
             best, best_key = None, None
             for name, rule in table.items():
-                if rule["kind"] not in ("deadband", "towards"):
+                if rule.get("kind") not in ("deadband", "towards"):
                     continue
                 pred = [fn(w, rule) for w, _ in items]
                 acc = float(np.mean([p == lab for p, (_, lab) in zip(pred, items, strict=True)]))
@@ -545,6 +702,10 @@ class HeadRecogniser:
         """Single-frame pose of one feature vector by the named method (cog_mean, ..., pca)."""
         if feats is None:
             return None
+        for table in ("rotation_pose", "vertical_pose"):
+            rule = self.rules_[table].get(method)
+            if rule is not None and rule.get("kind") == "angle":
+                return classify_angle_pose(float(feats[FEATURE_INDEX[rule["feature"]]]), rule)[0]
         if method in self.rules_["rotation_pose"]:
             rule = self.rules_["rotation_pose"][method]
             return classify_rotation_pose(float(feats[FEATURE_INDEX[rule["feature"]]]), rule)[0]
@@ -555,10 +716,9 @@ class HeadRecogniser:
     def intent_from_features(self, window: np.ndarray, method: str) -> str | None:
         """Motion class of an (N, F) feature window by the named window rule."""
         if method in self.rules_["rotation_intent"]:
-            rule = self.rules_["rotation_intent"][method]
-            return classify_rotation_intent(intention_curve(window, rule["feature"]), rule)[0]
+            return rotation_intent_of_window(window, self.rules_["rotation_intent"][method])[0]
         if method in self.rules_["vertical_intent"]:
-            return classify_vertical_intent(window[:, 3:6], self.rules_["vertical_intent"][method])[0]
+            return vertical_intent_of_window(window, self.rules_["vertical_intent"][method])[0]
         raise KeyError(f"no window rule {method!r}; known: {', '.join(self.intent_methods())}")
 
     def pose_methods(self) -> list[str]:
@@ -613,6 +773,9 @@ class HeadRecogniser:
         for pose, space in zip(VERTICAL_POSES, fm.vertical, strict=False):
             put(f"vertical_{pose}_mean", space.mean)
             put(f"vertical_{pose}_basis", space.basis)
+        if fm.pose is not None:
+            for name, arr in fm.pose.arrays().items():
+                put(f"pose_{name}", arr)
         state = {
             "format": STATE_FORMAT,
             "indicator": "head",
@@ -623,6 +786,8 @@ class HeadRecogniser:
             "crop_size": fm.crop_size,
             "k": fm.k,
             "vertical_distance": fm.vertical_distance,
+            "pose_net": None if fm.pose is None else {"input_pool": fm.pose.input_pool, "crop_size": fm.pose.crop_size,
+                                                      "outputs": ["yaw_deg", "pitch_deg"], "params": fm.pose.n_params},
             "crop_normalisation": "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance",
             "skin": self.skin_.to_dict(),
             "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
@@ -658,14 +823,51 @@ class HeadRecogniser:
 
         face = Eigenspace(get("face_mean"), get("face_basis")) if "face_mean" in state["arrays"] else None
         vertical = tuple(Eigenspace(get(f"vertical_{p}_mean"), get(f"vertical_{p}_basis")) for p in VERTICAL_POSES) if f"vertical_{VERTICAL_POSES[0]}_mean" in state["arrays"] else ()
+        pose = None
+        if state.get("pose_net"):
+            parr = {n[len("pose_"):]: get(n) for n in state["arrays"] if n.startswith("pose_")}
+            try:
+                pose = PoseNetWeights.from_arrays(int(state["pose_net"]["crop_size"]), parr, int(state["pose_net"].get("input_pool", 1)))
+            except (KeyError, ValueError) as exc:
+                raise HeadTrainingError(f"{path}: pose_net: {exc}") from None
         rec.feature_model_ = HeadFeatureModel(int(state["crop_size"]), int(state["k"]), face, vertical,
-                                              str(state.get("vertical_distance", "in_space")))
+                                              str(state.get("vertical_distance", "in_space")), pose)
         rec.head_params_ = HeadParams.from_dict(state["head_params"])
         rec.skin_ = SkinModel.from_dict(state["skin"])
         rec.skin_models_ = {n: SkinModel.from_dict(m) for n, m in state.get("skin_models", {}).items()}
         rec.rules_ = state["rules"]
         rec.summary_ = state.get("summary", {"training_subjects": state.get("training_subjects", [])})
         return rec
+
+
+def read_truth_angles(root: str | Path) -> dict[tuple[str, int | None], tuple[float, float]]:
+    """(resolved image path, video frame index or None) -> (yaw_deg, pitch_deg) from a synthetic truth.csv, if any.
+
+    truth.csv (synth/generate.py) has ``ref`` (image path relative to the dataset, or
+    ``clip.mp4#N``), ``yaw_deg`` and ``pitch_deg``; rows with an empty angle are skipped.
+    """
+    path = Path(root) / "truth.csv"
+    out: dict[tuple[str, int | None], tuple[float, float]] = {}
+    if not path.is_file():
+        return out
+    with path.open(newline="", encoding="utf-8") as fh:
+        rd = csv.DictReader(fh)
+        missing = {"ref", "yaw_deg", "pitch_deg"} - set(rd.fieldnames or [])
+        if missing:
+            raise HeadTrainingError(f"{path}: missing column(s) {', '.join(sorted(missing))}")
+        for line, row in enumerate(rd, start=2):
+            ref, yaw, pitch = row["ref"], row["yaw_deg"], row["pitch_deg"]
+            if not ref or yaw in ("", None) or pitch in ("", None):
+                continue
+            idx: int | None = None
+            if "#" in ref:
+                ref, _, n = ref.rpartition("#")
+                idx = int(n)
+            try:
+                out[(str((Path(root) / ref).resolve()), idx)] = (float(yaw), float(pitch))
+            except ValueError:
+                raise HeadTrainingError(f"{path}:{line}: yaw_deg / pitch_deg {yaw!r} / {pitch!r} are not numbers") from None
+    return out
 
 
 def iter_windows(dataset: Dataset, family: str | None = None) -> Iterator[WindowSample]:
