@@ -42,6 +42,7 @@ def test_evaluate_writes_the_report(trained: dict[str, Path], capsys: pytest.Cap
     d = rep["default_rules"]  # the bundle's default decision pair runs on the clips too
     assert f"{d['rotation']}+{d['vertical']}" in {r["method"] for r in rep["clips"]}
     assert rep["training_subjects"] == ["a1", "a2", "a3"]
+    assert rep["training_counts"]["head_rotation"]["pose"] == {"centre": 12, "left": 12, "right": 12}
     md = (out / "report.md").read_text()
     assert "Table 5-2" in md and "Table 5-5" in md
     assert "cog_mean" in capsys.readouterr().out

@@ -511,6 +511,17 @@ def training_subjects(meta: dict[str, Any]) -> list[str] | None:
     return None
 
 
+def training_counts(meta: dict[str, Any]) -> dict[str, dict[str, dict[str, int]]]:
+    """Per task and level, the training items per class the state records (the tables' "Training set")."""
+    frames = ((meta.get("summary") or {}).get("pose_frames")) or {}
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for task, poses in TASK_POSES.items():
+        got = {p: int(frames[p]) for p in poses if isinstance(frames.get(p), int)}
+        if got:
+            out[task] = {"pose": got}
+    return out
+
+
 def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tuple[list[Method], dict[str, Any]]:
     """Build every trained Method from a state directory (training/head_methods.py)."""
     bundle = Path(bundle)
@@ -661,6 +672,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                        nominal_rate=rate, clip_stride=args.clip_stride, progress=not args.quiet,
                        extra_pairs=extra)
         rep["default_rules"] = default or None
+        rep["training_counts"] = training_counts(meta)
         rep["bundle"] = str(args.bundle)
         rep["training_subjects"] = train_subj
         out = report_mod.write_report(rep, args.report)
