@@ -7,17 +7,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 WI=.venv/bin/wheelintent
 WORK=${WORK:-out/default-bundle}
+OUT=${OUT:-models/head-default}
 TRAIN_SUBJECTS=${TRAIN_SUBJECTS:-10}
 TEST_SUBJECTS=${TEST_SUBJECTS:-4}
 mkdir -p "$WORK"
-$WI synth --indicator head --subjects "$TRAIN_SUBJECTS" --seed 101 --subject-offset 0 \
-  --frames-per-pose 12 --sequences-per-class 8 --clips 2 --clip-seconds 8 --out "$WORK/train"
-$WI synth --indicator head --subjects "$TEST_SUBJECTS" --seed 202 --subject-offset 200 \
-  --frames-per-pose 12 --sequences-per-class 8 --clips 3 --clip-seconds 8 --out "$WORK/test"
+# The rendered sets are reused when they exist already (delete $WORK to render them again).
+[ -f "$WORK/train/dataset.json" ] || $WI synth --indicator head --subjects "$TRAIN_SUBJECTS" --seed 101 \
+  --subject-offset 0 --frames-per-pose 12 --sequences-per-class 8 --clips 2 --clip-seconds 8 --out "$WORK/train"
+[ -f "$WORK/test/dataset.json" ] || $WI synth --indicator head --subjects "$TEST_SUBJECTS" --seed 202 \
+  --subject-offset 200 --frames-per-pose 12 --sequences-per-class 8 --clips 3 --clip-seconds 8 --out "$WORK/test"
 $WI data check "$WORK/train" > /dev/null
 $WI data check "$WORK/test" > /dev/null
 $WI train --indicator head --data "$WORK/train" --out "$WORK/state"
 $WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
-rm -rf models/head-default
-$WI export --state "$WORK/state" --data "$WORK/train" --evaluation "$WORK/report/report.json" --out models/head-default
-echo "wrote models/head-default (evaluation report: $WORK/report/report.md)"
+rm -rf "$OUT"
+$WI export --state "$WORK/state" --data "$WORK/train" --evaluation "$WORK/report/report.json" --out "$OUT"
+echo "wrote $OUT (evaluation report: $WORK/report/report.md)"
