@@ -195,10 +195,12 @@ class HeadRecogniser:
         max_skin_images: int = 120,
         pose_net: bool = True,
         pose_epochs: int = 15,
-        pose_max_crops: int = 3000,
+        pose_max_crops: int = 6000,
         pose_threads: int = 1,
-        angle_quantile: float = 0.98,
+        pose_folds: int = 2,
+        angle_quantile: float = 0.95,
         angle_margin: float = 1.2,
+        angle_z: float = 0.0,
         angle_tau_floor: float = 3.0,
         angle_dominance: float = 0.7,
         default_rules: str = "angle",
@@ -232,8 +234,10 @@ class HeadRecogniser:
         self.pose_epochs = pose_epochs
         self.pose_max_crops = pose_max_crops
         self.pose_threads = pose_threads
+        self.pose_folds = pose_folds
         self.angle_quantile = angle_quantile
         self.angle_margin = angle_margin
+        self.angle_z = angle_z
         self.angle_tau_floor = angle_tau_floor
         self.angle_dominance = angle_dominance
         self.default_rules = default_rules
@@ -466,15 +470,26 @@ class HeadRecogniser:
         self._n_bad_windows = n_bad_windows
 
         # beyond the thesis: the pose net on every crop with known angles -> yaw, pitch features
+        oof_pose: dict[str, np.ndarray] = {}
         if keep_crops and len(angle_crops) >= 8:
-            self._fit_pose_net(np.stack(angle_crops), np.asarray(angle_truth, np.float32))
-            for w, crops in zip(win_feats, win_crops, strict=True):
-                w[:, len(THESIS_FEATURE_NAMES):] = self.pose_net_.predict_torch(np.stack(crops))
+            all_angle_crops = np.stack(angle_crops)
+            all_angles = np.asarray(angle_truth, np.float32)
+            self._fit_pose_net(all_angle_crops, all_angles)
+            nets = self._fold_pose_nets(all_angle_crops, all_angles, np.asarray(angle_subjects))
+            pose_all = [(p, s_, c) for p, cs in pose_crops.items() for s_, c in zip(pose_subjects.get(p, []), cs, strict=False)]
+            for w, crops, sub in zip(win_feats, win_crops, win_subjects, strict=True):
+                w[:, len(THESIS_FEATURE_NAMES):] = nets.get(sub, self.pose_net_).predict_torch(np.stack(crops))
+            if len(pose_all) == sum(len(cs) for cs in pose_crops.values()):
+                for p in pose_crops:
+                    rows = [(s_, c) for q, s_, c in pose_all if q == p]
+                    oof_pose[p] = np.stack([nets.get(s_, self.pose_net_).predict_torch(c[None])[0] for s_, c in rows])
         elif hasattr(self, "pose_net_"):
             del self.pose_net_
 
         # per-frame features of the pose crops -> single-frame rules
         pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in pose_crops.items()}
+        for p, ang in oof_pose.items():  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
+            pose_feats[p][:, len(THESIS_FEATURE_NAMES):] = ang
         rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
         rot_poses = [p for p in ROTATION_POSES if p in pose_feats]
         if len(rot_poses) >= 2:
@@ -554,13 +569,44 @@ class HeadRecogniser:
                              "final_loss": net.loss_curve_[-1] if net.loss_curve_ else None,
                              "in_sample_mae_deg": np.abs(fitted - angles).mean(axis=0).tolist()}
 
+    def _fold_pose_nets(self, crops: np.ndarray, angles: np.ndarray, subjects: np.ndarray) -> dict[str, Any]:
+        """Subject -> a pose net trained without that subject (``pose_folds`` folds of the subjects), or {}.
+
+        The angle rules' still threshold, neutral level and pose threshold are learned from these
+        out-of-fold estimates: on its own training subjects the net is far steadier than on a new
+        user (in-sample MAE about 1.5 degrees against 3-5 held out), so a threshold learned in-sample
+        would let a new user's still head fire.
+        """
+        from wheelintent.training.pose_net import PoseNet
+
+        subs = sorted(set(subjects.tolist()))
+        if self.pose_folds < 2 or len(subs) < 2:
+            return {}
+        k = min(self.pose_folds, len(subs))
+        out: dict[str, Any] = {}
+        rng = np.random.default_rng(self.seed + 1)
+        for f in range(k):
+            held = set(subs[f::k])
+            idx = np.flatnonzero(~np.isin(subjects, sorted(held)))
+            if len(idx) > self.pose_max_crops:
+                idx = np.sort(rng.choice(idx, size=self.pose_max_crops, replace=False))
+            net = PoseNet(epochs=self.pose_epochs, seed=self.seed + 1 + f, num_threads=self.pose_threads,
+                          progress=self.progress).fit(crops[idx], angles[idx])
+            for s_ in held:
+                out[s_] = net
+        oof = np.stack([np.abs(out[s_].predict_torch(crops[subjects == s_]) - angles[subjects == s_]).mean(axis=0) for s_ in subs])
+        self.pose_report_["out_of_fold_mae_deg"] = oof.mean(axis=0).tolist()
+        self.pose_report_["folds"] = k
+        return out
+
     def _fit_angle_rules(self, rules: dict, pose_feats: dict[str, np.ndarray], rot: list, ver: list) -> None:
         """The angle rules of core.decision (kind "angle") on the estimated yaw / pitch.
 
         Neutral level: the mean estimated angle of the centre pose frames (else of the centre
         windows). tau: _still_threshold of |change| over the still windows (the centre
-        windows of both families), at
-        ``angle_quantile`` x ``angle_margin``, never below ``angle_tau_floor`` degrees. Pose
+        windows of both families), at ``angle_quantile`` (0.95; with ``angle_z`` = 0 no
+        mean + z sd term: a few training windows whose box jumped would set it) x
+        ``angle_margin``, never below ``angle_tau_floor`` degrees. Pose
         threshold: the one in 2..20 degrees with the best balanced accuracy on the pose frames.
         Rotation also gets the cross-talk guard (``angle_dominance``; core.decision).
         """
@@ -575,7 +621,7 @@ class HeadRecogniser:
                 cw = [w[:, j].mean() for w, lab in items if lab == "centre"]
                 centre = float(np.mean(cw)) if cw else 0.0
             still = [abs(angle_change(w[:, j])) for w, lab in [*items, *others] if lab == "centre"]
-            tau = _still_threshold(still, self.angle_quantile, self.deadband_z, self.angle_margin) if still else 0.0
+            tau = _still_threshold(still, self.angle_quantile, self.angle_z, self.angle_margin) if still else 0.0
             rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust", "tau": max(tau, self.angle_tau_floor),
                     "tau_learned": tau, "tau_floor": self.angle_tau_floor, "centre_level": centre, "n_end": 3}
             if fam == "rotation" and self.angle_dominance > 0:

@@ -96,6 +96,7 @@ class PoseNet:
         import torch
         from torch import nn
 
+        torch.manual_seed(self.seed)  # before the layers: their initial weights are drawn as they are built
         layers: list[nn.Module] = [nn.AvgPool2d(self.input_pool)] if self.input_pool > 1 else []
         c = 1
         side = crop_size // self.input_pool
@@ -106,7 +107,6 @@ class PoseNet:
         if side < 1:
             raise ValueError(f"PoseNet: {len(self.channels)} pooling blocks after a {self.input_pool}x pool need larger crops than {crop_size} px")
         layers += [nn.Flatten(), nn.Linear(c * side * side, self.hidden), nn.ReLU(), nn.Linear(self.hidden, 2)]
-        torch.manual_seed(self.seed)
         return nn.Sequential(*layers)
 
     def fit(self, crops: np.ndarray, angles: np.ndarray) -> PoseNet:
