@@ -122,7 +122,9 @@ def test_save_load_round_trip_identical(drawn: dict, tmp_path: Path) -> None:
     for name in rec.pose_methods():
         assert rec.predict_pose([p.image for p in poses[:5]], name) == again.predict_pose([p.image for p in poses[:5]], name)
     loaded = load_methods(tmp_path / "state")
-    assert {m.name for m in loaded} == set(METHOD_NAMES)
+    # fitted on bare samples (no angles): no pose net, so the learned-pose methods are not in the state
+    assert rec.feature_model_.pose is None and again.feature_model_.pose is None
+    assert {m.name for m in loaded} == set(METHOD_NAMES) - {"yaw_angle", "pitch_angle"}
 
 
 def test_errors_of_fitting() -> None:
@@ -210,8 +212,15 @@ def test_synthetic_train_cli_then_held_out_subject(synth_data: dict[str, Path], 
         # here (3 training subjects, 10 windows) only "clearly above chance (0.2)" is asserted
         if fam == "vertical":
             assert best >= 0.4, (fam, best)
-    # rotation: turns towards the subject's right and towards the left move the default feature oppositely
-    rule = rules["rotation"]
+    # the default rules are the angle rules on the learned pose (truth.csv gives the angles);
+    # the estimated yaw rises for turns towards the subject's right and falls for the left
+    assert rec.rules_["default"] == {"rotation": "yaw_angle", "vertical": "pitch_angle"}
+    yaw = FEATURE_INDEX["yaw"]
+    up = [-tendency(w[:, yaw], "robust") for w, r in feats if r.label in ("centre_to_right", "left_to_centre")]
+    down = [-tendency(w[:, yaw], "robust") for w, r in feats if r.label in ("centre_to_left", "right_to_centre")]
+    assert np.median(up) > 0 > np.median(down)
+    # rotation: turns towards the subject's right and towards the left move the thesis's default feature oppositely
+    rule = rec.rules_["rotation_intent"][rec.rules_["default_thesis"]["rotation"]]
     j = FEATURE_INDEX[rule["feature"]]
     right = [tendency(w[:, j], "robust") for w, r in feats if r.label in ("centre_to_right", "left_to_centre")]
     left = [tendency(w[:, j], "robust") for w, r in feats if r.label in ("centre_to_left", "right_to_centre")]
