@@ -23,5 +23,5 @@ $WI train --indicator head --data "$WORK/train" --data "$WORK/train-small" --out
 $WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
 rm -rf "$OUT"
 $WI export --state "$WORK/state" --data "$WORK/train" --data "$WORK/train-small" \
-  --evaluation "$WORK/report/report.json" --out "$OUT"
+  --evaluation "$WORK/report/report.json" --confirm 3 --min-confidence 0.6 --out "$OUT"
 echo "wrote $OUT (evaluation report: $WORK/report/report.md)"
