@@ -50,6 +50,7 @@ Decision order (3.1): rotation first; the vertical rule runs only if rotation is
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -250,17 +251,28 @@ def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral:
     return classify_vertical_intent(w[:, cols], rule)
 
 
-def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None = None) -> Decision:
+#: A family classifier that replaces that family's rule: window (N, F) -> (motion class or None, confidence).
+FamilyClassifier = Callable[[np.ndarray], "tuple[str | None, float]"]
+
+
+def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None = None,
+           classifiers: dict[str, FamilyClassifier] | None = None) -> Decision:
     """The decision order of 3.1 on an (N, F) window: rotation first, vertical only if no rotation.
 
     ``rules`` holds ``"rotation"`` (a rotation intent rule with ``"feature"``) and
     optionally ``"vertical"``; ``neutral`` is the user's neutral per-frame feature vector.
-    Any undecidable step gives motion_class None (hold), never a guess.
+    ``classifiers`` may replace a family's rule by a classifier (e.g. the runtime's learned
+    curve graph) in the same order. Any undecidable step gives motion_class None (hold),
+    never a guess.
     """
     w = np.asarray(window, dtype=np.float64)
     if w.ndim != 2 or w.shape[1] != len(FEATURE_INDEX):
         raise ValueError(f"decide: window must be (N, {len(FEATURE_INDEX)}), got shape {w.shape}")
-    rot, rconf = rotation_intent_of_window(w, rules["rotation"], neutral)
+    classifiers = classifiers or {}
+    if "rotation" in classifiers:
+        rot, rconf = classifiers["rotation"](w)
+    else:
+        rot, rconf = rotation_intent_of_window(w, rules["rotation"], neutral)
     if rot is None:
         return Decision(None, None, 0.0, None, None, "rotation_undecided")
     if rot != "centre":
@@ -268,7 +280,10 @@ def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
         return Decision(rot, "rotation", rconf, d, s, "rotation")
     if "vertical" not in rules or rules["vertical"] is None:
         return Decision("centre", None, rconf, "straight", "keep", "no_vertical_rule")
-    ver, vconf = vertical_intent_of_window(w, rules["vertical"], neutral)
+    if "vertical" in classifiers:
+        ver, vconf = classifiers["vertical"](w)
+    else:
+        ver, vconf = vertical_intent_of_window(w, rules["vertical"], neutral)
     if ver is None:
         return Decision(None, None, 0.0, None, None, "vertical_undecided")
     if ver != "centre":

@@ -13,6 +13,7 @@ do not change.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,12 +24,9 @@ import numpy as np
 from wheelintent.core.decision import (
     Decision,
     decide,
-    rotation_intent_of_window,
-    vertical_intent_of_window,
 )
 from wheelintent.core.face import HeadParams, TrackState, observe_head
 from wheelintent.core.features import HEAD_FEATURE_NAMES
-from wheelintent.core.intents import command_for
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
 from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
 
@@ -114,10 +112,9 @@ class HeadStage:
         return obs.ok, obs.reason, obs.box, obs.crop
 
     def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
-        """``core.decision.decide``; with a learned family rule, the same order with its ONNX graph."""
-        if not self._learned:
-            return decide(window, rules, neutral)
-        return self._decide_with_learned(np.asarray(window, dtype=np.float64), rules, neutral)
+        """``core.decision.decide``; a family with a learned rule is decided by its ONNX graph."""
+        classifiers = {fam: functools.partial(self._learned_class, fam, rule=rules[fam]) for fam in self._learned}
+        return decide(window, rules, neutral, classifiers=classifiers)
 
     def _learned_class(self, fam: str, window: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
         """Learned curve classifier: the most probable class if it reaches min_confidence, else None."""
@@ -128,32 +125,6 @@ class HeadStage:
         if p[i] < float(rule["min_confidence"]):
             return None, 0.0
         return str(rule["classes"][i]), float(p[i])
-
-    def _decide_with_learned(self, w: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
-        """The decision order of core.decision.decide (3.1), each family by its rule or its learned graph."""
-        rrule = rules["rotation"]
-        if "rotation" in self._learned:
-            rot, rconf = self._learned_class("rotation", w, rrule)
-        else:
-            rot, rconf = rotation_intent_of_window(w, rrule, neutral)
-        if rot is None:
-            return Decision(None, None, 0.0, None, None, "rotation_undecided")
-        if rot != "centre":
-            d, s = command_for("rotation", rot)
-            return Decision(rot, "rotation", rconf, d, s, "rotation")
-        vrule = rules.get("vertical")
-        if vrule is None:
-            return Decision("centre", None, rconf, "straight", "keep", "no_vertical_rule")
-        if "vertical" in self._learned:
-            ver, vconf = self._learned_class("vertical", w, vrule)
-        else:
-            ver, vconf = vertical_intent_of_window(w, vrule, neutral)
-        if ver is None:
-            return Decision(None, None, 0.0, None, None, "vertical_undecided")
-        if ver != "centre":
-            d, s = command_for("vertical", ver)
-            return Decision(ver, "vertical", vconf, d, s, "vertical")
-        return Decision("centre", None, min(rconf, vconf), "straight", "keep", "still")
 
 
 #: per-frame stage name -> its run-time implementation
