@@ -17,7 +17,7 @@ import numpy as np
 
 from wheelintent.synth.hand_model import build_hand
 from wheelintent.synth.head_render import Expression, Truth
-from wheelintent.synth.render import rasterize, shade, srgb_encode
+from wheelintent.synth.render import composite, rasterize, shade, srgb_encode
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, non_skin_colour
 from wheelintent.synth.subjects import Subject
 
@@ -123,16 +123,7 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
                     ao, a[:, 6], shininess=18.0)
         rgb = srgb_encode(col)
         region = frame[y0:y1, x0:x1].astype(np.float32)
-        layer = np.zeros_like(region)
-        layer[mask] = rgb[:, ::-1]
-        cov = mask.astype(np.float32)
-        if scene.blur_sigma > 0:
-            layer = cv2.GaussianBlur(layer * cov[..., None], (0, 0), scene.blur_sigma)
-            cov_b = cv2.GaussianBlur(cov, (0, 0), scene.blur_sigma)
-            layer = layer / np.maximum(cov_b, 1e-3)[..., None]
-            cov = np.clip(cov_b, 0, 1)
-        # the hand's shadow on the pad/background under it
-        region = region * (1 - cov[..., None]) + layer * cov[..., None]
+        region, cov = composite(region, mask, rgb, scene.blur_sigma)
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
         hand_px = np.zeros(mask.shape, bool)
         hand_px[mask] = a[:, 7] > 0.5

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
-from wheelintent.synth.render import rasterize, shade, shadow_factor, srgb_encode
+from wheelintent.synth.render import composite, rasterize, shade, shadow_factor, srgb_encode
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, clothing
 from wheelintent.synth.subjects import Subject
 
@@ -124,15 +124,7 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
                     a[:, 5], gloss, shininess=22.0, lit=lit)
         rgb = srgb_encode(col)
         region = bg[y0:y1, x0:x1].astype(np.float32)
-        layer = np.zeros_like(region)
-        layer[mask] = rgb[:, ::-1]
-        cov = mask.astype(np.float32)
-        if scene.blur_sigma > 0:
-            layer = cv2.GaussianBlur(layer * cov[..., None], (0, 0), scene.blur_sigma)
-            cov_b = cv2.GaussianBlur(cov, (0, 0), scene.blur_sigma)
-            layer = layer / np.maximum(cov_b, 1e-3)[..., None]
-            cov = np.clip(cov_b, 0, 1)
-        region = region * (1 - cov[..., None]) + layer * cov[..., None]
+        region, cov = composite(region, mask, rgb, scene.blur_sigma)
         if subject.glasses:
             region = _draw_glasses(region, subject, m, R, pos, cam, (x0, y0), scene, yaw_deg)
         ca = calpha[y0:y1, x0:x1, None]

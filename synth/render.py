@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 
@@ -262,3 +263,20 @@ def shadow_factor(verts: np.ndarray, tris: np.ndarray, points: np.ndarray, light
         yi = np.clip(np.round(tp[:, 1] + dy).astype(np.int64), 0, h - 1)
         lit += (pd <= depth[yi, xi] + bias).astype(np.float32)
     return lit / 4.0
+
+
+def composite(region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lay shaded pixels (``rgb`` for the True cells of ``mask``, RGB order) over a float BGR region.
+
+    With ``blur_sigma`` > 0 the layer and its coverage are blurred together (optics), so the
+    edge blends into the background. Returns the new region and the coverage in [0, 1].
+    """
+    layer = np.zeros_like(region)
+    layer[mask] = rgb[:, ::-1]
+    cov = mask.astype(np.float32)
+    if blur_sigma > 0:
+        layer = cv2.GaussianBlur(layer * cov[..., None], (0, 0), blur_sigma)
+        cov_b = cv2.GaussianBlur(cov, (0, 0), blur_sigma)
+        layer = layer / np.maximum(cov_b, 1e-3)[..., None]
+        cov = np.clip(cov_b, 0, 1)
+    return region * (1 - cov[..., None]) + layer * cov[..., None], cov

@@ -286,52 +286,39 @@ def _check_predictions(method: Method, got: Sequence[Any], want: int, what: str)
     return got
 
 
-def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 32,
-                  progress: bool = False) -> list[str | None]:
-    """Run ``method.predict_pose`` over frames.csv rows in batches."""
-    out: list[str | None] = []
-    bar = _progress(len(records), f"{method.name} pose", progress)
+def _in_batches(method: Any, records: Sequence[Any], read: Callable[[Any], Any], call: Callable[[list], Sequence],
+                what: str, label: str, batch: int, progress: bool) -> list:
+    """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per item)."""
+    out: list = []
+    bar = _progress(len(records), f"{method.name} {label}", progress)
     for chunk in batches(records, batch):
-        images = [_read_frame(r) for r in chunk]
-        out.extend(_check_predictions(method, method.predict_pose(images), len(images), "predict_pose"))
+        items = [read(r) for r in chunk]
+        out.extend(_check_predictions(method, call(items), len(items), what))
         if bar is not None:
             bar.update(len(chunk))
     if bar is not None:
         bar.close()
     return out
+
+
+def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 32,
+                  progress: bool = False) -> list[str | None]:
+    """Run ``method.predict_pose`` over frames.csv rows in batches."""
+    return _in_batches(method, records, _read_frame, method.predict_pose, "predict_pose", "pose", batch, progress)
 
 
 def window_curves(method: CurveMethod, records: Sequence[SequenceRecord], batch: int = 8,
                   progress: bool = False) -> list[np.ndarray | None]:
     """The intention curve of each window, through the method's own feature extraction."""
-    out: list[np.ndarray | None] = []
-    bar = _progress(len(records), f"{method.name} curves", progress)
-    for chunk in batches(records, batch):
-        wins = [_read_seq(r) for r in chunk]
-        out.extend(_check_predictions(method, method.intent_curves(wins), len(wins), "intent_curves"))
-        if bar is not None:
-            bar.update(len(chunk))
-    if bar is not None:
-        bar.close()
-    return out
+    return _in_batches(method, records, _read_seq, method.intent_curves, "intent_curves", "curves", batch, progress)
 
 
 def predict_windows(method: Method, records: Sequence[SequenceRecord], batch: int = 8,
                     progress: bool = False,
                     transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None) -> list[str | None]:
     """Run ``method.predict_intent`` over sequences.csv rows in batches (optionally transformed)."""
-    out: list[str | None] = []
-    bar = _progress(len(records), f"{method.name} intent", progress)
-    for chunk in batches(records, batch):
-        wins = [_read_seq(r) for r in chunk]
-        if transform is not None:
-            wins = [transform(w) for w in wins]
-        out.extend(_check_predictions(method, method.predict_intent(wins), len(wins), "predict_intent"))
-        if bar is not None:
-            bar.update(len(chunk))
-    if bar is not None:
-        bar.close()
-    return out
+    read = _read_seq if transform is None else (lambda r: transform(_read_seq(r)))
+    return _in_batches(method, records, read, method.predict_intent, "predict_intent", "intent", batch, progress)
 
 
 # ---------------------------------------------------------------------------------------------
