@@ -14,7 +14,13 @@ on every other subject's frames and the held-out subject's frames are classified
   subject and, as Mitchell did, on a random half split of the images,
 - the 4-way pose (centre / left / right / up) by the decision order of 3.1: the rotation
   method first, the up/straight rule only when it says centre. T. Mitchell's textbook network
-  reached 90% on this 4-way task with a random (not subject-held-out) split.
+  reached 90% on this 4-way task with a random (not subject-held-out) split,
+- beyond the thesis, the learned 4-way classifier of training/pose_classifier.py (an ensemble of
+  small CNNs, hyper-parameters fixed in advance in CnnConfig) fitted on the other subjects only.
+
+With ``--k inner`` the symmetry half-width k of each rotation method is chosen in every outer
+fold by an inner leave-one-subject-out over that fold's training subjects only (candidates
+K_CANDIDATES), never on the held-out subject; the chosen k of each fold is in the report.
 
 ``python -m wheelintent.training.cmu_eval DATA_DIR --report OUT_DIR`` writes cmu_report.json
 and cmu_report.md.
@@ -25,13 +31,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from wheelintent.core.decision import classify_rotation_pose
 from wheelintent.core.eigenspace import class_distance, reconstruction_distance
+from wheelintent.core.face import HeadParams, observe_head
+from wheelintent.core.features import HeadFeatureModel, head_frame_features
 from wheelintent.dataset import ImageReadError, load_dataset, read_image
 from wheelintent.training.eigen_fit import fit_eigenspace
 from wheelintent.training.evaluate import EvaluationError, require_classes, score
@@ -44,6 +53,20 @@ POSES4 = ("centre", "left", "right", "up")
 UP_RULES = ("pca_within", "pca_reconstruction")
 #: beyond the thesis, for reference against Mitchell's network: HOG + logistic regression
 LEARNED = "learned_hog"
+#: beyond the thesis: the CNN ensemble of training/pose_classifier.py on the 4-way pose
+CNN = "learned_cnn"
+#: the k tried by the inner leave-one-subject-out of ``--k inner``
+K_CANDIDATES = (1, 2, 3, 5, 8)
+#: rotation method -> (feature column of rotation_features, rule kind)
+_ROTATION_RULES = {"cog_mean": (0, "mean"), "cog_gauss": (0, "gauss"),
+                   "intercept_mean": (1, "mean"), "intercept_gauss": (1, "gauss")}
+
+
+class PoseFitter:
+    """What the LOSO loop needs of a learned 4-way classifier (training/pose_classifier.CnnPoseClassifier is one)."""
+
+    def fit(self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]) -> Any: ...
+    def predict(self, images: Sequence[np.ndarray]) -> Sequence[str | None]: ...
 
 
 def hog_features(image: np.ndarray) -> np.ndarray:
@@ -85,40 +108,131 @@ def up_straight(crop: np.ndarray, spaces: Sequence[Any], rule: str) -> str:
     return UP_POSES[int(np.argmin(d))]
 
 
-def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = None, components: int = 10,
-         progress: bool = False) -> dict[str, Any]:
-    """Leave-one-subject-out predictions for every method; returns the report dictionary."""
+def whole_image_crops(samples: Sequence[PoseSample], crop_size: int) -> list[np.ndarray | None]:
+    """The normalised crop of each whole image (3.2.3 with no localisation): a function of the image alone."""
+    params = HeadParams(crop_size=crop_size, localise="none", illumination="none")
+    out: list[np.ndarray | None] = []
+    for s in samples:
+        o, _ = observe_head(s.image, params)
+        out.append(o.crop if o.ok else None)
+    return out
+
+
+def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int) -> np.ndarray:
+    """(N, 2) COG (eq 3-19) and intercept (eq 3-20) of the symmetry curve with half-width k; NaN for no crop."""
+    model = HeadFeatureModel(crop_size, k)
+    out = np.full((len(crops), 2), np.nan)
+    for i, c in enumerate(crops):
+        if c is not None:
+            out[i] = head_frame_features(c, model)[:2]
+    return out
+
+
+def rotation_rule_accuracy(values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str) -> float:
+    """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on one feature."""
+    poses_a, subj_a = np.asarray(poses), np.asarray(subjects)
+    hits = []
+    for held in sorted(set(subjects)):
+        tr = (subj_a != held) & np.isfinite(values)
+        classes = [p for p in ROTATION_POSES if np.any(tr & (poses_a == p))]
+        if len(classes) < 2:
+            continue
+        v = [values[tr & (poses_a == p)] for p in classes]
+        rule = {"kind": kind, "classes": classes, "mu": [float(x.mean()) for x in v],
+                "sigma": [float(max(x.std(ddof=1) if len(x) > 1 else 0.0, 1e-6)) for x in v]}
+        hits += [classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j] for j in np.flatnonzero(subj_a == held)]
+    return float(np.mean(hits)) if hits else 0.0
+
+
+def choose_k_inner(features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str],
+                   method: str) -> int:
+    """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is best; ties -> first."""
+    col, kind = _ROTATION_RULES[method]
+    keep = [j for j, p in enumerate(poses) if p in ROTATION_POSES]
+    p_r, s_r = [poses[j] for j in keep], [subjects[j] for j in keep]
+    accs = {k: rotation_rule_accuracy(f[keep, col], p_r, s_r, kind) for k, f in features_by_k.items()}
+    return max(accs, key=lambda k: (accs[k], -list(accs).index(k)))
+
+
+def default_pose_fitter() -> PoseFitter:
+    """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance CnnConfig."""
+    from wheelintent.training.pose_classifier import CnnPoseClassifier
+
+    return CnnPoseClassifier()
+
+
+def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None = None, components: int = 10,
+         progress: bool = False, pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter) -> dict[str, Any]:
+    """Leave-one-subject-out predictions for every method; returns the report dictionary.
+
+    ``k``: an int, None (the recogniser's default) or ``"inner"`` (chosen per fold and method by an
+    inner LOSO on the training subjects). ``pose_fitter`` makes a fresh learned classifier per fold
+    (None: no learned_cnn row); it is fitted on the training subjects' images only.
+    """
     from wheelintent.training.head_recogniser import HeadRecogniser
 
     subjects = sorted({s.subject for s in samples})
     if len(subjects) < 2:
         raise EvaluationError(f"leave-one-subject-out needs at least two subjects, got {len(subjects)}")
+    if isinstance(k, str) and k != "inner":
+        raise EvaluationError(f"k = {k!r}: must be an integer, None or 'inner'")
+    inner = k == "inner"
+    if inner:
+        crops_all = whole_image_crops(samples, crop_size)
+        feats_k = {kk: rotation_features(crops_all, crop_size, kk) for kk in K_CANDIDATES}
+    chosen_k: dict[str, dict[str, int]] = {}
+    fitted_subjects: dict[str, list[str]] = {}
+    cnn_config: Any = None
     require_classes((s.pose for s in samples if s.pose in ROTATION_POSES), "rotation poses")
     truth: list[str] = []
     subj_of: list[str] = []
     pred: dict[str, list[str | None]] = {m: [] for m in ROTATION_METHODS}
     pred.update({r: [] for r in UP_RULES})
     pred[LEARNED] = []
-    used_k = None
+    if pose_fitter is not None:
+        pred[CNN] = []
+    used_k: int | str | None = None
     for i, held in enumerate(subjects):
         if progress:
             print(f"fold {i + 1}/{len(subjects)}: {held}", file=sys.stderr)
         train = [s for s in samples if s.subject != held]
         test = [s for s in samples if s.subject == held]
-        rec = HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
-        rec.fit_samples(train, [])
-        used_k = rec.feature_model_.k
+        if inner:
+            tr_idx = [j for j, s in enumerate(samples) if s.subject != held]
+            tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
+            chosen_k[held] = {m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
+                              for m in ROTATION_METHODS}
+            recs = {kk: HeadRecogniser(crop_size=crop_size, k=kk, localise="none", skin="default", verify_face=False)
+                    for kk in sorted(set(chosen_k[held].values()))}
+            for r_ in recs.values():
+                r_.fit_samples(train, [])
+            rec_of = {m: recs[chosen_k[held][m]] for m in ROTATION_METHODS}
+            rec = next(iter(recs.values()))
+            used_k = "inner"
+        else:
+            rec = HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
+            rec.fit_samples(train, [])
+            rec_of = dict.fromkeys(ROTATION_METHODS, rec)
+            used_k = rec.feature_model_.k
         crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
                  for p in UP_POSES}
         spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
         clf = hog_classifier([s.image for s in train], [s.pose for s in train])
+        if pose_fitter is not None:
+            learner = pose_fitter()
+            learner.fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
+            fitted_subjects[held] = sorted({s.subject for s in train})
+            if held in fitted_subjects[held]:  # pragma: no cover - the split above makes this impossible
+                raise EvaluationError(f"fold {held}: the learned classifier was given the held-out subject")
+            pred[CNN].extend(learner.predict([s.image for s in test]))
+            cnn_config = getattr(learner, "config", None)
         for s in test:
             obs, _ = rec.observe(s.image)
             truth.append(s.pose)
             subj_of.append(s.subject)
-            feats = rec.frame_features(s.image)[0]
+            feats = {id(r_): r_.frame_features(s.image)[0] for r_ in set(rec_of.values())}
             for m in ROTATION_METHODS:
-                pred[m].append(rec.pose_from_features(feats, m))
+                pred[m].append(rec_of[m].pose_from_features(feats[id(rec_of[m])], m))
             for r in UP_RULES:
                 pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
             pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
@@ -138,18 +252,34 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | None = Non
                 res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
                 res["per_subject"] = _per_subject(truth, four, subj_of)
                 results.append(res)
-    learned = score(LEARNED, "head_pose4", "pose", truth, pred[LEARNED], sorted(set(truth), key=POSES4.index))
-    learned["per_subject"] = _per_subject(truth, pred[LEARNED], subj_of)
-    results.append(learned)
+    for name in (LEARNED, CNN) if pose_fitter is not None else (LEARNED,):
+        learned = score(name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index))
+        learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
+        results.append(learned)
     for r in results:
         if r["task"] == "head_rotation":
             r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
                                             [subj_of[j] for j in rot_idx])
+    for r in results:
+        if r.get("per_subject"):
+            r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
+    extra: dict[str, Any] = {}
+    if inner:
+        extra["k_inner"] = {"candidates": list(K_CANDIDATES), "chosen_per_fold": chosen_k}
+    if pose_fitter is not None:
+        extra["learned_cnn"] = {"fitted_subjects_per_fold": fitted_subjects,
+                                "config": _config_dict(cnn_config)}
     return {"format": "wheelintent.cmu_report/1", "subjects": subjects, "n_images": len(truth),
-            "crop_size": crop_size, "k": used_k, "components": components, "results": results,
+            "crop_size": crop_size, "k": used_k, "components": components, "results": results, **extra,
             "reference_random_split": {"method": LEARNED, "accuracy": random_split_accuracy(samples),
                                        "note": "images halved at random, subjects in both halves "
                                                "(Mitchell's setting); not a held-out result"}}
+
+
+def _config_dict(cfg: Any) -> dict[str, Any] | None:
+    import dataclasses
+
+    return dataclasses.asdict(cfg) if cfg is not None and dataclasses.is_dataclass(cfg) else None
 
 
 def _per_subject(truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]) -> dict[str, float]:
@@ -189,11 +319,58 @@ def render_markdown(rep: dict[str, Any]) -> str:
         worst = min(ps.items(), key=lambda kv: kv[1]) if ps else None
         w = f"{worst[0]} {100 * worst[1]:.0f}%" if worst else ""
         lines.append(f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |")
+    four = [r for r in rep["results"] if r["task"] == "head_pose4" and r.get("per_subject")]
+    if four:
+        thesis = [r for r in four if r["method"] not in (LEARNED, CNN)]
+        cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [r for r in four if r["method"] in (LEARNED, CNN)]
+        lines += ["", "## 4-way pose per held-out subject", "",
+                  "| Held-out subject | " + " | ".join(r["method"] for r in cols) + " |",
+                  "| --- |" + " --- |" * len(cols)]
+        for subj in rep["subjects"]:
+            lines.append(f"| {subj} | " + " | ".join(f"{100 * r['per_subject'].get(subj, float('nan')):.1f}%" for r in cols) + " |")
+        lines.append("| **mean over subjects** | " + " | ".join(f"**{100 * r['mean_over_subjects']:.1f}%**" for r in cols) + " |")
+        lines.append("| pooled over images | " + " | ".join(f"{100 * r['accuracy']:.1f}%" for r in cols) + " |")
+    ki = rep.get("k_inner")
+    if ki:
+        lines += ["", f"k chosen per fold by an inner leave-one-subject-out on the training subjects only "
+                  f"(candidates {ki['candidates']}):", "",
+                  "| Held-out subject | " + " | ".join(ROTATION_METHODS) + " |", "| --- |" + " --- |" * len(ROTATION_METHODS)]
+        for subj, ch in ki["chosen_per_fold"].items():
+            lines.append(f"| {subj} | " + " | ".join(str(ch[m]) for m in ROTATION_METHODS) + " |")
+    cnn = rep.get("learned_cnn")
+    if cnn and cnn.get("config"):
+        c = cnn["config"]
+        lines += ["", f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
+                  f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
+                  f"flip with left/right swapped = {c['flip']}; each fold fitted on the other subjects only."]
     ref = rep.get("reference_random_split")
     if ref:
         lines += ["", f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
                   f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%."]
     return "\n".join(lines) + "\n"
+
+
+def _k_arg(text: str) -> int | str:
+    if text == "inner":
+        return text
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither an integer nor 'inner'") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"k = {v}: must be at least 1")
+    return v
+
+
+def _fitter(seeds: int | None) -> Callable[[], PoseFitter]:
+    if seeds is None:
+        return default_pose_fitter
+    if seeds < 1:
+        raise EvaluationError(f"--cnn-seeds {seeds}: must be at least 1")
+    from wheelintent.training.pose_classifier import CnnConfig, CnnPoseClassifier
+
+    cfg = CnnConfig(seeds=tuple(range(seeds)))
+    return lambda: CnnPoseClassifier(cfg)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -203,12 +380,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("data", help="dataset directory (docs/DATASET.md), e.g. cmu-faces-dev")
     p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write cmu_report.json/.md")
     p.add_argument("--crop-size", type=int, default=32, help="crop side (default 32: native resolution)")
-    p.add_argument("--k", type=int, default=None, help="symmetry half-width k (default: 9 scaled to the crop)")
+    p.add_argument("--k", type=_k_arg, default=None,
+                   help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
+                        f"leave-one-subject-out on the training subjects from {K_CANDIDATES} (default: 9 scaled to the crop)")
+    p.add_argument("--no-cnn", action="store_true", help="skip the learned CNN row (it takes ~6 min on one core)")
+    p.add_argument("--cnn-seeds", type=int, default=None, metavar="N",
+                   help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)")
     p.add_argument("--components", type=int, default=10, help="eigenfaces per pose space (default 10)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     try:
-        rep = loso(load_samples(args.data), args.crop_size, args.k, args.components, progress=not args.quiet)
+        fitter = None if args.no_cnn else _fitter(args.cnn_seeds)
+        rep = loso(load_samples(args.data), args.crop_size, args.k, args.components, progress=not args.quiet,
+                   pose_fitter=fitter)
     except EvaluationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
