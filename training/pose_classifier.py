@@ -142,7 +142,7 @@ def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
     gamma = torch.exp((torch.rand(n, 1, 1, 1, generator=gen) * 2 - 1) * cfg.max_log_gamma)
     x = x.clamp_min(0) ** gamma
     mu = x.mean(dim=(1, 2, 3), keepdim=True)
-    sd = x.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+    sd = x.std(dim=(1, 2, 3), keepdim=True, correction=0).clamp_min(1e-6)  # as standardise()
     x = (x - mu) / sd + cfg.noise_std * torch.randn(x.shape, generator=gen)
     return x, y
 
