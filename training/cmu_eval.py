@@ -387,7 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--cnn-seeds", type=int, default=None, metavar="N",
                    help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)")
     p.add_argument("--components", type=int, default=10, help="eigenfaces per pose space (default 10)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no per-fold progress on stderr")
     args = p.parse_args(argv)
     try:
         fitter = None if args.no_cnn else _fitter(args.cnn_seeds)
