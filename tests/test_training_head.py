@@ -170,6 +170,9 @@ def test_cli_train_writes_state_and_reports_errors(tmp_path: Path, capsys: pytes
     assert main(["train", "--indicator", "head", "--data", str(bad), "--out", str(tmp_path / "y"), "--quiet"]) == 1
     assert "000.png" in capsys.readouterr().err
     assert main(["train", "--indicator", "head", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "z")]) == 1
+    for bad_opt in (["--pose-channels", "16,x"], ["--pose-channels", "16,0"], ["--pose-max-crops", "3"], ["--threads", "0"]):
+        assert main(["train", "--indicator", "head", "--data", str(data), "--out", str(tmp_path / "w"), "--quiet", *bad_opt]) == 1
+        assert bad_opt[0] in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ on the project's synthetic heads

@@ -49,6 +49,12 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
                    help="do not train the learned yaw/pitch CNN (beyond the thesis; trained by default when the data "
                         "gives angles: frames.csv yaw_deg/pitch_deg, synthetic truth.csv)")
     p.add_argument("--pose-epochs", type=int, default=15, help="training epochs of the pose CNN (default 15)")
+    p.add_argument("--pose-channels", default="16,32,64,64",
+                   help="channels of the pose CNN's convolution blocks, comma separated (default 16,32,64,64)")
+    p.add_argument("--pose-hidden", type=int, default=64, help="width of the pose CNN's hidden layer (default 64)")
+    p.add_argument("--pose-max-crops", type=int, default=6000,
+                   help="at most this many crops (a seeded subsample) train each pose CNN (default 6000)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads for the pose CNN (default 1)")
     p.add_argument("--default-rules", default="angle", choices=["angle", "thesis"],
                    help="decision rules the state (and so the bundle) uses by default: 'angle' = the angle rules on "
                         "the learned yaw/pitch (default; the thesis's choice if there is no pose net), 'thesis' = the "
@@ -69,8 +75,15 @@ def _train(args: argparse.Namespace) -> int:
             datasets.append(load_dataset(d))
         except DatasetError as exc:
             raise CliError(f"{d}: {exc}") from exc
+    try:
+        channels = tuple(int(c) for c in args.pose_channels.split(","))
+    except ValueError:
+        raise CliError(f"--pose-channels {args.pose_channels!r}: expected comma-separated integers, e.g. 16,32,64,64") from None
+    if not channels or min(channels) < 1 or args.pose_hidden < 1 or args.pose_max_crops < 8 or args.threads < 1:
+        raise CliError("--pose-channels, --pose-hidden and --threads must be positive and --pose-max-crops at least 8")
     rec = HeadRecogniser(crop_size=args.crop_size, k=args.k, skin=args.skin, localise=args.localise,
-                         pose_net=not args.no_pose_net, pose_epochs=args.pose_epochs, default_rules=args.default_rules,
+                         pose_net=not args.no_pose_net, pose_epochs=args.pose_epochs,
+                         pose_channels=channels, pose_hidden=args.pose_hidden, pose_max_crops=args.pose_max_crops, pose_threads=args.threads, default_rules=args.default_rules,
                          seed=args.seed, progress=not args.quiet)
     try:
         rec.fit(datasets)

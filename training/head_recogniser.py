@@ -195,6 +195,8 @@ class HeadRecogniser:
         max_skin_images: int = 120,
         pose_net: bool = True,
         pose_epochs: int = 15,
+        pose_channels: tuple[int, ...] = (16, 32, 64, 64),
+        pose_hidden: int = 64,
         pose_max_crops: int = 6000,
         pose_threads: int = 1,
         pose_folds: int = 2,
@@ -232,6 +234,8 @@ class HeadRecogniser:
         self.max_skin_images = max_skin_images
         self.pose_net = pose_net
         self.pose_epochs = pose_epochs
+        self.pose_channels = tuple(pose_channels)
+        self.pose_hidden = pose_hidden
         self.pose_max_crops = pose_max_crops
         self.pose_threads = pose_threads
         self.pose_folds = pose_folds
@@ -560,7 +564,8 @@ class HeadRecogniser:
         if len(crops) > self.pose_max_crops:
             pick = np.sort(rng.choice(len(crops), size=self.pose_max_crops, replace=False))
             crops, angles = crops[pick], angles[pick]
-        net = PoseNet(epochs=self.pose_epochs, seed=self.seed, num_threads=self.pose_threads, progress=self.progress)
+        net = PoseNet(channels=self.pose_channels, hidden=self.pose_hidden, epochs=self.pose_epochs, seed=self.seed,
+                      num_threads=self.pose_threads, progress=self.progress)
         net.fit(crops, angles)
         self.pose_net_ = net
         self.feature_model_ = dataclasses.replace(self.feature_model_, pose=net.weights_)
@@ -590,7 +595,8 @@ class HeadRecogniser:
             idx = np.flatnonzero(~np.isin(subjects, sorted(held)))
             if len(idx) > self.pose_max_crops:
                 idx = np.sort(rng.choice(idx, size=self.pose_max_crops, replace=False))
-            net = PoseNet(epochs=self.pose_epochs, seed=self.seed + 1 + f, num_threads=self.pose_threads,
+            net = PoseNet(channels=self.pose_channels, hidden=self.pose_hidden, epochs=self.pose_epochs, seed=self.seed + 1 + f,
+                          num_threads=self.pose_threads,
                           progress=self.progress).fit(crops[idx], angles[idx])
             for s_ in held:
                 out[s_] = net
