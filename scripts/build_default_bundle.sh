@@ -37,7 +37,7 @@ render pose-288b --subjects 60 --seed 606 --subject-offset 600 --frames-per-pose
 waitall
 TRAIN=(--data "$WORK/train" --data "$WORK/train-small" --data "$WORK/pose-576" --data "$WORK/pose-288a" --data "$WORK/pose-288b")
 for d in train train-small pose-576 pose-288a pose-288b test; do $WI data check "$WORK/$d" > /dev/null; done
-$WI train --indicator head "${TRAIN[@]}" --pose-max-crops 60000 --threads 2 --out "$WORK/state"
+$WI train --indicator head "${TRAIN[@]}" --pose-channels 16,32,64,64 --pose-hidden 64 --pose-max-crops 60000 --threads 2 --out "$WORK/state"
 $WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
 rm -rf "$OUT"
 $WI export --state "$WORK/state" "${TRAIN[@]}" --evaluation "$WORK/report/report.json" --confirm 3 --min-confidence 0.6 --out "$OUT"

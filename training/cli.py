@@ -49,9 +49,10 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
                    help="do not train the learned yaw/pitch CNN (beyond the thesis; trained by default when the data "
                         "gives angles: frames.csv yaw_deg/pitch_deg, synthetic truth.csv)")
     p.add_argument("--pose-epochs", type=int, default=15, help="training epochs of the pose CNN (default 15)")
-    p.add_argument("--pose-channels", default="16,32,64,64",
-                   help="channels of the pose CNN's convolution blocks, comma separated (default 16,32,64,64)")
-    p.add_argument("--pose-hidden", type=int, default=64, help="width of the pose CNN's hidden layer (default 64)")
+    p.add_argument("--pose-channels", default="8,16,32,32",
+                   help="channels of the pose CNN's convolution blocks, comma separated (default 8,16,32,32; the default "
+                        "bundle, trained on 164 subjects, uses 16,32,64,64: a wider net pays off with many subjects)")
+    p.add_argument("--pose-hidden", type=int, default=32, help="width of the pose CNN's hidden layer (default 32)")
     p.add_argument("--pose-max-crops", type=int, default=6000,
                    help="at most this many crops (a seeded subsample) train each pose CNN (default 6000)")
     p.add_argument("--threads", type=int, default=1, help="torch threads for the pose CNN (default 1)")
