@@ -29,7 +29,7 @@ such as CMU Faces whose images are already the head, and grey).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -190,6 +190,24 @@ def smooth_box(last: Box, new: Box, keep: float) -> Box:
     cx = keep * (lx + lw / 2) + (1 - keep) * (nx + nw / 2)
     cy = keep * (ly + lh / 2) + (1 - keep) * (ny + nh / 2)
     return int(round(cx - w / 2)), int(round(cy - h / 2)), max(1, int(round(w))), max(1, int(round(h)))
+
+
+def box_drift(boxes: Sequence[Box]) -> float:
+    """How far the face box's centre travels over a window, in face sizes (beyond the thesis).
+
+    The larger of the centre's horizontal range over the median box width and its vertical
+    range over the median box height. A seated user turns or nods the head in place (the
+    measured drift of intended motions stays under 0.2); a body that leans or moves out of
+    view carries the whole head across the frame, and its yaw then is no intent.
+    """
+    if len(boxes) < 2:
+        return 0.0
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    w, h = float(np.median(b[:, 2])), float(np.median(b[:, 3]))
+    if w <= 0 or h <= 0:
+        raise ValueError(f"box_drift: face boxes must have a positive size, got median {w} x {h}")
+    cx, cy = b[:, 0] + b[:, 2] / 2, b[:, 1] + b[:, 3] / 2
+    return float(max(np.ptp(cx) / w, np.ptp(cy) / h))
 
 
 def _window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:

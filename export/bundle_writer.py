@@ -52,6 +52,7 @@ DEFAULT_POLICY: dict[str, Any] = {
     "frame_timeout_s": 0.5,
     "neutral_seconds": 2.0,
     "refractory_windows": 9,
+    "max_box_drift": 0.3,
 }
 
 _ONNX_DTYPES = {1: "float32", 11: "float64", 7: "int64", 6: "int32", 2: "uint8", 9: "bool", 8: "string"}

@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--on-low-confidence", choices=["stop", "hold"], default=None, help="policy.on_low_confidence: undecided or unsure window (default hold)")
     p.add_argument("--min-confidence", type=float, default=None, help="policy.min_confidence in [0, 1] (default 0.1)")
     p.add_argument("--neutral-seconds", type=float, default=None, help="policy.neutral_seconds: neutral pose learned at start (default 2)")
+    p.add_argument("--max-box-drift", type=float, default=None,
+                   help="policy.max_box_drift: a window over which the face box moves more than this many face sizes "
+                        "(the body leaning or leaving, not a head motion) fires nothing (default 0.3)")
     p.add_argument("--frame-timeout", type=float, default=None, help="policy.frame_timeout_s: no frame this long stops the chair (default 0.5)")
     p.set_defaults(func=_export)
 
@@ -52,7 +55,8 @@ def _export(args: argparse.Namespace) -> int:
     policy = {k: v for k, v in (
         ("confirm_windows", args.confirm), ("on_no_observation", args.on_no_observation),
         ("on_low_confidence", args.on_low_confidence), ("min_confidence", args.min_confidence),
-        ("neutral_seconds", args.neutral_seconds), ("frame_timeout_s", args.frame_timeout)) if v is not None}
+        ("neutral_seconds", args.neutral_seconds), ("frame_timeout_s", args.frame_timeout),
+        ("max_box_drift", args.max_box_drift)) if v is not None}
     evaluation = None
     if args.evaluation:
         try:

@@ -152,6 +152,7 @@ BUNDLE_SCHEMA: dict = {
                 "frame_timeout_s": {"type": "number", "exclusiveMinimum": 0},
                 "neutral_seconds": {"type": "number", "minimum": 0},
                 "refractory_windows": {"type": "integer", "minimum": 0},
+                "max_box_drift": {"type": "number", "exclusiveMinimum": 0},
             },
         },
         "provenance": {

@@ -3,7 +3,7 @@
 One record per source frame (each new frame ends a new window); the record is what the
 JSON-lines sink prints:
 
-``{"frame", "t", "window": {"valid", "reason", "resampled"}, "raw": {motion_class, family,
+``{"frame", "t", "window": {"valid", "reason", "resampled", "drift"}, "raw": {motion_class, family,
 confidence, direction, speed, reason} | null, "command": {action, motion_class, direction,
 speed}, "reason", "fired", "neutral", "dropped", "timing": {...} (milliseconds)}``
 
@@ -105,13 +105,15 @@ class Runtime:
         calibrating = not self.neutral.ready
         if calibrating:
             self.neutral.update(result.features if result.ok else None)
-        win = self.window.push(FrameFeatures(frame.index, frame.t, result.ok, result.reason, result.features))
+        win = self.window.push(FrameFeatures(frame.index, frame.t, result.ok, result.reason, result.features, result.box))
         raw = None
         if calibrating:  # always stop while learning the neutral pose, whatever the hold policy
             self.gate.reset()
             command = Command("stop", "calibrating")
         elif not win.ok:
             command = self.gate.step(False, win.reason)
+        elif win.drift > self.policy.max_box_drift:  # the head travelled across the view: no head motion to read
+            command = self.gate.step(True, "head_translating")
         else:
             try:
                 decision = self.recogniser.decide(win.features, self.neutral.value)
@@ -152,7 +154,7 @@ class Runtime:
             "t": round(float(frame.t), 4),
             "observation": {"ok": result.ok, "reason": result.reason,
                             "box": list(result.box) if result.box else None},
-            "window": {"valid": win.ok, "reason": win.reason, "resampled": win.resampled},
+            "window": {"valid": win.ok, "reason": win.reason, "resampled": win.resampled, "drift": round(win.drift, 3)},
             "raw": raw,
             "command": {"action": command.action, "motion_class": command.motion_class if command.fired else None,
                         "direction": command.direction, "speed": command.speed},

@@ -14,7 +14,10 @@ Policy (from the bundle's ``policy``, docs/BUNDLE.md):
   shares a frame with the one that fired) fire nothing, because the overlapping windows
   sliding over one motion see it as its neighbouring classes too (centre->right, then
   right->centre as the window leaves it);
-- "centre" (a still head) fires nothing.
+- "centre" (a still head) fires nothing;
+- a window over which the face box travelled more than ``max_box_drift`` face sizes (the
+  body leaning or leaving the view, not a head motion; core.face.box_drift) is undecided:
+  ``on_low_confidence``.
 
 Actions: ``"drive"`` (send the confirmed intent), ``"none"`` (safe, nothing new to send),
 ``"hold"`` (unsure: send nothing new, report tracking lost), ``"stop"`` (stop the chair).
@@ -42,6 +45,7 @@ class Policy:
     frame_timeout_s: float = 0.5
     neutral_seconds: float = 2.0
     refractory_windows: int = 9
+    max_box_drift: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("on_no_observation", "on_low_confidence"):
@@ -53,6 +57,8 @@ class Policy:
             raise ValueError(f"policy.confirm_windows = {self.confirm_windows}: must be >= 1")
         if self.frame_timeout_s <= 0:
             raise ValueError(f"policy.frame_timeout_s = {self.frame_timeout_s}: must be > 0")
+        if not self.max_box_drift > 0:
+            raise ValueError(f"policy.max_box_drift = {self.max_box_drift}: must be > 0")
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError(f"policy.min_confidence = {self.min_confidence}: must be in [0, 1]")
 

@@ -10,6 +10,10 @@ the two source frames around each time (thesis 5.4 studies what skipped frames c
 A window is not valid, and carries the reason, if any frame it uses failed (no face,
 lost tracking, unreadable frame), if it reaches back before the first frame, or if a gap
 between two source frames inside it is longer than ``max_gap_s``.
+
+Each window also carries ``drift``: how far the face box moved over the frames it uses, in face
+sizes (``core.face.box_drift``); the loop does not act on a window whose head travelled across
+the frame (a body leaning or leaving, not a head motion).
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
+from wheelintent.core.face import box_drift
 
 
 @dataclass(frozen=True)
@@ -29,6 +35,7 @@ class FrameFeatures:
     ok: bool
     reason: str
     features: np.ndarray | None
+    box: tuple[int, int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,7 @@ class Window:
     reason: str
     features: np.ndarray | None
     resampled: bool
+    drift: float = 0.0
 
 
 def resample_times(t_last: float, size: int, rate: float) -> np.ndarray:
@@ -88,7 +96,7 @@ class FeatureWindow:
         bad = next((f for f in reversed(used) if not f.ok), None)
         if bad is not None:
             return Window(frame, False, bad.reason, None, False)
-        return Window(frame, True, "", np.stack([f.features for f in used]), False)
+        return Window(frame, True, "", np.stack([f.features for f in used]), False, _drift(used))
 
     def _resampled(self, frame: FrameFeatures, frames: list[FrameFeatures]) -> Window:
         times = resample_times(frame.t, self.size, self.nominal_rate)
@@ -109,4 +117,9 @@ class FeatureWindow:
         out = np.empty((self.size, feats.shape[1]), dtype=np.float64)
         for j in range(feats.shape[1]):
             out[:, j] = np.interp(times, uts, feats[:, j])
-        return Window(frame, True, "", out.astype(np.float32), True)
+        return Window(frame, True, "", out.astype(np.float32), True, _drift(used))
+
+
+def _drift(used: list[FrameFeatures]) -> float:
+    """core.face.box_drift over the frames of a window that carry a box (0 when none does)."""
+    return box_drift([f.box for f in used if f.box is not None])

@@ -131,3 +131,17 @@ def test_face_cut_by_the_frame_edge_is_unsure() -> None:
     assert not obs.ok and obs.reason == "at_edge" and state.box is None
     obs, _ = observe_head(draw_head(centre=(384, 270)), HeadParams(edge_margin=-1))
     assert obs.ok
+
+
+def test_box_drift_is_the_centres_travel_in_face_sizes() -> None:
+    from wheelintent.core.face import box_drift
+
+    still = [(100, 50, 80, 100)] * 10
+    assert box_drift(still) == 0.0 and box_drift(still[:1]) == 0.0
+    # a head turning in place: the box jitters by a few pixels
+    assert box_drift([(100 + (i % 3), 50, 80 + (i % 2), 100) for i in range(10)]) < 0.05
+    # the body carries the head 40 px to the side (half a face width) or 30 px down (0.3 heights)
+    assert box_drift([(100 + 4 * i, 50, 80, 100) for i in range(11)]) == pytest.approx(0.5)
+    assert box_drift([(100, 50 + 3 * i, 80, 100) for i in range(11)]) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="positive size"):
+        box_drift([(0, 0, 0, 0), (1, 1, 0, 0)])

@@ -210,3 +210,20 @@ def test_recentre_stops_even_with_a_hold_policy_and_a_failing_sink_does_not_bloc
     assert ("stop", "calibrating") in link.sent and rt.summary.sink_errors == 21
     rt.stall("frame_timeout")
     assert link.sent[-1] == ("stop", "frame_timeout")
+
+
+def test_a_head_carried_across_the_view_fires_nothing(bundle_dir: Path) -> None:
+    """A body that leans or leaves carries the head sideways (here 10 px a frame, an 85 px face: across the
+    320 px view in 1.3 s, as the synthetic 'leaves' clips do), turning it as it goes: the windows over
+    which the box travelled more than policy.max_box_drift are undecided (hold), and nothing fires."""
+    rt, _, link = runtime(bundle_dir)
+    for i in range(20):
+        rt.process(Frame(i, i / 25.0, head_frame()))
+    recs = [rt.process(Frame(20 + i, (20 + i) / 25.0, head_frame(dx=-10 * i, turn=-i // 2))) for i in range(12)]
+    moving = [r for r in recs if r["window"]["valid"] and r["window"]["drift"] > 0.3]
+    assert len(moving) >= 6, [r["window"] for r in recs]
+    assert all(r["reason"] == "head_translating" and r["command"]["action"] == "hold" for r in moving)
+    assert not any(r["fired"] for r in recs)
+    # once the head rests at its new place for a window, its windows are read again
+    rest = [rt.process(Frame(32 + i, (32 + i) / 25.0, head_frame(dx=-110, turn=-5))) for i in range(12)]
+    assert rest[-1]["window"]["valid"] and rest[-1]["window"]["drift"] < 0.05 and rest[-1]["reason"] != "head_translating"
