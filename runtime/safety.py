@@ -14,6 +14,9 @@ Policy (from the bundle's ``policy``, docs/BUNDLE.md):
   shares a frame with the one that fired) fire nothing, because the overlapping windows
   sliding over one motion see it as its neighbouring classes too (centre->right, then
   right->centre as the window leaves it);
+- after a command fires, the same command (the same direction and speed) does not fire again
+  until a window has been decided "centre" (the head came to rest): one long or slow motion
+  outlasts the refractory windows, and a second "faster" would be a second speed level;
 - "centre" (a still head) fires nothing;
 - a window over which the face box travelled more than ``max_box_drift`` face sizes (the
   body leaning or leaving the view, not a head motion; core.face.box_drift) is undecided:
@@ -93,6 +96,7 @@ class SafetyGate:
         self._class: str | None = None
         self._streak = 0
         self._since_fire: int | None = None
+        self._last_fired: tuple[str | None, str | None] | None = None  # re-armed by a centre window
 
     def reset(self) -> None:
         """Forget the confirmation streak (after a stall, a recentre or an unsafe window)."""
@@ -113,6 +117,8 @@ class SafetyGate:
         if motion_class is None:
             self.reset()
             return Command(p.on_low_confidence, reason or "unsure", confidence=confidence)
+        if motion_class == "centre":  # the head is at rest (whatever the confidence): the same intent may fire again
+            self._last_fired = None
         if confidence < p.min_confidence:
             self.reset()
             return Command(p.on_low_confidence, "low_confidence", motion_class, confidence=confidence)
@@ -137,6 +143,10 @@ class SafetyGate:
             return Command("none", "already_fired", motion_class, confidence=confidence,
                            streak=self._streak)
         cmd = self.commands[motion_class]
+        key = (cmd["direction"], cmd["speed"])
+        if key == self._last_fired:
+            return Command("none", "same_intent_until_still", motion_class, confidence=confidence, streak=self._streak)
+        self._last_fired = key
         self._since_fire = 0
         return Command("drive", "confirmed", motion_class, cmd["direction"], cmd["speed"],
                        confidence, self._streak)

@@ -111,3 +111,20 @@ def test_refractory_after_a_fire_then_fires_again() -> None:
     g = gate(confirm_windows=1, refractory_windows=5)
     g.step(True, "r", "centre_to_right", 0.9)
     assert g.step(False, "lost").action == "stop"
+
+
+def test_one_long_motion_is_one_command_until_the_head_rests() -> None:
+    """A slow nod outlasts the refractory windows: a second 'faster' (a second speed level) waits for a still window."""
+    g = gate(confirm_windows=1, refractory_windows=2)
+    seq = ["centre_to_down", "centre_to_down", "centre_to_down", "centre_to_down", "up_to_centre",
+           "centre", "centre_to_down"]
+    got = [(c.action, c.reason) for c in (g.step(True, "vertical", cls, 0.9) for cls in seq)]
+    assert [a for a, _ in got] == ["drive", "none", "none", "none", "none", "none", "drive"]
+    assert got[3][1] == "same_intent_until_still" and got[4][1] == "same_intent_until_still"
+    # a still window re-arms it whatever its confidence; another intent is not blocked
+    g = gate(confirm_windows=1, refractory_windows=0, min_confidence=0.5)
+    assert g.step(True, "r", "centre_to_right", 0.9).action == "drive"
+    assert g.step(True, "r", "centre_to_left", 0.9).action == "drive"
+    assert g.step(True, "r", "centre_to_left", 0.9).action == "none"
+    assert g.step(True, "r", "centre", 0.1).action == "hold"
+    assert g.step(True, "r", "centre_to_left", 0.9).action == "drive"

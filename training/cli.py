@@ -1,4 +1,4 @@
-"""``wheelintent train`` (and, when present, ``wheelintent evaluate`` from training/evaluate.py)."""
+"""``wheelintent train`` (and ``wheelintent evaluate`` from training/evaluate.py, ``evaluate-clips`` from training/runtime_clips.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the training subcommands; each further module adds its own with one line here."""
     _register_train(sub)
     _register_optional(sub, "wheelintent.training.evaluate")
+    _register_optional(sub, "wheelintent.training.runtime_clips")
 
 
 def _register_optional(sub: argparse._SubParsersAction, module: str) -> None:

@@ -1,0 +1,259 @@
+"""The edge runtime on labelled long clips: what the chair would have been told (beyond the thesis).
+
+``wheelintent evaluate`` scores the rules window by window. This runs a bundle exactly as on the
+chair (:class:`wheelintent.runtime.loop.Runtime`: the ONNX graphs, the neutral pose learned at
+start, the safety gate of the bundle's policy, the box-drift guard) over every clip of
+clips.csv, and counts the intents it fired:
+
+- per clip: intents fired, and per minute; on a clip tagged ``stationary`` every one is false;
+- with synthetic truth (truth.csv: per-frame yaw and pitch), the clip's true motions
+  (:func:`true_motions`): a fired intent *hits* a motion of its family and direction when it
+  fires between the motion's start and ``late_s`` after its end; recall = motions hit / motions,
+  and a fired intent that hits none is false. Motions that start while the runtime still learns
+  the user's neutral pose (the policy's ``neutral_seconds``, the chair stopped) are not counted:
+  the user is asked to hold still then.
+
+Clips tagged ``stationary`` have no intended motion (the synthetic "leaves" clips turn the head as
+the body leaves the view: those turns are not intents), so all their fired intents are false.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wheelintent.dataset import Dataset
+from wheelintent.runtime.bundle import Bundle
+from wheelintent.runtime.capture import CaptureError, open_video
+from wheelintent.runtime.loop import Runtime, run
+from wheelintent.runtime.recogniser import OnnxRecogniser
+from wheelintent.runtime.safety import Command
+
+#: (family, sign of the angle change) -> what the intent says (direction for rotation, speed for vertical)
+MOTION_INTENT = {("rotation", 1): "right", ("rotation", -1): "left", ("vertical", 1): "slower", ("vertical", -1): "faster"}
+_AXIS = {"rotation": 0, "vertical": 1}
+
+
+class ClipRunError(ValueError):
+    """Clips that cannot be evaluated (no clips.csv rows, an unreadable video): the message names it."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """One true head motion of a clip: its family, what it asks for, when (s), and by how much (degrees)."""
+
+    family: str
+    intent: str
+    t0: float
+    t1: float
+    degrees: float
+
+
+def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_deg: float = 5.0,
+                 smooth: int = 5) -> list[Motion]:
+    """The motions in per-frame (yaw, pitch) truth: runs faster than speed_deg_s, moving at least min_deg.
+
+    The angle is smoothed by a ``smooth``-frame moving average (breathing, sway and talking are
+    slower or smaller); a run is a maximal stretch of frames whose speed exceeds ``speed_deg_s``
+    with one sign; runs moving less than ``min_deg`` in all are dropped.
+    """
+    a = np.asarray(angles, np.float64)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"true_motions: angles must be (n, 2) yaw/pitch, got {a.shape}")
+    if rate <= 0:
+        raise ValueError(f"true_motions: frame rate {rate} must be positive")
+    out: list[Motion] = []
+    if len(a) < 3:
+        return out
+    k = max(1, min(int(smooth), len(a)))
+    kernel = np.ones(k) / k
+    for family, j in _AXIS.items():
+        s = np.convolve(np.pad(a[:, j], (k // 2, k - 1 - k // 2), mode="edge"), kernel, mode="valid")
+        v = np.gradient(s) * rate
+        sign = np.where(v > speed_deg_s, 1, np.where(v < -speed_deg_s, -1, 0))
+        i = 0
+        while i < len(sign):
+            if sign[i] == 0:
+                i += 1
+                continue
+            e = i
+            while e + 1 < len(sign) and sign[e + 1] == sign[i]:
+                e += 1
+            moved = float(s[e] - s[i])
+            if abs(moved) >= min_deg:
+                out.append(Motion(family, MOTION_INTENT[(family, int(sign[i]))], i / rate, e / rate, moved))
+            i = e + 1
+    return sorted(out, key=lambda m: m.t0)
+
+
+class _Fired:
+    """A sink that keeps the time, family and intent of every command that fired."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[float, str | None, str | None]] = []
+
+    def window(self, record: dict[str, Any], command: Command, received: float) -> None:
+        if command.fired:
+            raw = record.get("raw") or {}
+            fam = raw.get("family")
+            self.events.append((float(record["t"]), fam, command.direction if fam == "rotation" else command.speed))
+
+    def stop(self, reason: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: Sequence[Motion], stationary: bool,
+               late_s: float = 0.8, uncounted: Sequence[Motion] = ()) -> dict[str, Any]:
+    """Hits, misses and false intents of one clip's fired (t, family, intent) against its true motions.
+
+    An intent that matches one of the ``uncounted`` motions (begun while the neutral pose was
+    learned) is neither a hit nor false.
+    """
+    def match(ms: Sequence[Motion], t: float, fam: str | None, intent: str | None) -> int | None:
+        return next((i for i, m in enumerate(ms) if m.family == fam and m.intent == intent and m.t0 <= t <= m.t1 + late_s), None)
+
+    hit: set[int] = set()
+    false = skipped = 0
+    for t, fam, intent in fired:
+        got = None if stationary else match(motions, t, fam, intent)
+        if got is not None:
+            hit.add(got)
+        elif not stationary and match(uncounted, t, fam, intent) is not None:
+            skipped += 1
+        else:
+            false += 1
+    n = 0 if stationary else len(motions)
+    return {"fired": len(fired), "false": false, "of_uncounted_motions": skipped, "motions": n, "hit": len(hit) if n else 0}
+
+
+def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8,
+                   progress: bool = False) -> dict[str, Any]:
+    """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip content."""
+    from wheelintent.training.head_recogniser import read_truth_angles
+
+    clips = [(ds, c) for ds in datasets for c in ds.clips if c.indicator == "head"]
+    if not clips:
+        raise ClipRunError("the data holds no head clips (clips.csv)")
+    rows: list[dict[str, Any]] = []
+    truths = {str(ds.root): read_truth_angles(ds.root) for ds in datasets}
+    for ds, clip in clips:
+        try:
+            source = open_video(clip.path)
+        except CaptureError as exc:
+            raise ClipRunError(str(exc)) from None
+        sink = _Fired()
+        rt = Runtime(OnnxRecogniser(bundle), [sink], source_rate=source.frame_rate)
+        try:
+            summary = run(rt, source, watchdog=False)
+        finally:
+            source.close()
+        truth = truths[str(ds.root)]
+        resolved = str(Path(clip.path).resolve())
+        got = [truth.get((resolved, i)) for i in range(summary.frames)]
+        has_truth = bool(got) and all(g is not None for g in got)
+        motions = true_motions(np.array(got, np.float64), source.frame_rate) if has_truth else []
+        calibrating = float(bundle.policy.get("neutral_seconds", 0.0))
+        early = [m for m in motions if m.t0 < calibrating]
+        motions = [m for m in motions if m.t0 >= calibrating]
+        stationary = clip.content == "stationary"
+        s = score_clip(sink.events, motions, stationary, late_s, early)
+        minutes = summary.frames / source.frame_rate / 60.0
+        rows.append({"clip": str(Path(clip.path).name), "subject": clip.subject, "content": clip.content,
+                     "frames": summary.frames, "minutes": minutes, "truth": has_truth, **s,
+                     "motions_while_calibrating": len(early),
+                     "fired_per_min": s["fired"] / minutes if minutes else 0.0,
+                     "intents": [{"t": round(t, 2), "family": f, "intent": i} for t, f, i in sink.events],
+                     "true_motions": [{"family": m.family, "intent": m.intent, "t0": round(m.t0, 2), "t1": round(m.t1, 2),
+                                       "degrees": round(m.degrees, 1)} for m in motions]})
+        if progress:
+            print(f"{rows[-1]['clip']}: fired {s['fired']} (false {s['false']}), motions hit {s['hit']}/{s['motions']}",
+                  file=sys.stderr)
+    totals: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        t = totals.setdefault(r["content"], {"clips": 0, "minutes": 0.0, "fired": 0, "false": 0, "motions": 0, "hit": 0})
+        for key in ("minutes", "fired", "false", "motions", "hit"):
+            t[key] += r[key]
+        t["clips"] += 1
+    for t in totals.values():
+        t["false_per_min"] = t["false"] / t["minutes"] if t["minutes"] else 0.0
+        t["recall"] = t["hit"] / t["motions"] if t["motions"] else None
+    return {"format": "wheelintent.runtime_clips/1", "bundle": str(bundle.root), "late_s": late_s,
+            "policy": bundle.policy, "clips": rows, "totals": totals}
+
+
+def render_markdown(rep: dict[str, Any]) -> str:
+    """The clip report as a Markdown table per content and one per clip."""
+    lines = ["# The runtime on long clips", "", f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`", "",
+             "| content | clips | minutes | fired | false | false/min | true motions | hit | recall |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c, t in sorted(rep["totals"].items()):
+        rec = "" if t["recall"] is None else f"{100 * t['recall']:.1f}%"
+        lines.append(f"| {c} | {t['clips']} | {t['minutes']:.2f} | {t['fired']} | {t['false']} | {t['false_per_min']:.1f} "
+                     f"| {t['motions']} | {t['hit']} | {rec} |")
+    lines += ["", "| clip | content | fired | false | hit / motions |", "| --- | --- | --- | --- | --- |"]
+    for r in rep["clips"]:
+        lines.append(f"| {r['clip']} | {r['content']} | {r['fired']} | {r['false']} | {r['hit']} / {r['motions']} |")
+    return "\n".join(lines) + "\n"
+
+
+def register(sub: Any) -> None:
+    """Add ``wheelintent evaluate-clips``."""
+    p = sub.add_parser(
+        "evaluate-clips",
+        help="run a bundle as on the chair over every long clip of labelled data; count fired and false intents",
+        description="Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate and policy) "
+                    "over every head clip of clips.csv, as on a camera, and report the intents it fired: per clip, "
+                    "per minute, false ones (every intent on a clip tagged stationary; with synthetic truth.csv, "
+                    "an intent that matches no true motion of its family and direction), and the recall of the "
+                    "true motions. Writes OUT/clips_report.json and clips_report.md.")
+    p.add_argument("--bundle", default=None, help="bundle directory (default: the shipped models/head-default)")
+    p.add_argument("--data", action="append", required=True, metavar="DIR", help="dataset with clips.csv (repeat for several)")
+    p.add_argument("--report", required=True, metavar="OUT_DIR", help="directory for clips_report.json and clips_report.md")
+    p.add_argument("--late", type=float, default=0.8, help="seconds after a motion's end an intent still counts for it (default 0.8)")
+    p.add_argument("--quiet", action="store_true", help="no per-clip lines on stderr")
+    p.set_defaults(func=_evaluate_clips)
+
+
+def _evaluate_clips(args: Any) -> int:
+    import json
+
+    from wheelintent.cli import CliError
+    from wheelintent.dataset import DatasetError, load_dataset
+    from wheelintent.runtime.bundle import BundleError, load_bundle
+    from wheelintent.runtime.cli import default_bundle
+
+    root = args.bundle or default_bundle()
+    if root is None:
+        raise CliError("no --bundle given and the shipped models/head-default is not installed")
+    try:
+        bundle = load_bundle(root)
+    except BundleError as exc:
+        raise CliError(str(exc)) from None
+    datasets = []
+    for d in args.data:
+        try:
+            datasets.append(load_dataset(d))
+        except DatasetError as exc:
+            raise CliError(f"{d}: {exc}") from None
+    try:
+        rep = evaluate_clips(bundle, datasets, late_s=args.late, progress=not args.quiet)
+    except ClipRunError as exc:
+        raise CliError(str(exc)) from None
+    out = Path(args.report)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "clips_report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")
+    (out / "clips_report.md").write_text(render_markdown(rep), encoding="utf-8")
+    for c, t in sorted(rep["totals"].items()):
+        rec = "-" if t["recall"] is None else f"{100 * t['recall']:.1f}%"
+        print(f"{c}: {t['clips']} clips, {t['minutes']:.2f} min, fired {t['fired']}, false {t['false']} "
+              f"({t['false_per_min']:.1f}/min), true motions hit {t['hit']}/{t['motions']} ({rec})")
+    print(f"wrote {out}/clips_report.json and clips_report.md")
+    return 0
