@@ -13,6 +13,7 @@ from wheelintent.dataset.format import (
     Problem,
     SequenceRecord,
     load_dataset,
+    load_datasets,
     scan_dataset,
 )
 from wheelintent.dataset.io import ImageReadError, read_image, read_window
@@ -33,6 +34,7 @@ __all__ = [
     "Problem",
     "SequenceRecord",
     "load_dataset",
+    "load_datasets",
     "read_image",
     "read_window",
     "scan_dataset",

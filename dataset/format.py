@@ -350,3 +350,17 @@ def load_dataset(root: str | Path, check_files: bool = True) -> Dataset:
     if problems or ds is None:
         raise DatasetError(problems)
     return ds
+
+
+def load_datasets(roots: Iterable[str | Path], check_files: bool = True) -> list[Dataset]:
+    """Load several datasets; one :class:`DatasetError` lists the bad rows of all of them."""
+    out: list[Dataset] = []
+    problems: list[Problem] = []
+    for root in roots:
+        ds, found = scan_dataset(root, check_files=check_files)
+        problems += found
+        if ds is not None and not found:
+            out.append(ds)
+    if problems:
+        raise DatasetError(problems)
+    return out

@@ -154,3 +154,13 @@ def test_video_window_past_the_end_is_an_error(clean: Path) -> None:
     ds = load_dataset(clean)
     with pytest.raises(ImageReadError, match="frame 12 cannot be read"):
         read_window(ds.sequences[0].frames)
+
+
+def test_load_datasets_reports_the_problems_of_every_root(tmp_path) -> None:
+    from wheelintent.dataset import DatasetError, load_datasets
+
+    with pytest.raises(DatasetError) as err:
+        load_datasets([tmp_path / "a", tmp_path / "b"])
+    text = str(err.value)
+    assert str(tmp_path / "a") in text and str(tmp_path / "b") in text and len(err.value.problems) >= 2
+    assert load_datasets([]) == []

@@ -68,15 +68,13 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     from wheelintent.cli import CliError
-    from wheelintent.dataset import DatasetError, ImageReadError, load_dataset
+    from wheelintent.dataset import DatasetError, ImageReadError, load_datasets
     from wheelintent.training.head_recogniser import HeadRecogniser, HeadTrainingError
 
-    datasets = []
-    for d in args.data:
-        try:
-            datasets.append(load_dataset(d))
-        except DatasetError as exc:
-            raise CliError(f"{d}: {exc}") from exc
+    try:
+        datasets = load_datasets(args.data)
+    except DatasetError as exc:
+        raise CliError(str(exc)) from exc
     try:
         channels = tuple(int(c) for c in args.pose_channels.split(","))
     except ValueError:

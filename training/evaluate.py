@@ -29,7 +29,7 @@ from wheelintent.dataset import (
     FrameRecord,
     ImageReadError,
     SequenceRecord,
-    load_dataset,
+    load_datasets,
     read_image,
     read_window,
 )
@@ -229,12 +229,10 @@ class EvalData:
 
 def load_eval_data(dirs: Sequence[str | Path], indicator: str = "head") -> EvalData:
     """Load the evaluation datasets and sort their labelled rows into tasks."""
-    datasets = []
-    for d in dirs:
-        try:
-            datasets.append(load_dataset(d))
-        except DatasetError as exc:
-            raise EvaluationError(f"{d}: {exc}") from exc
+    try:
+        datasets = load_datasets(dirs)
+    except DatasetError as exc:
+        raise EvaluationError(str(exc)) from exc
     data = EvalData(datasets)
     for task in TASKS:
         poses = TASK_POSES[task]
@@ -565,12 +563,10 @@ def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequ
         print("note: --comparison without --train-data: Jia and Hu's vertical method (nose templates "
               "from a training subject) is left out", file=sys.stderr)
         return out
-    datasets = []
-    for d in train_dirs:
-        try:
-            datasets.append(load_dataset(d))
-        except DatasetError as exc:
-            raise EvaluationError(f"{d}: {exc}") from exc
+    try:
+        datasets = load_datasets(train_dirs)
+    except DatasetError as exc:
+        raise EvaluationError(str(exc)) from exc
     require_held_out(sorted({s for ds in datasets for s in ds.subjects}), eval_subjects)
     poses = [PoseSample(_read_frame(f), f.subject, f.pose) for ds in datasets for f in ds.frames
              if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]]

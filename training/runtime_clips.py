@@ -226,7 +226,7 @@ def _evaluate_clips(args: Any) -> int:
     import json
 
     from wheelintent.cli import CliError
-    from wheelintent.dataset import DatasetError, load_dataset
+    from wheelintent.dataset import DatasetError, load_datasets
     from wheelintent.runtime.bundle import BundleError, load_bundle
     from wheelintent.runtime.cli import default_bundle
 
@@ -237,12 +237,10 @@ def _evaluate_clips(args: Any) -> int:
         bundle = load_bundle(root)
     except BundleError as exc:
         raise CliError(str(exc)) from None
-    datasets = []
-    for d in args.data:
-        try:
-            datasets.append(load_dataset(d))
-        except DatasetError as exc:
-            raise CliError(f"{d}: {exc}") from None
+    try:
+        datasets = load_datasets(args.data)
+    except DatasetError as exc:
+        raise CliError(str(exc)) from None
     try:
         rep = evaluate_clips(bundle, datasets, late_s=args.late, progress=not args.quiet)
     except ClipRunError as exc:
