@@ -8,8 +8,9 @@
 #                CNN generalises with the number of different faces, not of frames per face
 # Evaluation: 4 other subjects at 576x768 (offsets 200-203), never seen in training; their figures
 # go into the bundle's provenance.
-# The rendered sets are reused when they exist (delete $WORK to render them again): about 40 min
-# of rendering on 2 cores, then about 40 min of training (the pose CNN and its 2 fold nets).
+# The rendered sets are reused when they exist (delete $WORK to render them again): about 25 min
+# of rendering on 2 cores, then about 15 min of training (the pose CNN and its 2 fold nets, 2
+# threads), 1 min of evaluation and export, 20 s of evaluate-clips.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WI=.venv/bin/wheelintent
@@ -41,4 +42,6 @@ $WI train --indicator head "${TRAIN[@]}" --pose-channels 16,32,64,64 --pose-hidd
 $WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
 rm -rf "$OUT"
 $WI export --state "$WORK/state" "${TRAIN[@]}" --evaluation "$WORK/report/report.json" --confirm 3 --min-confidence 0.6 --out "$OUT"
-echo "wrote $OUT (evaluation report: $WORK/report/report.md)"
+# the bundle as on the chair over the test set's long clips (fired and false intents, recall)
+$WI evaluate-clips --bundle "$OUT" --data "$WORK/test" --report "$WORK/clips-report" --quiet
+echo "wrote $OUT (evaluation reports: $WORK/report/report.md, $WORK/clips-report/clips_report.md)"
