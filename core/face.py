@@ -149,17 +149,49 @@ def cut_crop(frame_bgr: np.ndarray, box: Box, size: int, illumination: str = "no
 
 
 def largest_skin_region(mask: np.ndarray, params: HeadParams) -> tuple[Box, int] | None:
-    """Erode, dilate, 8-connected labelling, largest component (eq 3-4..3-6); its box and area."""
+    """Erode, dilate, 8-connected labelling, largest component (eq 3-4..3-6); its box and area.
+
+    The component is cut at the shoulders (:func:`head_rows`) when skin-coloured clothes or bare
+    shoulders join it below the head.
+    """
     e, d = kernel_sizes(params, params.seg_width)
     m = cv2.erode(mask, np.ones((e, e), np.uint8))
     m = cv2.dilate(m, np.ones((d, d), np.uint8))
-    n, _, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
     i = int(np.argmax(areas)) + 1
-    s = stats[i]
-    return (int(s[0]), int(s[1]), int(s[2]), int(s[3])), int(s[4])
+    x, y, w, h, area = (int(v) for v in stats[i])
+    comp = labels[y : y + h, x : x + w] == i
+    keep = head_rows(comp.sum(axis=1))
+    if keep < h:
+        cols = np.flatnonzero(comp[:keep].any(axis=0))
+        return (x + int(cols[0]), y, int(cols[-1] - cols[0] + 1), keep), int(comp[:keep].sum())
+    return (x, y, w, h), area
+
+
+def head_rows(widths: np.ndarray, neck: float = 0.8, min_height: float = 0.6) -> int:
+    """Rows of a skin region, from its top, that belong to the head and neck (beyond the thesis).
+
+    ``widths`` are the region's skin pixels per row, top first. The head's width is the widest
+    row until the region narrows below ``neck`` x that width (the neck), at least ``min_height``
+    head widths below the top; the first row after the neck wider than the head starts the
+    shoulders (a skin-coloured shirt, bare shoulders) and is cut off with all below it. A
+    region that never narrows, or never widens again, keeps every row.
+    """
+    w = np.asarray(widths, dtype=np.float64)
+    head = 0.0
+    at_neck = False
+    for r, v in enumerate(w):
+        if not at_neck:
+            if head > 0 and r >= min_height * head and v < neck * head:
+                at_neck = True
+            else:
+                head = max(head, v)
+        elif v > head:
+            return r
+    return len(w)
 
 
 def face_box_from_region(region: Box, scale: float, aspect: float) -> Box:

@@ -145,3 +145,33 @@ def test_box_drift_is_the_centres_travel_in_face_sizes() -> None:
     assert box_drift([(100, 50 + 3 * i, 80, 100) for i in range(11)]) == pytest.approx(0.3)
     with pytest.raises(ValueError, match="positive size"):
         box_drift([(0, 0, 0, 0), (1, 1, 0, 0)])
+
+
+def test_head_rows_cut_the_shoulders_off_not_a_neck() -> None:
+    from wheelintent.core.face import head_rows
+
+    def rows(*widths: int) -> list[int]:  # each width for 8 rows: a 64-row head about 60 wide
+        return [w for w in widths for _ in range(8)]
+
+    head = rows(20, 40, 55, 60, 60, 58, 55, 50)  # the crown to the chin: widest 60
+    neck = rows(40, 38, 38, 40)
+    assert head_rows(np.array(head + neck)) == len(head + neck)  # a head over a neck keeps every row
+    shoulders = [50, 58, 62, 90, 140, 180]
+    assert head_rows(np.array(head + neck + shoulders)) == len(head + neck) + 2  # cut at the first row wider than the head
+    assert head_rows(np.array(rows(10, 30, 50, 80, 120))) == 40  # never narrows: nothing to cut
+    assert head_rows(np.array([])) == 0
+
+
+def test_face_found_over_a_skin_coloured_shirt() -> None:
+    """A red shirt (or bare shoulders) joins the skin region below the head: the face is still found, not at the edge."""
+    img = draw_head()
+    shirt = (60, 60, 130)  # a dull red: inside the Chai & Ngan YCrCb skin range (Cr 163, Cb 116)
+    cv2.rectangle(img, (0, 430), (767, 575), shirt, -1)
+    cv2.rectangle(img, (384 - 45, 380), (384 + 45, 440), (105, 140, 190), -1)  # a bare neck joins head and shirt
+    from wheelintent.core.skin import default_skin_model, skin_mask
+
+    assert skin_mask(np.full((4, 4, 3), shirt, np.uint8), default_skin_model()).all()
+    obs, _ = observe_head(img, HeadParams())
+    assert obs.ok, obs.reason
+    x, y, w, h = obs.box
+    assert 384 - 130 < x < 384 - 60 and w < 200 and y + h < 500  # the head's box, not the shirt's
