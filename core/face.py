@@ -181,17 +181,16 @@ def head_rows(widths: np.ndarray, neck: float = 0.8, min_height: float = 0.6) ->
     region that never narrows, or never widens again, keeps every row.
     """
     w = np.asarray(widths, dtype=np.float64)
-    head = 0.0
-    at_neck = False
-    for r, v in enumerate(w):
-        if not at_neck:
-            if head > 0 and r >= min_height * head and v < neck * head:
-                at_neck = True
-            else:
-                head = max(head, v)
-        elif v > head:
-            return r
-    return len(w)
+    if len(w) < 2:
+        return len(w)
+    rows = np.arange(len(w))
+    above = np.concatenate(([0.0], np.maximum.accumulate(w)[:-1]))  # widest row above each row
+    necks = np.flatnonzero((above > 0) & (rows >= min_height * above) & (w < neck * above))
+    if not necks.size:
+        return len(w)
+    n = int(necks[0])
+    wider = np.flatnonzero(w[n + 1:] > above[n])
+    return n + 1 + int(wider[0]) if wider.size else len(w)
 
 
 def face_box_from_region(region: Box, scale: float, aspect: float) -> Box:

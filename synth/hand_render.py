@@ -17,7 +17,14 @@ import numpy as np
 
 from wheelintent.synth.hand_model import build_hand
 from wheelintent.synth.head_render import Expression, Truth
-from wheelintent.synth.render import composite, rasterize, shade, srgb_encode
+from wheelintent.synth.render import (
+    composite,
+    pixel_box,
+    rasterize,
+    shade,
+    srgb_encode,
+    visible_fraction,
+)
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, non_skin_colour
 from wheelintent.synth.subjects import Subject
 
@@ -127,14 +134,8 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
         hand_px = np.zeros(mask.shape, bool)
         hand_px[mask] = a[:, 7] > 0.5
-        ys, xs = np.nonzero(hand_px)
-        if ys.size:
-            box = (int(xs.min() + x0), int(ys.min() + y0), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1))
-        hx = xy[m.is_hand]
-        full = (hx[:, 0].max() - hx[:, 0].min()) * (hx[:, 1].max() - hx[:, 1].min())
-        inside = (np.clip(hx[:, 0].max(), 0, w) - np.clip(hx[:, 0].min(), 0, w)) * \
-                 (np.clip(hx[:, 1].max(), 0, h) - np.clip(hx[:, 1].min(), 0, h))
-        visible = float(np.clip(inside / max(full, 1e-6), 0, 1))
+        box = pixel_box(hand_px, x0, y0)
+        visible = visible_fraction(xy[m.is_hand], w, h)
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
     return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)

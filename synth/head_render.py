@@ -9,7 +9,15 @@ import cv2
 import numpy as np
 
 from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
-from wheelintent.synth.render import composite, rasterize, shade, shadow_factor, srgb_encode
+from wheelintent.synth.render import (
+    composite,
+    pixel_box,
+    rasterize,
+    shade,
+    shadow_factor,
+    srgb_encode,
+    visible_fraction,
+)
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, clothing
 from wheelintent.synth.subjects import Subject
 
@@ -133,15 +141,8 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         head_px = np.zeros(mask.shape, bool)
         head_px[mask] = ~is_neck
         head_px &= calpha[y0:y1, x0:x1] < 0.5
-        ys, xs = np.nonzero(head_px)
-        if ys.size:
-            box = (int(xs.min() + x0), int(ys.min() + y0), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1))
-        # visible fraction: head pixels in the frame vs the projected head's extent
-        hx = xy[:nh]
-        full = (hx[:, 0].max() - hx[:, 0].min()) * (hx[:, 1].max() - hx[:, 1].min())
-        inside = (np.clip(hx[:, 0].max(), 0, w) - np.clip(hx[:, 0].min(), 0, w)) * \
-                 (np.clip(hx[:, 1].max(), 0, h) - np.clip(hx[:, 1].min(), 0, h))
-        visible = float(np.clip(inside / max(full, 1e-6), 0, 1))
+        box = pixel_box(head_px, x0, y0)
+        visible = visible_fraction(xy[:nh], w, h)  # head pixels in the frame vs the projected head's extent
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
     return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)

@@ -280,3 +280,19 @@ def composite(region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma:
         layer = layer / np.maximum(cov_b, 1e-3)[..., None]
         cov = np.clip(cov_b, 0, 1)
     return region * (1 - cov[..., None]) + layer * cov[..., None], cov
+
+
+def pixel_box(px: np.ndarray, x0: int, y0: int) -> tuple[int, int, int, int] | None:
+    """Frame box (x, y, w, h) of the True pixels of a region mask whose corner is (x0, y0); None if none."""
+    ys, xs = np.nonzero(px)
+    if not ys.size:
+        return None
+    return int(xs.min() + x0), int(ys.min() + y0), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+
+
+def visible_fraction(xy: np.ndarray, w: int, h: int) -> float:
+    """Fraction of the projected points' bounding box (n, 2) that lies inside a w x h frame."""
+    full = (xy[:, 0].max() - xy[:, 0].min()) * (xy[:, 1].max() - xy[:, 1].min())
+    inside = (np.clip(xy[:, 0].max(), 0, w) - np.clip(xy[:, 0].min(), 0, w)) * \
+             (np.clip(xy[:, 1].max(), 0, h) - np.clip(xy[:, 1].min(), 0, h))
+    return float(np.clip(inside / max(full, 1e-6), 0, 1))
