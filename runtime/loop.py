@@ -112,8 +112,6 @@ class Runtime:
             command = Command("stop", "calibrating")
         elif not win.ok:
             command = self.gate.step(False, win.reason)
-        elif win.drift > self.policy.max_box_drift:  # the head travelled across the view: no head motion to read
-            command = self.gate.step(True, "head_translating")
         else:
             try:
                 decision = self.recogniser.decide(win.features, self.neutral.value)
@@ -123,7 +121,7 @@ class Runtime:
             raw = {"motion_class": decision.motion_class, "family": decision.family,
                    "confidence": round(float(decision.confidence), 4), "direction": decision.direction,
                    "speed": decision.speed, "reason": decision.reason}
-            command = self.gate.step(True, decision.reason, decision.motion_class, float(decision.confidence))
+            command = self.gate.step(True, decision.reason, decision.motion_class, float(decision.confidence), win.drift)
         t_dec = time.perf_counter()
         record = self._record(frame, result, win, raw, command, dropped,
                               {"observe_ms": _ms(result.observe_s), "features_ms": _ms(result.features_s),

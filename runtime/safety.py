@@ -104,8 +104,8 @@ class SafetyGate:
         self._streak = 0
 
     def step(self, valid: bool, reason: str, motion_class: str | None = None,
-             confidence: float = 0.0) -> Command:
-        """The command for one window: ``valid`` and ``reason`` from the window, the raw decision after."""
+             confidence: float = 0.0, drift: float = 0.0) -> Command:
+        """The command for one window: ``valid``, ``reason`` and ``drift`` from the window, the raw decision after."""
         p = self.policy
         if self._since_fire is not None:
             self._since_fire += 1
@@ -114,6 +114,9 @@ class SafetyGate:
         if not valid:
             self.reset()
             return Command(p.on_no_observation, reason or "no_observation")
+        if drift > p.max_box_drift:  # the head travelled across the view: no head motion to read
+            self.reset()
+            return Command(p.on_low_confidence, "head_translating", confidence=confidence)
         if motion_class is None:
             self.reset()
             return Command(p.on_low_confidence, reason or "unsure", confidence=confidence)
