@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from wheelintent.core.decision import ANGLE_FAMILIES
+from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.dataset import Dataset
 from wheelintent.runtime.bundle import Bundle
 from wheelintent.runtime.capture import CaptureError, open_video
@@ -34,8 +36,10 @@ from wheelintent.runtime.loop import Runtime, run
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command
 
-#: (family, sign of the angle change) -> what the intent says (direction for rotation, speed for vertical)
-MOTION_INTENT = {("rotation", 1): "right", ("rotation", -1): "left", ("vertical", 1): "slower", ("vertical", -1): "faster"}
+#: (family, sign of the angle change) -> what the intent says (direction for rotation, speed for vertical):
+#: the intent of the away motion to the side a positive / negative change moves to (core.decision, core.intents)
+MOTION_INTENT = {(fam, sign): (DIRECTION if fam == "rotation" else SPEED)[ANGLE_FAMILIES[fam]["away"][ANGLE_FAMILIES[fam]["sides"][k]]]
+                 for fam in ANGLE_FAMILIES for k, sign in ((0, 1), (1, -1))}
 _AXIS = {"rotation": 0, "vertical": 1}
 
 
