@@ -58,11 +58,8 @@ import numpy as np
 
 from wheelintent.core.curves import end_levels, intention_curve, tendency
 from wheelintent.core.features import FEATURE_INDEX, VERTICAL_POSES
-from wheelintent.core.intents import command_for
+from wheelintent.core.intents import VERTICAL_CLASSES, command_for
 
-ROTATION_POSE_CLASSES = ("centre", "left", "right")
-ROTATION_INTENT_GROUPS = ("straight", "right", "left")
-ROTATION_KINDS = ("mean", "gauss", "deadband", "angle")
 VERTICAL_KINDS = ("towards", "mean", "angle")
 #: per family: the angle feature, the side of a positive change, and the away / back classes of each side
 ANGLE_FAMILIES: dict[str, dict[str, Any]] = {
@@ -73,9 +70,8 @@ ANGLE_FAMILIES: dict[str, dict[str, Any]] = {
                  "away": {"up": "centre_to_up", "down": "centre_to_down"},
                  "back": {"up": "down_to_centre", "down": "up_to_centre"}},
 }
-VERTICAL_MOTIONS = ("centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
-_AWAY = {"right": "centre_to_right", "left": "centre_to_left"}
-_BACK = {"right": "left_to_centre", "left": "right_to_centre"}
+#: the four vertical motions scored by rule 3-38 (every vertical class but centre)
+VERTICAL_MOTIONS = tuple(c for c in VERTICAL_CLASSES if c != "centre")
 
 
 @dataclass(frozen=True)
@@ -138,7 +134,8 @@ def classify_rotation_intent(curve: np.ndarray, rule: dict[str, Any], centre_lev
             return "centre", conf
     c = float(rule["centre_level"] if centre_level is None else centre_level)
     start, end = end_levels(v, int(rule.get("n_end", 3)))
-    label = _AWAY[group] if abs(end - c) >= abs(start - c) else _BACK[group]
+    sides = ANGLE_FAMILIES["rotation"]
+    label = sides["away"][group] if abs(end - c) >= abs(start - c) else sides["back"][group]
     return label, conf
 
 

@@ -30,7 +30,7 @@ such as CMU Faces whose images are already the head, and grey).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import cv2
@@ -330,7 +330,3 @@ def observe_head(
                 return HeadObservation(False, "not_a_face", box, None, dist), TrackState(None, state.misses + 1)
     return HeadObservation(True, "ok", box, crop, dist), TrackState(box, 0)
 
-
-def with_threshold(params: HeadParams, threshold: float | None) -> HeadParams:
-    """A copy of params with the learned eigenface distance threshold."""
-    return replace(params, face_threshold=threshold)

@@ -25,10 +25,9 @@ SPEED = {
     "centre_to_up": "slower",
     "down_to_centre": "slower",
 }
-#: rotation intent group -> the two motion classes that give it
-ROTATION_GROUPS = {"straight": ("centre",), "right": ("centre_to_right", "left_to_centre"), "left": ("centre_to_left", "right_to_centre")}
-#: vertical intent group -> the two motion classes that give it
-VERTICAL_GROUPS = {"keep": ("centre",), "faster": ("centre_to_down", "up_to_centre"), "slower": ("centre_to_up", "down_to_centre")}
+#: rotation intent group -> the motion classes that give it (derived from DIRECTION)
+ROTATION_GROUPS: dict[str, tuple[str, ...]] = {
+    g: tuple(c for c in ROTATION_CLASSES if DIRECTION[c] == g) for g in ("straight", "right", "left")}
 
 
 def command_for(family: str | None, motion_class: str | None) -> tuple[str | None, str | None]:

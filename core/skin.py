@@ -22,6 +22,7 @@ Models (``SkinModel.kind``):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -151,9 +152,12 @@ class SkinModel:
         return cls.create(str(state["kind"]), dict(state["params"]))
 
 
+@functools.lru_cache(maxsize=1)
 def default_skin_model() -> SkinModel:
-    """The fixed Chai & Ngan (1999) YCrCb rule: works before any training."""
-    return SkinModel.create("ycrcb_rule", dict(CHAI_NGAN))
+    """The fixed Chai & Ngan (1999) YCrCb rule: works before any training (built once, read-only)."""
+    model = SkinModel.create("ycrcb_rule", dict(CHAI_NGAN))
+    model.lut.setflags(write=False)
+    return model
 
 
 def lut_index(frame_bgr: np.ndarray) -> np.ndarray:

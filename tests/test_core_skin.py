@@ -105,3 +105,11 @@ def test_sample_pixels_and_errors() -> None:
         SkinModel.create("hsv_hist", {"bins": 100})
     with pytest.raises(ValueError, match="uint8"):
         skin_mask(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), default_skin_model())
+
+
+def test_default_skin_model_is_built_once_and_read_only():
+    """core/face.py asks for the default model per frame: it must not rebuild the 262k-entry table."""
+    a, b = default_skin_model(), default_skin_model()
+    assert a is b
+    with pytest.raises(ValueError):
+        a.lut[0, 0, 0] = 1

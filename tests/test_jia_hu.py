@@ -208,7 +208,7 @@ def test_save_and_load_round_trip(tmp_path) -> None:
 
 
 def _render(yaws: list[float], pitch: float = 0.0, subject: int = 0) -> list[np.ndarray]:
-    synth = pytest.importorskip("wheelintent.synth", reason="wheelintent.synth (the renderer) is missing")
+    import wheelintent.synth as synth
     rng = np.random.default_rng(0)
     s = synth.make_subject(subject, 0)
     scene = synth.SceneConfig.random(np.random.default_rng(3))
