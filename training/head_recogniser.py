@@ -63,7 +63,7 @@ from wheelintent.core.pose import PoseNetWeights
 from wheelintent.core.skin import SkinModel, default_skin_model
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
 from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
-from wheelintent.training.methods import PoseSample, WindowSample
+from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
 
 STATE_FORMAT = "wheelintent.head_state/1"
 ROTATION_FEATURES = ("cog", "intercept")
@@ -251,8 +251,7 @@ class HeadRecogniser:
     # ------------------------------------------------------------------ parameters
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters (sklearn style)."""
-        names = self.__init__.__code__.co_varnames[1 : self.__init__.__code__.co_argcount]
-        return {n: getattr(self, n) for n in names}
+        return constructor_params(self)
 
     # ------------------------------------------------------------------ fitting
     def fit(self, data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> HeadRecogniser:

@@ -9,9 +9,10 @@ that item: the evaluator counts it as wrong and never guesses for it.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -21,6 +22,13 @@ TASK_POSES: dict[str, tuple[str, ...]] = {
     "head_vertical": ("centre", "up", "down"),
 }
 TASK_FAMILY = {"head_rotation": "rotation", "head_vertical": "vertical"}
+
+
+def constructor_params(estimator: object) -> dict[str, Any]:
+    """scikit-learn's ``get_params``: every ``__init__`` parameter (keyword-only too) and its value."""
+    sig = inspect.signature(type(estimator).__init__)
+    return {name: getattr(estimator, name) for name, p in sig.parameters.items()
+            if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
 
 
 @dataclass

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.pose import PoseNetWeights, pose_forward
+from wheelintent.training.methods import constructor_params
 
 
 def augment_batch(x, gen, max_shift: float = 0.05, max_scale: float = 0.08, max_rot_deg: float = 5.0,
@@ -89,8 +90,7 @@ class PoseNet:
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters (sklearn style)."""
-        names = self.__init__.__code__.co_varnames[1 : self.__init__.__code__.co_argcount]
-        return {n: getattr(self, n) for n in names}
+        return constructor_params(self)
 
     def _module(self, crop_size: int):  # noqa: ANN202 - torch type, imported lazily
         import torch
