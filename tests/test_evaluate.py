@@ -232,7 +232,7 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
     methods = [FakeCurveMethod("head_rotation", "curve_rot"), FakeFrameMethod("head_rotation", "frame_rot", undecided_every=4),
                FakeCurveMethod("head_vertical", "curve_ver")]
     data = load_eval_data([test_data])
-    rep = evaluate(methods, data, clip_stride=5)
+    rep = evaluate(methods, data)
     res = {(r["method"], r["level"]): r for r in rep["results"]}
     assert set(res) == {(m.name, lv) for m in methods for lv in ("pose", "intent")}
     for r in rep["results"]:
@@ -248,22 +248,14 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
     skip = [r for r in rep["frame_skipping"] if r["method"] == "curve_rot"]
     assert [r["kept_frames"] for r in skip] == [10, 5, 3, 2, 2]
     assert {r["refill"] for r in rep["frame_skipping"] if r["method"] == "frame_rot" and r["n"] > 1} == {"frame_blend"}
-    # clips: the still blob fires nothing, the turning blob fires rotation intents only
-    clips = {(r["content"], r["method"]): r for r in rep["clips"]}
-    assert clips[("stationary", "curve_rot")]["fired"] == 0
-    assert clips[("stationary", "curve_rot+curve_ver")]["fired"] == 0
-    assert clips[("rotation", "curve_rot")]["fired"] >= 2 and clips[("rotation", "curve_rot")]["wrong_family"] == 0
-    assert clips[("rotation", "curve_rot")]["fired_per_min"] == pytest.approx(
-        clips[("rotation", "curve_rot")]["fired"] / (4.0 / 60), rel=0.05)
-    assert clips[("vertical", "curve_rot+curve_ver")]["wrong_family"] == 0
-    assert clips[("vertical", "curve_ver")]["fired"] >= 2
+    # clips are scored only by the runtime's loop on an exported bundle (tests/test_evaluate_bundle.py)
+    assert "clips" not in rep
 
     out = report.write_report(rep, tmp_path / "rep")
     j = json.loads((tmp_path / "rep" / "report.json").read_text())
     assert len(j["results"]) == 6 and "_figures" not in j
     md = out.read_text()
-    for needle in ("Table 5-2", "Table 5-3", "Table 5-4", "Table 5-5", "Frame skipping", "fired per minute",
-                   "n=5 (2 frames)"):
+    for needle in ("Table 5-2", "Table 5-3", "Table 5-4", "Table 5-5", "Frame skipping", "n=5 (2 frames)"):
         assert needle in md
     for fig in ("curves_head_rotation.png", "curves_head_vertical.png", "frame_skipping.png", "accuracy.png"):
         assert (tmp_path / "rep" / fig).stat().st_size > 1000
@@ -304,15 +296,14 @@ def test_frame_skip_kept_frames_and_refill() -> None:
     assert len(out) == 10 and out[0].dtype == np.uint8 and out[0][0, 0, 0] == 30 and out[-1][0, 0, 0] == 70
 
 
-def test_fired_events_and_wrong_family() -> None:
-    seq = ["centre", "right", "right", None, "right", "left", "left", "centre", "up"]
-    ev = clip_eval.fired_events(seq)
-    assert ev == ["right", "right", "left", "up"]
-    assert clip_eval.wrong_family(ev, "rotation") == 1
-    assert clip_eval.wrong_family(ev, "vertical") == 3
-    assert clip_eval.wrong_family(ev, "stationary") == 4
-    assert clip_eval.wrong_family(ev, "mixed") == 0
-    assert clip_eval.combine(["centre", "left", None, None], ["up", "down", "centre", "up"]) == ["up", "left", None, "up"]
+def test_wrong_family_of_fired_intents() -> None:
+    from wheelintent.training.runtime_clips import wrong_family
+
+    fams = ["rotation", "rotation", "rotation", "vertical"]
+    assert wrong_family(fams, "rotation") == 1
+    assert wrong_family(fams, "vertical") == 3
+    assert wrong_family(fams, "stationary") == 4
+    assert wrong_family(fams, "mixed") == 0
 
 
 def test_clip_windows_resample_other_rates(tmp_path: Path) -> None:

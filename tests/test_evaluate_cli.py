@@ -38,14 +38,14 @@ def test_evaluate_writes_the_report(trained: dict[str, Path], capsys: pytest.Cap
         assert sum(v["n"] for v in r["per_class"].values()) == r["n"]
         assert r["confusion"]["columns"][-1] == "none"
     assert sorted({r["n"] for r in rep["frame_skipping"]}) == [1, 3]
-    assert {r["content"] for r in rep["clips"]} == {"stationary", "rotation"}
-    d = rep["default_rules"]  # the bundle's default decision pair runs on the clips too
-    assert f"{d['rotation']}+{d['vertical']}" in {r["method"] for r in rep["clips"]}
+    assert "clips" not in rep  # clips are scored by the runtime's loop on an exported bundle only
+    assert rep["default_rules"]["rotation"] and rep["default_rules"]["vertical"]
     assert rep["training_subjects"] == ["a1", "a2", "a3"]
     assert rep["training_counts"]["head_rotation"]["pose"] == {"centre": 12, "left": 12, "right": 12}
     md = (out / "report.md").read_text()
     assert "Table 5-2" in md and "Table 5-5" in md
-    assert "cog_mean" in capsys.readouterr().out
+    out_err = capsys.readouterr()
+    assert "cog_mean" in out_err.out and "clip(s) of clips.csv are not scored" in out_err.err
 
 
 def test_evaluate_refuses_training_subjects(trained: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
@@ -61,4 +61,5 @@ def test_evaluate_refuses_training_subjects(trained: dict[str, Path], capsys: py
 
 def test_evaluate_names_a_bad_bundle(tmp_path: Path, trained: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["evaluate", "--bundle", str(tmp_path), "--data", str(trained["test"]), "--report", str(tmp_path / "r")])
-    assert rc != 0 and "state.json" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert rc != 0 and "state.json" in err and "bundle.json" in err

@@ -3,9 +3,10 @@
 ``wheelintent evaluate --bundle STATE_DIR --data DIR --report OUT_DIR`` loads the trained methods,
 checks that no evaluation subject was a training subject, scores every method on every task the
 data has labels for (single frames of frames.csv = level ``pose``; 10-frame windows of
-sequences.csv = level ``intent``), runs the frame-skipping experiment of section 5.4 and, with
-clips.csv, counts the intents fired per minute on long clips; then writes report.json,
-report.md and the figures (training/report.py).
+sequences.csv = level ``intent``) and runs the frame-skipping experiment of section 5.4; then
+writes report.json, report.md and the figures (training/report.py). An exported bundle (a
+directory with bundle.json) is scored instead as the runtime runs it (training/bundle_eval.py),
+long clips included (training/runtime_clips.py, the one clip evaluator).
 
 A method that cannot decide returns None: it is counted as wrong, in a ``none`` column of the
 confusion matrix, never guessed for.
@@ -16,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -35,28 +36,18 @@ from wheelintent.dataset import (
 )
 from wheelintent.dataset.format import LABELS
 from wheelintent.training.methods import TASK_FAMILY, TASK_POSES, Method
+from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the evaluators' one scoring home
+    MOTION_INTENT,
+    NONE,
+    TASK_INTENTS,
+    EvaluationError,
+    require_classes,
+    require_held_out,
+    score,
+)
 
-NONE = "none"
 TASKS = tuple(TASK_POSES)
 FAMILY_TASK = {family: task for task, family in TASK_FAMILY.items()}
-
-#: Motion class -> the intent it expresses (THESIS_NOTES "Intents"; tables 5-3 and 5-5 count
-#: these three intents per family): a back motion counts as the opposite direction.
-MOTION_INTENT: dict[str, str] = {
-    "centre": "centre",
-    "centre_to_right": "right", "left_to_centre": "right",
-    "centre_to_left": "left", "right_to_centre": "left",
-    "centre_to_up": "up", "down_to_centre": "up",
-    "centre_to_down": "down", "up_to_centre": "down",
-}
-TASK_INTENTS: dict[str, tuple[str, ...]] = {
-    "head_rotation": ("centre", "right", "left"),
-    "head_vertical": ("centre", "up", "down"),
-}
-
-
-class EvaluationError(ValueError):
-    """Evaluation input that would give a meaningless or dishonest number."""
 
 
 @runtime_checkable
@@ -143,67 +134,6 @@ class HeadCurveAdapter:
         if self.method.pose_rule not in self.curve_source.pose_methods():
             return [None] * len(features)
         return [self.method.pose_from_features(f) for f in features]
-
-
-# ---------------------------------------------------------------------------------------------
-# scoring
-
-
-def score(method: str, task: str, level: str, truth: Sequence[str], pred: Sequence[str | None],
-          labels: Sequence[str]) -> dict[str, Any]:
-    """Accuracy, per-class counts and confusion (rows true, columns predicted + none)."""
-    if len(truth) != len(pred):
-        raise EvaluationError(f"{method}: {len(pred)} predictions for {len(truth)} items")
-    labels = list(labels)
-    cols = [*labels, NONE]
-    matrix = np.zeros((len(labels), len(cols)), dtype=int)
-    for t, p in zip(truth, pred, strict=True):
-        if t not in labels:
-            raise EvaluationError(f"{method}: true label {t!r} is not one of {labels}")
-        col = cols.index(p) if p in labels else len(labels)
-        if p is not None and p not in labels:
-            raise EvaluationError(f"{method}: predicted {p!r}, not one of {labels} (or None)")
-        matrix[labels.index(t), col] += 1
-    present = [i for i, _ in enumerate(labels) if matrix[i].sum() > 0]
-    correct = int(sum(matrix[i, i] for i in range(len(labels))))
-    n = int(matrix.sum())
-    out: dict[str, Any] = {
-        "method": method, "task": task, "level": level, "n": n,
-        "accuracy": correct / n if n else None,
-        "undecided": int(matrix[:, -1].sum()),
-        "per_class": {labels[i]: {"n": int(matrix[i].sum()), "correct": int(matrix[i, i])} for i in present},
-        "confusion": {"rows": [labels[i] for i in present], "columns": cols,
-                      "matrix": [matrix[i].tolist() for i in present]},
-    }
-    if level == "intent":
-        intents = TASK_INTENTS[task]
-        ti = [MOTION_INTENT[t] for t in truth]
-        pi = [MOTION_INTENT.get(p) if p is not None else None for p in pred]
-        sub = score(method, task, "intent3", ti, pi, intents)
-        out["intent_accuracy"] = sub["accuracy"]
-        out["per_intent"] = sub["per_class"]
-        out["intent_confusion"] = sub["confusion"]
-    return out
-
-
-def require_classes(labels: Iterable[str], what: str) -> None:
-    """Refuse a labelled set with fewer than two classes: its accuracy would mean nothing."""
-    found = sorted(set(labels))
-    if len(found) < 2:
-        raise EvaluationError(
-            f"{what}: only one class ({', '.join(found) or 'none'}) in the evaluation data; "
-            "an accuracy over a single class is meaningless: add data of the other classes")
-
-
-def require_held_out(train_subjects: Iterable[str] | None, eval_subjects: Iterable[str]) -> None:
-    """Refuse evaluation subjects that were also training subjects (results are per held-out subject)."""
-    if train_subjects is None:
-        return
-    both = sorted(set(train_subjects) & set(eval_subjects))
-    if both:
-        raise EvaluationError(
-            f"subject(s) {', '.join(both)} are in the evaluation data and also in the training data "
-            "recorded in the bundle: results must be on held-out subjects only")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -355,17 +285,8 @@ class CurveCache:
         return self.store[key]
 
 
-def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (1, 2, 3, 4, 5),
-             seed: int = 0, nominal_rate: float = 25.0, clip_stride: int = 5,
-             curves_per_class: int = 5, progress: bool = False,
-             extra_pairs: Sequence[tuple[str, str]] = ()) -> dict[str, Any]:
-    """Score every method on every labelled task of ``data``; return the report dictionary.
-
-    ``extra_pairs`` adds (rotation, vertical) systems to the clip evaluation, e.g. the
-    bundle's default rules, beside the best pair and the learned pair.
-    """
-    from wheelintent.training import clip_eval, frame_skip
-
+def _check_methods(methods: Sequence[Method]) -> None:
+    """Refuse objects that are not Methods, unknown tasks and duplicate report names."""
     for m in methods:
         if not isinstance(m, Method):
             raise EvaluationError(f"{m!r} does not implement training.methods.Method")
@@ -375,14 +296,62 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise EvaluationError(f"two methods share the name(s) {', '.join(dup)}: report names must be unique")
+
+
+def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: CurveCache,
+                progress: bool) -> dict[str, Any]:
+    """Single-frame pose of one method (level ``pose``), through its shared frame features when it has them."""
+    if isinstance(m, FeatureMethod):
+        feats = cache.get_pose(m, task, frames, progress)
+        pred = _check_predictions(m, m.predict_pose_features(feats), len(feats), "predict_pose_features")
+    else:
+        pred = predict_poses(m, frames, progress=progress)
+    return score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task])
+
+
+def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: dict[str, Any],
+               curves: list[np.ndarray | None] | None, skips: Sequence[int], seed: int,
+               progress: bool) -> list[dict[str, Any]]:
+    """The frame-skipping experiment (5.4) of one method: thin and refill the curve, else blend frames."""
+    from wheelintent.training import frame_skip
+
+    truth = [s.label for s in windows]
+    labels = LABELS[TASK_FAMILY[task]]
+    rows = []
+    for n in skips:
+        if n == 1:
+            acc, iacc, mode = entry["accuracy"], entry["intent_accuracy"], "none"
+        elif curves is not None:
+            sp = m.predict_curves(frame_skip.skip_curves(curves, n, seed=seed))  # type: ignore[attr-defined]
+            s = score(m.name, task, "intent", truth, sp, labels)
+            acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "curve"
+        else:
+            rng = np.random.default_rng(seed)
+            sp = predict_windows(m, windows, progress=progress,
+                                 transform=lambda w, n=n, rng=rng: frame_skip.skip_frames(w, n, rng))
+            s = score(m.name, task, "intent", truth, sp, labels)
+            acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "frame_blend"
+        rows.append({"method": m.name, "task": task, "n": n, "kept_frames": frame_skip.kept_count(n),
+                     "accuracy": acc, "intent_accuracy": iacc, "refill": mode})
+    return rows
+
+
+def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (1, 2, 3, 4, 5),
+             seed: int = 0, curves_per_class: int = 5, progress: bool = False) -> dict[str, Any]:
+    """Score every method on every labelled task of ``data``; return the report dictionary.
+
+    Long clips (clips.csv) are not scored here: a clip is scored as the chair would run it, by
+    the runtime's own loop on an exported bundle (training/runtime_clips.py, ``wheelintent
+    evaluate --bundle BUNDLE_DIR``).
+    """
+    _check_methods(methods)
     results: list[dict[str, Any]] = []
     skip_rows: list[dict[str, Any]] = []
     figures: dict[str, Any] = {}
     cache = CurveCache()
     tasks_seen = []
     for task in TASKS:
-        frames = data.frames[task]
-        windows = data.windows[task]
+        frames, windows = data.frames[task], data.windows[task]
         task_methods = [m for m in methods if m.task == task]
         if not (frames or windows) or not task_methods:
             continue
@@ -391,19 +360,13 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
             require_classes((f.pose for f in frames), f"{task} single frames (frames.csv)")
         if windows:
             require_classes((s.label for s in windows), f"{task} windows (sequences.csv)")
+        truth = [s.label for s in windows]
         for m in task_methods:
             levels = getattr(m, "levels", ("pose", "intent"))
             if frames and "pose" in levels:
-                if isinstance(m, FeatureMethod):
-                    feats = cache.get_pose(m, task, frames, progress)
-                    pred = _check_predictions(m, m.predict_pose_features(feats), len(feats), "predict_pose_features")
-                else:
-                    pred = predict_poses(m, frames, progress=progress)
-                results.append(score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task]))
+                results.append(_score_pose(m, task, frames, cache, progress))
             if not windows or "intent" not in levels:
                 continue
-            truth = [s.label for s in windows]
-            labels = LABELS[TASK_FAMILY[task]]
             curves = None
             if isinstance(m, CurveMethod):
                 curves = cache.get(m, task, windows, progress)
@@ -412,36 +375,12 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
                                           "curves": _pick_curves(curves, truth, curves_per_class)})
             else:
                 pred = predict_windows(m, windows, progress=progress)
-            entry = score(m.name, task, "intent", truth, pred, labels)
+            entry = score(m.name, task, "intent", truth, pred, LABELS[TASK_FAMILY[task]])
             results.append(entry)
-            for n in skips:
-                if n == 1:
-                    acc, mode = entry["accuracy"], "none"
-                    iacc = entry["intent_accuracy"]
-                elif curves is not None:
-                    thinned = frame_skip.skip_curves(curves, n, seed=seed)
-                    sp = m.predict_curves(thinned)
-                    s = score(m.name, task, "intent", truth, sp, labels)
-                    acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "curve"
-                else:
-                    rng = np.random.default_rng(seed)
-                    sp = predict_windows(m, windows, progress=progress,
-                                         transform=lambda w, n=n, rng=rng: frame_skip.skip_frames(w, n, rng))
-                    s = score(m.name, task, "intent", truth, sp, labels)
-                    acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "frame_blend"
-                skip_rows.append({"method": m.name, "task": task, "n": n,
-                                  "kept_frames": frame_skip.kept_count(n), "accuracy": acc,
-                                  "intent_accuracy": iacc, "refill": mode})
-    clips = data.clips
-    clip_rows: list[dict[str, Any]] = []
-    if clips:
-        pairs = clip_eval.default_pairs(methods, results)
-        pairs += [p for p in extra_pairs if p not in pairs]
-        clip_rows = clip_eval.evaluate_clips(methods, clips, nominal_rate=nominal_rate, stride=clip_stride,
-                                             results=results, pairs=pairs, progress=progress)
-    if not results and not clip_rows:
+            skip_rows += _skip_rows(m, task, windows, entry, curves, skips, seed, progress)
+    if not results:
         raise EvaluationError(
-            "nothing to evaluate: the data has no labelled head frames or windows and no head clips "
+            "nothing to evaluate: the data has no labelled head frames or windows "
             f"for the methods given ({', '.join(sorted({m.task for m in methods}))})")
     return {
         "format": "wheelintent.report/1",
@@ -450,7 +389,6 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
         "tasks": tasks_seen,
         "results": results,
         "frame_skipping": skip_rows,
-        "clips": clip_rows,
         "seed": seed,
         "_figures": figures,
     }
@@ -587,80 +525,127 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``wheelintent evaluate``."""
     p = sub.add_parser(
         "evaluate",
-        help="score trained head methods on held-out subjects and write a report",
+        help="score an exported bundle as the runtime runs it (or trained methods of a state directory)",
         description=(
-            "Evaluate every trained method of a state/bundle directory on labelled data of subjects "
-            "never seen in training: single-frame pose (frames.csv) and 10-frame intent "
-            "(sequences.csv) accuracy with per-class counts and confusions in the layout of the "
-            "thesis's tables 5-2..5-5, the frame-skipping experiment of section 5.4, and, with "
-            "clips.csv, intents fired per minute on long clips. Writes OUT_DIR/report.json, "
-            "report.md and PNG figures. Refuses subjects that are also training subjects and "
-            "data with a single class."),
+            "With an exported bundle (a directory with bundle.json, e.g. models/head-default): score it "
+            "exactly as `wheelintent run` runs it (the runtime's loader, ONNX graphs, neutral pose, "
+            "safety gate and policy) on labelled data: intent accuracy per family of the windows of "
+            "sequences.csv (3 intents; undecided counts as wrong), the pose and yaw/pitch of the images "
+            "of frames.csv, and, on the clips of clips.csv, the share of frames with a face, intents per "
+            "minute, wrong-family intents and the recall of true motions (truth.csv). With a state "
+            "directory of `wheelintent train`: every trained method on single frames and windows, in "
+            "the layout of the thesis's tables 5-2..5-5, with the frame-skipping experiment of 5.4. "
+            "Writes OUT_DIR/report.json and report.md. Refuses subjects that are also training "
+            "subjects (when the bundle or state records them)."),
     )
-    p.add_argument("--bundle", required=True, metavar="STATE_OR_BUNDLE_DIR",
-                   help="directory written by `wheelintent train` (state.json + arrays)")
+    p.add_argument("--bundle", required=True, metavar="BUNDLE_OR_STATE_DIR",
+                   help="an exported bundle (bundle.json + ONNX graphs) or a state directory of `wheelintent train`")
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="evaluation dataset (repeat for several); docs/DATASET.md")
     p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write the report")
-    p.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
-    p.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
+    b = p.add_argument_group("exported bundles")
+    b.add_argument("--neutral", choices=["subject", "bundle"], default="subject",
+                   help="the neutral pose windows are judged against: 'subject' (default) learns it from the "
+                        "subject's centre frames as the runtime learns it at start; 'bundle' uses the training centre")
+    b.add_argument("--pose-threshold", type=float, default=8.0, metavar="DEG",
+                   help="single frames: degrees from the subject's neutral within which a pose is centre (default 8)")
+    b.add_argument("--late", type=float, default=0.8, metavar="S",
+                   help="clips: seconds after a true motion's end an intent still counts for it (default 0.8)")
+    b.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    s = p.add_argument_group("state directories")
+    s.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
+    s.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
                    metavar="N", help="frame-skipping steps to run, 1..5 (default: all)")
-    p.add_argument("--train-data", action="append", metavar="DIR",
-                   help="training data for the methods the bundle does not hold: the learned curve "
-                        "classifier (when the bundle has no learned_*.json) and, with --comparison, "
+    s.add_argument("--train-data", action="append", metavar="DIR",
+                   help="training data for the methods the state does not hold: the learned curve "
+                        "classifier (when the state has no learned_*.json) and, with --comparison, "
                         "Jia and Hu; its subjects count as training subjects in the held-out check")
-    p.add_argument("--comparison", action="store_true",
+    s.add_argument("--comparison", action="store_true",
                    help="also evaluate Jia and Hu's method (3.5), original and modified (slow: Haar "
                         "cascades on every frame); the vertical one needs --train-data")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random refill of section 5.4")
-    p.add_argument("--clip-stride", type=int, default=5, metavar="FRAMES",
-                   help="frames between successive windows slid over a clip (default 5)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the random refill of section 5.4")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from wheelintent.cli import CliError
-    from wheelintent.training import report as report_mod
 
+    root = Path(args.bundle)
     try:
-        data = load_eval_data(args.data)
-        methods, meta = load_methods(args.bundle, None)
-        train_subj = training_subjects(meta)
-        if train_subj is None:
-            print(f"warning: {args.bundle} records no training subjects: cannot check that the "
-                  "evaluation subjects are held out", file=sys.stderr)
-        require_held_out(train_subj, data.subjects)
-        if args.train_data:
-            from wheelintent.training import curve_classifier
-
-            have = {m.name for m in methods}
-            extra = [m for m in curve_classifier.fit_learned_methods(methods, args.train_data,
-                                                                     eval_subjects=data.subjects)
-                     if m.name not in have]
-            methods = methods + extra
-        if args.comparison:
-            methods = methods + fit_comparison_methods(args.train_data or [], data.subjects)
-        if args.methods:
-            known = {m.name for m in methods}
-            unknown = [n for n in args.methods if n not in known]
-            if unknown:
-                raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; available: "
-                                      f"{', '.join(sorted(known))}")
-            methods = [m for m in methods if m.name in args.methods]
-        rate = float(meta.get("frame_rate") or meta.get("nominal_rate") or 25.0)
-        default = (meta.get("rules") or {}).get("default") or {}
-        extra = [(default["rotation"], default["vertical"])] if default.get("rotation") and default.get("vertical") else []
-        rep = evaluate(methods, data, skips=sorted(set(args.skip)), seed=args.seed,
-                       nominal_rate=rate, clip_stride=args.clip_stride, progress=not args.quiet,
-                       extra_pairs=extra)
-        rep["default_rules"] = default or None
-        rep["training_counts"] = training_counts(meta)
-        rep["bundle"] = str(args.bundle)
-        rep["training_subjects"] = train_subj
-        out = report_mod.write_report(rep, args.report)
+        if not root.is_dir():
+            raise EvaluationError(f"{root}: not a directory")
+        if (root / "bundle.json").is_file() and not (root / "state.json").is_file():
+            return _cmd_evaluate_bundle(args)
+        if not (root / "state.json").is_file():
+            raise EvaluationError(f"{root}: holds no bundle.json (an exported bundle, e.g. models/head-default) "
+                                  "and no state.json (a state directory of `wheelintent train`)")
+        return _cmd_evaluate_state(args)
     except (EvaluationError, DatasetError) as exc:
         raise CliError(str(exc)) from exc
+
+
+def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
+    from wheelintent.training import bundle_eval
+
+    given = [flag for flag, v in (("--methods", args.methods), ("--train-data", args.train_data),
+                                  ("--comparison", args.comparison)) if v]
+    if given:
+        raise EvaluationError(f"{', '.join(given)}: only for a state directory; {args.bundle} is an exported bundle")
+    bundle, recogniser = bundle_eval.open_bundle(args.bundle, threads=args.threads)
+    datasets = load_datasets(args.data)
+    train_subj = training_subjects(bundle.meta) or training_subjects(bundle.meta.get("provenance") or {})
+    if train_subj is None:
+        print(f"warning: {args.bundle} records no training subjects: cannot check that the "
+              "evaluation subjects are held out", file=sys.stderr)
+    require_held_out(train_subj, sorted({s for d in datasets for s in d.subjects}))
+    rep = bundle_eval.evaluate_bundle(bundle, recogniser, datasets, neutral=args.neutral,
+                                      pose_threshold=args.pose_threshold, late_s=args.late,
+                                      progress=not args.quiet)
+    rep["training_subjects"] = train_subj
+    out = bundle_eval.write_report(rep, args.report)
+    print("\n".join(bundle_eval.summary_lines(rep)))
+    print(f"report written to {out}")
+    return 0
+
+
+def _cmd_evaluate_state(args: argparse.Namespace) -> int:
+    from wheelintent.training import report as report_mod
+
+    data = load_eval_data(args.data)
+    methods, meta = load_methods(args.bundle, None)
+    train_subj = training_subjects(meta)
+    if train_subj is None:
+        print(f"warning: {args.bundle} records no training subjects: cannot check that the "
+              "evaluation subjects are held out", file=sys.stderr)
+    require_held_out(train_subj, data.subjects)
+    if args.train_data:
+        from wheelintent.training import curve_classifier
+
+        have = {m.name for m in methods}
+        extra = [m for m in curve_classifier.fit_learned_methods(methods, args.train_data,
+                                                                 eval_subjects=data.subjects)
+                 if m.name not in have]
+        methods = methods + extra
+    if args.comparison:
+        methods = methods + fit_comparison_methods(args.train_data or [], data.subjects)
+    if args.methods:
+        known = {m.name for m in methods}
+        unknown = [n for n in args.methods if n not in known]
+        if unknown:
+            raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; available: "
+                                  f"{', '.join(sorted(known))}")
+        methods = [m for m in methods if m.name in args.methods]
+    if data.clips:
+        print(f"note: {len(data.clips)} clip(s) of clips.csv are not scored for a state directory: clips are "
+              "scored by the runtime's own loop on the exported bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
+              file=sys.stderr)
+    rep = evaluate(methods, data, skips=sorted(set(args.skip)), seed=args.seed, progress=not args.quiet)
+    rep["default_rules"] = (meta.get("rules") or {}).get("default") or None
+    rep["training_counts"] = training_counts(meta)
+    rep["bundle"] = str(args.bundle)
+    rep["training_subjects"] = train_subj
+    out = report_mod.write_report(rep, args.report)
     print(report_mod.summary_text(rep))
     print(f"report written to {out}")
     return 0

@@ -116,31 +116,6 @@ def skip_table(rep: dict[str, Any]) -> list[str]:
     return lines
 
 
-def clip_table(rep: dict[str, Any]) -> list[str]:
-    rows = rep.get("clips") or []
-    if not rows:
-        return []
-    lines = ["| Clip | Subject | Content | Method | Duration (s) | Fired | Fired / min | Wrong family | Undecided windows |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for r in rows:
-        lines.append(f"| {r['clip']} | {r['subject']} | {r['content']} | {r['method']} | {r['duration_s']:.1f} | "
-                     f"{r['fired']} | {r['fired_per_min']:.2f} | {r['wrong_family']} | {r['undecided_windows']} |")
-    return lines
-
-
-def clip_summary(rep: dict[str, Any]) -> list[dict[str, Any]]:
-    """Per method and clip content: total fired per minute and wrong-family count."""
-    acc: dict[tuple[str, str], dict[str, float]] = {}
-    for r in rep.get("clips") or []:
-        a = acc.setdefault((r["method"], r["content"]), {"clips": 0, "fired": 0, "minutes": 0.0, "wrong_family": 0})
-        a["clips"] += 1
-        a["fired"] += r["fired"]
-        a["minutes"] += r["duration_s"] / 60.0
-        a["wrong_family"] += r["wrong_family"]
-    return [{"method": m, "content": c, **v, "fired_per_min": v["fired"] / v["minutes"] if v["minutes"] else None}
-            for (m, c), v in acc.items()]
-
-
 def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
     """The whole report.md."""
     out = ["# Evaluation report", "",
@@ -168,18 +143,6 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
                 "intents) / motion-class accuracy (five classes). `refill`: `curve` = the intention curve "
                 "is thinned and refilled as in the thesis; `frame_blend` = the method exposes no curve, "
                 "so refilled frames are blends of the kept frames.", "", *skip_table(rep), ""]
-    if rep.get("clips"):
-        out += ["## Long clips: intents fired per minute", "",
-                "A run of windows with the same intent fires once. Wrong family: any firing on a "
-                "stationary clip, a vertical intent on a rotation clip, a rotation intent on a vertical "
-                "clip. `A+B` is the decision order of 3.1 (rotation method A first, vertical method B "
-                "only if A reports no rotation).", "",
-                "| Method | Content | Clips | Minutes | Fired | Fired / min | Wrong family |",
-                "| --- | --- | --- | --- | --- | --- | --- |"]
-        for s in clip_summary(rep):
-            out.append(f"| {s['method']} | {s['content']} | {s['clips']} | {s['minutes']:.2f} | {s['fired']} | "
-                       f"{s['fired_per_min']:.2f} | {s['wrong_family']} |")
-        out += ["", "<details><summary>per clip</summary>", "", *clip_table(rep), "", "</details>", ""]
     if figures:
         out += ["## Figures", ""]
         captions = {
@@ -302,7 +265,6 @@ def write_report(rep: dict[str, Any], out_dir: str | Path) -> Path:
         figures.append("accuracy.png")
     clean = {k: v for k, v in rep.items() if not k.startswith("_")}
     clean["figures"] = figures
-    clean["clip_summary"] = clip_summary(rep)
     (out / "report.json").write_text(json.dumps(clean, indent=1) + "\n", encoding="utf-8")
     md = out / "report.md"
     md.write_text(render_markdown(clean, figures), encoding="utf-8")
@@ -325,6 +287,4 @@ def summary_text(rep: dict[str, Any]) -> str:
         for m, t in keys:
             vals = [_pct(r["intent_accuracy"]) for r in sorted(skip, key=lambda r: r["n"]) if r["method"] == m and r["task"] == t]
             lines.append(f"  {m:<22} {t:<14} " + " ".join(f"{v:>7}" for v in vals))
-    for s in clip_summary(rep):
-        lines.append(f"clips {s['content']:<10} {s['method']:<34} fired/min {s['fired_per_min']:.2f}  wrong family {s['wrong_family']}")
     return "\n".join(lines)

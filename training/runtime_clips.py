@@ -1,11 +1,14 @@
-"""The edge runtime on labelled long clips: what the chair would have been told (beyond the thesis).
+"""The one clip evaluator: the edge runtime on labelled long clips, what the chair would have been told.
 
-``wheelintent evaluate`` scores the rules window by window. This runs a bundle exactly as on the
-chair (:class:`wheelintent.runtime.loop.Runtime`: the ONNX graphs, the neutral pose learned at
-start, the safety gate of the bundle's policy, the box-drift guard) over every clip of
-clips.csv, and counts the intents it fired:
+It runs a bundle exactly as on the chair (:func:`wheelintent.runtime.loop.run` over
+:func:`wheelintent.runtime.capture.open_video`: the ONNX graphs, the neutral pose learned at
+start, the window resampling, the safety gate of the bundle's policy, the box-drift guard) over
+every clip of clips.csv, and counts:
 
-- per clip: intents fired, and per minute; on a clip tagged ``stationary`` every one is false;
+- per clip: the share of frames with a face observed (and, where truth.csv gives the visible
+  fraction, among the frames with the face fully in view);
+- intents fired, and per minute; intents of the wrong family for the clip's tag
+  (:func:`wrong_family`); on a clip tagged ``stationary`` every one is false;
 - with synthetic truth (truth.csv: per-frame yaw and pitch), the clip's true motions
   (:func:`true_motions`): a fired intent *hits* a motion of its family and direction when it
   fires between the motion's start and ``late_s`` after its end; recall = motions hit / motions,
@@ -36,9 +39,10 @@ from wheelintent.runtime.loop import Runtime, run
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command
 
-#: (family, sign of the angle change) -> what the intent says (direction for rotation, speed for vertical):
-#: the intent of the away motion to the side a positive / negative change moves to (core.decision, core.intents)
-MOTION_INTENT = {(fam, sign): (DIRECTION if fam == "rotation" else SPEED)[ANGLE_FAMILIES[fam]["away"][ANGLE_FAMILIES[fam]["sides"][k]]]
+#: (family, sign of the angle change) -> the command word it asks for (direction for rotation, speed for
+#: vertical): that of the away motion to the side a positive / negative change moves to (core.decision,
+#: core.intents); the fired commands are compared with it
+SIGN_COMMAND = {(fam, sign): (DIRECTION if fam == "rotation" else SPEED)[ANGLE_FAMILIES[fam]["away"][ANGLE_FAMILIES[fam]["sides"][k]]]
                  for fam in ANGLE_FAMILIES for k, sign in ((0, 1), (1, -1))}
 _AXIS = {"rotation": 0, "vertical": 1}
 
@@ -90,28 +94,74 @@ def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_
                 e += 1
             moved = float(s[e] - s[i])
             if abs(moved) >= min_deg:
-                out.append(Motion(family, MOTION_INTENT[(family, int(sign[i]))], i / rate, e / rate, moved))
+                out.append(Motion(family, SIGN_COMMAND[(family, int(sign[i]))], i / rate, e / rate, moved))
             i = e + 1
     return sorted(out, key=lambda m: m.t0)
 
 
-class _Fired:
-    """A sink that keeps the time, family and intent of every command that fired."""
+#: the clip tag -> the family whose intents are wrong on it (None: every intent is wrong; mixed: none is)
+WRONG_FAMILY = {"rotation": "vertical", "vertical": "rotation"}
+#: a frame whose truth.csv ``visible`` fraction reaches this has the face fully in view
+FULLY_IN_VIEW = 0.999
+
+
+def wrong_family(families: Sequence[str | None], content: str) -> int:
+    """Fired intents the clip's tag does not allow: all on a stationary clip, the other family's on a one-family clip."""
+    if content == "stationary":
+        return len(families)
+    if content in WRONG_FAMILY:
+        return sum(1 for f in families if f != content)
+    return 0
+
+
+class _Recorder:
+    """A sink that keeps, per frame, whether a face was observed, and every command that fired."""
 
     def __init__(self) -> None:
+        self.observed: list[bool] = []
         self.events: list[tuple[float, str | None, str | None]] = []
+        self.classes: list[str | None] = []
 
     def window(self, record: dict[str, Any], command: Command, received: float) -> None:
+        self.observed.append(bool((record.get("observation") or {}).get("ok")))
         if command.fired:
             raw = record.get("raw") or {}
             fam = raw.get("family")
             self.events.append((float(record["t"]), fam, command.direction if fam == "rotation" else command.speed))
+            self.classes.append(command.motion_class)
 
     def stop(self, reason: str) -> None:
         pass
 
     def close(self) -> None:
         pass
+
+
+def read_truth_visible(root: str | Path) -> dict[tuple[str, int | None], float]:
+    """(resolved path, video frame index or None) -> the visible fraction of the face, from truth.csv's ``visible``."""
+    import csv
+
+    path = Path(root) / "truth.csv"
+    out: dict[tuple[str, int | None], float] = {}
+    if not path.is_file():
+        return out
+    with path.open(newline="", encoding="utf-8") as fh:
+        rd = csv.DictReader(fh)
+        if "ref" not in (rd.fieldnames or []) or "visible" not in (rd.fieldnames or []):
+            return out
+        for line, row in enumerate(rd, start=2):
+            ref, vis = row["ref"], row["visible"]
+            if not ref or vis in ("", None):
+                continue
+            idx: int | None = None
+            if "#" in ref:
+                ref, _, n = ref.rpartition("#")
+                idx = int(n)
+            try:
+                out[(str((Path(root) / ref).resolve()), idx)] = float(vis)
+            except ValueError:
+                raise ClipRunError(f"{path}:{line}: visible {vis!r} is not a number") from None
+    return out
 
 
 def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: Sequence[Motion], stationary: bool,
@@ -138,6 +188,34 @@ def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: S
     return {"fired": len(fired), "false": false, "of_uncounted_motions": skipped, "motions": n, "hit": len(hit) if n else 0}
 
 
+def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
+    """One clip through the runtime loop as ``wheelintent run --source CLIP`` runs it: (records, rate, frames)."""
+    try:
+        source = open_video(path)
+    except CaptureError as exc:
+        raise ClipRunError(str(exc)) from None
+    rec = _Recorder()
+    rt = Runtime(OnnxRecogniser(bundle), [rec], source_rate=source.frame_rate)
+    try:
+        summary = run(rt, source, watchdog=False)
+    finally:
+        source.close()
+    return rec, source.frame_rate, summary.frames
+
+
+def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
+    """Share of frames with a face observed, and among the frames with the face fully in view (if known)."""
+    n = len(rec.observed)
+    out: dict[str, Any] = {"observed_frames": sum(rec.observed),
+                           "observed_share": sum(rec.observed) / n if n else None,
+                           "in_view_frames": None, "observed_in_view": None, "observed_in_view_share": None}
+    if n and all(v is not None for v in visible):
+        inview = [o for o, v in zip(rec.observed, visible, strict=True) if v >= FULLY_IN_VIEW]  # type: ignore[operator]
+        out.update(in_view_frames=len(inview), observed_in_view=sum(inview),
+                   observed_in_view_share=sum(inview) / len(inview) if inview else None)
+    return out
+
+
 def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8,
                    progress: bool = False) -> dict[str, Any]:
     """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip content."""
@@ -148,63 +226,86 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
         raise ClipRunError("the data holds no head clips (clips.csv)")
     rows: list[dict[str, Any]] = []
     truths = {str(ds.root): read_truth_angles(ds.root) for ds in datasets}
+    visibles = {str(ds.root): read_truth_visible(ds.root) for ds in datasets}
+    calibrating = float(bundle.policy.get("neutral_seconds", 0.0))
     for ds, clip in clips:
-        try:
-            source = open_video(clip.path)
-        except CaptureError as exc:
-            raise ClipRunError(str(exc)) from None
-        sink = _Fired()
-        rt = Runtime(OnnxRecogniser(bundle), [sink], source_rate=source.frame_rate)
-        try:
-            summary = run(rt, source, watchdog=False)
-        finally:
-            source.close()
-        truth = truths[str(ds.root)]
+        rec, rate, frames = run_clip(bundle, clip.path)
         resolved = str(Path(clip.path).resolve())
-        got = [truth.get((resolved, i)) for i in range(summary.frames)]
+        got = [truths[str(ds.root)].get((resolved, i)) for i in range(frames)]
         has_truth = bool(got) and all(g is not None for g in got)
-        motions = true_motions(np.array(got, np.float64), source.frame_rate) if has_truth else []
-        calibrating = float(bundle.policy.get("neutral_seconds", 0.0))
+        motions = true_motions(np.array(got, np.float64), rate) if has_truth else []
         early = [m for m in motions if m.t0 < calibrating]
         motions = [m for m in motions if m.t0 >= calibrating]
         stationary = clip.content == "stationary"
-        s = score_clip(sink.events, motions, stationary, late_s, early)
-        minutes = summary.frames / source.frame_rate / 60.0
-        rows.append({"clip": str(Path(clip.path).name), "subject": clip.subject, "content": clip.content,
-                     "frames": summary.frames, "minutes": minutes, "truth": has_truth, **s,
+        s = score_clip(rec.events, motions, stationary, late_s, early)
+        minutes = frames / rate / 60.0
+        rows.append({"clip": str(Path(clip.path).name), "dataset": ds.name, "line": clip.line, "subject": clip.subject,
+                     "content": clip.content, "frames": frames, "frame_rate": rate, "minutes": minutes,
+                     **_observed(rec, [visibles[str(ds.root)].get((resolved, i)) for i in range(frames)]),
+                     "truth": has_truth, **s,
+                     "wrong_family": wrong_family([f for _, f, _ in rec.events], clip.content),
                      "motions_while_calibrating": len(early),
                      "fired_per_min": s["fired"] / minutes if minutes else 0.0,
-                     "intents": [{"t": round(t, 2), "family": f, "intent": i} for t, f, i in sink.events],
+                     "intents": [{"t": round(t, 2), "family": f, "intent": i, "motion_class": c}
+                                 for (t, f, i), c in zip(rec.events, rec.classes, strict=True)],
                      "true_motions": [{"family": m.family, "intent": m.intent, "t0": round(m.t0, 2), "t1": round(m.t1, 2),
                                        "degrees": round(m.degrees, 1)} for m in motions]})
         if progress:
-            print(f"{rows[-1]['clip']}: fired {s['fired']} (false {s['false']}), motions hit {s['hit']}/{s['motions']}",
-                  file=sys.stderr)
+            r = rows[-1]
+            obs = "-" if r["observed_share"] is None else f"{100 * r['observed_share']:.0f}%"
+            print(f"{r['clip']}: face in {obs} of frames, fired {s['fired']} (false {s['false']}, wrong family "
+                  f"{r['wrong_family']}), motions hit {s['hit']}/{s['motions']}", file=sys.stderr)
+    return {"format": "wheelintent.runtime_clips/2", "bundle": str(bundle.root), "late_s": late_s,
+            "policy": bundle.policy, "clips": rows, "totals": clip_totals(rows)}
+
+
+def clip_totals(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per clip content: clips, minutes, frames observed, fired / false / wrong-family intents, recall."""
     totals: dict[str, dict[str, Any]] = {}
+    keys = ("minutes", "frames", "observed_frames", "fired", "false", "wrong_family", "motions", "hit")
     for r in rows:
-        t = totals.setdefault(r["content"], {"clips": 0, "minutes": 0.0, "fired": 0, "false": 0, "motions": 0, "hit": 0})
-        for key in ("minutes", "fired", "false", "motions", "hit"):
+        t = totals.setdefault(r["content"], {"clips": 0, **dict.fromkeys(keys, 0), "in_view_frames": 0,
+                                             "observed_in_view": 0})
+        for key in keys:
             t[key] += r[key]
+        for key in ("in_view_frames", "observed_in_view"):
+            t[key] += r[key] or 0
         t["clips"] += 1
     for t in totals.values():
+        t["observed_share"] = t["observed_frames"] / t["frames"] if t["frames"] else None
+        t["observed_in_view_share"] = t["observed_in_view"] / t["in_view_frames"] if t["in_view_frames"] else None
+        t["fired_per_min"] = t["fired"] / t["minutes"] if t["minutes"] else 0.0
         t["false_per_min"] = t["false"] / t["minutes"] if t["minutes"] else 0.0
         t["recall"] = t["hit"] / t["motions"] if t["motions"] else None
-    return {"format": "wheelintent.runtime_clips/1", "bundle": str(bundle.root), "late_s": late_s,
-            "policy": bundle.policy, "clips": rows, "totals": totals}
+    return totals
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f}%"
+
+
+def clip_markdown(rep: dict[str, Any]) -> list[str]:
+    """The clip tables (per content, per clip) as Markdown lines."""
+    lines = ["| content | clips | minutes | face observed | face observed, fully in view | fired | fired/min "
+             "| wrong family | false | false/min | true motions | hit | recall |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c, t in sorted(rep["totals"].items()):
+        lines.append(f"| {c} | {t['clips']} | {t['minutes']:.2f} | {_pct(t['observed_share'])} "
+                     f"| {_pct(t['observed_in_view_share'])} | {t['fired']} | {t['fired_per_min']:.1f} "
+                     f"| {t['wrong_family']} | {t['false']} | {t['false_per_min']:.1f} | {t['motions']} | {t['hit']} "
+                     f"| {_pct(t['recall'])} |")
+    lines += ["", "| clip | content | face observed | fired | wrong family | false | hit / motions |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rep["clips"]:
+        lines.append(f"| {r['clip']} | {r['content']} | {_pct(r['observed_share'])} | {r['fired']} | {r['wrong_family']} "
+                     f"| {r['false']} | {r['hit']} / {r['motions']} |")
+    return lines
 
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """The clip report as a Markdown table per content and one per clip."""
     lines = ["# The runtime on long clips", "", f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`", "",
-             "| content | clips | minutes | fired | false | false/min | true motions | hit | recall |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for c, t in sorted(rep["totals"].items()):
-        rec = "" if t["recall"] is None else f"{100 * t['recall']:.1f}%"
-        lines.append(f"| {c} | {t['clips']} | {t['minutes']:.2f} | {t['fired']} | {t['false']} | {t['false_per_min']:.1f} "
-                     f"| {t['motions']} | {t['hit']} | {rec} |")
-    lines += ["", "| clip | content | fired | false | hit / motions |", "| --- | --- | --- | --- | --- |"]
-    for r in rep["clips"]:
-        lines.append(f"| {r['clip']} | {r['content']} | {r['fired']} | {r['false']} | {r['hit']} / {r['motions']} |")
+             *clip_markdown(rep)]
     return "\n".join(lines) + "\n"
 
 
