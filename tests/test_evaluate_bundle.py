@@ -1,4 +1,4 @@
-"""wheelintent evaluate --bundle BUNDLE_DIR: an exported bundle scored exactly as `wheelintent run` runs it."""
+"""wheelintent evaluate --bundle BUNDLE_DIR: a bundle scored exactly as `wheelintent run` runs it."""
 
 from __future__ import annotations
 
@@ -18,37 +18,71 @@ from wheelintent.training import bundle_eval
 from wheelintent.training.scoring import MOTION_INTENT, EvaluationError
 
 BUNDLE = default_bundle()
-pytestmark = pytest.mark.skipif(BUNDLE is None, reason="the shipped models/head-default is not installed")
+pytestmark = pytest.mark.skipif(
+    BUNDLE is None, reason="the shipped models/head-default is not installed"
+)
 
 
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One rendered subject: a pose frame each, a window per motion class, one 4 s rotation clip."""
-    return generate_dataset(tmp_path_factory.mktemp("bundle-eval") / "d", "head", subjects=1, seed=31,
-                            subject_offset=930, frames_per_pose=2, sequences_per_class=1, clips=2,
-                            clip_seconds=4.0, size=(288, 384), progress=False)
+    return generate_dataset(
+        tmp_path_factory.mktemp("bundle-eval") / "d",
+        "head",
+        subjects=1,
+        seed=31,
+        subject_offset=930,
+        frames_per_pose=2,
+        sequences_per_class=1,
+        clips=2,
+        clip_seconds=4.0,
+        size=(288, 384),
+        progress=False,
+    )
 
 
 @pytest.fixture(scope="module")
 def report(synth: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("rep")
-    assert main(["evaluate", "--bundle", str(BUNDLE), "--data", str(synth), "--report", str(out),
-                 "--neutral", "bundle", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(BUNDLE),
+                "--data",
+                str(synth),
+                "--report",
+                str(out),
+                "--neutral",
+                "bundle",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (out / "report.md").read_text().startswith("# A bundle scored as the runtime runs it")
     return json.loads((out / "report.json").read_text())
 
 
 def _run(source: Path, tmp: Path, *extra: str) -> list[dict]:
     out = tmp / f"{source.stem}.jsonl"
-    assert main(["run", "--bundle", str(BUNDLE), "--source", str(source), "--out", str(out), *extra]) == 0
+    assert (
+        main(["run", "--bundle", str(BUNDLE), "--source", str(source), "--out", str(out), *extra])
+        == 0
+    )
     return [json.loads(line) for line in out.read_text().splitlines() if line.startswith("{")]
 
 
-def test_windows_give_the_decisions_of_wheelintent_run(synth: Path, report: dict, tmp_path: Path) -> None:
+def test_windows_give_the_decisions_of_wheelintent_run(
+    synth: Path, report: dict, tmp_path: Path
+) -> None:
     rows = report["window_rows"]
     assert len(rows) == 10 and {r["family"] for r in rows} == {"rotation", "vertical"}
     for r in rows:
-        records = _run(synth / "frames" / r["sequence_id"], tmp_path, "--fps", "25", "--neutral-seconds", "0")
+        records = _run(
+            synth / "frames" / r["sequence_id"], tmp_path, "--fps", "25", "--neutral-seconds", "0"
+        )
         assert len(records) == 10
         last = records[-1]
         assert (last["raw"] or {}).get("motion_class") == r["decided"], r["sequence_id"]
@@ -58,17 +92,25 @@ def test_windows_give_the_decisions_of_wheelintent_run(synth: Path, report: dict
     for fam, e in report["windows"].items():
         fr = [r for r in rows if r["family"] == fam]
         assert e["n"] == len(fr)
-        right = sum(1 for r in fr if r["gated"] in LABELS[fam] and MOTION_INTENT[r["gated"]] == MOTION_INTENT[r["label"]])
+        right = sum(
+            1
+            for r in fr
+            if r["gated"] in LABELS[fam] and MOTION_INTENT[r["gated"]] == MOTION_INTENT[r["label"]]
+        )
         assert e["intent_accuracy"] == pytest.approx(right / len(fr))
 
 
-def test_clip_gives_the_intents_and_observations_of_wheelintent_run(synth: Path, report: dict, tmp_path: Path) -> None:
+def test_clip_gives_the_intents_and_observations_of_wheelintent_run(
+    synth: Path, report: dict, tmp_path: Path
+) -> None:
     clips = report["clips"]["clips"]
     assert len(clips) == 2
     for c in clips:
         records = _run(synth / "clips" / c["clip"], tmp_path)
         fired = [(r["t"], r["command"]["motion_class"]) for r in records if r["fired"]]
-        assert [(i["t"], i["motion_class"]) for i in c["intents"]] == [(round(t, 2), m) for t, m in fired]
+        assert [(i["t"], i["motion_class"]) for i in c["intents"]] == [
+            (round(t, 2), m) for t, m in fired
+        ]
         assert c["frames"] == len(records)
         assert c["observed_frames"] == sum(1 for r in records if r["observation"]["ok"])
         assert c["in_view_frames"] is not None and c["in_view_frames"] <= c["frames"]
@@ -90,7 +132,9 @@ def test_pose_class_relative_to_the_neutral() -> None:
     assert bundle_eval.pose_class(20.0, 3.0, (0.0, 0.0), 8.0) == "right"
     assert bundle_eval.pose_class(-20.0, 3.0, (0.0, 0.0), 8.0) == "left"
     assert bundle_eval.pose_class(1.0, 15.0, (0.0, 0.0), 8.0) == "up"
-    assert bundle_eval.pose_class(12.0, 0.0, (10.0, 0.0), 8.0) == "centre"  # near this subject's own neutral
+    assert (
+        bundle_eval.pose_class(12.0, 0.0, (10.0, 0.0), 8.0) == "centre"
+    )  # near this subject's own neutral
     assert bundle_eval.pose_class(float("nan"), 0.0, (0.0, 0.0), 8.0) is None
 
 
@@ -100,7 +144,7 @@ def test_subject_neutral_is_learned_from_centre_frames(synth: Path, tmp_path: Pa
 
     ds = load_datasets([synth])
     got = bundle_eval.subject_neutrals(rec, ds, ds[0].subjects, bundle.frame_rate)
-    (subj, v), = got.items()
+    ((subj, v),) = got.items()
     feats = []
     for f in ds[0].frames:
         if f.pose == "centre":
@@ -110,7 +154,9 @@ def test_subject_neutral_is_learned_from_centre_frames(synth: Path, tmp_path: Pa
                 feats.append(r.features)
     if feats:
         assert "centre frames (frames.csv)" in v["source"]
-        assert np.allclose(v["neutral"].value, np.nanmedian(np.stack(feats), axis=0), equal_nan=True)
+        assert np.allclose(
+            v["neutral"].value, np.nanmedian(np.stack(feats), axis=0), equal_nan=True
+        )
     else:
         assert "centre windows" in v["source"] or v["neutral"] is None
 
@@ -138,14 +184,31 @@ def test_undecided_counts_as_wrong(tmp_path: Path) -> None:
     rep = bundle_eval.evaluate_bundle(bundle, rec, load_datasets([data]))
     e = rep["windows"]["rotation"]
     assert e["n"] == 2 and e["undecided"] == 2
-    assert e["intent_accuracy"] == 0.0 and e["accuracy"] == 0.0  # never "centre" for a window it could not see
+    assert (
+        e["intent_accuracy"] == 0.0 and e["accuracy"] == 0.0
+    )  # never "centre" for a window it could not see
     assert all(r["gated"] is None and r["action"] == "stop" for r in rep["window_rows"])
 
 
-def test_a_folder_without_bundle_json_is_refused(tmp_path: Path, synth: Path, capsys: pytest.CaptureFixture) -> None:
+def test_a_folder_without_bundle_json_is_refused(
+    tmp_path: Path, synth: Path, capsys: pytest.CaptureFixture
+) -> None:
     empty = tmp_path / "not-a-bundle"
     empty.mkdir()
-    assert main(["evaluate", "--bundle", str(empty), "--data", str(synth), "--report", str(tmp_path / "r")]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(empty),
+                "--data",
+                str(synth),
+                "--report",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert "bundle.json" in err and "not-a-bundle" in err
     with pytest.raises(EvaluationError, match="bundle.json"):
@@ -153,15 +216,43 @@ def test_a_folder_without_bundle_json_is_refused(tmp_path: Path, synth: Path, ca
     broken = tmp_path / "broken"
     shutil.copytree(BUNDLE, broken)
     (broken / "pose_net.onnx").unlink()
-    assert main(["evaluate", "--bundle", str(broken), "--data", str(synth), "--report", str(tmp_path / "r2")]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(broken),
+                "--data",
+                str(synth),
+                "--report",
+                str(tmp_path / "r2"),
+            ]
+        )
+        == 1
+    )
     assert "bundle refused" in capsys.readouterr().err
 
 
-def test_a_dataset_with_a_missing_file_is_named(tmp_path: Path, synth: Path, capsys: pytest.CaptureFixture) -> None:
+def test_a_dataset_with_a_missing_file_is_named(
+    tmp_path: Path, synth: Path, capsys: pytest.CaptureFixture
+) -> None:
     data = tmp_path / "d"
     _black_windows(data, n=1)
     (data / "img" / "w0_3.png").unlink()
-    assert main(["evaluate", "--bundle", str(BUNDLE), "--data", str(data), "--report", str(tmp_path / "r")]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(BUNDLE),
+                "--data",
+                str(data),
+                "--report",
+                str(tmp_path / "r"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert "sequences.csv" in err and "w0_3.png" in err and "does not exist" in err
     # a VIDEO#N window past the end of its video: named with its line
@@ -172,6 +263,19 @@ def test_a_dataset_with_a_missing_file_is_named(tmp_path: Path, synth: Path, cap
     shutil.copy(clip, vid / "c" / "clip.mp4")
     w.add_sequence("late", "p1", "head", "rotation", "centre", ("c/clip.mp4", 5000))
     w.close()
-    assert main(["evaluate", "--bundle", str(BUNDLE), "--data", str(vid), "--report", str(tmp_path / "r2")]) == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(BUNDLE),
+                "--data",
+                str(vid),
+                "--report",
+                str(tmp_path / "r2"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert "sequences.csv line 2" in err and "clip.mp4" in err

@@ -1,4 +1,4 @@
-"""Score an exported bundle exactly as the runtime runs it: labelled windows, single-frame poses, long clips.
+"""Score an exported bundle exactly as the runtime runs it: windows, single frames, long clips.
 
 ``wheelintent evaluate --bundle BUNDLE_DIR --data DIR --report OUT`` (docs/EVALUATION.md). The
 bundle is loaded by the runtime's own loader (``runtime.bundle.load_bundle``: every check and
@@ -31,7 +31,6 @@ and, for clips, ``runtime.loop.run`` over ``runtime.capture.open_video``.
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -57,6 +56,7 @@ from wheelintent.runtime.loop import Runtime
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
+from wheelintent.training.progress import progress_bar
 from wheelintent.training.scoring import EvaluationError, score
 
 #: gate actions that take a window's decision (the others refuse it: hold or stop)
@@ -67,10 +67,13 @@ _TASK = {"rotation": "head_rotation", "vertical": "head_vertical"}
 
 
 def open_bundle(root: str | Path, threads: int = 1) -> tuple[Bundle, OnnxRecogniser]:
-    """The bundle through the runtime's own loader and recogniser; a clear error if it is refused."""
+    """The bundle through the runtime's own loader and recogniser; a clear error if refused."""
     root = Path(root)
     if not (root / "bundle.json").is_file():
-        raise EvaluationError(f"{root}: holds no bundle.json: not an exported bundle (`wheelintent export` writes one)")
+        raise EvaluationError(
+            f"{root}: holds no bundle.json: not an exported bundle "
+            "(`wheelintent export` writes one)"
+        )
     try:
         bundle = load_bundle(root, threads=threads)
         return bundle, OnnxRecogniser(bundle)
@@ -93,9 +96,14 @@ class _Last:
         pass
 
 
-def run_frames(recogniser: OnnxRecogniser, policy: Policy, images: Sequence[np.ndarray], rate: float,
-               neutral: NeutralPose | None) -> dict[str, Any]:
-    """Frames through a fresh Runtime (fresh tracking, no neutral learning) at ``rate``; the last frame's record.
+def run_frames(
+    recogniser: OnnxRecogniser,
+    policy: Policy,
+    images: Sequence[np.ndarray],
+    rate: float,
+    neutral: NeutralPose | None,
+) -> dict[str, Any]:
+    """Frames through a fresh Runtime (fresh tracking, no neutral learning); the last record.
 
     ``neutral``: the user's learned neutral pose (None = the bundle's training centre), what
     ``wheelintent run --neutral-seconds 0 --source FOLDER --fps RATE`` does without one.
@@ -104,7 +112,8 @@ def run_frames(recogniser: OnnxRecogniser, policy: Policy, images: Sequence[np.n
     sink = _Last()
     rt = Runtime(recogniser, [sink], policy=replace(policy, neutral_seconds=0.0), source_rate=rate)
     if neutral is not None:
-        rt.neutral = neutral  # the runtime has no public way to hand it a learned neutral (report: hook wanted)
+        # the runtime has no public way to hand it a learned neutral (hook wanted)
+        rt.neutral = neutral
     for i, image in enumerate(images):
         rt.process(Frame(i, i / rate, image, "" if image is not None else "unreadable"))
     assert sink.record is not None
@@ -115,7 +124,9 @@ def run_frames(recogniser: OnnxRecogniser, policy: Policy, images: Sequence[np.n
 # the user's neutral pose
 
 
-def _features(recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool) -> list[np.ndarray]:
+def _features(
+    recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool
+) -> list[np.ndarray]:
     """The features of the frames where the face was found (tracking reset per image, or once)."""
     recogniser.reset()
     out = []
@@ -129,7 +140,7 @@ def _features(recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_ea
 
 
 def learned_neutral(features: Sequence[np.ndarray], rate: float) -> NeutralPose | None:
-    """The runtime's NeutralPose learned from exactly these frames' features (None if there are none)."""
+    """The runtime's NeutralPose learned from exactly these features (None if there are none)."""
     if not features:
         return None
     n = NeutralPose((len(features) - 0.5) / rate, rate)
@@ -138,22 +149,37 @@ def learned_neutral(features: Sequence[np.ndarray], rate: float) -> NeutralPose 
     return n if n.value is not None else None
 
 
-def subject_neutrals(recogniser: OnnxRecogniser, datasets: Sequence[Dataset], subjects: Sequence[str],
-                     rate: float) -> dict[str, dict[str, Any]]:
-    """Per subject: the NeutralPose from its centre frames (frames.csv), else its centre windows, and its source."""
+def subject_neutrals(
+    recogniser: OnnxRecogniser, datasets: Sequence[Dataset], subjects: Sequence[str], rate: float
+) -> dict[str, dict[str, Any]]:
+    """Per subject: the NeutralPose from its centre frames, else its centre windows; its source."""
     out: dict[str, dict[str, Any]] = {}
     for subj in subjects:
-        frames = [f for ds in datasets for f in ds.frames if f.subject == subj and f.indicator == "head" and f.pose == "centre"]
+        frames = [
+            f
+            for ds in datasets
+            for f in ds.frames
+            if f.subject == subj and f.indicator == "head" and f.pose == "centre"
+        ]
         feats = _features(recogniser, [_read_frame(f) for f in frames], reset_each=True)
         source = f"{len(feats)} of {len(frames)} centre frames (frames.csv)"
         if not feats:
-            wins = [s for ds in datasets for s in ds.sequences if s.subject == subj and s.indicator == "head" and s.label == "centre"]
+            wins = [
+                s
+                for ds in datasets
+                for s in ds.sequences
+                if s.subject == subj and s.indicator == "head" and s.label == "centre"
+            ]
             for w in wins:
                 feats += _features(recogniser, _read_seq(w), reset_each=False)
             source = f"{len(feats)} frames of {len(wins)} centre windows (sequences.csv)"
         neutral = learned_neutral(feats, rate)
-        out[subj] = {"neutral": neutral, "source": source if neutral is not None else
-                     "the bundle's training centre (no centre frame of the subject with a face observed)"}
+        out[subj] = {
+            "neutral": neutral,
+            "source": source
+            if neutral is not None
+            else "the bundle's training centre (no centre frame of the subject with a face)",
+        }
     return out
 
 
@@ -185,14 +211,16 @@ def _video_rate(path: Path, fallback: float | None) -> float:
 
 
 def context_frames(rate: float, nominal: float, size: int, tolerance: float = 0.05) -> int:
-    """Source frames before a window the runtime needs to resample it at ``nominal`` (0 at the same rate)."""
+    """Frames before a window the runtime needs to resample it at ``nominal`` (0: same rate)."""
     if abs(rate - nominal) <= tolerance * nominal:
         return 0
     return max(0, math.ceil((size - 1) / nominal * rate) - (size - 1) + 1)
 
 
-def window_images(rec: SequenceRecord, ds: Dataset, bundle: Bundle) -> tuple[list[np.ndarray], float]:
-    """The images to feed for one window (a VIDEO#N window: with the context the runtime needs) and their rate."""
+def window_images(
+    rec: SequenceRecord, ds: Dataset, bundle: Bundle
+) -> tuple[list[np.ndarray], float]:
+    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their rate."""
     first = rec.frames[0]
     if first.index is None:
         return _read_seq(rec), float(ds.frame_rate or bundle.frame_rate)
@@ -212,22 +240,39 @@ def window_answer(record: dict[str, Any]) -> tuple[str | None, str | None]:
     return decided, decided if record["command"]["action"] in ACCEPTED else None
 
 
-def score_windows(bundle: Bundle, recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, SequenceRecord]],
-                  neutrals: dict[str, dict[str, Any]], progress: bool = False) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Per family: 3-intent and 5-class accuracy of the gated decision (and of the raw one); per-window rows."""
+def score_windows(
+    bundle: Bundle,
+    recogniser: OnnxRecogniser,
+    pairs: Sequence[tuple[Dataset, SequenceRecord]],
+    neutrals: dict[str, dict[str, Any]],
+    progress: bool = False,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window rows."""
     policy = Policy.from_dict(bundle.policy)
     rows: list[dict[str, Any]] = []
-    bar = _bar(len(pairs), "windows", progress)
+    bar = progress_bar(len(pairs), "windows", progress)
     for ds, rec in pairs:
         images, rate = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
         record = run_frames(recogniser, policy, images, rate, neutral)
         decided, gated = window_answer(record)
         raw = record.get("raw") or {}
-        rows.append({"sequence_id": rec.sequence_id, "dataset": ds.name, "subject": rec.subject, "family": rec.family,
-                     "label": rec.label, "decided": decided, "gated": gated, "action": record["command"]["action"],
-                     "reason": record["reason"], "window": record["window"]["reason"] or "ok",
-                     "confidence": raw.get("confidence"), "frame_rate": rate})
+        rows.append(
+            {
+                "sequence_id": rec.sequence_id,
+                "dataset": ds.name,
+                "subject": rec.subject,
+                "family": rec.family,
+                "label": rec.label,
+                "decided": decided,
+                "gated": gated,
+                "action": record["command"]["action"],
+                "reason": record["reason"],
+                "window": record["window"]["reason"] or "ok",
+                "confidence": raw.get("confidence"),
+                "frame_rate": rate,
+            }
+        )
         bar.update(1)
     bar.close()
     out: dict[str, Any] = {}
@@ -240,12 +285,26 @@ def score_windows(bundle: Bundle, recogniser: OnnxRecogniser, pairs: Sequence[tu
         def in_family(p: str | None) -> str | None:
             return p if p in LABELS[fam] else None  # noqa: B023 - used at once
 
-        entry = score("bundle", _TASK[fam], "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam])
-        raw_entry = score("bundle", _TASK[fam], "intent", truth, [in_family(r["decided"]) for r in fr], LABELS[fam])
-        entry["other_family"] = sum(1 for r in fr if r["gated"] is not None and r["gated"] not in LABELS[fam])
+        entry = score(
+            "bundle", _TASK[fam], "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
+        )
+        raw_entry = score(
+            "bundle",
+            _TASK[fam],
+            "intent",
+            truth,
+            [in_family(r["decided"]) for r in fr],
+            LABELS[fam],
+        )
+        entry["other_family"] = sum(
+            1 for r in fr if r["gated"] is not None and r["gated"] not in LABELS[fam]
+        )
         entry["undecided"] -= entry["other_family"]
-        entry["decision_only"] = {"accuracy": raw_entry["accuracy"], "intent_accuracy": raw_entry["intent_accuracy"],
-                                  "undecided": raw_entry["undecided"]}
+        entry["decision_only"] = {
+            "accuracy": raw_entry["accuracy"],
+            "intent_accuracy": raw_entry["intent_accuracy"],
+            "undecided": raw_entry["undecided"],
+        }
         entry["refused_by"] = _count(r["reason"] for r in fr if r["gated"] is None)
         out[fam] = entry
     return out, rows
@@ -264,7 +323,7 @@ def _count(items: Any) -> dict[str, int]:
 
 @dataclass(frozen=True)
 class PoseReading:
-    """One frames.csv image through the runtime's stage: face observed, estimated yaw / pitch (NaN if none)."""
+    """One frames.csv image through the runtime: face observed, estimated yaw / pitch (or NaN)."""
 
     record: FrameRecord
     dataset: str
@@ -274,13 +333,14 @@ class PoseReading:
     pitch: float
 
 
-def read_poses(recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]],
-               progress: bool = False) -> list[PoseReading]:
+def read_poses(
+    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False
+) -> list[PoseReading]:
     """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features."""
     names = list(recogniser.bundle.feature_names)
     iy, ip = (names.index(n) if n in names else None for n in ("yaw", "pitch"))
     out = []
-    bar = _bar(len(pairs), "poses", progress)
+    bar = progress_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
         recogniser.reset()
         r = recogniser.frame(_read_frame(rec))
@@ -293,8 +353,11 @@ def read_poses(recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameR
     return out
 
 
-def pose_class(yaw: float, pitch: float, neutral: tuple[float, float], threshold: float) -> str | None:
-    """The pose of one frame relative to the neutral: centre within ``threshold`` on both axes, else the larger axis' side."""
+def pose_class(
+    yaw: float, pitch: float, neutral: tuple[float, float], threshold: float
+) -> str | None:
+    """Pose relative to the neutral: centre within ``threshold`` on both axes, else the larger
+    axis' side."""
     if not (math.isfinite(yaw) and math.isfinite(pitch)):
         return None
     dy, dp = yaw - neutral[0], pitch - neutral[1]
@@ -310,35 +373,69 @@ def _training_centre(bundle: Bundle) -> tuple[float, float]:
     out = []
     for fam, feat in (("rotation", "yaw"), ("vertical", "pitch")):
         r = rules.get(fam) or {}
-        out.append(float(r["centre_level"]) if r.get("feature") == feat and "centre_level" in r else 0.0)
+        out.append(
+            float(r["centre_level"]) if r.get("feature") == feat and "centre_level" in r else 0.0
+        )
     return out[0], out[1]
 
 
-def score_poses(bundle: Bundle, readings: Sequence[PoseReading], threshold: float) -> dict[str, Any]:
-    """Face observed, angle errors and the pose class (relative to the subject's other centre frames), per dataset and in all."""
+def score_poses(
+    bundle: Bundle, readings: Sequence[PoseReading], threshold: float
+) -> dict[str, Any]:
+    """Face observed, angle errors and pose class (vs the subject's other centre frames), per dataset
+    and in all."""
     centre = _training_centre(bundle)
     preds = []
     for i, r in enumerate(readings):
-        others = [(o.yaw, o.pitch) for j, o in enumerate(readings) if j != i and o.record.subject == r.record.subject
-                  and o.record.pose == "centre" and math.isfinite(o.yaw) and math.isfinite(o.pitch)]
+        others = [
+            (o.yaw, o.pitch)
+            for j, o in enumerate(readings)
+            if j != i
+            and o.record.subject == r.record.subject
+            and o.record.pose == "centre"
+            and math.isfinite(o.yaw)
+            and math.isfinite(o.pitch)
+        ]
         neutral = tuple(np.median(np.array(others), axis=0)) if others else centre
         preds.append(pose_class(r.yaw, r.pitch, neutral, threshold))  # type: ignore[arg-type]
-    out: dict[str, Any] = {"threshold_deg": threshold, "measures_angles": "yaw" in bundle.feature_names}
+    out: dict[str, Any] = {
+        "threshold_deg": threshold,
+        "measures_angles": "yaw" in bundle.feature_names,
+    }
     groups = {"all": list(range(len(readings)))}
     for name in sorted({r.dataset for r in readings}):
         groups[name] = [i for i, r in enumerate(readings) if r.dataset == name]
     for name, idx in groups.items():
         rs = [readings[i] for i in idx]
-        g: dict[str, Any] = {"n": len(rs), "observed": sum(r.ok for r in rs),
-                             "observed_share": sum(r.ok for r in rs) / len(rs) if rs else None,
-                             "not_observed": _count(r.reason for r in rs if not r.ok)}
-        g["pose"] = score("bundle", "head_pose", "pose", [r.record.pose for r in rs], [preds[i] for i in idx], POSES)
+        g: dict[str, Any] = {
+            "n": len(rs),
+            "observed": sum(r.ok for r in rs),
+            "observed_share": sum(r.ok for r in rs) / len(rs) if rs else None,
+            "not_observed": _count(r.reason for r in rs if not r.ok),
+        }
+        g["pose"] = score(
+            "bundle",
+            "head_pose",
+            "pose",
+            [r.record.pose for r in rs],
+            [preds[i] for i in idx],
+            POSES,
+        )
         for axis, col in (("yaw", "yaw_deg"), ("pitch", "pitch_deg")):
             lab = [r for r in rs if getattr(r.record, col) is not None]
-            err = np.array([getattr(r, axis) - getattr(r.record, col) for r in lab if math.isfinite(getattr(r, axis))])
-            g[f"{axis}_deg"] = {"labelled": len(lab), "measured": int(err.size),
-                                "mae": float(np.mean(np.abs(err))) if err.size else None,
-                                "bias": float(np.mean(err)) if err.size else None}
+            err = np.array(
+                [
+                    getattr(r, axis) - getattr(r.record, col)
+                    for r in lab
+                    if math.isfinite(getattr(r, axis))
+                ]
+            )
+            g[f"{axis}_deg"] = {
+                "labelled": len(lab),
+                "measured": int(err.size),
+                "mae": float(np.mean(np.abs(err))) if err.size else None,
+                "bias": float(np.mean(err)) if err.size else None,
+            }
         out[name] = g
     return out
 
@@ -347,15 +444,16 @@ def score_poses(bundle: Bundle, readings: Sequence[PoseReading], threshold: floa
 # the whole evaluation
 
 
-def _bar(total: int, desc: str, enabled: bool) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, file=sys.stderr, disable=not enabled, leave=False)
-
-
-def evaluate_bundle(bundle: Bundle, recogniser: OnnxRecogniser, datasets: Sequence[Dataset], *,
-                    neutral: str = "subject", pose_threshold: float = DEFAULT_POSE_THRESHOLD,
-                    late_s: float = 0.8, progress: bool = False) -> dict[str, Any]:
+def evaluate_bundle(
+    bundle: Bundle,
+    recogniser: OnnxRecogniser,
+    datasets: Sequence[Dataset],
+    *,
+    neutral: str = "subject",
+    pose_threshold: float = DEFAULT_POSE_THRESHOLD,
+    late_s: float = 0.8,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Windows, poses and clips of the datasets through the runtime; the report dictionary."""
     from wheelintent.training import runtime_clips
 
@@ -368,21 +466,36 @@ def evaluate_bundle(bundle: Bundle, recogniser: OnnxRecogniser, datasets: Sequen
     seqs = [(ds, s) for ds in datasets for s in ds.sequences if s.indicator == ind]
     clips = [c for ds in datasets for c in ds.clips if c.indicator == ind]
     if not (frames or seqs or clips):
-        raise EvaluationError(f"nothing to evaluate: the data has no {ind} rows in frames.csv, sequences.csv or clips.csv")
-    rep: dict[str, Any] = {"format": "wheelintent.bundle_report/1", "bundle": str(bundle.root),
-                           "bundle_state_sha256": (bundle.meta.get("provenance") or {}).get("state_sha256"),
-                           "policy": bundle.policy, "datasets": [str(d.root) for d in datasets],
-                           "subjects": sorted({s for d in datasets for s in d.subjects}), "neutral": neutral}
+        raise EvaluationError(
+            f"nothing to evaluate: the data has no {ind} rows in frames.csv, sequences.csv "
+            "or clips.csv"
+        )
+    rep: dict[str, Any] = {
+        "format": "wheelintent.bundle_report/1",
+        "bundle": str(bundle.root),
+        "bundle_state_sha256": (bundle.meta.get("provenance") or {}).get("state_sha256"),
+        "policy": bundle.policy,
+        "datasets": [str(d.root) for d in datasets],
+        "subjects": sorted({s for d in datasets for s in d.subjects}),
+        "neutral": neutral,
+    }
     if seqs:
         subjects = sorted({s.subject for _, s in seqs})
-        neutrals = (subject_neutrals(recogniser, datasets, subjects, bundle.frame_rate) if neutral == "subject"
-                    else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects})
+        neutrals = (
+            subject_neutrals(recogniser, datasets, subjects, bundle.frame_rate)
+            if neutral == "subject"
+            else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects}
+        )
         rep["neutral_sources"] = {s: v["source"] for s, v in neutrals.items()}
-        rep["windows"], rep["window_rows"] = score_windows(bundle, recogniser, seqs, neutrals, progress)
+        rep["windows"], rep["window_rows"] = score_windows(
+            bundle, recogniser, seqs, neutrals, progress
+        )
     if frames:
         rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress), pose_threshold)
     if clips:
-        rep["clips"] = runtime_clips.evaluate_clips(bundle, datasets, late_s=late_s, progress=progress)
+        rep["clips"] = runtime_clips.evaluate_clips(
+            bundle, datasets, late_s=late_s, progress=progress
+        )
     return rep
 
 
@@ -398,47 +511,86 @@ def render_markdown(rep: dict[str, Any]) -> str:
     """report.md of a bundle evaluation."""
     from wheelintent.training import runtime_clips
 
-    out = ["# A bundle scored as the runtime runs it", "", f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`",
-           f"Data: {', '.join(f'`{d}`' for d in rep['datasets'])}; {len(rep['subjects'])} subject(s)", ""]
+    out = [
+        "# A bundle scored as the runtime runs it",
+        "",
+        f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`",
+        f"Data: {', '.join(f'`{d}`' for d in rep['datasets'])}; {len(rep['subjects'])} subject(s)",
+        "",
+    ]
     if "windows" in rep:
-        out += ["## Labelled windows (sequences.csv)", "",
-                f"Neutral pose: {rep['neutral']}. Undecided (no face, refused by the safety gate) and the other "
-                "family's motions count as wrong.", "",
-                "| family | windows | intent, 3 intents | motion, 5 classes | undecided | other family "
-                "| decision alone (before the gate), 3 intents |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        out += [
+            "## Labelled windows (sequences.csv)",
+            "",
+            f"Neutral pose: {rep['neutral']}. Undecided (no face, refused by the safety gate) "
+            "and the other "
+            "family's motions count as wrong.",
+            "",
+            "| family | windows | intent, 3 intents | motion, 5 classes | undecided | other family "
+            "| decision alone (before the gate), 3 intents |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for fam, e in rep["windows"].items():
-            out.append(f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** | {_pct(e['accuracy'])} | {e['undecided']} "
-                       f"| {e['other_family']} | {_pct(e['decision_only']['intent_accuracy'])} |")
+            out.append(
+                f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** | {_pct(e['accuracy'])} | {e['undecided']} "
+                f"| {e['other_family']} | {_pct(e['decision_only']['intent_accuracy'])} |"
+            )
         for fam, e in rep["windows"].items():
             c = e["intent_confusion"]
-            out += ["", f"{fam}, 3 intents (rows true, columns decided):", "",
-                    "| true \\ decided | " + " | ".join(c["columns"]) + " |", "|" + " --- |" * (len(c["columns"]) + 1)]
-            out += [f"| {r} | " + " | ".join(str(v) for v in row) + " |" for r, row in zip(c["rows"], c["matrix"], strict=True)]
+            out += [
+                "",
+                f"{fam}, 3 intents (rows true, columns decided):",
+                "",
+                "| true \\ decided | " + " | ".join(c["columns"]) + " |",
+                "|" + " --- |" * (len(c["columns"]) + 1),
+            ]
+            out += [
+                f"| {r} | " + " | ".join(str(v) for v in row) + " |"
+                for r, row in zip(c["rows"], c["matrix"], strict=True)
+            ]
             if e["refused_by"]:
                 out.append("")
-                out.append("Undecided because: " + ", ".join(f"{k} ({v})" for k, v in e["refused_by"].items()))
+                out.append(
+                    "Undecided because: "
+                    + ", ".join(f"{k} ({v})" for k, v in e["refused_by"].items())
+                )
         out.append("")
     if "poses" in rep:
         p = rep["poses"]
-        out += ["## Single frames (frames.csv)", "",
-                f"Pose class relative to the subject's other centre frames, threshold {p['threshold_deg']:g} degrees; "
-                "no face counts as wrong. Angle errors over the frames with a face (degrees).", "",
-                "| data | frames | face observed | pose accuracy | yaw MAE (n) | yaw bias | pitch MAE (n) | pitch bias |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        out += [
+            "## Single frames (frames.csv)",
+            "",
+            f"Pose class relative to the subject's other centre frames, threshold "
+            f"{p['threshold_deg']:g} degrees; "
+            "no face counts as wrong. Angle errors over the frames with a face (degrees).",
+            "",
+            "| data | frames | face observed | pose accuracy | yaw MAE (n) | yaw bias "
+            "| pitch MAE (n) | pitch bias |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for name, g in p.items():
             if not isinstance(g, dict):
                 continue
             y, q = g["yaw_deg"], g["pitch_deg"]
-            out.append(f"| {name} | {g['n']} | {_pct(g['observed_share'])} | {_pct(g['pose']['accuracy'])} "
-                       f"| {_deg(y['mae'])} ({y['measured']}/{y['labelled']}) | {_deg(y['bias'])} "
-                       f"| {_deg(q['mae'])} ({q['measured']}/{q['labelled']}) | {_deg(q['bias'])} |")
+            out.append(
+                f"| {name} | {g['n']} | {_pct(g['observed_share'])} | {_pct(g['pose']['accuracy'])} "
+                f"| {_deg(y['mae'])} ({y['measured']}/{y['labelled']}) | {_deg(y['bias'])} "
+                f"| {_deg(q['mae'])} ({q['measured']}/{q['labelled']}) | {_deg(q['bias'])} |"
+            )
         for name, g in p.items():
             if isinstance(g, dict) and g["not_observed"]:
-                out.append(f"\n{name}: no face because " + ", ".join(f"{k} ({v})" for k, v in g["not_observed"].items()))
+                out.append(
+                    f"\n{name}: no face because "
+                    + ", ".join(f"{k} ({v})" for k, v in g["not_observed"].items())
+                )
         out.append("")
     if "clips" in rep:
-        out += ["## Long clips (clips.csv), the runtime loop with neutral learning and the safety gate", "",
-                *runtime_clips.clip_markdown(rep["clips"]), ""]
+        out += [
+            "## Long clips (clips.csv), the runtime loop with neutral learning and the safety gate",
+            "",
+            *runtime_clips.clip_markdown(rep["clips"]),
+            "",
+        ]
     return "\n".join(out)
 
 
@@ -446,17 +598,23 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
     """The headline figures, one line each."""
     lines = []
     for fam, e in (rep.get("windows") or {}).items():
-        lines.append(f"windows {fam}: {e['n']}, intent accuracy (3 intents) {_pct(e['intent_accuracy'])}, "
-                     f"undecided {e['undecided']}, other family {e['other_family']}")
+        lines.append(
+            f"windows {fam}: {e['n']}, intent accuracy (3 intents) {_pct(e['intent_accuracy'])}, "
+            f"undecided {e['undecided']}, other family {e['other_family']}"
+        )
     for name, g in (rep.get("poses") or {}).items():
         if isinstance(g, dict):
-            lines.append(f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
-                         f"pose accuracy {_pct(g['pose']['accuracy'])}, yaw MAE {_deg(g['yaw_deg']['mae'])}, "
-                         f"pitch MAE {_deg(g['pitch_deg']['mae'])}")
+            lines.append(
+                f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
+                f"pose accuracy {_pct(g['pose']['accuracy'])}, yaw MAE {_deg(g['yaw_deg']['mae'])}, "
+                f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
+            )
     for c, t in sorted(((rep.get("clips") or {}).get("totals") or {}).items()):
-        lines.append(f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
-                     f"{_pct(t['observed_in_view_share'])}), fired {t['fired']} ({t['fired_per_min']:.1f}/min), "
-                     f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}")
+        lines.append(
+            f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
+            f"{_pct(t['observed_in_view_share'])}), fired {t['fired']} ({t['fired_per_min']:.1f}/min), "
+            f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}"
+        )
     return lines
 
 

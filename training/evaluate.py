@@ -36,6 +36,7 @@ from wheelintent.dataset import (
 )
 from wheelintent.dataset.format import LABELS
 from wheelintent.training.methods import TASK_FAMILY, TASK_POSES, Method
+from wheelintent.training.progress import progress_bar
 from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the evaluators' one scoring home
     MOTION_INTENT,
     NONE,
@@ -199,14 +200,6 @@ def batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
         yield items[i:i + size]
 
 
-def _progress(total: int, desc: str, enabled: bool) -> Any:
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None
-    return tqdm(total=total, desc=desc, file=sys.stderr, disable=not enabled, leave=False)
-
-
 def _check_predictions(method: Method, got: Sequence[Any], want: int, what: str) -> list[Any]:
     got = list(got)
     if len(got) != want:
@@ -218,7 +211,7 @@ def _in_batches(method: Any, records: Sequence[Any], read: Callable[[Any], Any],
                 what: str, label: str, batch: int, progress: bool) -> list:
     """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per item)."""
     out: list = []
-    bar = _progress(len(records), f"{method.name} {label}", progress)
+    bar = progress_bar(len(records), f"{method.name} {label}", progress)
     for chunk in batches(records, batch):
         items = [read(r) for r in chunk]
         out.extend(_check_predictions(method, call(items), len(items), what))
@@ -265,7 +258,7 @@ class CurveCache:
         key = (id(getattr(method, "curve_source", method)), task)
         if key not in self.poses:
             out: list[np.ndarray | None] = []
-            bar = _progress(len(records), f"{method.name} frame features", progress)
+            bar = progress_bar(len(records), f"{method.name} frame features", progress)
             for chunk in batches(records, 32):
                 images = [_read_frame(r) for r in chunk]
                 out.extend(_check_predictions(method, method.pose_features(images), len(images), "pose_features"))

@@ -36,8 +36,14 @@ class EvaluationError(ValueError):
     """Evaluation input that would give a meaningless or dishonest number."""
 
 
-def score(method: str, task: str, level: str, truth: Sequence[str], pred: Sequence[str | None],
-          labels: Sequence[str]) -> dict[str, Any]:
+def score(
+    method: str,
+    task: str,
+    level: str,
+    truth: Sequence[str],
+    pred: Sequence[str | None],
+    labels: Sequence[str],
+) -> dict[str, Any]:
     """Accuracy, per-class counts and confusion (rows true, columns predicted + none)."""
     if len(truth) != len(pred):
         raise EvaluationError(f"{method}: {len(pred)} predictions for {len(truth)} items")
@@ -55,12 +61,20 @@ def score(method: str, task: str, level: str, truth: Sequence[str], pred: Sequen
     correct = int(sum(matrix[i, i] for i in range(len(labels))))
     n = int(matrix.sum())
     out: dict[str, Any] = {
-        "method": method, "task": task, "level": level, "n": n,
+        "method": method,
+        "task": task,
+        "level": level,
+        "n": n,
         "accuracy": correct / n if n else None,
         "undecided": int(matrix[:, -1].sum()),
-        "per_class": {labels[i]: {"n": int(matrix[i].sum()), "correct": int(matrix[i, i])} for i in present},
-        "confusion": {"rows": [labels[i] for i in present], "columns": cols,
-                      "matrix": [matrix[i].tolist() for i in present]},
+        "per_class": {
+            labels[i]: {"n": int(matrix[i].sum()), "correct": int(matrix[i, i])} for i in present
+        },
+        "confusion": {
+            "rows": [labels[i] for i in present],
+            "columns": cols,
+            "matrix": [matrix[i].tolist() for i in present],
+        },
     }
     if level == "intent":
         intents = TASK_INTENTS[task]
@@ -79,15 +93,17 @@ def require_classes(labels: Iterable[str], what: str) -> None:
     if len(found) < 2:
         raise EvaluationError(
             f"{what}: only one class ({', '.join(found) or 'none'}) in the evaluation data; "
-            "an accuracy over a single class is meaningless: add data of the other classes")
+            "an accuracy over a single class is meaningless: add data of the other classes"
+        )
 
 
 def require_held_out(train_subjects: Iterable[str] | None, eval_subjects: Iterable[str]) -> None:
-    """Refuse evaluation subjects that were also training subjects (results are per held-out subject)."""
+    """Refuse evaluation subjects that were also training subjects (held-out subjects only)."""
     if train_subjects is None:
         return
     both = sorted(set(train_subjects) & set(eval_subjects))
     if both:
         raise EvaluationError(
-            f"subject(s) {', '.join(both)} are in the evaluation data and also in the training data "
-            "recorded in the bundle: results must be on held-out subjects only")
+            f"subject(s) {', '.join(both)} are in the evaluation data and also in the training "
+            "data recorded in the bundle: results must be on held-out subjects only"
+        )
