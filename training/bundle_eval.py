@@ -507,6 +507,19 @@ def _deg(x: float | None) -> str:
     return "-" if x is None else f"{x:.1f}"
 
 
+def _confusion_md(c: dict[str, Any]) -> list[str]:
+    """A confusion matrix (rows true, columns decided + none) as Markdown lines."""
+    lines = [
+        "| true \\ decided | " + " | ".join(c["columns"]) + " |",
+        "|" + " --- |" * (len(c["columns"]) + 1),
+    ]
+    lines += [
+        f"| {r} | " + " | ".join(str(v) for v in row) + " |"
+        for r, row in zip(c["rows"], c["matrix"], strict=True)
+    ]
+    return lines
+
+
 def render_markdown(rep: dict[str, Any]) -> str:
     """report.md of a bundle evaluation."""
     from wheelintent.training import runtime_clips
@@ -537,17 +550,7 @@ def render_markdown(rep: dict[str, Any]) -> str:
             )
         for fam, e in rep["windows"].items():
             c = e["intent_confusion"]
-            out += [
-                "",
-                f"{fam}, 3 intents (rows true, columns decided):",
-                "",
-                "| true \\ decided | " + " | ".join(c["columns"]) + " |",
-                "|" + " --- |" * (len(c["columns"]) + 1),
-            ]
-            out += [
-                f"| {r} | " + " | ".join(str(v) for v in row) + " |"
-                for r, row in zip(c["rows"], c["matrix"], strict=True)
-            ]
+            out += ["", f"{fam}, 3 intents (rows true, columns decided):", "", *_confusion_md(c)]
             if e["refused_by"]:
                 out.append("")
                 out.append(
@@ -583,6 +586,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
                     f"\n{name}: no face because "
                     + ", ".join(f"{k} ({v})" for k, v in g["not_observed"].items())
                 )
+        out += ["", "Pose classes over all frames (rows true, columns read; none = no face):", ""]
+        out += _confusion_md(p["all"]["pose"]["confusion"])
         out.append("")
     if "clips" in rep:
         out += [
