@@ -279,3 +279,40 @@ def test_a_dataset_with_a_missing_file_is_named(
     )
     err = capsys.readouterr().err
     assert "sequences.csv line 2" in err and "clip.mp4" in err
+
+
+def test_context_frames_for_another_rate() -> None:
+    assert bundle_eval.context_frames(25.0, 25.0, 10) == 0
+    assert bundle_eval.context_frames(25.5, 25.0, 10) == 0  # within the runtime's 5% tolerance
+    assert bundle_eval.context_frames(30.0, 25.0, 10) == 3  # 9 / 25 s span 10.8 frames at 30 fps
+
+
+def test_a_video_window_at_another_rate_gets_the_runtime_its_context(
+    synth: Path, tmp_path: Path
+) -> None:
+    src = cv2.VideoCapture(str(next((synth / "clips").glob("*rotation*.mp4"))))
+    root = tmp_path / "v30"
+    (root / "c").mkdir(parents=True)
+    vw = cv2.VideoWriter(
+        str(root / "c" / "clip.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (384, 288)
+    )
+    for _ in range(40):
+        ok, frame = src.read()
+        assert ok
+        vw.write(frame)
+    vw.release()
+    w = DatasetWriter(root, "v30", "tests", "MIT", 30)
+    w.add_sequence("late", "p1", "head", "rotation", "centre", ("c/clip.mp4", 20))
+    w.add_sequence("first", "p1", "head", "rotation", "centre", ("c/clip.mp4", 0))
+    w.close()
+    from wheelintent.dataset import load_datasets
+
+    bundle, rec = bundle_eval.open_bundle(BUNDLE)
+    rows = {
+        r["sequence_id"]: r
+        for r in bundle_eval.evaluate_bundle(bundle, rec, load_datasets([root]))["window_rows"]
+    }
+    assert rows["late"]["frame_rate"] == pytest.approx(30.0)
+    assert rows["late"]["window"] != "filling"  # 3 frames before it let the runtime resample 9/25 s
+    # at the start of the video there is nothing before the window: the runtime cannot fill it
+    assert rows["first"]["window"] == "filling" and rows["first"]["gated"] is None
