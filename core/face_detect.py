@@ -1,0 +1,297 @@
+"""MTCNN face detection maths (Zhang et al. 2016), numpy + OpenCV, with the three nets as callables.
+
+Beyond the thesis (its 3.2.3 finds the face from skin colour; docs/FACE_DETECTOR.md says why a
+learned detector replaces that on real footage). The nets come from ``models/face-detector``
+(``runtime.face_detector`` wraps them as onnxruntime sessions); here they are any callables:
+
+- ``pnet(x)``: x (1, 3, H, W) -> (reg (1, 4, h, w), prob (1, 2, h, w)),
+- ``rnet(x)``: x (N, 3, 24, 24) -> (reg (N, 4), prob (N, 2)),
+- ``onet(x)``: x (N, 3, 48, 48) -> (reg (N, 4), landmarks (N, 10), prob (N, 2)),
+
+with x RGB, ``(pixel - 127.5) / 128``. Boxes are float (x1, y1, x2, y2) in image pixels.
+
+Acquisition (:func:`detect_faces`): an image pyramid whose first scale maps ``min_face``
+pixels onto P-Net's 12-pixel window, each level shrunk by ``factor``; P-Net's cells above
+``thresholds[0]`` become boxes (NMS 0.5 per scale, 0.7 over all), regressed and squared;
+R-Net re-scores 24x24 crops (``thresholds[1]``, NMS 0.7, regression, square); O-Net scores
+48x48 crops (``thresholds[2]``) and gives the 5 landmarks, then the regressed boxes go
+through an NMS by the smaller area ("Min", 0.7).
+
+Tracking (:func:`refine_faces`): O-Net alone on the square box around the last face; its
+box regression follows the head from frame to frame. Crops that reach outside the image
+are padded with black, as the original implementation does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+PNetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray]"]
+RNetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray]"]
+ONetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray]"]
+
+#: the 5 landmarks of O-Net, in order (image left first: the subject's right eye is "eye_l")
+LANDMARKS: tuple[str, ...] = ("eye_l", "eye_r", "nose", "mouth_l", "mouth_r")
+P_STRIDE = 2
+P_CELL = 12
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    """MTCNN's settings (JSON-able); the defaults are the original paper's except ``min_face``."""
+
+    #: smallest face side searched for, as a fraction of the image's shorter side
+    min_face_frac: float = 0.08
+    #: ... but never below this many pixels (P-Net's window is 12)
+    min_face_px: float = 12.0
+    factor: float = 0.709
+    thresholds: tuple[float, float, float] = (0.6, 0.7, 0.7)
+    #: O-Net probability a tracked face must keep
+    track_threshold: float = 0.7
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.factor < 1.0:
+            raise ValueError(f"DetectParams.factor = {self.factor}: must be in (0, 1)")
+        if self.min_face_px < 12:
+            raise ValueError(f"DetectParams.min_face_px = {self.min_face_px}: P-Net cannot see faces under 12 px")
+        if len(self.thresholds) != 3 or not all(0.0 <= t <= 1.0 for t in self.thresholds):
+            raise ValueError(f"DetectParams.thresholds = {self.thresholds}: three probabilities")
+        if not 0.0 <= self.track_threshold <= 1.0:
+            raise ValueError(f"DetectParams.track_threshold = {self.track_threshold}: a probability")
+
+    def to_dict(self) -> dict:
+        return {"min_face_frac": self.min_face_frac, "min_face_px": self.min_face_px, "factor": self.factor,
+                "thresholds": list(self.thresholds), "track_threshold": self.track_threshold}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> DetectParams:
+        unknown = sorted(set(d) - {"min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold"})
+        if unknown:
+            raise ValueError(f"DetectParams: unknown parameter(s) {', '.join(unknown)}")
+        kw = dict(d)
+        if "thresholds" in kw:
+            kw["thresholds"] = tuple(float(t) for t in kw["thresholds"])
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class Face:
+    """One detected face: its box (x1, y1, x2, y2), O-Net probability and landmarks (5, 2) (x, y)."""
+
+    box: tuple[float, float, float, float]
+    score: float
+    landmarks: np.ndarray
+
+    @property
+    def size(self) -> float:
+        """The box's mean side, pixels."""
+        x1, y1, x2, y2 = self.box
+        return 0.5 * ((x2 - x1) + (y2 - y1))
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        x1, y1, x2, y2 = self.box
+        return 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+
+    def xywh(self) -> tuple[int, int, int, int]:
+        """The box as integer (x, y, w, h), the runtime's box convention."""
+        x1, y1, x2, y2 = self.box
+        return int(round(x1)), int(round(y1)), max(1, int(round(x2 - x1))), max(1, int(round(y2 - y1)))
+
+
+def pyramid_scales(height: int, width: int, min_face: float, factor: float) -> list[float]:
+    """Image scales of the P-Net pyramid: 12 / min_face, then x factor while the short side stays >= 12 px."""
+    if min_face < P_CELL:
+        raise ValueError(f"pyramid_scales: min_face {min_face} is under P-Net's {P_CELL} px window")
+    m = P_CELL / float(min_face)
+    side = min(height, width) * m
+    scales = []
+    s = m
+    while side >= P_CELL:
+        scales.append(s)
+        s *= factor
+        side *= factor
+    return scales
+
+
+def normalise(patch_rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (3, H, W) float32 (pixel - 127.5) / 128, MTCNN's input."""
+    return ((patch_rgb.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)
+
+
+def pnet_boxes(reg: np.ndarray, prob: np.ndarray, scale: float, threshold: float) -> np.ndarray:
+    """P-Net's cells above threshold as rows (x1, y1, x2, y2, score, dx1, dy1, dx2, dy2) in image pixels."""
+    p = prob[0, 1]
+    ys, xs = np.nonzero(p >= threshold)
+    if ys.size == 0:
+        return np.zeros((0, 9), np.float32)
+    x1 = (P_STRIDE * xs) / scale
+    y1 = (P_STRIDE * ys) / scale
+    x2 = (P_STRIDE * xs + P_CELL) / scale
+    y2 = (P_STRIDE * ys + P_CELL) / scale
+    d = reg[0][:, ys, xs].T
+    return np.column_stack([x1, y1, x2, y2, p[ys, xs], d]).astype(np.float32)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, threshold: float, mode: str = "union") -> np.ndarray:
+    """Greedy non-maximum suppression; indices kept, best first. ``mode`` "min" divides by the smaller area."""
+    if mode not in ("union", "min"):
+        raise ValueError(f"nms mode {mode!r} is not 'union' or 'min'")
+    if len(boxes) == 0:
+        return np.zeros(0, np.int64)
+    x1, y1, x2, y2 = (boxes[:, i].astype(np.float64) for i in range(4))
+    area = np.maximum(x2 - x1, 0) * np.maximum(y2 - y1, 0)
+    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
+    keep = []
+    while order.size:
+        i = order[0]
+        keep.append(i)
+        rest = order[1:]
+        w = np.maximum(0.0, np.minimum(x2[i], x2[rest]) - np.maximum(x1[i], x1[rest]))
+        h = np.maximum(0.0, np.minimum(y2[i], y2[rest]) - np.maximum(y1[i], y1[rest]))
+        inter = w * h
+        denom = np.minimum(area[i], area[rest]) if mode == "min" else area[i] + area[rest] - inter
+        o = inter / np.maximum(denom, 1e-12)
+        order = rest[o <= threshold]
+    return np.asarray(keep, np.int64)
+
+
+def regress(boxes: np.ndarray, reg: np.ndarray) -> np.ndarray:
+    """Apply box regression offsets (fractions of the box's width and height) to (x1, y1, x2, y2)."""
+    b = np.asarray(boxes[:, :4], np.float64)
+    w = (b[:, 2] - b[:, 0])[:, None]
+    h = (b[:, 3] - b[:, 1])[:, None]
+    scale = np.concatenate([w, h, w, h], axis=1)
+    return (b + reg[:, :4] * scale).astype(np.float32)
+
+
+def square(boxes: np.ndarray) -> np.ndarray:
+    """Each box made square about its centre, side = its longer side."""
+    b = np.asarray(boxes[:, :4], np.float64)
+    w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
+    side = np.maximum(w, h)
+    cx, cy = b[:, 0] + w / 2, b[:, 1] + h / 2
+    return np.column_stack([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2]).astype(np.float32)
+
+
+def crop_patches(image_rgb: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
+    """(N, 3, size, size) normalised crops of boxes, black outside the image, area-resampled."""
+    H, W = image_rgb.shape[:2]
+    out = np.empty((len(boxes), 3, size, size), np.float32)
+    for k, (x1, y1, x2, y2) in enumerate(np.asarray(boxes[:, :4], np.float64)):
+        ix1, iy1 = int(np.floor(x1)), int(np.floor(y1))
+        ix2, iy2 = max(ix1 + 1, int(np.ceil(x2))), max(iy1 + 1, int(np.ceil(y2)))
+        tmp = np.zeros((iy2 - iy1, ix2 - ix1, 3), np.uint8)
+        sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
+        if sx2 > sx1 and sy2 > sy1:
+            tmp[sy1 - iy1: sy2 - iy1, sx1 - ix1: sx2 - ix1] = image_rgb[sy1:sy2, sx1:sx2]
+        interp = cv2.INTER_AREA if tmp.shape[0] > size else cv2.INTER_LINEAR
+        out[k] = normalise(cv2.resize(tmp, (size, size), interpolation=interp))
+    return out
+
+
+def as_rgb(image: np.ndarray) -> np.ndarray:
+    """A uint8 RGB image from an RGB or a grey one (grey copied to the three channels)."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"face detection needs a uint8 image, got {img.dtype}")
+    if img.ndim == 2:
+        return np.repeat(img[:, :, None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"face detection needs an (H, W) or (H, W, 3) image, got shape {img.shape}")
+    return img
+
+
+def propose(image_rgb: np.ndarray, pnet: PNetFn, params: DetectParams,
+            scales: Sequence[float] | None = None) -> np.ndarray:
+    """Stage 1: P-Net over the pyramid -> squared candidate boxes (n, 5: x1, y1, x2, y2, score)."""
+    H, W = image_rgb.shape[:2]
+    if scales is None:
+        min_face = max(params.min_face_px, params.min_face_frac * min(H, W))
+        scales = pyramid_scales(H, W, min_face, params.factor)
+    found = []
+    for s in scales:
+        hs, ws = int(np.ceil(H * s)), int(np.ceil(W * s))
+        if min(hs, ws) < P_CELL:
+            continue
+        level = cv2.resize(image_rgb, (ws, hs), interpolation=cv2.INTER_AREA)
+        reg, prob = pnet(normalise(level)[None])
+        b = pnet_boxes(np.asarray(reg), np.asarray(prob), s, params.thresholds[0])
+        if len(b):
+            found.append(b[nms(b[:, :4], b[:, 4], 0.5)])
+    if not found:
+        return np.zeros((0, 5), np.float32)
+    b = np.concatenate(found)
+    b = b[nms(b[:, :4], b[:, 4], 0.7)]
+    boxes = square(regress(b[:, :4], b[:, 5:9]))
+    return np.column_stack([boxes, b[:, 4]]).astype(np.float32)
+
+
+def refine(image_rgb: np.ndarray, cands: np.ndarray, rnet: RNetFn, threshold: float) -> np.ndarray:
+    """Stage 2: R-Net on 24x24 crops -> kept, regressed, squared boxes (n, 5)."""
+    if len(cands) == 0:
+        return np.zeros((0, 5), np.float32)
+    reg, prob = rnet(crop_patches(image_rgb, cands, 24))
+    score = np.asarray(prob)[:, 1]
+    ok = score > threshold
+    if not ok.any():
+        return np.zeros((0, 5), np.float32)
+    b, s, r = cands[ok, :4], score[ok], np.asarray(reg)[ok]
+    keep = nms(b, s, 0.7)
+    boxes = square(regress(b[keep], r[keep]))
+    return np.column_stack([boxes, s[keep]]).astype(np.float32)
+
+
+def output_stage(image_rgb: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: float,
+                 final_nms: bool = True) -> list[Face]:
+    """Stage 3: O-Net on 48x48 crops -> faces with landmarks (landmarks are fractions of the input box)."""
+    if len(cands) == 0:
+        return []
+    reg, lm, prob = onet(crop_patches(image_rgb, cands, 48))
+    reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
+    ok = np.flatnonzero(score > threshold)
+    if ok.size == 0:
+        return []
+    b = np.asarray(cands[ok, :4], np.float64)
+    w, h = (b[:, 2] - b[:, 0])[:, None], (b[:, 3] - b[:, 1])[:, None]
+    pts = np.stack([b[:, :1] + lm[ok, :5] * w, b[:, 1:2] + lm[ok, 5:] * h], axis=2)  # (n, 5, 2)
+    boxes = regress(b, reg[ok])
+    keep = nms(boxes, score[ok], 0.7, "min") if final_nms else np.argsort(-score[ok], kind="stable")
+    return [Face(tuple(float(v) for v in boxes[i]), float(score[ok][i]), pts[i].astype(np.float32))
+            for i in keep]
+
+
+def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
+                 params: DetectParams | None = None) -> list[Face]:
+    """Full MTCNN on one RGB (or grey) uint8 image: every face found, most probable first."""
+    p = params or DetectParams()
+    rgb = as_rgb(image)
+    cands = propose(rgb, pnet, p)
+    cands = refine(rgb, cands, rnet, p.thresholds[1])
+    return output_stage(rgb, cands, onet, p.thresholds[2])
+
+
+def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONetFn,
+                 params: DetectParams | None = None) -> list[Face | None]:
+    """Tracking: O-Net alone on the square box around each last box; None where the face is lost."""
+    p = params or DetectParams()
+    rgb = as_rgb(image)
+    if len(boxes) == 0:
+        return []
+    sq = square(np.asarray(boxes, np.float32).reshape(-1, 4))
+    reg, lm, prob = onet(crop_patches(rgb, sq, 48))
+    reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
+    out: list[Face | None] = []
+    for i, b in enumerate(sq.astype(np.float64)):
+        if score[i] <= p.track_threshold:
+            out.append(None)
+            continue
+        w, h = b[2] - b[0], b[3] - b[1]
+        pts = np.stack([b[0] + lm[i, :5] * w, b[1] + lm[i, 5:] * h], axis=1).astype(np.float32)
+        nb = regress(b[None], reg[i:i + 1])[0]
+        out.append(Face(tuple(float(v) for v in nb), float(score[i]), pts))
+    return out
