@@ -1,0 +1,120 @@
+"""Head yaw, pitch and roll in degrees from MTCNN's 5 landmarks (beyond the thesis; docs/FACE_DETECTOR.md).
+
+Landmarks are (5, 2) image points in ``core.face_detect.LANDMARKS`` order: the eye on the
+image's left, the eye on its right, the nose tip, the mouth corners left and right. Angles
+follow the dataset convention (docs/DATASET.md): yaw > 0 = turned to the subject's own
+right (the nose moves to the image's left), pitch > 0 = facing up; roll > 0 = the eye line
+turns clockwise in the image.
+
+Two estimators; both are judged relative to the user's neutral pose (the runtime subtracts
+the neutral vector), so a person's own proportions cancel to first order:
+
+- ``"ratio"`` (the default): a geometric model. The points are de-rolled about the eyes'
+  midpoint E; with d the inter-ocular distance and h the eye-line-to-mouth-line distance,
+  the nose's sideways offset from the eye-mouth midline is u = dx / d and its height
+  along the face is v = dy / h. A generic head whose nose tip stands ``nose_depth`` x d in
+  front of the eye-mouth plane gives u = nose_depth tan(yaw) (the eyes foreshorten by
+  cos(yaw) as the nose moves by sin(yaw)), so yaw = -atan(u / nose_depth); likewise
+  v = v0 - (nose_height) tan(pitch), pitch = atan((v0 - v) / nose_height). The two
+  constants were fitted on rendered heads of subjects and seeds used for nothing else
+  (docs/FACE_DETECTOR.md); v0 is the generic frontal value (the neutral removes the
+  person's own).
+- ``"pnp"``: ``cv2.solvePnP`` (EPnP, then Levenberg-Marquardt) of the 5 points against a
+  generic 3-D 5-point face, focal length = the image's longer side, principal point at the
+  centre; the head's forward axis gives yaw and pitch.
+
+Every function is pure; a degenerate set of points (coincident eyes, mouth above the eyes,
+non-finite values) gives NaN angles, which the window marks undecidable (hold).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+METHODS = ("ratio", "pnp")
+#: ratio model: nose-tip depth in front of the eye-mouth plane / inter-ocular distance
+NOSE_DEPTH = 0.55
+#: ratio model: d(v) / d(tan pitch), the nose's height change per unit tan(pitch), in eye-mouth distances
+NOSE_HEIGHT = 0.31
+#: ratio model: the nose tip's generic height between the eye line (0) and the mouth line (1)
+V0 = 0.54
+#: generic 3-D face for "pnp" (mm; x to the image's right, y up, z towards the camera)
+FACE_3D = np.array([[-32.0, 35.0, -30.0], [32.0, 35.0, -30.0], [0.0, 0.0, 0.0],
+                    [-25.0, -30.0, -28.0], [25.0, -30.0, -28.0]])
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def face_frame(landmarks: np.ndarray) -> tuple[float, float, float, float, float] | None:
+    """De-rolled landmark geometry: (u, v, roll_deg, eye distance d, eye-mouth distance h), None if degenerate.
+
+    u is the nose's sideways offset from the eye-mouth midline over d (> 0 = to the image's
+    right); v is the nose's height below the eye line over h (0 = eye line, 1 = mouth line).
+    """
+    p = np.asarray(landmarks, np.float64).reshape(5, 2)
+    if not np.all(np.isfinite(p)):
+        return None
+    el, er = p[0], p[1]
+    e = 0.5 * (el + er)
+    v = er - el
+    d = float(np.hypot(v[0], v[1]))
+    if d < 1e-6:
+        return None
+    roll = math.atan2(v[1], v[0])
+    c, s = math.cos(-roll), math.sin(-roll)
+    q = (p - e) @ np.array([[c, s], [-s, c]])  # rotate by -roll: the eye line becomes horizontal
+    mouth = 0.5 * (q[3] + q[4])
+    h = float(mouth[1])
+    if h <= 1e-6:  # the mouth must lie below the eyes
+        return None
+    nose = q[2]
+    t = nose[1] / h
+    mid_x = t * mouth[0]  # the eye-mouth midline at the nose's height
+    return float((nose[0] - mid_x) / d), float(t), math.degrees(roll), d, h
+
+
+def ratio_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_height: float = NOSE_HEIGHT,
+               v0: float = V0) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) degrees of the geometric ratio model (module docstring); NaN if degenerate."""
+    g = face_frame(landmarks)
+    if g is None:
+        return _NAN3
+    u, v, roll, _, _ = g
+    yaw = -math.degrees(math.atan(u / nose_depth))
+    pitch = math.degrees(math.atan((v0 - v) / nose_height))
+    return yaw, pitch, roll
+
+
+def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) degrees from solvePnP against FACE_3D; NaN if the solver fails."""
+    p = np.asarray(landmarks, np.float64).reshape(5, 1, 2)
+    if not np.all(np.isfinite(p)) or face_frame(landmarks) is None:
+        return _NAN3
+    H, W = image_shape[:2]
+    f = float(max(H, W))
+    K = np.array([[f, 0.0, W / 2.0], [0.0, f, H / 2.0], [0.0, 0.0, 1.0]])
+    obj = (FACE_3D * np.array([1.0, -1.0, -1.0])).reshape(5, 1, 3)  # camera axes: x right, y down, z away
+    ok, rv, tv = cv2.solvePnP(obj, p, K, None, flags=cv2.SOLVEPNP_EPNP)
+    if not ok:
+        return _NAN3
+    ok, rv, tv = cv2.solvePnP(obj, p, K, None, rv, tv, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok or float(tv[2, 0]) <= 0:
+        return _NAN3
+    R, _ = cv2.Rodrigues(rv)
+    fwd = R @ np.array([0.0, 0.0, -1.0])  # the face's outward normal in camera axes
+    right = R @ np.array([1.0, 0.0, 0.0])
+    yaw = -math.degrees(math.atan2(fwd[0], -fwd[2]))
+    pitch = math.degrees(math.atan2(-fwd[1], -fwd[2]))
+    roll = math.degrees(math.atan2(right[1], right[0]))
+    return yaw, pitch, roll
+
+
+def landmark_pose(landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio") -> tuple[float, float, float]:
+    """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio" or "pnp")."""
+    if method == "ratio":
+        return ratio_pose(landmarks)
+    if method == "pnp":
+        return pnp_pose(landmarks, image_shape)
+    raise ValueError(f"landmark pose method {method!r} is not one of {', '.join(METHODS)}")

@@ -1,0 +1,149 @@
+"""The landmark head stage: MTCNN face + 5 landmarks, the driver kept, yaw/pitch from the landmarks.
+
+Beyond the thesis (docs/FACE_DETECTOR.md). The same interface as
+``runtime.recogniser.HeadStage`` (``names``, ``order``, ``crop_shape``, ``reset``, ``observe``,
+``decide``), with one difference the recogniser must know: this stage computes the whole
+per-frame feature vector itself (``computes_features = True``): ``observe`` returns it in the
+place of the crop, and no ``frame_features`` graph runs after it.
+
+Per frame: ``core.driver.DriverTracker`` (acquisition by the full MTCNN pyramid on loss and
+every ``redetect_every`` frames, O-Net alone on the last box otherwise; the calibrated
+driver only, never another face), then ``core.landmark_pose`` on the driver's landmarks.
+Features (:data:`LANDMARK_FEATURE_NAMES`): yaw, pitch, roll in degrees; the face's size and
+centre as fractions of the frame's width / height; O-Net's face probability.
+
+Per window: ``core.decision.decide`` with the bundle's angle rules (kind ``"angle"`` on yaw
+and pitch) and the user's neutral vector, exactly as for the pose-net bundles: the window is
+laid into the head feature layout (``core.features.HEAD_FEATURE_NAMES``), the columns this
+stage does not compute NaN (no angle rule reads them).
+
+The bundle carries (integration note in docs/FACE_DETECTOR.md): three graphs with roles
+``face_pnet``, ``face_rnet``, ``face_onet`` (models/face-detector), ``stage.name =
+"observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
+"pose_method": "ratio" | "pnp"}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from wheelintent.core.decision import Decision, decide
+from wheelintent.core.driver import DriverParams, DriverTracker, TrackOutcome
+from wheelintent.core.face_detect import DetectParams
+from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
+from wheelintent.core.landmark_pose import METHODS, landmark_pose
+from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
+from wheelintent.runtime.face_detector import FaceDetector
+
+#: what the stage computes per frame, in this order
+LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", "face_x", "face_y", "face_score")
+#: the bundle graph role of each detector net
+GRAPH_ROLES: dict[str, str] = {"pnet": "face_pnet", "rnet": "face_rnet", "onet": "face_onet"}
+STAGE_NAME = "observe_landmarks"
+#: the decision rule kinds this stage can feed (its features hold no symmetry curve or eigenspace distance)
+RULE_KINDS = ("angle",)
+
+
+class LandmarkStage:
+    """MTCNN + driver tracking + landmark pose, for ``runtime.recogniser`` (module docstring)."""
+
+    names = LANDMARK_FEATURE_NAMES
+    order = ("rotation", "vertical")
+    computes_features = True
+
+    def __init__(self, bundle: Any) -> None:
+        stage = bundle.meta["stage"]
+        params = stage.get("params") or {}
+        unknown = sorted(set(params) - {"detector", "driver", "pose_method"})
+        if unknown:
+            raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
+                                           "(a newer bundle than this runtime)")
+        sessions = {}
+        for net, role in GRAPH_ROLES.items():
+            spec = bundle.graph_for_role(role)
+            if spec is None:
+                raise BundleError(BUNDLE_JSON, f"stage {STAGE_NAME!r} needs a graph with role {role!r}")
+            sessions[net] = bundle.sessions[spec.name]
+        try:
+            detect = DetectParams.from_dict(params.get("detector") or {})
+            driver = DriverParams.from_dict(params.get("driver") or {})
+        except (TypeError, ValueError) as exc:
+            raise BundleError(BUNDLE_JSON, f"stage.params: {exc}") from None
+        method = params.get("pose_method", "ratio")
+        if method not in METHODS:
+            raise BundleError(BUNDLE_JSON, f"stage.params.pose_method {method!r} is not one of {', '.join(METHODS)}")
+        for fam, rule in (bundle.meta["decision"]["rules"] or {}).items():
+            if isinstance(rule, dict) and rule.get("kind") not in RULE_KINDS:
+                raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
+                                               f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})")
+        self._setup(FaceDetector(sessions, detect), driver, method)
+
+    @classmethod
+    def from_parts(cls, detector: FaceDetector, driver: DriverParams | None = None,
+                   pose_method: str = "ratio") -> LandmarkStage:
+        """A stage from a loaded detector (tests, benchmarks), without a bundle."""
+        if pose_method not in METHODS:
+            raise ValueError(f"pose_method {pose_method!r} is not one of {', '.join(METHODS)}")
+        self = cls.__new__(cls)
+        self._setup(detector, driver or DriverParams(), pose_method)
+        return self
+
+    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str) -> None:
+        self.detector = detector
+        self.pose_method = method
+        self.tracker = DriverTracker(lambda im: detector.detect(im, rgb=True),
+                                     lambda im, boxes: detector.refine(im, boxes, rgb=True), driver)
+        #: the last frame's tracking outcome (acquired or tracked, other faces seen)
+        self.last: TrackOutcome | None = None
+
+    @property
+    def crop_shape(self) -> tuple[int, ...]:
+        """What ``observe`` returns in the crop's place: the feature vector."""
+        return (len(self.names),)
+
+    def reset(self) -> None:
+        """Forget the track (stall, unreadable frame); the calibrated driver is kept."""
+        self.tracker.reset()
+        self.last = None
+
+    def forget_driver(self) -> None:
+        """Forget the driver too: call on recentre, when the neutral pose is learned again."""
+        self.tracker.forget_driver()
+        self.last = None
+
+    def observe(self, image: np.ndarray) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
+        """(ok, reason, box (x, y, w, h), feature vector) of one BGR or grey frame."""
+        if image is None or image.size == 0:
+            raise ValueError("observe_landmarks: empty frame")
+        if image.dtype != np.uint8:
+            raise ValueError(f"observe_landmarks: frame must be uint8, got {image.dtype}")
+        rgb = FaceDetector.rgb(image)
+        out = self.tracker.step(rgb)
+        self.last = out
+        box = out.face.xywh() if out.face is not None else None
+        if not out.ok:
+            return False, out.status, box, None
+        face = out.face
+        yaw, pitch, roll = landmark_pose(face.landmarks, image.shape, self.pose_method)
+        if not (np.isfinite(yaw) and np.isfinite(pitch)):
+            return False, "bad_landmarks", box, None
+        H, W = image.shape[:2]
+        cx, cy = face.centre
+        feats = np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score], np.float32)
+        return True, "ok", box, feats
+
+    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+        """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch; rest NaN)."""
+        w = np.asarray(window, np.float64)
+        if w.ndim != 2 or w.shape[1] != len(self.names):
+            raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
+        full = np.full((w.shape[0], len(HEAD_FEATURE_NAMES)), np.nan)
+        full_neutral = None if neutral is None else np.full(len(HEAD_FEATURE_NAMES), np.nan)
+        for i, name in enumerate(self.names):
+            if name in FEATURE_INDEX:
+                full[:, FEATURE_INDEX[name]] = w[:, i]
+                if full_neutral is not None:
+                    full_neutral[FEATURE_INDEX[name]] = float(np.asarray(neutral)[i])
+        return decide(full, rules, full_neutral)
