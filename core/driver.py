@@ -188,15 +188,18 @@ class DriverTracker:
             faces = self.detect(frame)
             self._since_detect = 0
             if tracked is not None:
-                # periodic re-anchor: the detection over the tracked box, if any, is the driver
-                match = max(faces, key=lambda f: iou(f.box, tracked.box), default=None)
-                if match is not None and iou(match.box, tracked.box) >= p.reanchor_iou:
-                    tracked = match
-                others = sum(1 for f in faces if f is not match)
+                # periodic check: the tracked face stays the driver (its landmarks stay O-Net's on the
+                # tracked box, so they do not jump); the detector counts who else is in view
+                others = sum(1 for f in faces if iou(f.box, tracked.box) < p.reanchor_iou)
                 face, status = tracked, "ok"
             else:
                 status, face = self._pick_new(faces)
                 others = len(faces) - (face is not None)
+                if face is not None:
+                    # one O-Net pass on the detected box: acquisition and tracked frames then measure
+                    # the landmarks the same way (O-Net on the last regressed box)
+                    (again,) = self.refine(frame, [face.box])
+                    face = again if again is not None and step_plausible(face, again, p) else face
         else:
             self._since_detect += 1
             face, status = tracked, "ok"

@@ -50,8 +50,12 @@ class DetectParams:
     min_face_px: float = 12.0
     factor: float = 0.709
     thresholds: tuple[float, float, float] = (0.6, 0.7, 0.7)
-    #: O-Net probability a tracked face must keep
+    #: O-Net probability a tracked face must keep (mean over its views)
     track_threshold: float = 0.7
+    #: O-Net views per tracked face (1 = the box alone; up to 7: shifted and scaled copies, averaged)
+    track_crops: int = 3
+    #: shift / scale of those views, fraction of the box's side
+    track_jitter: float = 0.04
 
     def __post_init__(self) -> None:
         if not 0.0 < self.factor < 1.0:
@@ -62,14 +66,17 @@ class DetectParams:
             raise ValueError(f"DetectParams.thresholds = {self.thresholds}: three probabilities")
         if not 0.0 <= self.track_threshold <= 1.0:
             raise ValueError(f"DetectParams.track_threshold = {self.track_threshold}: a probability")
+        if not 1 <= self.track_crops <= 7:
+            raise ValueError(f"DetectParams.track_crops = {self.track_crops}: must be 1..7")
 
     def to_dict(self) -> dict:
         return {"min_face_frac": self.min_face_frac, "min_face_px": self.min_face_px, "factor": self.factor,
-                "thresholds": list(self.thresholds), "track_threshold": self.track_threshold}
+                "thresholds": list(self.thresholds), "track_threshold": self.track_threshold,
+                "track_crops": self.track_crops, "track_jitter": self.track_jitter}
 
     @classmethod
     def from_dict(cls, d: dict) -> DetectParams:
-        unknown = sorted(set(d) - {"min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold"})
+        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
         if unknown:
             raise ValueError(f"DetectParams: unknown parameter(s) {', '.join(unknown)}")
         kw = dict(d)
@@ -275,23 +282,51 @@ def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
     return output_stage(rgb, cands, onet, p.thresholds[2])
 
 
+def jitter_boxes(box: np.ndarray, n: int, shift: float) -> np.ndarray:
+    """The square box and n - 1 copies shifted by +-shift x its side (x, then y), then scaled by 1 +- shift."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    side = x2 - x1
+    d = shift * side
+    moves = [(0.0, 0.0, 1.0), (-d, 0.0, 1.0), (d, 0.0, 1.0), (0.0, -d, 1.0), (0.0, d, 1.0),
+             (0.0, 0.0, 1.0 - shift), (0.0, 0.0, 1.0 + shift)]
+    if not 1 <= n <= len(moves):
+        raise ValueError(f"jitter_boxes: n = {n} must be 1..{len(moves)}")
+    cx, cy = x1 + side / 2, y1 + side / 2
+    out = []
+    for dx, dy, f in moves[:n]:
+        h = side * f / 2
+        out.append((cx + dx - h, cy + dy - h, cx + dx + h, cy + dy + h))
+    return np.asarray(out, np.float32)
+
+
 def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONetFn,
                  params: DetectParams | None = None) -> list[Face | None]:
-    """Tracking: O-Net alone on the square box around each last box; None where the face is lost."""
+    """Tracking: O-Net alone on the square box around each last box; None where the face is lost.
+
+    With ``params.track_crops`` k > 1, O-Net also sees k - 1 slightly shifted and scaled copies
+    of each box (one batch) and the landmarks and boxes are averaged: O-Net's landmarks on a
+    48-pixel crop jitter by about a pixel, and the average of k views jitters less.
+    """
     p = params or DetectParams()
     rgb = as_rgb(image)
     if len(boxes) == 0:
         return []
     sq = square(np.asarray(boxes, np.float32).reshape(-1, 4))
-    reg, lm, prob = onet(crop_patches(rgb, sq, 48))
+    k = p.track_crops
+    views = np.concatenate([jitter_boxes(b, k, p.track_jitter) for b in sq])
+    reg, lm, prob = onet(crop_patches(rgb, views, 48))
     reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
+    vb = views.astype(np.float64)
+    w, h = (vb[:, 2] - vb[:, 0])[:, None], (vb[:, 3] - vb[:, 1])[:, None]
+    pts = np.stack([vb[:, :1] + lm[:, :5] * w, vb[:, 1:2] + lm[:, 5:] * h], axis=2)  # (n*k, 5, 2)
+    nb = regress(vb, reg).astype(np.float64)
     out: list[Face | None] = []
-    for i, b in enumerate(sq.astype(np.float64)):
-        if score[i] <= p.track_threshold:
+    for i in range(len(sq)):
+        sl = slice(i * k, (i + 1) * k)
+        s = float(np.mean(score[sl]))
+        if s <= p.track_threshold:
             out.append(None)
             continue
-        w, h = b[2] - b[0], b[3] - b[1]
-        pts = np.stack([b[0] + lm[i, :5] * w, b[1] + lm[i, 5:] * h], axis=1).astype(np.float32)
-        nb = regress(b[None], reg[i:i + 1])[0]
-        out.append(Face(tuple(float(v) for v in nb), float(score[i]), pts))
+        out.append(Face(tuple(float(v) for v in nb[sl].mean(axis=0)), s,
+                        pts[sl].mean(axis=0).astype(np.float32)))
     return out

@@ -1,0 +1,109 @@
+"""core.landmark_pose: yaw/pitch/roll from 5 landmarks, on projected model faces with known angles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wheelintent.core.landmark_pose import (
+    FACE_3D,
+    NOSE_DEPTH,
+    NOSE_HEIGHT,
+    V0,
+    face_frame,
+    landmark_pose,
+    pnp_pose,
+    ratio_pose,
+)
+
+
+def _rot(yaw: float, pitch: float) -> np.ndarray:
+    """Head rotation in model axes (x image right, y up, z towards the camera): yaw > 0 nose to image left."""
+    a, b = math.radians(yaw), math.radians(pitch)
+    ry = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
+    rx = np.array([[1, 0, 0], [0, math.cos(b), math.sin(b)], [0, -math.sin(b), math.cos(b)]])
+    return ry @ rx
+
+
+def _ratio_face() -> np.ndarray:
+    """The ratio model's own generic face: eye distance 1, eye-mouth distance h, nose NOSE_DEPTH in front."""
+    h = NOSE_DEPTH / NOSE_HEIGHT
+    return np.array([[-0.5, 0, 0], [0.5, 0, 0], [0, -V0 * h, NOSE_DEPTH], [-0.4, -h, 0], [0.4, -h, 0]])
+
+
+def _ortho(pts3: np.ndarray, yaw: float, pitch: float, scale: float = 60.0, at=(200.0, 150.0)) -> np.ndarray:
+    p = pts3 @ _rot(yaw, pitch).T
+    return np.column_stack([at[0] + scale * p[:, 0], at[1] - scale * p[:, 1]])
+
+
+@pytest.mark.parametrize("yaw", [-40.0, -15.0, 0.0, 10.0, 35.0])
+def test_ratio_model_recovers_pure_yaw_exactly(yaw: float) -> None:
+    y, p, r = ratio_pose(_ortho(_ratio_face(), yaw, 0.0))
+    assert y == pytest.approx(yaw, abs=1e-6)
+    assert p == pytest.approx(0.0, abs=1e-6)
+    assert r == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("pitch", [-30.0, -10.0, 12.0, 30.0])
+def test_ratio_model_recovers_pure_pitch_exactly(pitch: float) -> None:
+    y, p, _ = ratio_pose(_ortho(_ratio_face(), 0.0, pitch))
+    assert p == pytest.approx(pitch, abs=1e-6)
+    assert y == pytest.approx(0.0, abs=1e-6)
+
+
+def test_sign_conventions_follow_the_dataset() -> None:
+    """yaw > 0: the nose moves to the image's left; pitch > 0: the nose moves up towards the eyes."""
+    pts = _ortho(_ratio_face(), 0.0, 0.0)
+    left = pts.copy()
+    left[2, 0] -= 5
+    up = pts.copy()
+    up[2, 1] -= 5
+    assert ratio_pose(left)[0] > 0
+    assert ratio_pose(up)[1] > 0
+
+
+def test_roll_scale_and_position_do_not_change_yaw_or_pitch() -> None:
+    pts = _ortho(_ratio_face(), 18.0, -9.0)
+    c = pts.mean(axis=0)
+    a = math.radians(25.0)
+    R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    moved = (pts - c) @ R.T * 2.5 + c + (40.0, -30.0)
+    y0, p0, _ = ratio_pose(pts)
+    y1, p1, r1 = ratio_pose(moved)
+    assert (y1, p1) == pytest.approx((y0, p0), abs=1e-6)
+    assert r1 == pytest.approx(25.0, abs=1e-6)
+
+
+def test_degenerate_points_give_nan() -> None:
+    pts = _ortho(_ratio_face(), 0.0, 0.0)
+    same_eyes = pts.copy()
+    same_eyes[1] = same_eyes[0]
+    mouth_up = pts.copy()
+    mouth_up[3:, 1] = pts[0, 1] - 20
+    bad = pts.copy()
+    bad[2, 0] = np.nan
+    for p in (same_eyes, mouth_up, bad):
+        assert face_frame(p) is None
+        assert all(math.isnan(v) for v in ratio_pose(p))
+        assert all(math.isnan(v) for v in pnp_pose(p, (300, 400)))
+
+
+@pytest.mark.parametrize("yaw,pitch", [(0.0, 0.0), (25.0, 0.0), (-25.0, 0.0), (0.0, 20.0), (0.0, -20.0)])
+def test_pnp_recovers_a_perspective_view_of_its_model(yaw: float, pitch: float) -> None:
+    f, W, H = 640.0, 640, 480
+    cam = FACE_3D @ _rot(yaw, pitch).T
+    z = 600.0 - cam[:, 2]  # the face 60 cm away, facing the camera
+    img = np.column_stack([W / 2 + f * cam[:, 0] / z, H / 2 - f * cam[:, 1] / z])
+    y, p, _ = pnp_pose(img, (H, W))
+    assert y == pytest.approx(yaw, abs=2.0)
+    assert p == pytest.approx(pitch, abs=2.0)
+
+
+def test_landmark_pose_dispatches_and_refuses_unknown_methods() -> None:
+    pts = _ortho(_ratio_face(), 12.0, 0.0)
+    assert landmark_pose(pts, (300, 400)) == ratio_pose(pts)
+    assert landmark_pose(pts, (300, 400), "pnp") == pnp_pose(pts, (300, 400))
+    with pytest.raises(ValueError, match="ratio"):
+        landmark_pose(pts, (300, 400), "cnn")
