@@ -8,7 +8,9 @@ learned detector replaces that on real footage). The nets come from ``models/fac
 - ``rnet(x)``: x (N, 3, 24, 24) -> (reg (N, 4), prob (N, 2)),
 - ``onet(x)``: x (N, 3, 48, 48) -> (reg (N, 4), landmarks (N, 10), prob (N, 2)),
 
-with x RGB, ``(pixel - 127.5) / 128``. Boxes are float (x1, y1, x2, y2) in image pixels.
+with x RGB, ``(pixel - 127.5) / 128``. Images come in as the runtime holds them, OpenCV BGR
+(or grey); :func:`normalise` puts the channels in the nets' RGB order on each small patch, so no
+whole frame is converted. Boxes are float (x1, y1, x2, y2) in image pixels.
 
 Acquisition (:func:`detect_faces`): an image pyramid whose first scale maps ``min_face``
 pixels onto P-Net's 12-pixel window, each level shrunk by ``factor``; P-Net's cells above
@@ -53,7 +55,7 @@ class DetectParams:
     #: O-Net probability a tracked face must keep (mean over its views)
     track_threshold: float = 0.7
     #: O-Net views per tracked face (1 = the box alone; up to 7: shifted and scaled copies, averaged)
-    track_crops: int = 3
+    track_crops: int = 1
     #: shift / scale of those views, fraction of the box's side
     track_jitter: float = 0.04
 
@@ -125,9 +127,15 @@ def pyramid_scales(height: int, width: int, min_face: float, factor: float) -> l
     return scales
 
 
-def normalise(patch_rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB -> (3, H, W) float32 (pixel - 127.5) / 128, MTCNN's input."""
-    return ((patch_rgb.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)
+def normalise(patch_bgr: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 BGR -> (3, H, W) float32 RGB (pixel - 127.5) / 128, MTCNN's input."""
+    return ((patch_bgr.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)[::-1]
+
+
+def resample(patch: np.ndarray, size: int) -> np.ndarray:
+    """A patch resized to size x size: area averaging when shrinking (facenet-pytorch's choice), else bilinear."""
+    interp = cv2.INTER_AREA if max(patch.shape[:2]) > size else cv2.INTER_LINEAR
+    return cv2.resize(patch, (size, size), interpolation=interp)
 
 
 def pnet_boxes(reg: np.ndarray, prob: np.ndarray, scale: float, threshold: float) -> np.ndarray:
@@ -185,24 +193,26 @@ def square(boxes: np.ndarray) -> np.ndarray:
     return np.column_stack([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2]).astype(np.float32)
 
 
-def crop_patches(image_rgb: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
-    """(N, 3, size, size) normalised crops of boxes, black outside the image, area-resampled."""
-    H, W = image_rgb.shape[:2]
+def crop_patches(image: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
+    """(N, 3, size, size) normalised crops of boxes of a BGR image, black outside the image."""
+    H, W = image.shape[:2]
     out = np.empty((len(boxes), 3, size, size), np.float32)
     for k, (x1, y1, x2, y2) in enumerate(np.asarray(boxes[:, :4], np.float64)):
         ix1, iy1 = int(np.floor(x1)), int(np.floor(y1))
         ix2, iy2 = max(ix1 + 1, int(np.ceil(x2))), max(iy1 + 1, int(np.ceil(y2)))
-        tmp = np.zeros((iy2 - iy1, ix2 - ix1, 3), np.uint8)
-        sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
-        if sx2 > sx1 and sy2 > sy1:
-            tmp[sy1 - iy1: sy2 - iy1, sx1 - ix1: sx2 - ix1] = image_rgb[sy1:sy2, sx1:sx2]
-        interp = cv2.INTER_AREA if tmp.shape[0] > size else cv2.INTER_LINEAR
-        out[k] = normalise(cv2.resize(tmp, (size, size), interpolation=interp))
+        if ix1 >= 0 and iy1 >= 0 and ix2 <= W and iy2 <= H:
+            tmp = image[iy1:iy2, ix1:ix2]
+        else:
+            tmp = np.zeros((iy2 - iy1, ix2 - ix1, 3), np.uint8)
+            sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
+            if sx2 > sx1 and sy2 > sy1:
+                tmp[sy1 - iy1: sy2 - iy1, sx1 - ix1: sx2 - ix1] = image[sy1:sy2, sx1:sx2]
+        out[k] = normalise(resample(tmp, size))
     return out
 
 
-def as_rgb(image: np.ndarray) -> np.ndarray:
-    """A uint8 RGB image from an RGB or a grey one (grey copied to the three channels)."""
+def as_colour(image: np.ndarray) -> np.ndarray:
+    """A uint8 3-channel (BGR) image from a BGR or a grey one (grey copied to the three channels)."""
     img = np.asarray(image)
     if img.dtype != np.uint8:
         raise ValueError(f"face detection needs a uint8 image, got {img.dtype}")
@@ -213,10 +223,10 @@ def as_rgb(image: np.ndarray) -> np.ndarray:
     return img
 
 
-def propose(image_rgb: np.ndarray, pnet: PNetFn, params: DetectParams,
+def propose(image: np.ndarray, pnet: PNetFn, params: DetectParams,
             scales: Sequence[float] | None = None) -> np.ndarray:
     """Stage 1: P-Net over the pyramid -> squared candidate boxes (n, 5: x1, y1, x2, y2, score)."""
-    H, W = image_rgb.shape[:2]
+    H, W = image.shape[:2]
     if scales is None:
         min_face = max(params.min_face_px, params.min_face_frac * min(H, W))
         scales = pyramid_scales(H, W, min_face, params.factor)
@@ -225,7 +235,7 @@ def propose(image_rgb: np.ndarray, pnet: PNetFn, params: DetectParams,
         hs, ws = int(np.ceil(H * s)), int(np.ceil(W * s))
         if min(hs, ws) < P_CELL:
             continue
-        level = cv2.resize(image_rgb, (ws, hs), interpolation=cv2.INTER_AREA)
+        level = cv2.resize(image, (ws, hs), interpolation=cv2.INTER_AREA)
         reg, prob = pnet(normalise(level)[None])
         b = pnet_boxes(np.asarray(reg), np.asarray(prob), s, params.thresholds[0])
         if len(b):
@@ -238,11 +248,11 @@ def propose(image_rgb: np.ndarray, pnet: PNetFn, params: DetectParams,
     return np.column_stack([boxes, b[:, 4]]).astype(np.float32)
 
 
-def refine(image_rgb: np.ndarray, cands: np.ndarray, rnet: RNetFn, threshold: float) -> np.ndarray:
+def refine(image: np.ndarray, cands: np.ndarray, rnet: RNetFn, threshold: float) -> np.ndarray:
     """Stage 2: R-Net on 24x24 crops -> kept, regressed, squared boxes (n, 5)."""
     if len(cands) == 0:
         return np.zeros((0, 5), np.float32)
-    reg, prob = rnet(crop_patches(image_rgb, cands, 24))
+    reg, prob = rnet(crop_patches(image, cands, 24))
     score = np.asarray(prob)[:, 1]
     ok = score > threshold
     if not ok.any():
@@ -253,12 +263,12 @@ def refine(image_rgb: np.ndarray, cands: np.ndarray, rnet: RNetFn, threshold: fl
     return np.column_stack([boxes, s[keep]]).astype(np.float32)
 
 
-def output_stage(image_rgb: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: float,
+def output_stage(image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: float,
                  final_nms: bool = True) -> list[Face]:
     """Stage 3: O-Net on 48x48 crops -> faces with landmarks (landmarks are fractions of the input box)."""
     if len(cands) == 0:
         return []
-    reg, lm, prob = onet(crop_patches(image_rgb, cands, 48))
+    reg, lm, prob = onet(crop_patches(image, cands, 48))
     reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
     ok = np.flatnonzero(score > threshold)
     if ok.size == 0:
@@ -274,12 +284,12 @@ def output_stage(image_rgb: np.ndarray, cands: np.ndarray, onet: ONetFn, thresho
 
 def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
                  params: DetectParams | None = None) -> list[Face]:
-    """Full MTCNN on one RGB (or grey) uint8 image: every face found, most probable first."""
+    """Full MTCNN on one BGR (or grey) uint8 image: every face found, most probable first."""
     p = params or DetectParams()
-    rgb = as_rgb(image)
-    cands = propose(rgb, pnet, p)
-    cands = refine(rgb, cands, rnet, p.thresholds[1])
-    return output_stage(rgb, cands, onet, p.thresholds[2])
+    img = as_colour(image)
+    cands = propose(img, pnet, p)
+    cands = refine(img, cands, rnet, p.thresholds[1])
+    return output_stage(img, cands, onet, p.thresholds[2])
 
 
 def jitter_boxes(box: np.ndarray, n: int, shift: float) -> np.ndarray:
@@ -308,13 +318,13 @@ def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONet
     48-pixel crop jitter by about a pixel, and the average of k views jitters less.
     """
     p = params or DetectParams()
-    rgb = as_rgb(image)
+    img = as_colour(image)
     if len(boxes) == 0:
         return []
     sq = square(np.asarray(boxes, np.float32).reshape(-1, 4))
     k = p.track_crops
     views = np.concatenate([jitter_boxes(b, k, p.track_jitter) for b in sq])
-    reg, lm, prob = onet(crop_patches(rgb, views, 48))
+    reg, lm, prob = onet(crop_patches(img, views, 48))
     reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
     vb = views.astype(np.float64)
     w, h = (vb[:, 2] - vb[:, 0])[:, None], (vb[:, 3] - vb[:, 1])[:, None]

@@ -13,7 +13,6 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 import onnxruntime as ort
 
@@ -99,19 +98,10 @@ class FaceDetector:
             sessions[name] = ort.InferenceSession(data, session_options(threads), providers=["CPUExecutionProvider"])
         return cls(sessions, params)
 
-    @staticmethod
-    def rgb(frame: np.ndarray) -> np.ndarray:
-        """The detector's RGB view of a BGR or grey uint8 frame."""
-        if frame.ndim == 3 and frame.shape[2] == 3:
-            return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-        return frame
+    def detect(self, frame: np.ndarray) -> list[Face]:
+        """Every face in a BGR (or grey) uint8 frame, most probable first (the full pyramid)."""
+        return detect_faces(frame, self.nets["pnet"], self.nets["rnet"], self.nets["onet"], self.params)
 
-    def detect(self, frame: np.ndarray, *, rgb: bool = False) -> list[Face]:
-        """Every face in a BGR (or grey) frame, most probable first (the full pyramid)."""
-        img = frame if rgb else self.rgb(frame)
-        return detect_faces(img, self.nets["pnet"], self.nets["rnet"], self.nets["onet"], self.params)
-
-    def refine(self, frame: np.ndarray, boxes: Sequence[Sequence[float]], *, rgb: bool = False) -> list[Face | None]:
+    def refine(self, frame: np.ndarray, boxes: Sequence[Sequence[float]]) -> list[Face | None]:
         """O-Net alone on the last boxes (tracking); None where the face is lost."""
-        img = frame if rgb else self.rgb(frame)
-        return refine_faces(img, boxes, self.nets["onet"], self.params)
+        return refine_faces(frame, boxes, self.nets["onet"], self.params)

@@ -93,8 +93,7 @@ class LandmarkStage:
     def _setup(self, detector: FaceDetector, driver: DriverParams, method: str) -> None:
         self.detector = detector
         self.pose_method = method
-        self.tracker = DriverTracker(lambda im: detector.detect(im, rgb=True),
-                                     lambda im, boxes: detector.refine(im, boxes, rgb=True), driver)
+        self.tracker = DriverTracker(detector.detect, detector.refine, driver)
         #: the last frame's tracking outcome (acquired or tracked, other faces seen)
         self.last: TrackOutcome | None = None
 
@@ -119,8 +118,7 @@ class LandmarkStage:
             raise ValueError("observe_landmarks: empty frame")
         if image.dtype != np.uint8:
             raise ValueError(f"observe_landmarks: frame must be uint8, got {image.dtype}")
-        rgb = FaceDetector.rgb(image)
-        out = self.tracker.step(rgb)
+        out = self.tracker.step(image)
         self.last = out
         box = out.face.xywh() if out.face is not None else None
         if not out.ok:
