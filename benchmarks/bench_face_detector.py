@@ -87,28 +87,32 @@ def clip_frames(root: Path, limit: int | None = None):
 def bench_speed(args) -> dict:
     cpu = pin_one_core()
     det = FaceDetector.from_dir()
-    frames = [im for _, _, im, _ in clip_frames(Path(args.synth), args.frames)]
     stage = LandmarkStage.from_parts(det)
     acq, trk = [], []
-    for _ in range(args.repeats):
-        stage.forget_driver()
-        for f in frames:
-            t = time.perf_counter()
-            stage.observe(f)
-            dt = time.perf_counter() - t
-            (acq if stage.last.acquired else trk).append(dt)
+    cur, shape = None, None
+    for c, _i, im, _t in clip_frames(Path(args.synth), args.frames):  # streamed: memory is the stage's
+        if c["path"] != cur:
+            cur = c["path"]
+            stage.forget_driver()
+        shape = im.shape
+        t = time.perf_counter()
+        stage.observe(im)
+        dt = time.perf_counter() - t
+        (acq if stage.last.acquired else trk).append(dt)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    frames = [im for _, _, im, _ in clip_frames(Path(args.synth), args.frames)]
     full = []
-    for f in frames[:: max(1, len(frames) // 30)]:
+    for f in frames[:: max(1, len(frames) // 40)]:
         t = time.perf_counter()
         det.detect(f)
         full.append(time.perf_counter() - t)
     res = {
-        "cpu": cpu, "frames": len(frames), "frame_shape": list(frames[0].shape),
+        "cpu": cpu, "frames": len(acq) + len(trk), "frame_shape": list(shape),
         "acquisition_frame_ms": 1000 * float(np.median(acq)), "acquisition_frames": len(acq),
         "tracked_frame_ms": 1000 * float(np.median(trk)), "tracked_frames": len(trk),
         "detect_only_ms": 1000 * float(np.median(full)),
         "mean_frame_ms": 1000 * float(np.mean(acq + trk)),
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb_streaming": peak,
         "track_crops": det.params.track_crops, "redetect_every": stage.tracker.params.redetect_every,
     }
     if args.mediapipe_python:
@@ -273,7 +277,6 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("speed")
     s.add_argument("--synth", required=True, help="a rendered set (wheelintent synth) whose clips are timed")
     s.add_argument("--frames", type=int, default=100, help="frames per clip")
-    s.add_argument("--repeats", type=int, default=1)
     s.add_argument("--mediapipe-python", default=None)
     s.add_argument("--json", default=None)
     a = sub.add_parser("accuracy")
