@@ -109,3 +109,30 @@ def test_black_frame_is_no_face_and_bad_input_is_named(detector, clips) -> None:
         stage.decide(np.zeros((10, 3)), RULES, None)
     with pytest.raises(ValueError, match="pose_method"):
         LandmarkStage.from_parts(detector, pose_method="cnn")
+
+
+def _bundle(params: dict, rules: dict, roles=("face_pnet", "face_rnet", "face_onet")):
+    """A stand-in for runtime.bundle.Bundle: meta, graph_for_role, sessions (the shipped graphs)."""
+    from types import SimpleNamespace
+    det = FaceDetector.from_dir()
+    specs = {r: SimpleNamespace(name=r.removeprefix("face_")) for r in roles}
+    sessions = {n: det.nets[n].session for n in ("pnet", "rnet", "onet")}
+    meta = {"stage": {"name": "observe_landmarks", "params": params}, "decision": {"rules": rules}}
+    return SimpleNamespace(meta=meta, graph_for_role=specs.get, sessions=sessions)
+
+
+def test_stage_from_a_bundle_reads_its_params_and_refuses_what_it_cannot_run(clips) -> None:
+    from wheelintent.runtime.bundle import BundleError
+    stage = LandmarkStage(_bundle({"detector": {"track_crops": 2}, "driver": {"redetect_every": 7},
+                                   "pose_method": "pnp"}, RULES))
+    assert stage.detector.params.track_crops == 2 and stage.tracker.params.redetect_every == 7
+    assert stage.pose_method == "pnp"
+    assert _run(stage, clips["still"][:3]).shape == (3, len(LANDMARK_FEATURE_NAMES))
+    with pytest.raises(BundleError, match="face_onet"):
+        LandmarkStage(_bundle({}, RULES, roles=("face_pnet", "face_rnet")))
+    with pytest.raises(BundleError, match="unknown"):
+        LandmarkStage(_bundle({"detector": {"min_face": 3}}, RULES))
+    with pytest.raises(BundleError, match="newer bundle"):
+        LandmarkStage(_bundle({"tracker": {}}, RULES))
+    with pytest.raises(BundleError, match="yaw and pitch only"):
+        LandmarkStage(_bundle({}, {"rotation": {"kind": "deadband", "feature": "cog"}}))
