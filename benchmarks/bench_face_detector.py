@@ -31,7 +31,10 @@ sidecar of ``benchmarks/bench_head_frame.py`` (mediapipe is not a project depend
 - a rendered set (``wheelintent synth``): the share of frames.csv poses with a face found, the
   MAE of yaw and pitch relative to each subject's centre poses, and, through the stage over
   every clip frame whose head is fully in view, the share observed and the MAE of the angles
-  relative to the clip's first second.
+  relative to the clip's first second; and the 3-intent accuracy per family of its labelled
+  10-frame windows (sequences.csv) through the stage and ``core.decision.decide`` with fixed
+  angle rules (:data:`SEQ_RULES`, nothing learned; neutral = the subject's centre poses;
+  undecided counts as wrong).
 """
 
 from __future__ import annotations
@@ -271,6 +274,49 @@ def acc_synth(root: Path, det: FaceDetector) -> dict:
     return out
 
 
+#: the fixed angle rules of the sequence check (not learned: tau 6 degrees, floor 4, cross-talk guard 1x)
+SEQ_RULES = {
+    "rotation": {"kind": "angle", "family": "rotation", "feature": "yaw", "tau": 6.0, "tau_floor": 4.0,
+                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0, "other_feature": "pitch", "dominance": 1.0},
+    "vertical": {"kind": "angle", "family": "vertical", "feature": "pitch", "tau": 6.0, "tau_floor": 4.0,
+                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0},
+}
+
+
+def acc_sequences(root: Path, det: FaceDetector) -> dict:
+    """3-intent accuracy per family on sequences.csv through the stage (undecided = wrong), fixed rules."""
+    from wheelintent.core.intents import ROTATION_GROUPS, VERTICAL_GROUPS
+    groups = {"rotation": ROTATION_GROUPS, "vertical": VERTICAL_GROUPS}
+    stage = LandmarkStage.from_parts(det)
+    neutral = {}
+    for r in csv.DictReader(open(root / "frames.csv")):
+        if r["pose"] == "centre":
+            stage.forget_driver()
+            ok, _, _, f = stage.observe(cv2.imread(str(root / r["path"])))
+            if ok:
+                neutral.setdefault(r["subject"], []).append(f)
+    neutral = {k: np.median(np.array(v), axis=0) for k, v in neutral.items()}
+    right, n = collections.Counter(), collections.Counter()
+    for r in csv.DictReader(open(root / "sequences.csv")):
+        stage.forget_driver()
+        feats = []
+        for path in r["frames"].split():
+            ok, _, _, f = stage.observe(cv2.imread(str(root / path)))
+            feats.append(f if ok else np.full(len(stage.names), np.nan, np.float32))
+        fam = r["family"]
+        want = next(g for g, classes in groups[fam].items() if r["label"] in classes)
+        d = stage.decide(np.array(feats), SEQ_RULES, neutral.get(r["subject"]))
+        got = None
+        if d.motion_class is not None:
+            fam_d = d.family or fam
+            got = next((g for g, classes in groups[fam_d].items() if d.motion_class in classes), None)
+            if d.family not in (None, fam):
+                got = "other_family"
+        n[fam] += 1
+        right[fam] += got == want
+    return {f: {"correct": right[f], "n": n[f]} for f in n}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -298,6 +344,8 @@ def main(argv: list[str] | None = None) -> int:
             res["cmu"] = acc_cmu(Path(args.cmu), args.cmu_upscale, args.pose_deg)
         if args.synth:
             res["synth"] = acc_synth(Path(args.synth), det)
+            if (Path(args.synth) / "sequences.csv").exists():
+                res["synth"]["sequences"] = acc_sequences(Path(args.synth), det)
     text = json.dumps(res, indent=1, default=float)
     print(text)
     if args.json:
