@@ -317,6 +317,26 @@ def acc_sequences(root: Path, det: FaceDetector) -> dict:
     return {f: {"correct": right[f], "n": n[f]} for f in n}
 
 
+def acc_haar(sets: dict[str, Path]) -> dict:
+    """The fallback without weights: OpenCV's frontal Haar cascade, faces found and median time per image."""
+    cascade = cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_frontalface_default.xml")
+    out = {}
+    for name, root in sets.items():
+        found = n = 0
+        times = []
+        for r in csv.DictReader(open(root / "frames.csv")):
+            g = cv2.imread(str(root / r["path"]), cv2.IMREAD_GRAYSCALE)
+            if name == "cmu":
+                g = cv2.resize(g, (g.shape[1] * 4, g.shape[0] * 4), interpolation=cv2.INTER_CUBIC)
+            t = time.perf_counter()
+            faces = cascade.detectMultiScale(g, 1.1, 4, minSize=(max(24, g.shape[0] // 12),) * 2)
+            times.append(time.perf_counter() - t)
+            n += 1
+            found += len(faces) > 0
+        out[name] = {"found": found, "n": n, "median_ms": 1000 * float(np.median(times))}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -331,6 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--cmu-upscale", type=int, default=4)
     a.add_argument("--synth", default=None)
     a.add_argument("--pose-deg", type=float, default=15.0)
+    a.add_argument("--haar", action="store_true", help="also OpenCV's Haar cascade on the same images")
     a.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.cmd == "speed":
@@ -346,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
             res["synth"] = acc_synth(Path(args.synth), det)
             if (Path(args.synth) / "sequences.csv").exists():
                 res["synth"]["sequences"] = acc_sequences(Path(args.synth), det)
+        if args.haar:
+            res["haar"] = acc_haar({k: Path(v) for k, v in (("aws", args.aws), ("cmu", args.cmu),
+                                                             ("synth", args.synth)) if v})
     text = json.dumps(res, indent=1, default=float)
     print(text)
     if args.json:
