@@ -176,3 +176,22 @@ def test_onnx_detector_finds_nothing_in_a_black_or_flat_frame(detector) -> None:
     assert detector.detect(black) == []
     assert detector.refine(black, [(100, 60, 200, 170)]) == [None]
     assert detector.detect(np.full((240, 320, 3), 180, np.uint8)) == []
+
+
+def test_detector_and_stage_run_without_torch_or_onnx() -> None:
+    """The runtime side imports and runs with torch, onnx, sklearn made unimportable."""
+    import subprocess
+    import sys
+    code = (
+        "import sys\n"
+        "for m in ('torch', 'sklearn', 'skl2onnx', 'onnx', 'onnxscript'): sys.modules[m] = None\n"
+        "import numpy as np\n"
+        "from wheelintent.runtime.face_detector import FaceDetector\n"
+        "from wheelintent.runtime.landmark_stage import LandmarkStage\n"
+        "st = LandmarkStage.from_parts(FaceDetector.from_dir())\n"
+        "print(st.observe(np.zeros((120, 160, 3), np.uint8))[:2])\n"
+        "assert not any(k.split('.')[0] in ('torch', 'onnx') and sys.modules[k] is not None for k in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "(False, 'no_face')" in r.stdout
