@@ -8,13 +8,17 @@ directory its ``save`` wrote) and writes:
 - ``learned_<task>.onnx`` (role ``curve_classifier``) for each learned curve classifier of
   the state directory (``training.curve_classifier``), used when a family's rule is "learned",
 - any extra graphs given (template matching, scikit-learn classifiers through skl2onnx),
-- ``bundle.json``: the stage and its parameters (localisation, skin model), the graphs with
-  their SHA-256, inputs, outputs and roles, the feature names and the parity tolerance,
-  the decision rules, order and command mapping, the safety policy, and the provenance.
+- ``bundle.json``: the frame sizes and the smallest face the bundle supports, the stage and
+  its parameters (localisation, skin model), the graphs with their SHA-256, inputs, outputs
+  and roles, the feature names and the parity tolerance, the decision rules, order and
+  command mapping, the safety policy, the behavioural self-test (``export/selftest.py``) and
+  the provenance.
 
-Before it returns, the writer loads the bundle back through the runtime's verifier and
-checks on random crops that the ONNX features match the numpy reference within the stated
-tolerance; a bundle that fails is not left behind. No pickles: graphs and JSON only.
+Before it returns, the writer checks the rules and the whole bundle.json against the schema,
+loads the bundle back through the runtime's verifier (which runs the self-test) and checks
+on random crops that the ONNX features match the numpy reference within the stated
+tolerance; a bundle that fails is not left behind. With ``sign_key`` it then signs
+bundle.json (``runtime/trust.py``). No pickles: graphs and JSON only.
 """
 
 from __future__ import annotations
@@ -39,6 +43,14 @@ from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.core.skin import SkinModel
 from wheelintent.export import graphs
 from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
+from wheelintent.export.selftest import (
+    SELFTEST_WINDOWS,
+    SelfTestError,
+    numpy_observer,
+    rendered_crops,
+    selftest_block,
+    sequence_selftest,
+)
 
 #: max |ONNX - numpy| per feature allowed, relative to max(1, |numpy|) (float32 sums in another order)
 FEATURE_TOLERANCE = 1e-4
@@ -85,6 +97,23 @@ class HeadState:
     image_size: tuple[int, int] = (576, 768)
     #: learned curve classifiers (``training.curve_classifier`` JSON states) by task
     learned: dict[str, dict[str, Any]] | None = None
+    #: the smallest face box side (pixels) the bundle measures; None = the crop size (:func:`default_min_face_px`)
+    min_face_px: int | None = None
+    #: ((min h, min w), (max h, max w)) of the supported frames; None = :func:`default_frame_size`
+    frame_size: tuple[tuple[int, int], tuple[int, int]] | None = None
+    #: the bundle.json ``selftest`` block; None = rendered synthetic frames (export/selftest.py)
+    selftest: dict[str, Any] | None = None
+
+
+def default_frame_size(image_size: tuple[int, int]) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Supported frames by default: from half to twice the training frame size, per side."""
+    h, w = int(image_size[0]), int(image_size[1])
+    return ((h + 1) // 2, (w + 1) // 2), (2 * h, 2 * w)
+
+
+def default_min_face_px(crop_size: int) -> int:
+    """The smallest face box side measured by default: the crop side (a smaller face would be upsampled)."""
+    return int(crop_size)
 
 
 def _package_version() -> str:
@@ -131,12 +160,22 @@ def dataset_sha256(root: str | Path) -> str:
 
 
 def _check_rules(rules: dict[str, Any]) -> None:
+    """The rules as the runtime will check them at load (schema per kind, then consistency), at export."""
+    from wheelintent.runtime.bundle import rules_problem
+    from wheelintent.runtime.jsoncheck import check
+
     if not isinstance(rules, dict) or "rotation" not in rules:
         raise ExportError("rules: a head bundle needs at least a 'rotation' rule")
     try:
         json.dumps(rules, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ExportError(f"rules: not JSON-able: {exc}") from None
+    errors = check(rules, BUNDLE_SCHEMA["properties"]["decision"]["properties"]["rules"], "decision.rules")
+    if errors:
+        raise ExportError("rules do not follow the schema: " + "; ".join(errors[:5]))
+    problem = rules_problem(rules)
+    if problem:
+        raise ExportError(problem)
 
 
 def _json_safe(obj: Any) -> Any:
@@ -156,10 +195,14 @@ def _json_safe(obj: Any) -> Any:
 
 def parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: int = 0) -> float:
     """Max relative |ONNX - numpy| of the features on ``n`` random normalised crops (raises if > tolerance)."""
-    from wheelintent.runtime.bundle import load_bundle
+    from wheelintent.runtime.bundle import BundleError, load_bundle
     from wheelintent.runtime.recogniser import OnnxRecogniser
+    from wheelintent.runtime.trust import BUILDER_CHECK
 
-    rec = OnnxRecogniser(load_bundle(bundle_dir))
+    try:  # the writer's own bundle, before it is signed; the recogniser runs the self-test
+        rec = OnnxRecogniser(load_bundle(bundle_dir, trust=BUILDER_CHECK))
+    except BundleError as exc:
+        raise ExportError(f"the written bundle is refused by the runtime: {exc.problem}") from None
     rng = np.random.default_rng(seed)
     s = state.features.crop_size
     worst = 0.0
@@ -194,8 +237,9 @@ def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: i
     if not state.learned:
         return 0.0
     from wheelintent.runtime.bundle import load_bundle
+    from wheelintent.runtime.trust import BUILDER_CHECK
 
-    bundle = load_bundle(bundle_dir)
+    bundle = load_bundle(bundle_dir, trust=BUILDER_CHECK)
     rng = np.random.default_rng(seed)
     worst = 0.0
     for task, lstate in state.learned.items():
@@ -211,9 +255,30 @@ def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: i
 
 def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
                       evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                      extra_graphs: Sequence[ExtraGraph] = ()) -> Path:
-    """Write a head bundle from plain state; verify it and check parity; return ``out_dir``."""
-    _check_rules(state.rules)
+                      extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
+                      selftest_data: str | Path | None = None) -> Path:
+    """Write a head bundle from plain state; verify it, run its self-test, check parity; sign it with ``sign_key``.
+
+    The self-test is ``state.selftest``, else built from the labelled sequences of ``selftest_data``
+    (export/selftest.py ``sequence_selftest``), else from rendered synthetic frames.
+    """
+    _check_rules(_json_safe(state.rules))
+    frame_size = state.frame_size or default_frame_size(state.image_size)
+    min_face = state.min_face_px if state.min_face_px is not None else default_min_face_px(state.params.crop_size)
+    if state.selftest is not None:
+        selftest = state.selftest
+    elif selftest_data is not None:
+        try:
+            selftest = sequence_selftest(state, selftest_data, vertical=bool(state.rules.get("vertical")))
+        except SelfTestError as exc:
+            raise ExportError(f"selftest: {exc}") from None
+    else:
+        try:
+            crops = rendered_crops(numpy_observer(state), state.image_size)
+        except SelfTestError as exc:
+            raise ExportError(f"selftest: {exc}") from None
+        selftest = selftest_block(crops, SELFTEST_WINDOWS, "wheelintent.synth rendered frames, cut by the "
+                                  "state's numpy stage (export/selftest.py)", vertical=bool(state.rules.get("vertical")))
     if state.features.crop_size != state.params.crop_size:
         raise ExportError(f"features.crop_size {state.features.crop_size} differs from "
                           f"params.crop_size {state.params.crop_size}")
@@ -265,7 +330,9 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
             "indicator": "head",
             "onnx_opset": ONNX_OPSET,
             "frames": {"nominal_frame_rate": float(state.frame_rate), "window": int(state.window),
-                       "image_size": [int(state.image_size[0]), int(state.image_size[1])]},
+                       "image_size": [int(state.image_size[0]), int(state.image_size[1])],
+                       "min_face_px": int(min_face),
+                       "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}},
             "stage": {"name": "observe_head",
                       "params": {"head": state.params.to_dict(),
                                  "skin": state.skin.to_dict() if state.skin is not None else None},
@@ -278,6 +345,7 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
                          "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
                                       **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}},
             "policy": {**DEFAULT_POLICY, **(policy or {})},
+            "selftest": selftest,
             "provenance": prov,
         }
         from wheelintent.runtime.jsoncheck import check
@@ -289,6 +357,13 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
         parity_check(state, tmp)
         learned_parity_check(state, tmp)
+        if sign_key is not None:
+            from wheelintent.runtime.trust import TrustError, sign_bundle
+
+            try:
+                sign_bundle(tmp, sign_key)
+            except TrustError as exc:
+                raise ExportError(str(exc)) from None
         if out_dir.exists():
             shutil.rmtree(out_dir)
         tmp.rename(out_dir)
@@ -350,7 +425,8 @@ def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] 
                  evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
                  rotation_rule: str | None = None, vertical_rule: str | None = None,
                  frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
-                 extra_graphs: Sequence[ExtraGraph] = ()) -> Path:
+                 extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
+                 selftest_data: str | Path | None = None) -> Path:
     """Write a bundle from a ``HeadRecogniser``, its saved state directory, or a :class:`HeadState`.
 
     ``provenance`` may give ``training_data`` (a list of ``{"name", "sha256"}``; see
@@ -369,4 +445,4 @@ def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] 
                               frame_rate=frame_rate, image_size=image_size, learned=learned)
     prov.setdefault("training_data", [])
     return write_head_bundle(state, out_dir, provenance=prov, evaluation=evaluation, policy=policy,
-                             extra_graphs=extra_graphs)
+                             extra_graphs=extra_graphs, sign_key=sign_key, selftest_data=selftest_data)

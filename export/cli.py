@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "export", help="turn a trained state directory into a bundle (ONNX graphs + bundle.json)",
         description=(
             "Write BUNDLE_DIR: one ONNX graph (opset 17) per computation on pixels or features "
-            "and one bundle.json (schema wheelintent.bundle/1) with the localisation parameters, "
+            "and one bundle.json (schema wheelintent.bundle/2) with the localisation parameters, "
             "the skin model, the decision rules, the command mapping, the safety policy and the "
             "provenance (training data hashes, date, package version, evaluation figures). The "
             "bundle is verified and its ONNX features checked against the numpy reference before "
@@ -40,7 +40,55 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="policy.max_box_drift: a window over which the face box moves more than this many face sizes "
                         "(the body leaning or leaving, not a head motion) fires nothing (default 0.3)")
     p.add_argument("--frame-timeout", type=float, default=None, help="policy.frame_timeout_s: no frame this long stops the chair (default 0.5)")
+    p.add_argument("--selftest-data", default=None, metavar="DIR",
+                   help="build the bundle's behavioural self-test from this labelled dataset's sequences "
+                        "(default: rendered synthetic frames)")
+    p.add_argument("--sign-key", default=None, metavar="KEY.pem",
+                   help="sign the bundle with this Ed25519 private key (as `wheelintent sign` does)")
     p.set_defaults(func=_export)
+
+    s = sub.add_parser(
+        "sign", help="sign a bundle's bundle.json with an Ed25519 private key (writes BUNDLE_DIR/bundle.sig)",
+        description=("Sign the exact bytes of BUNDLE_DIR/bundle.json (which holds every graph's SHA-256) with an "
+                     "Ed25519 private key (pyca/cryptography) and write the detached signature BUNDLE_DIR/bundle.sig. "
+                     "The chair runs it only if it trusts the public key: `wheelintent run --trusted-key PUB.pem`."))
+    s.add_argument("--bundle", required=True, metavar="BUNDLE_DIR")
+    s.add_argument("--key", required=True, metavar="KEY.pem", help="the private key (`wheelintent keygen` writes one)")
+    s.set_defaults(func=_sign)
+    k = sub.add_parser(
+        "keygen", help="make an Ed25519 key pair for signing bundles",
+        description=("Write DIR/NAME.key.pem (the private key, mode 0600: keep it on the model builder's machine, "
+                     "never in a repository) and DIR/NAME.pub.pem (the public key the chair is given)."))
+    k.add_argument("--out", required=True, metavar="DIR")
+    k.add_argument("--name", default="bundle-signing", help="file name stem (default bundle-signing)")
+    k.set_defaults(func=_keygen)
+
+
+def _sign(args: argparse.Namespace) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.runtime.bundle import BundleError, read_meta
+    from wheelintent.runtime.trust import TrustError, key_id, load_private_key, sign_bundle
+
+    try:
+        read_meta(args.bundle)  # never sign a bundle.json the runtime would refuse to parse
+        out = sign_bundle(args.bundle, args.key)
+        kid = key_id(load_private_key(args.key).public_key())
+    except (BundleError, TrustError) as exc:
+        raise CliError(str(exc)) from None
+    print(f"wrote {out} (ed25519, key {kid})")
+    return 0
+
+
+def _keygen(args: argparse.Namespace) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.runtime.trust import TrustError, keygen
+
+    try:
+        priv, pub = keygen(args.out, args.name)
+    except (TrustError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    print(f"wrote {priv} (private: keep it secret) and {pub} (public: give it to the chair)")
+    return 0
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -83,10 +131,13 @@ def _export(args: argparse.Namespace) -> int:
     try:
         out = write_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
                            rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
-                           frame_rate=args.frame_rate)
+                           frame_rate=args.frame_rate, sign_key=args.sign_key, selftest_data=args.selftest_data)
     except (ExportError, KeyError, ValueError) as exc:
         raise CliError(str(exc)) from None
     meta = json.loads((out / "bundle.json").read_text(encoding="utf-8"))
+    if not args.sign_key:
+        print(f"{out}: unsigned: sign it with `wheelintent sign --bundle {out} --key KEY.pem` before it goes on a chair",
+              file=sys.stderr)
     print(f"wrote {out}: {', '.join(g['file'] for g in meta['graphs'])} + bundle.json "
           f"(schema {meta['schema']}, opset {meta['onnx_opset']}, rules {meta['decision']['rules'].get('chosen')})")
     return 0

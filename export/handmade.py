@@ -13,6 +13,7 @@ from wheelintent.core.eigenspace import Eigenspace
 from wheelintent.core.face import HeadParams
 from wheelintent.core.features import HeadFeatureModel, curve_positions, scaled_k
 from wheelintent.export.bundle_writer import HeadState
+from wheelintent.export.selftest import selftest_block
 
 
 def _space(rng: np.random.Generator, dim: int, n: int, mean: np.ndarray) -> Eigenspace:
@@ -40,4 +41,39 @@ def handmade_head_state(crop_size: int = 32, seed: int = 0, *, face_threshold: f
     if vertical:
         rules["vertical"] = {"kind": "towards", "tendency": "robust", "lambda": 0.05}
     params = HeadParams(crop_size=s, face_threshold=face_threshold)
-    return HeadState(params=params, skin=None, features=HeadFeatureModel(s, k, face, spaces), rules=rules)
+    features = HeadFeatureModel(s, k, face, spaces)
+    return HeadState(params=params, skin=None, features=features, rules=rules,
+                     frame_size=((96, 128), (1152, 1536)),  # tests draw small frames; the benchmark renders 576x768
+                     selftest=handmade_selftest(features, base.reshape(s, s), rng))
+
+
+def _norm(x: np.ndarray) -> np.ndarray:
+    return ((x - x.mean()) / x.std()).astype(np.float32)
+
+
+def handmade_selftest(features: HeadFeatureModel, base: np.ndarray, rng: np.random.Generator) -> dict:
+    """Self-test crops that this state's rules read as still, a turn each way and (with vertical spaces) a nod each way.
+
+    Still: the mean face with a little noise. A turn: the mean face shifted 2 px (to the image's
+    left is the subject's right: the COG falls). A nod towards pose m: from the centre space's
+    mean pushed along pose m's first axis to pose m's mean pushed along the centre space's
+    first axis (d_m falls while d_centre rises).
+    """
+    s = features.crop_size
+    crops = [_norm(base + 0.01 * rng.normal(size=base.shape)) for _ in range(4)]
+    crops += [_norm(np.roll(base, -2, axis=1)), _norm(np.roll(base, 2, axis=1))]
+    windows = {
+        "still": ([0, 1, 2, 3, 0, 1, 2, 3, 0, 1], {"direction": "straight", "speed": "keep"}),
+        "turn_right": ([0, 1, 2, 3, 0, 4, 4, 4, 4, 4], {"direction": "right", "speed": "keep"}),
+        "turn_left": ([0, 1, 2, 3, 0, 5, 5, 5, 5, 5], {"direction": "left", "speed": "keep"}),
+    }
+    if features.vertical:
+        centre, up, down = features.vertical
+        push = 8.0
+        for name, space, speed in (("nod_down", down, "faster"), ("nod_up", up, "slower")):
+            i = len(crops)
+            crops += [_norm((centre.mean + push * space.basis[0]).reshape(s, s)),
+                      _norm((space.mean + push * centre.basis[0]).reshape(s, s))]
+            windows[name] = ([i] * 5 + [i + 1] * 5, {"direction": "straight", "speed": speed})
+    return selftest_block(np.stack(crops), windows, "export/handmade.py: drawn crops (no real face)",
+                          vertical=bool(features.vertical))

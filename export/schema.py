@@ -1,4 +1,4 @@
-"""The versioned JSON Schema of ``bundle.json`` ("wheelintent.bundle/1"), as plain data.
+"""The versioned JSON Schema of ``bundle.json`` ("wheelintent.bundle/2"), as plain data.
 
 This module is pure Python data so that the runtime (which may not import the ``onnx``
 package, torch or scikit-learn) can read it: ``wheelintent.runtime.jsoncheck`` checks a
@@ -9,12 +9,17 @@ Draft 2020-12 and that both validators agree. docs/BUNDLE.md describes every fie
 One schema for both indicators: the bundle *names* its indicator, its per-frame stage,
 its graphs (with their roles, inputs and outputs), its feature names, its rules and its
 decision order, so the hand recogniser slots in without a schema change.
+
+Every number has a type (``integer`` refuses 3.0 and booleans, ``number`` refuses strings
+and booleans) and a range; every object lists its fields; the decision rules are typed
+per kind (the kinds and keys ``wheelintent.core.decision`` reads). The runtime refuses
+NaN and infinities when it parses the file, before this schema is consulted.
 """
 
 from __future__ import annotations
 
 #: The schema version this package writes and the only one its runtime accepts.
-SCHEMA_VERSION = "wheelintent.bundle/1"
+SCHEMA_VERSION = "wheelintent.bundle/2"
 
 #: The ONNX opset every graph of a bundle is written with (and the runtime checks).
 ONNX_OPSET = 17
@@ -34,9 +39,32 @@ GRAPH_ROLES = (
 #: Per-frame stages the runtime knows (each a function of wheelintent.core).
 STAGES = ("observe_head", "observe_hand")
 
+#: The largest frame side (pixels) any bundle may state.
+MAX_SIDE = 16384
+
 _SHA256 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
 _NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_.:-]*$"}
-_DIM = {"type": ["integer", "string", "null"]}  # a size, a symbolic name, or unknown
+_DIM = {"type": ["integer", "string", "null"], "minimum": 0}  # a size, a symbolic name, or unknown
+_SIZE = {"type": "array", "minItems": 2, "maxItems": 2, "items": {"type": "integer", "minimum": 1, "maximum": MAX_SIDE}}
+
+
+def _num(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False) -> dict:
+    """A finite number schema within [lo, hi] (open ends where asked)."""
+    s: dict = {"type": "number"}
+    if lo is not None:
+        s["exclusiveMinimum" if lo_open else "minimum"] = lo
+    if hi is not None:
+        s["exclusiveMaximum" if hi_open else "maximum"] = hi
+    return s
+
+
+def _int(lo: int, hi: int) -> dict:
+    return {"type": "integer", "minimum": lo, "maximum": hi}
+
+
+def _nums(item: dict, lo: int = 1, hi: int = 64) -> dict:
+    return {"type": "array", "minItems": lo, "maxItems": hi, "items": item}
+
 
 _TENSOR = {
     "type": "object",
@@ -45,7 +73,7 @@ _TENSOR = {
     "properties": {
         "name": {"type": "string", "minLength": 1},
         "dtype": {"enum": ["float32", "float64", "int64", "int32", "uint8", "bool", "string"]},
-        "shape": {"type": "array", "items": _DIM},
+        "shape": {"type": "array", "maxItems": 8, "items": _DIM},
         "description": {"type": "string"},
     },
 }
@@ -76,14 +104,157 @@ _COMMAND = {
     },
 }
 
+#: the motion classes of core.intents (commands and learned classes name them)
+ROTATION_MOTIONS = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
+VERTICAL_MOTIONS = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
+MOTION_CLASSES = tuple(dict.fromkeys(ROTATION_MOTIONS + VERTICAL_MOTIONS))
+
+# ---------------------------------------------------------------- stage parameters
+_HEAD_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "properties": {  # core.face.HeadParams
+        "crop_size": _int(8, 512),
+        "seg_width": _int(16, MAX_SIDE),
+        "erode_ref": _int(0, 256),
+        "dilate_ref": _int(0, 256),
+        "ref_width": _int(16, MAX_SIDE),
+        "min_area_frac": _num(0, 1, lo_open=True, hi_open=True),
+        "box_aspect": _num(0, 10, lo_open=True),
+        "face_threshold": {"type": ["number", "null"], "exclusiveMinimum": 0, "maximum": 1e12},
+        "scan_shift": _num(0, 1),
+        "track_margin": _num(0, 10),
+        "localise": {"enum": ["skin", "none"]},
+        "illumination": {"enum": ["none", "log_highpass"]},
+        "box_smoothing": _num(0, 1, hi_open=True),
+        "edge_margin": _num(0, 0.5, hi_open=True),
+    },
+}
+_LEVEL = _num(0, 255)
+
+
+def _when(key: str, value: str, then: dict) -> dict:
+    """``if`` the object's ``key`` is ``value`` ``then`` it follows ``then``."""
+    return {"if": {"type": "object", "required": [key], "properties": {key: {"const": value}}}, "then": then}
+
+
+def _obj(required: list[str], props: dict) -> dict:
+    return {"type": "object", "required": required, "additionalProperties": False, "properties": props}
+
+
+_SKIN = {
+    "type": ["object", "null"],
+    "required": ["kind", "params"],
+    "additionalProperties": False,
+    "properties": {"kind": {"enum": ["ycrcb_rule", "hsv_hist", "adaboost"]}, "params": {"type": "object"}},
+    "allOf": [
+        _when("kind", "ycrcb_rule", {"properties": {"params": _obj(
+            ["cr_min", "cr_max", "cb_min", "cb_max"],
+            {"cr_min": _LEVEL, "cr_max": _LEVEL, "cb_min": _LEVEL, "cb_max": _LEVEL})}}),
+        _when("kind", "hsv_hist", {"properties": {"params": _obj(
+            ["bins", "h_freq", "s_freq", "threshold"],
+            {"bins": _int(1, 256), "h_freq": _nums(_num(0), 1, 256), "s_freq": _nums(_num(0), 1, 256),
+             "threshold": _num(0)})}}),
+        _when("kind", "adaboost", {"properties": {"params": _obj(["intervals"], {"intervals": _nums(_obj(
+            ["y_min", "y_max", "discs", "alpha"],
+            {"y_min": _num(0, 256), "y_max": _num(0, 256),
+             "discs": _nums(_nums(_num(-1e6, 1e6), 3, 3), 0, 4096), "alpha": _nums(_num(-1e6, 1e6), 0, 4096)}),
+            0, 256)})}}),
+    ],
+}
+
+# ---------------------------------------------------------------- decision rules (core.decision)
+_TENDENCY = {"enum": ["printed", "robust"]}
+_N_END = _int(1, 50)
+_FEATURE_LEVEL = _num(-1e6, 1e6)
+_DEG = _num(-180, 180)
+_TAU = _num(0, 90, lo_open=True)  # degrees; 0 would make every jitter a motion
+
+
+def _angle_rule(family: str, feature: str, other: bool) -> dict:
+    props = {"kind": {"const": "angle"}, "family": {"const": family}, "feature": {"const": feature},
+             "tendency": {"const": "robust"}, "tau": _TAU, "tau_learned": _num(0, 90), "tau_floor": _num(0, 90),
+             "centre_level": _DEG, "n_end": _N_END, "pose_threshold": _num(0, 90, lo_open=True)}
+    if other:
+        props.update(other_feature={"enum": ["pitch", None]}, dominance=_num(0, 10))
+    return _obj(["kind", "family", "feature", "tau", "centre_level"], props)
+
+
+def _learned_rule(classes: tuple[str, ...]) -> dict:
+    return _obj(["kind", "graph", "classes", "min_confidence"],
+                {"kind": {"const": "learned"}, "graph": _NAME,
+                 "classes": {"type": "array", "minItems": 2, "maxItems": len(classes), "items": {"enum": list(classes)}},
+                 "min_confidence": _num(0, 1)})
+
+
+_ROT_COMMON = {"feature": {"enum": ["cog", "intercept"]}, "tendency": _TENDENCY, "centre_level": _FEATURE_LEVEL,
+               "n_end": _N_END}
+ROTATION_RULE = {
+    "type": "object",
+    "required": ["kind"],
+    "properties": {"kind": {"enum": ["mean", "gauss", "deadband", "angle", "learned"]}},
+    "allOf": [
+        _when("kind", "mean", _obj(["kind", "feature", "tendency", "groups", "mu", "centre_level"], {
+            **_ROT_COMMON, "kind": {"const": "mean"},
+            "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
+            "sigma": _nums(_num(0, 1e6), 2, 3)})),
+        _when("kind", "gauss", _obj(["kind", "feature", "tendency", "groups", "mu", "sigma", "centre_level"], {
+            **_ROT_COMMON, "kind": {"const": "gauss"},
+            "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
+            "sigma": _nums(_num(0, 1e6, lo_open=True), 2, 3)})),
+        _when("kind", "deadband", _obj(["kind", "feature", "tendency", "deadband", "right_sign", "centre_level"], {
+            **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
+            "right_sign": {"type": "number", "enum": [1, -1]}})),
+        _when("kind", "angle", _angle_rule("rotation", "yaw", True)),
+        _when("kind", "learned", _learned_rule(ROTATION_MOTIONS)),
+    ],
+}
+VERTICAL_RULE = {
+    "type": ["object", "null"],
+    "required": ["kind"],
+    "properties": {"kind": {"enum": ["towards", "mean", "angle", "learned"]}},
+    "allOf": [
+        _when("kind", "towards", _obj(["kind", "tendency", "lambda"], {
+            "kind": {"const": "towards"}, "tendency": _TENDENCY, "lambda": _num(0, 1e6, lo_open=True)})),
+        _when("kind", "mean", _obj(["kind", "tendency", "classes", "mu", "scale"], {
+            "kind": {"const": "mean"}, "tendency": _TENDENCY,
+            "classes": _nums({"enum": list(VERTICAL_MOTIONS)}, 2, 5),
+            "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5), "scale": _nums(_num(0, 1e6), 3, 3)})),
+        _when("kind", "angle", _angle_rule("vertical", "pitch", False)),
+        _when("kind", "learned", _learned_rule(VERTICAL_MOTIONS)),
+    ],
+}
+_RULES = _obj(["rotation"], {
+    "rotation": ROTATION_RULE,
+    "vertical": VERTICAL_RULE,
+    "chosen": {"type": "object", "additionalProperties": False,
+               "properties": {"rotation": {"type": ["string", "null"]}, "vertical": {"type": ["string", "null"]}}},
+})
+
+# ---------------------------------------------------------------- behavioural self-test
+SELFTEST_SCHEMA = _obj(["crops", "windows"], {
+    "description": {"type": "string"},
+    "source": {"type": "string"},
+    "crops": _obj(["dtype", "shape", "data"], {
+        "dtype": {"const": "float16"},
+        "shape": _nums(_int(1, 512), 3, 3),
+        "data": {"type": "string", "pattern": "^[A-Za-z0-9+/]*={0,2}$"},
+    }),
+    "windows": {"type": "array", "minItems": 3, "maxItems": 32, "items": _obj(["name", "frames", "expect"], {
+        "name": {"type": "string", "minLength": 1},
+        "frames": _nums(_int(0, 1023), 2, 1000),
+        "expect": _COMMAND,
+    })},
+})
+
 BUNDLE_SCHEMA: dict = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "$id": "https://wheelintent.invalid/schemas/bundle-1.json",
+    "$id": "https://wheelintent.invalid/schemas/bundle-2.json",
     "title": "wheelintent bundle.json",
     "type": "object",
     "required": [
         "schema", "indicator", "onnx_opset", "frames", "stage", "graphs", "features",
-        "decision", "policy", "provenance",
+        "decision", "policy", "selftest", "provenance",
     ],
     "additionalProperties": False,
     "properties": {
@@ -92,16 +263,15 @@ BUNDLE_SCHEMA: dict = {
         "onnx_opset": {"const": ONNX_OPSET},
         "frames": {
             "type": "object",
-            "required": ["nominal_frame_rate", "window", "image_size"],
+            "required": ["nominal_frame_rate", "window", "image_size", "min_face_px", "frame_size"],
             "additionalProperties": False,
             "properties": {
-                "nominal_frame_rate": {"type": "number", "exclusiveMinimum": 0},
-                "window": {"type": "integer", "minimum": 2},
-                "image_size": {
-                    "type": "array", "minItems": 2, "maxItems": 2,
-                    "items": {"type": "integer", "minimum": 1},
-                    "description": "[height, width] of the training frames",
-                },
+                "nominal_frame_rate": _num(0, 1000, lo_open=True),
+                "window": _int(2, 1000),
+                "image_size": {**_SIZE, "description": "[height, width] of the training frames"},
+                "min_face_px": {**_int(1, MAX_SIDE),
+                                "description": "the smallest face box side (pixels) the bundle measures"},
+                "frame_size": _obj(["min", "max"], {"min": _SIZE, "max": _SIZE}),
             },
         },
         "stage": {
@@ -110,11 +280,11 @@ BUNDLE_SCHEMA: dict = {
             "additionalProperties": False,
             "properties": {
                 "name": {"enum": list(STAGES)},
-                "params": {"type": "object"},
+                "params": _obj(["head"], {"head": _HEAD_PARAMS, "skin": _SKIN}),
                 "face_distance_graph": {"type": ["string", "null"]},
             },
         },
-        "graphs": {"type": "array", "minItems": 1, "items": _GRAPH},
+        "graphs": {"type": "array", "minItems": 1, "maxItems": 32, "items": _GRAPH},
         "features": {
             "type": "object",
             "required": ["graph", "names"],
@@ -125,7 +295,7 @@ BUNDLE_SCHEMA: dict = {
                                "description": "a pose_net graph whose outputs follow the frame_features graph's "
                                               "in features.names; null = those names are NaN"},
                 "names": {"type": "array", "minItems": 1, "items": {"type": "string", "minLength": 1}},
-                "tolerance": {"type": "number", "minimum": 0},
+                "tolerance": _num(0, 1),
             },
         },
         "decision": {
@@ -133,10 +303,10 @@ BUNDLE_SCHEMA: dict = {
             "required": ["order", "rules", "commands"],
             "additionalProperties": False,
             "properties": {
-                "order": {"type": "array", "minItems": 1,
+                "order": {"type": "array", "minItems": 1, "maxItems": 2,
                           "items": {"enum": ["rotation", "vertical"]}},
-                "rules": {"type": "object"},
-                "commands": {"type": "object", "additionalProperties": _COMMAND},
+                "rules": _RULES,
+                "commands": _obj(list(MOTION_CLASSES), {c: _COMMAND for c in MOTION_CLASSES}),
             },
         },
         "policy": {
@@ -147,14 +317,15 @@ BUNDLE_SCHEMA: dict = {
             "properties": {
                 "on_no_observation": {"enum": ["stop", "hold"]},
                 "on_low_confidence": {"enum": ["stop", "hold"]},
-                "min_confidence": {"type": "number", "minimum": 0, "maximum": 1},
-                "confirm_windows": {"type": "integer", "minimum": 1},
-                "frame_timeout_s": {"type": "number", "exclusiveMinimum": 0},
-                "neutral_seconds": {"type": "number", "minimum": 0},
-                "refractory_windows": {"type": "integer", "minimum": 0},
-                "max_box_drift": {"type": "number", "exclusiveMinimum": 0},
+                "min_confidence": _num(0, 1),
+                "confirm_windows": _int(1, 100),
+                "frame_timeout_s": _num(0, 10, lo_open=True),
+                "neutral_seconds": _num(0, 60),
+                "refractory_windows": _int(0, 1000),
+                "max_box_drift": _num(0, 10, lo_open=True),
             },
         },
+        "selftest": SELFTEST_SCHEMA,
         "provenance": {
             "type": "object",
             "required": ["created", "package_version", "training_data"],
@@ -172,6 +343,7 @@ BUNDLE_SCHEMA: dict = {
                 "evaluation": {"type": ["object", "null"]},
                 "command": {"type": "string"},
                 "state_sha256": _SHA256,
+                "upgraded": {"type": "string"},
             },
         },
     },

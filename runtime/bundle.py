@@ -7,12 +7,15 @@ that breaks the schema, a graph written with another opset, or a graph whose inp
 outputs (names, element types, shapes) differ from what the JSON says. Each graph's
 bytes are hashed and then handed to onnxruntime from memory, so the file checked is the
 file run.
+
+Before any of that, the exact bytes of ``bundle.json`` must be trusted (``runtime/trust.py``:
+signed by a key the chair trusts, or a shipped bundle pinned by its SHA-256), and they are
+parsed once, refusing NaN and infinities; the parsed object is what runs.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,8 +24,9 @@ import onnxruntime as ort
 
 from wheelintent.core.features import POSE_FEATURE_NAMES
 from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
-from wheelintent.runtime.jsoncheck import check
+from wheelintent.runtime.jsoncheck import StrictJSONError, check, loads_strict
 from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports
+from wheelintent.runtime.trust import Trust, TrustError, Verdict
 
 BUNDLE_JSON = "bundle.json"
 
@@ -72,6 +76,24 @@ class Bundle:
     meta: dict[str, Any]
     graphs: dict[str, GraphSpec]
     sessions: dict[str, ort.InferenceSession] = field(default_factory=dict, repr=False)
+    #: how the bundle is trusted (runtime/trust.py); ``trust.warning`` is set under the development flag
+    trust: Verdict | None = None
+
+    @property
+    def warning(self) -> str | None:
+        """The untrusted-bundle warning every output record must carry, or None."""
+        return self.trust.warning if self.trust else None
+
+    @property
+    def min_face_px(self) -> int:
+        """The smallest face box side, in pixels, the bundle measures."""
+        return int(self.meta["frames"]["min_face_px"])
+
+    @property
+    def frame_size_range(self) -> tuple[tuple[int, int], tuple[int, int]]:
+        """((min height, min width), (max height, max width)) of the frames the bundle supports."""
+        fs = self.meta["frames"]["frame_size"]
+        return (int(fs["min"][0]), int(fs["min"][1])), (int(fs["max"][0]), int(fs["max"][1]))
 
     @property
     def indicator(self) -> str:
@@ -188,10 +210,51 @@ def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
                                            f"{graphs[dist].role!r}, expected 'face_distance'")
     if meta["frames"]["window"] < 2:
         raise BundleError(BUNDLE_JSON, "frames.window must be at least 2")
+    problem = frames_problem(meta["frames"], meta["stage"]["params"].get("head", {}).get("crop_size"))
+    if problem:
+        raise BundleError(BUNDLE_JSON, problem)
+    problem = rules_problem(meta["decision"]["rules"])
+    if problem:
+        raise BundleError(BUNDLE_JSON, problem)
 
 
-def read_meta(root: str | Path) -> dict[str, Any]:
-    """Read and check ``bundle.json`` (schema version, then the whole schema); no graphs opened."""
+def frames_problem(frames: dict[str, Any], crop_size: int | None) -> str | None:
+    """What is inconsistent in a schema-valid ``frames`` block (sizes, smallest face), or None."""
+    lo, hi = frames["frame_size"]["min"], frames["frame_size"]["max"]
+    if lo[0] > hi[0] or lo[1] > hi[1]:
+        return f"frames.frame_size: min {lo} is larger than max {hi}"
+    img = frames["image_size"]
+    if not (lo[0] <= img[0] <= hi[0] and lo[1] <= img[1] <= hi[1]):
+        return f"frames.frame_size [{lo}, {hi}] does not hold the training image_size {img}"
+    if frames["min_face_px"] > min(lo):
+        return f"frames.min_face_px {frames['min_face_px']} is larger than the smallest frame {lo}"
+    if crop_size is not None and frames["min_face_px"] < crop_size // 2:
+        return (f"frames.min_face_px {frames['min_face_px']} is under half the crop size {crop_size}: "
+                "the crop would invent detail the face does not have")
+    return None
+
+
+def rules_problem(rules: dict[str, Any]) -> str | None:
+    """What is inconsistent between the fields of schema-valid decision rules (list lengths), or None."""
+    rot = rules["rotation"]
+    if rot["kind"] in ("mean", "gauss"):
+        n = len(rot["groups"])
+        for key in ("mu", "sigma"):
+            if key in rot and len(rot[key]) != n:
+                return f"decision.rules.rotation.{key} has {len(rot[key])} values for {n} groups"
+        if len(set(rot["groups"])) != n:
+            return "decision.rules.rotation.groups names a group twice"
+    ver = rules.get("vertical")
+    if isinstance(ver, dict) and ver["kind"] == "mean" and len(ver["mu"]) != len(ver["classes"]):
+        return f"decision.rules.vertical.mu has {len(ver['mu'])} rows for {len(ver['classes'])} classes"
+    for fam, rule in (("rotation", rot), ("vertical", ver)):
+        if isinstance(rule, dict) and "classes" in rule and len(set(rule["classes"])) != len(rule["classes"]):
+            return f"decision.rules.{fam}.classes names a class twice"
+    return None
+
+
+def read_meta_bytes(root: str | Path) -> bytes:
+    """The exact bytes of ``root/bundle.json`` (what a signature covers)."""
     root = Path(root)
     if not root.is_dir():
         raise BundleError(root, "is not a bundle directory")
@@ -199,8 +262,18 @@ def read_meta(root: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise BundleError(path, "missing")
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
+        return path.read_bytes()
+    except OSError as exc:
+        raise BundleError(path, f"cannot be read: {exc.strerror or exc}") from None
+
+
+def parse_meta(data: bytes, path: str | Path = BUNDLE_JSON) -> dict[str, Any]:
+    """Parse and check the bytes of a ``bundle.json`` (strict JSON, schema version, then the whole schema)."""
+    try:
+        meta = loads_strict(data.decode("utf-8"))
+    except StrictJSONError as exc:
+        raise BundleError(path, f"not valid bundle JSON: {exc}") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise BundleError(path, f"not valid JSON: {exc}") from None
     if not isinstance(meta, dict):
         raise BundleError(path, "top level is not a JSON object")
@@ -214,17 +287,34 @@ def read_meta(root: str | Path) -> dict[str, Any]:
     return meta
 
 
-def load_bundle(root: str | Path, *, threads: int = 1) -> Bundle:
-    """Load and verify a bundle directory; raise :class:`BundleError` naming the file and problem."""
+def read_meta(root: str | Path) -> dict[str, Any]:
+    """Read and check ``bundle.json`` (strict JSON, schema version, then the whole schema); no graphs opened.
+
+    No trust check: for tools that inspect a bundle. Anything that runs one uses :func:`load_bundle`.
+    """
+    return parse_meta(read_meta_bytes(root), Path(root) / BUNDLE_JSON)
+
+
+def load_bundle(root: str | Path, *, threads: int = 1, trust: Trust | None = None) -> Bundle:
+    """Load and verify a bundle directory; raise :class:`BundleError` naming the file and problem.
+
+    ``trust`` (default: only the pinned shipped bundles) decides whether the exact bytes of
+    bundle.json may run at all (runtime/trust.py); they are then parsed once and checked.
+    """
     root = Path(root)
-    meta = read_meta(root)
+    data = read_meta_bytes(root)
+    try:
+        verdict = (trust if trust is not None else Trust()).verify(root, data)
+    except TrustError as exc:
+        raise BundleError(exc.file, exc.problem) from None
+    meta = parse_meta(data, root / BUNDLE_JSON)
     graphs: dict[str, GraphSpec] = {}
     for g in meta["graphs"]:
         graphs[g["name"]] = GraphSpec(g["name"], g["file"], g["sha256"], g["role"],
                                       tuple(_tensor(t) for t in g["inputs"]),
                                       tuple(_tensor(t) for t in g["outputs"]))
     _cross_check(meta, graphs)
-    bundle = Bundle(root=root, meta=meta, graphs=graphs)
+    bundle = Bundle(root=root, meta=meta, graphs=graphs, trust=verdict)
     opts = session_options(threads)
     for spec in graphs.values():
         path = root / spec.file

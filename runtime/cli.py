@@ -54,6 +54,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(for an accessibility switch or a helper app piping into the runtime)")
     p.add_argument("--summary", action="store_true", help="print a JSON summary of the run to stderr at the end")
     p.add_argument("-v", "--verbose", action="store_true", help="log link traffic to stderr")
+    p.add_argument("--trusted-key", action="append", default=[], metavar="PUB.pem",
+                   help="an Ed25519 public key whose signature (bundle.sig) the chair trusts (repeatable); "
+                        "the shipped default bundle is trusted by its pinned SHA-256")
+    p.add_argument("--trust-config", default=None, metavar="FILE.json",
+                   help='trusted keys from a configuration file: {"trusted_keys": ["PUB.pem", ...]}')
+    p.add_argument("--allow-unsigned", action="store_true",
+                   help="DEVELOPMENT ONLY: run a bundle no trusted key signed; every output record then carries a warning")
     p.set_defaults(func=_run)
 
 
@@ -73,11 +80,19 @@ def _run(args: argparse.Namespace) -> int:
     bundle_dir = Path(args.bundle) if args.bundle else default_bundle()
     if bundle_dir is None:
         raise CliError("no --bundle given and no default bundle is installed (models/head-default)")
+    from wheelintent.runtime.recogniser import FrameSizeNotice
+    from wheelintent.runtime.trust import Trust, TrustError, WarningSink
+
     try:
-        bundle = load_bundle(bundle_dir, threads=args.threads)
+        trust = Trust.from_files(args.trusted_key, args.trust_config, allow_unsigned=args.allow_unsigned)
+        bundle = load_bundle(bundle_dir, threads=args.threads, trust=trust)
         recogniser = OnnxRecogniser(bundle)
+    except TrustError as exc:
+        raise CliError(f"trust configuration refused: {exc}") from None
     except BundleError as exc:
         raise CliError(f"bundle refused: {exc}") from None
+    if bundle.warning:
+        print(f"wheelintent run: WARNING: {bundle.warning}: {bundle.trust.detail}", file=sys.stderr)
     try:
         policy = Policy.from_dict(bundle.policy)
         overrides = {k: v for k, v in (("confirm_windows", args.confirm), ("min_confidence", args.min_confidence),
@@ -90,13 +105,15 @@ def _run(args: argparse.Namespace) -> int:
     except CaptureError as exc:
         raise CliError(str(exc)) from None
     sinks: list = [JsonLinesSink(path=args.out) if args.out else JsonLinesSink(sys.stdout)]
+    if bundle.warning:
+        sinks[0] = WarningSink(sinks[0], bundle.warning)
     if args.port:
         try:
             sinks.append(LinkSink(open_link(args.port), bundle.frame_rate))
         except Exception as exc:  # serial errors come in many types
             source.close()
             raise CliError(f"--port {args.port}: {exc}") from None
-    observers = []
+    observers: list = [FrameSizeNotice(bundle, sys.stderr)]
     annotator = None
     if args.annotate:
         from wheelintent.runtime.annotate import Annotator
@@ -116,7 +133,8 @@ def _run(args: argparse.Namespace) -> int:
         if annotator:
             annotator.close()
     if args.summary:
-        print(json.dumps({"summary": summary.as_dict()}), file=sys.stderr)
+        extra = {"warning": bundle.warning} if bundle.warning else {}
+        print(json.dumps({"summary": summary.as_dict(), **extra}), file=sys.stderr)
     return 0
 
 

@@ -8,6 +8,8 @@ agrees with ``jsonschema`` on valid and broken bundles.
 
 from __future__ import annotations
 
+import json
+import math
 import re
 from typing import Any
 
@@ -15,7 +17,7 @@ from typing import Any
 SUPPORTED = frozenset({
     "$schema", "$id", "title", "description", "type", "required", "properties",
     "additionalProperties", "enum", "const", "items", "minItems", "maxItems", "minimum",
-    "maximum", "exclusiveMinimum", "pattern", "minLength",
+    "maximum", "exclusiveMinimum", "exclusiveMaximum", "pattern", "minLength", "allOf", "if", "then",
 })
 
 _TYPES = {
@@ -23,10 +25,30 @@ _TYPES = {
     "array": lambda v: isinstance(v, list),
     "string": lambda v: isinstance(v, str),
     "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+    "number": lambda v: isinstance(v, int) and not isinstance(v, bool) or isinstance(v, float) and math.isfinite(v),
     "boolean": lambda v: isinstance(v, bool),
     "null": lambda v: v is None,
 }
+
+
+class StrictJSONError(ValueError):
+    """JSON text that holds a NaN, an infinity or a number that overflows to one."""
+
+
+def _no_constant(name: str) -> Any:
+    raise StrictJSONError(f"{name} is not a number JSON allows (NaN and infinities are refused)")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise StrictJSONError(f"{text} overflows to an infinity")
+    return value
+
+
+def loads_strict(text: str | bytes) -> Any:
+    """``json.loads`` that refuses NaN, Infinity, -Infinity and overflowing numbers (StrictJSONError)."""
+    return json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
 
 
 def _where(path: str) -> str:
@@ -60,6 +82,8 @@ def check(value: Any, schema: dict, path: str = "") -> list[str]:
             errors.append(f"{where}: {value} is greater than {schema['maximum']}")
         if "exclusiveMinimum" in schema and value <= schema["exclusiveMinimum"]:
             errors.append(f"{where}: {value} is not greater than {schema['exclusiveMinimum']}")
+        if "exclusiveMaximum" in schema and value >= schema["exclusiveMaximum"]:
+            errors.append(f"{where}: {value} is not less than {schema['exclusiveMaximum']}")
     if isinstance(value, list):
         if "minItems" in schema and len(value) < schema["minItems"]:
             errors.append(f"{where}: has {len(value)} item(s), needs at least {schema['minItems']}")
@@ -82,4 +106,8 @@ def check(value: Any, schema: dict, path: str = "") -> list[str]:
                 errors.append(f"{where}: unknown field {key!r}")
             elif isinstance(extra, dict):
                 errors += check(item, extra, sub)
+    for sub_schema in schema.get("allOf", []):
+        errors += check(value, sub_schema, path)
+    if "if" in schema and not check(value, schema["if"], path) and "then" in schema:
+        errors += check(value, schema["then"], path)
     return errors

@@ -9,6 +9,11 @@ the bundle states) with the bundle's rules and the user's neutral vector.
 
 Adding the hand means one more entry in :data:`STAGES`; the bundle schema and the loop
 do not change.
+
+A frame outside the bundle's ``frames.frame_size`` range is not observed (reason
+``frame_size_unsupported``), and neither is a face box smaller than ``frames.min_face_px``
+(reason ``face_too_small``): the policy then stops, never decides on a face too small to
+measure. At load the bundle's behavioural self-test runs (``runtime/selftest.py``).
 """
 
 from __future__ import annotations
@@ -27,8 +32,42 @@ from wheelintent.core.decision import (
 )
 from wheelintent.core.face import HeadParams, TrackState, observe_head
 from wheelintent.core.features import HEAD_FEATURE_NAMES
+from wheelintent.core.intents import learned_choice
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
 from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
+from wheelintent.runtime.selftest import selftest_problems
+
+FRAME_SIZE_UNSUPPORTED = "frame_size_unsupported"
+FACE_TOO_SMALL = "face_too_small"
+
+
+def frame_size_problem(bundle: Bundle, shape: tuple[int, ...]) -> str | None:
+    """Why a frame of this array shape is outside what the bundle supports, or None (the CLI calls it on the first frame)."""
+    (hmin, wmin), (hmax, wmax) = bundle.frame_size_range
+    if len(shape) != 3 or shape[2] != 3:
+        return f"a frame of shape {list(shape)} is not a colour image (height, width, 3)"
+    h, w = int(shape[0]), int(shape[1])
+    if not (hmin <= h <= hmax and wmin <= w <= wmax):
+        return (f"the source's frames are {w}x{h} (width x height); this bundle supports {wmin}x{hmin} to "
+                f"{wmax}x{hmax} (frames.frame_size): its graphs never saw faces at this resolution")
+    return None
+
+
+class FrameSizeNotice:
+    """A loop observer that prints, once, why the source's frames are refused (the CLI's clear message)."""
+
+    def __init__(self, bundle: Bundle, stream: Any) -> None:
+        self.bundle = bundle
+        self.stream = stream
+        self.done = False
+
+    def __call__(self, frame: Any, result: Any, window: Any, record: Any) -> None:
+        if self.done or getattr(frame, "image", None) is None:
+            return
+        self.done = True
+        problem = frame_size_problem(self.bundle, np.shape(frame.image))
+        if problem:
+            print(f"wheelintent run: frames refused, the chair stays stopped: {problem}", file=self.stream, flush=True)
 
 
 @dataclass(frozen=True)
@@ -117,14 +156,9 @@ class HeadStage:
         return decide(window, rules, neutral, classifiers=classifiers)
 
     def _learned_class(self, fam: str, window: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
-        """Learned curve classifier: the most probable class if it reaches min_confidence, else None."""
-        p = np.asarray(self._learned[fam](window.astype(np.float32)), dtype=np.float64)
-        if not np.all(np.isfinite(p)):
-            return None, 0.0
-        i = int(np.argmax(p))
-        if p[i] < float(rule["min_confidence"]):
-            return None, 0.0
-        return str(rule["classes"][i]), float(p[i])
+        """Learned curve classifier: ``core.intents.learned_choice`` (the arg-max class if its intent is sure enough)."""
+        p = np.asarray(self._learned[fam](window.astype(np.float32)), dtype=np.float64).reshape(-1)
+        return learned_choice(p, rule["classes"], float(rule["min_confidence"]))
 
 
 #: per-frame stage name -> its run-time implementation
@@ -164,6 +198,11 @@ class OnnxRecogniser:
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
         self._check_rules()
+        problems = selftest_problems(self)
+        if problems:
+            more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
+            raise BundleError(BUNDLE_JSON, "fails its behavioural self-test: " + "; ".join(problems[:3]) + more)
+        self.min_face_px = bundle.min_face_px
 
     def _check_rules(self) -> None:
         """Run the rules once on a still window of the right shape: a malformed rule is refused at load."""
@@ -188,11 +227,16 @@ class OnnxRecogniser:
         if image is None:
             self.stage.reset()
             return FrameResult(False, reason or "unreadable", None, None, 0.0, 0.0)
+        if frame_size_problem(self.bundle, np.shape(image)) is not None:
+            self.stage.reset()
+            return FrameResult(False, FRAME_SIZE_UNSUPPORTED, None, None, 0.0, 0.0)
         t0 = time.perf_counter()
         ok, why, box, crop = self.stage.observe(image)
         t1 = time.perf_counter()
         if not ok or crop is None:
             return FrameResult(False, why, box, None, t1 - t0, 0.0)
+        if box is None or min(box[2], box[3]) < self.min_face_px:
+            return FrameResult(False, FACE_TOO_SMALL, box, None, t1 - t0, 0.0)
         feats = self.features_of_crop(crop)
         t2 = time.perf_counter()
         return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)

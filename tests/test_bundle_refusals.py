@@ -15,6 +15,10 @@ pytest.importorskip("onnx")
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
 from wheelintent.runtime.bundle import BundleError, load_bundle  # noqa: E402
+from wheelintent.runtime.trust import Trust  # noqa: E402
+
+#: bundles this module writes itself are unsigned: load them under the development flag
+DEV = Trust(allow_unsigned=True)
 
 
 @pytest.fixture(scope="module")
@@ -40,12 +44,12 @@ def _save(b: Path, meta: dict) -> None:
 
 def _refused(b: Path) -> BundleError:
     with pytest.raises(BundleError) as info:
-        load_bundle(b)
+        load_bundle(b, trust=DEV)
     return info.value
 
 
 def test_pristine_bundle_loads(bundle: Path) -> None:
-    b = load_bundle(bundle)
+    b = load_bundle(bundle, trust=DEV)
     assert set(b.sessions) == {"head_features", "face_distance"}
     assert b.indicator == "head" and b.stage == "observe_head" and b.window == 10
 
@@ -73,11 +77,11 @@ def test_wrong_hash(bundle: Path) -> None:
 
 def test_unknown_schema_version(bundle: Path) -> None:
     meta = _meta(bundle)
-    meta["schema"] = "wheelintent.bundle/2"
+    meta["schema"] = "wheelintent.bundle/9"
     _save(bundle, meta)
     err = _refused(bundle)
     assert err.file.endswith("bundle.json") and "unknown schema version" in err.problem
-    assert "wheelintent.bundle/2" in str(err)
+    assert "wheelintent.bundle/9" in str(err)
 
 
 def test_input_name_differs(bundle: Path) -> None:
@@ -154,7 +158,7 @@ def test_not_json(bundle: Path) -> None:
 def test_pristine_bundle_runs(bundle: Path) -> None:
     from wheelintent.runtime.recogniser import OnnxRecogniser
 
-    rec = OnnxRecogniser(load_bundle(bundle))
+    rec = OnnxRecogniser(load_bundle(bundle, trust=DEV))
     crop = np.random.default_rng(0).normal(size=(24, 24)).astype(np.float32)
     got = rec.features_of_crop(crop)
     assert got.shape == (9,)  # 7 thesis features + yaw, pitch (NaN: this bundle has no pose_net graph)
@@ -168,7 +172,7 @@ def test_unknown_stage_parameter_is_refused(bundle: Path) -> None:
     meta["stage"]["params"]["head"]["warp_drive"] = 9
     _save(bundle, meta)
     with pytest.raises(BundleError, match="warp_drive"):
-        OnnxRecogniser(load_bundle(bundle))
+        OnnxRecogniser(load_bundle(bundle, trust=DEV))
 
 
 def test_malformed_rule_is_refused_at_load(bundle: Path) -> None:
@@ -178,4 +182,4 @@ def test_malformed_rule_is_refused_at_load(bundle: Path) -> None:
     meta["decision"]["rules"]["rotation"]["kind"] = "astrology"
     _save(bundle, meta)
     with pytest.raises(BundleError, match="decision.rules"):
-        OnnxRecogniser(load_bundle(bundle))
+        OnnxRecogniser(load_bundle(bundle, trust=DEV))

@@ -12,6 +12,10 @@ pytest.importorskip("onnx")
 
 from wheelintent.cli import main  # noqa: E402
 from wheelintent.runtime.bundle import load_bundle  # noqa: E402
+from wheelintent.runtime.trust import Trust  # noqa: E402
+
+#: bundles this module writes itself are unsigned: load them under the development flag
+DEV = Trust(allow_unsigned=True)
 
 
 def test_export_handmade_with_policy_and_evaluation(tmp_path: Path) -> None:
@@ -23,7 +27,7 @@ def test_export_handmade_with_policy_and_evaluation(tmp_path: Path) -> None:
     out = tmp_path / "bundle"
     assert main(["export", "--handmade", "--out", str(out), "--evaluation", str(ev), "--confirm", "3",
                  "--on-low-confidence", "stop", "--data", str(data)]) == 0
-    meta = load_bundle(out).meta
+    meta = load_bundle(out, trust=DEV).meta
     assert meta["policy"]["confirm_windows"] == 3 and meta["policy"]["on_low_confidence"] == "stop"
     assert meta["provenance"]["evaluation"]["rotation_intent_accuracy"] == 0.93
     assert meta["provenance"]["training_data"][0]["name"] == "data"
@@ -31,7 +35,7 @@ def test_export_handmade_with_policy_and_evaluation(tmp_path: Path) -> None:
     assert "wheelintent export" in meta["provenance"]["command"]
     # exporting again over the same bundle replaces it
     assert main(["export", "--handmade", "--out", str(out)]) == 0
-    assert load_bundle(out).meta["policy"]["confirm_windows"] == 2
+    assert load_bundle(out, trust=DEV).meta["policy"]["confirm_windows"] == 2
 
 
 def test_export_errors(tmp_path: Path, capsys) -> None:
@@ -51,5 +55,5 @@ def test_evaluation_with_nan_is_recorded_as_null(tmp_path: Path) -> None:
 
     out = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "b", provenance={},
                             evaluation={"fired_per_minute": float("nan"), "acc": np.float32(0.5)})
-    ev = load_bundle(out).meta["provenance"]["evaluation"]
+    ev = load_bundle(out, trust=DEV).meta["provenance"]["evaluation"]
     assert ev == {"fired_per_minute": None, "acc": 0.5}

@@ -116,7 +116,8 @@ def held_out(tmp_path_factory):
                                   clip_seconds=3.0, frames_per_pose=4, sequences_per_class=2, size=(192, 256))
     rec = HeadRecogniser(pose_epochs=12, seed=0).fit(load_dataset(train))
     state = rec.save(root / "state")
-    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []})
+    # a small training set: the bundle's self-test comes from its own labelled sequences
+    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []}, selftest_data=train)
     return rec, state, bundle, load_dataset(test)
 
 
@@ -202,7 +203,9 @@ def test_bundle_pose_graph_matches_the_reference(held_out) -> None:
     roles = {g["name"]: g["role"] for g in meta["graphs"]}
     assert roles.get("pose_net") == "pose_net" and meta["features"]["pose_graph"] == "pose_net"
     assert meta["decision"]["rules"]["chosen"] == {"rotation": "yaw_angle", "vertical": "pitch_angle"}
-    onnx_rec = OnnxRecogniser(load_bundle(bundle_dir))
+    from wheelintent.runtime.trust import Trust
+
+    onnx_rec = OnnxRecogniser(load_bundle(bundle_dir, trust=Trust(allow_unsigned=True)))
     again = HeadRecogniser.load(state)
     from wheelintent.dataset import read_image
 

@@ -21,6 +21,10 @@ from wheelintent.runtime.capture import Frame, LatestFrameGrabber  # noqa: E402
 from wheelintent.runtime.loop import Runtime, run  # noqa: E402
 from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
 from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, LoggingLink  # noqa: E402
+from wheelintent.runtime.trust import Trust  # noqa: E402
+
+#: bundles this module writes itself are unsigned: load them under the development flag
+DEV = Trust(allow_unsigned=True)
 
 
 def head_frame(dx: int = 0, turn: int = 0) -> np.ndarray:
@@ -45,7 +49,7 @@ def bundle_dir(tmp_path_factory) -> Path:
 def runtime(bundle_dir: Path, **kw) -> tuple[Runtime, io.StringIO, LoggingLink]:
     out = io.StringIO()
     link = LoggingLink()
-    rt = Runtime(OnnxRecogniser(load_bundle(bundle_dir)), [JsonLinesSink(out), LinkSink(link, 25.0)],
+    rt = Runtime(OnnxRecogniser(load_bundle(bundle_dir, trust=DEV)), [JsonLinesSink(out), LinkSink(link, 25.0)],
                  source_rate=25.0, **kw)
     return rt, out, link
 
@@ -131,7 +135,7 @@ def test_file_sources_are_processed_every_frame_once_by_the_cli(bundle_dir: Path
     out = tmp_path / "out.jsonl"
     video = tmp_path / "ann.mp4"
     assert main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", str(out),
-                 "--annotate", str(video), "--confirm", "3"]) == 0
+                 "--annotate", str(video), "--confirm", "3", "--allow-unsigned"]) == 0
     recs = [json.loads(x) for x in out.read_text().splitlines()]
     assert [r["frame"] for r in recs] == list(range(30))
     assert not any(r["fired"] for r in recs)
@@ -147,7 +151,7 @@ def test_cli_refuses_a_tampered_bundle(bundle_dir: Path, tmp_path: Path, capsys)
     b = tmp_path / "b"
     shutil.copytree(bundle_dir, b)
     (b / "head_features.onnx").write_bytes(b"garbage")
-    assert main(["run", "--bundle", str(b), "--source", str(tmp_path)]) == 1
+    assert main(["run", "--bundle", str(b), "--source", str(tmp_path), "--allow-unsigned"]) == 1
     err = capsys.readouterr().err
     assert "bundle refused" in err and "head_features.onnx" in err and "SHA-256" in err
 
@@ -157,7 +161,7 @@ def test_a_frame_that_breaks_the_pipeline_stops_instead_of_crashing(bundle_dir: 
     for i in range(25):
         rt.process(Frame(i, i / 25.0, head_frame()))
     rec = rt.process(Frame(25, 1.0, np.zeros((0, 0, 3), np.uint8)))  # an empty image
-    assert rec["command"]["action"] == "stop" and rec["reason"].startswith("error")
+    assert rec["command"]["action"] == "stop" and rec["reason"] == "frame_size_unsupported"
 
 
 def test_json_sink_writes_null_for_nan() -> None:
@@ -175,7 +179,7 @@ def test_a_30fps_video_is_resampled_to_the_bundles_rate(bundle_dir: Path, tmp_pa
         vw.write(head_frame())
     vw.release()
     out = tmp_path / "o.jsonl"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(path), "--out", str(out)]) == 0
+    assert main(["run", "--bundle", str(bundle_dir), "--source", str(path), "--out", str(out), "--allow-unsigned"]) == 0
     recs = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(recs) == 36 and all(r["window"]["resampled"] for r in recs)
     # 10 frames at 25 fps span 0.36 s = 10.8 frames at 30 fps: the first full window ends at frame 11
@@ -199,7 +203,7 @@ def test_recentre_stops_even_with_a_hold_policy_and_a_failing_sink_does_not_bloc
             pass
 
     link = LoggingLink()
-    rec = OnnxRecogniser(load_bundle(bundle_dir))
+    rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
     policy = replace(Policy.from_dict(rec.bundle.policy), on_no_observation="hold")
     rt = Runtime(rec, [Broken(), LinkSink(link, 25.0)], policy=policy, source_rate=25.0)
     for i in range(20):

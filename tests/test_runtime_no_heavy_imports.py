@@ -42,7 +42,8 @@ SCRIPT = textwrap.dedent("""
     from wheelintent.runtime.recogniser import OnnxRecogniser
     from wheelintent.runtime.sinks import LinkSink, LoggingLink
 
-    rec = OnnxRecogniser(load_bundle(sys.argv[1]))
+    from wheelintent.runtime.trust import Trust
+    rec = OnnxRecogniser(load_bundle(sys.argv[1], trust=Trust(allow_unsigned=True)))
     img = np.full((240, 320, 3), 50, np.uint8)
     cv2.ellipse(img, (160, 110), (40, 55), 0, 0, 360, (120, 150, 200), -1)
     link = LoggingLink()

@@ -25,6 +25,10 @@ from wheelintent.dataset import load_dataset, read_window  # noqa: E402
 from wheelintent.export.bundle_writer import write_bundle  # noqa: E402
 from wheelintent.runtime.bundle import load_bundle  # noqa: E402
 from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
+from wheelintent.runtime.trust import Trust  # noqa: E402
+
+#: bundles this module writes itself are unsigned: load them under the development flag
+DEV = Trust(allow_unsigned=True)
 
 pytestmark = pytest.mark.slow
 
@@ -39,13 +43,14 @@ def trained(tmp_path_factory):
     ds = load_dataset(data)
     rec = HeadRecogniser(seed=0).fit(ds)
     state = rec.save(root / "state")
-    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []})
+    # two training subjects make a weak recogniser: its self-test comes from its own labelled sequences
+    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []}, selftest_data=data)
     return ds, rec, bundle
 
 
 def test_features_and_decisions_match_on_every_window(trained) -> None:
     ds, rec, bundle_dir = trained
-    bundle = load_bundle(bundle_dir)
+    bundle = load_bundle(bundle_dir, trust=DEV)
     tol = bundle.meta["features"]["tolerance"]
     onnx_rec = OnnxRecogniser(bundle)
     rules = rec.decision_rules()
@@ -86,7 +91,7 @@ def test_cli_decides_on_a_synthetic_clip(trained, capsys) -> None:
 
     ds, _, bundle_dir = trained
     clip = ds.clips[0]
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(clip.path), "--port", "log:"]) == 0
+    assert main(["run", "--bundle", str(bundle_dir), "--source", str(clip.path), "--port", "log:", "--allow-unsigned"]) == 0
     recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert [r["frame"] for r in recs] == list(range(len(recs))) and len(recs) >= 70
     assert sum(r["raw"] is not None for r in recs) > 0

@@ -17,7 +17,8 @@ calibrated by temperature scaling on the out-of-fold probabilities; the temperat
 into the coefficients, so the exported model is a plain logistic regression
 (skl2onnx-convertible, ``options={id(model): {"zipmap": False}}``). A window whose highest
 calibrated probability *of its intent* (the argmax class plus the class giving the same command,
-e.g. centre->right + left->centre = "right") is below ``min_confidence`` gets None (unsure: hold).
+e.g. centre->right + left->centre = "right") is below ``min_confidence`` gets None (unsure: hold);
+``core.intents.learned_choice`` is that rule's one home, used by the runtime's learned graphs too.
 
 State is JSON only (no pickles): ``learned_<task>.json`` in the state directory.
 """
@@ -32,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from wheelintent.core.intents import learned_choice
 from wheelintent.dataset.format import LABELS
 from wheelintent.training.methods import TASK_FAMILY, Method, PoseSample, WindowSample
 
@@ -186,13 +188,11 @@ class CurveClassifier:
         """Probability of the argmax class's *intent* (its class plus the one giving the same command).
 
         Centre->right and left->centre both mean "right": the command is what must be sure,
-        so the confidence of a window is the summed probability of its intent group.
+        so the confidence of a window is the summed probability of its intent group
+        (``core.intents.learned_choice``, the runtime's rule too); NaN where a row is not finite.
         """
-        from wheelintent.training.evaluate import MOTION_INTENT
-
-        intents = np.array([MOTION_INTENT[c] for c in self.classes_])
-        top = intents[np.nan_to_num(proba, nan=-1.0).argmax(axis=1)]
-        return np.array([row[intents == t].sum() for row, t in zip(proba, top, strict=True)])
+        return np.array([learned_choice(row, self.classes_, 0.0)[1] if np.all(np.isfinite(row)) else np.nan
+                         for row in proba])
 
     def predict(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
         """Motion class per curve, None where unmeasured or its intent is less sure than min_confidence."""
@@ -201,10 +201,8 @@ class CurveClassifier:
         if not idx:
             return out
         p = self.predict_proba(np.stack([np.asarray(curves[i], dtype=np.float64) for i in idx]))
-        conf = self.intent_confidence(p)
-        for i, row, c in zip(idx, p, conf, strict=True):
-            if np.all(np.isfinite(row)) and c >= self.min_confidence:
-                out[i] = self.classes_[int(row.argmax())]
+        for i, row in zip(idx, p, strict=True):
+            out[i] = learned_choice(row, self.classes_, self.min_confidence)[0]
         return out
 
     # -- state (JSON only) ---------------------------------------------------------------
