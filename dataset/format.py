@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import csv
-import json
+import math
+import unicodedata
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from wheelintent.runtime.jsoncheck import StrictJSONError, loads_strict
 
 FORMAT_ID = "wheelintent.dataset/1"
 INDICATORS = ("head", "hand")
@@ -138,7 +141,7 @@ class Dataset:
 def _read_csv(path: Path, required: tuple[str, ...], problems: list[Problem]) -> list[tuple[int, dict]]:
     name = path.name
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
+        with path.open(newline="", encoding="utf-8-sig") as fh:  # a byte-order mark (spreadsheet export) is not a column name
             reader = csv.DictReader(fh)
             header = reader.fieldnames or []
             missing = [c for c in required if c not in header]
@@ -174,8 +177,14 @@ def _optional_float(value: str, column: str, file: str, line: int, problems: lis
     return out
 
 
+def subject_id(raw: str) -> str:
+    """The canonical spelling of a subject id: Unicode NFC, so that NFC and NFD spellings are one person."""
+    return unicodedata.normalize("NFC", raw)
+
+
 def _check_common(row: dict, file: str, line: int, problems: list[Problem]) -> bool:
     ok = True
+    row["subject"] = subject_id(row["subject"])
     if not row["subject"]:
         problems.append(Problem(file, line, "subject is empty"))
         ok = False
@@ -196,10 +205,22 @@ def _check_path(root: Path, rel: str, what: str, file: str, line: int, problems:
         problems.append(Problem(file, line, f"{what} {rel!r} must be relative, with '/' separators, inside the dataset"))
         return None
     path = root / rel
+    if not _inside(root, path):
+        problems.append(Problem(file, line, f"{what} {rel!r} leads out of the dataset (a symbolic link to "
+                                            f"{path.resolve()}): every file must be inside it"))
+        return None
     if check_files and not path.is_file():
         problems.append(Problem(file, line, f"{what} {rel!r} does not exist"))
         return None
     return path
+
+
+def _inside(root: Path, path: Path) -> bool:
+    """Whether ``path``, with every symbolic link followed, is inside ``root`` (also with its links followed)."""
+    try:
+        return path.resolve().is_relative_to(root.resolve())
+    except (OSError, RuntimeError):  # a link loop
+        return False
 
 
 def _parse_frames(root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool) -> list[FrameRecord]:
@@ -316,9 +337,14 @@ def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | 
         problems.append(Problem("dataset.json", 0, "missing"))
     else:
         try:
-            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+            if not _inside(root, meta_path):
+                raise ValueError("is a symbolic link out of the dataset")
+            meta = loads_strict(meta_path.read_text(encoding="utf-8-sig"))
             if not isinstance(meta, dict):
                 raise ValueError("top level is not an object")
+        except StrictJSONError as exc:
+            problems.append(Problem("dataset.json", 0, f"not valid: {exc}"))
+            meta = {}
         except (ValueError, UnicodeDecodeError) as exc:
             problems.append(Problem("dataset.json", 0, f"not valid JSON: {exc}"))
             meta = {}
@@ -326,7 +352,8 @@ def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | 
             if meta.get("format") != FORMAT_ID:
                 problems.append(Problem("dataset.json", 0, f"format is {meta.get('format')!r}, expected {FORMAT_ID!r}"))
             rate = meta.get("frame_rate")
-            if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool) or rate <= 0):
+            if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)
+                                     or not math.isfinite(rate) or rate <= 0):
                 problems.append(Problem("dataset.json", 0, f"frame_rate {rate!r} is not a positive number"))
     ds = Dataset(root=root, meta=meta)
     present = False
@@ -338,10 +365,30 @@ def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | 
         path = root / name
         if path.is_file():
             present = True
-            setattr(ds, attr, parse(root, _read_csv(path, cols, problems), problems, check_files))
+            if not _inside(root, path):
+                problems.append(Problem(name, 0, f"is a symbolic link out of the dataset ({path.resolve()})"))
+                continue
+            rows = _read_csv(path, cols, problems)
+            problems += _spelling_collisions(name, rows)
+            setattr(ds, attr, parse(root, rows, problems, check_files))
     if not present:
         problems.append(Problem(str(root), 0, "holds none of frames.csv, sequences.csv, clips.csv"))
     return ds, problems
+
+
+def _spelling_collisions(file: str, rows: list[tuple[int, dict]]) -> list[Problem]:
+    """One problem per subject id written in two Unicode spellings (NFC / NFD) in one CSV: they are one subject."""
+    first: dict[str, tuple[str, int]] = {}
+    out = []
+    for line, row in rows:
+        raw = row.get("subject", "")
+        key = subject_id(raw)
+        if key in first and first[key][0] != raw:
+            out.append(Problem(file, line, f"subject {raw!r} is spelled differently (Unicode NFC/NFD) from line "
+                                           f"{first[key][1]} {first[key][0]!r}: they are one subject {key!r}; "
+                                           "write one spelling"))
+        first.setdefault(key, (raw, line))
+    return out
 
 
 def load_dataset(root: str | Path, check_files: bool = True) -> Dataset:
