@@ -113,6 +113,10 @@ MOTION_CLASSES = tuple(dict.fromkeys(ROTATION_MOTIONS + VERTICAL_MOTIONS))
 _HEAD_PARAMS = {
     "type": "object",
     "additionalProperties": False,
+    # every field: a missing one would silently become core.face.HeadParams's default and change the crops
+    "required": ["crop_size", "seg_width", "erode_ref", "dilate_ref", "ref_width", "min_area_frac", "box_aspect",
+                 "face_threshold", "scan_shift", "track_margin", "localise", "illumination", "box_smoothing",
+                 "edge_margin"],
     "properties": {  # core.face.HeadParams
         "crop_size": _int(8, 512),
         "seg_width": _int(16, MAX_SIDE),
@@ -177,7 +181,7 @@ def _angle_rule(family: str, feature: str, other: bool) -> dict:
              "centre_level": _DEG, "n_end": _N_END, "pose_threshold": _num(0, 90, lo_open=True)}
     if other:
         props.update(other_feature={"enum": ["pitch", None]}, dominance=_num(0, 10))
-    return _obj(["kind", "family", "feature", "tau", "centre_level"], props)
+    return _obj(["kind", "family", "feature", "tau", "tau_floor", "centre_level", "n_end"], props)
 
 
 def _learned_rule(classes: tuple[str, ...]) -> dict:
@@ -194,15 +198,16 @@ ROTATION_RULE = {
     "required": ["kind"],
     "properties": {"kind": {"enum": ["mean", "gauss", "deadband", "angle", "learned"]}},
     "allOf": [
-        _when("kind", "mean", _obj(["kind", "feature", "tendency", "groups", "mu", "centre_level"], {
+        _when("kind", "mean", _obj(["kind", "feature", "tendency", "groups", "mu", "centre_level", "n_end"], {
             **_ROT_COMMON, "kind": {"const": "mean"},
             "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
             "sigma": _nums(_num(0, 1e6), 2, 3)})),
-        _when("kind", "gauss", _obj(["kind", "feature", "tendency", "groups", "mu", "sigma", "centre_level"], {
+        _when("kind", "gauss", _obj(["kind", "feature", "tendency", "groups", "mu", "sigma", "centre_level", "n_end"], {
             **_ROT_COMMON, "kind": {"const": "gauss"},
             "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
             "sigma": _nums(_num(0, 1e6, lo_open=True), 2, 3)})),
-        _when("kind", "deadband", _obj(["kind", "feature", "tendency", "deadband", "right_sign", "centre_level"], {
+        _when("kind", "deadband", _obj(["kind", "feature", "tendency", "deadband", "right_sign", "centre_level",
+                                        "n_end"], {
             **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
             "right_sign": {"type": "number", "enum": [1, -1]}})),
         _when("kind", "angle", _angle_rule("rotation", "yaw", True)),

@@ -105,7 +105,7 @@ def test_rules_are_typed_per_kind(bundle: Path) -> None:
     assert "'tau'" in _refused(bundle)
     meta["decision"]["rules"]["rotation"] = {"kind": "gauss", "feature": "cog", "tendency": "robust",
                                              "groups": ["straight", "right", "left"], "mu": [0, 1, 2],
-                                             "sigma": [1, 1], "centre_level": 0.5}
+                                             "sigma": [1, 1], "centre_level": 0.5, "n_end": 3}
     (bundle / "bundle.json").write_text(json.dumps(meta))
     assert "sigma" in _refused(bundle)
     meta["decision"]["rules"]["rotation"] = {"kind": "oracle", "feature": "cog"}
