@@ -71,8 +71,9 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
     from wheelintent.runtime.loop import Runtime
     from wheelintent.runtime.recogniser import OnnxRecogniser
     from wheelintent.runtime.sinks import JsonLinesSink
+    from wheelintent.runtime.trust import Trust
 
-    rec = OnnxRecogniser(load_bundle(bundle, threads=1))
+    rec = OnnxRecogniser(load_bundle(bundle, threads=1, trust=Trust(allow_unsigned=True)))  # its own hand-made bundle, or one given
     t_loaded = time.time()
     fd_times: list[float] = []
     stage = rec.stage

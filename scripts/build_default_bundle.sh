@@ -43,5 +43,7 @@ $WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
 rm -rf "$OUT"
 $WI export --state "$WORK/state" "${TRAIN[@]}" --evaluation "$WORK/report/report.json" --confirm 3 --min-confidence 0.6 --out "$OUT"
 # the bundle as on the chair over the test set's long clips (fired and false intents, recall)
-$WI evaluate-clips --bundle "$OUT" --data "$WORK/test" --report "$WORK/clips-report" --quiet
+# (the fresh bundle is not signed nor pinned yet: evaluation drives no chair)
+$WI evaluate-clips --bundle "$OUT" --data "$WORK/test" --report "$WORK/clips-report" --quiet --allow-unsigned
 echo "wrote $OUT (evaluation reports: $WORK/report/report.md, $WORK/clips-report/clips_report.md)"
+echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"

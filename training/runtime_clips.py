@@ -223,6 +223,10 @@ def register(sub: Any) -> None:
     p.add_argument("--report", required=True, metavar="OUT_DIR", help="directory for clips_report.json and clips_report.md")
     p.add_argument("--late", type=float, default=0.8, help="seconds after a motion's end an intent still counts for it (default 0.8)")
     p.add_argument("--quiet", action="store_true", help="no per-clip lines on stderr")
+    p.add_argument("--trusted-key", action="append", default=[], metavar="PUB.pem",
+                   help="a public key whose signature of the bundle is trusted (as for `wheelintent run`)")
+    p.add_argument("--allow-unsigned", action="store_true",
+                   help="evaluate a bundle no trusted key signed (a freshly exported one; evaluation drives no chair)")
     p.set_defaults(func=_evaluate_clips)
 
 
@@ -237,9 +241,11 @@ def _evaluate_clips(args: Any) -> int:
     root = args.bundle or default_bundle()
     if root is None:
         raise CliError("no --bundle given and the shipped models/head-default is not installed")
+    from wheelintent.runtime.trust import Trust, TrustError
+
     try:
-        bundle = load_bundle(root)
-    except BundleError as exc:
+        bundle = load_bundle(root, trust=Trust.from_files(args.trusted_key, allow_unsigned=args.allow_unsigned))
+    except (BundleError, TrustError) as exc:
         raise CliError(str(exc)) from None
     try:
         datasets = load_datasets(args.data)
