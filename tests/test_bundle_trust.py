@@ -214,3 +214,19 @@ def test_self_test_is_required_and_complete(unsigned: Path, tmp_path: Path) -> N
     # a hand-made bundle's self-test also catches a swapped dead-band sign
     b = _tamper(unsigned, tmp_path / "3", lambda b, m: m["decision"]["rules"]["rotation"].update(right_sign=-1.0))
     assert "turn_right" in _selftest_refuses(b)
+
+
+def test_the_warning_sink_marks_stop_events_too() -> None:
+    import io
+
+    from wheelintent.runtime.sinks import JsonLinesSink
+    from wheelintent.runtime.trust import WarningSink
+
+    out = io.StringIO()
+    sink = WarningSink(JsonLinesSink(out), UNSIGNED_WARNING)
+    sink.window({"frame": 0, "command": {"action": "none"}}, None)
+    sink.stop("frame_timeout")
+    lines = [json.loads(x) for x in out.getvalue().splitlines()]
+    assert [x["warning"] for x in lines] == [UNSIGNED_WARNING] * 2
+    assert lines[1]["event"] == "stop" and lines[1]["reason"] == "frame_timeout"
+    assert lines[1]["command"] == {"action": "stop"} and sink.lines == 2
