@@ -65,6 +65,8 @@ def check(value: Any, schema: dict, path: str = "") -> list[str]:
     if "type" in schema:
         types = schema["type"] if isinstance(schema["type"], list) else [schema["type"]]
         if not any(_TYPES[t](value) for t in types):
+            if isinstance(value, float) and not math.isfinite(value):
+                return [f"{where}: {value!r} is not a finite number (NaN and infinities are refused)"]
             return [f"{where}: {value!r:.60} is not of type {' or '.join(types)}"]
     if "const" in schema and value != schema["const"]:
         errors.append(f"{where}: {value!r:.60} is not {schema['const']!r}")

@@ -57,3 +57,11 @@ def test_evaluation_with_nan_is_recorded_as_null(tmp_path: Path) -> None:
                             evaluation={"fired_per_minute": float("nan"), "acc": np.float32(0.5)})
     ev = load_bundle(out, trust=DEV).meta["provenance"]["evaluation"]
     assert ev == {"fired_per_minute": None, "acc": 0.5}
+
+
+@pytest.mark.parametrize("opt,value,say", [("--min-confidence", "nan", "finite"), ("--frame-timeout", "inf", "finite"),
+                                           ("--confirm", "-1", "less than"), ("--neutral-seconds", "-1", "less than")])
+def test_export_refuses_bad_numbers_with_a_clear_error(tmp_path: Path, capsys, opt: str, value: str, say: str) -> None:
+    assert main(["export", "--handmade", "--out", str(tmp_path / "b"), opt, value]) == 1
+    err = capsys.readouterr().err
+    assert say in err and "Traceback" not in err and not (tmp_path / "b").exists()
