@@ -19,7 +19,6 @@ from __future__ import annotations
 import csv
 import json
 import shutil
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -27,6 +26,16 @@ import cv2
 import numpy as np
 
 from wheelintent.dataset import DatasetWriter
+from wheelintent.synth.hard import (
+    RATES,
+    SCENE_MODES,
+    Events,
+    Style,
+    draw_events,
+    draw_style,
+    streaks,
+    styled_scene,
+)
 from wheelintent.synth.head_render import Expression, Truth, render_head
 from wheelintent.synth.motion import (
     CLASSES,
@@ -36,13 +45,18 @@ from wheelintent.synth.motion import (
     pose_angles,
     window_track,
 )
-from wheelintent.synth.scene import SceneConfig, encode_jpeg
+from wheelintent.synth.progress import progress_bar
+from wheelintent.synth.scene import SceneConfig, background, encode_jpeg, headrest_layer
 from wheelintent.synth.subjects import Subject, make_subject
 
 GENERATOR = "wheelintent.synth"
 POSES = ("centre", "left", "right", "up", "down")
 TRUTH_COLUMNS = ("ref", "subject", "indicator", "yaw_deg", "pitch_deg", "box_x", "box_y", "box_w", "box_h",
-                 "point_x", "point_y", "visible")
+                 "point_x", "point_y", "visible", "face_x", "face_y", "face_w", "face_h", "in_view", "hand_cover",
+                 "bg_box_x", "bg_box_y", "bg_box_w", "bg_box_h", "intended", "gain", "streak_px")
+#: scenes.csv: one row per recording (a pose frame, a window, a clip) with what its scene holds.
+SCENE_COLUMNS = ("ref", "kind", "subject", "scene", "backdrop", "shirt", "framing", "placement", "exposure_ms",
+                 "jaw", "background_person", "hand_on_face", "exposure_steps")
 VIDEO_FOURCC = "mp4v"
 VIDEO_EXT = ".mp4"
 #: Clip contents as tagged in clips.csv; a clip where the subject leaves the frame is stationary.
@@ -89,36 +103,58 @@ def _prepare(out: Path) -> None:
         for name in ("poses", "frames", "clips"):
             if (out / name).is_dir():
                 shutil.rmtree(out / name)
-        for name in ("frames.csv", "sequences.csv", "clips.csv", "truth.csv", "dataset.json"):
+        for name in ("frames.csv", "sequences.csv", "clips.csv", "truth.csv", "scenes.csv", "dataset.json"):
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
 
 
-def _truth_row(ref: str, subject: str, indicator: str, tr: Truth) -> dict:
+def _truth_row(ref: str, subject: str, indicator: str, tr: Truth, bg: Truth | None = None,
+               intended: bool = False, gain: float = 1.0, streak: float = 0.0) -> dict:
     """One row of truth.csv."""
     box = tr.box or ("", "", "", "")
     pt = tr.point or ("", "")
+    face = ("", "", "", "") if tr.face_box is None else tuple(f"{v:.1f}" for v in tr.face_box)
+    bgb = (bg.box if bg is not None else None) or ("", "", "", "")
     return {"ref": ref, "subject": subject, "indicator": indicator, "yaw_deg": f"{tr.yaw_deg:.3f}",
             "pitch_deg": f"{tr.pitch_deg:.3f}", "box_x": box[0], "box_y": box[1], "box_w": box[2], "box_h": box[3],
             "point_x": "" if pt[0] == "" else f"{pt[0]:.2f}", "point_y": "" if pt[1] == "" else f"{pt[1]:.2f}",
-            "visible": f"{tr.visible:.3f}"}
+            "visible": f"{tr.visible:.3f}", "face_x": face[0], "face_y": face[1], "face_w": face[2],
+            "face_h": face[3], "in_view": f"{tr.in_view:.3f}" if tr.face_box is not None else "",
+            "hand_cover": f"{tr.hand_cover:.3f}", "bg_box_x": bgb[0], "bg_box_y": bgb[1], "bg_box_w": bgb[2],
+            "bg_box_h": bgb[3], "intended": int(bool(intended)), "gain": f"{gain:.3f}", "streak_px": f"{streak:.2f}"}
 
 
-def _expr(track: Track, i: int) -> Expression:
-    """The face/hand motion of frame ``i`` of a track."""
+def _expr(track: Track, i: int, style: Style | None = None, ev: Events | None = None,
+          streak: np.ndarray | None = None, ev_i: int | None = None) -> Expression:
+    """The face/hand motion of frame ``i`` of a track, with the recording's hard-scene events (at ``ev_i``)."""
+    e = i if ev_i is None else ev_i
+    extra: dict = {}
+    if style is not None and style.jaw:
+        extra["jaw"] = float(track.mouth[i])
+    if ev is not None:
+        extra.update(hand=float(ev.hand[e]), hand_spot=ev.hand_spot, gain=float(ev.gain[e]))
+    if streak is not None:
+        extra["streak_px"] = (float(streak[i, 0]), float(streak[i, 1]))
     return Expression(blink=float(track.blink[i]), mouth=float(track.mouth[i]), roll_deg=float(track.roll[i]),
-                      shift_cm=tuple(float(v) for v in track.shift[i]))  # type: ignore[arg-type]
+                      shift_cm=tuple(float(v) for v in track.shift[i]), **extra)  # type: ignore[arg-type]
 
 
-def _progress(total: int, enabled: bool, desc: str):
-    """A tqdm bar on stderr, or None when disabled or tqdm is missing."""
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is optional
-        return None
-    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr)
+def _frame(render: Renderer, s: Subject, yaw: float, pitch: float, scene: SceneConfig, rng: np.random.Generator,
+           ex: Expression, ev: Events | None, i: int) -> tuple[np.ndarray, Truth, Truth | None]:
+    """Render one frame: a person further back first (when the recording has one), then the subject."""
+    if ev is None or ev.person == "none" or ev.person_subject is None or ev.person_scene is None:
+        img, t = render(s, yaw, pitch, scene, rng, ex)
+        return img, t, None
+    room = background(scene, headrest=False)
+    far_ex = Expression(shift_cm=(float(ev.person_x_cm[i]), 0.0, 0.0))
+    far, far_t = render_head(ev.person_subject, float(ev.person_yaw[i]), float(ev.person_pitch[i]),
+                             ev.person_scene, rng, far_ex, noise=False, behind=room)
+    with_rest, rest = headrest_layer(scene)
+    if rest.any():
+        a = rest[..., None]
+        far = (far.astype(np.float32) * (1 - a) + with_rest.astype(np.float32) * a + 0.5).astype(np.uint8)
+    img, t = render_head(s, yaw, pitch, scene, rng, ex, behind=far)
+    return img, t, far_t
 
 
 def _write_jpeg(path: Path, img: np.ndarray, quality: int) -> None:
@@ -138,11 +174,14 @@ def plan_counts(subjects: int, frames_per_pose: int, sequences_per_class: int, c
 def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed: int = 0, *,
                      frames_per_pose: int = 20, sequences_per_class: int = 10, clips: int = 2,
                      clip_seconds: float = 8.0, frame_rate: float = 25.0, size: tuple[int, int] = (576, 768),
-                     subject_offset: int = 0, progress: bool = False) -> Path:
+                     subject_offset: int = 0, progress: bool = False, scene: str = "plain") -> Path:
     """Render a synthetic labelled dataset into ``out`` and return ``out``.
 
     Subjects are numbered ``subject_offset .. subject_offset + subjects - 1`` (ids
     ``synth-<indicator>-sNNN``), so two calls with disjoint ranges give disjoint people.
+    ``scene`` is ``plain`` (the rooms as before: nothing skin-coloured, centred faces),
+    ``hard`` or ``mixed`` (skin-coloured rooms, selfie framing, faces partly out of view, a
+    second person, a hand on the face, exposure steps, motion blur; docs/SYNTH.md).
     """
     out = Path(out)
     if indicator not in ("head", "hand"):
@@ -162,6 +201,10 @@ def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed
         raise ValueError(f"size {size!r} is too small (at least 96x128)")
     if h % 2 or w % 2:
         raise ValueError(f"size {size!r}: height and width must be even (the clips' video codec needs it)")
+    if scene not in SCENE_MODES:
+        raise ValueError(f"scene must be one of {', '.join(SCENE_MODES)}, not {scene!r}")
+    if scene != "plain" and indicator != "head":
+        raise ValueError(f"scene {scene!r} is for heads; hand scenes are plain")
     if frames_per_pose == 0 and sequences_per_class == 0 and clips == 0:
         raise ValueError("nothing to write: frames_per_pose, sequences_per_class and clips are all 0")
     render = _renderer(indicator)
@@ -172,39 +215,59 @@ def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed
         generator=GENERATOR, seed=int(seed), indicator=indicator, size=[h, w],
         angle_convention="yaw_deg > 0: turned to the subject's own right (nose to the image's left); "
                          "pitch_deg > 0: facing up",
+        scene=scene, scene_rates=RATES[scene],
         notes=["truth.csv: per-frame yaw/pitch, box of the visible head or hand, nose tip or middle "
-               "fingertip position, visible fraction",
+               "fingertip position, visible fraction; face box (may leave the frame) and in_view (the "
+               "fraction of it inside the frame), hand_cover, the background person's box, intended "
+               "(1 while a turn or nod is under way), exposure gain and motion-blur streak",
+               "scenes.csv: per pose frame, window and clip, what its scene holds (docs/SYNTH.md)",
                "clips whose name holds 'leaves': the subject leaves the frame and comes back, no intended motion"],
     )
     truth: list[dict] = []
+    scenes: list[dict] = []
     total = plan_counts(subjects, frames_per_pose, sequences_per_class, clips, clip_seconds, frame_rate)
-    bar = _progress(total, progress, f"synth {indicator}")
-    try:
+    with progress_bar(total, f"synth {indicator}", enabled=progress) as bar:
         for k in range(subject_offset, subject_offset + subjects):
-            for n in _subject(out, writer, truth, render, indicator, k, seed, frames_per_pose,
-                              sequences_per_class, clips, clip_seconds, frame_rate, (h, w)):
-                if bar is not None:
-                    bar.update(n)
-    finally:
-        if bar is not None:
-            bar.close()
+            for n in _subject(out, writer, truth, scenes, render, indicator, k, seed, frames_per_pose,
+                              sequences_per_class, clips, clip_seconds, frame_rate, (h, w), scene):
+                bar.update(n)
     writer.close()
-    with (out / "truth.csv").open("w", newline="", encoding="utf-8") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(TRUTH_COLUMNS), lineterminator="\n")
-        wr.writeheader()
-        wr.writerows(truth)
+    for name, rows, cols in (("truth.csv", truth, TRUTH_COLUMNS), ("scenes.csv", scenes, SCENE_COLUMNS)):
+        with (out / name).open("w", newline="", encoding="utf-8") as fh:
+            wr = csv.DictWriter(fh, fieldnames=list(cols), lineterminator="\n")
+            wr.writeheader()
+            wr.writerows(rows)
     return out
 
 
-def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Renderer, indicator: str, k: int,
-             seed: int, frames_per_pose: int, sequences_per_class: int, clips: int, clip_seconds: float,
-             frame_rate: float, size: tuple[int, int]) -> Iterator[int]:
-    """Render everything of subject ``k``; yields the number of frames rendered as it goes."""
+def _scene_row(ref: str, kind: str, sid: str, style: Style, ev: Events | None) -> dict:
+    """One row of scenes.csv."""
+    tags = {"background_person": "none", "hand_on_face": "0", "exposure_steps": "0"}
+    if ev is not None:
+        tags = ev.tags()
+    return {"ref": ref, "kind": kind, "subject": sid, **style.tags(), **tags}
+
+
+def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[dict], render: Renderer,
+             indicator: str, k: int, seed: int, frames_per_pose: int, sequences_per_class: int, clips: int,
+             clip_seconds: float, frame_rate: float, size: tuple[int, int], mode: str = "plain") -> Iterator[int]:
+    """Render everything of subject ``k``; yields the number of frames rendered as it goes.
+
+    The plain scene of every recording is drawn from the same random streams in every mode;
+    the hard-scene style and events come from streams of their own (``[seed, k, code, 5, ...]``).
+    """
     s = make_subject(k, seed, indicator)
     sid = s.subject_id
     code = 1 if indicator == "head" else 2
     rng = np.random.default_rng([seed, k, code, 1])
     sessions = [auto_exposure(SceneConfig.random(rng, size, indicator), s) for _ in range(2)]
+    styles = []
+    for i in range(2):
+        sr = np.random.default_rng([seed, k, code, 5, 0, i])
+        st = draw_style(sr, mode)
+        styles.append(st)
+        sessions[i] = styled_scene(sessions[i], st, sr, s)
+    hard = mode != "plain"
     # single-frame poses
     for pose in POSES:
         for j in range(frames_per_pose):
@@ -212,29 +275,41 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
             scene = sessions[j % 2]
             yaw, pitch = pose_angles(pose, r)
             tr = window_track("rotation", "centre", frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob)
-            ex = _expr(tr, int(r.integers(10)))
-            img, t = render(s, yaw, pitch, scene, r, ex)
+            fi = int(r.integers(10))
+            ev = draw_events(np.random.default_rng([seed, k, code, 5, 1, POSES.index(pose), j]), mode,
+                             tr.t[fi:fi + 1], scene, 0, still=True) if hard else None
+            img, t, bg = _frame(render, s, yaw, pitch, scene, r, _expr(tr, fi, styles[j % 2], ev, None, 0)
+                                if hard else _expr(tr, fi), ev, 0)
             rel = f"poses/{sid}/{pose}_{j:03d}.jpg"
             _write_jpeg(out / rel, img, scene.jpeg_quality)
             writer.add_frame(rel, sid, indicator, pose, yaw_deg=t.yaw_deg, pitch_deg=t.pitch_deg)
-            truth.append(_truth_row(rel, sid, indicator, t))
+            truth.append(_truth_row(rel, sid, indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0))
+            scenes.append(_scene_row(rel, "frame", sid, styles[j % 2], ev))
         yield frames_per_pose
     # labelled 10-frame windows
     for fi, (family, labels) in enumerate(CLASSES.items()):
         for li, label in enumerate(labels):
             for j in range(sequences_per_class):
                 r = np.random.default_rng([seed, k, code, 3, fi, li, j])
-                scene = sessions[int(r.integers(2))]
+                si = int(r.integers(2))
+                scene = sessions[si]
                 tr = window_track(family, label, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
                 seq_id = f"{sid}-{family}-{label}-{j:03d}"
+                ev, streak = None, None
+                if hard:
+                    ev = draw_events(np.random.default_rng([seed, k, code, 5, 2, fi, li, j]), mode, tr.t, scene, 0)
+                    streak = streaks(tr, scene, styles[si].exposure_s, frame_rate)
                 paths = []
                 for i in range(len(tr.t)):
-                    img, t = render(s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, _expr(tr, i))
+                    ex = _expr(tr, i, styles[si], ev, streak) if hard else _expr(tr, i)
+                    img, t, bg = _frame(render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
                     rel = f"frames/{seq_id}/{i:02d}.jpg"
                     _write_jpeg(out / rel, img, scene.jpeg_quality)
                     paths.append(rel)
-                    truth.append(_truth_row(rel, sid, indicator, t))
+                    truth.append(_truth_row(rel, sid, indicator, t, bg, bool(tr.intended[i]), ex.gain,
+                                            float(np.hypot(*ex.streak_px))))
                 writer.add_sequence(seq_id, sid, indicator, family, label, paths)
+                scenes.append(_scene_row(seq_id, "sequence", sid, styles[si], ev))
                 yield len(tr.t)
     # long clips
     for c in range(clips):
@@ -242,6 +317,13 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
         kind = CLIP_KINDS[(k * max(clips, 1) + c) % len(CLIP_KINDS)]
         scene = auto_exposure(SceneConfig.random(r, size, indicator), s)
         tr = clip_track(kind, clip_seconds, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
+        sr = np.random.default_rng([seed, k, code, 5, 3, c])
+        style = draw_style(sr, mode)
+        scene = styled_scene(scene, style, sr, s)
+        ev, streak = None, None
+        if hard:
+            ev = draw_events(sr, mode, tr.t, scene, 0)
+            streak = streaks(tr, scene, style.exposure_s, frame_rate)
         rel = f"clips/{sid}-{c:02d}-{kind}{VIDEO_EXT}"
         (out / "clips").mkdir(parents=True, exist_ok=True)
         vw = cv2.VideoWriter(str(out / rel), cv2.VideoWriter_fourcc(*VIDEO_FOURCC), float(frame_rate),
@@ -250,10 +332,13 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], render: Render
             raise RuntimeError(f"{out / rel}: OpenCV cannot write {VIDEO_FOURCC} video here")
         try:
             for i in range(len(tr.t)):
-                img, t = render(s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, _expr(tr, i))
+                ex = _expr(tr, i, style, ev, streak) if hard else _expr(tr, i)
+                img, t, bg = _frame(render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
                 vw.write(img)
-                truth.append(_truth_row(f"{rel}#{i}", sid, indicator, t))
+                truth.append(_truth_row(f"{rel}#{i}", sid, indicator, t, bg, bool(tr.intended[i]), ex.gain,
+                                        float(np.hypot(*ex.streak_px))))
         finally:
             vw.release()
         writer.add_clip(rel, sid, indicator, CLIP_CONTENT[kind])
+        scenes.append(_scene_row(rel, "clip", sid, style, ev))
         yield len(tr.t)

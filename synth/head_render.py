@@ -8,9 +8,10 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from wheelintent.synth.hand_touch import draw_hand_on_face
 from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
 from wheelintent.synth.render import (
-    composite,
+    coverage_layer,
     pixel_box,
     rasterize,
     shade,
@@ -20,6 +21,10 @@ from wheelintent.synth.render import (
 )
 from wheelintent.synth.scene import SceneConfig, add_sensor_noise, background, clothing
 from wheelintent.synth.subjects import Subject
+
+#: Most pixels of the head's render box drawn at full resolution; a bigger head (near camera,
+#: selfie framing, large frames) is shaded at a lower scale and resized up (it costs per pixel).
+MAX_RENDER_PIXELS = 60_000
 
 
 @dataclass(frozen=True)
@@ -31,16 +36,24 @@ class Truth:
     box: tuple[int, int, int, int] | None      # x, y, w, h of the visible head (or hand); None if out of view
     point: tuple[float, float] | None          # nose tip (or middle fingertip) image position
     visible: float                              # fraction of the object inside the frame
+    face_box: tuple[float, float, float, float] | None = None   # whole face (brows-chin, cheeks), may leave the frame
+    in_view: float = 1.0                        # fraction of the face box inside the frame
+    hand_cover: float = 0.0                     # fraction of the face box covered by a hand
 
 
 @dataclass(frozen=True)
 class Expression:
-    """Small involuntary/face motions of a frame: eye closure, mouth opening, head shift."""
+    """Small involuntary/face motions of a frame, and what the camera does to it."""
 
     blink: float = 0.0            # 0 open .. 1 closed
     mouth: float = 0.0            # 0 closed .. 1 open (talking)
     roll_deg: float = 0.0
     shift_cm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    jaw: float = 0.0              # the jaw drops with the mouth (0 still .. 1 about 9 degrees)
+    hand: float = 0.0             # a hand raised to the face: 0 out of view .. 1 touching
+    hand_spot: int = 0            # where it touches: 0 chin, 1 own right cheek, 2 own left cheek, 3 mouth
+    streak_px: tuple[float, float] = (0.0, 0.0)   # motion blur: image motion of the face during the exposure
+    gain: float = 1.0             # auto-exposure gain on the whole frame (linear light)
 
 
 @lru_cache(maxsize=8)
@@ -48,15 +61,87 @@ def _base(scene: SceneConfig, clothes_rgb: tuple[float, float, float]) -> tuple[
     """(background with clothing, bare background, clothing, clothing alpha), cached per scene."""
     bg = background(scene)
     cloth, alpha = clothing(scene, clothes_rgb)
-    ca = alpha[..., None]
-    dressed = (bg.astype(np.float32) * (1 - ca) + cloth.astype(np.float32) * ca + 0.5).astype(np.uint8)
-    return dressed, bg, cloth, alpha
+    return _dress(bg, cloth, alpha), bg, cloth, alpha
+
+
+def _dress(bg: np.ndarray, cloth: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """The clothing laid over a background (uint8), only over the rows the clothing covers."""
+    out = bg.copy()
+    rows = np.flatnonzero(alpha.max(axis=1) > 0)
+    if rows.size:
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        ca = alpha[r0:r1, :, None]
+        out[r0:r1] = (bg[r0:r1].astype(np.float32) * (1 - ca) + cloth[r0:r1].astype(np.float32) * ca
+                      + 0.5).astype(np.uint8)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _face_vertices(s: Subject) -> np.ndarray:
+    """Indices of the head vertices of the face (brows to chin, cheek to cheek, the front)."""
+    m = build_head(s)
+    g = m.geom
+    v = m.verts
+    sel = (np.abs(v[:, 0]) < 6.2 * s.head_width) & (v[:, 1] > g.chin_y - 0.6) & (v[:, 1] < g.brow_y + 1.6) \
+        & (v[:, 2] > 2.0)
+    return np.flatnonzero(sel)
+
+
+@lru_cache(maxsize=16)
+def _jaw_weights(s: Subject) -> np.ndarray:
+    """Per head vertex, how much it follows the jaw (1 on the chin and lower lip, 0 above the mouth)."""
+    m = build_head(s)
+    g = m.geom
+    v = m.verts
+    my = g.mouth[1]
+    wy = np.clip((my + 0.15 - v[:, 1]) / 0.9, 0, 1)
+    wz = np.clip((v[:, 2] + 1.0) / 3.0, 0, 1)
+    wx = np.clip((6.8 * s.head_width - np.abs(v[:, 0])) / 2.0, 0, 1)
+    w = wy * wz * wx
+    return (w * w * (3 - 2 * w)).astype(np.float32)
+
+
+def _jaw(verts: np.ndarray, s: Subject, amount: float) -> np.ndarray:
+    """Head-local vertices with the jaw opened by ``amount`` (0..1: up to 9 degrees about the jaw joints)."""
+    w = _jaw_weights(s)
+    a = np.radians(9.0 * amount) * w
+    c, sn = np.cos(a), np.sin(a)
+    q = verts - np.array([0.0, -1.8, -1.2], np.float32)
+    out = verts.copy()
+    out[:, 1] = -1.8 + q[:, 1] * c - q[:, 2] * sn
+    out[:, 2] = -1.2 + q[:, 1] * sn + q[:, 2] * c
+    return out
+
+
+def _texture_lookup(m, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Albedo (K,3) and gloss (K,) of the head texture at texel coordinates (u, v), bilinear."""
+    n = u.size
+    cols = 1024
+    rows = max(1, -(-n // cols))
+    mx = np.zeros(rows * cols, np.float32)
+    my = np.zeros(rows * cols, np.float32)
+    mx[:n] = u
+    my[:n] = v
+    mx, my = mx.reshape(rows, cols), my.reshape(rows, cols)
+    alb = cv2.remap(m.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, 3)[:n]
+    gloss = cv2.remap(m.gloss, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1)[:n]
+    return alb, gloss
+
+
+def exposure_lut(gain: float) -> np.ndarray:
+    """The 8-bit table of an exposure ``gain`` applied in linear light (gamma 2.2)."""
+    v = np.arange(256, dtype=np.float64) / 255.0
+    return np.clip((v ** 2.2 * gain) ** (1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
 def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
                 rng: np.random.Generator, expr: Expression | None = None,
-                noise: bool = True) -> tuple[np.ndarray, Truth]:
-    """Render the subject's head at (yaw, pitch) in the scene: a BGR uint8 frame and its truth."""
+                noise: bool = True, behind: np.ndarray | None = None) -> tuple[np.ndarray, Truth]:
+    """Render the subject's head at (yaw, pitch) in the scene: a BGR uint8 frame and its truth.
+
+    ``behind`` replaces the scene's room behind the subject (a frame that already holds a
+    person further back, say); the subject's shoulders and shirt are laid over it.
+    """
     expr = expr or Expression()
     m = build_head(subject)
     nv, nn, nw, ntris = build_neck(subject)
@@ -64,7 +149,8 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     cam = scene.camera
     R = rotation(yaw_deg, pitch_deg, expr.roll_deg)
     pos = scene.head_position() + np.asarray(expr.shift_cm, np.float32)
-    head_w = (m.verts - PIVOT) @ R.T + PIVOT + pos
+    local = m.verts if expr.jaw <= 0.01 else _jaw(m.verts, subject, expr.jaw)
+    head_w = (local - PIVOT) @ R.T + PIVOT + pos
     head_n = m.normals @ R.T
     # the neck bends: its top follows the head, its base stays on the shoulders
     neck_rot = (nv - PIVOT) @ R.T + PIVOT + pos
@@ -79,47 +165,59 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     xy, depth = cam.project(verts)
     # per-vertex attributes: normal(3), then the static uv(2), ao(1)
     attr = np.concatenate([normals.astype(np.float32), static], axis=1)
-    # render box: the projected head and neck, clipped to the frame
-    x0 = int(np.clip(np.floor(xy[:, 0].min()) - 2, 0, w))
-    x1 = int(np.clip(np.ceil(xy[:, 0].max()) + 3, 0, w))
-    y0 = int(np.clip(np.floor(xy[:, 1].min()) - 2, 0, h))
-    y1 = int(np.clip(np.ceil(xy[:, 1].max()) + 3, 0, h))
-    dressed, bg, cloth, calpha = _base(scene, subject.clothes_rgb)
+    clothes = scene.clothes_rgb or subject.clothes_rgb
+    if behind is None:
+        dressed, bg, cloth, calpha = _base(scene, clothes)
+    else:
+        cloth, calpha = clothing(scene, clothes)
+        bg = dressed = behind
     sx, sy = expr.shift_cm[0], expr.shift_cm[1]
-    if abs(sx) > 1.0 or abs(sy) > 1.0:  # the body moves too (leaning out of view): move the clothes
+    moved = abs(sx) > 1.0 or abs(sy) > 1.0
+    if moved:  # the body moves too (leaning out of view, walking by): move the clothes
         k = scene.px_per_cm()
         mat = np.float32([[1, 0, sx * k], [0, 1, -sy * k]])
         cloth = cv2.warpAffine(cloth, mat, (w, h), flags=cv2.INTER_LINEAR)
         calpha = cv2.warpAffine(calpha, mat, (w, h), flags=cv2.INTER_LINEAR)
-        ca = calpha[..., None]
-        dressed = (bg.astype(np.float32) * (1 - ca) + cloth.astype(np.float32) * ca + 0.5).astype(np.uint8)
+    if moved or behind is not None:
+        dressed = _dress(bg, cloth, calpha)
     frame = dressed.copy()
     nose_w = (m.nose_tip - PIVOT) @ R.T + PIVOT + pos
     nose_xy, _ = cam.project(nose_w[None, :])
     point: tuple[float, float] | None = (float(nose_xy[0, 0]), float(nose_xy[0, 1]))
     if not (0 <= point[0] < w and 0 <= point[1] < h):
         point = None
+    fxy = xy[_face_vertices(subject)]
+    fx0, fy0 = float(fxy[:, 0].min()), float(fxy[:, 1].min())
+    face_box = (fx0, fy0, float(fxy[:, 0].max()) - fx0, float(fxy[:, 1].max()) - fy0)
+    in_view = visible_fraction(fxy, w, h)
+    # render box: the projected head and neck, clipped to the frame, with room for the blur
+    pad = 3 + int(np.ceil(2.5 * scene.blur_sigma + 0.5 * float(np.hypot(*expr.streak_px))))
+    x0 = int(np.clip(np.floor(xy[:, 0].min()) - pad, 0, w))
+    x1 = int(np.clip(np.ceil(xy[:, 0].max()) + pad + 1, 0, w))
+    y0 = int(np.clip(np.floor(xy[:, 1].min()) - pad, 0, h))
+    y1 = int(np.clip(np.ceil(xy[:, 1].max()) + pad + 1, 0, h))
     box = None
     visible = 0.0
+    hand_cover = 0.0
     if x1 - x0 > 2 and y1 - y0 > 2:
-        fr = rasterize(xy, depth, tris, (x0, y0, x1 - x0, y1 - y0))
+        bw, bh = x1 - x0, y1 - y0
+        scale = min(1.0, float(np.sqrt(MAX_RENDER_PIXELS / (bw * bh))))
+        rw, rh = max(2, int(np.ceil(bw * scale))), max(2, int(np.ceil(bh * scale)))
+        sxy = np.array([rw / bw, rh / bh], np.float32)
+        rxy = (xy - np.array([x0, y0], np.float32) + 0.5) * sxy - 0.5 if scale < 1 else xy - np.array([x0, y0], np.float32)
+        fr = rasterize(rxy, depth, tris, (0, 0, rw, rh))
         mask = fr.mask
         a = fr.interpolate(tris, attr)
-        nrm = a[:, 0:3] / np.maximum(np.linalg.norm(a[:, 0:3], axis=1, keepdims=True), 1e-6)
+        nrm = a[:, 0:3] / np.maximum(np.sqrt(np.einsum("ij,ij->i", a[:, 0:3], a[:, 0:3])), 1e-6)[:, None]
         tri_ids = fr.tri[mask]
         is_neck = tri_ids >= n_head_tris
-        mx = np.full(mask.shape, -1, np.float32)
-        my = np.full(mask.shape, -1, np.float32)
-        mx[mask] = a[:, 3]
-        my[mask] = a[:, 4]
-        alb = cv2.remap(m.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[mask]
-        gloss = cv2.remap(m.gloss, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[mask]
+        alb, gloss = _texture_lookup(m, a[:, 3], a[:, 4])
         skin = np.asarray(subject.skin, np.float32)
         alb[is_neck] = skin * 0.96
         gloss[is_neck] = 0.04
         if expr.blink > 0.02 or expr.mouth > 0.02:
-            local = fr.interpolate(tris, local_all)
-            _face_motion(alb, local, ~is_neck, subject, m, expr)
+            loc = fr.interpolate(tris, local_all)
+            _face_motion(alb, loc, ~is_neck, subject, m, expr)
         view = -verts_mean_dir(head_w)
         # cast shadows (nose on the cheek, brows over the eyes, the jaw on the neck)
         lit = None
@@ -127,25 +225,34 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
             world_px = fr.interpolate(tris, verts)
             lit_img = np.ones(mask.shape, np.float32)
             lit_img[mask] = shadow_factor(verts, tris, world_px, scene.light_vector, nrm)
-            lit = 0.45 + 0.55 * cv2.GaussianBlur(lit_img, (0, 0), 1.6)[mask]    # soft penumbra; light bounces in
+            lit = 0.45 + 0.55 * cv2.GaussianBlur(lit_img, (0, 0), 1.6 * scale)[mask]    # soft penumbra
         col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
                     a[:, 5], gloss, shininess=22.0, lit=lit)
         rgb = srgb_encode(col)
-        region = bg[y0:y1, x0:x1].astype(np.float32)
-        region, cov = composite(region, mask, rgb, scene.blur_sigma)
+        streak = (expr.streak_px[0] * scale, expr.streak_px[1] * scale)
+        layer, cov = coverage_layer(mask, rgb, scene.blur_sigma * scale, streak)
+        head_px = np.zeros(mask.shape, np.float32)
+        head_px[mask] = ~is_neck
+        if scale < 1:
+            layer = cv2.resize(layer, (bw, bh), interpolation=cv2.INTER_LINEAR)
+            cov = cv2.resize(cov, (bw, bh), interpolation=cv2.INTER_LINEAR)
+            head_px = cv2.resize(head_px, (bw, bh), interpolation=cv2.INTER_LINEAR)
+        region = bg[y0:y1, x0:x1].astype(np.float32) * (1 - cov[..., None]) + layer
         if subject.glasses:
             region = _draw_glasses(region, subject, m, R, pos, cam, (x0, y0), scene, yaw_deg)
         ca = calpha[y0:y1, x0:x1, None]
         region = region * (1 - ca) + cloth[y0:y1, x0:x1].astype(np.float32) * ca
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
-        head_px = np.zeros(mask.shape, bool)
-        head_px[mask] = ~is_neck
-        head_px &= calpha[y0:y1, x0:x1] < 0.5
-        box = pixel_box(head_px, x0, y0)
+        head = (head_px > 0.5) & (calpha[y0:y1, x0:x1] < 0.5)
+        box = pixel_box(head, x0, y0)
         visible = visible_fraction(xy[:nh], w, h)  # head pixels in the frame vs the projected head's extent
+    if expr.hand > 0.01:
+        hand_cover = draw_hand_on_face(frame, subject, scene, face_box, expr.hand, expr.hand_spot)
+    if expr.gain != 1.0:
+        frame = cv2.LUT(frame, exposure_lut(expr.gain))
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
-    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)
+    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible, face_box, in_view, hand_cover)
 
 
 def _glasses_lines(s: Subject, m) -> list[tuple[np.ndarray, int]]:

@@ -68,6 +68,15 @@ class Track:
     shift: np.ndarray      # (n,3) cm
     blink: np.ndarray
     mouth: np.ndarray
+    intended: np.ndarray | None = None   # True while an intended motion (a turn or nod) is under way
+
+
+def _during(moves: list[Move], t: np.ndarray) -> np.ndarray:
+    """True at the times ``t`` inside any of the moves."""
+    out = np.zeros(t.shape, bool)
+    for m in moves:
+        out |= (t >= m.t0) & (t <= m.t0 + m.duration)
+    return out
 
 
 def amplitude(rng: np.random.Generator, family: str) -> float:
@@ -150,7 +159,8 @@ def window_track(family: str, label: str, frame_rate: float, rng: np.random.Gene
     else:
         pitch = base.pitch * 0.7 + main
         yaw = base.yaw * 0.7 + other
-    return Track(t, yaw, pitch, base.roll, base.shift, base.blink, base.mouth)
+    intended = _during([mv], t) if label != "centre" else np.zeros(t.shape, bool)
+    return Track(t, yaw, pitch, base.roll, base.shift, base.blink, base.mouth, intended)
 
 
 def pose_angles(pose: str, rng: np.random.Generator) -> tuple[float, float]:
@@ -202,4 +212,4 @@ def clip_track(kind: str, seconds: float, frame_rate: float, rng: np.random.Gene
         shift[:, 0] += piecewise([away, back], t)
         yaw = yaw + piecewise([Move(away.t0, away.duration, 0, -side * 15.0),
                                Move(back.t0, back.duration, -side * 15.0, 0)], t)
-    return Track(t, yaw, pitch, base.roll, shift, base.blink, base.mouth)
+    return Track(t, yaw, pitch, base.roll, shift, base.blink, base.mouth, _during(yaw_moves + pitch_moves, t))

@@ -56,11 +56,17 @@ class Fragments:
         return out
 
 
+_EXACT = 4          # boxes up to this many pixels a side are evaluated at their exact size
+_KEY_MAX = np.iinfo(np.int64).max
+
+
 def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[int, int, int, int],
               cull_back: bool = True) -> Fragments:
     """Rasterise triangles into the pixel box (x0, y0, w, h) with a z-buffer (nearest wins).
 
     Front-facing triangles have a positive signed area in image coordinates (y down).
+    Triangles are grouped by the size of their pixel box and tested at every pixel centre
+    of it; the z-buffer keeps, per pixel, the smallest (quantised depth, triangle) key.
     """
     x0, y0, bw, bh = box
     X = np.ascontiguousarray(xy[:, 0], dtype=np.float64)
@@ -69,22 +75,25 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     ax, ay, bx, by, cx, cy = X[i0], Y[i0], X[i1], Y[i1], X[i2], Y[i2]
     area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     keep = area > 1e-9 if cull_back else np.abs(area) > 1e-9
-    tri_buf = np.full(bh * bw, -1, dtype=np.int32)
-    bary_buf = np.zeros((bh * bw, 3), dtype=np.float32)
-    idx = np.nonzero(keep)[0]
+    # only triangles that face the camera and touch the box go on
+    keep &= (np.maximum(np.maximum(ax, bx), cx) >= x0) & (np.minimum(np.minimum(ax, bx), cx) <= x0 + bw - 1)
+    keep &= (np.maximum(np.maximum(ay, by), cy) >= y0) & (np.minimum(np.minimum(ay, by), cy) <= y0 + bh - 1)
+    idx = np.flatnonzero(keep)
     ax, ay, bx, by, cx, cy = ax[idx], ay[idx], bx[idx], by[idx], cx[idx], cy[idx]
-    xmin = np.maximum(np.ceil(np.minimum(np.minimum(ax, bx), cx)), x0).astype(np.int64)
-    xmax = np.minimum(np.floor(np.maximum(np.maximum(ax, bx), cx)), x0 + bw - 1).astype(np.int64)
-    ymin = np.maximum(np.ceil(np.minimum(np.minimum(ay, by), cy)), y0).astype(np.int64)
-    ymax = np.minimum(np.floor(np.maximum(np.maximum(ay, by), cy)), y0 + bh - 1).astype(np.int64)
-    ok_t = (xmax >= xmin) & (ymax >= ymin)
+    xmin = np.maximum(np.ceil(np.minimum(np.minimum(ax, bx), cx)), x0)
+    xmax = np.minimum(np.floor(np.maximum(np.maximum(ax, bx), cx)), x0 + bw - 1)
+    ymin = np.maximum(np.ceil(np.minimum(np.minimum(ay, by), cy)), y0)
+    ymax = np.minimum(np.floor(np.maximum(np.maximum(ay, by), cy)), y0 + bh - 1)
+    ok_t = (xmax >= xmin) & (ymax >= ymin)          # the box holds a pixel centre
+    empty = Fragments(x0, y0, np.full((bh, bw), -1, np.int32), np.zeros((bh, bw, 3), np.float32))
+    if not ok_t.any():
+        return empty
     if not ok_t.all():
-        sel_t = np.nonzero(ok_t)[0]
-        idx, ax, ay, bx, by, cx, cy = idx[sel_t], ax[sel_t], ay[sel_t], bx[sel_t], by[sel_t], cx[sel_t], cy[sel_t]
-        xmin, xmax, ymin, ymax = xmin[sel_t], xmax[sel_t], ymin[sel_t], ymax[sel_t]
-    if idx.size == 0:
-        return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
-    # barycentrics and depth are affine in the pixel offset (ox, oy) from the box corner
+        sel = np.flatnonzero(ok_t)
+        idx, ax, ay, bx, by, cx, cy = idx[sel], ax[sel], ay[sel], bx[sel], by[sel], cx[sel], cy[sel]
+        xmin, xmax, ymin, ymax = xmin[sel], xmax[sel], ymin[sel], ymax[sel]
+    xmin, xmax = xmin.astype(np.int64), xmax.astype(np.int64)
+    ymin, ymax = ymin.astype(np.int64), ymax.astype(np.int64)
     den = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
     a0 = (by - cy) / den
     b0 = (cx - bx) / den
@@ -94,28 +103,28 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     fy = ymin - cy
     c0 = a0 * fx + b0 * fy
     c1 = a1 * fx + b1 * fy
-    z0, z1, z2 = depth[tris[idx, 0]], depth[tris[idx, 1]], depth[tris[idx, 2]]
-    az = a0 * (z0 - z2) + a1 * (z1 - z2)
-    bz = b0 * (z0 - z2) + b1 * (z1 - z2)
-    cz = c0 * (z0 - z2) + c1 * (z1 - z2) + z2
     coef = np.stack([a0, b0, c0, a1, b1, c1], axis=1).astype(np.float32)
-    # bucket triangles by the power-of-two size of their pixel box, per axis
+    z0, z1, z2 = depth[tris[idx, 0]], depth[tris[idx, 1]], depth[tris[idx, 2]]
+    zc = np.stack([a0 * (z0 - z2) + a1 * (z1 - z2), b0 * (z0 - z2) + b1 * (z1 - z2),
+                   c0 * (z0 - z2) + c1 * (z1 - z2) + z2], axis=1).astype(np.float32)
     wx = xmax - xmin + 1
     wy = ymax - ymin + 1
-    bxk = np.ceil(np.log2(wx)).astype(np.int64)
-    byk = np.ceil(np.log2(wy)).astype(np.int64)
-    key = bxk * 64 + byk
+    # group triangles by the size of their pixel box: exact up to _EXACT px, powers of two beyond
+    gx = np.where(wx <= _EXACT, wx, _EXACT + np.ceil(np.log2(np.maximum(wx, 1))).astype(np.int64))
+    gy = np.where(wy <= _EXACT, wy, _EXACT + np.ceil(np.log2(np.maximum(wy, 1))).astype(np.int64))
+    key = (gx * 256 + gy).astype(np.int16)           # small keys: numpy's stable sort is a radix sort
     order_t = np.argsort(key, kind="stable")
     ks = key[order_t]
-    starts = np.nonzero(np.r_[True, ks[1:] != ks[:-1]])[0]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
     ends = np.r_[starts[1:], ks.size]
-    pix_all, z_all, t_all, l0_all, l1_all = [], [], [], [], []
     eps = np.float32(-1e-5)
     one = np.float32(1.0) - eps
+    pix_all, tri_all, z_all = [], [], []
     for st, en in zip(starts, ends, strict=True):
         loc = order_t[st:en]
-        sx = 1 << int(ks[st] // 64)
-        sy = 1 << int(ks[st] % 64)
+        kx, ky = divmod(int(ks[st]), 256)
+        sx = kx if kx <= _EXACT else 1 << (kx - _EXACT)
+        sy = ky if ky <= _EXACT else 1 << (ky - _EXACT)
         oy, ox = np.divmod(np.arange(sx * sy, dtype=np.int64), sx)
         oxf = ox.astype(np.float32)[None, :]
         oyf = oy.astype(np.float32)[None, :]
@@ -123,37 +132,42 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
         l0 = k[:, 0:1] * oxf + k[:, 1:2] * oyf + k[:, 2:3]
         l1 = k[:, 3:4] * oxf + k[:, 4:5] * oyf + k[:, 5:6]
         ok = (l0 >= eps) & (l1 >= eps) & (l0 + l1 <= one)
-        ok &= (ox[None, :] < wx[loc, None]) & (oy[None, :] < wy[loc, None])
+        if kx > _EXACT or ky > _EXACT:
+            ok &= (ox[None, :] < wx[loc, None]) & (oy[None, :] < wy[loc, None])
         r, c = np.nonzero(ok)
         if r.size == 0:
             continue
         lr = loc[r]
-        oxs = ox[c]
-        oys = oy[c]
-        z_all.append(az[lr] * oxs + bz[lr] * oys + cz[lr])
+        oxs, oys = ox[c], oy[c]
+        zk = zc[lr]
+        z_all.append(zk[:, 0] * oxs + zk[:, 1] * oys + zk[:, 2])
         pix_all.append((ymin[lr] + oys - y0) * bw + (xmin[lr] + oxs - x0))
-        t_all.append(idx[lr])
-        l0_all.append(l0[r, c])
-        l1_all.append(l1[r, c])
+        tri_all.append(lr)
     if not pix_all:
-        return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
+        return empty
     pix = np.concatenate(pix_all)
     z = np.concatenate(z_all)
-    t = np.concatenate(t_all)
-    f0 = np.concatenate(l0_all)
-    f1 = np.concatenate(l1_all)
-    # one integer key per fragment: pixel, then quantised depth (nearest first)
+    t = np.concatenate(tri_all)
     zq = ((z - z.min()) / max(float(z.max() - z.min()), 1e-9) * (2 ** 24 - 1)).astype(np.int64)
-    order = np.argsort((pix.astype(np.int64) << 24) | zq, kind="stable")
-    ps = pix[order]
-    first = np.ones(ps.size, dtype=bool)
-    first[1:] = ps[1:] != ps[:-1]
-    win = order[first]
-    tri_buf[pix[win]] = t[win].astype(np.int32)
-    bary_buf[pix[win], 0] = f0[win]
-    bary_buf[pix[win], 1] = f1[win]
-    bary_buf[pix[win], 2] = 1.0 - f0[win] - f1[win]
-    return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary_buf.reshape(bh, bw, 3))
+    # z-buffer: per pixel, the smallest (depth, triangle) key wins
+    buf = np.full(bh * bw, _KEY_MAX, np.int64)
+    np.minimum.at(buf, pix, (zq << 32) | t)
+    hit = np.flatnonzero(buf != _KEY_MAX)
+    win = (buf[hit] & 0xFFFFFFFF).astype(np.int64)
+    tri_buf = np.full(bh * bw, -1, np.int32)
+    tri_buf[hit] = idx[win].astype(np.int32)
+    # barycentrics of the winner, evaluated at the pixel
+    py, px = np.divmod(hit, bw)
+    ox = (px + x0 - xmin[win]).astype(np.float32)
+    oy = (py + y0 - ymin[win]).astype(np.float32)
+    k = coef[win]
+    bary = np.zeros((bh * bw, 3), np.float32)
+    l0 = k[:, 0] * ox + k[:, 1] * oy + k[:, 2]
+    l1 = k[:, 3] * ox + k[:, 4] * oy + k[:, 5]
+    bary[hit, 0] = l0
+    bary[hit, 1] = l1
+    bary[hit, 2] = 1.0 - l0 - l1
+    return Fragments(x0, y0, tri_buf.reshape(bh, bw), bary.reshape(bh, bw, 3))
 
 
 def grid_triangles(rows: int, cols: int, flip: bool = False) -> np.ndarray:
@@ -183,9 +197,22 @@ def grid_normals(p: np.ndarray, outward_hint: np.ndarray | None = None) -> np.nd
     return n
 
 
+_SRGB_LUT_SIZE = 1 << 16
+
+
+def _srgb_table() -> np.ndarray:
+    """8-bit encoding of 65,536 evenly spaced linear values (gamma 1/2.2), the table behind srgb_encode."""
+    lin = np.arange(_SRGB_LUT_SIZE, dtype=np.float64) / (_SRGB_LUT_SIZE - 1)
+    return np.clip(np.power(lin, 1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+_SRGB = _srgb_table()
+
+
 def srgb_encode(lin: np.ndarray) -> np.ndarray:
-    """Linear light in [0,1] to 8-bit sRGB-like values (gamma 1/2.2)."""
-    return np.clip(np.power(np.clip(lin, 0, 1), 1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    """Linear light in [0,1] to 8-bit sRGB-like values (gamma 1/2.2), through a 16-bit lookup table."""
+    idx = np.clip(np.asarray(lin, np.float32) * np.float32(_SRGB_LUT_SIZE - 1) + np.float32(0.5), 0, _SRGB_LUT_SIZE - 1)
+    return _SRGB[idx.astype(np.uint16)]
 
 
 def srgb_decode(v: np.ndarray) -> np.ndarray:
@@ -200,17 +227,19 @@ def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: n
 
     ``lit`` (K,) in [0,1] scales the direct light: 0 where a pixel is in a cast shadow.
     """
+    light_dir = np.asarray(light_dir, np.float32)
     ndl = normal @ light_dir
-    diff = np.clip((ndl + wrap) / (1.0 + wrap), 0.0, 1.0)[:, None]
+    diff = np.clip((ndl + wrap) / (1.0 + wrap), 0.0, 1.0)
     h = light_dir[None, :] + view
-    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-6)
-    ndh = np.clip(np.sum(normal * h, axis=1), 0.0, 1.0)
-    sp = (np.power(ndh, shininess) * spec * (ndl > 0))[:, None]
-    a = ao[:, None]
+    hn = np.sqrt(np.einsum("ij,ij->i", h, h))
+    ndh = np.clip(np.einsum("ij,ij->i", normal, h) / np.maximum(hn, 1e-6), 0.0, 1.0)
+    sp = np.power(ndh, shininess) * spec * (ndl > 0)
     if lit is not None:
-        diff = diff * lit[:, None]
-        sp = sp * lit[:, None]
-    return albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * diff * (0.55 + 0.45 * a)) + sp * light_rgb[None, :]
+        diff = diff * lit
+        sp = sp * lit
+    a = ao[:, None]
+    direct = diff[:, None] * (0.55 + 0.45 * a)
+    return albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * direct) + sp[:, None] * light_rgb[None, :]
 
 
 def light_frame(light_dir: np.ndarray) -> np.ndarray:
@@ -265,21 +294,48 @@ def shadow_factor(verts: np.ndarray, tris: np.ndarray, points: np.ndarray, light
     return lit / 4.0
 
 
+def motion_kernel(streak: tuple[float, float]) -> np.ndarray | None:
+    """A normalised line kernel for a linear motion-blur streak (dx, dy) in px; None when under half a pixel."""
+    dx, dy = (float(v) for v in streak)
+    n = float(np.hypot(dx, dy))
+    if n < 0.5:
+        return None
+    r = int(np.ceil(n / 2)) + 1
+    k = np.zeros((2 * r + 1, 2 * r + 1), np.float32)
+    p0 = (int(round((r - dx / 2) * 8)), int(round((r - dy / 2) * 8)))
+    p1 = (int(round((r + dx / 2) * 8)), int(round((r + dy / 2) * 8)))
+    cv2.line(k, p0, p1, 1.0, 1, cv2.LINE_AA, shift=3)
+    return k / max(float(k.sum()), 1e-6)
+
+
+def coverage_layer(mask: np.ndarray, rgb: np.ndarray, blur_sigma: float,
+                   streak: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Premultiplied BGR layer and coverage (float32) of shaded pixels (``rgb`` at the True cells of ``mask``).
+
+    The layer and its coverage are blurred together (lens blur ``blur_sigma``, then the
+    motion ``streak`` of the exposure), so edges blend into whatever lies behind.
+    """
+    layer = np.zeros((*mask.shape, 3), np.float32)
+    layer[mask] = rgb[:, ::-1]
+    cov = mask.astype(np.float32)
+    if blur_sigma > 0:
+        layer = cv2.GaussianBlur(layer, (0, 0), blur_sigma)
+        cov = cv2.GaussianBlur(cov, (0, 0), blur_sigma)
+    k = motion_kernel(streak)
+    if k is not None:
+        layer = cv2.filter2D(layer, -1, k, borderType=cv2.BORDER_CONSTANT)
+        cov = cv2.filter2D(cov, -1, k, borderType=cv2.BORDER_CONSTANT)
+    return layer, np.clip(cov, 0, 1)
+
+
 def composite(region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Lay shaded pixels (``rgb`` for the True cells of ``mask``, RGB order) over a float BGR region.
 
     With ``blur_sigma`` > 0 the layer and its coverage are blurred together (optics), so the
     edge blends into the background. Returns the new region and the coverage in [0, 1].
     """
-    layer = np.zeros_like(region)
-    layer[mask] = rgb[:, ::-1]
-    cov = mask.astype(np.float32)
-    if blur_sigma > 0:
-        layer = cv2.GaussianBlur(layer * cov[..., None], (0, 0), blur_sigma)
-        cov_b = cv2.GaussianBlur(cov, (0, 0), blur_sigma)
-        layer = layer / np.maximum(cov_b, 1e-3)[..., None]
-        cov = np.clip(cov_b, 0, 1)
-    return region * (1 - cov[..., None]) + layer * cov[..., None], cov
+    layer, cov = coverage_layer(mask, rgb, blur_sigma)
+    return region * (1 - cov[..., None]) + layer, cov
 
 
 def pixel_box(px: np.ndarray, x0: int, y0: int) -> tuple[int, int, int, int] | None:

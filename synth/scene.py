@@ -25,6 +25,16 @@ _KELVIN = ((2700, (255, 169, 87)), (3000, (255, 180, 107)), (3500, (255, 196, 13
            (7000, (245, 243, 255)))
 
 
+#: Skin-coloured walls and furniture of real rooms (sRGB 0..255): each falls inside the
+#: Chai-Ngan YCrCb skin box (core/skin.py) as the camera records it.
+SKIN_BACKDROPS: dict[str, tuple[int, int, int]] = {
+    "beige": (222, 200, 168), "peach": (236, 188, 156), "cream": (238, 226, 196),
+    "wood": (150, 100, 62), "red": (160, 80, 68), "orange": (205, 135, 90),
+}
+#: A sand-coloured shirt (sRGB), as skin-like as the backdrops.
+SAND_SHIRT = (194, 170, 130)
+
+
 def kelvin_rgb(k: float) -> np.ndarray:
     """Linear RGB of a black-body light at ``k`` kelvin, green normalised to 1 (table interpolation)."""
     ks = np.array([t for t, _ in _KELVIN], np.float32)
@@ -84,6 +94,8 @@ class SceneConfig:
     jpeg_quality: int = 90
     indicator: str = "head"                    # what the camera looks at: a head (a headrest behind) or a hand
     cast_shadows: bool = False                 # shadow-mapped cast shadows on the head (off: see docs/SYNTH.md)
+    clothes_rgb: tuple[float, float, float] | None = None   # the shirt's linear colour (None: the subject's own)
+    backdrop: str = "room"                     # "room" (nothing skin-coloured) or one of SKIN_BACKDROPS
 
     @property
     def camera(self) -> Camera:
@@ -145,9 +157,70 @@ def _value_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> np.ndar
     return big[cell:cell + h, cell:cell + w]
 
 
+def recorded_linear(srgb: tuple[int, int, int], scene: SceneConfig, level: float = 1.0) -> np.ndarray:
+    """The linear albedo that the camera records as ``srgb`` under the scene's tinted light (x ``level``)."""
+    lin = (np.asarray(srgb, np.float32) / 255.0) ** 2.2
+    return (lin / (scene.tint * max(level, 1e-3))).astype(np.float32)
+
+
+def _skin_room(img: np.ndarray, scene: SceneConfig, level: float, grad: np.ndarray) -> None:
+    """Paint a skin-coloured room in place: the wall (wallpaper or wooden boards) and furniture."""
+    rng = np.random.default_rng([scene.seed, 12])
+    h, w = img.shape[:2]
+    base = np.asarray(SKIN_BACKDROPS[scene.backdrop], np.float32) * rng.uniform(0.94, 1.04, 3).astype(np.float32)
+    wall = recorded_linear(tuple(np.clip(base, 0, 255)), scene, level)  # type: ignore[arg-type]
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    if scene.backdrop == "wood":   # vertical boards with grain
+        board = max(8, int(w * rng.uniform(0.06, 0.14)))
+        grain = _value_noise(rng, h // 8 + 1, w, 6)
+        grain = cv2.resize(grain, (w, h), interpolation=cv2.INTER_LINEAR)
+        tone = 1 + 0.10 * (grain - 0.5) + 0.06 * np.sin(xx * rng.uniform(0.3, 0.8))
+        tone *= 1 + 0.08 * ((xx // board) % 3 - 1)
+        tone[(xx % board) < 2] *= 0.7
+    else:                          # wallpaper: faint stripes or a soft pattern
+        period = rng.uniform(10, 40)
+        tone = 1 + 0.04 * np.sin(2 * np.pi * xx / period) * (rng.random() < 0.6) \
+            + 0.05 * (_value_noise(rng, h, w, 24) - 0.5)
+    img[:] = wall * (tone * grad)[..., None]
+    # furniture: a sofa or chair back low in the frame, a wooden shelf or door at the side
+    for _ in range(int(rng.integers(1, 4))):
+        kind = str(rng.choice(["sofa", "shelf", "door"]))
+        name = str(rng.choice(list(SKIN_BACKDROPS)))
+        col = recorded_linear(SKIN_BACKDROPS[name], scene, level) * float(rng.uniform(0.8, 1.05))
+        if kind == "sofa":
+            y0 = int(h * rng.uniform(0.55, 0.8))
+            cv2.rectangle(img, (int(w * rng.uniform(-0.1, 0.3)), y0), (int(w * rng.uniform(0.7, 1.1)), h),
+                          tuple(float(c) for c in col), -1)
+            cv2.rectangle(img, (0, y0), (w, y0 + max(2, h // 60)), tuple(float(c) * 0.8 for c in col), -1)
+        else:
+            cw = int(w * rng.uniform(0.12, 0.3))
+            x0 = int(w * (rng.uniform(-0.05, 0.2) if rng.random() < 0.5 else rng.uniform(0.7, 0.95)))
+            y0 = int(h * (rng.uniform(0.0, 0.3) if kind == "door" else rng.uniform(0.1, 0.5)))
+            img[y0:h, max(x0, 0):max(0, min(x0 + cw, w))] = col
+            if kind == "shelf":
+                for y in range(y0, h, max(6, int(h * 0.12))):
+                    img[y:y + max(2, h // 80), max(x0, 0):max(0, min(x0 + cw, w))] = col * 0.6
+
+
 @lru_cache(maxsize=8)
-def background(scene: SceneConfig) -> np.ndarray:
-    """The static room behind the subject, BGR uint8 of ``scene.size`` (cached per scene)."""
+def background(scene: SceneConfig, headrest: bool = True) -> np.ndarray:
+    """The static room behind the subject, BGR uint8 of ``scene.size`` (cached per scene).
+
+    ``headrest=False`` leaves out the wheelchair's headrest (someone further back is drawn
+    first, then :func:`headrest_layer` over them).
+    """
+    return _room(scene)[0 if headrest else 1]
+
+
+def headrest_layer(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(the room with the headrest, the headrest's coverage in [0, 1]) of a scene."""
+    rooms = _room(scene)
+    return rooms[0], rooms[2]
+
+
+@lru_cache(maxsize=8)
+def _room(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The room with and without the headrest (BGR uint8) and the headrest's blurred coverage."""
     rng = np.random.default_rng([scene.seed, 11])
     h, w = scene.size
     wall = non_skin_colour(rng, tint=scene.tint, sat=(0.0, 0.25), val=(0.35, 0.85))
@@ -197,15 +270,28 @@ def background(scene: SceneConfig) -> np.ndarray:
     hx = cam.cx + cam.focal * head[0] / -head[2]
     hy = cam.cy - cam.focal * head[1] / -head[2]
     k = cam.focal / (scene.distance_cm + 12.0)
+    level = (0.35 + 0.45 * scene.light_level) * 1.1
+    if scene.backdrop != "room":   # a skin-coloured room instead (its own random stream: the room's stays)
+        _skin_room(img, scene, level, grad)
+    bare = img.copy()
+    rest = np.zeros((h, w), np.float32)
     if rng.random() < 0.6 and scene.indicator == "head":
         pad = non_skin_colour(rng, tint=scene.tint, sat=(0.0, 0.2), val=(0.03, 0.18))
         cv2.ellipse(img, (int(hx), int(hy + 3 * k)), (int(13 * k), int(9 * k)), 0, 0, 360,
                     tuple(float(c) for c in pad), -1, cv2.LINE_AA)
-    img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(1.0, 2.5)))
+        cv2.ellipse(rest, (int(hx), int(hy + 3 * k)), (int(13 * k), int(9 * k)), 0, 0, 360, 1.0, -1, cv2.LINE_AA)
+    sigma = float(rng.uniform(1.0, 2.5))
     vig = 1.0 - 0.25 * (((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2) / 2
-    img *= vig[..., None]
-    img *= scene.tint * (0.35 + 0.45 * scene.light_level) * 1.1
-    return np.ascontiguousarray(_remove_skin_tones(srgb_encode(img))[..., ::-1])
+    finish = vig[..., None] * scene.tint * level
+
+    def encode(im: np.ndarray) -> np.ndarray:
+        out = srgb_encode(cv2.GaussianBlur(im, (0, 0), sigma) * finish)
+        return np.ascontiguousarray((_remove_skin_tones(out) if scene.backdrop == "room" else out)[..., ::-1])
+
+    with_rest = encode(img)
+    if not rest.any():
+        return with_rest, with_rest, rest
+    return with_rest, encode(bare), cv2.GaussianBlur(rest, (0, 0), sigma)
 
 
 def _remove_skin_tones(rgb: np.ndarray) -> np.ndarray:
