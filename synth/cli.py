@@ -39,9 +39,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clips", type=int, default=None, help="long clips per subject (default: 2)")
     p.add_argument("--clip-seconds", type=float, default=None, help="seconds of each long clip (default: 8)")
     p.add_argument("--fps", type=float, default=25.0, help="frame rate; motions are defined in seconds (default: 25)")
-    p.add_argument("--size", type=_size, default=(576, 768), help="frame size HxW, even numbers (default: 576x768)")
+    p.add_argument("--size", type=_size, default=(576, 768),
+                   help="frame size HxW (height first), even numbers, e.g. 360x640 (landscape 640 wide) or "
+                        "1280x720 (a phone's portrait frame) (default: 576x768)")
     p.add_argument("--subject-offset", type=int, default=0,
                    help="number of the first subject: disjoint ranges give disjoint people, e.g. train/test (default: 0)")
+    p.add_argument("--scene", choices=("plain", "hard", "mixed"), default="mixed",
+                   help="plain: rooms with nothing skin-coloured, centred faces (the scenes of sets made before); "
+                        "hard: skin-coloured rooms and shirts, selfie framing, faces off-centre or partly out of "
+                        "view, a second person behind, a hand on the face, exposure steps, motion blur, in most "
+                        "recordings; mixed: the same at the rates of real footage (default: mixed; heads only)")
     p.add_argument("--small", action="store_true",
                    help="a tiny set for a smoke test: 2 frames per pose, 1 window per class, one 2 s clip")
     p.set_defaults(func=_synth)
@@ -64,7 +71,7 @@ def _synth(args: argparse.Namespace) -> int:
     from wheelintent.cli import CliError
     from wheelintent.synth.generate import generate_dataset
 
-    opts = dict(frames_per_pose=20, sequences_per_class=10, clips=2, clip_seconds=8.0)
+    opts: dict = dict(frames_per_pose=20, sequences_per_class=10, clips=2, clip_seconds=8.0)
     if args.small:
         opts.update(SMALL)
     for key in opts:
@@ -73,8 +80,10 @@ def _synth(args: argparse.Namespace) -> int:
             opts[key] = v
     t0 = time.perf_counter()
     try:
+        scene = args.scene if args.indicator == "head" else "plain"
         out = generate_dataset(args.out, args.indicator, args.subjects, args.seed, frame_rate=args.fps,
-                               size=args.size, subject_offset=args.subject_offset, progress=True, **opts)
+                               size=args.size, subject_offset=args.subject_offset, progress=True, scene=scene,
+                               **opts)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     from wheelintent.dataset import load_dataset

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wheelintent.synth.head_model import geometry
 from wheelintent.synth.motion import Move, Track, piecewise
 from wheelintent.synth.scene import SAND_SHIRT, SKIN_BACKDROPS, SceneConfig, recorded_linear
 from wheelintent.synth.subjects import Subject, make_subject
@@ -89,8 +90,8 @@ def styled_scene(base: SceneConfig, style: Style, rng: np.random.Generator, s: S
         frac = rng.uniform(0.4, 0.6)
         dist = focal * face_cm / (frac * w) + 6.0
         chin_row = h * rng.uniform(0.82, 0.97)
-        row = chin_row - 9.6 * s.head_height * focal / (dist - 5.0)
-        oy = float((h / 2 - row) / focal * dist)
+        chin_y, chin_z = geometry(s).chin_y - 0.6, 5.5       # the face box's lower edge, head-local cm
+        oy = float((h / 2 - chin_row) * (dist - chin_z) / focal - chin_y)
         ox = float(rng.uniform(-0.1, 0.1) * w / focal * dist)
     half_w_cm = w / 2 / focal * dist
     if style.placement == "offcentre":

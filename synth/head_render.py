@@ -9,9 +9,17 @@ import cv2
 import numpy as np
 
 from wheelintent.synth.hand_touch import draw_hand_on_face
-from wheelintent.synth.head_model import PIVOT, build_head, build_neck, eye_aperture, rotation
+from wheelintent.synth.head_model import (
+    GRID_STEP_DEG,
+    PIVOT,
+    build_head,
+    build_neck,
+    eye_aperture,
+    rotation,
+)
 from wheelintent.synth.render import (
     coverage_layer,
+    grid_triangles,
     pixel_box,
     rasterize,
     shade,
@@ -24,7 +32,9 @@ from wheelintent.synth.subjects import Subject
 
 #: Most pixels of the head's render box drawn at full resolution; a bigger head (near camera,
 #: selfie framing, large frames) is shaded at a lower scale and resized up (it costs per pixel).
-MAX_RENDER_PIXELS = 60_000
+MAX_RENDER_PIXELS = 35_000
+#: Below this spacing (px) of the head's 1.5-degree grid on screen, every other row and column is drawn.
+COARSE_BELOW_PX = 1.2
 
 
 @dataclass(frozen=True)
@@ -205,6 +215,9 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         rw, rh = max(2, int(np.ceil(bw * scale))), max(2, int(np.ceil(bh * scale)))
         sxy = np.array([rw / bw, rh / bh], np.float32)
         rxy = (xy - np.array([x0, y0], np.float32) + 0.5) * sxy - 0.5 if scale < 1 else xy - np.array([x0, y0], np.float32)
+        step_px = scene.px_per_cm() * np.radians(GRID_STEP_DEG) * 9.0 * scale   # the grid's spacing on screen
+        if step_px < COARSE_BELOW_PX:
+            tris, n_head_tris = _coarse_triangles(subject)
         fr = rasterize(rxy, depth, tris, (0, 0, rw, rh))
         mask = fr.mask
         a = fr.interpolate(tris, attr)
@@ -218,7 +231,7 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         if expr.blink > 0.02 or expr.mouth > 0.02:
             loc = fr.interpolate(tris, local_all)
             _face_motion(alb, loc, ~is_neck, subject, m, expr)
-        view = -verts_mean_dir(head_w)
+        view = -verts_mean_dir(head_w[::16])
         # cast shadows (nose on the cheek, brows over the eyes, the jaw on the neck)
         lit = None
         if scene.cast_shadows:
@@ -323,6 +336,23 @@ def _assembly(s: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ], axis=1).astype(np.float32)
     local = np.concatenate([m.verts, nv]).astype(np.float32)
     return tris, static, local
+
+
+@lru_cache(maxsize=16)
+def _coarse_triangles(s: Subject) -> tuple[np.ndarray, int]:
+    """Head + neck triangles over every other row and column of the head's grid (same vertices), head count.
+
+    For heads drawn small, where the full grid's triangles would be under two pixels.
+    """
+    m = build_head(s)
+    _, _, _, ntris = build_neck(s)
+    rows = int(round(180 / GRID_STEP_DEG)) + 1
+    cols = int(round(360 / GRID_STEP_DEG)) + 1
+    r2, c2 = (rows + 1) // 2, (cols + 1) // 2
+    t2 = grid_triangles(r2, c2)
+    rr, cc = np.divmod(t2, c2)
+    head = (2 * rr) * cols + 2 * cc
+    return np.concatenate([head, ntris + len(m.verts)]), len(head)
 
 
 def verts_mean_dir(v: np.ndarray) -> np.ndarray:

@@ -69,12 +69,12 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     of it; the z-buffer keeps, per pixel, the smallest (quantised depth, triangle) key.
     """
     x0, y0, bw, bh = box
-    X = np.ascontiguousarray(xy[:, 0], dtype=np.float64)
-    Y = np.ascontiguousarray(xy[:, 1], dtype=np.float64)
+    X = np.ascontiguousarray(xy[:, 0], dtype=np.float32)
+    Y = np.ascontiguousarray(xy[:, 1], dtype=np.float32)
     i0, i1, i2 = tris[:, 0], tris[:, 1], tris[:, 2]
     ax, ay, bx, by, cx, cy = X[i0], Y[i0], X[i1], Y[i1], X[i2], Y[i2]
     area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-    keep = area > 1e-9 if cull_back else np.abs(area) > 1e-9
+    keep = area > 1e-6 if cull_back else np.abs(area) > 1e-6   # (px^2; float32: no smaller area holds a pixel)
     # only triangles that face the camera and touch the box go on
     keep &= (np.maximum(np.maximum(ax, bx), cx) >= x0) & (np.minimum(np.minimum(ax, bx), cx) <= x0 + bw - 1)
     keep &= (np.maximum(np.maximum(ay, by), cy) >= y0) & (np.minimum(np.minimum(ay, by), cy) <= y0 + bh - 1)

@@ -28,7 +28,7 @@ _KELVIN = ((2700, (255, 169, 87)), (3000, (255, 180, 107)), (3500, (255, 196, 13
 #: Skin-coloured walls and furniture of real rooms (sRGB 0..255): each falls inside the
 #: Chai-Ngan YCrCb skin box (core/skin.py) as the camera records it.
 SKIN_BACKDROPS: dict[str, tuple[int, int, int]] = {
-    "beige": (222, 200, 168), "peach": (236, 188, 156), "cream": (238, 226, 196),
+    "beige": (222, 200, 168), "peach": (236, 188, 156), "cream": (236, 214, 178),
     "wood": (150, 100, 62), "red": (160, 80, 68), "orange": (205, 135, 90),
 }
 #: A sand-coloured shirt (sRGB), as skin-like as the backdrops.
@@ -167,7 +167,8 @@ def _skin_room(img: np.ndarray, scene: SceneConfig, level: float, grad: np.ndarr
     """Paint a skin-coloured room in place: the wall (wallpaper or wooden boards) and furniture."""
     rng = np.random.default_rng([scene.seed, 12])
     h, w = img.shape[:2]
-    base = np.asarray(SKIN_BACKDROPS[scene.backdrop], np.float32) * rng.uniform(0.94, 1.04, 3).astype(np.float32)
+    base = np.asarray(SKIN_BACKDROPS[scene.backdrop], np.float32) * rng.uniform(0.96, 1.03, 3).astype(np.float32)
+    base *= min(1.0, 240.0 / (1.2 * float(base.max())))   # room for the light's gradient without clipping to white
     wall = recorded_linear(tuple(np.clip(base, 0, 255)), scene, level)  # type: ignore[arg-type]
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     if scene.backdrop == "wood":   # vertical boards with grain
