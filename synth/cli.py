@@ -63,6 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--subject", default=None, help="take the windows of this subject (default: the first)")
     c.add_argument("--width", type=int, default=1600, help="sheet width in pixels")
     c.add_argument("--mix-subjects", action="store_true", help="take each row from the next subject in turn")
+    c.add_argument("--full-frame", action="store_true",
+                   help="show whole frames (the room, the framing, anyone behind) instead of zooming on the head")
     c.set_defaults(func=_contact_sheet)
 
 
@@ -103,7 +105,7 @@ def _contact_sheet(args: argparse.Namespace) -> int:
 
     try:
         path = write_contact_sheet(args.data, args.out, subject=args.subject, width=args.width,
-                                   mix_subjects=args.mix_subjects)
+                                   mix_subjects=args.mix_subjects, full_frame=args.full_frame)
     except (DatasetError, ValueError, OSError) as exc:
         raise CliError(str(exc)) from exc
     print(f"wrote {path}", file=sys.stderr)

@@ -43,8 +43,12 @@ def _window_crop(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int],
 
 
 def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None = None, width: int = 1600,
-                        mix_subjects: bool = False) -> Path:
-    """Draw one row per motion class (rotation, then vertical) with the 10 frames of one of its windows."""
+                        mix_subjects: bool = False, full_frame: bool = False) -> Path:
+    """Draw one row per motion class (rotation, then vertical) with the 10 frames of one of its windows.
+
+    Frames are zoomed on the head or hand (from truth.csv) unless ``full_frame``, which shows
+    the whole scene (the room, the framing, anyone behind).
+    """
     ds = load_dataset(data)
     if not ds.sequences:
         raise ValueError(f"{data}: has no sequences.csv rows to show")
@@ -53,7 +57,7 @@ def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None =
     if subj not in subjects:
         raise ValueError(f"{data}: no sequences of subject {subj!r} (have {', '.join(subjects)})")
     root = Path(data)
-    truth = _truth_boxes(root)
+    truth = {} if full_frame else _truth_boxes(root)
     label_w = 230
     tile_w = max(32, (width - label_w) // 10)
     rows = []

@@ -32,7 +32,7 @@ from wheelintent.synth.subjects import Subject
 
 #: Most pixels of the head's render box drawn at full resolution; a bigger head (near camera,
 #: selfie framing, large frames) is shaded at a lower scale and resized up (it costs per pixel).
-MAX_RENDER_PIXELS = 35_000
+MAX_RENDER_PIXELS = 26_000
 #: Below this spacing (px) of the head's 1.5-degree grid on screen, every other row and column is drawn.
 COARSE_BELOW_PX = 1.2
 
@@ -243,7 +243,8 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
                     a[:, 5], gloss, shininess=22.0, lit=lit)
         rgb = srgb_encode(col)
         streak = (expr.streak_px[0] * scale, expr.streak_px[1] * scale)
-        layer, cov = coverage_layer(mask, rgb, scene.blur_sigma * scale, streak)
+        sigma = scene.blur_sigma * scale if scale >= 1 else max(scene.blur_sigma * scale, 0.6)  # + antialiasing
+        layer, cov = coverage_layer(mask, rgb, sigma, streak)
         head_px = np.zeros(mask.shape, np.float32)
         head_px[mask] = ~is_neck
         if scale < 1:
@@ -253,8 +254,12 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         region = bg[y0:y1, x0:x1].astype(np.float32) * (1 - cov[..., None]) + layer
         if subject.glasses:
             region = _draw_glasses(region, subject, m, R, pos, cam, (x0, y0), scene, yaw_deg)
-        ca = calpha[y0:y1, x0:x1, None]
-        region = region * (1 - ca) + cloth[y0:y1, x0:x1].astype(np.float32) * ca
+        ca = calpha[y0:y1, x0:x1]
+        rows = np.flatnonzero(ca.max(axis=1) > 0)           # the shirt covers only the lower rows
+        if rows.size:
+            r0, r1 = int(rows[0]), int(rows[-1]) + 1
+            a_ = ca[r0:r1, :, None]
+            region[r0:r1] = region[r0:r1] * (1 - a_) + cloth[y0 + r0:y0 + r1, x0:x1].astype(np.float32) * a_
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
         head = (head_px > 0.5) & (calpha[y0:y1, x0:x1] < 0.5)
         box = pixel_box(head, x0, y0)

@@ -9,6 +9,7 @@ This is the renderer behind the synthetic heads and hands; it is not from the th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -60,6 +61,13 @@ _EXACT = 4          # boxes up to this many pixels a side are evaluated at their
 _KEY_MAX = np.iinfo(np.int64).max
 
 
+@lru_cache(maxsize=256)
+def _offsets(sx: int, sy: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel offsets (ox, oy as int64, then as float32 rows) of an sx x sy box, row by row."""
+    oy, ox = np.divmod(np.arange(sx * sy, dtype=np.int64), sx)
+    return ox, oy, ox.astype(np.float32)[None, :], oy.astype(np.float32)[None, :]
+
+
 def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[int, int, int, int],
               cull_back: bool = True) -> Fragments:
     """Rasterise triangles into the pixel box (x0, y0, w, h) with a z-buffer (nearest wins).
@@ -103,10 +111,11 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     fy = ymin - cy
     c0 = a0 * fx + b0 * fy
     c1 = a1 * fx + b1 * fy
-    coef = np.stack([a0, b0, c0, a1, b1, c1], axis=1).astype(np.float32)
     z0, z1, z2 = depth[tris[idx, 0]], depth[tris[idx, 1]], depth[tris[idx, 2]]
-    zc = np.stack([a0 * (z0 - z2) + a1 * (z1 - z2), b0 * (z0 - z2) + b1 * (z1 - z2),
-                   c0 * (z0 - z2) + c1 * (z1 - z2) + z2], axis=1).astype(np.float32)
+    # per triangle, rows (l0, l1, z) = coefficients . (ox, oy, 1) at pixel offset (ox, oy) from its box corner
+    coef = np.stack([a0, b0, c0, a1, b1, c1,
+                     a0 * (z0 - z2) + a1 * (z1 - z2), b0 * (z0 - z2) + b1 * (z1 - z2),
+                     c0 * (z0 - z2) + c1 * (z1 - z2) + z2], axis=1).astype(np.float32).reshape(-1, 3, 3)
     wx = xmax - xmin + 1
     wy = ymax - ymin + 1
     # group triangles by the size of their pixel box: exact up to _EXACT px, powers of two beyond
@@ -125,12 +134,10 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
         kx, ky = divmod(int(ks[st]), 256)
         sx = kx if kx <= _EXACT else 1 << (kx - _EXACT)
         sy = ky if ky <= _EXACT else 1 << (ky - _EXACT)
-        oy, ox = np.divmod(np.arange(sx * sy, dtype=np.int64), sx)
-        oxf = ox.astype(np.float32)[None, :]
-        oyf = oy.astype(np.float32)[None, :]
+        ox, oy, oxf, oyf = _offsets(sx, sy)
         k = coef[loc]
-        l0 = k[:, 0:1] * oxf + k[:, 1:2] * oyf + k[:, 2:3]
-        l1 = k[:, 3:4] * oxf + k[:, 4:5] * oyf + k[:, 5:6]
+        l0 = k[:, 0, 0:1] * oxf + k[:, 0, 1:2] * oyf + k[:, 0, 2:3]
+        l1 = k[:, 1, 0:1] * oxf + k[:, 1, 1:2] * oyf + k[:, 1, 2:3]
         ok = (l0 >= eps) & (l1 >= eps) & (l0 + l1 <= one)
         if kx > _EXACT or ky > _EXACT:
             ok &= (ox[None, :] < wx[loc, None]) & (oy[None, :] < wy[loc, None])
@@ -138,10 +145,9 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
         if r.size == 0:
             continue
         lr = loc[r]
-        oxs, oys = ox[c], oy[c]
-        zk = zc[lr]
-        z_all.append(zk[:, 0] * oxs + zk[:, 1] * oys + zk[:, 2])
-        pix_all.append((ymin[lr] + oys - y0) * bw + (xmin[lr] + oxs - x0))
+        kz = k[r, 2]
+        z_all.append(kz[:, 0] * oxf[0, c] + kz[:, 1] * oyf[0, c] + kz[:, 2])
+        pix_all.append((ymin[lr] + oy[c] - y0) * bw + (xmin[lr] + ox[c] - x0))
         tri_all.append(lr)
     if not pix_all:
         return empty
@@ -162,8 +168,8 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     oy = (py + y0 - ymin[win]).astype(np.float32)
     k = coef[win]
     bary = np.zeros((bh * bw, 3), np.float32)
-    l0 = k[:, 0] * ox + k[:, 1] * oy + k[:, 2]
-    l1 = k[:, 3] * ox + k[:, 4] * oy + k[:, 5]
+    l0 = k[:, 0, 0] * ox + k[:, 0, 1] * oy + k[:, 0, 2]
+    l1 = k[:, 1, 0] * ox + k[:, 1, 1] * oy + k[:, 1, 2]
     bary[hit, 0] = l0
     bary[hit, 1] = l1
     bary[hit, 2] = 1.0 - l0 - l1
@@ -340,10 +346,11 @@ def composite(region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma:
 
 def pixel_box(px: np.ndarray, x0: int, y0: int) -> tuple[int, int, int, int] | None:
     """Frame box (x, y, w, h) of the True pixels of a region mask whose corner is (x0, y0); None if none."""
-    ys, xs = np.nonzero(px)
+    ys = np.flatnonzero(px.any(axis=1))
     if not ys.size:
         return None
-    return int(xs.min() + x0), int(ys.min() + y0), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+    xs = np.flatnonzero(px.any(axis=0))
+    return int(xs[0] + x0), int(ys[0] + y0), int(xs[-1] - xs[0] + 1), int(ys[-1] - ys[0] + 1)
 
 
 def visible_fraction(xy: np.ndarray, w: int, h: int) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 #: Subject index far from those the default bundle was trained and evaluated on.
@@ -41,7 +42,7 @@ def _demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     print(f"rendering 4 clips of {args.seconds:g} s of a new synthetic subject into {out} ...", flush=True)
     generate_dataset(out, indicator="head", subjects=1, seed=args.seed, frames_per_pose=0, sequences_per_class=0,
-                     clips=4, clip_seconds=args.seconds, subject_offset=DEMO_SUBJECT_OFFSET)
+                     clips=4, clip_seconds=args.seconds, subject_offset=DEMO_SUBJECT_OFFSET, progress=True)
     status = cli_main(["data", "check", str(out)])
     if status:
         return status
@@ -49,9 +50,10 @@ def _demo(args: argparse.Namespace) -> int:
         clips = list(csv.DictReader(fh))
     print(f"\nbundle: {bundle}")
     total_still = 0
-    for clip in clips:
+    for n, clip in enumerate(clips, start=1):
         video = out / clip["path"]
         log = video.with_suffix(".jsonl")
+        print(f"running the bundle on clip {n}/{len(clips)} ({video.name}) ...", file=sys.stderr, flush=True)
         status = cli_main(["run", "--bundle", str(bundle), "--source", str(video), "--out", str(log)])
         if status:
             return status
