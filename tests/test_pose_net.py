@@ -123,7 +123,7 @@ def held_out(tmp_path_factory):
 
 def _test_windows(rec, ds):
     from wheelintent.dataset import read_window
-    from wheelintent.training.head_recogniser import read_truth_angles
+    from wheelintent.dataset.truth import read_truth_angles
 
     truth = read_truth_angles(ds.root)
     out = []

@@ -24,7 +24,6 @@ or ``rules_["vertical_intent"]``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import sys
@@ -62,6 +61,7 @@ from wheelintent.core.intents import ROTATION_GROUPS
 from wheelintent.core.pose import PoseNetWeights
 from wheelintent.core.skin import SkinModel, default_skin_model
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
+from wheelintent.dataset.truth import TruthError, read_truth_angles
 from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
 from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
 
@@ -267,7 +267,10 @@ class HeadRecogniser:
             skin_pixels = self._read_skin_pixels(labelled)
         truth: dict[tuple[str, int | None], tuple[float, float]] = {}
         for ds in datasets:
-            truth.update(read_truth_angles(ds.root))
+            try:
+                truth.update(read_truth_angles(ds.root))
+            except TruthError as exc:
+                raise HeadTrainingError(str(exc)) from None
         pose_angles = [(r.yaw_deg, r.pitch_deg) if r.yaw_deg is not None and r.pitch_deg is not None
                        else truth.get((str(Path(r.path).resolve()), None)) for r in frames]
         window_angles = []
@@ -889,36 +892,6 @@ class HeadRecogniser:
         rec.rules_ = state["rules"]
         rec.summary_ = state.get("summary", {"training_subjects": state.get("training_subjects", [])})
         return rec
-
-
-def read_truth_angles(root: str | Path) -> dict[tuple[str, int | None], tuple[float, float]]:
-    """(resolved image path, video frame index or None) -> (yaw_deg, pitch_deg) from a synthetic truth.csv, if any.
-
-    truth.csv (synth/generate.py) has ``ref`` (image path relative to the dataset, or
-    ``clip.mp4#N``), ``yaw_deg`` and ``pitch_deg``; rows with an empty angle are skipped.
-    """
-    path = Path(root) / "truth.csv"
-    out: dict[tuple[str, int | None], tuple[float, float]] = {}
-    if not path.is_file():
-        return out
-    with path.open(newline="", encoding="utf-8") as fh:
-        rd = csv.DictReader(fh)
-        missing = {"ref", "yaw_deg", "pitch_deg"} - set(rd.fieldnames or [])
-        if missing:
-            raise HeadTrainingError(f"{path}: missing column(s) {', '.join(sorted(missing))}")
-        for line, row in enumerate(rd, start=2):
-            ref, yaw, pitch = row["ref"], row["yaw_deg"], row["pitch_deg"]
-            if not ref or yaw in ("", None) or pitch in ("", None):
-                continue
-            idx: int | None = None
-            if "#" in ref:
-                ref, _, n = ref.rpartition("#")
-                idx = int(n)
-            try:
-                out[(str((Path(root) / ref).resolve()), idx)] = (float(yaw), float(pitch))
-            except ValueError:
-                raise HeadTrainingError(f"{path}:{line}: yaw_deg / pitch_deg {yaw!r} / {pitch!r} are not numbers") from None
-    return out
 
 
 def iter_windows(dataset: Dataset, family: str | None = None) -> Iterator[WindowSample]:

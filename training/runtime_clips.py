@@ -33,6 +33,7 @@ import numpy as np
 from wheelintent.core.decision import ANGLE_FAMILIES
 from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.dataset import Dataset
+from wheelintent.dataset.truth import TruthError, read_truth_angles, read_truth_visible
 from wheelintent.runtime.bundle import Bundle
 from wheelintent.runtime.capture import CaptureError, open_video
 from wheelintent.runtime.loop import Runtime, run
@@ -137,33 +138,6 @@ class _Recorder:
         pass
 
 
-def read_truth_visible(root: str | Path) -> dict[tuple[str, int | None], float]:
-    """(resolved path, video frame index or None) -> the visible fraction of the face, from truth.csv's ``visible``."""
-    import csv
-
-    path = Path(root) / "truth.csv"
-    out: dict[tuple[str, int | None], float] = {}
-    if not path.is_file():
-        return out
-    with path.open(newline="", encoding="utf-8") as fh:
-        rd = csv.DictReader(fh)
-        if "ref" not in (rd.fieldnames or []) or "visible" not in (rd.fieldnames or []):
-            return out
-        for line, row in enumerate(rd, start=2):
-            ref, vis = row["ref"], row["visible"]
-            if not ref or vis in ("", None):
-                continue
-            idx: int | None = None
-            if "#" in ref:
-                ref, _, n = ref.rpartition("#")
-                idx = int(n)
-            try:
-                out[(str((Path(root) / ref).resolve()), idx)] = float(vis)
-            except ValueError:
-                raise ClipRunError(f"{path}:{line}: visible {vis!r} is not a number") from None
-    return out
-
-
 def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: Sequence[Motion], stationary: bool,
                late_s: float = 0.8, uncounted: Sequence[Motion] = ()) -> dict[str, Any]:
     """Hits, misses and false intents of one clip's fired (t, family, intent) against its true motions.
@@ -219,14 +193,16 @@ def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
 def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8,
                    progress: bool = False) -> dict[str, Any]:
     """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip content."""
-    from wheelintent.training.head_recogniser import read_truth_angles
 
     clips = [(ds, c) for ds in datasets for c in ds.clips if c.indicator == "head"]
     if not clips:
         raise ClipRunError("the data holds no head clips (clips.csv)")
     rows: list[dict[str, Any]] = []
-    truths = {str(ds.root): read_truth_angles(ds.root) for ds in datasets}
-    visibles = {str(ds.root): read_truth_visible(ds.root) for ds in datasets}
+    try:
+        truths = {str(ds.root): read_truth_angles(ds.root) for ds in datasets}
+        visibles = {str(ds.root): read_truth_visible(ds.root) for ds in datasets}
+    except TruthError as exc:
+        raise ClipRunError(str(exc)) from None
     calibrating = float(bundle.policy.get("neutral_seconds", 0.0))
     for ds, clip in clips:
         rec, rate, frames = run_clip(bundle, clip.path)
