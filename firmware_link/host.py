@@ -50,6 +50,10 @@ class LinkError(Exception):
     """The link to the motor microcontroller cannot be opened or used."""
 
 
+class _Cancelled(Exception):
+    """An INTENT (or its retry) not written because a STOP went out after it was decided."""
+
+
 class _Waiter:
     __slots__ = ("msg_type", "reply")
 
@@ -97,6 +101,7 @@ class HostLink:
         self._tx_lock = threading.Lock()
         self._cmd_lock = threading.Lock()
         self._seq = 0
+        self._stop_epoch = 0  # STOP frames written so far: an INTENT decided before one is never written after it
         self._waiters: dict[int, _Waiter] = {}
         self._up = False
         self._down_reason = "not connected"
@@ -183,9 +188,18 @@ class HostLink:
 
     # ------------------------------------------------------------------ I/O
 
-    def _write(self, msg: Message, *, seq: int | None = None, version: int | None = None) -> int:
-        """Send ``msg`` (with a new seq unless given); returns the seq. OSError on a dead port."""
+    def _write(self, msg: Message, *, seq: int | None = None, version: int | None = None,
+               epoch: int | None = None) -> int:
+        """Send ``msg`` (with a new seq unless given); returns the seq. OSError on a dead port.
+
+        With ``epoch``, the frame is written only if no STOP was written since that epoch
+        (checked under the write lock): else :class:`_Cancelled`. A STOP advances the epoch.
+        """
         with self._tx_lock:
+            if epoch is not None and epoch != self._stop_epoch:
+                raise _Cancelled
+            if isinstance(msg, Stop):
+                self._stop_epoch += 1
             if seq is None:
                 seq = self._seq
                 self._seq = (self._seq + 1) & 0xFF
@@ -229,7 +243,7 @@ class HostLink:
                     self.stats["stray_replies"] += 1
             self._cond.notify_all()
 
-    def _command(self, msg: Message, *, exclusive: bool = True) -> Ack | Nack | None:
+    def _command(self, msg: Message, *, exclusive: bool = True, epoch: int | None = None) -> Ack | Nack | None:
         """Send an ACKed message with bounded retries of the identical frame; None if never answered.
 
         INTENT and CONFIG are ``exclusive`` (one at a time, in order); STOP is not, so that it
@@ -237,10 +251,11 @@ class HostLink:
         """
         if exclusive:
             with self._cmd_lock:
-                return self._send_and_wait(msg)
-        return self._send_and_wait(msg)
+                return self._send_and_wait(msg, epoch)
+        return self._send_and_wait(msg, epoch)
 
-    def _send_and_wait(self, msg: Message) -> Ack | Nack | None:
+    def _send_and_wait(self, msg: Message, epoch: int | None = None) -> Ack | Nack | None:
+        """Raises :class:`_Cancelled` when ``epoch`` is given and a STOP goes out before an attempt."""
         waiter = _Waiter(msg.TYPE)
         with self._tx_lock:
             seq = self._seq
@@ -250,7 +265,7 @@ class HostLink:
         try:
             for attempt in range(self.retries + 1):
                 try:
-                    self._write(msg, seq=seq)
+                    self._write(msg, seq=seq, epoch=epoch)
                 except OSError as exc:
                     self._mark_down(f"serial port error: {exc}")
                     return None
@@ -310,9 +325,20 @@ class HostLink:
         """The CONFIG the MCU has acknowledged in this session (its defaults after a handshake)."""
         return self._config
 
+    @property
+    def stop_epoch(self) -> int:
+        """How many STOP frames this host has written: pass it to ``send_intent(stop_epoch=)``."""
+        return self._stop_epoch
+
     def send_intent(self, direction: str, speed: str, confidence: float, motion_class: str,
-                    window_timestamp: float) -> bool:
-        """Send one INTENT; True when the MCU ACKed (applied) it, False otherwise (see PROTOCOL.md 5)."""
+                    window_timestamp: float, *, stop_epoch: int | None = None) -> bool:
+        """Send one INTENT; True when the MCU ACKed (applied) it, False otherwise (see PROTOCOL.md 5).
+
+        A STOP written while the INTENT waits for its ACK cancels its remaining retries (a retry
+        after a STOP would drive a chair that was told to stop). With ``stop_epoch`` (the
+        :attr:`stop_epoch` read when the intent was decided), an INTENT is not written at all
+        once any STOP went out after that moment.
+        """
         if direction not in DIRECTIONS:
             raise ValueError(f"direction {direction!r}: must be one of {', '.join(DIRECTIONS)}")
         if speed not in SPEEDS:
@@ -334,7 +360,11 @@ class HostLink:
             return False
         msg = Intent(DIRECTIONS[direction], SPEEDS[speed], int(round(confidence * 10000)),
                      _ms(window_timestamp), motion_class)
-        reply = self._command(msg)
+        try:
+            reply = self._command(msg, epoch=self._stop_epoch if stop_epoch is None else stop_epoch)
+        except _Cancelled:
+            self.stats["intent_cancelled_by_stop"] += 1
+            return False
         if reply is None:
             self._fail("INTENT")
             return False
@@ -386,6 +416,15 @@ class HostLink:
                 self._send_hello()
             except OSError:
                 pass
+
+    def stop_now(self, reason: str = "") -> None:
+        """Write one STOP frame at once and return: no ACK wait (pair it with :meth:`stop` on
+        another thread for the confirmation). Never raises."""
+        try:
+            self._write(Stop(reason))
+            self.stats["stop_sent"] += 1
+        except Exception as exc:  # noqa: BLE001 - STOP must never throw into the caller
+            self._mark_down(f"STOP failed: {exc}")
 
     def stop(self, reason: str = "") -> None:
         """Send STOP (accepted by the MCU in every state); waits for its ACK with the usual retries.

@@ -5,12 +5,18 @@ rate. A live camera is read by a background thread that keeps only the newest fr
 a slow decision loop never makes the camera queue up stale frames (drop, don't queue),
 and every frame overwritten before the loop took it is counted in ``dropped``. A frame
 that cannot be decoded is delivered as a :class:`Frame` with ``image=None`` so that the
-loop stops the chair instead of silently skipping it.
+loop stops the chair instead of silently skipping it; so is a frame of a folder whose size
+differs from the first frame's (the features, and so the decisions, depend on the scale: the
+reason names both sizes). A video that ends before the frame count its header states (a
+truncated file) sets ``end_reason``, which the loop reports with a final stop. A named pipe
+(FIFO) or a stream URL (``rtsp://``, ``http://``...) is read as a live camera.
 """
 
 from __future__ import annotations
 
+import logging
 import re
+import stat
 import threading
 import time
 from collections.abc import Callable
@@ -19,6 +25,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+log = logging.getLogger("wheelintent.runtime")
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".tif", ".tiff", ".webp")
 
@@ -55,6 +63,7 @@ class FileSource:
         self.name = name
         self.count = count
         self.dropped = 0
+        self.end_reason = ""
         self._index = 0
         self._release = release
 
@@ -62,6 +71,9 @@ class FileSource:
         """The next frame, or None at the end of the file(s)."""
         more, image, reason = self._next()
         if not more:
+            if not self.end_reason and self.count is not None and self._index < self.count:
+                self.end_reason = (f"{self.name}: ended after {self._index} of the {self.count} frames its "
+                                   "header states (truncated or corrupt file)")
             return None
         frame = Frame(self._index, self._index / self.frame_rate, image, reason, time.monotonic())
         self._index += 1
@@ -83,13 +95,24 @@ def open_folder(folder: str | Path, frame_rate: float) -> FileSource:
     if not files:
         raise CaptureError(f"{folder}: holds no image files ({', '.join(IMAGE_SUFFIXES)})")
     it = iter(files)
+    first: dict[str, tuple[int, int]] = {}
 
     def nxt() -> tuple[bool, np.ndarray | None, str]:
         path = next(it, None)
         if path is None:
             return False, None, ""
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        return True, image, "" if image is not None else f"unreadable: {path.name}"
+        if image is None:
+            return True, None, f"unreadable: {path.name}"
+        size = (int(image.shape[1]), int(image.shape[0]))
+        want = first.setdefault("size", size)
+        if size != want:  # a mixed folder: never decide on a frame of another scale
+            if "warned" not in first:
+                first["warned"] = size
+                log.warning("%s: %s is %dx%d, the first frame was %dx%d: such frames are treated as "
+                            "unreadable (the chair stops)", folder, path.name, *size, *want)
+            return True, None, f"unreadable: {path.name} is {size[0]}x{size[1]}, the first frame was {want[0]}x{want[1]}"
+        return True, image, ""
 
     return FileSource(nxt, frame_rate, str(folder), len(files))
 
@@ -207,12 +230,30 @@ def open_camera(index: int, *, width: int | None = None, height: int | None = No
     return LatestFrameGrabber(cap.read, name=f"camera {index}", frame_rate=rate, release=cap.release)
 
 
+def open_stream(spec: str, frame_rate: float | None = None) -> LatestFrameGrabber:
+    """A live stream read by OpenCV (a named pipe, e.g. YUV4MPEG2 from ffmpeg, or a stream URL)."""
+    cap = cv2.VideoCapture(spec)
+    if not cap.isOpened():
+        raise CaptureError(f"{spec}: OpenCV cannot open it as a video stream")
+    rate = frame_rate or cap.get(cv2.CAP_PROP_FPS) or None
+    if rate is not None and (rate != rate or rate <= 0):
+        rate = None
+    return LatestFrameGrabber(cap.read, name=spec, frame_rate=rate, release=cap.release)
+
+
 def open_source(spec: str, *, frame_rate: float | None = None,
                 default_folder_rate: float = 25.0) -> FileSource | LatestFrameGrabber:
-    """A camera index (``"0"``), a video file, or a folder of frames."""
+    """A camera index (``"0"``), a video file, a folder of frames, or a live stream (FIFO, URL)."""
     if re.fullmatch(r"\d+", spec) and not Path(spec).exists():
         return open_camera(int(spec))
+    if re.match(r"^[a-z][a-z0-9+.-]*://", spec, re.IGNORECASE):
+        return open_stream(spec, frame_rate)
     path = Path(spec)
+    try:
+        if stat.S_ISFIFO(path.stat().st_mode):
+            return open_stream(str(path), frame_rate)
+    except OSError:
+        pass
     if path.is_dir():
         return open_folder(path, frame_rate or default_folder_rate)
     if path.is_file():

@@ -1,12 +1,33 @@
-"""``wheelintent run``: the edge runtime on a camera, a video file or a folder of frames."""
+"""``wheelintent run``: the edge runtime on a camera, a video file or a folder of frames.
+
+Stop paths (docs/SAFETY.md): SIGTERM, SIGINT and SIGHUP write STOP to the link at once (from a
+signal thread, whatever the loop is doing), end the loop and close the link; the signals are
+caught from the first line of the command, before the bundle loads, so an early SIGUSR1
+(recentre) or SIGTERM never kills the process without a STOP. Shutdown closes the link (STOP)
+before anything else, each step guarded. Every numeric option and every output path is
+checked before any frame is read.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import math
+import os
+import signal
 import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+log = logging.getLogger("wheelintent.runtime")
+
+#: Signals that end the run with a STOP; SIGUSR1 asks for a recentre.
+END_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, n))
+#: Kernel pseudo-filesystems: never an output.
+_PSEUDO_FS = ("/proc", "/sys")
 
 
 def default_bundle() -> Path | None:
@@ -19,6 +40,26 @@ def default_bundle() -> Path | None:
     return path if (path / "bundle.json").is_file() else None
 
 
+def number(kind: type, *, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False) -> Callable[[str], Any]:
+    """An argparse type: a finite ``kind`` (int or float) in [lo, hi] ((lo, hi] with ``lo_open``)."""
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be {'>' if lo_open else '>='} {lo:g}")
+        if hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be <= {hi:g}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="run a bundle on a camera, a video or a folder of frames; print intents",
@@ -28,27 +69,30 @@ def register(sub: argparse._SubParsersAction) -> None:
             "turns decisions into commands (an intent needs --confirm consecutive windows; no face, "
             "lost tracking or an unreadable frame stops the chair). One JSON line per window on "
             "stdout (or --out). The first seconds learn the user's neutral pose; send SIGUSR1 "
-            "(kill -USR1 PID) to recentre."),
+            "(kill -USR1 PID) to recentre. SIGTERM, SIGINT and SIGHUP stop the chair and end the run."),
     )
     p.add_argument("--bundle", default=None,
                    help="bundle directory (bundle.json + ONNX graphs); default: the shipped models/head-default")
     p.add_argument("--source", required=True,
-                   help="camera index (e.g. 0), a video file, or a folder of image frames")
+                   help="camera index (e.g. 0), a video file, a folder of image frames, or a live stream "
+                        "(a named pipe such as ffmpeg's YUV4MPEG2 output, or a stream URL)")
     p.add_argument("--port", default=None,
                    help="serial link URL to the motor controller (e.g. /dev/ttyUSB0, loop://); "
                         "'log:' uses the logging placeholder link")
     p.add_argument("--out", default=None, help="write the JSON lines to this file instead of stdout")
     p.add_argument("--annotate", default=None, metavar="FILE.mp4",
                    help="also write the video with the box, the intention curve and the decision drawn on it")
-    p.add_argument("--confirm", type=int, default=None,
-                   help="consecutive windows that must agree before an intent is sent (default: the bundle's)")
-    p.add_argument("--min-confidence", type=float, default=None, help="override the bundle's min_confidence")
-    p.add_argument("--neutral-seconds", type=float, default=None,
-                   help="seconds of neutral pose to learn at start (0 = use the training centre)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="frame rate of the source (a folder of frames, or a video whose header lies)")
-    p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
-    p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    p.add_argument("--confirm", type=number(int, lo=1, hi=100), default=None,
+                   help="consecutive windows that must agree before an intent is sent (1..100; default: the bundle's)")
+    p.add_argument("--min-confidence", type=number(float, lo=0.0, hi=1.0), default=None,
+                   help="override the bundle's min_confidence (0..1)")
+    p.add_argument("--neutral-seconds", type=number(float, lo=0.0, hi=60.0), default=None,
+                   help="seconds of neutral pose to learn at start (0..60; 0 = use the training centre)")
+    p.add_argument("--fps", type=number(float, lo=0.0, hi=1000.0, lo_open=True), default=None,
+                   help="frame rate of the source (a folder of frames, or a video whose header lies; > 0, <= 1000)")
+    p.add_argument("--max-frames", type=number(int, lo=1), default=None, help="stop after this many frames")
+    p.add_argument("--threads", type=number(int, lo=1, hi=256), default=1,
+                   help="onnxruntime intra-op threads (default 1)")
     p.add_argument("--stdin-commands", action="store_true",
                    help="read control lines from stdin: 'recentre' relearns the neutral pose, 'quit' ends the run "
                         "(for an accessibility switch or a helper app piping into the runtime)")
@@ -57,10 +101,164 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+# ---------------------------------------------------------------------- output paths
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+def check_output(option: str, value: str, source: str, others: dict[str, str]) -> Path:
+    """``value`` as a writable output path, else ValueError naming the problem (nothing is opened)."""
+    path = Path(value)
+    real = path.resolve()
+    src = Path(source)
+    if src.exists() and not source.isdigit():
+        if _same_file(path, src) if path.exists() else real == src.resolve():
+            raise ValueError(f"{option} {value}: is the --source itself; it would overwrite the input")
+        if src.is_dir() and src.resolve() in real.parents:
+            raise ValueError(f"{option} {value}: is inside the --source folder of frames")
+    for name, other in others.items():
+        if other is not None and (_same_file(path, Path(other)) if path.exists() and Path(other).exists()
+                                  else real == Path(other).resolve()):
+            raise ValueError(f"{option} {value}: is also {name}")
+    if any(real == Path(fs) or Path(fs) in real.parents for fs in _PSEUDO_FS):
+        raise ValueError(f"{option} {value}: is on a kernel pseudo-filesystem ({real}), not a file")
+    if path.is_dir():
+        raise ValueError(f"{option} {value}: is a directory; give a file name")
+    parent = real.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option} {value}: folder {parent} does not exist")
+    if path.exists():
+        if not os.access(path, os.W_OK):
+            raise ValueError(f"{option} {value}: is not writable")
+    elif not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {value}: folder {parent} is not writable")
+    return path
+
+
+# ---------------------------------------------------------------------- signals
+
+
+class StopSignals:
+    """SIGTERM / SIGINT / SIGHUP -> STOP on every link at once, end the run, close the link.
+
+    The signals are blocked in the calling (main) thread, and so in every thread started after
+    it (onnxruntime's, the capture thread, the link's), and taken by a thread of their own with
+    ``sigtimedwait``: a STOP goes out within milliseconds whatever the main thread is doing.
+    A Python-level handler is installed too, for a thread started before. If the run has not
+    ended ``grace_s`` after the signal, the link is closed from here and the process exits
+    (``128 + signal``); a second signal exits at once, after another STOP.
+    """
+
+    def __init__(self, grace_s: float = 2.0) -> None:
+        self.grace_s = grace_s
+        self.links: list[Any] = []
+        self.runtime: Any = None
+        self.received: int | None = None
+        self._lock = threading.Lock()
+        self._sigs = set(END_SIGNALS) | ({signal.SIGUSR1} if hasattr(signal, "SIGUSR1") else set())
+        self._old_handlers: dict[int, Any] = {}
+        self._old_mask: set | None = None
+        self._running = False
+        self._thread: threading.Thread | None = None
+        if threading.current_thread() is not threading.main_thread():
+            return  # signals only reach Python's main thread: nothing to install
+        for sig in self._sigs:
+            self._old_handlers[sig] = signal.signal(sig, self._python_handler)
+        if hasattr(signal, "pthread_sigmask") and hasattr(signal, "sigtimedwait"):
+            self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, self._sigs)
+            self._running = True
+            self._thread = threading.Thread(target=self._wait, name="signals", daemon=True)
+            self._thread.start()
+
+    def _python_handler(self, signum: int, _frame: Any) -> None:
+        # runs in the main thread between two bytecodes, maybe while it holds a link lock: hand over
+        threading.Thread(target=self.handle, args=(signum,), name="signal", daemon=True).start()
+
+    def _wait(self) -> None:
+        while self._running:
+            info = signal.sigtimedwait(self._sigs, 0.1)
+            if info is not None:
+                self.handle(info.si_signo)
+
+    def stop_links(self, reason: str) -> None:
+        for link in list(self.links):
+            try:
+                link.stop(reason)
+            except Exception as exc:  # noqa: BLE001
+                log.error("STOP on %s failed: %s", type(link).__name__, exc)
+
+    def handle(self, signum: int) -> None:
+        """What a signal does (any thread)."""
+        if hasattr(signal, "SIGUSR1") and signum == signal.SIGUSR1:
+            if self.runtime is not None:
+                self.runtime.recentre()
+            return
+        name = signal.Signals(signum).name
+        self.stop_links(f"signal {name}")  # first, before anything else
+        with self._lock:
+            first = self.received is None
+            self.received = signum if first else self.received
+        if not first:
+            self._exit(signum)
+        if self.runtime is not None:
+            self.runtime.request_quit()
+        print(f"wheelintent run: {name}: chair stopped, ending the run", file=sys.stderr, flush=True)
+        timer = threading.Timer(self.grace_s if self.runtime is not None else 0.0, self._exit, (signum,))
+        timer.daemon = True  # a run that ends in time exits without waiting for it
+        timer.start()
+
+    def _exit(self, signum: int) -> None:
+        """The run did not end in time (or a second signal): close the links and leave now."""
+        for link in list(self.links):
+            try:
+                link.close()
+            except Exception:  # noqa: BLE001
+                pass
+        os._exit(128 + signum)
+
+    def close(self) -> None:
+        """Stop catching (restore the mask and the handlers); called when the run has ended."""
+        thread, self._thread = self._thread, None
+        self._running = False
+        if thread is not None:
+            thread.join(timeout=1.0)
+        if self._old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old_mask)
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        self._old_handlers.clear()
+
+
+# ---------------------------------------------------------------------- the command
+
+
 def _run(args: argparse.Namespace) -> int:
+    signals = StopSignals()  # first of all: nothing slow happens before the signals are caught
+    try:
+        return _run_caught(args, signals)
+    finally:
+        signals.close()
+
+
+def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     from dataclasses import replace
 
     from wheelintent.cli import CliError
+
+    for option in ("out", "annotate"):
+        value = getattr(args, option)
+        if value is not None:
+            others = {"--out": args.out} if option == "annotate" else {}
+            try:
+                check_output(f"--{option}", value, args.source, others)
+            except ValueError as exc:
+                raise CliError(str(exc)) from None
+
     from wheelintent.runtime.bundle import BundleError, load_bundle
     from wheelintent.runtime.capture import CaptureError, open_source
     from wheelintent.runtime.loop import Runtime, run
@@ -85,54 +283,117 @@ def _run(args: argparse.Namespace) -> int:
         policy = replace(policy, **overrides)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    try:
-        source = open_source(args.source, frame_rate=args.fps, default_folder_rate=bundle.frame_rate)
-    except CaptureError as exc:
-        raise CliError(str(exc)) from None
-    sinks: list = [JsonLinesSink(path=args.out) if args.out else JsonLinesSink(sys.stdout)]
+    if signals.received:
+        return 128 + signals.received
+    link_sink = None
     if args.port:
         try:
-            sinks.append(LinkSink(open_link(args.port), bundle.frame_rate))
+            link_sink = LinkSink(open_link(args.port), bundle.frame_rate)
         except Exception as exc:  # serial errors come in many types
-            source.close()
             raise CliError(f"--port {args.port}: {exc}") from None
-    observers = []
-    annotator = None
-    if args.annotate:
-        from wheelintent.runtime.annotate import Annotator
-
-        annotator = Annotator(args.annotate, source.frame_rate or bundle.frame_rate, bundle.feature_names,
-                              str(bundle.meta["decision"]["rules"].get("rotation", {}).get("feature", "cog")))
-        observers.append(annotator)
-    runtime = Runtime(recogniser, sinks, policy=policy, source_rate=source.frame_rate, observers=observers)
-    if args.stdin_commands:
-        _start_stdin_commands(runtime, source)
+        signals.links.append(link_sink)
+    closers: list[tuple[str, Callable[[], None]]] = []  # in order: the link (STOP) first
+    if link_sink is not None:
+        closers.append(("the link", link_sink.close))
     try:
-        summary = run(runtime, source, max_frames=args.max_frames, handle_signals=True)
+        try:
+            source = open_source(args.source, frame_rate=args.fps, default_folder_rate=bundle.frame_rate)
+        except CaptureError as exc:
+            raise CliError(str(exc)) from None
+        closers.append(("the source", source.close))
+        try:
+            out = JsonLinesSink(path=args.out) if args.out else JsonLinesSink(sys.stdout)
+        except OSError as exc:
+            raise CliError(f"--out {args.out}: {exc.strerror or exc}") from None
+        closers.append(("the output", out.close))
+        sinks: list = [out] + ([link_sink] if link_sink is not None else [])
+        observers = []
+        if args.annotate:
+            from wheelintent.runtime.annotate import Annotator
+
+            annotator = Annotator(args.annotate, source.frame_rate or bundle.frame_rate, bundle.feature_names,
+                                  str(bundle.meta["decision"]["rules"].get("rotation", {}).get("feature", "cog")))
+            observers.append(annotator)
+            closers.append(("--annotate", annotator.close))
+        runtime = Runtime(recogniser, sinks, policy=policy, source_rate=source.frame_rate, observers=observers)
+        signals.runtime = runtime
+        if signals.received:
+            runtime.request_quit()
+        if args.stdin_commands:
+            start_stdin_commands(runtime)
+        summary = run(runtime, source, max_frames=args.max_frames)
     finally:
-        source.close()
-        for s in sinks:
-            s.close()
-        if annotator:
-            annotator.close()
+        failed = _shutdown(closers)
     if args.summary:
-        print(json.dumps({"summary": summary.as_dict()}), file=sys.stderr)
+        print(json.dumps({"summary": {**summary.as_dict(), "records_dropped": out.dropped,
+                                      "write_errors": out.write_errors}}), file=sys.stderr)
+    if out.dropped or out.error:
+        where = f"--out {args.out}" if args.out else "stdout"
+        why = f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"
+        print(f"wheelintent run: {where}: {out.dropped} record(s) dropped, {out.write_errors} write error(s){why}",
+              file=sys.stderr)
+    if signals.received:
+        return 128 + signals.received
+    if failed or out.error:
+        return 1
     return 0
 
 
-def _start_stdin_commands(runtime, source) -> None:
-    """A daemon thread that turns stdin lines into runtime requests ('recentre', 'quit')."""
-    import threading
+def _shutdown(closers: list[tuple[str, Callable[[], None]]]) -> list[str]:
+    """Run every closer in order (the link's STOP first), each guarded; the names of those that failed."""
+    failed = []
+    for name, close in closers:
+        try:
+            close()
+        except Exception as exc:  # noqa: BLE001 - one failing close never keeps the next from running
+            failed.append(name)
+            print(f"wheelintent run: closing {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return failed
+
+
+def start_stdin_commands(runtime: Any, stream: Any = None) -> threading.Thread:
+    """A daemon thread that turns stdin lines into runtime requests ('recentre', 'quit').
+
+    It only sets requests (:meth:`Runtime.recentre`, :meth:`Runtime.request_quit`) that the loop
+    takes between frames; it never touches the source, which the loop thread alone reads.
+    Real stdin is read with ``os.read`` on its descriptor (no Python buffer lock held at exit).
+    """
+    stream = sys.stdin if stream is None else stream
+    try:
+        fd: int | None = stream.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None
+
+    def lines():
+        if fd is None:
+            yield from stream
+            return
+        buf = b""
+        while True:
+            try:
+                chunk = os.read(fd, 4096)
+            except OSError:
+                return
+            if not chunk:
+                if buf:
+                    yield buf.decode("utf-8", "replace")
+                return
+            buf += chunk
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                yield line.decode("utf-8", "replace")
 
     def reader() -> None:
-        for line in sys.stdin:
+        for line in lines():
             cmd = line.strip().lower()
             if cmd == "recentre":
                 runtime.recentre()
             elif cmd == "quit":
-                source.close()
+                runtime.request_quit()
                 return
             elif cmd:
                 print(f"wheelintent run: unknown stdin command {cmd!r} (recentre, quit)", file=sys.stderr)
 
-    threading.Thread(target=reader, name="stdin-commands", daemon=True).start()
+    thread = threading.Thread(target=reader, name="stdin-commands", daemon=True)
+    thread.start()
+    return thread

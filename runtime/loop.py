@@ -11,7 +11,11 @@ speed}, "reason", "fired", "neutral", "dropped", "timing": {...} (milliseconds)}
 command (window assembly, the decision rules, the gate); ``timing.frame_ms`` adds that
 frame's localisation and features (frame in hand -> command). A live source that delivers
 no frame for ``policy.frame_timeout_s`` stops the chair (``{"event": "stop"}``), and so does
-the :class:`~wheelintent.runtime.safety.Watchdog` if the loop itself stalls.
+the :class:`~wheelintent.runtime.safety.Watchdog` if the loop itself stalls; after either, the
+window, the tracking and the confirmation count start again, so no intent is built from frames
+from before the stall. Every stop goes to every sink, each guarded, links first
+(:meth:`Runtime.stop_all`); a source that ends early (a truncated video) ends with a stop event
+that says why.
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ class RunSummary:
     timeouts: int = 0
     dropped: int = 0
     sink_errors: int = 0
+    loop_stalls: int = 0
+    end_reason: str = ""
     actions: dict[str, int] = field(default_factory=dict)
     fired_classes: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
@@ -76,11 +82,16 @@ class Runtime:
         self.gate = SafetyGate(self.policy, recogniser.commands)
         self.summary = RunSummary()
         self._recentre = threading.Event()
+        self.quit = threading.Event()
         self._last_t: float | None = None
 
     def recentre(self) -> None:
         """Ask for the neutral pose to be learned again from the next frames (any thread)."""
         self._recentre.set()
+
+    def request_quit(self) -> None:
+        """Ask :func:`run` to end after the current frame (any thread; the source is not touched)."""
+        self.quit.set()
 
     def _apply_recentre(self) -> None:
         if self._recentre.is_set():
@@ -104,7 +115,7 @@ class Runtime:
         t_feat = time.perf_counter()
         calibrating = not self.neutral.ready
         if calibrating:
-            self.neutral.update(result.features if result.ok else None)
+            self.neutral.update(result.features if result.ok else None, frame.t)
         win = self.window.push(FrameFeatures(frame.index, frame.t, result.ok, result.reason, result.features, result.box))
         raw = None
         if calibrating:  # always stop while learning the neutral pose, whatever the hold policy
@@ -146,7 +157,7 @@ class Runtime:
 
     def _record(self, frame: Frame, result: FrameResult, win: Window, raw: dict | None,
                 command: Command, dropped: int, timing: dict[str, float]) -> dict[str, Any]:
-        n, need = self.neutral.progress
+        done, need = self.neutral.progress
         return {
             "frame": frame.index,
             "t": round(float(frame.t), 4),
@@ -158,7 +169,7 @@ class Runtime:
                         "direction": command.direction, "speed": command.speed},
             "reason": command.reason,
             "fired": command.fired,
-            "neutral": "ready" if self.neutral.ready else f"calibrating {n}/{need}",
+            "neutral": "ready" if self.neutral.ready else f"calibrating {done:.2f}/{need:.2f} s",
             "dropped": dropped,
             "timing": timing,
         }
@@ -175,43 +186,68 @@ class Runtime:
         if command.action == "stop":
             s.stops += 1
 
-    def stall(self, reason: str) -> None:
-        """The source stopped delivering frames: stop the chair and forget the window and tracking."""
-        for sink in self.sinks:
+    def stop_all(self, reason: str) -> None:
+        """Stop on every sink, links first, each guarded: one failing sink never keeps STOP from another."""
+        for sink in sorted(self.sinks, key=lambda s: not getattr(s, "is_link", False)):
             try:
                 sink.stop(reason)
             except Exception as exc:  # noqa: BLE001
                 self._sink_error(sink, exc)
+
+    def forget(self) -> None:
+        """Forget the window, the tracking and the confirmation count (after a stall of any kind)."""
         self.window.clear()
         self.gate.reset()
-        self.recogniser.reset()
+        try:
+            self.recogniser.reset()
+        except Exception as exc:  # noqa: BLE001
+            log.warning("recogniser reset failed: %s: %s", type(exc).__name__, exc)
+
+    def stall(self, reason: str) -> None:
+        """The source stopped delivering frames: stop the chair and forget the window and tracking."""
+        self.stop_all(reason)
+        self.forget()
         self.summary.timeouts += 1
 
 
 def run(runtime: Runtime, source: Any, *, max_frames: int | None = None,
-        watchdog: bool = True, handle_signals: bool = False) -> RunSummary:
-    """Read ``source`` to its end (or ``max_frames``), one record per frame; return the counts.
+        watchdog: bool = True, handle_signals: bool = False,
+        watchdog_clock: Callable[[], float] = time.monotonic) -> RunSummary:
+    """Read ``source`` to its end (or ``max_frames``, or :meth:`Runtime.request_quit`), one record
+    per frame; return the counts.
 
     A live source's ``read(timeout)`` raising :class:`FrameTimeout` stops the chair and the
-    loop keeps waiting for the camera. With ``handle_signals``, SIGUSR1 asks for a recentre.
+    loop keeps waiting for the camera; the watchdog stops it when the loop itself stalls, and
+    the first frame after a stall of either kind starts a new window. A source whose
+    ``end_reason`` is set when it ends (a truncated video) sends a stop with that reason.
+    With ``handle_signals``, SIGUSR1 asks for a recentre (``wheelintent run`` installs its
+    own handlers, before anything slow).
     """
     timeout = runtime.policy.frame_timeout_s
-    dog = Watchdog(timeout, lambda reason: [s.stop(reason) for s in runtime.sinks]) if watchdog else None
+    dog = Watchdog(timeout, runtime.stop_all, clock=watchdog_clock) if watchdog else None
     old = None
     if handle_signals and hasattr(signal, "SIGUSR1") and threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGUSR1, lambda *_: runtime.recentre())
     t0 = time.perf_counter()
     try:
-        while max_frames is None or runtime.summary.frames < max_frames:
+        while (max_frames is None or runtime.summary.frames < max_frames) and not runtime.quit.is_set():
             try:
                 frame = source.read(timeout=timeout)
             except FrameTimeout:
                 runtime.stall("frame_timeout")
                 continue
             if frame is None:
+                end = str(getattr(source, "end_reason", "") or "")
+                if end:
+                    log.warning("%s", end)
+                    runtime.summary.end_reason = end
+                    runtime.stop_all(end)
                 break
-            if dog:
-                dog.kick()
+            if runtime.quit.is_set():
+                break
+            if dog and dog.kick():  # the watchdog stopped the chair since the last frame
+                runtime.summary.loop_stalls += 1
+                runtime.forget()
             runtime.process(frame, getattr(source, "dropped", 0))
     finally:
         if dog:

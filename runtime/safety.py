@@ -29,10 +29,13 @@ The :class:`Watchdog` stops the chair if the loop sees no frame for ``frame_time
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+
+log = logging.getLogger("wheelintent.runtime")
 
 ACTIONS = ("drive", "none", "hold", "stop")
 
@@ -173,14 +176,16 @@ class Watchdog:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.stalls = 0
+        self.errors = 0
         self._thread = threading.Thread(target=self._run, name="watchdog", daemon=True)
         self._thread.start()
 
-    def kick(self) -> None:
-        """A frame arrived: the camera and the loop are alive."""
+    def kick(self) -> bool:
+        """A frame arrived: the camera and the loop are alive. True if a stall fired since the last kick."""
         with self._lock:
             self._last = self._clock()
-            self._stalled = False
+            was, self._stalled = self._stalled, False
+            return was
 
     @property
     def stalled(self) -> bool:
@@ -189,14 +194,18 @@ class Watchdog:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
-            fire = False
-            with self._lock:
-                if not self._stalled and self._clock() - self._last > self.timeout_s:
-                    self._stalled = True
-                    self.stalls += 1
-                    fire = True
-            if fire:
-                self._on_stall("frame_timeout")
+            try:
+                fire = False
+                with self._lock:
+                    if not self._stalled and self._clock() - self._last > self.timeout_s:
+                        self._stalled = True
+                        self.stalls += 1
+                        fire = True
+                if fire:
+                    self._on_stall("frame_timeout")
+            except Exception as exc:  # noqa: BLE001 - the watchdog outlives any error of its callback
+                self.errors += 1
+                log.error("watchdog: %s: %s", type(exc).__name__, exc)
 
     def close(self) -> None:
         self._stop.set()

@@ -314,7 +314,9 @@ def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
         print(f"\nSTOP ACKed {took * 1000:.1f} ms after stop() while an INTENT was being retried")
         assert link.stats["stop_acked"] == 1 and took < 0.15
         assert Stop("user pressed stop") in vline.applied(Stop)
-        assert result["ok"] is False and not link.is_up
+        # the STOP cancels the INTENT's remaining retries (a retry after it could drive the chair again)
+        assert result["ok"] is False and link.stats["intent_cancelled_by_stop"] == 1
+        assert link.stats["retries"] <= 1
 
 
 def test_host_over_socket_url_to_a_simulator_listening_on_tcp():

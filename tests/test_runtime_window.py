@@ -68,13 +68,13 @@ def test_time_must_increase() -> None:
 
 
 def test_neutral_pose_median_and_recentre() -> None:
-    n = NeutralPose(0.4, 25.0)  # 10 frames
+    n = NeutralPose(0.4, 25.0)  # 0.4 s: 10 frames at 25 fps
     assert not n.ready
     for i in range(9):
-        n.update(np.array([0.5 + 0.001 * i, np.nan]))
-    n.update(None)  # no face: not counted
-    assert not n.ready and n.progress == (9, 10)
-    n.update(np.array([0.9, np.nan]))  # one outlier does not move the median much
+        n.update(np.array([0.5 + 0.001 * i, np.nan]), i / 25.0)
+    n.update(None, 9 / 25.0)  # no face: not counted
+    assert not n.ready and n.progress == (pytest.approx(0.36), 0.4)
+    n.update(np.array([0.9, np.nan]), 10 / 25.0)  # one outlier does not move the median much
     assert n.ready and n.value[0] == pytest.approx(0.5045, abs=1e-3) and np.isnan(n.value[1])
     n.recentre()
     assert not n.ready and n.value is None
