@@ -4,13 +4,20 @@ It speaks the protocol over any pyserial port or URL and models what the firmwar
 speed levels, steering, ramps and limits, the watchdog, faults, duplicate suppression and
 the counters of dropped frames by reason. Drive it with :meth:`McuSim.step` (one pass: read,
 apply, move, report), :meth:`McuSim.run_for`, or a background thread (:meth:`McuSim.start`).
+
+As on a real MCU, the firmware loop (receive, watchdog, ramps) never waits for the line: with
+:meth:`McuSim.start`, frames to the host go through a bounded transmit queue drained by a
+thread of their own, and a frame that does not fit (a host that stopped reading) is dropped
+and counted (``tx_dropped``), so the watchdog keeps its deadline whatever the I/O does. The
+record of applied messages (``applied``) and of watchdog trips (``trips``) keeps the newest
+``APPLIED_KEPT`` / ``TRIPS_KEPT`` (``applied_total`` counts them all): memory stays flat.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from collections import Counter, OrderedDict
+from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -40,6 +47,9 @@ from .messages import (
 from .ports import open_port
 
 HISTORY = 16
+APPLIED_KEPT = 4096
+TRIPS_KEPT = 256
+TX_QUEUE = 64
 FUTURE_SLACK_MS = 100
 _ANSWERED = (MsgType.INTENT, MsgType.CONFIG, MsgType.STOP)
 
@@ -116,10 +126,16 @@ class McuSim:
         self.nacks: Counter[str] = Counter()
         self.rx_ok = 0
         self.watchdog_trips = 0
-        self.trips: list[WatchdogTrip] = []
-        self.applied: list[tuple[float, int, Message]] = []  # (time, seq, message) applied once each
+        self.trips: deque[WatchdogTrip] = deque(maxlen=TRIPS_KEPT)
+        #: (time, seq, message) applied once each: the newest APPLIED_KEPT; applied_total counts all
+        self.applied: deque[tuple[float, int, Message]] = deque(maxlen=APPLIED_KEPT)
+        self.applied_total = 0
         self.tx_seq = 0
         self.tx_errors = 0
+        self.tx_dropped = 0
+        self._tx: deque[bytes] = deque()
+        self._tx_cond = threading.Condition()
+        self._tx_thread: threading.Thread | None = None
         self.on_frame: Callable[[float, Frame | BadFrame], None] | None = None
         self.speed = 0.0      # actual speed, per-mille of full speed
         self.steering = 0.0   # actual steering, -1000 (full left) .. +1000 (full right)
@@ -175,7 +191,7 @@ class McuSim:
                 "faults": [f.name for f in Fault if f and f in self.faults],
                 "watchdog_trips": self.watchdog_trips, "rx_ok": self.rx_ok,
                 "dropped": dict(self.dropped), "ignored": dict(self.ignored), "nacks": dict(self.nacks),
-                "applied": len(self.applied),
+                "applied": self.applied_total, "tx_dropped": self.tx_dropped,
             }
 
     # ------------------------------------------------------------------ I/O
@@ -187,10 +203,32 @@ class McuSim:
         return frame
 
     def _write(self, frame: bytes) -> None:
+        data = b"\x00" + frame
+        if self._tx_thread is None:  # stepped by the caller: write at once
+            self._write_port(data)
+            return
+        with self._tx_cond:  # the firmware loop never waits for the line: queue, or drop when full
+            if len(self._tx) >= TX_QUEUE:
+                self.tx_dropped += 1
+                return
+            self._tx.append(data)
+            self._tx_cond.notify()
+
+    def _write_port(self, data: bytes) -> None:
         try:
-            self.port.write(b"\x00" + frame)
+            self.port.write(data)
         except Exception:  # noqa: BLE001 - a broken line must not kill the firmware loop
             self.tx_errors += 1  # the host's retries and this side's watchdog handle the rest
+
+    def _tx_loop(self) -> None:
+        while True:
+            with self._tx_cond:
+                while self._running and not self._tx:
+                    self._tx_cond.wait(0.1)
+                if not self._running:
+                    return
+                data = self._tx.popleft()
+            self._write_port(data)
 
     def step(self, now: float | None = None) -> None:
         """One firmware loop: read what arrived (waiting up to the port timeout), apply, move, report."""
@@ -214,6 +252,8 @@ class McuSim:
         """Run the loop in a background thread until :meth:`close`."""
         if self._thread is None:
             self._running = True
+            self._tx_thread = threading.Thread(target=self._tx_loop, name="McuSim tx", daemon=True)
+            self._tx_thread.start()
             self._thread = threading.Thread(target=self._loop, name="McuSim", daemon=True)
             self._thread.start()
         return self
@@ -228,6 +268,11 @@ class McuSim:
         if self._thread is not None:
             self._thread.join(timeout=2)
             self._thread = None
+        if self._tx_thread is not None:
+            with self._tx_cond:
+                self._tx_cond.notify_all()
+            self._tx_thread.join(timeout=0.5)  # a write blocked on a dead line is left behind (daemon)
+            self._tx_thread = None
         try:
             self.port.close()
         except Exception:  # noqa: BLE001
@@ -283,6 +328,7 @@ class McuSim:
 
     def _applied(self, now: float, seq: int, msg: Message) -> None:
         self.applied.append((now, seq, msg))
+        self.applied_total += 1
         self.last_seq = seq
 
     def _nack(self, seq: int, msg_type: MsgType, reason: NackReason) -> bytes:

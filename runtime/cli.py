@@ -327,6 +327,8 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     if args.summary:
         print(json.dumps({"summary": {**summary.as_dict(), "records_dropped": out.dropped,
                                       "write_errors": out.write_errors}}), file=sys.stderr)
+    if summary.end_reason:
+        print(f"wheelintent run: warning: {summary.end_reason}", file=sys.stderr)
     if out.dropped or out.error:
         where = f"--out {args.out}" if args.out else "stdout"
         why = f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"

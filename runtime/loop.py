@@ -78,7 +78,7 @@ class Runtime:
         self.sinks = list(sinks)
         self.observers = list(observers)
         self.window = FeatureWindow(bundle.window, bundle.frame_rate, source_rate)
-        self.neutral = NeutralPose(self.policy.neutral_seconds, bundle.frame_rate)
+        self.neutral = NeutralPose(self.policy.neutral_seconds, source_rate or bundle.frame_rate)
         self.gate = SafetyGate(self.policy, recogniser.commands)
         self.summary = RunSummary()
         self._recentre = threading.Event()

@@ -10,8 +10,9 @@ again; the user holds their head still, looking ahead, for those seconds.
 
 "Seconds" are seconds of *source time* (each frame's time stamp), not a frame count: a
 120 fps camera learns over the same 2 s as a 5 fps one. Each frame with a face counts the
-time since the previous frame (the first one a nominal frame period), at most
-``max_step_s``: frames without a face, and a stalled source, count nothing.
+time since the previous frame (the first one a frame period of the source), at most
+``max_step_s``: frames without a face, and a stalled source, count nothing; at least
+``min_samples`` frames are taken, whatever the rate.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 class NeutralPose:
     """Collects good frames over ``seconds`` of source time, then holds their per-feature median."""
 
-    def __init__(self, seconds: float, rate: float, *, max_step_s: float = 0.25) -> None:
+    def __init__(self, seconds: float, rate: float, *, max_step_s: float = 0.25, min_samples: int = 3) -> None:
         if not math.isfinite(seconds) or seconds < 0:
             raise ValueError(f"neutral seconds {seconds} must be a finite number >= 0")
         if not math.isfinite(rate) or rate <= 0:
@@ -33,6 +34,7 @@ class NeutralPose:
         self.seconds = float(seconds)
         self.period = 1.0 / float(rate)
         self.max_step_s = max(max_step_s, self.period)
+        self.min_samples = min_samples
         self._samples: list[np.ndarray] = []
         self._covered = 0.0
         self._last_t: float | None = None
@@ -72,7 +74,7 @@ class NeutralPose:
             return False
         self._samples.append(np.asarray(features, dtype=np.float64))
         self._covered += step
-        if self._covered >= self.seconds - 1e-9:
+        if self._covered >= self.seconds - 1e-9 and len(self._samples) >= self.min_samples:
             stack = np.stack(self._samples)
             with warnings.catch_warnings():  # a feature the bundle lacks is NaN in every frame
                 warnings.simplefilter("ignore", RuntimeWarning)
