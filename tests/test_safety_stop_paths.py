@@ -20,7 +20,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 pytest.importorskip("onnx")
@@ -35,7 +34,6 @@ from wheelintent.firmware_link.codec import Frame as WireFrame  # noqa: E402
 from wheelintent.firmware_link.codec import FrameDecoder, encode_frame  # noqa: E402
 from wheelintent.firmware_link.messages import (  # noqa: E402
     HOST_TYPES,
-    MCU_TYPES,
     Direction,
     Heartbeat,
     Hello,
@@ -49,8 +47,6 @@ from wheelintent.runtime.loop import Runtime, run  # noqa: E402
 from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
 from wheelintent.runtime.safety import Command, Policy, Watchdog  # noqa: E402
 from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, LoggingLink  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def wait_for(predicate, timeout: float = 5.0) -> bool:
@@ -639,5 +635,3 @@ def test_signals_are_restored_after_an_in_process_run(bundle_dir: Path, folder: 
              signal.pthread_sigmask(signal.SIG_BLOCK, []))
     assert before == after
 
-
-_ = (MCU_TYPES, ROOT)
