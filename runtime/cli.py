@@ -16,6 +16,7 @@ import logging
 import math
 import os
 import signal
+import stat
 import sys
 import threading
 from collections.abc import Callable
@@ -125,7 +126,12 @@ def check_output(option: str, value: str, source: str, others: dict[str, str]) -
         if other is not None and (_same_file(path, Path(other)) if path.exists() and Path(other).exists()
                                   else real == Path(other).resolve()):
             raise ValueError(f"{option} {value}: is also {name}")
-    if any(real == Path(fs) or Path(fs) in real.parents for fs in _PSEUDO_FS):
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        mode = 0
+    device = stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)  # /dev/null, /dev/stdout, a pipe: a stream, not a file
+    if not device and any(real == Path(fs) or Path(fs) in real.parents for fs in _PSEUDO_FS):
         raise ValueError(f"{option} {value}: is on a kernel pseudo-filesystem ({real}), not a file")
     if path.is_dir():
         raise ValueError(f"{option} {value}: is a directory; give a file name")

@@ -346,7 +346,7 @@ def test_safety_invariants_hold_for_any_host_behaviour(actions):
         last_intents: list[int] = []
         for action in actions:
             kind = action[0]
-            applied_before = len(r.sim.applied)
+            applied_before = r.sim.applied_total
             if kind == "advance":
                 r.advance(action[1])
             elif kind == "hb":
@@ -364,7 +364,7 @@ def test_safety_invariants_hold_for_any_host_behaviour(actions):
                 bad[bit // 8] ^= 1 << (bit % 8)
                 r.host.write(b"\x00" + bytes(bad) + b"\x00")
                 r.sim.step()
-                assert len(r.sim.applied) == applied_before, "a damaged frame was applied"
+                assert r.sim.applied_total == applied_before, "a damaged frame was applied"
             elif kind == "stop":
                 r.send(Stop("p"))
             elif kind == "config":
@@ -386,12 +386,13 @@ def test_safety_invariants_hold_for_any_host_behaviour(actions):
                 silent = r.clock.t - sim.last_feed
                 if silent > cfg.watchdog_ms / 1000 + 1000 / cfg.stop_decel_pm_s + 0.02:
                     assert sim.speed == 0, f"still moving {silent:.3f} s after the last valid frame"
-            new = [m for _t, _s, m in sim.applied[applied_before:] if isinstance(m, Intent)]
+            since = list(sim.applied)[len(sim.applied) - (sim.applied_total - applied_before):]  # bounded record
+            new = [m for _t, _s, m in since if isinstance(m, Intent)]
             for m in new:
                 if last_intents:
                     assert wrap_diff(m.window_timestamp_ms, last_intents[-1]) > 0, "older window applied"
                 last_intents.append(m.window_timestamp_ms)
-            if any(isinstance(m, Hello) for _t, _s, m in sim.applied[applied_before:]):
+            if any(isinstance(m, Hello) for _t, _s, m in since):
                 last_intents.clear()
     finally:
         r.sim.close()

@@ -635,3 +635,10 @@ def test_signals_are_restored_after_an_in_process_run(bundle_dir: Path, folder: 
              signal.pthread_sigmask(signal.SIG_BLOCK, []))
     assert before == after
 
+
+
+def test_item16_streams_stay_valid_outputs(tmp_path: Path) -> None:
+    from wheelintent.runtime.cli import check_output
+
+    for stream in ("/dev/null", "/dev/full"):
+        assert check_output("--out", stream, str(tmp_path), {}) == Path(stream)
