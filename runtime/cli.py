@@ -213,10 +213,13 @@ class StopSignals:
             self._exit(signum)
         if self.runtime is not None:
             self.runtime.request_quit()
-        print(f"wheelintent run: {name}: chair stopped, ending the run", file=sys.stderr, flush=True)
         timer = threading.Timer(self.grace_s if self.runtime is not None else 0.0, self._exit, (signum,))
         timer.daemon = True  # a run that ends in time exits without waiting for it
         timer.start()
+        try:  # last: a blocked stderr must not hold up the above
+            print(f"wheelintent run: {name}: chair stopped, ending the run", file=sys.stderr, flush=True)
+        except (OSError, ValueError):
+            pass
 
     def _exit(self, signum: int) -> None:
         """The run did not end in time (or a second signal): close the links and leave now."""
