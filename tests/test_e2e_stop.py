@@ -31,6 +31,7 @@ import pytest
 
 pytest.importorskip("onnx")
 
+from signing import sign_for_test, trust_args  # noqa: E402
 from test_runtime_loop import head_frame  # noqa: E402
 
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
@@ -91,6 +92,7 @@ def rig(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e")
     bundle = write_head_bundle(handmade_head_state(crop_size=24), root / "b",
                                provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+    sign_for_test(bundle)
     pty = PtyPort()
     sim = McuSim(pty).start()
     yield root, bundle, pty, sim
@@ -116,7 +118,7 @@ def start(rig, name: str, extra: list[str], **popen) -> tuple[subprocess.Popen, 
     root, bundle, pty, sim = rig
     cam = Camera(root / f"cam-{name}.y4m")
     t0 = time.monotonic()
-    cmd = [sys.executable, "-m", "wheelintent.cli", "run", "--bundle", str(bundle), "--source", str(cam.path),
+    cmd = [sys.executable, "-m", "wheelintent.cli", "run", "--bundle", str(bundle), *trust_args(bundle), "--source", str(cam.path),
            "--port", pty.slave_path, *extra]
     popen.setdefault("stdout", subprocess.DEVNULL)
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, env={**os.environ, "OMP_NUM_THREADS": "1"}, **popen)

@@ -24,6 +24,7 @@ import pytest
 
 pytest.importorskip("onnx")
 
+from signing import sign_for_test, trust_args, trust_of  # noqa: E402
 from test_runtime_loop import head_frame  # noqa: E402
 
 from wheelintent.cli import main  # noqa: E402
@@ -60,13 +61,15 @@ def wait_for(predicate, timeout: float = 5.0) -> bool:
 
 @pytest.fixture(scope="module")
 def bundle_dir(tmp_path_factory) -> Path:
-    return write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b",
-                             provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+    out = write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b",
+                            provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+    sign_for_test(out)
+    return out
 
 
 @pytest.fixture(scope="module")
 def recogniser(bundle_dir: Path) -> OnnxRecogniser:
-    return OnnxRecogniser(load_bundle(bundle_dir))
+    return OnnxRecogniser(load_bundle(bundle_dir, trust=trust_of(bundle_dir)))
 
 
 @pytest.fixture
@@ -104,7 +107,7 @@ def test_item2_run_numbers_are_checked_by_argparse_with_a_clear_message(
         option: str, value: str, bundle_dir: Path, folder: Path, capsys) -> None:
     """Old code: --fps nan / --neutral-seconds inf|-1 ran on (or raised a traceback), no SystemExit(2)."""
     with pytest.raises(SystemExit) as exc:
-        main(["run", "--bundle", str(bundle_dir), "--source", str(folder), option, value])
+        main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(folder), option, value])
     err = capsys.readouterr().err
     assert exc.value.code == 2 and f"argument {option}" in err and value in err
     assert "Traceback" not in err
@@ -172,7 +175,7 @@ def test_item6_a_failing_out_at_close_still_sends_the_shutdown_stop(bundle_dir: 
     link = LoggingLink()
     monkeypatch.setattr("wheelintent.runtime.sinks.open_link", lambda url: link)
     try:
-        rc = main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", "/dev/full",
+        rc = main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(folder), "--out", "/dev/full",
                    "--port", "log:"])
     except OSError:
         rc = "raised"
@@ -353,7 +356,7 @@ def test_item8_stdin_quit_ends_a_folder_run_without_touching_the_source(bundle_d
     os.write(w, b"quit\n")
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(os.fdopen(r, "rb")))
     out = tmp_path / "o.jsonl"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(d), "--out", str(out),
+    assert main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(d), "--out", str(out),
                  "--stdin-commands"]) == 0
     os.close(w)
     n = len(out.read_text().splitlines())
@@ -381,7 +384,8 @@ def test_item9_sigusr1_while_the_bundle_loads_does_not_kill_the_process(bundle_d
         "    return real(*a, **k)\n"
         "b.load_bundle = slow\n"
         "from wheelintent.cli import main\n"
-        f"sys.exit(main(['run', '--bundle', {str(bundle_dir)!r}, '--source', {str(folder)!r}, '--out', os.devnull]))\n"
+        f"sys.exit(main(['run', '--bundle', {str(bundle_dir)!r}, *{trust_args(bundle_dir)!r}, '--source', {str(folder)!r}, "
+        "'--out', os.devnull]))\n"
     )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
                           env={**os.environ, "OMP_NUM_THREADS": "1"})
@@ -565,7 +569,7 @@ def test_item16_an_output_equal_to_the_source_is_refused_before_any_frame(
         os.link(video, other)
     monkeypatch.setattr("wheelintent.runtime.capture.open_source",
                         lambda *a, **k: pytest.fail("a frame source was opened"))
-    rc = main(["run", "--bundle", str(bundle_dir), "--source", str(video), option, other])
+    rc = main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(video), option, other])
     err = capsys.readouterr().err
     assert rc == 1 and "--source" in err and "overwrite" in err and "Traceback" not in err
     assert video.read_bytes() == before
@@ -584,14 +588,14 @@ def test_item16_bad_output_paths_are_clear_errors_before_any_frame(
     target = where if where.startswith("/") else str(tmp_path / where)
     monkeypatch.setattr("wheelintent.runtime.capture.open_source",
                         lambda *a, **k: pytest.fail("a frame source was opened"))
-    rc = main(["run", "--bundle", str(bundle_dir), "--source", str(folder), option, target])
+    rc = main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(folder), option, target])
     err = capsys.readouterr().err
     assert rc == 1 and message in err and option in err and "Traceback" not in err
 
 
 def test_item16_out_and_annotate_must_differ(bundle_dir: Path, folder: Path, tmp_path: Path, capsys) -> None:
     p = str(tmp_path / "x.mp4")
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", p, "--annotate", p]) == 1
+    assert main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(folder), "--out", p, "--annotate", p]) == 1
     assert "is also --out" in capsys.readouterr().err
 
 
@@ -609,7 +613,7 @@ def test_item18_a_frame_of_another_size_stops_the_chair_and_says_why(bundle_dir:
     assert frames[20].image is None and "is 160x120, the first frame was 320x240" in frames[20].reason
     assert all(f.image is not None for i, f in enumerate(frames) if i != 20)
     out = tmp_path / "o.jsonl"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(d), "--out", str(out)]) == 0
+    assert main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(d), "--out", str(out)]) == 0
     rec = [json.loads(x) for x in out.read_text().splitlines()][20]
     assert rec["command"]["action"] == "stop" and "the first frame was 320x240" in rec["reason"]
 
@@ -621,7 +625,7 @@ def test_item18_a_truncated_video_ends_with_a_stop_that_says_so(bundle_dir: Path
     cut = tmp_path / "cut.avi"
     cut.write_bytes(data[: len(data) // 2])
     out = tmp_path / "o.jsonl"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(cut), "--out", str(out)]) == 0
+    assert main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(cut), "--out", str(out)]) == 0
     last = json.loads(out.read_text().splitlines()[-1])
     assert last["event"] == "stop" and "of the 40 frames its header states" in last["reason"]
     assert "truncated" in capsys.readouterr().err
@@ -630,7 +634,7 @@ def test_item18_a_truncated_video_ends_with_a_stop_that_says_so(bundle_dir: Path
 def test_signals_are_restored_after_an_in_process_run(bundle_dir: Path, folder: Path) -> None:
     before = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGUSR1),
               signal.pthread_sigmask(signal.SIG_BLOCK, []))
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", os.devnull]) == 0
+    assert main(["run", "--bundle", str(bundle_dir), *trust_args(bundle_dir), "--source", str(folder), "--out", os.devnull]) == 0
     after = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGUSR1),
              signal.pthread_sigmask(signal.SIG_BLOCK, []))
     assert before == after
