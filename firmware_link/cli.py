@@ -153,7 +153,7 @@ def _selftest_mcu(args: argparse.Namespace) -> int:
     url = args.port
     if url == "sim":
         from .mcu_sim import McuSim
-        from .ports import PtyPort
+        from .ptyport import PtyPort
 
         pty = PtyPort()
         sim = McuSim(pty).start()
@@ -199,7 +199,7 @@ def _selftest_mcu(args: argparse.Namespace) -> int:
 
 def _mcu_sim(args: argparse.Namespace) -> int:
     from .mcu_sim import McuSim
-    from .ports import PtyPort
+    from .ptyport import PtyPort
 
     pty = None
     if args.port == "pty":

@@ -1,22 +1,25 @@
-"""Opening serial ports: every port goes through pyserial's ``serial_for_url``; plus a pty pair."""
+"""Opening serial ports: every port goes through pyserial's ``serial_for_url``; plus a TCP server end.
+
+Portable (no POSIX-only imports): a firmware engineer on any OS imports the codec, the host
+link and this module. The pseudo-terminal pair lives in :mod:`.ptyport` (POSIX only).
+"""
 
 from __future__ import annotations
 
-import fcntl
-import os
 import select
-import struct
-import termios
-import time
-import tty
+import socket
 from typing import Any
 
 import serial
 
 #: Lets ``serial_for_url("vline://NAME?end=a")`` find firmware_link/protocol_vline.py.
 _HANDLER_PACKAGE = "wheelintent.firmware_link"
-if _HANDLER_PACKAGE not in serial.protocol_handler_packages:
-    serial.protocol_handler_packages.append(_HANDLER_PACKAGE)
+
+
+def register_vline_handler() -> None:
+    """Let pyserial open ``vline://`` URLs (the in-process fault-injecting line); done on first use, not at import."""
+    if _HANDLER_PACKAGE not in serial.protocol_handler_packages:
+        serial.protocol_handler_packages.append(_HANDLER_PACKAGE)
 
 DEFAULT_BAUDRATE = 115200
 
@@ -24,90 +27,19 @@ DEFAULT_BAUDRATE = 115200
 def open_port(url: str, *, timeout: float | None = 0.01, baudrate: int = DEFAULT_BAUDRATE) -> Any:
     """Open ``url`` (``loop://``, ``socket://host:port``, ``vline://name?end=a``, ``/dev/ttyUSB0``,
     a pty path) with pyserial's ``serial_for_url``; raise OSError naming the port on failure."""
+    if url.startswith("vline://"):
+        register_vline_handler()
     try:
         port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout, write_timeout=1.0)
     except (serial.SerialException, ValueError) as exc:
         raise OSError(f"cannot open serial port {url!r}: {exc}") from exc
     sock = getattr(port, "_socket", None)  # socket://: small frames must not wait for Nagle
     if sock is not None:
-        import socket
-
         try:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         except OSError:
             pass
     return port
-
-
-class PtyPort:
-    """The master side of a pseudo-terminal, with the part of pyserial's port API the link uses.
-
-    The other side (``slave_path``) is an ordinary tty device that any program, including
-    ``serial_for_url(slave_path)``, opens like a real UART.
-    """
-
-    def __init__(self, timeout: float | None = 0.01) -> None:
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        attrs = termios.tcgetattr(self._slave)
-        attrs[3] &= ~termios.ECHO
-        termios.tcsetattr(self._slave, termios.TCSANOW, attrs)
-        self.slave_path = os.ttyname(self._slave)
-        self.port = f"pty master of {self.slave_path}"
-        self.timeout = timeout
-        self.is_open = True
-
-    @property
-    def in_waiting(self) -> int:
-        """Bytes readable now."""
-        buf = fcntl.ioctl(self._master, termios.FIONREAD, b"\0\0\0\0")
-        return struct.unpack("I", buf)[0]
-
-    def read(self, size: int = 1) -> bytes:
-        """Up to ``size`` bytes: waits up to ``timeout`` for the first one."""
-        if not self.is_open:
-            return b""
-        timeout = self.timeout
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            wait = None if deadline is None else max(0.0, deadline - time.monotonic())
-            ready, _, _ = select.select([self._master], [], [], wait)
-            if ready:
-                try:
-                    return os.read(self._master, size)
-                except OSError:
-                    return b""
-            if deadline is not None and time.monotonic() >= deadline:
-                return b""
-
-    def write(self, data: bytes) -> int:
-        """Write all of ``data``."""
-        view = memoryview(bytes(data))
-        while view:
-            n = os.write(self._master, view)
-            view = view[n:]
-        return len(data)
-
-    def flush(self) -> None:
-        """Nothing to flush: writes go straight to the kernel."""
-
-    def reset_input_buffer(self) -> None:
-        """Discard pending input."""
-        while self.in_waiting:
-            os.read(self._master, 4096)
-
-    def close(self) -> None:
-        """Close both ends."""
-        if self.is_open:
-            self.is_open = False
-            os.close(self._master)
-            os.close(self._slave)
-
-    def __enter__(self) -> PtyPort:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class SocketPort:
@@ -126,8 +58,6 @@ class SocketPort:
     @classmethod
     def listen(cls, host: str, port: int, *, accept_timeout: float | None = None) -> SocketPort:
         """Wait for one client on ``host:port`` (``accept_timeout`` s, None = forever)."""
-        import socket
-
         with socket.create_server((host, port), reuse_port=False) as server:
             server.settimeout(accept_timeout)
             try:
@@ -139,9 +69,14 @@ class SocketPort:
 
     @property
     def in_waiting(self) -> int:
-        """Bytes readable now."""
-        buf = fcntl.ioctl(self._sock.fileno(), termios.FIONREAD, b"\0\0\0\0")
-        return struct.unpack("I", buf)[0]
+        """Bytes readable now (a peek of what is queued, on any OS)."""
+        ready, _, _ = select.select([self._sock], [], [], 0)
+        if not ready:
+            return 0
+        try:
+            return len(self._sock.recv(1 << 16, socket.MSG_PEEK))
+        except OSError:
+            return 0
 
     def read(self, size: int = 1) -> bytes:
         """Up to ``size`` bytes: waits up to ``timeout`` for the first one."""

@@ -38,7 +38,7 @@ from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
 from wheelintent.firmware_link import McuSim  # noqa: E402
 from wheelintent.firmware_link.messages import Fault, Heartbeat, Stop  # noqa: E402
-from wheelintent.firmware_link.ports import PtyPort  # noqa: E402
+from wheelintent.firmware_link.ptyport import PtyPort  # noqa: E402
 
 STOP_S = 0.15        # a STOP from the runtime reaches the MCU
 WATCHDOG_S = 0.30    # the MCU's watchdog (CONFIG default)
