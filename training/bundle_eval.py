@@ -143,9 +143,10 @@ def learned_neutral(features: Sequence[np.ndarray], rate: float) -> NeutralPose 
     """The runtime's NeutralPose learned from exactly these features (None if there are none)."""
     if not features:
         return None
-    n = NeutralPose((len(features) - 0.5) / rate, rate)
-    for f in features:
-        n.update(f)
+    # labelled still frames, not a live stream: a subject with 1-2 centre frames still gets their median
+    n = NeutralPose((len(features) - 0.5) / rate, rate, min_samples=min(3, len(features)))
+    for i, f in enumerate(features):
+        n.update(f, i / rate)  # source time: the frames as if filmed one after another at ``rate``
     return n if n.value is not None else None
 
 
