@@ -184,6 +184,7 @@ class DriverTracker:
                 tracked = None
         acquire = tracked is None or (p.redetect_every > 0 and self._since_detect + 1 >= p.redetect_every)
         others = 0
+        face: Face | None
         if acquire:
             faces = self.detect(frame)
             self._since_detect = 0

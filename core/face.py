@@ -116,7 +116,7 @@ def normalise_crop(grey: np.ndarray, size: int, illumination: str = "none") -> n
     Gaussian blur (sigma = size / 8), a Retinex-style normalisation, so that a face lit
     from one side is not read as turned (docs/HEAD_METHODS.md).
     """
-    patch = cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    patch: np.ndarray = cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
     if illumination == "log_highpass":
         if float(patch.max() - patch.min()) < 1e-3:
             return None

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-PNetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray]"]
-RNetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray]"]
-ONetFn = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray, np.ndarray]"]
+PNetFn = Callable[[np.ndarray], "tuple[np.ndarray, ...]"]
+RNetFn = Callable[[np.ndarray], "tuple[np.ndarray, ...]"]
+ONetFn = Callable[[np.ndarray], "tuple[np.ndarray, ...]"]
 
 #: the 5 landmarks of O-Net, in order (image left first: the subject's right eye is "eye_l")
 LANDMARKS: tuple[str, ...] = ("eye_l", "eye_r", "nose", "mouth_l", "mouth_r")
@@ -85,6 +85,12 @@ class DetectParams:
         if "thresholds" in kw:
             kw["thresholds"] = tuple(float(t) for t in kw["thresholds"])
         return cls(**kw)
+
+
+def _box4(row: np.ndarray) -> tuple[float, float, float, float]:
+    """(x1, y1, x2, y2) of a box row as plain floats."""
+    x1, y1, x2, y2 = (float(v) for v in row[:4])
+    return x1, y1, x2, y2
 
 
 @dataclass(frozen=True)
@@ -278,8 +284,7 @@ def output_stage(image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: 
     pts = np.stack([b[:, :1] + lm[ok, :5] * w, b[:, 1:2] + lm[ok, 5:] * h], axis=2)  # (n, 5, 2)
     boxes = regress(b, reg[ok])
     keep = nms(boxes, score[ok], 0.7, "min") if final_nms else np.argsort(-score[ok], kind="stable")
-    return [Face(tuple(float(v) for v in boxes[i]), float(score[ok][i]), pts[i].astype(np.float32))
-            for i in keep]
+    return [Face(_box4(boxes[i]), float(score[ok][i]), pts[i].astype(np.float32)) for i in keep]
 
 
 def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
@@ -337,6 +342,6 @@ def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONet
         if s <= p.track_threshold:
             out.append(None)
             continue
-        out.append(Face(tuple(float(v) for v in nb[sl].mean(axis=0)), s,
+        out.append(Face(_box4(nb[sl].mean(axis=0)), s,
                         pts[sl].mean(axis=0).astype(np.float32)))
     return out

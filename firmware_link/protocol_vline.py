@@ -9,18 +9,20 @@ Fault options in the URL apply to what this end *sends*.
 from __future__ import annotations
 
 import urllib.parse
+from typing import Any
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
-from .faults import FaultModel, get_line
+from .faults import FaultModel, Line, get_line
 
 
 class Serial(SerialBase):
     """One end of a named in-process line."""
 
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
-        self._line = None
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self._line: Line | None = None
         self._end = "a"
+        self.is_open: bool = False
         super().__init__(*args, **kwargs)
 
     def open(self) -> None:
@@ -39,9 +41,9 @@ class Serial(SerialBase):
             model = FaultModel.from_options(options) if options else None
         except ValueError as exc:
             raise SerialException(f"{self.portstr}: {exc}") from exc
-        self._line = get_line(parts.netloc)
+        line = self._line = get_line(parts.netloc)
         if model is not None:
-            self._line.set_faults(self._end, model)
+            line.set_faults(self._end, model)
         self.is_open = True
 
     def close(self) -> None:
@@ -62,7 +64,7 @@ class Serial(SerialBase):
             raise PortNotOpenError()
         return self._line.read(self._end, size, self._timeout)
 
-    def write(self, data: bytes) -> int:  # type: ignore[override]
+    def write(self, data: bytes) -> int:
         if not self.is_open or self._line is None:
             raise PortNotOpenError()
         self._line.write(self._end, bytes(data))

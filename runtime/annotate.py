@@ -29,7 +29,7 @@ class Annotator:
 
     def _open(self, width: int, height: int) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.frame_rate, (width, height))
+        writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter.fourcc(*"mp4v"), self.frame_rate, (width, height))
         if not writer.isOpened():
             raise RuntimeError(f"{self.path}: OpenCV cannot write an MP4 video here")
         self._writer, self._size = writer, (width, height)
@@ -54,16 +54,19 @@ class Annotator:
         cv2.polylines(img, [np.array(pts, np.int32)], False, (0, 255, 255), 2, cv2.LINE_AA)
 
     def __call__(self, frame: Frame, result: FrameResult, win: Window, record: dict) -> None:
+        img: np.ndarray
         if frame.image is None:
             if self._size is None:
                 return
             img = np.zeros((self._size[1], self._size[0], 3), np.uint8)
         else:
             img = frame.image.copy() if frame.image.ndim == 3 else cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)
-        if self._writer is None:
+        if self._writer is None or self._size is None:
             self._open(img.shape[1], img.shape[0])
-        if img.shape[1::-1] != self._size:
-            img = cv2.resize(img, self._size)
+        writer, size = self._writer, self._size
+        assert writer is not None and size is not None
+        if img.shape[1::-1] != size:
+            img = cv2.resize(img, size)
         if result.box is not None:
             x, y, w, h = result.box
             cv2.rectangle(img, (x, y), (x + w, y + h), (0, 255, 0) if result.ok else (0, 0, 255), 2)
@@ -78,7 +81,7 @@ class Annotator:
                     2, cv2.LINE_AA)
         sub = f"raw: {raw.get('motion_class')} {raw.get('confidence', '')}  reason: {record['reason']}"
         cv2.putText(img, sub, (10, 56), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
-        self._writer.write(img)
+        writer.write(img)
         self.frames += 1
 
     def close(self) -> None:

@@ -299,7 +299,8 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     except BundleError as exc:
         raise CliError(f"bundle refused: {exc}") from None
     if bundle.warning:
-        print(f"wheelintent run: WARNING: {bundle.warning}: {bundle.trust.detail}", file=sys.stderr)
+        detail = bundle.trust.detail if bundle.trust is not None else "no trust verdict"
+        print(f"wheelintent run: WARNING: {bundle.warning}: {detail}", file=sys.stderr)
     try:
         policy = Policy.from_dict(bundle.policy)
         overrides = {k: v for k, v in (("confirm_windows", args.confirm), ("min_confidence", args.min_confidence),

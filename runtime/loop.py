@@ -28,8 +28,6 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from wheelintent.core.decision import Decision
 from wheelintent.runtime.capture import Frame, FrameTimeout
 from wheelintent.runtime.neutral import NeutralPose
@@ -121,7 +119,7 @@ class Runtime:
         if calibrating:  # always stop while learning the neutral pose, whatever the hold policy
             self.gate.reset()
             command = Command("stop", "calibrating")
-        elif not win.ok:
+        elif not win.ok or win.features is None:
             command = self.gate.step(False, win.reason)
         else:
             try:
@@ -180,7 +178,7 @@ class Runtime:
         s.windows += 1
         s.dropped = dropped
         s.actions[command.action] = s.actions.get(command.action, 0) + 1
-        if command.fired:
+        if command.fired and command.motion_class is not None:
             s.fired += 1
             s.fired_classes[command.motion_class] = s.fired_classes.get(command.motion_class, 0) + 1
         if command.action == "stop":
@@ -257,10 +255,3 @@ def run(runtime: Runtime, source: Any, *, max_frames: int | None = None,
             signal.signal(signal.SIGUSR1, old)
         runtime.summary.wall_s = round(time.perf_counter() - t0, 3)
     return runtime.summary
-
-
-def feature_window_of(results: list[FrameResult]) -> np.ndarray | None:
-    """Stack ten ok frames' features into a window (None if any failed): a helper for tests."""
-    if any(not r.ok for r in results):
-        return None
-    return np.stack([r.features for r in results])

@@ -96,7 +96,7 @@ class FeatureWindow:
         bad = next((f for f in reversed(used) if not f.ok), None)
         if bad is not None:
             return Window(frame, False, bad.reason, None, False)
-        return Window(frame, True, "", np.stack([f.features for f in used]), False, _drift(used))
+        return Window(frame, True, "", np.stack([_features(f) for f in used]), False, _drift(used))
 
     def _resampled(self, frame: FrameFeatures, frames: list[FrameFeatures]) -> Window:
         times = resample_times(frame.t, self.size, self.nominal_rate)
@@ -113,11 +113,17 @@ class FeatureWindow:
         uts = ts[first:]
         if len(uts) > 1 and float(np.max(np.diff(uts))) > self.max_gap_s:
             return Window(frame, False, "frame_gap", None, True)
-        feats = np.stack([f.features for f in used]).astype(np.float64)
+        feats = np.stack([_features(f) for f in used]).astype(np.float64)
         out = np.empty((self.size, feats.shape[1]), dtype=np.float64)
         for j in range(feats.shape[1]):
             out[:, j] = np.interp(times, uts, feats[:, j])
         return Window(frame, True, "", out.astype(np.float32), True, _drift(used))
+
+
+def _features(frame: FrameFeatures) -> np.ndarray:
+    """The features of a frame the window already checked is ok (never None there)."""
+    assert frame.features is not None, "an ok frame carries its features"
+    return frame.features
 
 
 def _drift(used: list[FrameFeatures]) -> float:
