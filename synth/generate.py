@@ -150,9 +150,8 @@ def _frame(render: Renderer, s: Subject, yaw: float, pitch: float, scene: SceneC
     far, far_t = render_head(ev.person_subject, float(ev.person_yaw[i]), float(ev.person_pitch[i]),
                              ev.person_scene, rng, far_ex, noise=False, behind=room)
     with_rest, rest = headrest_layer(scene)
-    if rest.any():
-        a = rest[..., None]
-        far = (far.astype(np.float32) * (1 - a) + with_rest.astype(np.float32) * a + 0.5).astype(np.uint8)
+    if rest.any():   # the headrest is in front of the person behind
+        far = cv2.blendLinear(far, with_rest, 1.0 - rest, rest)
     img, t = render_head(s, yaw, pitch, scene, rng, ex, behind=far)
     return img, t, far_t
 

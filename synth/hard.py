@@ -33,8 +33,10 @@ RATES: dict[str, dict[str, float]] = {
     "mixed": {"skin_room": 0.4, "sand_shirt": 0.2, "selfie": 0.35, "offcentre": 0.25, "partial": 0.12,
               "second_person": 0.2, "walks": 0.5, "hand": 0.12, "exposure_steps": 0.3, "jaw": 1.0, "blur": 1.0},
 }
-#: Seed offset of the people in the background: never one of the subjects.
+#: Subject numbers of the people in the background: never one of the subjects; a small cast,
+#: so that each head is built once (about 0.6 s) and cached.
 BACKGROUND_PERSON_BASE = 50_000
+BACKGROUND_PEOPLE = 4
 _NOSE_RADIUS_CM = 9.0          # nose tip to the neck pivot, for the image speed of a turn
 _FACE_CM = 13.9                # width of the face box (cm) of an average head at the face's depth
 
@@ -161,7 +163,7 @@ def draw_events(rng: np.random.Generator, mode: str, t: np.ndarray, scene: Scene
     ppitch = np.zeros(n)
     if u[2] < p["second_person"]:
         person = "walks" if (u[3] < p["walks"] and not still) else "still"
-        ps = make_subject(BACKGROUND_PERSON_BASE + int(rng.integers(1_000_000)), int(rng.integers(2**31)))
+        ps = make_subject(BACKGROUND_PERSON_BASE + int(rng.integers(BACKGROUND_PEOPLE)), 0)
         d2 = scene.distance_cm + rng.uniform(90, 220)
         half = scene.size[1] / 2 / scene.camera.focal * d2
         psc = scene.with_(distance_cm=float(d2), head_offset_cm=(0.0, float(rng.uniform(-5, 30))),

@@ -32,7 +32,7 @@ from wheelintent.synth.subjects import Subject
 
 #: Most pixels of the head's render box drawn at full resolution; a bigger head (near camera,
 #: selfie framing, large frames) is shaded at a lower scale and resized up (it costs per pixel).
-MAX_RENDER_PIXELS = 26_000
+MAX_RENDER_PIXELS = 24_000
 #: Below this spacing (px) of the head's 1.5-degree grid on screen, every other row and column is drawn.
 COARSE_BELOW_PX = 1.2
 
@@ -80,9 +80,8 @@ def _dress(bg: np.ndarray, cloth: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     rows = np.flatnonzero(alpha.max(axis=1) > 0)
     if rows.size:
         r0, r1 = int(rows[0]), int(rows[-1]) + 1
-        ca = alpha[r0:r1, :, None]
-        out[r0:r1] = (bg[r0:r1].astype(np.float32) * (1 - ca) + cloth[r0:r1].astype(np.float32) * ca
-                      + 0.5).astype(np.uint8)
+        a = np.ascontiguousarray(alpha[r0:r1])
+        out[r0:r1] = cv2.blendLinear(bg[r0:r1], cloth[r0:r1], 1.0 - a, a)
     return out
 
 
@@ -160,21 +159,17 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     R = rotation(yaw_deg, pitch_deg, expr.roll_deg)
     pos = scene.head_position() + np.asarray(expr.shift_cm, np.float32)
     local = m.verts if expr.jaw <= 0.01 else _jaw(m.verts, subject, expr.jaw)
-    head_w = (local - PIVOT) @ R.T + PIVOT + pos
-    head_n = m.normals @ R.T
+    head_w = (local - PIVOT) @ R.T + (PIVOT + pos)
     # the neck bends: its top follows the head, its base stays on the shoulders
     neck_rot = (nv - PIVOT) @ R.T + PIVOT + pos
     neck_still = nv + pos
     neck_w = neck_rot * nw[:, None] + neck_still * (1 - nw[:, None])
-    neck_nrm = (nn @ R.T) * nw[:, None] + nn * (1 - nw[:, None])
     verts = np.concatenate([head_w, neck_w])
-    normals = np.concatenate([head_n, neck_nrm])
     nh = len(m.verts)
-    tris, static, local_all = _assembly(subject)
+    # per-vertex attributes, fixed per subject: local normal(3), uv(2), ao(1), how much it turns with the head(1)
+    tris, attr, local_all = _assembly(subject)
     n_head_tris = len(m.tris)
     xy, depth = cam.project(verts)
-    # per-vertex attributes: normal(3), then the static uv(2), ao(1)
-    attr = np.concatenate([normals.astype(np.float32), static], axis=1)
     clothes = scene.clothes_rgb or subject.clothes_rgb
     if behind is None:
         dressed, bg, cloth, calpha = _base(scene, clothes)
@@ -221,7 +216,9 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         fr = rasterize(rxy, depth, tris, (0, 0, rw, rh))
         mask = fr.mask
         a = fr.interpolate(tris, attr)
-        nrm = a[:, 0:3] / np.maximum(np.sqrt(np.einsum("ij,ij->i", a[:, 0:3], a[:, 0:3])), 1e-6)[:, None]
+        turn = a[:, 6:7]
+        nrm = (a[:, 0:3] @ R.T) * turn + a[:, 0:3] * (1 - turn)       # the neck's normals bend with it
+        nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->i", nrm, nrm)), 1e-6)[:, None]
         tri_ids = fr.tri[mask]
         is_neck = tri_ids >= n_head_tris
         alb, gloss = _texture_lookup(m, a[:, 3], a[:, 4])
@@ -329,15 +326,17 @@ def _draw_glasses(region: np.ndarray, s: Subject, m, R: np.ndarray, pos: np.ndar
 
 @lru_cache(maxsize=16)
 def _assembly(s: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Head + neck triangles, their static attributes (uv, ao) and local positions, per subject."""
+    """Head + neck triangles, their attributes (local normal, uv, ao, head-follow weight), local positions."""
     m = build_head(s)
-    nv, _, nw, ntris = build_neck(s)
+    nv, nn, nw, ntris = build_neck(s)
     nh = len(m.verts)
     tris = np.concatenate([m.tris, ntris + nh])
     neck_ao = np.clip(0.4 + (1 - nw) * 0.9, 0.4, 1.0)
     static = np.concatenate([
+        np.concatenate([m.normals, nn]),
         np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
         np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
+        np.concatenate([np.ones(nh, np.float32), nw])[:, None],
     ], axis=1).astype(np.float32)
     local = np.concatenate([m.verts, nv]).astype(np.float32)
     return tris, static, local
