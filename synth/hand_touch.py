@@ -23,6 +23,8 @@ _FINGER_W = 1.75
 _PALM = ((0.0, 4.8), (4.2, 5.0))
 _THUMB = ((3.3, 3.2), 5.6, 48.0, 2.0)
 _FOREARM_W = 6.2
+#: Most pixels the hand is drawn at; a bigger one (near the camera) is drawn smaller and resized up.
+MAX_HAND_PIXELS = 30_000
 #: Where the hand goes, per spot: palm centre (fraction of the face box) and finger direction (deg from up).
 _SPOTS = {0: ((0.62, 1.02), -28.0, False), 1: ((0.10, 0.80), 16.0, False), 2: ((0.90, 0.80), -16.0, True),
           3: ((0.45, 0.80), 72.0, False)}
@@ -71,21 +73,26 @@ def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_bo
     if x1 - x0 < 2 or y1 - y0 < 2:
         return 0.0
     off = np.array([x0, y0], np.float64)
-    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    # drawn at a scale f <= 1 that keeps it under MAX_HAND_PIXELS, then resized to the frame
+    rw, rh = x1 - x0, y1 - y0
+    f = min(1.0, float(np.sqrt(MAX_HAND_PIXELS / (rw * rh))))
+    sw, sh = max(2, int(round(rw * f))), max(2, int(round(rh * f)))
+    mask = np.zeros((sh, sw), np.uint8)
 
     def q(p: np.ndarray) -> tuple[int, int]:
-        return int(round((p[0] - off[0]) * 8)), int(round((p[1] - off[1]) * 8))
+        return int(round((p[0] - off[0]) * f * 8)), int(round((p[1] - off[1]) * f * 8))
 
     for _, (p0, p1), thick in strokes:
-        cv2.line(mask, q(p0), q(p1), 255, max(1, int(round(thick))), cv2.LINE_8, shift=3)
+        cv2.line(mask, q(p0), q(p1), 255, max(1, int(round(thick * f))), cv2.LINE_8, shift=3)
     pc = img(*_PALM[0])
-    cv2.ellipse(mask, q(pc), (int(_PALM[1][0] * k * 8), int(_PALM[1][1] * k * 8)), float(theta),
+    cv2.ellipse(mask, q(pc), (int(_PALM[1][0] * k * f * 8), int(_PALM[1][1] * k * f * 8)), float(theta),
                 0, 360, 255, -1, cv2.LINE_8, shift=3)
+    k = k * f                                        # px per cm in the drawing
     # the rounded bulge of the fingers and palm, brighter on the light's side; creases between fingers
     dist = cv2.distanceTransform((mask > 0).astype(np.uint8), cv2.DIST_L2, 3)
     bulge = np.sqrt(np.clip(dist / max(1.1 * k, 1.0), 0, 1))
-    xx = np.arange(x0, x1, dtype=np.float32)[None, :]
-    side = 1.0 + 0.25 * float(scene.light_vector[0]) * np.clip((xx - pc[0]) / (6 * k), -1, 1)
+    xx = np.arange(sw, dtype=np.float32)[None, :]
+    side = 1.0 + 0.25 * float(scene.light_vector[0]) * np.clip((xx - (pc[0] - x0) * f) / (6 * k), -1, 1)
     shade = (0.45 + 0.55 * bulge) * side
     crease = np.ones_like(shade)
     for (fa_x, _, fa), (fb_x, fl_b, fb) in zip(_FINGERS[:-1], _FINGERS[1:], strict=True):
@@ -101,10 +108,13 @@ def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_bo
         cv2.circle(lin, q(tip), max(1, int(round(0.55 * k * 8))),
                    tuple(float(c) for c in np.clip(skin * 1.35 + 0.04, 0, 1) * scene.light_rgb * 0.8), -1,
                    cv2.LINE_AA, shift=3)
-    bgr = srgb_encode(lin)[..., ::-1].astype(np.float32)
-    alpha = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), max(0.5, scene.blur_sigma))[..., None]
-    roi = frame[y0:y1, x0:x1].astype(np.float32)
-    frame[y0:y1, x0:x1] = np.clip(roi * (1 - alpha) + bgr * alpha + 0.5, 0, 255).astype(np.uint8)
+    bgr = np.ascontiguousarray(srgb_encode(lin)[..., ::-1])
+    alpha = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), max(0.5, scene.blur_sigma * f))
+    if f < 1:
+        bgr = cv2.resize(bgr, (rw, rh), interpolation=cv2.INTER_LINEAR)
+        alpha = cv2.resize(alpha, (rw, rh), interpolation=cv2.INTER_LINEAR)
+        mask = cv2.resize(mask, (rw, rh), interpolation=cv2.INTER_LINEAR)
+    frame[y0:y1, x0:x1] = cv2.blendLinear(frame[y0:y1, x0:x1], bgr, 1.0 - alpha, alpha)
     # how much of the face box the hand covers
     bx0, by0 = max(int(fx), x0), max(int(fy), y0)
     bx1, by1 = min(int(fx + fw), x1), min(int(fy + fh), y1)
