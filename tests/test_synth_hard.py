@@ -272,14 +272,14 @@ def test_motion_blur_smears_a_fast_turn() -> None:
     assert st[i, 0] < -1.0 and abs(st[i, 0]) > 3 * abs(st[i, 1])
     assert np.allclose(streaks(tr, scene, 1 / 15, 25.0), 2 * st)
     assert not streaks(tr, scene, 0.0, 25.0).any()
-    streak = (4 * float(st[i, 0]), 4 * float(st[i, 1]))
+    streak = (8 * float(st[i, 0]), 8 * float(st[i, 1]))      # a dim room: a long exposure
     sharp, t = render_head(s, float(tr.yaw[i]), 0.0, scene, np.random.default_rng(0), noise=False)
     blurred, _ = render_head(s, float(tr.yaw[i]), 0.0, scene, np.random.default_rng(0),
                              Expression(streak_px=streak), noise=False)
     x, y, w, h = t.box
     g0 = np.abs(np.diff(cv2.cvtColor(sharp, cv2.COLOR_BGR2GRAY)[y:y + h, x:x + w].astype(float), axis=1)).mean()
     g1 = np.abs(np.diff(cv2.cvtColor(blurred, cv2.COLOR_BGR2GRAY)[y:y + h, x:x + w].astype(float), axis=1)).mean()
-    assert g1 < 0.85 * g0
+    assert g1 < 0.8 * g0
 
 
 def test_talking_moves_the_jaw() -> None:
