@@ -2,15 +2,16 @@
 
 Layout of a generated set::
 
-    dataset.json, frames.csv, sequences.csv, clips.csv, truth.csv
+    dataset.json, frames.csv, sequences.csv, clips.csv, truth.csv, scenes.csv
     poses/<subject>/<pose>_NNN.jpg          single-frame poses (whole scene, crop empty)
     frames/<sequence_id>/NN.jpg             the 10 frames of each labelled window
     clips/<subject>-NN-<kind>.mp4           long clips (mp4v), tagged in clips.csv
 
-truth.csv has one row per written frame: ``ref`` (the image path, or ``clip.mp4#N``),
-subject, indicator, yaw_deg, pitch_deg, the box of the visible head or hand (x, y, w, h;
-empty when out of view), the nose tip or middle fingertip (point_x, point_y) and the
-visible fraction. Everything is a pure function of the arguments: the same call writes
+truth.csv has one row per written frame: the pose, the visible head or hand box, the nose
+tip or fingertip, the face box and the fraction of it in view, what the hard scenes add
+(hand cover, the background person's box, exposure gain, blur) and whether an intended
+motion is under way; scenes.csv has one row per recording with what its scene holds
+(docs/SYNTH.md). Everything is a pure function of the arguments: the same call writes
 the same bytes.
 """
 

@@ -4,8 +4,9 @@ A scene is what stays fixed during one recording: the camera on the chair, the r
 behind the subject (a wall with non-skin-coloured clutter, out of focus), the light
 (direction, level, colour temperature with a partial auto white balance) and the
 sensor (noise level, lens blur). Backgrounds are rendered once per scene and cached.
-No background colour is skin-like: every clutter colour is tested against a skin box
-in YCrCb and in hue/saturation and redrawn if it falls inside.
+In the plain room no background colour is skin-like: every clutter colour is tested
+against a skin box in YCrCb and in hue/saturation and redrawn if it falls inside. A
+skin-coloured room (``backdrop``, the hard scenes) is the opposite on purpose.
 """
 
 from __future__ import annotations
