@@ -33,6 +33,8 @@ from wheelintent.synth.subjects import Subject
 #: Most pixels of the head's render box drawn at full resolution; a bigger head (near camera,
 #: selfie framing, large frames) is shaded at a lower scale and resized up (it costs per pixel).
 MAX_RENDER_PIXELS = 24_000
+#: A head whose capped scale would be this or more is drawn at full resolution.
+FULL_SCALE_FROM = 0.75
 #: Below this spacing (px) of the head's 1.5-degree grid on screen, every other row and column is drawn.
 COARSE_BELOW_PX = 1.2
 
@@ -122,6 +124,19 @@ def _jaw(verts: np.ndarray, s: Subject, amount: float) -> np.ndarray:
     return out
 
 
+def render_scale(scene: SceneConfig) -> float:
+    """The scale (<= 1) the head is shaded at in a scene: fixed per scene, so a recording never flickers.
+
+    From the nominal size of a head and neck (17.5 x 30.5 cm) at the scene's distance, not
+    from each frame's box, so that every frame of a recording is drawn alike. A head that
+    would be shaded at ``FULL_SCALE_FROM`` or more is shaded at full resolution (small frames
+    are drawn exactly as before).
+    """
+    k = scene.px_per_cm()
+    scale = float(np.sqrt(MAX_RENDER_PIXELS / ((17.5 * k) * (30.5 * k))))
+    return scale if scale < FULL_SCALE_FROM else 1.0
+
+
 def _texture_lookup(m, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Albedo (K,3) and gloss (K,) of the head texture at texel coordinates (u, v), bilinear."""
     n = u.size
@@ -206,7 +221,7 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     hand_cover = 0.0
     if x1 - x0 > 2 and y1 - y0 > 2:
         bw, bh = x1 - x0, y1 - y0
-        scale = min(1.0, float(np.sqrt(MAX_RENDER_PIXELS / (bw * bh))))
+        scale = render_scale(scene)
         rw, rh = max(2, int(np.ceil(bw * scale))), max(2, int(np.ceil(bh * scale)))
         sxy = np.array([rw / bw, rh / bh], np.float32)
         rxy = (xy - np.array([x0, y0], np.float32) + 0.5) * sxy - 0.5 if scale < 1 else xy - np.array([x0, y0], np.float32)
