@@ -109,19 +109,20 @@ def kernel_sizes(params: HeadParams, seg_width: int) -> tuple[int, int]:
 ILLUMINATIONS = ("none", "log_highpass")
 
 
-def normalise_crop(grey: np.ndarray, size: int, illumination: str = "none") -> np.ndarray | None:
-    """Area-resize a grey patch to size x size, float32, zero mean and unit variance (None if flat).
+def normalise_crop(grey: np.ndarray, size: int | tuple[int, int], illumination: str = "none") -> np.ndarray | None:
+    """Area-resize a grey patch to size x size (or (width, height)), float32, zero mean and unit variance (None if flat).
 
     ``illumination="log_highpass"`` first removes smooth shading: log(1 + I) minus its
     Gaussian blur (sigma = size / 8), a Retinex-style normalisation, so that a face lit
     from one side is not read as turned (docs/HEAD_METHODS.md).
     """
-    patch = cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    wh = (size, size) if isinstance(size, (int, np.integer)) else (int(size[0]), int(size[1]))
+    patch = cv2.resize(grey, wh, interpolation=cv2.INTER_AREA).astype(np.float32)
     if illumination == "log_highpass":
         if float(patch.max() - patch.min()) < 1e-3:
             return None
         lp = np.log1p(patch)
-        patch = lp - cv2.GaussianBlur(lp, (0, 0), size / 8.0)
+        patch = lp - cv2.GaussianBlur(lp, (0, 0), min(wh) / 8.0)
     elif illumination != "none":
         raise ValueError(f"illumination {illumination!r} is not one of {', '.join(ILLUMINATIONS)}")
     mean, std = cv2.meanStdDev(patch)

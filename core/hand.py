@@ -1,0 +1,233 @@
+"""Hand localisation and tracking (thesis 4.2): skin, dilation, components, the arm cut.
+
+Pipeline of :func:`observe_hand` on one BGR frame (right hand, dorsal view, fingertips at
+the image's right, the forearm entering from the left):
+
+1. segment skin at reduced resolution (area-downscaled to ``params.seg_width`` wide),
+2. dilate (no erosion, 4.2; the face's 10x10 square at 768 wide scaled to the
+   segmentation width), 8-connected components, keep the largest; too small ->
+   ``"no_skin"``; a second component at least ``second_frac`` of its size (the other hand
+   entering, a skin-coloured object) -> ``"two_regions"`` (unsure: hold),
+3. the arm cut (eq 4-1..4-6, :func:`arm_cut`): the extreme points (x_max, y1) and
+   (x_min, y2) of the region give its inclination theta (eq 4-4); the hand is the part of the
+   region right of x_max - Hp cos(theta) (eq 4-5), Hp the typical hand length
+   (``hand_length_frac`` of the frame width: sizes scale with the image),
+4. a hand whose cut region touches the frame's right, top or bottom border -> ``"at_edge"``
+   (the fingertips leave the view: the crop changes as a motion would),
+5. the crop: a fixed-size patch (``crop_width_frac`` x ``crop_height_frac`` of Hp) centred on
+   the hand box, grey, area-resized to ``crop_size`` (width, height), zero mean and unit
+   variance (core.face.normalise_crop); the cut region's pixels relative to its centroid in
+   units of Hp (for the ellipse mask, 4.4.2),
+6. tracking (4.1: "repeating the detection task on a smaller region that is slightly bigger
+   than the hand detected region of the previous frame"): with a hand in the track state the
+   search is limited to the last box grown by ``track_margin`` on each side (to the frame's
+   left edge, where the arm enters); a miss there gives ``"lost"``.
+
+Eq 4-6 takes y_min, y_max over the whole region R; here they are taken over the cut region
+(the hand), so that a forearm that slopes does not widen the hand box.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from wheelintent.core.face import Box, normalise_crop
+from wheelintent.core.skin import SkinModel, default_skin_model, skin_mask
+
+#: reasons a hand observation can fail
+HAND_REASONS = ("ok", "no_skin", "lost", "two_regions", "at_edge", "flat_crop", "no_colour")
+
+
+@dataclass(frozen=True)
+class HandParams:
+    """Hand localisation parameters (JSON-able via ``to_dict``); every size scales with the frame."""
+
+    seg_width: int = 192
+    dilate_ref: int = 10
+    ref_width: int = 768
+    #: the typical hand length Hp (eq 4-5) as a fraction of the frame width
+    hand_length_frac: float = 0.6
+    min_area_frac: float = 0.01
+    second_frac: float = 0.35
+    crop_width_frac: float = 1.1
+    crop_height_frac: float = 0.6
+    crop_size: tuple[int, int] = (96, 64)
+    track_margin: float = 0.4
+    edge_margin: float = 0.005
+
+    def __post_init__(self) -> None:
+        if self.seg_width < 32:
+            raise ValueError(f"HandParams.seg_width = {self.seg_width}: must be at least 32")
+        if not 0.02 <= self.hand_length_frac <= 1.0:
+            raise ValueError(f"HandParams.hand_length_frac = {self.hand_length_frac}: must be in [0.02, 1]")
+        if len(self.crop_size) != 2 or min(self.crop_size) < 16:
+            raise ValueError(f"HandParams.crop_size = {self.crop_size}: must be (width, height), each at least 16")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["crop_size"] = list(self.crop_size)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HandParams:
+        known = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
+        if "crop_size" in known:
+            known["crop_size"] = tuple(int(v) for v in known["crop_size"])
+        return cls(**known)
+
+
+@dataclass(frozen=True)
+class HandTrack:
+    """The tracker's memory between frames: the last hand box (or None) and frames since lost."""
+
+    box: Box | None = None
+    misses: int = 0
+
+
+@dataclass(frozen=True)
+class ArmCut:
+    """Eq 4-1..4-6 on one region: inclination theta (rad, image y down), the cut column, the hand box."""
+
+    theta: float
+    x_cut: int
+    box: Box  # x, y, w, h of the hand part, region pixels
+    area: int
+
+
+@dataclass(frozen=True)
+class HandObservation:
+    """One frame's result: ``ok`` with the grey ``crop`` and the hand ``points``, or a ``reason``."""
+
+    ok: bool
+    reason: str
+    box: Box | None = None
+    crop: np.ndarray | None = None
+    #: (N, 2) float32 hand pixels (x right, y down) relative to their centroid, in units of Hp
+    points: np.ndarray | None = None
+    theta: float | None = None
+
+
+def dilation_size(params: HandParams) -> int:
+    """Dilation square side (4.2) scaled from ``dilate_ref`` at ``ref_width`` to the segmentation width."""
+    return max(3, int(math.ceil(params.dilate_ref * params.seg_width / params.ref_width)))
+
+
+def arm_cut(region: np.ndarray, hand_length: float) -> ArmCut | None:
+    """Eq 4-1..4-6: cut the hand from the arm at hand_length * cos(theta) left of the region's right limit.
+
+    ``region`` is a binary image of one skin region; ``hand_length`` is Hp in its pixels.
+    Returns None for an empty region.
+    """
+    r = np.asarray(region) > 0
+    ys, xs = np.nonzero(r)
+    if xs.size == 0:
+        return None
+    x_max, x_min = int(xs.max()), int(xs.min())                       # eq 4-1
+    y1 = int(ys[xs == x_max].max())                                    # eq 4-2
+    y2 = int(ys[xs == x_min].min())                                    # eq 4-3
+    theta = math.atan((y1 - y2) / (x_max - x_min)) if x_max > x_min else 0.0  # eq 4-4
+    x_cut = max(x_min, int(math.floor(x_max - hand_length * math.cos(theta))))  # eq 4-5
+    sel = xs >= x_cut
+    hy = ys[sel]
+    y_min, y_max = int(hy.min()), int(hy.max())                        # eq 4-6 (over the hand part)
+    return ArmCut(theta, x_cut, (x_cut, y_min, x_max - x_cut + 1, y_max - y_min + 1), int(sel.sum()))
+
+
+def skin_regions(mask: np.ndarray, dilate: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dilate a skin mask and label its 8-connected components (4.2); (labels, areas by label, 0 = background)."""
+    m = cv2.dilate(np.asarray(mask, np.uint8), np.ones((dilate, dilate), np.uint8))
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    return labels, stats[:, cv2.CC_STAT_AREA].copy()
+
+
+def hand_points(region: np.ndarray, cut: ArmCut, hand_length: float) -> np.ndarray:
+    """The cut region's pixels (x right, y down) relative to their centroid, in units of Hp (4.4.2)."""
+    x, y, w, h = cut.box
+    sub = np.asarray(region)[y:y + h, x:x + w] > 0
+    ys, xs = np.nonzero(sub)
+    pts = np.stack([xs, ys], axis=1).astype(np.float32)
+    pts -= pts.mean(axis=0, keepdims=True)
+    return pts / np.float32(hand_length)
+
+
+def _grey(frame: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+
+
+def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams) -> np.ndarray | None:
+    """A patch of crop_width_frac x crop_height_frac Hp centred on the hand box, normalised (None if flat or outside)."""
+    H, W = frame_bgr.shape[:2]
+    x, y, w, h = box
+    cw, ch = params.crop_width_frac * hand_length_px, params.crop_height_frac * hand_length_px
+    cx, cy = x + w / 2.0, y + h / 2.0
+    x0, y0 = int(round(cx - cw / 2)), int(round(cy - ch / 2))
+    x1, y1 = int(round(cx + cw / 2)), int(round(cy + ch / 2))
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return None
+    # pad with edge pixels where the patch leaves the frame (the hand itself is inside: at_edge checked)
+    px0, py0, px1, py1 = max(0, -x0), max(0, -y0), max(0, x1 - W), max(0, y1 - H)
+    patch = frame_bgr[max(0, y0):min(H, y1), max(0, x0):min(W, x1)]
+    if patch.size == 0:
+        return None
+    if px0 or py0 or px1 or py1:
+        patch = cv2.copyMakeBorder(patch, py0, py1, px0, px1, cv2.BORDER_REPLICATE)
+    return normalise_crop(_grey(patch), params.crop_size)
+
+
+def _search_window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
+    x, y, w, h = box
+    H, W = shape[:2]
+    x1 = min(W, int(x + w + margin * w))
+    y0, y1 = max(0, int(y - margin * h)), min(H, int(y + h + margin * h))
+    return 0, y0, x1, y1 - y0  # to the left edge: the arm enters there and the cut needs its end
+
+
+def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | None = None,
+                 skin: SkinModel | None = None) -> tuple[HandObservation, HandTrack]:
+    """Find (or track) the hand in one frame, cut it from the arm and measure it (thesis 4.2)."""
+    if frame_bgr is None or frame_bgr.size == 0:
+        raise ValueError("observe_hand: empty frame")
+    if frame_bgr.dtype != np.uint8:
+        raise ValueError(f"observe_hand: frame must be uint8, got {frame_bgr.dtype}")
+    state = track or HandTrack()
+    if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+        return HandObservation(False, "no_colour"), state
+    H, W = frame_bgr.shape[:2]
+    model = skin if skin is not None else default_skin_model()
+    wx, wy, ww, wh = _search_window(state.box, params.track_margin, frame_bgr.shape) if state.box else (0, 0, W, H)
+    scale = W / params.seg_width
+    sw, sh = max(1, int(round(ww / scale))), max(1, int(round(wh / scale)))
+    small = cv2.resize(frame_bgr[wy:wy + wh, wx:wx + ww], (sw, sh), interpolation=cv2.INTER_AREA)
+    labels, areas = skin_regions(skin_mask(small, model), dilation_size(params))
+    fail = "lost" if state.box is not None else "no_skin"
+    lost = HandTrack(None, state.misses + 1)
+    seg_area = params.seg_width * (H / scale)
+    if len(areas) <= 1:
+        return HandObservation(False, fail), lost
+    order = np.argsort(areas[1:])[::-1] + 1
+    best = int(order[0])
+    if areas[best] < params.min_area_frac * seg_area:
+        return HandObservation(False, fail), lost
+    if len(order) > 1 and areas[int(order[1])] >= params.second_frac * areas[best]:
+        return HandObservation(False, "two_regions"), lost
+    region = (labels == best).astype(np.uint8)
+    hp_seg = params.hand_length_frac * params.seg_width
+    cut = arm_cut(region, hp_seg)
+    if cut is None:  # pragma: no cover - a labelled component is never empty
+        return HandObservation(False, fail), lost
+    bx, by, bw, bh = cut.box
+    box = (int(round(bx * scale)) + wx, int(round(by * scale)) + wy,
+           max(1, int(round(bw * scale))), max(1, int(round(bh * scale))))
+    mx, my = params.edge_margin * W, params.edge_margin * H
+    if box[0] + box[2] >= W - mx or box[1] <= my or box[1] + box[3] >= H - my:
+        return HandObservation(False, "at_edge", box, theta=cut.theta), lost
+    crop = hand_crop(frame_bgr, box, params.hand_length_frac * W, params)
+    if crop is None:
+        return HandObservation(False, "flat_crop", box, theta=cut.theta), lost
+    pts = hand_points(region, cut, hp_seg)
+    return HandObservation(True, "ok", box, crop, pts, cut.theta), HandTrack(box, 0)

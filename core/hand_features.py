@@ -1,0 +1,138 @@
+"""Per-frame hand features (thesis 4.3, 4.4, 4.5) on the crop and points of core.hand.
+
+- Vertical symmetry curve (eq 4-7): for each row y in [k, Y-k-1] (0-based), the mean over
+  columns and w = 1..k of |I[y-w, x] - I[y+w, x]|: the head's eq 3-17 (core.features.
+  symmetry_curve) on the transposed crop. k = 35 at the thesis's scale, taken as a hand
+  region 200 rows high (a hand's height in a 576x768 frame of our scenes), scaled to the crop.
+  Its mean and standard deviation (eq 4-8, 4-9) are the 2-D feature of the classifiers.
+- Finger region (4.3.6): the fingertip side of the crop (columns from ``FINGER_FROM`` of its
+  width to its right edge); templates are matched by NCC (core.ncc).
+- Ellipse mask (eq 4-32, 4-33): an ellipse centred on the hand region's centroid, major axis
+  the typical hand length Hp, minor axis ``minor_ratio`` Hp, turned through theta in
+  [-pi/6, pi/6]; phi = the angle whose ellipse holds the most skin pixels. Angles here are
+  positive when the fingertips rise in the image (y up), so phi > 0 is "up".
+- HOG (4.5, eq 4-36/4-37): Canny edges of the crop convolved with a Gaussian, then 4x4-pixel
+  cells; in each cell the gradient orientations of the smoothed edge image are counted,
+  weighted by magnitude, into four edge-orientation bins (horizontal, vertical, diagonal 1
+  rising to the right "/", diagonal 2 falling "\\") and a non-directional bin (pixels whose
+  magnitude is below ``HOG_FLAT`` of the image's largest); each cell's five counts are
+  normalised to sum 1 and the descriptor is their mean over cells, in percent. Neither
+  OpenCV's HOGDescriptor nor scikit-image's ``hog`` computes this: both bin gradients of the
+  grey image itself into 9+ orientation bins with block normalisation and have no
+  non-directional component, so this is a short numpy implementation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from wheelintent.core.features import symmetry_curve
+
+#: thesis k for the vertical symmetry curve and the hand height it applies to (module docstring)
+K_REF = 35
+K_REF_HEIGHT = 200
+#: the finger region: this fraction of the crop's width from its left edge to its right edge
+FINGER_FROM = 0.55
+#: the ellipse search: -pi/6..pi/6 in this many steps (0.5 degree)
+ELLIPSE_STEPS = 121
+HOG_CELL = 4
+HOG_COMPONENTS = ("horizontal", "vertical", "diagonal1", "diagonal2", "none")
+HOG_FLAT = 0.1
+
+
+def scaled_hand_k(crop_height: int, k_ref: int = K_REF, ref_height: int = K_REF_HEIGHT) -> int:
+    """The vertical symmetry half-width k (4.3.1, k = 35) scaled to the crop's height."""
+    return max(1, int(round(k_ref * crop_height / ref_height)))
+
+
+def vertical_symmetry_curve(crop: np.ndarray, k: int) -> np.ndarray:
+    """Eq 4-7: mean |I(y-w, x) - I(y+w, x)| over columns x and w = 1..k, for each row y."""
+    img = np.asarray(crop, dtype=np.float32)
+    if img.ndim != 2:
+        raise ValueError(f"vertical_symmetry_curve needs a 2-D grey crop, got shape {img.shape}")
+    return symmetry_curve(np.ascontiguousarray(img.T), k)
+
+
+def curve_stats(curve: np.ndarray) -> tuple[float, float]:
+    """Eq 4-8, 4-9: the mean and the standard deviation of a symmetry curve."""
+    c = np.asarray(curve, dtype=np.float64)
+    if c.size == 0:
+        raise ValueError("curve_stats: empty curve")
+    return float(c.mean()), float(c.std())
+
+
+def finger_region(crop: np.ndarray, start: float = FINGER_FROM) -> np.ndarray:
+    """4.3.6: the fingertip side of a hand crop (the image's right), columns start*width .. width."""
+    img = np.asarray(crop)
+    if img.ndim != 2:
+        raise ValueError(f"finger_region needs a 2-D crop, got shape {img.shape}")
+    if not 0.0 <= start < 1.0:
+        raise ValueError(f"finger_region: start {start} must be in [0, 1)")
+    return img[:, int(round(start * img.shape[1])):]
+
+
+def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, minor: float = 0.45) -> np.ndarray:
+    """Phi(theta) of eq 4-32: skin points inside the ellipse (axes major, minor) turned by each angle.
+
+    ``points`` (N, 2) are (x right, y down) relative to the ellipse's centre; an angle > 0
+    turns the major axis so that its right end rises in the image.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    a = np.asarray(angles, dtype=np.float64)
+    if major <= 0 or minor <= 0:
+        raise ValueError(f"ellipse_counts: axes must be positive, got {major}, {minor}")
+    x, y_up = p[:, 0], -p[:, 1]
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    u = x[None, :] * c + y_up[None, :] * s
+    v = -x[None, :] * s + y_up[None, :] * c
+    inside = (u / (major / 2)) ** 2 + (v / (minor / 2)) ** 2 <= 1.0
+    return inside.sum(axis=1)
+
+
+def ellipse_angle(points: np.ndarray, minor: float = 0.45, steps: int = ELLIPSE_STEPS,
+                  limit: float = math.pi / 6) -> float:
+    """Eq 4-32: phi = argmax over theta in [-limit, limit] of Phi(theta) (ties: the mean of the best angles)."""
+    angles = np.linspace(-limit, limit, steps)
+    counts = ellipse_counts(points, angles, 1.0, minor)
+    best = angles[counts == counts.max()]
+    return float(best.mean())
+
+
+def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
+                   canny: tuple[int, int] = (50, 150)) -> np.ndarray:
+    """Eq 4-36/4-37 and 4.5: the five HOG components (percent) of a grey crop (module docstring)."""
+    img = np.asarray(crop)
+    if img.ndim != 2:
+        raise ValueError(f"hog_components needs a 2-D grey image, got shape {img.shape}")
+    if img.dtype != np.uint8:
+        f = img.astype(np.float32)
+        lo, hi = float(f.min()), float(f.max())
+        img = np.zeros(f.shape, np.uint8) if hi - lo < 1e-6 else ((f - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+    edges = cv2.Canny(img, canny[0], canny[1]).astype(np.float32) / 255.0
+    smooth = cv2.GaussianBlur(edges, (0, 0), sigma)  # R = G_rect (x) I_E (eq 4-37)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
+    mag = np.hypot(gx, gy)
+    # edge orientation (perpendicular to the gradient) in image coordinates with y up, mod 180
+    edge_deg = (np.degrees(np.arctan2(-gy, gx)) + 90.0) % 180.0
+    # bins centred on 0 (horizontal), 90 (vertical), 45 ("/" rising right), 135 ("\" falling)
+    bin_of = np.array([0, 2, 1, 3])[((edge_deg + 22.5) // 45.0).astype(int) % 4]
+    peak = float(mag.max())
+    flat = mag <= HOG_FLAT * peak if peak > 0 else np.ones(mag.shape, bool)
+    h, w = img.shape
+    ny, nx = h // cell, w // cell
+    if ny == 0 or nx == 0:
+        raise ValueError(f"hog_components: image {img.shape} is smaller than one {cell}x{cell} cell")
+    sl = (slice(0, ny * cell), slice(0, nx * cell))
+    onehot = np.zeros((5, ny * cell, nx * cell), np.float32)
+    b, m, fl = bin_of[sl], mag[sl], flat[sl]
+    for k in range(4):
+        onehot[k] = np.where((b == k) & ~fl, m, 0.0)
+    onehot[4] = fl * (peak if peak > 0 else 1.0)  # a flat pixel counts as one full-weight vote
+    cells = onehot.reshape(5, ny, cell, nx, cell).sum(axis=(2, 4))
+    tot = cells.sum(axis=0, keepdims=True)
+    cells = cells / np.maximum(tot, 1e-12)
+    return (100.0 * cells.mean(axis=(1, 2))).astype(np.float64)
