@@ -25,11 +25,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from wheelintent.core.features import symmetry_curve
+from wheelintent.core.ncc import best_match
 
 #: thesis k for the vertical symmetry curve and the hand height it applies to (module docstring)
 K_REF = 35
@@ -136,3 +138,48 @@ def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
     tot = cells.sum(axis=0, keepdims=True)
     cells = cells / np.maximum(tot, 1e-12)
     return (100.0 * cells.mean(axis=(1, 2))).astype(np.float64)
+
+
+#: the per-frame hand feature vector, in this order (NaN where a part of the model is missing)
+HAND_FEATURE_NAMES: tuple[str, ...] = (
+    "sym_mean", "sym_std",                      # 4.3.1, eq 4-8/4-9
+    "phi",                                      # 4.4.2, eq 4-32 (radians, > 0 = fingertips up)
+    "hog_h", "hog_v", "hog_d1", "hog_d2", "hog_none",  # 4.5, percent
+    "mr_centre", "mr_right", "mr_left",         # 4.3.6: NCC with the rotation finger templates
+    "mv_centre", "mv_up", "mv_down",            # 4.4.1: NCC with the vertical finger templates
+    "arm_theta",                                # eq 4-4: the skin region's inclination (radians, image y down)
+)
+HAND_FEATURE_INDEX = {n: i for i, n in enumerate(HAND_FEATURE_NAMES)}
+
+
+@dataclass(frozen=True)
+class HandFeatureModel:
+    """What the per-frame hand features need: k, the ellipse's minor axis and the finger templates."""
+
+    k: int
+    minor_ratio: float = 0.45
+    finger_from: float = FINGER_FROM
+    #: the finger templates of the poses centre, right, left (4.3.6) and centre, up, down (4.4.1); () = none
+    rotation_templates: tuple[np.ndarray, ...] = ()
+    vertical_templates: tuple[np.ndarray, ...] = ()
+
+
+def template_scores(finger: np.ndarray, templates: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Eq 3-45/3-46: the best NCC match of each template in the finger region."""
+    return np.array([best_match(finger, t)[0] for t in templates], dtype=np.float64)
+
+
+def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, model: HandFeatureModel) -> np.ndarray:
+    """The vector HAND_FEATURE_NAMES of one observed hand (crop and points of core.hand.observe_hand)."""
+    img = np.asarray(crop, dtype=np.float32)
+    out = np.full(len(HAND_FEATURE_NAMES), np.nan, dtype=np.float64)
+    out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
+    out[2] = ellipse_angle(points, model.minor_ratio)
+    out[3:8] = hog_components(img)
+    finger = finger_region(img, model.finger_from)
+    if len(model.rotation_templates) == 3:
+        out[8:11] = template_scores(finger, model.rotation_templates)
+    if len(model.vertical_templates) == 3:
+        out[11:14] = template_scores(finger, model.vertical_templates)
+    out[14] = float(theta)
+    return out

@@ -28,15 +28,18 @@ def _register_optional(sub: argparse._SubParsersAction, module: str) -> None:
 def _register_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train",
-        help="train every head method on labelled data and write a state directory",
+        help="train every head (or hand) method on labelled data and write a state directory",
         description=(
             "Train every head method of the thesis's chapter 3 (skin models, eigenface "
             "localisation, COG / intercept / PCA single-frame and 10-frame rules, the robust "
             "variants) on every subject of the given datasets, and write STATE_DIR/state.json "
-            "plus .npy arrays (no pickles). `wheelintent export` turns it into a bundle."
+            "plus .npy arrays (no pickles). `wheelintent export` turns it into a bundle. With "
+            "--indicator hand: every hand method of chapter 4 (hand localisation and the arm cut, "
+            "the vertical symmetry curve with the MLP, SVM and k-means, finger templates, the ellipse "
+            "mask, HOG, the learned curve classifiers; docs/HAND_METHODS.md)."
         ),
     )
-    p.add_argument("--indicator", required=True, choices=["head"], help="what to train (only 'head' so far)")
+    p.add_argument("--indicator", required=True, choices=["head", "hand"], help="what to train")
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="training dataset in the docs/DATASET.md format (repeat for several); all its subjects are training subjects")
     p.add_argument("--out", required=True, metavar="STATE_DIR", help="directory to write state.json and the arrays to")
@@ -61,6 +64,12 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
                    help="decision rules the state (and so the bundle) uses by default: 'angle' = the angle rules on "
                         "the learned yaw/pitch (default; the thesis's choice if there is no pose net), 'thesis' = the "
                         "best still-safe thesis rule")
+    h = p.add_argument_group("hand (--indicator hand)")
+    h.add_argument("--hand-length", type=float, default=None, metavar="FRAC",
+                   help="typical hand length Hp (eq 4-5) as a fraction of the frame width (default: from the "
+                        "data's truth.csv, else 0.6)")
+    h.add_argument("--mlp-epochs", type=int, default=1500, help="training epochs of the MLP 2-10-3 (default 1500)")
+    h.add_argument("--no-learned", action="store_true", help="do not train the learned curve classifiers")
     p.add_argument("--seed", type=int, default=0, help="seed of every subsampling (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_train)
@@ -75,6 +84,8 @@ def _train(args: argparse.Namespace) -> int:
         datasets = load_datasets(args.data)
     except DatasetError as exc:
         raise CliError(str(exc)) from exc
+    if args.indicator == "hand":
+        return _train_hand(args, datasets)
     try:
         channels = tuple(int(c) for c in args.pose_channels.split(","))
     except ValueError:
@@ -105,4 +116,30 @@ def _train(args: argparse.Namespace) -> int:
             if name in s["skin"]:
                 m = s["skin"][name]
                 print(f"  skin {name}: held-out balanced accuracy {m['balanced_accuracy']:.3f} (TPR {m['tpr']:.3f}, TNR {m['tnr']:.3f})", file=sys.stderr)
+    return 0
+
+
+def _train_hand(args: argparse.Namespace, datasets: list) -> int:
+    from wheelintent.cli import CliError
+    from wheelintent.dataset import ImageReadError
+    from wheelintent.training.curve_classifier import CurveClassifierError
+    from wheelintent.training.hand_recogniser import HandRecogniser, HandTrainingError
+
+    if args.hand_length is not None and not 0.02 <= args.hand_length <= 1.0:
+        raise CliError(f"--hand-length {args.hand_length}: must be a fraction of the frame width in [0.02, 1]")
+    if args.mlp_epochs < 1:
+        raise CliError("--mlp-epochs must be positive")
+    rec = HandRecogniser(hand_length_frac=args.hand_length, mlp_epochs=args.mlp_epochs,
+                         learned=not args.no_learned, seed=args.seed, progress=not args.quiet)
+    try:
+        rec.fit(datasets)
+    except (HandTrainingError, CurveClassifierError, ImageReadError) as exc:
+        raise CliError(str(exc)) from exc
+    out = rec.save(args.out)
+    s = rec.summary_
+    print(f"trained hand recogniser on {len(s['training_subjects'])} subject(s): {sum(s['pose_frames'].values())} "
+          f"pose frames ({s['frames_found']} with a hand found), {s['windows']['rotation']} rotation and "
+          f"{s['windows']['vertical']} vertical windows ({s['windows_measured']['rotation']} / "
+          f"{s['windows_measured']['vertical']} measured), {s['still_windows']} still windows -> {out}/state.json")
+    print(f"hand length Hp = {s['hand_length_frac']:.3f} of the frame width; finger templates from {s['template_subject']}")
     return 0

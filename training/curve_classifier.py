@@ -39,9 +39,13 @@ WINDOW = 10
 TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("cog", "intercept", "slope"),
     "head_vertical": ("d_centre", "d_up", "d_down"),
+    # the hand recogniser's per-frame features (core.hand_features.HAND_FEATURE_NAMES)
+    "hand_rotation": ("sym_mean", "sym_std", "mr_centre", "mr_right", "mr_left"),
+    "hand_vertical": ("phi", "hog_h", "hog_d1", "hog_d2", "mv_centre", "mv_up", "mv_down"),
 }
 #: used as well when the recogniser measures them (core.pose: the learned per-frame head angles)
-OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {"head_rotation": ("yaw",), "head_vertical": ("pitch",)}
+OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {"head_rotation": ("yaw",), "head_vertical": ("pitch",),
+                                                 "hand_rotation": (), "hand_vertical": ()}
 DESCRIPTOR_NAMES = ("start", "end", "end_minus_start", "mid_bulge", "tendency_printed", "tendency_robust")
 STATE_FORMAT = "wheelintent.learned_curve/1"
 
@@ -370,13 +374,14 @@ def load_learned_methods(state_dir: str | Path, methods: Sequence[Method]) -> li
     return out
 
 
-def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0) -> tuple[list, list]:
-    """Windows slid over the stationary head clips of a dataset (extra 'centre' training curves)."""
+def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0,
+                   indicator: str = "head") -> tuple[list, list]:
+    """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training curves)."""
     from wheelintent.training import clip_eval
 
     wins, subjects = [], []
     for clip in ds.clips:
-        if clip.indicator != "head" or clip.content != "stationary":
+        if clip.indicator != indicator or clip.content != "stationary":
             continue
         rate = clip_eval.clip_rate(clip.path, ds.frame_rate)
         for k, (_, w) in enumerate(clip_eval.clip_windows(clip.path, rate, nominal_rate, stride)):

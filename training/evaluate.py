@@ -35,7 +35,7 @@ from wheelintent.dataset import (
     read_window,
 )
 from wheelintent.dataset.format import LABELS
-from wheelintent.training.methods import TASK_FAMILY, TASK_POSES, Method
+from wheelintent.training.methods import TASK_FAMILY, TASK_INDICATOR, TASK_POSES, Method
 from wheelintent.training.progress import progress_bar
 from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the evaluators' one scoring home
     MOTION_INTENT,
@@ -48,7 +48,7 @@ from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the eval
 )
 
 TASKS = tuple(TASK_POSES)
-FAMILY_TASK = {family: task for task, family in TASK_FAMILY.items()}
+FAMILY_TASK = {family: task for task, family in TASK_FAMILY.items() if TASK_INDICATOR[task] == "head"}
 
 
 @runtime_checkable
@@ -155,11 +155,12 @@ class EvalData:
 
     @property
     def clips(self) -> list[tuple[Dataset, Any]]:
-        return [(d, c) for d in self.datasets for c in d.clips if c.indicator == "head"]
+        return [(d, c) for d in self.datasets for c in d.clips]
 
 
-def load_eval_data(dirs: Sequence[str | Path], indicator: str = "head") -> EvalData:
-    """Load the evaluation datasets and sort their labelled rows into tasks."""
+def load_eval_data(dirs: Sequence[str | Path], indicator: str | None = None) -> EvalData:
+    """Load the evaluation datasets and sort their labelled rows into tasks (each task reads its own
+    indicator, TASK_INDICATOR; with ``indicator`` only that indicator's tasks get rows)."""
     try:
         datasets = load_datasets(dirs)
     except DatasetError as exc:
@@ -168,10 +169,14 @@ def load_eval_data(dirs: Sequence[str | Path], indicator: str = "head") -> EvalD
     for task in TASKS:
         poses = TASK_POSES[task]
         family = TASK_FAMILY[task]
+        ind = TASK_INDICATOR[task]
+        if indicator is not None and ind != indicator:
+            data.frames[task], data.windows[task] = [], []
+            continue
         data.frames[task] = [f for ds in datasets for f in ds.frames
-                             if f.indicator == indicator and f.pose in poses]
+                             if f.indicator == ind and f.pose in poses]
         data.windows[task] = [s for ds in datasets for s in ds.sequences
-                              if s.indicator == indicator and s.family == family]
+                              if s.indicator == ind and s.family == family]
         # a task is labelled only if the data has its own classes, not just the shared centre
         if {f.pose for f in data.frames[task]} <= {"centre"}:
             data.frames[task] = []
@@ -373,7 +378,7 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
             skip_rows += _skip_rows(m, task, windows, entry, curves, skips, seed, progress)
     if not results:
         raise EvaluationError(
-            "nothing to evaluate: the data has no labelled head frames or windows "
+            "nothing to evaluate: the data has no labelled frames or windows "
             f"for the methods given ({', '.join(sorted({m.task for m in methods}))})")
     return {
         "format": "wheelintent.report/1",
@@ -448,20 +453,34 @@ def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tupl
         raise EvaluationError(f"{bundle}: an exported bundle without state.json; evaluate the state "
                               "directory `wheelintent train` wrote (the bundle's source)")
     from wheelintent.training import curve_classifier, head_methods
+    from wheelintent.training.hand_recogniser import STATE_FORMAT as HAND_FORMAT
+    from wheelintent.training.hand_recogniser import HandTrainingError
     from wheelintent.training.head_recogniser import HeadTrainingError
 
+    if meta.get("format") == HAND_FORMAT:
+        from wheelintent.training import hand_methods
+
+        try:
+            hand: list[Method] = hand_methods.load_methods(bundle)
+        except (HandTrainingError, curve_classifier.CurveClassifierError, KeyError, OSError) as exc:
+            raise EvaluationError(f"{bundle}: cannot load the trained hand methods: {exc}") from exc
+        return _select(hand, names), meta
     try:
         methods: list[Method] = [HeadCurveAdapter(m) for m in head_methods.load_methods(bundle)]
         methods.extend(curve_classifier.load_learned_methods(bundle, methods))
     except (HeadTrainingError, curve_classifier.CurveClassifierError, KeyError) as exc:
         raise EvaluationError(f"{bundle}: cannot load the trained methods: {exc}") from exc
+    return _select(methods, names), meta
+
+
+def _select(methods: list[Method], names: Sequence[str] | None) -> list[Method]:
     if names:
         known = {m.name for m in methods}
         unknown = [n for n in names if n not in known]
         if unknown:
             raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; the bundle has {', '.join(sorted(known))}")
         methods = [m for m in methods if m.name in names]
-    return methods, meta
+    return methods
 
 
 class Renamed:
@@ -629,7 +648,8 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
             raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; available: "
                                   f"{', '.join(sorted(known))}")
         methods = [m for m in methods if m.name in args.methods]
-    if data.clips:
+    hand_state = meta.get("indicator") == "hand"
+    if data.clips and not hand_state:
         print(f"note: {len(data.clips)} clip(s) of clips.csv are not scored for a state directory: clips are "
               "scored by the runtime's own loop on the exported bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
               file=sys.stderr)
@@ -638,6 +658,11 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
     rep["training_counts"] = training_counts(meta)
     rep["bundle"] = str(args.bundle)
     rep["training_subjects"] = train_subj
+    if hand_state:
+        from wheelintent.training.hand_methods import stationary_report
+
+        # no runtime hand stage yet: still windows slid over the stationary hand clips, through each method's rule
+        rep["stationary"] = stationary_report(methods, [(d, c) for d, c in data.clips if c.indicator == "hand"])
     out = report_mod.write_report(rep, args.report)
     print(report_mod.summary_text(rep))
     print(f"report written to {out}")

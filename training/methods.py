@@ -20,8 +20,13 @@ import numpy as np
 TASK_POSES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("centre", "left", "right"),
     "head_vertical": ("centre", "up", "down"),
+    "hand_rotation": ("centre", "left", "right"),
+    "hand_vertical": ("centre", "up", "down"),
 }
-TASK_FAMILY = {"head_rotation": "rotation", "head_vertical": "vertical"}
+TASK_FAMILY = {"head_rotation": "rotation", "head_vertical": "vertical",
+               "hand_rotation": "rotation", "hand_vertical": "vertical"}
+#: the indicator (dataset column ``indicator``) each task reads
+TASK_INDICATOR = {"head_rotation": "head", "head_vertical": "head", "hand_rotation": "hand", "hand_vertical": "hand"}
 
 
 def constructor_params(estimator: object) -> dict[str, Any]:
@@ -56,7 +61,7 @@ class Method(Protocol):
 
     #: short id used in reports, e.g. ``"cog_mean"``
     name: str
-    #: ``"head_rotation"`` or ``"head_vertical"``
+    #: a key of ``TASK_POSES``: ``"head_rotation"``, ``"head_vertical"``, ``"hand_rotation"``, ``"hand_vertical"``
     task: str
 
     def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> Method:

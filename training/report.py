@@ -21,11 +21,21 @@ TABLES = {
     ("head_rotation", "intent"): ("5-3", "10-frame intent recognition rate for heads in rotation"),
     ("head_vertical", "pose"): ("5-4", "Single-frame pose classification rate of heads in vertical motion"),
     ("head_vertical", "intent"): ("5-5", "10-frame intent recognition rate for heads in vertical motion"),
+    ("hand_rotation", "pose"): ("5-6", "Single-frame pose classification rate of hands in rotation"),
+    ("hand_rotation", "intent"): ("5-7", "10-frame intent recognition rate for hands in rotation"),
+    ("hand_vertical", "pose"): ("5-8", "Single-frame pose classification rate of hands in vertical motion"),
+    ("hand_vertical", "intent"): ("5-9", "10-frame intent recognition rate for hands in vertical motion"),
 }
-INTENT_ORDER = {"head_rotation": ("centre", "right", "left"), "head_vertical": ("centre", "up", "down")}
-POSE_ORDER = {"head_rotation": ("centre", "right", "left"), "head_vertical": ("centre", "up", "down")}
-#: features plotted per task when the method's feature names contain them (figures 3-10, 3-13)
-PLOT_FEATURES = {"head_rotation": ("cog", "intercept"), "head_vertical": ("d_centre", "d_up", "d_down")}
+REPORT_TASKS = ("head_rotation", "head_vertical", "hand_rotation", "hand_vertical")
+INTENT_ORDER = {"head_rotation": ("centre", "right", "left"), "head_vertical": ("centre", "up", "down"),
+                "hand_rotation": ("centre", "right", "left"), "hand_vertical": ("centre", "up", "down")}
+POSE_ORDER = dict(INTENT_ORDER)
+#: features plotted per task when the method's feature names contain them (figures 3-10, 3-13;
+#: hands: 4-7 symmetry means, 4-9 rotation template matches, 4-14 ellipse angle, 4-11 vertical
+#: template matches, 4-16 HOG components)
+PLOT_FEATURES = {"head_rotation": ("cog", "intercept"), "head_vertical": ("d_centre", "d_up", "d_down"),
+                 "hand_rotation": ("sym_mean", "mr_centre", "mr_right", "mr_left"),
+                 "hand_vertical": ("phi", "mv_centre", "mv_up", "mv_down", "hog_h", "hog_d1", "hog_d2")}
 
 
 def _pct(x: float | None) -> str:
@@ -126,7 +136,7 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
                                     else "not recorded by the bundle"), "",
            "Every number is on subjects held out from training. A method that cannot decide is "
            "counted wrong (column `none`).", "", "## Summary", "", *summary_rows(rep), ""]
-    for task in ("head_rotation", "head_vertical"):
+    for task in REPORT_TASKS:
         for level in ("pose", "intent"):
             out += thesis_table(rep, task, level)
             if level == "intent":
@@ -143,11 +153,22 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
                 "intents) / motion-class accuracy (five classes). `refill`: `curve` = the intention curve "
                 "is thinned and refilled as in the thesis; `frame_blend` = the method exposes no curve, "
                 "so refilled frames are blends of the kept frames.", "", *skip_table(rep), ""]
+    if rep.get("stationary"):
+        out += ["## Stationary clips", "",
+                "Windows slid (stride 10 frames) over the stationary clips (a still hand: sway, no intended "
+                "motion), through each method's own window rule: `fired` should be 0.", "",
+                "| Method | Task | Windows | Fired a motion | Undecided (hold) |", "| --- | --- | --- | --- | --- |",
+                *[f"| {r['method']} | {r['task']} | {r['windows']} | {r['fired']} | {r['undecided']} |"
+                  for r in rep["stationary"]], ""]
     if figures:
         out += ["## Figures", ""]
         captions = {
             "curves_head_rotation.png": "Intention curves per motion class (test data), as figure 3-10.",
             "curves_head_vertical.png": "Intention curves (eigenspace distances) per motion class (test data), as figure 3-13.",
+            "curves_hand_rotation.png": "Intention curves per motion class (test data): symmetry means (figure 4-7) "
+                                        "and finger-template matches (figure 4-9).",
+            "curves_hand_vertical.png": "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
+                                        "finger-template matches (figure 4-11), HOG components (figure 4-16).",
             "frame_skipping.png": "Intent accuracy against the skip step n (section 5.4, figures 5-7/5-8).",
             "accuracy.png": "Accuracy of every method at pose and intent level.",
         }
@@ -200,7 +221,7 @@ def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
     rows = rep.get("frame_skipping") or []
     if not rows:
         return False
-    tasks = [t for t in ("head_rotation", "head_vertical") if any(r["task"] == t for r in rows)]
+    tasks = [t for t in REPORT_TASKS if any(r["task"] == t for r in rows)]
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.5), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
         methods = []
@@ -236,7 +257,7 @@ def _plot_accuracy(rep: dict[str, Any], path: Path) -> bool:
         return False
     labels = [f"{r['method']}\n{r['level']}" for r in res]
     values = [100 * (r.get("intent_accuracy") if r["level"] == "intent" else r["accuracy"]) for r in res]
-    colours = ["tab:blue" if r["task"] == "head_rotation" else "tab:orange" for r in res]
+    colours = ["tab:blue" if r["task"].endswith("_rotation") else "tab:orange" for r in res]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.7 * len(res)), 3.8))
     ax.bar(range(len(res)), values, color=colours)
     ax.set_xticks(range(len(res)), labels, rotation=60, ha="right", fontsize=7)

@@ -29,6 +29,8 @@ MOTION_INTENT: dict[str, str] = {
 TASK_INTENTS: dict[str, tuple[str, ...]] = {
     "head_rotation": ("centre", "right", "left"),
     "head_vertical": ("centre", "up", "down"),
+    "hand_rotation": ("centre", "right", "left"),
+    "hand_vertical": ("centre", "up", "down"),
 }
 
 
