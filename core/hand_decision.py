@@ -11,7 +11,9 @@ Full statement, with the rebuilt lost rules, in docs/HAND_METHODS.md.
   as the printed rule has it. Rows: centre if n' = centre and |delta| <= lambda; centre->n'
   if n' is a side and delta < lambda; n'->centre if n' is a side and delta > lambda; each row
   also needs its class to be the nearest mean of delta (4-30, eq 3-28) or the most likely
-  Gaussian (4-31, eq 3-30). A window no row accepts is undecided (None: hold), as printed.
+  Gaussian (4-31, eq 3-30) - among the classes the vote allows (centre, centre->n', n'->centre;
+  all five when n' is centre), since V1 alone cannot tell the sides apart (4.3.5) and the two
+  away classes share one mean of delta. A window no row accepts is undecided (None: hold).
 - Score curves (finger templates M_m, 4.3.6 / 4.4.1, rule 3-50; HOG components S_n, 4.5,
   rule 4-39, both lost): higher = closer to pose m; the rule of core.decision
   (classify_vertical_intent, kind "towards") on the negated curves: the motion A->B scores
@@ -76,16 +78,21 @@ def two_curve_rotation(v1: np.ndarray, v2: Sequence[str | None], rule: dict[str,
         cand = f"centre_to_{n}" if delta < lam else f"{n}_to_centre" if delta > lam else None
     if cand is None:
         return None, 0.0
-    classes = list(rule["classes"])
-    mu = np.asarray(rule["mu"], dtype=np.float64)
+    # V1 cannot tell the sides apart (4.3.5): the nearest-mean / Gaussian check of the row is among the
+    # classes the vote allows (centre, centre->n', n'->centre); with n' = centre among all five
+    allowed = [c for c in rule["classes"] if n == "centre" or c in ("centre", f"centre_to_{n}", f"{n}_to_centre")]
+    if cand not in allowed:
+        return None, 0.0
+    sel = [list(rule["classes"]).index(c) for c in allowed]
+    mu = np.asarray(rule["mu"], dtype=np.float64)[sel]
     if rule["kind"] == "mean":
-        best = classes[int(np.argmin(np.abs(delta - mu)))]
+        best = allowed[int(np.argmin(np.abs(delta - mu)))]
         conf = 1.0
     elif rule["kind"] == "gauss":
-        ll = _gauss_ll(delta, mu, np.asarray(rule["sigma"], dtype=np.float64))
+        ll = _gauss_ll(delta, mu, np.asarray(rule["sigma"], dtype=np.float64)[sel])
         p = np.exp(ll - ll.max())
-        best = classes[int(np.argmax(ll))]
-        conf = float(p[classes.index(cand)] / p.sum())
+        best = allowed[int(np.argmax(ll))]
+        conf = float(p[allowed.index(cand)] / p.sum())
     else:
         raise ValueError(f"two-curve rule kind {rule['kind']!r} is not 'mean' or 'gauss'")
     return (cand, conf) if best == cand else (None, 0.0)

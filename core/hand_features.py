@@ -148,6 +148,7 @@ HAND_FEATURE_NAMES: tuple[str, ...] = (
     "mr_centre", "mr_right", "mr_left",         # 4.3.6: NCC with the rotation finger templates
     "mv_centre", "mv_up", "mv_down",            # 4.4.1: NCC with the vertical finger templates
     "arm_theta",                                # eq 4-4: the skin region's inclination (radians, image y down)
+    "hand_height",                              # beyond the thesis: the hand's extent across its axis / Hp
 )
 HAND_FEATURE_INDEX = {n: i for i, n in enumerate(HAND_FEATURE_NAMES)}
 
@@ -162,6 +163,18 @@ class HandFeatureModel:
     #: the finger templates of the poses centre, right, left (4.3.6) and centre, up, down (4.4.1); () = none
     rotation_templates: tuple[np.ndarray, ...] = ()
     vertical_templates: tuple[np.ndarray, ...] = ()
+
+
+def hand_height(points: np.ndarray, lo: float = 2.0, hi: float = 98.0) -> float:
+    """The hand region's vertical extent in units of Hp (the 2nd to 98th percentile of its rows; beyond the thesis).
+
+    Turning the hand about the forearm axis changes how wide its back looks from the camera.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 2:
+        return float("nan")
+    a, b = np.percentile(p[:, 1], [lo, hi])
+    return float(b - a)
 
 
 def template_scores(finger: np.ndarray, templates: tuple[np.ndarray, ...]) -> np.ndarray:
@@ -182,4 +195,5 @@ def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, mode
     if len(model.vertical_templates) == 3:
         out[11:14] = template_scores(finger, model.vertical_templates)
     out[14] = float(theta)
+    out[15] = hand_height(points)
     return out

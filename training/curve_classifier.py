@@ -40,7 +40,7 @@ TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("cog", "intercept", "slope"),
     "head_vertical": ("d_centre", "d_up", "d_down"),
     # the hand recogniser's per-frame features (core.hand_features.HAND_FEATURE_NAMES)
-    "hand_rotation": ("sym_mean", "sym_std", "mr_centre", "mr_right", "mr_left"),
+    "hand_rotation": ("sym_mean", "sym_std", "mr_centre", "mr_right", "mr_left", "hand_height"),
     "hand_vertical": ("phi", "hog_h", "hog_d1", "hog_d2", "mv_centre", "mv_up", "mv_down"),
 }
 #: used as well when the recogniser measures them (core.pose: the learned per-frame head angles)

@@ -9,6 +9,7 @@ window rule (core.hand_decision; docs/HAND_METHODS.md):
 | mlp_gauss / svm_gauss / kmeans_gauss | hand_rotation | the same | rule 4-31 (Gaussian), printed tendency |
 | <above>_robust | hand_rotation | the same | the same rule on the robust tendency |
 | templates_rotation(_robust) | hand_rotation | finger templates, best NCC (4.3.6) | rebuilt rule 3-50 on M_m(i) |
+| height (beyond the thesis) | hand_rotation | hand height / Hp within a threshold of the centre | angle rule of core.decision on the hand-height curve |
 | ellipse(_robust) | hand_vertical | ellipse mask, eq 4-33 | rebuilt rule 4-35 |
 | templates_vertical(_robust) | hand_vertical | finger templates (4.4.1) | rebuilt rule 3-50 |
 | hog(_robust) | hand_vertical | largest of horizontal / diagonal 1 / diagonal 2 (4.5) | rebuilt rule 4-39 on S_n(i) |
@@ -37,6 +38,7 @@ def _table() -> tuple[tuple[str, str, str | None, str | None], ...]:
                 rows.append((f"{kind}_{rk}{suffix}", "hand_rotation", kind, f"{kind}_{rk}{suffix}"))
     rows += [("templates_rotation", "hand_rotation", "templates_rotation", "templates_rotation"),
              ("templates_rotation_robust", "hand_rotation", "templates_rotation", "templates_rotation_robust"),
+             ("height", "hand_rotation", "height", "height"),
              ("ellipse", "hand_vertical", "ellipse", "ellipse"),
              ("ellipse_robust", "hand_vertical", "ellipse", "ellipse_robust"),
              ("templates_vertical", "hand_vertical", "templates_vertical", "templates_vertical"),

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.curves import tendency
+from wheelintent.core.decision import angle_change, classify_angle_intent, classify_angle_pose
 from wheelintent.core.hand import HandParams, HandTrack, observe_hand
 from wheelintent.core.hand_decision import (
     FAMILY_CLASSES,
@@ -440,7 +441,36 @@ class HandRecogniser:
             lam2 = _best(_grid([tendency(c, tend) for c in curves]), acc2)
             rules["vertical_intent"]["ellipse" + ("" if tend == "printed" else "_robust")] = {
                 "kind": "ellipse", "centre_level": c_level, "lambda1": lam1, "lambda2": lam2, "tendency": tend}
+        self._fit_height(rules, poses, feats, rot_w)
         self.rules_ = rules
+
+    def _fit_height(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list) -> None:
+        """Beyond the thesis: the angle rule of core.decision on the hand-height curve (docs/HAND_METHODS.md)."""
+        hi = _col("hand_height")
+        rot_poses = HAND_POSES["rotation"]
+        away = [angle_change(c[:, hi]) for w, c in rot_w if w.label == "centre_to_right"]
+        sign = -1.0 if away and float(np.mean(away)) < 0 else 1.0
+        pv = [(p.pose, sign * float(f[hi])) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses]
+        centre = [v for q, v in pv if q == "centre"]
+        if not centre or not rot_w:
+            return
+        rule: dict[str, Any] = {"kind": "angle", "family": "rotation", "feature": "hand_height", "sign": sign,
+                                "centre_level": float(np.median(centre)), "tau": 0.0, "tau_floor": 0.0,
+                                "pose_threshold": 0.0, "n_end": 3}
+
+        def pacc(t: float) -> float:
+            r = {**rule, "pose_threshold": max(t, 1e-9)}
+            return float(np.mean([classify_angle_pose(v, r)[0] == q for q, v in pv]))
+        rule["pose_threshold"] = max(_best(_grid([v - rule["centre_level"] for _, v in pv]), pacc), 1e-9)
+        curves = [sign * c[:, hi] for _, c in rot_w]
+        labels = [w.label for w, _ in rot_w]
+
+        def iacc(t: float) -> float:
+            r = {**rule, "tau": max(t, 1e-9)}
+            return float(np.mean([classify_angle_intent(c, r)[0] == lab for c, lab in zip(curves, labels, strict=True)]))
+        rule["tau"] = max(_best(_grid([angle_change(c) for c in curves]), iacc), 1e-9)
+        rules["rotation_pose"]["height"] = rule
+        rules["rotation_intent"]["height"] = rule
 
     def _fit_learned(self, windows: Sequence[WindowSample], wfeats: list, still: Sequence[Sequence[np.ndarray]],
                      still_subjects: Sequence[str]) -> None:
@@ -478,6 +508,8 @@ class HandRecogniser:
             return str(rule["classes"][int(np.argmin(d))])
         if rule["kind"] == "ellipse":
             return ellipse_pose(float(f[_col("phi")]), rule)
+        if rule["kind"] == "angle":
+            return classify_angle_pose(float(rule["sign"]) * float(f[_col(rule["feature"])]), rule)[0]
         raise ValueError(f"unknown pose rule kind {rule['kind']!r}")
 
     def intent_from_features(self, c: np.ndarray | None, family: str, name: str) -> str | None:
@@ -493,6 +525,8 @@ class HandRecogniser:
             return score_curve_intent(c[:, [_col(x) for x in rule["columns"]]], family, rule)[0]
         if rule["kind"] == "ellipse":
             return ellipse_intent(c[:, _col("phi")], rule)[0]
+        if rule["kind"] == "angle":
+            return classify_angle_intent(float(rule["sign"]) * c[:, _col(rule["feature"])], rule)[0]
         raise ValueError(f"unknown window rule kind {rule['kind']!r}")
 
     # ---------------------------------------------------------------- state
