@@ -7,7 +7,9 @@
   synthetic truth.csv, else the parameter ``hand_length_frac``;
 - ``feature_model_``: the symmetry k (35 at the thesis's scale, core.hand_features), the
   finger templates (centre/right/left and centre/up/down) of ONE training subject (4.3.6:
-  "three templates from a single subject"; the first training subject in sorted order),
+  "three templates from a single subject"): with ``template_subject="auto"`` the training
+  subject whose templates classify the other training subjects' frames best, ``"first"`` the
+  first in sorted order, or a named one,
 - ``classifiers_``: on the standardised 2-D feature (symmetry mean, std): the MLP 2-10-3 with
   sigmoid units (torch, back-propagation of the squared error, eq 4-10..4-12), the SVM with the
   kernel (1 + x.y)^1 one-against-one (scikit-learn SVC; with d = 1 each pairwise g(x) is linear,
@@ -216,7 +218,7 @@ class HandRecogniser:
     def __init__(self, hand_length_frac: float | None = None, seg_width: int = 192,
                  crop_size: tuple[int, int] = (96, 64), k: int | None = None, minor_ratio: float = 0.45,
                  rotation_lambda: float = 0.6, mlp_hidden: int = 10, mlp_epochs: int = 1500, svm_c: float = 1.0,
-                 template_subject: str | None = None, learned: bool = True, seed: int = 0,
+                 template_subject: str | None = "auto", learned: bool = True, seed: int = 0,
                  progress: bool = False) -> None:
         self.hand_length_frac = hand_length_frac
         self.seg_width = seg_width
@@ -304,18 +306,23 @@ class HandRecogniser:
                                     "data (right hand, dorsal view, fingertips at the right) or the skin model")
         # finger templates from one subject (4.3.6)
         subjects = sorted({p.subject for p in poses})
-        tsub = self.template_subject or next(
-            (s for s in subjects if all(any(p.subject == s and p.pose == q and o.ok for p, o in zip(poses, obs, strict=True))
-                                        for q in ("centre", "left", "right", "up", "down"))), None)
-        if tsub is None:
+        full = [s for s in subjects if all(any(p.subject == s and p.pose == q and o.ok for p, o in zip(poses, obs, strict=True))
+                                           for q in ("centre", "left", "right", "up", "down"))]
+        if not full:
             raise HandTrainingError("no training subject has a found hand in every pose (centre, left, right, up, down) "
                                     "for the finger templates")
         base = HandFeatureModel(k=k, minor_ratio=self.minor_ratio)
-        templ = {}
-        for q in ("centre", "right", "left", "up", "down"):
-            regions = [finger_region(o.crop, base.finger_from) for p, o in zip(poses, obs, strict=True)
-                       if p.subject == tsub and p.pose == q and o.ok]
-            templ[q] = make_template(np.mean(regions, axis=0))
+        fingers = [finger_region(o.crop, base.finger_from) if o.ok else None for o in obs]
+        if self.template_subject not in (None, "auto", "first"):
+            if self.template_subject not in full:
+                raise HandTrainingError(f"template subject {self.template_subject!r} is not a training subject with "
+                                        f"every pose (those are: {', '.join(full)})")
+            tsub = self.template_subject
+        elif self.template_subject == "first" or len(full) == 1:
+            tsub = full[0]
+        else:
+            tsub = max(full, key=lambda s: template_accuracy(subject_templates(poses, fingers, s), poses, fingers, s))
+        templ = subject_templates(poses, fingers, tsub)
         self.template_subject_ = tsub
         self.feature_model_ = HandFeatureModel(
             k=k, minor_ratio=self.minor_ratio, finger_from=base.finger_from,
@@ -580,6 +587,29 @@ class HandRecogniser:
             if p.is_file():
                 rec.learned_[task] = CurveClassifier.from_state(json.loads(p.read_text(encoding="utf-8")))
         return rec
+
+
+def subject_templates(poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None], subject: str) -> dict[str, np.ndarray]:
+    """The five finger templates (4.3.6, 4.4.1) of one subject: the mean finger region of its frames of each pose."""
+    out = {}
+    for q in ("centre", "right", "left", "up", "down"):
+        regions = [f for p, f in zip(poses, fingers, strict=True) if p.subject == subject and p.pose == q and f is not None]
+        out[q] = make_template(np.mean(regions, axis=0))
+    return out
+
+
+def template_accuracy(templ: dict[str, np.ndarray], poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None],
+                      subject: str) -> float:
+    """Single-frame accuracy (eq 3-47, both families) of one subject's templates on the OTHER training subjects."""
+    from wheelintent.core.hand_features import template_scores
+
+    hits = []
+    for fam in ("rotation", "vertical"):
+        ts = tuple(templ[q] for q in HAND_POSES[fam])
+        for p, f in zip(poses, fingers, strict=True):
+            if p.subject != subject and f is not None and p.pose in HAND_POSES[fam]:
+                hits.append(best_score_pose(template_scores(f, ts), fam) == p.pose)
+    return float(np.mean(hits)) if hits else 0.0
 
 
 def make_template(region: np.ndarray, margin: float = TEMPLATE_MARGIN) -> np.ndarray:
