@@ -16,8 +16,9 @@ the image's right, the forearm entering from the left):
    (the fingertips leave the view: the crop changes as a motion would),
 5. the crop: a fixed-size patch (``crop_width_frac`` x ``crop_height_frac`` of Hp) centred on
    the hand box, grey, area-resized to ``crop_size`` (width, height), zero mean and unit
-   variance (core.face.normalise_crop); the cut region's pixels relative to its centroid in
-   units of Hp (for the ellipse mask, 4.4.2),
+   variance (core.face.normalise_crop); the detected hand (the dilated region, arm cut off)
+   over the same rectangle as a [0, 1] mask of the same size; the cut region's pixels
+   relative to its centroid in units of Hp (for the ellipse mask, 4.4.2),
 6. tracking (4.1: "repeating the detection task on a smaller region that is slightly bigger
    than the hand detected region of the previous frame"): with a hand in the track state the
    search is limited to the last box grown by ``track_margin`` on each side (to the frame's
@@ -110,6 +111,8 @@ class HandObservation:
     #: (N, 2) float32 hand pixels (x right, y down) relative to their centroid, in units of Hp
     points: np.ndarray | None = None
     theta: float | None = None
+    #: the detected hand (the dilated skin region right of the arm cut) over the crop's rectangle, float32 in [0, 1]
+    mask: np.ndarray | None = None
 
 
 def dilation_size(params: HandParams) -> int:
@@ -159,14 +162,38 @@ def _grey(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
 
 
-def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams) -> np.ndarray | None:
-    """A patch of crop_width_frac x crop_height_frac Hp centred on the hand box, normalised (None if flat or outside)."""
-    H, W = frame_bgr.shape[:2]
+def crop_rect(box: Box, hand_length_px: float, params: HandParams) -> Box:
+    """The crop's rectangle: crop_width_frac x crop_height_frac Hp centred on the hand box (may leave the frame)."""
     x, y, w, h = box
     cw, ch = params.crop_width_frac * hand_length_px, params.crop_height_frac * hand_length_px
     cx, cy = x + w / 2.0, y + h / 2.0
     x0, y0 = int(round(cx - cw / 2)), int(round(cy - ch / 2))
-    x1, y1 = int(round(cx + cw / 2)), int(round(cy + ch / 2))
+    return x0, y0, int(round(cx + cw / 2)) - x0, int(round(cy + ch / 2)) - y0
+
+
+def region_crop(region: np.ndarray, rect: tuple[float, float, float, float], size: tuple[int, int]) -> np.ndarray:
+    """A binary region over a rectangle (x, y, w, h in region pixels, zero outside), area-resized to ``size``, float32."""
+    x, y, w, h = rect
+    m = np.asarray(region, dtype=np.float32)
+    # the affine map from the output pixels to the rectangle, with zero (non-skin) outside the region
+    sx, sy = w / size[0], h / size[1]
+    if sx > 1 or sy > 1:  # shrinking: area-average at the region's resolution first
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        x1, y1 = int(np.ceil(x + w)), int(np.ceil(y + h))
+        pad = cv2.copyMakeBorder(m, max(0, -y0), max(0, y1 - m.shape[0]), max(0, -x0), max(0, x1 - m.shape[1]),
+                                 cv2.BORDER_CONSTANT, value=0)
+        sub = pad[y0 + max(0, -y0):y1 + max(0, -y0), x0 + max(0, -x0):x1 + max(0, -x0)]
+        return cv2.resize(sub, size, interpolation=cv2.INTER_AREA)
+    a = np.array([[sx, 0.0, x + 0.5 * sx - 0.5], [0.0, sy, y + 0.5 * sy - 0.5]], np.float32)
+    return cv2.warpAffine(m, a, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams) -> np.ndarray | None:
+    """A patch of crop_width_frac x crop_height_frac Hp centred on the hand box, normalised (None if flat or outside)."""
+    H, W = frame_bgr.shape[:2]
+    x0, y0, cw, ch = crop_rect(box, hand_length_px, params)
+    x1, y1 = x0 + cw, y0 + ch
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
     # pad with edge pixels where the patch leaves the frame (the hand itself is inside: at_edge checked)
@@ -230,4 +257,8 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     if crop is None:
         return HandObservation(False, "flat_crop", box, theta=cut.theta), lost
     pts = hand_points(region, cut, hp_seg)
-    return HandObservation(True, "ok", box, crop, pts, cut.theta), HandTrack(box, 0)
+    hand = region.copy()
+    hand[:, :cut.x_cut] = 0  # the detected hand: the arm cut off (eq 4-5)
+    rx, ry, rw, rh = crop_rect(box, params.hand_length_frac * W, params)
+    mask = region_crop(hand, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale), params.crop_size)
+    return HandObservation(True, "ok", box, crop, pts, cut.theta, mask), HandTrack(box, 0)

@@ -2,7 +2,10 @@
 
 - Vertical symmetry curve (eq 4-7): for each row y in [k, Y-k-1] (0-based), the mean over
   columns and w = 1..k of |I[y-w, x] - I[y+w, x]|: the head's eq 3-17 (core.features.
-  symmetry_curve) on the transposed crop. k = 35 at the thesis's scale, taken as a hand
+  symmetry_curve) on the transposed crop. I is the detected hand's binary region over the crop
+  (``symmetry_image="mask"``, the default: the "detected hand" of 4.2, figures 4-1/4-2 d) or
+  the grey crop (``"grey"``); on held-out synthetic subjects the mask's (mean, std) separate
+  the rotation poses far better (docs/HAND_METHODS.md). k = 35 at the thesis's scale, taken as a hand
   region 200 rows high (a hand's height in a 576x768 frame of our scenes), scaled to the crop.
   Its mean and standard deviation (eq 4-8, 4-9) are the 2-D feature of the classifiers.
 - Finger region (4.3.6): the fingertip side of the crop (columns from ``FINGER_FROM`` of its
@@ -159,6 +162,8 @@ class HandFeatureModel:
 
     k: int
     minor_ratio: float = 0.45
+    #: the image of the vertical symmetry curve: "mask" = the detected hand's binary region (4.2), "grey" = the grey crop
+    symmetry_image: str = "mask"
     finger_from: float = FINGER_FROM
     #: the finger templates of the poses centre, right, left (4.3.6) and centre, up, down (4.4.1); () = none
     rotation_templates: tuple[np.ndarray, ...] = ()
@@ -182,11 +187,19 @@ def template_scores(finger: np.ndarray, templates: tuple[np.ndarray, ...]) -> np
     return np.array([best_match(finger, t)[0] for t in templates], dtype=np.float64)
 
 
-def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, model: HandFeatureModel) -> np.ndarray:
-    """The vector HAND_FEATURE_NAMES of one observed hand (crop and points of core.hand.observe_hand)."""
+def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, model: HandFeatureModel,
+                        mask: np.ndarray | None = None) -> np.ndarray:
+    """The vector HAND_FEATURE_NAMES of one observed hand (crop, points, theta and mask of core.hand.observe_hand)."""
     img = np.asarray(crop, dtype=np.float32)
     out = np.full(len(HAND_FEATURE_NAMES), np.nan, dtype=np.float64)
-    out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
+    if model.symmetry_image == "mask":
+        if mask is None:
+            raise ValueError("hand_frame_features: the model's symmetry curve is on the hand mask, but no mask was given")
+        out[0:2] = curve_stats(vertical_symmetry_curve(np.asarray(mask, np.float32), model.k))
+    elif model.symmetry_image == "grey":
+        out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
+    else:
+        raise ValueError(f"HandFeatureModel.symmetry_image = {model.symmetry_image!r}: must be 'mask' or 'grey'")
     out[2] = ellipse_angle(points, model.minor_ratio)
     out[3:8] = hog_components(img)
     finger = finger_region(img, model.finger_from)

@@ -116,6 +116,20 @@ def test_observe_hand_refuses_no_skin_a_second_hand_an_edge_and_bad_frames() -> 
     assert observe_hand(np.zeros((20, 20), np.uint8), params)[0].reason == "no_colour"
 
 
+def test_the_hand_mask_covers_the_hand_and_not_the_arm_or_background() -> None:
+    params = HandParams(seg_width=160, hand_length_frac=0.3, crop_width_frac=1.5, crop_height_frac=0.8)
+    obs, _ = observe_hand(_scene(), params)
+    m = obs.mask
+    assert m.shape == obs.crop.shape and 0.0 <= m.min() and m.max() <= 1.0
+    # crop: 1.5 Hp = 144 px wide centred on the hand box (x 154..250): x 130..274 -> 96 columns, 1.5 px each
+    col = lambda x: int((x - 130) / 1.5)  # noqa: E731
+    rows = slice(int(m.shape[0] * 0.4), int(m.shape[0] * 0.6))  # the hand's rows (y 100..139 of 62..178)
+    assert m[rows, col(200)].min() > 0.9          # on the hand
+    assert m[rows, col(140)].max() < 0.1          # left of the arm cut: the arm is not the hand
+    assert m[rows, col(268)].max() < 0.1          # right of the fingertips: background
+    assert m[:3, col(200)].max() < 0.1            # above the hand: background
+
+
 def test_tracking_reports_lost_when_the_hand_disappears() -> None:
     params = HandParams(seg_width=160, hand_length_frac=0.3)
     obs, track = observe_hand(_scene(), params)
@@ -208,10 +222,14 @@ def test_hand_frame_features_fill_every_named_feature() -> None:
     region = finger_region(obs.crop)
     t = (region[4:-4, 4:-4] - region[4:-4, 4:-4].mean()) / region[4:-4, 4:-4].std()
     model = HandFeatureModel(k=scaled_hand_k(obs.crop.shape[0]), rotation_templates=(t, t, t), vertical_templates=(t, t, t))
-    f = hand_frame_features(obs.crop, obs.points, obs.theta, model)
+    f = hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask)
     assert f.shape == (len(HAND_FEATURE_NAMES),)
     assert np.all(np.isfinite(f))
     # the template cut from this very crop matches it perfectly
     assert f[HAND_FEATURE_NAMES.index("mr_centre")] == pytest.approx(1.0, abs=1e-4)
-    no_templates = hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5))
+    no_templates = hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5), obs.mask)
+    grey = hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5, symmetry_image="grey"))
+    assert grey[0] != no_templates[0]
+    with pytest.raises(ValueError, match="mask"):
+        hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5))
     assert np.isnan(no_templates[HAND_FEATURE_NAMES.index("mv_up")])

@@ -68,6 +68,9 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     h.add_argument("--hand-length", type=float, default=None, metavar="FRAC",
                    help="typical hand length Hp (eq 4-5) as a fraction of the frame width (default: from the "
                         "data's truth.csv, else 0.6)")
+    h.add_argument("--symmetry-image", choices=["mask", "grey"], default="mask",
+                   help="image of the vertical symmetry curve (4.3.1): the detected hand's binary region (default) "
+                        "or the grey crop")
     h.add_argument("--mlp-epochs", type=int, default=1500, help="training epochs of the MLP 2-10-3 (default 1500)")
     h.add_argument("--no-learned", action="store_true", help="do not train the learned curve classifiers")
     p.add_argument("--seed", type=int, default=0, help="seed of every subsampling (default 0)")
@@ -129,7 +132,7 @@ def _train_hand(args: argparse.Namespace, datasets: list) -> int:
         raise CliError(f"--hand-length {args.hand_length}: must be a fraction of the frame width in [0.02, 1]")
     if args.mlp_epochs < 1:
         raise CliError("--mlp-epochs must be positive")
-    rec = HandRecogniser(hand_length_frac=args.hand_length, mlp_epochs=args.mlp_epochs,
+    rec = HandRecogniser(hand_length_frac=args.hand_length, mlp_epochs=args.mlp_epochs, symmetry_image=args.symmetry_image,
                          learned=not args.no_learned, seed=args.seed, progress=not args.quiet)
     try:
         rec.fit(datasets)

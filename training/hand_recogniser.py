@@ -217,6 +217,7 @@ class HandRecogniser:
 
     def __init__(self, hand_length_frac: float | None = None, seg_width: int = 192,
                  crop_size: tuple[int, int] = (96, 64), k: int | None = None, minor_ratio: float = 0.45,
+                 symmetry_image: str = "mask",
                  rotation_lambda: float = 0.6, mlp_hidden: int = 10, mlp_epochs: int = 1500, svm_c: float = 1.0,
                  template_subject: str | None = "auto", learned: bool = True, seed: int = 0,
                  progress: bool = False) -> None:
@@ -225,6 +226,7 @@ class HandRecogniser:
         self.crop_size = tuple(crop_size)
         self.k = k
         self.minor_ratio = minor_ratio
+        self.symmetry_image = symmetry_image
         self.rotation_lambda = rotation_lambda
         self.mlp_hidden = mlp_hidden
         self.mlp_epochs = mlp_epochs
@@ -248,7 +250,7 @@ class HandRecogniser:
         obs, _ = self._observe(image)
         if not obs.ok:
             return None
-        return hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_)
+        return hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_, obs.mask)
 
     def window_features(self, frames: Sequence[np.ndarray]) -> np.ndarray | None:
         """The (N, F) intention curves of a window, the hand tracked through it (None if any frame fails)."""
@@ -260,7 +262,7 @@ class HandRecogniser:
             obs, track = self._observe(im, track)
             if not obs.ok:
                 return None
-            rows.append(hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_))
+            rows.append(hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_, obs.mask))
         return np.stack(rows)
 
     # ---------------------------------------------------------------- fitting
@@ -325,12 +327,12 @@ class HandRecogniser:
         templ = subject_templates(poses, fingers, tsub)
         self.template_subject_ = tsub
         self.feature_model_ = HandFeatureModel(
-            k=k, minor_ratio=self.minor_ratio, finger_from=base.finger_from,
+            k=k, minor_ratio=self.minor_ratio, finger_from=base.finger_from, symmetry_image=self.symmetry_image,
             rotation_templates=tuple(templ[q] for q in HAND_POSES["rotation"]),
             vertical_templates=tuple(templ[q] for q in HAND_POSES["vertical"]))
         from wheelintent.core.hand_features import hand_frame_features
 
-        feats = [hand_frame_features(o.crop, o.points, o.theta, self.feature_model_) if o.ok else None for o in obs]
+        feats = [hand_frame_features(o.crop, o.points, o.theta, self.feature_model_, o.mask) if o.ok else None for o in obs]
         bar = _progress(len(windows), "hand: windows", self.progress)
         wfeats = []
         for w in windows:
@@ -546,7 +548,8 @@ class HandRecogniser:
             np.save(out / f"templates_{fam}.npy", np.stack(ts).astype(np.float32))
         state = {"format": STATE_FORMAT, "indicator": "hand", "params": {**self.get_params(), "crop_size": list(self.crop_size)},
                  "hand_params": self.hand_params_.to_dict(),
-                 "feature_model": {"k": fm.k, "minor_ratio": fm.minor_ratio, "finger_from": fm.finger_from},
+                 "feature_model": {"k": fm.k, "minor_ratio": fm.minor_ratio, "finger_from": fm.finger_from,
+                                   "symmetry_image": fm.symmetry_image},
                  "classifiers": self.classifiers_, "rules": self.rules_, "summary": self.summary_,
                  "training_subjects": self.summary_["training_subjects"],
                  "feature_names": list(HAND_FEATURE_NAMES)}
@@ -574,6 +577,7 @@ class HandRecogniser:
         tv = np.load(d / "templates_vertical.npy")
         rec.feature_model_ = HandFeatureModel(k=int(fmd["k"]), minor_ratio=float(fmd["minor_ratio"]),
                                               finger_from=float(fmd["finger_from"]),
+                                              symmetry_image=str(fmd.get("symmetry_image", "grey")),
                                               rotation_templates=tuple(tr), vertical_templates=tuple(tv))
         rec.classifiers_ = state["classifiers"]
         rec.rules_ = state["rules"]
