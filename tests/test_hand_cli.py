@@ -40,7 +40,7 @@ def test_train_writes_a_hand_state_without_pickles(trained: dict[str, Path]) -> 
     assert 0.3 < meta["hand_params"]["hand_length_frac"] < 0.8
 
 
-def test_saved_state_predicts_like_the_fitted_one(trained: dict[str, Path]) -> None:
+def test_saved_state_loads_measures_and_holds_on_a_lost_frame(trained: dict[str, Path]) -> None:
     from wheelintent.dataset import load_dataset, read_image, read_window
 
     rec = HandRecogniser.load(trained["state"])
@@ -57,6 +57,11 @@ def test_saved_state_predicts_like_the_fitted_one(trained: dict[str, Path]) -> N
         m = methods[name]
         out = m.predict_curves([c])
         assert len(out) == 1 and (out[0] is None or isinstance(out[0], str))
+    # a frame without a hand in the window: the window is not measured and every method holds (None)
+    lost = [*win[:5], np.full_like(win[0], 90), *win[6:]]
+    assert methods["ellipse"].intent_curves([lost]) == [None]
+    for m in methods.values():
+        assert m.predict_intent([lost]) == [None], m.name
 
 
 def test_evaluate_reports_both_hand_tasks_on_held_out_subjects(trained: dict[str, Path], tmp_path: Path) -> None:
