@@ -38,6 +38,9 @@ def test_train_writes_a_hand_state_without_pickles(trained: dict[str, Path]) -> 
         assert np.load(state / f"templates_{fam}.npy").shape[0] == 3
     # the learned Hp comes from truth.csv: the visible hand's box width over the frame width
     assert 0.3 < meta["hand_params"]["hand_length_frac"] < 0.8
+    # the stationary clip's windows are centre examples of every rule
+    assert meta["summary"]["still_windows_measured"] >= 1
+    assert meta["summary"]["windows"] == {"rotation": 10, "vertical": 10}  # labelled windows only
 
 
 def test_saved_state_loads_measures_and_holds_on_a_lost_frame(trained: dict[str, Path]) -> None:

@@ -174,6 +174,14 @@ def test_ellipse_mask_finds_the_inclination(angle: float) -> None:
     assert phi == pytest.approx(angle, abs=0.02)
 
 
+def test_coarse_to_fine_ellipse_search_equals_the_full_search() -> None:
+    rng = np.random.default_rng(2)
+    for angle in rng.uniform(-0.5, 0.5, 12):
+        pts = _ellipse_points(float(angle), minor=float(rng.uniform(0.3, 0.5)))
+        pts = pts + rng.normal(scale=0.01, size=pts.shape).astype(np.float32)
+        assert ellipse_angle(pts, coarse=10) == ellipse_angle(pts, coarse=None)
+
+
 def test_ellipse_counts_peak_where_the_ellipse_lies() -> None:
     pts = _ellipse_points(0.3)
     counts = ellipse_counts(pts, np.array([-0.3, 0.0, 0.3]), 1.0, 0.4)

@@ -17,8 +17,11 @@
   mapped to the most frequent training class in it), all JSON,
 - ``rules_``: every single-frame and window rule of core.hand_decision, JSON-able,
 - ``learned_``: (beyond the thesis) the learned intention-curve classifier of
-  training.curve_classifier per family, with windows slid over the training stationary clips
-  as extra centre examples.
+  training.curve_classifier per family.
+
+Windows slid over the training stationary clips are extra ``centre`` examples of both families
+for every learned threshold and class statistic and for the learned classifiers, so that a still
+hand is part of what every rule is fitted to.
 
 ``save(dir)`` writes ``state.json`` and the templates as ``.npy`` (no pickles); ``load(dir)``
 reads them back.
@@ -341,18 +344,27 @@ class HandRecogniser:
                 bar.update(1)
         if bar is not None:
             bar.close()
+        # windows slid over the training stationary clips: extra centre examples of BOTH families, for every
+        # learned threshold and class statistic (a still hand must fire nothing) and the learned classifiers
+        labelled, labelled_feats = list(windows), list(wfeats)
+        still_curves = [self.window_features(w) for w in still]
+        extra = [(WindowSample([], subj, fam, "centre"), c) for subj, c in zip(still_subjects, still_curves, strict=True)
+                 if c is not None for fam in ("rotation", "vertical")]
+        windows = [*windows, *(w for w, _ in extra)]
+        wfeats = [*wfeats, *(c for _, c in extra)]
         self._fit_rules(poses, feats, windows, wfeats)
         self.learned_ = {}
         if self.learned:
-            self._fit_learned(windows, wfeats, still, still_subjects)
+            self._fit_learned(windows, wfeats)
         self.summary_ = {
             "training_subjects": subjects, "template_subject": tsub,
             "pose_frames": {q: sum(1 for p in poses if p.pose == q) for q in ("centre", "left", "right", "up", "down")},
             "frames_found": found,
-            "windows": {f: sum(1 for w in windows if w.family == f) for f in ("rotation", "vertical")},
-            "windows_measured": {f: sum(1 for w, c in zip(windows, wfeats, strict=True) if w.family == f and c is not None)
+            "windows": {f: sum(1 for w in labelled if w.family == f) for f in ("rotation", "vertical")},
+            "windows_measured": {f: sum(1 for w, c in zip(labelled, labelled_feats, strict=True) if w.family == f and c is not None)
                                  for f in ("rotation", "vertical")},
-            "still_windows": len(still), "hand_length_frac": float(hp),
+            "still_windows": len(still), "still_windows_measured": sum(c is not None for c in still_curves),
+            "hand_length_frac": float(hp),
         }
         return self
 
@@ -481,18 +493,16 @@ class HandRecogniser:
         rules["rotation_pose"]["height"] = rule
         rules["rotation_intent"]["height"] = rule
 
-    def _fit_learned(self, windows: Sequence[WindowSample], wfeats: list, still: Sequence[Sequence[np.ndarray]],
-                     still_subjects: Sequence[str]) -> None:
+    def _fit_learned(self, windows: Sequence[WindowSample], wfeats: list) -> None:
         from wheelintent.training.curve_classifier import CurveClassifier
 
-        still_curves = [self.window_features(w) for w in still]
         for fam, task in (("rotation", "hand_rotation"), ("vertical", "hand_vertical")):
             mine = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == fam and c is not None]
             if len({w.label for w, _ in mine}) < 2:
                 continue
-            curves = [c for _, c in mine] + [c for c in still_curves if c is not None]
-            labels = [w.label for w, _ in mine] + ["centre"] * sum(c is not None for c in still_curves)
-            groups = [w.subject for w, _ in mine] + [s for s, c in zip(still_subjects, still_curves, strict=True) if c is not None]
+            curves = [c for _, c in mine]
+            labels = [w.label for w, _ in mine]
+            groups = [w.subject for w, _ in mine]
             clf = CurveClassifier(task, HAND_FEATURE_NAMES, seed=self.seed)
             self.learned_[task] = clf.fit(np.stack(curves), labels, groups)
 
