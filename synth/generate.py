@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from wheelintent.dataset import DatasetWriter
+from wheelintent.progress import progress_bar
 from wheelintent.synth.hard import (
     RATES,
     SCENE_MODES,
@@ -46,7 +47,6 @@ from wheelintent.synth.motion import (
     pose_angles,
     window_track,
 )
-from wheelintent.synth.progress import progress_bar
 from wheelintent.synth.scene import SceneConfig, background, encode_jpeg, headrest_layer
 from wheelintent.synth.subjects import Subject, make_subject
 

@@ -13,12 +13,12 @@ import pytest
 
 from wheelintent.core.skin import CHAI_NGAN, classify_pixels
 from wheelintent.dataset import load_dataset, read_image, scan_dataset
+from wheelintent.progress import LineBar
 from wheelintent.synth import SceneConfig, generate_dataset, make_subject, render_head
 from wheelintent.synth.generate import _frame
 from wheelintent.synth.hard import Events, Style, draw_events, streaks, styled_scene
 from wheelintent.synth.head_render import Expression
 from wheelintent.synth.motion import clip_track, window_track
-from wheelintent.synth.progress import LineBar
 from wheelintent.synth.scene import SKIN_BACKDROPS, background
 
 SIZE = (288, 384)

@@ -50,13 +50,13 @@ from wheelintent.dataset import (
     read_window,
 )
 from wheelintent.dataset.io import read_video_frames
+from wheelintent.progress import open_bar
 from wheelintent.runtime.bundle import Bundle, BundleError, load_bundle
 from wheelintent.runtime.capture import Frame
 from wheelintent.runtime.loop import Runtime
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
-from wheelintent.training.progress import progress_bar
 from wheelintent.training.scoring import EvaluationError, score
 
 #: gate actions that take a window's decision (the others refuse it: hold or stop)
@@ -251,7 +251,7 @@ def score_windows(
     """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window rows."""
     policy = Policy.from_dict(bundle.policy)
     rows: list[dict[str, Any]] = []
-    bar = progress_bar(len(pairs), "windows", progress)
+    bar = open_bar(len(pairs), "windows", progress)
     for ds, rec in pairs:
         images, rate = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
@@ -341,7 +341,7 @@ def read_poses(
     names = list(recogniser.bundle.feature_names)
     iy, ip = (names.index(n) if n in names else None for n in ("yaw", "pitch"))
     out = []
-    bar = progress_bar(len(pairs), "poses", progress)
+    bar = open_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
         recogniser.reset()
         r = recogniser.frame(_read_frame(rec))

@@ -35,8 +35,8 @@ from wheelintent.dataset import (
     read_window,
 )
 from wheelintent.dataset.format import LABELS
+from wheelintent.progress import open_bar
 from wheelintent.training.methods import TASK_FAMILY, TASK_INDICATOR, TASK_POSES, Method
-from wheelintent.training.progress import progress_bar
 from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the evaluators' one scoring home
     MOTION_INTENT,
     NONE,
@@ -216,7 +216,7 @@ def _in_batches(method: Any, records: Sequence[Any], read: Callable[[Any], Any],
                 what: str, label: str, batch: int, progress: bool) -> list:
     """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per item)."""
     out: list = []
-    bar = progress_bar(len(records), f"{method.name} {label}", progress)
+    bar = open_bar(len(records), f"{method.name} {label}", progress)
     for chunk in batches(records, batch):
         items = [read(r) for r in chunk]
         out.extend(_check_predictions(method, call(items), len(items), what))
@@ -263,7 +263,7 @@ class CurveCache:
         key = (id(getattr(method, "curve_source", method)), task)
         if key not in self.poses:
             out: list[np.ndarray | None] = []
-            bar = progress_bar(len(records), f"{method.name} frame features", progress)
+            bar = open_bar(len(records), f"{method.name} frame features", progress)
             for chunk in batches(records, 32):
                 images = [_read_frame(r) for r in chunk]
                 out.extend(_check_predictions(method, method.pose_features(images), len(images), "pose_features"))

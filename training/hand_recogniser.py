@@ -32,7 +32,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -59,6 +58,7 @@ from wheelintent.core.hand_features import (
     scaled_hand_k,
 )
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
+from wheelintent.progress import open_bar
 from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
 
 STATE_FORMAT = "wheelintent.hand_state/1"
@@ -75,16 +75,6 @@ SCORE_SOURCES = {
 
 class HandTrainingError(ValueError):
     """Training data the hand recogniser cannot learn from (the message says why)."""
-
-
-def _progress(n: int, desc: str, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return None
-    return tqdm(total=n, desc=desc, file=sys.stderr, leave=False)
 
 
 def _col(name: str) -> int:
@@ -297,7 +287,7 @@ class HandRecogniser:
         hp = hand_length_frac if hand_length_frac is not None else (self.hand_length_frac or HandParams().hand_length_frac)
         self.hand_params_ = HandParams(seg_width=self.seg_width, hand_length_frac=float(hp), crop_size=self.crop_size)
         k = self.k if self.k is not None else scaled_hand_k(self.crop_size[1])
-        bar = _progress(len(poses), "hand: observe frames", self.progress)
+        bar = open_bar(len(poses), "hand: observe frames", self.progress)
         obs = []
         for p in poses:
             obs.append(self._observe(p.image)[0])
@@ -336,7 +326,7 @@ class HandRecogniser:
         from wheelintent.core.hand_features import hand_frame_features
 
         feats = [hand_frame_features(o.crop, o.points, o.theta, self.feature_model_, o.mask) if o.ok else None for o in obs]
-        bar = _progress(len(windows), "hand: windows", self.progress)
+        bar = open_bar(len(windows), "hand: windows", self.progress)
         wfeats = []
         for w in windows:
             wfeats.append(self.window_features(w.frames))

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -62,6 +61,7 @@ from wheelintent.core.pose import PoseNetWeights
 from wheelintent.core.skin import SkinModel, default_skin_model
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
 from wheelintent.dataset.truth import TruthError, read_truth_angles
+from wheelintent.progress import track
 from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
 from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
 
@@ -82,16 +82,6 @@ _ENDS = {
 
 class HeadTrainingError(ValueError):
     """Training data the head recogniser cannot learn from (the message says why)."""
-
-
-def _progress(it: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
-    if not enabled:
-        return it
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return it
-    return tqdm(it, total=total, desc=desc, file=sys.stderr, leave=False)
 
 
 def _is_grey(img: np.ndarray) -> bool:
@@ -286,7 +276,7 @@ class HeadRecogniser:
         rng = np.random.default_rng(self.seed)
         pick = sorted(rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False))
         out: dict[str, list] = {}
-        for i in _progress(pick, len(pick), "skin pixels", self.progress):
+        for i in track(pick, len(pick), "skin pixels", self.progress):
             r = records[int(i)]
             img = read_image(r.path)
             if r.mask is None:  # weak labels from the head box of the crop column
@@ -392,7 +382,7 @@ class HeadRecogniser:
         angle_crops: list[np.ndarray] = []  # crops with known angles (pose net training)
         angle_truth: list[tuple[float, float]] = []
         angle_subjects: list[str] = []
-        for i_pose, ps in enumerate(_progress(poses, len(poses), "pose frames", self.progress)):
+        for i_pose, ps in enumerate(track(poses, len(poses), "pose frames", self.progress)):
             subjects.add(ps.subject)
             o, _ = observe_head(ps.image, self.head_params_, None, None, self.skin_)
             if o.ok:
@@ -408,7 +398,7 @@ class HeadRecogniser:
             else:
                 n_lost += 1
         if not pose_crops and len(windows):
-            for ws in _progress(windows, len(windows), "window ends", self.progress):
+            for ws in track(windows, len(windows), "window ends", self.progress):
                 start, end = _ENDS[ws.label]
                 obs = self._observe_window(ws.frames, verify=False)
                 for o, pose in ((obs[0], start), (obs[-1], end)):
@@ -456,7 +446,7 @@ class HeadRecogniser:
         win_subjects: list[str] = []
         n_bad_windows = 0
         keep_crops = self.pose_net and (bool(angle_crops) or (window_angles is not None and any(a is not None for a in window_angles)))
-        for i_win, ws in enumerate(_progress(windows, len(windows), "windows", self.progress)):
+        for i_win, ws in enumerate(track(windows, len(windows), "windows", self.progress)):
             subjects.add(ws.subject)
             crops = self._window_crops(ws.frames)
             w = np.stack([head_frame_features(c, self.feature_model_) if c is not None

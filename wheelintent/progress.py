@@ -1,22 +1,30 @@
-"""A progress bar on stderr: tqdm when it is installed (a training extra), else a one-line stand-in."""
+"""The one progress bar of every long command (synth, train, evaluate): tqdm on stderr when it is
+installed (a training extra), else a one-line stand-in, so that the base install shows progress too."""
 
 from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from typing import Protocol, TextIO
+from typing import Any, Protocol, TextIO, TypeVar
+
+T = TypeVar("T")
 
 
 class Bar(Protocol):
-    """What the generators call: ``update(n)`` after n more units are done."""
+    """What a long loop calls: ``update(n)`` after n more units are done, ``close()`` at the end."""
 
     def update(self, n: int = 1) -> object: ...
+
+    def close(self) -> object: ...
 
 
 class _Silent:
     def update(self, n: int = 1) -> None:
+        return None
+
+    def close(self) -> None:
         return None
 
 
@@ -60,20 +68,34 @@ class LineBar:
             self.stream.flush()
 
 
-@contextmanager
-def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "frame") -> Iterator[Bar]:
-    """A progress bar for ``total`` units on stderr (tqdm if available); a silent one when not ``enabled``."""
+def open_bar(total: int, desc: str, enabled: bool = True, unit: str = "item") -> Bar:
+    """A bar for ``total`` units on stderr (tqdm if installed, else :class:`LineBar`); silent when not ``enabled``.
+
+    The caller closes it (or uses :func:`progress_bar`).
+    """
     if not enabled:
-        yield _Silent()
-        return
+        return _Silent()
     try:
         from tqdm import tqdm
     except ImportError:
-        bar = LineBar(total, desc, unit)
-        try:
-            yield bar
-        finally:
-            bar.close()
-        return
-    with tqdm(total=total, desc=desc, unit=unit, file=sys.stderr) as tbar:
-        yield tbar
+        return LineBar(total, desc, unit)
+    bar: Any = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
+    return bar
+
+
+@contextmanager
+def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "item") -> Iterator[Bar]:
+    """:func:`open_bar` as a context manager: the bar is closed on the way out."""
+    bar = open_bar(total, desc, enabled, unit)
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+def track(items: Iterable[T], total: int, desc: str, enabled: bool = True, unit: str = "item") -> Iterator[T]:
+    """Yield ``items`` while a bar counts them."""
+    with progress_bar(total, desc, enabled, unit) as bar:
+        for item in items:
+            yield item
+            bar.update(1)
