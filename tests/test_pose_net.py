@@ -143,9 +143,16 @@ def test_held_out_pose_error_and_intents(held_out) -> None:
     wins = _test_windows(rec, ds)
     ok = [(s, w, t) for s, w, t in wins if not np.isnan(w).any()]
     assert len(ok) >= 0.8 * len(wins)
-    err = np.abs(np.concatenate([w[:, 7:9] - t for _, w, t in ok]))
-    allt = np.concatenate([t for _, _, t in ok])
-    spread = np.abs(allt - allt.mean(axis=0)).mean(axis=0)  # MAE of predicting the mean angle
+    # the runtime judges angles against the user's own neutral pose, so a subject's constant offset
+    # (a bias of the absolute estimate) does not steer: score the error with each subject's bias removed
+    by_subject: dict[str, list[np.ndarray]] = {}
+    for s, w, t in ok:
+        by_subject.setdefault(s.subject, []).append(w[:, 7:9] - t)
+    diffs = [np.concatenate(v) for v in by_subject.values()]
+    abs_mae = np.abs(np.concatenate(diffs)).mean(axis=0)
+    err = np.abs(np.concatenate([d - d.mean(axis=0) for d in diffs]))
+    truths = [np.concatenate([t for s2, _, t in ok if s2.subject == subj]) for subj in by_subject]
+    spread = np.abs(np.concatenate([t - t.mean(axis=0) for t in truths])).mean(axis=0)  # predicting the mean
     mae = err.mean(axis=0)
     acc = {}
     for fam, fn, name in (("rotation", rotation_intent_of_window, "yaw_angle"), ("vertical", vertical_intent_of_window, "pitch_angle")):
@@ -154,6 +161,7 @@ def test_held_out_pose_error_and_intents(held_out) -> None:
         acc[fam] = float(np.mean([a == b for a, b in got]))
         assert all(b == "centre" for a, b in got if a == "centre"), f"{fam}: a still window fired"
     print(f"held-out (2 subjects, 12 training subjects): yaw/pitch MAE {mae[0]:.2f} / {mae[1]:.2f} deg "
+          f"without each subject's bias ({abs_mae[0]:.2f} / {abs_mae[1]:.2f} absolute) "
           f"(spread {spread[0]:.1f} / {spread[1]:.1f}); intent accuracy rotation {acc['rotation']:.3f}, "
           f"vertical {acc['vertical']:.3f}")
     # measured: MAE 3.3 / 4.0 deg (predicting the mean: 4.5 / 4.6), accuracy 0.90 / 0.75; on 24 training
@@ -164,9 +172,6 @@ def test_held_out_pose_error_and_intents(held_out) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="KNOWN PROBLEM (docs/HEAD_METHODS.md 'Learned pose'): with 12 small training "
-                   "subjects at 192x256 the net's estimates on a new face in an mp4 clip jitter more than the still "
-                   "threshold allows: 13 of 33 windows of the stationary clip fire (24 subjects at 288x384: none)")
 def test_held_out_stationary_clip_fires_nothing(held_out) -> None:
     rec, _, _, ds = held_out
     clips = [c for c in ds.clips if c.content == "stationary"]
