@@ -122,10 +122,30 @@ def step_plausible(last: Face, new: Face, params: DriverParams) -> bool:
     return 1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
 
 
+#: the face (brows to chin, cheek to cheek) around its landmarks: above the eyes and below the mouth in
+#: eye-mouth distances, beyond the outer landmarks in eye distances (medians measured on rendered faces
+#: against synth's truth face box; MTCNN's own box reaches 0.4 eye-mouth distances above the brows)
+FACE_ABOVE_EYES = 0.6
+FACE_BELOW_MOUTH = 0.9
+FACE_BESIDE = 0.55
+
+
+def face_extent(face: Face) -> tuple[float, float, float, float]:
+    """(x1, y1, x2, y2) of the face itself estimated from its 5 landmarks (the box if they are degenerate)."""
+    lm = np.asarray(face.landmarks, np.float64).reshape(5, 2)
+    eyes, mouth = 0.5 * (lm[0] + lm[1]), 0.5 * (lm[3] + lm[4])
+    h = float(np.hypot(*(mouth - eyes)))
+    d = float(np.hypot(*(lm[1] - lm[0])))
+    if not (np.all(np.isfinite(lm)) and h > 1e-6 and d > 1e-6):
+        return face.box
+    return (float(lm[:, 0].min()) - FACE_BESIDE * d, float(eyes[1]) - FACE_ABOVE_EYES * h,
+            float(lm[:, 0].max()) + FACE_BESIDE * d, float(mouth[1]) + FACE_BELOW_MOUTH * h)
+
+
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face box reaches the frame's border (within margin x the frame's size)."""
+    """Whether the face (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reaches the frame's border."""
     H, W = shape[:2]
-    x1, y1, x2, y2 = face.box
+    x1, y1, x2, y2 = face_extent(face)
     return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)
 
 

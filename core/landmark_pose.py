@@ -19,6 +19,10 @@ the neutral vector), so a person's own proportions cancel to first order:
   constants were fitted on rendered heads of subjects and seeds used for nothing else
   (docs/FACE_DETECTOR.md); v0 is the generic frontal value (the neutral removes the
   person's own).
+- ``"eyes"``: yaw as ``"ratio"``; pitch from the nose's height below the eye line over the
+  eye distance (corrected for the eyes' cos(yaw) foreshortening), so the mouth corners, which
+  move when the user talks, do not move the pitch (training/landmark_recogniser.py chooses
+  between the two on the training subjects' still and nod windows).
 - ``"pnp"``: ``cv2.solvePnP`` (EPnP, then Levenberg-Marquardt) of the 5 points against a
   generic 3-D 5-point face, focal length = the image's longer side, principal point at the
   centre; the head's forward axis gives yaw and pitch.
@@ -34,13 +38,17 @@ import math
 import cv2
 import numpy as np
 
-METHODS = ("ratio", "pnp")
+METHODS = ("ratio", "eyes", "pnp")
 #: ratio model: nose-tip depth in front of the eye-mouth plane / inter-ocular distance
 NOSE_DEPTH = 0.55
 #: ratio model: d(v) / d(tan pitch), the nose's height change per unit tan(pitch), in eye-mouth distances
 NOSE_HEIGHT = 0.31
 #: ratio model: the nose tip's generic height between the eye line (0) and the mouth line (1)
 V0 = 0.54
+#: eyes model: d(nose height below the eye line / eye distance) / d(tan pitch)
+EYES_NOSE_HEIGHT = 0.55
+#: eyes model: the nose tip's generic height below the eye line, in eye distances
+EYES_W0 = 0.62
 #: generic 3-D face for "pnp" (mm; x to the image's right, y up, z towards the camera)
 FACE_3D = np.array([[-32.0, 35.0, -30.0], [32.0, 35.0, -30.0], [0.0, 0.0, 0.0],
                     [-25.0, -30.0, -28.0], [25.0, -30.0, -28.0]])
@@ -87,6 +95,24 @@ def ratio_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_heigh
     return yaw, pitch, roll
 
 
+def eyes_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_height: float = EYES_NOSE_HEIGHT,
+              w0: float = EYES_W0) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) degrees with pitch from the nose vs the eyes only (the mouth, which moves when talking, unused).
+
+    Yaw as in :func:`ratio_pose`. Pitch: w = the nose's height below the eye line over the eye
+    distance, the eye distance first undone for its cos(yaw) foreshortening; w = w0 - nose_height
+    tan(pitch) for a generic head, so pitch = atan((w0 - w) / nose_height). NaN if degenerate.
+    """
+    g = face_frame(landmarks)
+    if g is None:
+        return _NAN3
+    u, v, roll, d, h = g
+    yaw = -math.degrees(math.atan(u / nose_depth))
+    w = v * h * math.cos(math.radians(yaw)) / d
+    pitch = math.degrees(math.atan((w0 - w) / nose_height))
+    return yaw, pitch, roll
+
+
 def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float, float, float]:
     """(yaw, pitch, roll) degrees from solvePnP against FACE_3D; NaN if the solver fails."""
     p = np.asarray(landmarks, np.float64).reshape(5, 1, 2)
@@ -112,9 +138,11 @@ def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float
 
 
 def landmark_pose(landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio") -> tuple[float, float, float]:
-    """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio" or "pnp")."""
+    """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio", "eyes" or "pnp")."""
     if method == "ratio":
         return ratio_pose(landmarks)
+    if method == "eyes":
+        return eyes_pose(landmarks)
     if method == "pnp":
         return pnp_pose(landmarks, image_shape)
     raise ValueError(f"landmark pose method {method!r} is not one of {', '.join(METHODS)}")

@@ -128,12 +128,27 @@ def _export(args: argparse.Namespace) -> int:
         if not (Path(args.state) / "state.json").is_file():
             raise CliError(f"--state {args.state}: no state.json (write one with `wheelintent train`)")
         state = args.state
+        from wheelintent.training.landmark_recogniser import is_landmark_state
+
+        if is_landmark_state(state):  # `wheelintent train --method landmarks`: the MTCNN landmark bundle
+            from wheelintent.export.landmark_bundle import write_landmark_bundle
+
+            try:
+                out = write_landmark_bundle(state, args.out, provenance=provenance, evaluation=evaluation,
+                                            policy=policy, frame_rate=args.frame_rate, sign_key=args.sign_key)
+            except (ExportError, KeyError, ValueError) as exc:
+                raise CliError(str(exc)) from None
+            return _report(out, args)
     try:
         out = write_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
                            rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
                            frame_rate=args.frame_rate, sign_key=args.sign_key, selftest_data=args.selftest_data)
     except (ExportError, KeyError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    return _report(out, args)
+
+
+def _report(out: Path, args: argparse.Namespace) -> int:
     meta = json.loads((out / "bundle.json").read_text(encoding="utf-8"))
     if not args.sign_key:
         print(f"{out}: unsigned: sign it with `wheelintent sign --bundle {out} --key KEY.pem` before it goes on a chair",

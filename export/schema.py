@@ -34,10 +34,15 @@ GRAPH_ROLES = (
     "pose_classifier",  # feature vector -> class label / scores (MLP, SVM, k-means: 4.3)
     "curve_classifier",  # intention curve -> class scores (a learned curve classifier)
     "template_match",  # crop -> NCC scores against stored templates (3.5, 4.3.6)
+    "face_pnet",       # MTCNN P-Net: image pyramid level -> face box proposals (stage observe_landmarks)
+    "face_rnet",       # MTCNN R-Net: 24x24 candidates -> kept boxes
+    "face_onet",       # MTCNN O-Net: 48x48 candidates -> boxes, 5 landmarks, face probability
 )
 
 #: Per-frame stages the runtime knows (each a function of wheelintent.core).
-STAGES = ("observe_head", "observe_hand")
+STAGES = ("observe_head", "observe_hand", "observe_landmarks")
+#: stages that compute the whole feature vector themselves (no frame_features graph)
+FEATURE_STAGES = ("observe_landmarks",)
 
 #: The largest frame side (pixels) any bundle may state.
 MAX_SIDE = 16384
@@ -135,6 +140,30 @@ _HEAD_PARAMS = {
     },
 }
 _LEVEL = _num(0, 255)
+_PROB = _num(0, 1)
+#: stage observe_landmarks: core.face_detect.DetectParams, core.driver.DriverParams, core.landmark_pose method
+_LANDMARK_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["detector", "driver", "pose_method"],
+    "properties": {
+        "detector": {"type": "object", "additionalProperties": False,
+                     "required": ["min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold",
+                                  "track_crops", "track_jitter"],
+                     "properties": {"min_face_frac": _num(0, 1, lo_open=True), "min_face_px": _num(12, MAX_SIDE),
+                                    "factor": _num(0, 1, lo_open=True, hi_open=True),
+                                    "thresholds": _nums(_PROB, 3, 3), "track_threshold": _PROB,
+                                    "track_crops": _int(1, 7), "track_jitter": _num(0, 0.5)}},
+        "driver": {"type": "object", "additionalProperties": False,
+                   "required": ["redetect_every", "calib_frames", "max_shift", "max_size_ratio", "max_step_ratio",
+                                "max_step_shift", "dominance", "edge_margin", "reanchor_iou"],
+                   "properties": {"redetect_every": _int(0, 100000), "calib_frames": _int(1, 1000),
+                                  "max_shift": _num(0, 100, lo_open=True), "max_size_ratio": _num(1, 100),
+                                  "max_step_ratio": _num(1, 100), "max_step_shift": _num(0, 100, lo_open=True),
+                                  "dominance": _num(1, 100), "edge_margin": _num(-1, 0.5), "reanchor_iou": _PROB}},
+        "pose_method": {"enum": ["ratio", "eyes", "pnp"]},
+    },
+}
 
 
 def _when(key: str, value: str, then: dict) -> dict:
@@ -241,8 +270,8 @@ SELFTEST_SCHEMA = _obj(["crops", "windows"], {
     "description": {"type": "string"},
     "source": {"type": "string"},
     "crops": _obj(["dtype", "shape", "data"], {
-        "dtype": {"const": "float16"},
-        "shape": _nums(_int(1, 512), 3, 3),
+        "dtype": {"enum": ["float16", "uint8"]},
+        "shape": _nums(_int(1, 512), 3, 4),
         "data": {"type": "string", "pattern": "^[A-Za-z0-9+/]*={0,2}$"},
     }),
     "windows": {"type": "array", "minItems": 3, "maxItems": 32, "items": _obj(["name", "frames", "expect"], {
@@ -285,17 +314,25 @@ BUNDLE_SCHEMA: dict = {
             "additionalProperties": False,
             "properties": {
                 "name": {"enum": list(STAGES)},
-                "params": _obj(["head"], {"head": _HEAD_PARAMS, "skin": _SKIN}),
+                "params": {"type": "object"},
                 "face_distance_graph": {"type": ["string", "null"]},
             },
+            "allOf": [
+                _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
+                                                                                        "skin": _SKIN})}}),
+                _when("name", "observe_hand", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
+                                                                                        "skin": _SKIN})}}),
+                _when("name", "observe_landmarks", {"properties": {"params": _LANDMARK_PARAMS}}),
+            ],
         },
         "graphs": {"type": "array", "minItems": 1, "maxItems": 32, "items": _GRAPH},
         "features": {
             "type": "object",
-            "required": ["graph", "names"],
+            "required": ["names"],
             "additionalProperties": False,
             "properties": {
-                "graph": _NAME,
+                "graph": {**_NAME, "description": "the frame_features graph; absent for a stage that computes "
+                                                  "the features itself (FEATURE_STAGES)"},
                 "pose_graph": {"type": ["string", "null"], "pattern": _NAME["pattern"],
                                "description": "a pose_net graph whose outputs follow the frame_features graph's "
                                               "in features.names; null = those names are NaN"},

@@ -23,7 +23,7 @@ from typing import Any
 import onnxruntime as ort
 
 from wheelintent.core.features import POSE_FEATURE_NAMES
-from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
+from wheelintent.export.schema import BUNDLE_SCHEMA, FEATURE_STAGES, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.runtime.jsoncheck import StrictJSONError, check, loads_strict
 from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports
 from wheelintent.runtime.trust import Trust, TrustError, Verdict
@@ -175,7 +175,16 @@ def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
         raise BundleError(BUNDLE_JSON, "graphs: two graphs share a name")
     if len(set(files)) != len(files):
         raise BundleError(BUNDLE_JSON, "graphs: two graphs share a file")
-    fname = meta["features"]["graph"]
+    if meta["stage"]["name"] in FEATURE_STAGES:  # the stage computes features.names itself: no feature graph
+        for key in ("graph", "pose_graph"):
+            if meta["features"].get(key) is not None:
+                raise BundleError(BUNDLE_JSON, f"features.{key}: stage {meta['stage']['name']!r} computes the "
+                                               "features itself and runs no feature graph")
+        _common_checks(meta, graphs)
+        return
+    fname = meta["features"].get("graph")
+    if fname is None:
+        raise BundleError(BUNDLE_JSON, f"features.graph: stage {meta['stage']['name']!r} needs a frame_features graph")
     if fname not in graphs:
         raise BundleError(BUNDLE_JSON, f"features.graph {fname!r} is not a graph of the bundle")
     fgraph = graphs[fname]
@@ -208,6 +217,11 @@ def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
         if graphs[dist].role != "face_distance":
             raise BundleError(BUNDLE_JSON, f"stage.face_distance_graph {dist!r} has role "
                                            f"{graphs[dist].role!r}, expected 'face_distance'")
+    _common_checks(meta, graphs)
+
+
+def _common_checks(meta: dict, graphs: dict[str, GraphSpec]) -> None:
+    """The checks every stage's bundle must pass: window, frame sizes, rule consistency."""
     if meta["frames"]["window"] < 2:
         raise BundleError(BUNDLE_JSON, "frames.window must be at least 2")
     problem = frames_problem(meta["frames"], meta["stage"]["params"].get("head", {}).get("crop_size"))

@@ -20,7 +20,12 @@ stage does not compute NaN (no angle rule reads them).
 The bundle carries (integration note in docs/FACE_DETECTOR.md): three graphs with roles
 ``face_pnet``, ``face_rnet``, ``face_onet`` (models/face-detector), ``stage.name =
 "observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
-"pose_method": "ratio" | "pnp"}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+"pose_method": "ratio" | "eyes" | "pnp"}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+
+Self-test (runtime/selftest.py): the bundle's samples are small BGR frames
+(:data:`SELFTEST_SHAPE`, uint8) of one rendered face each; :meth:`LandmarkStage.selftest_features`
+runs the full detector (P-, R-, O-Net) and one O-Net pass on each, as an acquisition frame does,
+then the pose, so a swapped detector graph or pose method fails the self-test windows.
 """
 
 from __future__ import annotations
@@ -42,6 +47,9 @@ LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", 
 #: the bundle graph role of each detector net
 GRAPH_ROLES: dict[str, str] = {"pnet": "face_pnet", "rnet": "face_rnet", "onet": "face_onet"}
 STAGE_NAME = "observe_landmarks"
+#: one self-test sample: a small BGR frame around one face (the face about 0.55 of its side)
+SELFTEST_SHAPE = (72, 72, 3)
+SELFTEST_FACE_FRAC = 0.55
 #: the decision rule kinds this stage can feed (its features hold no symmetry curve or eigenspace distance)
 RULE_KINDS = ("angle",)
 
@@ -74,7 +82,8 @@ class LandmarkStage:
         method = params.get("pose_method", "ratio")
         if method not in METHODS:
             raise BundleError(BUNDLE_JSON, f"stage.params.pose_method {method!r} is not one of {', '.join(METHODS)}")
-        for fam, rule in (bundle.meta["decision"]["rules"] or {}).items():
+        for fam in ("rotation", "vertical"):
+            rule = (bundle.meta["decision"]["rules"] or {}).get(fam)
             if isinstance(rule, dict) and rule.get("kind") not in RULE_KINDS:
                 raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
                                                f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})")
@@ -123,14 +132,33 @@ class LandmarkStage:
         box = out.face.xywh() if out.face is not None else None
         if not out.ok:
             return False, out.status, box, None
-        face = out.face
-        yaw, pitch, roll = landmark_pose(face.landmarks, image.shape, self.pose_method)
-        if not (np.isfinite(yaw) and np.isfinite(pitch)):
+        feats = self.features_of(out.face, image.shape)
+        if feats is None:
             return False, "bad_landmarks", box, None
-        H, W = image.shape[:2]
-        cx, cy = face.centre
-        feats = np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score], np.float32)
         return True, "ok", box, feats
+
+    selftest_shape = SELFTEST_SHAPE
+
+    def features_of(self, face: Any, shape: tuple[int, ...]) -> np.ndarray | None:
+        """The feature vector of one detected face in a frame of this shape (None if its pose is degenerate)."""
+        yaw, pitch, roll = landmark_pose(face.landmarks, shape, self.pose_method)
+        if not (np.isfinite(yaw) and np.isfinite(pitch)):
+            return None
+        H, W = shape[:2]
+        cx, cy = face.centre
+        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score], np.float32)
+
+    def selftest_features(self, sample: np.ndarray) -> np.ndarray:
+        """Features of one self-test frame by a fresh acquisition (full detector, then O-Net on the box); the track is untouched."""
+        img = np.ascontiguousarray(sample, dtype=np.uint8)
+        faces = self.detector.detect(img)
+        if not faces:
+            raise ValueError("the face detector finds no face in it")
+        (face,) = self.detector.refine(img, [faces[0].box])
+        feats = self.features_of(face if face is not None else faces[0], img.shape)
+        if feats is None:
+            raise ValueError("degenerate landmarks")
+        return feats
 
     def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
         """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch; rest NaN)."""

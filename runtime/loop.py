@@ -86,6 +86,7 @@ class Runtime:
         if self._recentre.is_set():
             self._recentre.clear()
             self.neutral.recentre()
+            self.recogniser.recentre()  # a stage that keeps the calibrated driver face forgets it
             self.gate.reset()
 
     def process(self, frame: Frame, dropped: int = 0) -> dict[str, Any]:

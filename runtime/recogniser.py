@@ -3,7 +3,9 @@
 Per frame: the stage the bundle names (``observe_head``: ``core.face.observe_head`` with the
 bundle's localisation parameters and skin model, its eigenface check through the bundle's
 ``face_distance`` graph) gives a crop; the ``frame_features`` graph turns it into the
-feature vector ``features.names``. Per window: the decision function of the stage's
+feature vector ``features.names``. ``observe_landmarks`` (runtime/landmark_stage.py: MTCNN
+through the bundle's ``face_pnet`` / ``face_rnet`` / ``face_onet`` graphs, the driver kept,
+yaw / pitch from the landmarks) computes that vector itself: no feature graph runs. Per window: the decision function of the stage's
 indicator (``core.decision.decide`` for the head, rotation first then vertical: the order
 the bundle states) with the bundle's rules and the user's neutral vector.
 
@@ -35,6 +37,7 @@ from wheelintent.core.features import HEAD_FEATURE_NAMES
 from wheelintent.core.intents import learned_choice
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
 from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
+from wheelintent.runtime.landmark_stage import LandmarkStage
 from wheelintent.runtime.selftest import selftest_problems
 
 FRAME_SIZE_UNSUPPORTED = "frame_size_unsupported"
@@ -161,8 +164,9 @@ class HeadStage:
         return learned_choice(p, rule["classes"], float(rule["min_confidence"]))
 
 
-#: per-frame stage name -> its run-time implementation
-STAGES: dict[str, type] = {"observe_head": HeadStage}
+#: per-frame stage name -> its run-time implementation. A stage with ``computes_features = True``
+#: (observe_landmarks) returns the feature vector itself and runs no frame_features graph.
+STAGES: dict[str, type] = {"observe_head": HeadStage, "observe_landmarks": LandmarkStage}
 
 
 class OnnxRecogniser:
@@ -183,18 +187,24 @@ class OnnxRecogniser:
         if order != tuple(self.stage.order)[:len(order)] or not order:
             raise BundleError(BUNDLE_JSON, f"decision.order {list(order)}: stage {stage_name!r} "
                                            f"decides in the order {list(self.stage.order)}")
-        fspec = bundle.graphs[bundle.meta["features"]["graph"]]
-        crop_shape = tuple(fspec.inputs[0].shape)
-        if crop_shape != self.stage.crop_shape:
-            raise BundleError(fspec.file, f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
-                                          f"the stage cuts {list(self.stage.crop_shape)} crops")
-        self._features = _Graph(bundle, fspec.name)
-        pname = bundle.meta["features"].get("pose_graph")
-        self._pose = _Graph(bundle, pname) if pname else None
-        n_frame = fspec.outputs[0].shape[-1] if fspec.outputs[0].shape else None
-        #: NaN for the names no graph fills (a bundle without the learned pose estimator)
-        self._pad = len(names) - (n_frame if isinstance(n_frame, int) else len(names)) - (
-            bundle.graphs[pname].outputs[0].shape[-1] if pname else 0)
+        #: the stage returns the feature vector itself (no frame_features graph runs)
+        self.computes_features = bool(getattr(self.stage, "computes_features", False))
+        self._features: _Graph | None = None
+        self._pose: _Graph | None = None
+        self._pad = 0
+        if not self.computes_features:
+            fspec = bundle.graphs[bundle.meta["features"]["graph"]]
+            crop_shape = tuple(fspec.inputs[0].shape)
+            if crop_shape != self.stage.crop_shape:
+                raise BundleError(fspec.file, f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
+                                              f"the stage cuts {list(self.stage.crop_shape)} crops")
+            self._features = _Graph(bundle, fspec.name)
+            pname = bundle.meta["features"].get("pose_graph")
+            self._pose = _Graph(bundle, pname) if pname else None
+            n_frame = fspec.outputs[0].shape[-1] if fspec.outputs[0].shape else None
+            #: NaN for the names no graph fills (a bundle without the learned pose estimator)
+            self._pad = len(names) - (n_frame if isinstance(n_frame, int) else len(names)) - (
+                bundle.graphs[pname].outputs[0].shape[-1] if pname else 0)
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
         self._check_rules()
@@ -206,9 +216,12 @@ class OnnxRecogniser:
 
     def _check_rules(self) -> None:
         """Run the rules once on a still window of the right shape: a malformed rule is refused at load."""
-        crop = np.zeros(self.stage.crop_shape, np.float32)
-        crop[:, : crop.shape[1] // 2] = 1.0
-        feats = self.features_of_crop(crop)
+        if self.computes_features:  # the stage's own vector: a still head at the neutral pose
+            feats = np.zeros(self.stage.crop_shape, np.float32)
+        else:
+            crop = np.zeros(self.stage.crop_shape, np.float32)
+            crop[:, : crop.shape[1] // 2] = 1.0
+            feats = self.features_of_crop(crop)
         window = np.repeat(feats[None, :], self.bundle.window, axis=0)
         try:
             d = self.decide(window, None)
@@ -221,6 +234,24 @@ class OnnxRecogniser:
     def reset(self) -> None:
         """Forget tracking (after a stall)."""
         self.stage.reset()
+
+    def recentre(self) -> None:
+        """The user asked for a recentre: a stage that keeps a calibrated driver face forgets it too."""
+        forget = getattr(self.stage, "forget_driver", None)
+        if forget is not None:
+            forget()
+        else:
+            self.stage.reset()
+
+    @property
+    def selftest_shape(self) -> tuple[int, ...]:
+        """The shape of one self-test sample: the stage's crop, or what its ``selftest_features`` reads."""
+        return tuple(getattr(self.stage, "selftest_shape", self.stage.crop_shape))
+
+    def selftest_features(self, sample: np.ndarray) -> np.ndarray:
+        """The feature vector of one self-test sample, through the bundle's own graphs."""
+        own = getattr(self.stage, "selftest_features", None)
+        return own(sample) if own is not None else self.features_of_crop(sample)
 
     def frame(self, image: np.ndarray | None, reason: str = "unreadable") -> FrameResult:
         """Observe one frame and compute its features through ONNX (None image = unreadable)."""
@@ -242,8 +273,13 @@ class OnnxRecogniser:
         return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)
 
     def features_of_crop(self, crop: np.ndarray) -> np.ndarray:
-        """The ONNX feature vector of one crop: the frame_features graph, then the pose_net graph's angles."""
+        """The ONNX feature vector of one crop: the frame_features graph, then the pose_net graph's angles.
+
+        For a stage that computes the features itself, the "crop" already is the feature vector.
+        """
         c = np.ascontiguousarray(crop, dtype=np.float32)
+        if self._features is None:
+            return c.reshape(-1)
         parts = [np.asarray(self._features(c), dtype=np.float32).reshape(-1)]
         if self._pose is not None:
             parts.append(np.asarray(self._pose(c), dtype=np.float32).reshape(-1))

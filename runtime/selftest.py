@@ -23,22 +23,33 @@ REQUIRED_ROTATION = ({"direction": "straight", "speed": "keep"}, {"direction": "
 REQUIRED_VERTICAL = ({"direction": "straight", "speed": "faster"}, {"direction": "straight", "speed": "slower"})
 
 
-def encode_crops(crops: np.ndarray) -> dict[str, Any]:
-    """The ``selftest.crops`` block of a (K, s, s) stack of crops (float16, little-endian, base64)."""
-    arr = np.ascontiguousarray(np.asarray(crops, dtype="<f2"))
-    if arr.ndim != 3 or not np.all(np.isfinite(arr)):
-        raise ValueError(f"self-test crops must be a finite (K, s, s) stack, got shape {arr.shape}")
-    return {"dtype": "float16", "shape": [int(x) for x in arr.shape],
+#: self-test sample encodings: crops of normalised grey levels (float16), or small BGR frames (uint8)
+_DTYPES = {"float16": "<f2", "uint8": "u1"}
+
+
+def encode_crops(crops: np.ndarray, dtype: str = "float16") -> dict[str, Any]:
+    """The ``selftest.crops`` block of a (K, s, s) stack of crops (float16) or (K, h, w, 3) frames (uint8), base64."""
+    if dtype not in _DTYPES:
+        raise ValueError(f"self-test dtype {dtype!r} is not one of {', '.join(_DTYPES)}")
+    arr = np.ascontiguousarray(np.asarray(crops, dtype=_DTYPES[dtype]))
+    if arr.ndim not in (3, 4) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"self-test crops must be a finite (K, s, s) or (K, h, w, c) stack, got shape {arr.shape}")
+    return {"dtype": dtype, "shape": [int(x) for x in arr.shape],
             "data": base64.b64encode(arr.tobytes()).decode("ascii")}
 
 
 def decode_crops(block: dict[str, Any]) -> np.ndarray:
-    """(K, s, s) float32 crops of a ``selftest.crops`` block; ValueError if the data does not fit the shape."""
+    """The samples of a ``selftest.crops`` block (float16 -> float32, uint8 kept); ValueError if the data does not fit."""
     shape = tuple(int(x) for x in block["shape"])
+    dtype = np.dtype(_DTYPES.get(block.get("dtype", "float16"), "<f2"))
     raw = base64.b64decode(block["data"], validate=True)
-    if len(raw) != 2 * int(np.prod(shape)):
-        raise ValueError(f"selftest.crops.data holds {len(raw)} bytes, shape {list(shape)} needs {2 * int(np.prod(shape))}")
-    arr = np.frombuffer(raw, dtype="<f2").reshape(shape).astype(np.float32)
+    need = dtype.itemsize * int(np.prod(shape))
+    if len(raw) != need:
+        raise ValueError(f"selftest.crops.data holds {len(raw)} bytes, shape {list(shape)} needs {need}")
+    arr = np.frombuffer(raw, dtype=dtype).reshape(shape)
+    if dtype.kind == "u":
+        return arr.copy()
+    arr = arr.astype(np.float32)
     if not np.all(np.isfinite(arr)):
         raise ValueError("selftest.crops holds NaN or infinite values")
     return arr
@@ -52,8 +63,9 @@ def selftest_problems(recogniser: Any) -> list[str]:
         crops = decode_crops(st["crops"])
     except ValueError as exc:
         return [str(exc)]
-    if crops.shape[1:] != tuple(recogniser.stage.crop_shape):
-        return [f"selftest.crops are {list(crops.shape[1:])}, the stage cuts {list(recogniser.stage.crop_shape)} crops"]
+    want = tuple(recogniser.selftest_shape)
+    if crops.shape[1:] != want:
+        return [f"selftest.crops are {list(crops.shape[1:])}, the stage's self-test samples are {list(want)}"]
     problems: list[str] = []
     have = [w["expect"] for w in st["windows"]]
     required = list(REQUIRED_ROTATION)
@@ -71,7 +83,12 @@ def selftest_problems(recogniser: Any) -> list[str]:
             if not d < threshold:
                 problems.append(f"selftest crop {k}: the face_distance graph gives {d:.4g}, not under the "
                                 f"face_threshold {threshold:.4g} (it does not see the face)")
-        feats.append(recogniser.features_of_crop(crop))
+        try:
+            feats.append(np.asarray(recogniser.selftest_features(crop), np.float32))
+        except ValueError as exc:  # e.g. the detector finds no face in a self-test frame
+            problems.append(f"selftest crop {k}: {exc}")
+    if problems:
+        return problems
     feats_arr = np.stack(feats)
     for w in st["windows"]:
         idx = list(w["frames"])

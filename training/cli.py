@@ -40,6 +40,10 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="training dataset in the docs/DATASET.md format (repeat for several); all its subjects are training subjects")
     p.add_argument("--out", required=True, metavar="STATE_DIR", help="directory to write state.json and the arrays to")
+    p.add_argument("--method", default="skin", choices=["skin", "landmarks"],
+                   help="'skin': the thesis's methods (skin / eigenface localisation, pose CNN; default); "
+                        "'landmarks': the MTCNN face detector + landmark pose with learned angle rules "
+                        "(training/landmark_recogniser.py; the shipped default bundle)")
     p.add_argument("--crop-size", type=int, default=64, help="face crop side in pixels (default 64)")
     p.add_argument("--k", type=int, default=None, help="symmetry half-width k (default: the thesis's 9 scaled to the crop)")
     p.add_argument("--skin", default="auto", choices=["auto", "default", "ycrcb_rule", "hsv_hist", "adaboost"],
@@ -75,6 +79,8 @@ def _train(args: argparse.Namespace) -> int:
         datasets = load_datasets(args.data)
     except DatasetError as exc:
         raise CliError(str(exc)) from exc
+    if args.method == "landmarks":
+        return _train_landmarks(args, datasets)
     try:
         channels = tuple(int(c) for c in args.pose_channels.split(","))
     except ValueError:
@@ -105,4 +111,27 @@ def _train(args: argparse.Namespace) -> int:
             if name in s["skin"]:
                 m = s["skin"][name]
                 print(f"  skin {name}: held-out balanced accuracy {m['balanced_accuracy']:.3f} (TPR {m['tpr']:.3f}, TNR {m['tnr']:.3f})", file=sys.stderr)
+    return 0
+
+
+def _train_landmarks(args: argparse.Namespace, datasets: list) -> int:
+    """``--method landmarks``: learn the angle rules of the landmark stage on the training subjects."""
+    from wheelintent.cli import CliError
+    from wheelintent.dataset import ImageReadError
+    from wheelintent.training.landmark_recogniser import LandmarkRecogniser, LandmarkTrainingError
+
+    rec = LandmarkRecogniser(progress=not args.quiet)
+    try:
+        rec.fit(datasets)
+    except (LandmarkTrainingError, ImageReadError) as exc:
+        raise CliError(str(exc)) from exc
+    out = rec.save(args.out)
+    s = rec.summary_
+    print(f"trained landmark recogniser on {len(s['training_subjects'])} subject(s): {s['windows']} windows "
+          f"({s['windows_with_face']} with a face in every frame) -> {out}/state.json")
+    print(f"chosen: {json.dumps(s['chosen'])}; tau rotation {rec.rules_['rotation']['tau']:.2f}, "
+          f"vertical {rec.rules_['vertical']['tau']:.2f} deg")
+    for m, v in s["methods"].items():
+        print(f"  pose {m}: training 3-intent accuracy {v['best']['acc3_mean']:.3f}; still windows by jaw motion "
+              f"{json.dumps(v['still_by_jaw'])}", file=sys.stderr)
     return 0

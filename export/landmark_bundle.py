@@ -1,0 +1,205 @@
+"""Write a landmark head bundle (stage ``observe_landmarks``): the MTCNN graphs + bundle.json (docs/BUNDLE.md).
+
+``write_landmark_bundle(state_dir_or_recogniser, out_dir, provenance=...)`` copies the three
+detector graphs of models/face-detector (roles ``face_pnet``, ``face_rnet``, ``face_onet``;
+their source wheel, hashes and MIT licence go into ``provenance.face_detector``) and writes
+bundle.json: the frame-size range and the smallest face in pixels, the stage parameters
+(detector, driver, pose method), the feature names (``runtime.landmark_stage.LANDMARK_FEATURE_NAMES``,
+no feature graph), the learned angle rules, the commands, the safety policy, a behavioural
+self-test of small rendered frames run through the bundle's own detector, and the provenance
+with the training subject ids (the evaluator's held-out check). The bundle is then loaded back
+through the runtime's verifier (which runs the self-test) before it is left in place; with
+``sign_key`` it is signed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wheelintent.core.intents import DIRECTION, SPEED
+from wheelintent.export.bundle_writer import DEFAULT_POLICY, ExportError, _check_rules, _json_safe, _package_version
+from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
+from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS
+
+#: frames a landmark bundle supports by default ((min h, min w), (max h, max w)): 640x360 to 1280x720 portrait
+DEFAULT_FRAME_SIZE = ((240, 320), (1920, 1920))
+
+
+def _graph_entries(detector_dir: Path, tmp: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Copy the three detector graphs into the bundle; their bundle.json entries and provenance."""
+    import onnx
+
+    from wheelintent.export.bundle_writer import graph_entry
+    from wheelintent.runtime.face_detector import PROVENANCE, FaceDetector, FaceDetectorError
+    from wheelintent.runtime.landmark_stage import GRAPH_ROLES
+
+    try:
+        FaceDetector.from_dir(detector_dir)  # every graph checked against its provenance SHA-256
+    except FaceDetectorError as exc:
+        raise ExportError(f"face detector: {exc}") from None
+    prov = json.loads((detector_dir / PROVENANCE).read_text(encoding="utf-8"))
+    entries = []
+    for net, role in GRAPH_ROLES.items():
+        data = (detector_dir / prov["graphs"][net]["file"]).read_bytes()
+        model = onnx.load_from_string(data)
+        name = f"face_{net}"
+        (tmp / f"{name}.onnx").write_bytes(data)
+        entries.append(graph_entry(name, role, model, data, f"MTCNN {net.upper()[0]}-Net (facenet-pytorch "
+                                                            f"{prov.get('source_version')}, MIT)"))
+    keep = {k: prov[k] for k in ("what", "licence", "licence_text", "source_package", "source_version",
+                                 "source_wheel", "source_wheel_sha256", "built_by") if k in prov}
+    keep["graphs"] = {n: {k: v for k, v in g.items() if k in ("file", "sha256", "source_member", "source_sha256")}
+                      for n, g in prov["graphs"].items()}
+    return entries, keep
+
+
+def selftest_frames(stage: Any, image_size: tuple[int, int], *, turn_deg: float = 15.0, nod_deg: float = 12.0,
+                    subject: int = 977, seed: int = 7) -> np.ndarray:
+    """(K, 72, 72, 3) uint8 frames of :data:`SELFTEST_POSES`: rendered, the face found by the stage, cut around it."""
+    import cv2
+
+    from wheelintent.export.selftest import SelfTestError
+    from wheelintent.runtime.landmark_stage import SELFTEST_FACE_FRAC, SELFTEST_SHAPE
+    from wheelintent.synth import SceneConfig, make_subject, render_head
+
+    h, w = (int(v) for v in image_size)
+    scene = SceneConfig(size=(h, w), seed=seed)
+    subj = make_subject(subject, seed)
+    rng = np.random.default_rng(seed)
+    side = SELFTEST_SHAPE[0]
+    out = []
+    for name, yaw, pitch in SELFTEST_POSES:
+        yaw = turn_deg if name == "right" else -turn_deg if name == "left" else yaw
+        pitch = nod_deg if name == "up" else -nod_deg if name == "down" else pitch
+        image, _ = render_head(subj, float(yaw), float(pitch), scene, rng)
+        faces = stage.detector.detect(image)
+        if not faces:
+            raise SelfTestError(f"self-test frame {name!r}: the detector found no face")
+        x1, y1, x2, y2 = faces[0].box
+        cx, cy, half = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2 / SELFTEST_FACE_FRAC
+        H, W = image.shape[:2]
+        pad = int(np.ceil(half)) + 1
+        big = cv2.copyMakeBorder(image, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+        a, b = int(round(cx - half)) + pad, int(round(cy - half)) + pad
+        n = int(round(2 * half))
+        patch = cv2.resize(big[b:b + n, a:a + n], (side, side), interpolation=cv2.INTER_AREA)
+        out.append(patch)
+    return np.stack(out)
+
+
+def _selftest_block(stage: Any, rules: dict[str, Any], image_size: tuple[int, int]) -> dict[str, Any]:
+    from wheelintent.runtime.selftest import encode_crops
+
+    frames = selftest_frames(stage, image_size)
+    vertical = bool(rules.get("vertical"))
+    return {
+        "description": "small rendered frames, one face each, through the bundle's own detector and pose (a "
+                       "fresh acquisition each), and windows of them with the command each must give; the "
+                       "runtime refuses a bundle that gives another (runtime/selftest.py)",
+        "source": f"wheelintent.synth rendered frames at {image_size[1]}x{image_size[0]}, cut around the face "
+                  "found (export/landmark_bundle.py)",
+        "crops": encode_crops(frames, "uint8"),
+        "windows": [{"name": n, "frames": list(idx), "expect": dict(exp)} for n, (idx, exp) in SELFTEST_WINDOWS.items()
+                    if vertical or exp["speed"] == "keep"],
+    }
+
+
+def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] | None = None,
+                          evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
+                          frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
+                          frame_size: tuple[tuple[int, int], tuple[int, int]] = DEFAULT_FRAME_SIZE,
+                          min_face_px: int | None = None, detector_dir: str | Path | None = None,
+                          sign_key: str | Path | None = None) -> Path:
+    """Write, verify (self-test included) and optionally sign a landmark bundle from a state dir or a fitted recogniser."""
+    from wheelintent.runtime.face_detector import DEFAULT_DIR
+    from wheelintent.training.landmark_recogniser import LandmarkRecogniser
+
+    rec = LandmarkRecogniser.load(state) if isinstance(state, (str, Path)) else state
+    if not hasattr(rec, "rules_"):
+        raise ExportError("the landmark recogniser is not fitted")
+    rules = _json_safe(rec.rules_)
+    _check_rules(rules)
+    det_dir = Path(detector_dir or DEFAULT_DIR)
+    min_face = int(min_face_px if min_face_px is not None else rec.min_face_px)
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
+        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
+    try:
+        entries, det_prov = _graph_entries(det_dir, tmp)
+        from wheelintent.runtime.face_detector import FaceDetector
+        from wheelintent.runtime.landmark_stage import LANDMARK_FEATURE_NAMES, LandmarkStage, STAGE_NAME
+        from wheelintent.core.driver import DriverParams
+        from wheelintent.core.face_detect import DetectParams
+
+        stage = LandmarkStage.from_parts(FaceDetector.from_dir(det_dir, DetectParams.from_dict(rec.detector_)),
+                                         DriverParams.from_dict(rec.driver_), rec.pose_method_)
+        try:
+            selftest = _selftest_block(stage, rules, image_size)
+        except ValueError as exc:
+            raise ExportError(f"selftest: {exc}") from None
+        prov = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                "package_version": _package_version(), "training_data": [], "evaluation": None,
+                "training_subjects": list(rec.summary_["training_subjects"]),
+                "training_image_sizes": rec.image_sizes_, "training_summary": rec.summary_.get("chosen"),
+                "face_detector": det_prov}
+        prov.update(_json_safe(provenance or {}))
+        if evaluation is not None:
+            prov["evaluation"] = _json_safe(evaluation)
+        meta = {
+            "schema": SCHEMA_VERSION,
+            "indicator": "head",
+            "onnx_opset": ONNX_OPSET,
+            "frames": {"nominal_frame_rate": float(frame_rate), "window": int(rec.window),
+                       "image_size": [int(image_size[0]), int(image_size[1])], "min_face_px": min_face,
+                       "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}},
+            "stage": {"name": STAGE_NAME, "params": rec.stage_params(), "face_distance_graph": None},
+            "graphs": entries,
+            "features": {"names": list(LANDMARK_FEATURE_NAMES)},
+            "decision": {"order": ["rotation", "vertical"], "rules": rules,
+                         "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+                                      **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}},
+            "policy": {**DEFAULT_POLICY, **(policy or {})},
+            "selftest": selftest,
+            "provenance": prov,
+        }
+        from wheelintent.runtime.jsoncheck import check
+
+        errors = check(meta, BUNDLE_SCHEMA)
+        if errors:
+            raise ExportError("bundle.json would not follow the schema: " + "; ".join(errors[:5]))
+        (tmp / "bundle.json").write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        from wheelintent.runtime.bundle import BundleError, load_bundle
+        from wheelintent.runtime.recogniser import OnnxRecogniser
+        from wheelintent.runtime.trust import BUILDER_CHECK
+
+        try:  # the runtime's own verifier and self-test on the written bundle
+            OnnxRecogniser(load_bundle(tmp, trust=BUILDER_CHECK))
+        except BundleError as exc:
+            raise ExportError(f"the written bundle is refused by the runtime: {exc.problem}") from None
+        if sign_key is not None:
+            from wheelintent.runtime.trust import TrustError, sign_bundle
+
+            try:
+                sign_bundle(tmp, sign_key)
+            except TrustError as exc:
+                raise ExportError(str(exc)) from None
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

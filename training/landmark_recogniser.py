@@ -1,0 +1,346 @@
+"""Train the landmark head recogniser: MTCNN + driver tracking + landmark pose, angle rules learned.
+
+Beyond the thesis (docs/FACE_DETECTOR.md, issue 9). The per-frame stage is the runtime's own
+``runtime.landmark_stage.LandmarkStage`` with the shipped MTCNN graphs (models/face-detector);
+nothing about it is learned. What is learned, on the *training subjects only*, is what turns
+its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
+
+- ``pose_method_``: ``"ratio"`` (pitch from the nose between the eye and mouth lines) or
+  ``"eyes"`` (pitch from the nose below the eyes: the mouth, which moves when the user talks,
+  unused), whichever gives the better training accuracy (3 intents, both families, still
+  windows of the stationary clips counted as centre). The measurement that decides (still-window
+  pitch change with and without jaw motion, per method) is in ``summary_["methods"]``.
+- per family ``tau``: the ``tau_quantile`` of |angle change| over every still training window
+  (the centre windows of both families and windows of the stationary clips, resampled to the
+  nominal rate as the runtime does) x ``tau_margin``, never below ``tau_floor`` degrees;
+- ``centre_level``: the median angle of those still windows (the runtime uses the user's neutral);
+- ``n_end`` (2..4) and the rotation rule's cross-talk ``dominance`` (a grid): the values with the
+  best training accuracy (5 classes for n_end, 3 intents for dominance; ties -> the larger
+  dominance, the safer).
+
+Windows are judged relative to each subject's neutral (the median of its still windows' first
+frames), as the evaluator and the runtime do. ``fit`` learns attributes ending in ``_``;
+``save`` / ``load`` write and read one JSON file (no pickles); ``export/landmark_bundle.py``
+turns the state into a bundle.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wheelintent.core.decision import angle_change
+from wheelintent.core.driver import DriverParams
+from wheelintent.core.face_detect import DetectParams
+from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
+from wheelintent.core.intents import intent_of
+from wheelintent.core.landmark_pose import landmark_pose
+from wheelintent.dataset import Dataset, load_dataset, read_window
+
+STATE_FORMAT = "wheelintent.landmark_state/1"
+STATE_FILE = "state.json"
+#: pose methods the estimator chooses between ("pnp" is kept out: docs/FACE_DETECTOR.md)
+CANDIDATE_METHODS = ("ratio", "eyes")
+DOMINANCE_GRID = (0.0, 0.5, 0.7, 1.0, 1.5)
+N_END_GRID = (2, 3, 4)
+
+
+class LandmarkTrainingError(ValueError):
+    """Training data the estimator cannot learn from (names the problem)."""
+
+
+def _progress(it: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, total=total, desc=desc, file=sys.stderr)
+
+
+def read_scene_tags(root: str | Path) -> dict[str, dict[str, str]]:
+    """scenes.csv ``ref`` -> its row (synthetic sets; empty if there is none)."""
+    path = Path(root) / "scenes.csv"
+    if not path.is_file():
+        return {}
+    with path.open(newline="", encoding="utf-8") as fh:
+        return {row["ref"]: row for row in csv.DictReader(fh)}
+
+
+def resample_indices(n_frames: int, source_rate: float, rate: float, window: int, stride_s: float) -> list[list[int]]:
+    """Frame indices of the windows of a clip resampled to ``rate`` (nearest frame), one every ``stride_s`` seconds."""
+    out = []
+    t0 = 0.0
+    span = (window - 1) / rate
+    while True:
+        ts = t0 + np.arange(window) / rate
+        idx = [int(round(t * source_rate)) for t in ts]
+        if idx[-1] >= n_frames:
+            break
+        out.append(idx)
+        t0 += stride_s
+        if span <= 0:
+            break
+    return out
+
+
+class LandmarkRecogniser:
+    """Angle rules for the landmark stage, learned on training subjects (module docstring)."""
+
+    def __init__(self, pose_method: str = "auto", tau_quantile: float = 0.99, tau_margin: float = 1.2,
+                 tau_floor: float = 3.0, dominance: float | str = "auto", n_end: int | str = "auto",
+                 frame_rate: float = 25.0, window: int = 10, clip_stride_s: float = 0.2,
+                 detector: dict[str, Any] | None = None, driver: dict[str, Any] | None = None,
+                 min_face_px: int = 20, progress: bool = False) -> None:
+        self.pose_method = pose_method
+        self.tau_quantile = tau_quantile
+        self.tau_margin = tau_margin
+        self.tau_floor = tau_floor
+        self.dominance = dominance
+        self.n_end = n_end
+        self.frame_rate = frame_rate
+        self.window = window
+        self.clip_stride_s = clip_stride_s
+        self.detector = detector
+        self.driver = driver
+        self.min_face_px = min_face_px
+        self.progress = progress
+
+    def get_params(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in ("pose_method", "tau_quantile", "tau_margin", "tau_floor", "dominance",
+                                              "n_end", "frame_rate", "window", "clip_stride_s", "detector", "driver",
+                                              "min_face_px")}
+
+    # ------------------------------------------------------------------ measuring
+    def _stage(self):
+        from wheelintent.runtime.face_detector import FaceDetector
+        from wheelintent.runtime.landmark_stage import LandmarkStage
+
+        det = FaceDetector.from_dir(params=DetectParams.from_dict(self.detector or {}))
+        return LandmarkStage.from_parts(det, DriverParams.from_dict(self.driver or {}), "ratio")
+
+    def _observe(self, stage: Any, image: np.ndarray) -> np.ndarray | None:
+        """The driver's (5, 2) landmarks in one frame, or None (not observed, or under the smallest face)."""
+        ok, _, box, _ = stage.observe(image)
+        if not ok or box is None or min(box[2], box[3]) < self.min_face_px:
+            return None
+        return np.asarray(stage.last.face.landmarks, np.float64)
+
+    def measure(self, datasets: Sequence[Dataset]) -> list[dict[str, Any]]:
+        """Every training window's landmarks per frame: sequences (a fresh stage each) and stationary clips' windows."""
+        import cv2
+
+        stage = self._stage()
+        items: list[dict[str, Any]] = []
+        for ds in datasets:
+            tags = read_scene_tags(ds.root)
+            seqs = [s for s in ds.sequences if s.indicator == "head"]
+            for seq in _progress(seqs, len(seqs), f"windows {ds.root.name}", self.progress):
+                stage.forget_driver()
+                imgs = read_window(seq.frames)
+                lms = [self._observe(stage, im) for im in imgs]
+                items.append({"subject": seq.subject, "family": seq.family, "label": seq.label,
+                              "shape": imgs[0].shape, "landmarks": lms,
+                              "jaw": tags.get(seq.sequence_id, {}).get("jaw", ""), "source": "sequence"})
+            clips = [c for c in ds.clips if c.indicator == "head" and c.content == "stationary"]
+            for clip in _progress(clips, len(clips), f"clips {ds.root.name}", self.progress):
+                cap = cv2.VideoCapture(str(clip.path))
+                rate = cap.get(cv2.CAP_PROP_FPS) or self.frame_rate
+                stage.forget_driver()
+                lms, shape = [], None
+                while True:
+                    ok, im = cap.read()
+                    if not ok:
+                        break
+                    shape = im.shape
+                    lms.append(self._observe(stage, im))
+                cap.release()
+                rel = clip.path.relative_to(ds.root).as_posix() if clip.path.is_relative_to(ds.root) else str(clip.path)
+                jaw = tags.get(rel, {}).get("jaw", "")
+                for idx in resample_indices(len(lms), rate, self.frame_rate, self.window, self.clip_stride_s):
+                    items.append({"subject": clip.subject, "family": "still", "label": "centre", "shape": shape,
+                                  "landmarks": [lms[i] for i in idx], "jaw": jaw, "source": "clip"})
+        return items
+
+    # ------------------------------------------------------------------ learning
+    @staticmethod
+    def _angles(items: Sequence[dict[str, Any]], method: str) -> list[np.ndarray | None]:
+        """(N, 2) yaw / pitch of each window by ``method``; None where a frame has no face (the runtime would not decide)."""
+        out = []
+        for it in items:
+            if any(lm is None for lm in it["landmarks"]):
+                out.append(None)
+                continue
+            a = np.array([landmark_pose(lm, it["shape"], method)[:2] for lm in it["landmarks"]])
+            out.append(a if np.all(np.isfinite(a)) else None)
+        return out
+
+    def _rules(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
+               dominance: float, n_end: int) -> dict[str, Any]:
+        """Angle rules from the still windows (tau, centre level) with this dominance and n_end."""
+        still = [a for it, a in zip(items, angles, strict=True) if a is not None and it["label"] == "centre"]
+        if len(still) < 5:
+            raise LandmarkTrainingError(f"only {len(still)} still training windows with a face in every frame: "
+                                        "need at least 5 to learn the still band tau")
+        rules: dict[str, Any] = {}
+        for fam, feat, col in (("rotation", "yaw", 0), ("vertical", "pitch", 1)):
+            ch = np.abs([angle_change(a[:, col]) for a in still])
+            tau = float(np.quantile(ch, self.tau_quantile) * self.tau_margin)
+            rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust",
+                    "tau": max(tau, float(self.tau_floor)), "tau_learned": tau, "tau_floor": float(self.tau_floor),
+                    "centre_level": float(np.median([a[:, col].mean() for a in still])), "n_end": int(n_end)}
+            if fam == "rotation":
+                rule.update(other_feature="pitch", dominance=float(dominance))
+            rules[fam] = rule
+        rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
+        return rules
+
+    @staticmethod
+    def _neutrals(items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None]) -> dict[str, np.ndarray]:
+        """Per subject: the median (yaw, pitch) of its still windows' frames (the user's neutral)."""
+        per: dict[str, list[np.ndarray]] = {}
+        for it, a in zip(items, angles, strict=True):
+            if a is not None and it["label"] == "centre":
+                per.setdefault(it["subject"], []).append(a)
+        return {s: np.median(np.concatenate(v), axis=0) for s, v in per.items()}
+
+    def _score(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None], rules: dict[str, Any],
+               neutrals: dict[str, np.ndarray]) -> dict[str, float]:
+        """Training accuracy (3 intents and 5 classes per family; undecided or faceless = wrong)."""
+        from wheelintent.core.decision import decide
+
+        hits: dict[str, list[int]] = {"rotation": [], "vertical": [], "still": []}
+        hits5: list[int] = []
+        for it, a in zip(items, angles, strict=True):
+            key = it["family"]
+            if a is None:
+                hits[key].append(0)
+                hits5.append(0)
+                continue
+            w = np.full((len(a), len(HEAD_FEATURE_NAMES)), np.nan)
+            w[:, FEATURE_INDEX["yaw"]], w[:, FEATURE_INDEX["pitch"]] = a[:, 0], a[:, 1]
+            neu = None
+            if it["subject"] in neutrals:
+                neu = np.full(len(HEAD_FEATURE_NAMES), np.nan)
+                neu[FEATURE_INDEX["yaw"]], neu[FEATURE_INDEX["pitch"]] = neutrals[it["subject"]]
+            d = decide(w, rules, neu)
+            got = intent_of(d.motion_class) if d.motion_class else None
+            hits[key].append(int(got == intent_of(it["label"])))
+            hits5.append(int(d.motion_class == it["label"]))
+        out = {f"acc3_{k}": float(np.mean(v)) if v else float("nan") for k, v in hits.items()}
+        fams = [out[f"acc3_{k}"] for k in hits if hits[k]]
+        out["acc3_mean"] = float(np.mean(fams))
+        out["acc5"] = float(np.mean(hits5))
+        return out
+
+    def fit(self, datasets: Sequence[Dataset | str | Path]) -> LandmarkRecogniser:
+        """Measure every training window through the stage, then learn the rules (module docstring)."""
+        dss = [d if isinstance(d, Dataset) else load_dataset(d) for d in datasets]
+        items = self.measure(dss)
+        return self.fit_items(items, dss)
+
+    def fit_items(self, items: Sequence[dict[str, Any]], datasets: Sequence[Dataset] = ()) -> LandmarkRecogniser:
+        """Learn from measured windows (:meth:`measure`)."""
+        if not items:
+            raise LandmarkTrainingError("no head windows in the training data (sequences.csv or stationary clips)")
+        methods = CANDIDATE_METHODS if self.pose_method == "auto" else (self.pose_method,)
+        doms = DOMINANCE_GRID if self.dominance == "auto" else (float(self.dominance),)
+        n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
+        report: dict[str, Any] = {}
+        best: tuple | None = None
+        for m in methods:
+            ang = self._angles(items, m)
+            neutrals = self._neutrals(items, ang)
+            talk = {}
+            for jaw in ("0", "1"):
+                still = [a for it, a in zip(items, ang, strict=True)
+                         if a is not None and it["label"] == "centre" and it["jaw"] == jaw]
+                if still:
+                    talk[f"jaw{jaw}"] = {"windows": len(still),
+                                         "pitch_change_q95": float(np.quantile(np.abs([angle_change(a[:, 1]) for a in still]), 0.95)),
+                                         "yaw_change_q95": float(np.quantile(np.abs([angle_change(a[:, 0]) for a in still]), 0.95))}
+            grid = []
+            for n_end in n_ends:
+                for dom in doms:
+                    rules = self._rules(items, ang, dom, n_end)
+                    sc = self._score(items, ang, rules, neutrals)
+                    grid.append({"n_end": n_end, "dominance": dom, **sc})
+            top_dom = max(grid, key=lambda g: (round(g["acc3_mean"], 9), g["dominance"]))
+            top = max((g for g in grid if g["dominance"] == top_dom["dominance"]),
+                      key=lambda g: (round(g["acc5"], 9), -abs(g["n_end"] - 3)))
+            report[m] = {"still_by_jaw": talk, "best": top, "grid": grid,
+                         "tau": {f: self._rules(items, ang, top["dominance"], top["n_end"])[f]["tau"]
+                                 for f in ("rotation", "vertical")}}
+            key = (round(top["acc3_mean"], 9), m == "eyes")
+            if best is None or key > best[0]:
+                best = (key, m, top)
+        assert best is not None
+        _, method, top = best
+        ang = self._angles(items, method)
+        self.pose_method_ = method
+        self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"])
+        self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
+        self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
+        shapes = sorted({tuple(int(v) for v in it["shape"][:2]) for it in items})
+        self.image_sizes_ = [list(s) for s in shapes]
+        self.summary_ = {
+            "training_subjects": sorted({it["subject"] for it in items}),
+            "training_data": [str(d.root) for d in datasets],
+            "windows": {k: sum(1 for it in items if it["family"] == k) for k in ("rotation", "vertical", "still")},
+            "windows_with_face": sum(1 for a in ang if a is not None),
+            "image_sizes": self.image_sizes_,
+            "methods": report,
+            "chosen": {"pose_method": method, "dominance": top["dominance"], "n_end": top["n_end"],
+                       "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")}},
+        }
+        return self
+
+    # ------------------------------------------------------------------ state
+    def stage_params(self) -> dict[str, Any]:
+        """bundle.json ``stage.params`` of the fitted recogniser."""
+        return {"detector": self.detector_, "driver": self.driver_, "pose_method": self.pose_method_}
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``out_dir/state.json`` (plain JSON)."""
+        if not hasattr(self, "rules_"):
+            raise LandmarkTrainingError("the recogniser is not fitted")
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        state = {"format": STATE_FORMAT, "method": "landmarks", "params": self.get_params(),
+                 "pose_method": self.pose_method_, "rules": self.rules_, "detector": self.detector_,
+                 "driver": self.driver_, "image_sizes": self.image_sizes_, "summary": self.summary_}
+        (out / STATE_FILE).write_text(json.dumps(state, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        return out
+
+    @classmethod
+    def load(cls, state_dir: str | Path) -> LandmarkRecogniser:
+        """A fitted recogniser from ``state_dir/state.json``."""
+        path = Path(state_dir) / STATE_FILE
+        try:
+            state = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise LandmarkTrainingError(f"{path}: {exc}") from None
+        if state.get("format") != STATE_FORMAT:
+            raise LandmarkTrainingError(f"{path}: format {state.get('format')!r} is not {STATE_FORMAT!r}")
+        self = cls(**{k: v for k, v in state["params"].items() if k != "progress"})
+        self.pose_method_ = state["pose_method"]
+        self.rules_ = state["rules"]
+        self.detector_ = state["detector"]
+        self.driver_ = state["driver"]
+        self.image_sizes_ = state["image_sizes"]
+        self.summary_ = state["summary"]
+        return self
+
+
+def is_landmark_state(state_dir: str | Path) -> bool:
+    """Whether a state directory holds a landmark recogniser's state."""
+    try:
+        return json.loads((Path(state_dir) / STATE_FILE).read_text(encoding="utf-8")).get("format") == STATE_FORMAT
+    except (OSError, ValueError):
+        return False
