@@ -38,7 +38,8 @@ SIGNATURE_FORMAT = "wheelintent.sig/1"
 #: SHA-256 of the bundle.json of each bundle shipped in ``wheelintent.models`` (scripts/upgrade_default_bundle.py
 #: prints it). A shipped bundle is trusted by this pin, not by a key.
 PINNED_BUNDLE_SHA256: dict[str, str] = {
-    "head-default": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
+    # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
+    "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.

@@ -1,20 +1,23 @@
 #!/usr/bin/env bash
-# Rebuild the shipped default head bundle, models/head-default, from synthetic subjects only.
+# Rebuild the shipped default head bundle, models/head-default: the MTCNN face detector + landmark pose
+# (stage observe_landmarks, docs/FACE_DETECTOR.md) with angle rules learned on synthetic subjects only.
 #   bash scripts/build_default_bundle.sh      (needs the training extras: bash scripts/setup.sh --dev)
-# Training (164 subjects, offsets 0-9, 20-33, 400-439, 500-539, 600-659):
-#   train        10 subjects at 576x768 (the thesis's frame size), every kind of sample
-#   train-small  14 subjects at 288x384 (so that nothing depends on one resolution)
-#   pose-*      140 more subjects with few samples each (40 at 576x768, 100 at 288x384): the pose
-#                CNN generalises with the number of different faces, not of frames per face
-# Evaluation: 4 other subjects at 576x768 (offsets 200-203), never seen in training; their figures
-# go into the bundle's provenance.
-# The rendered sets are reused when they exist (delete $WORK to render them again): about 25 min
-# of rendering on 2 cores, then about 15 min of training (the pose CNN and its 2 fold nets, 2
-# threads), 1 min of evaluation and export, 20 s of evaluate-clips.
+# The thesis's skin / pose-CNN bundle is built by scripts/build_skin_bundle.sh (models/head-skin).
+#
+# Training: 12 subjects (offsets 1100-1103, 1200-1203, 1300-1303), three frame sizes and two rates:
+#   tr576   576x768  25 fps  mixed scenes     tr360  640x360 (--size 360x640)  30 fps  hard scenes
+#   tr1280  720x1280 (--size 1280x720, portrait) 30 fps mixed scenes
+#   each: 3 windows per motion class, one 8 s stationary clip (still windows for tau).
+# Evaluation: 6 other subjects and seeds (offsets 1500-1501, 1600-1601, 1700-1701), hard scenes only, at the
+# same three sizes; never used for training or for choosing anything (figures: docs/EVALUATION.md).
+# The detector graphs are copied from models/face-detector (built from the pinned facenet-pytorch wheel
+# by scripts/build_face_detector.py; MIT).
+# Rendered sets are reused when they exist (delete $WORK to render again): about 25 min of rendering on
+# 2 cores, then a few minutes of training and export.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WI=.venv/bin/wheelintent
-WORK=${WORK:-out/default-bundle}
+WORK=${WORK:-out/lmk}
 OUT=${OUT:-models/head-default}
 mkdir -p "$WORK"
 waitall() {  # wait for every background render; fail if any failed
@@ -24,26 +27,23 @@ waitall() {  # wait for every background render; fail if any failed
 }
 render() {  # NAME SYNTH-ARGS...: render $WORK/NAME unless it exists
   local name=$1; shift
-  [ -f "$WORK/$name/dataset.json" ] || $WI synth --indicator head --out "$WORK/$name" "$@"
+  [ -f "$WORK/$name/dataset.json" ] || $WI synth --indicator head --frames-per-pose 2 --out "$WORK/$name" "$@"
 }
-render train --subjects 10 --seed 101 --subject-offset 0 --frames-per-pose 12 --sequences-per-class 8 --clips 2 --clip-seconds 8 &
-render train-small --subjects 14 --seed 103 --subject-offset 20 --frames-per-pose 10 --sequences-per-class 6 --clips 1 \
-  --clip-seconds 8 --size 288x384 &
+render tr576 --subjects 4 --seed 1101 --subject-offset 1100 --scene mixed --fps 25 --size 576x768 --sequences-per-class 3 --clips 1 &
+render tr1280 --subjects 4 --seed 1301 --subject-offset 1300 --scene mixed --fps 30 --size 1280x720 --sequences-per-class 3 --clips 1 &
 waitall
-render test --subjects 4 --seed 202 --subject-offset 200 --frames-per-pose 12 --sequences-per-class 8 --clips 3 --clip-seconds 8 &
-render pose-576 --subjects 40 --seed 404 --subject-offset 400 --frames-per-pose 12 --sequences-per-class 2 --clips 0 &
+render tr360 --subjects 4 --seed 1201 --subject-offset 1200 --scene hard --fps 30 --size 360x640 --sequences-per-class 3 --clips 1 &
+render te360 --subjects 2 --seed 1601 --subject-offset 1600 --scene hard --fps 30 --size 360x640 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
 waitall
-render pose-288a --subjects 40 --seed 505 --subject-offset 500 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384 &
-render pose-288b --subjects 60 --seed 606 --subject-offset 600 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384 &
+render te576 --subjects 2 --seed 1501 --subject-offset 1500 --scene hard --fps 25 --size 576x768 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
+render te1280 --subjects 2 --seed 1701 --subject-offset 1700 --scene hard --fps 30 --size 1280x720 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
 waitall
-TRAIN=(--data "$WORK/train" --data "$WORK/train-small" --data "$WORK/pose-576" --data "$WORK/pose-288a" --data "$WORK/pose-288b")
-for d in train train-small pose-576 pose-288a pose-288b test; do $WI data check "$WORK/$d" > /dev/null; done
-$WI train --indicator head "${TRAIN[@]}" --pose-channels 16,32,64,64 --pose-hidden 64 --pose-max-crops 60000 --threads 2 --out "$WORK/state"
-$WI evaluate --bundle "$WORK/state" --data "$WORK/test" --report "$WORK/report"
+TRAIN=(--data "$WORK/tr576" --data "$WORK/tr360" --data "$WORK/tr1280")
+for d in tr576 tr360 tr1280 te576 te360 te1280; do $WI data check "$WORK/$d" > /dev/null; done
+$WI train --indicator head --method landmarks "${TRAIN[@]}" --out "$WORK/state" --quiet
 rm -rf "$OUT"
-$WI export --state "$WORK/state" "${TRAIN[@]}" --evaluation "$WORK/report/report.json" --confirm 3 --min-confidence 0.6 --out "$OUT"
-# the bundle as on the chair over the test set's long clips (fired and false intents, recall)
-# (the fresh bundle is not signed nor pinned yet: evaluation drives no chair)
-$WI evaluate-clips --bundle "$OUT" --data "$WORK/test" --report "$WORK/clips-report" --quiet --allow-unsigned
-echo "wrote $OUT (evaluation reports: $WORK/report/report.md, $WORK/clips-report/clips_report.md)"
-echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
+$WI export --state "$WORK/state" "${TRAIN[@]}" --out "$OUT"
+echo "wrote $OUT"
+echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"head-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
+echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"
+echo "  $WI evaluate --bundle $OUT --data $WORK/te576 --data $WORK/te360 --data $WORK/te1280 --report $WORK/report --quiet"

@@ -18,7 +18,7 @@ from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
 from wheelintent.runtime.trust import Trust  # noqa: E402
 
 DEV = Trust(allow_unsigned=True)  # these bundles are tampered on purpose: the signature is not what is tested
-DEFAULT = Path(__file__).resolve().parents[1] / "models" / "head-default"
+DEFAULT = Path(__file__).resolve().parents[1] / "models" / "head-skin"  # the skin / pose-CNN bundle
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_rules_are_checked_at_export(tmp_path: Path) -> None:
     assert not (tmp_path / "nan").exists()
 
 
-@pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built")
+@pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-skin is not built")
 def test_default_bundle_tau_nan_or_zero_is_refused(tmp_path: Path) -> None:
     """Before: "tau": NaN loaded, and a still head then drove the chair."""
     b = Path(shutil.copytree(DEFAULT, tmp_path / "b"))

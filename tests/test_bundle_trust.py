@@ -26,7 +26,7 @@ from wheelintent.runtime.trust import (  # noqa: E402
     sign_bundle,
 )
 
-DEFAULT = Path(__file__).resolve().parents[1] / "models" / "head-default"
+DEFAULT = Path(__file__).resolve().parents[1] / "models" / "head-skin"  # the skin / pose-CNN bundle
 DEV = Trust(allow_unsigned=True)
 
 
@@ -95,7 +95,7 @@ def test_the_exporter_signs_with_a_key_file(tmp_path: Path, keys) -> None:
 
 
 def test_shipped_default_bundle_is_trusted_by_its_pinned_hash() -> None:
-    assert hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest() == PINNED_BUNDLE_SHA256["head-default"]
+    assert hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest() == PINNED_BUNDLE_SHA256["head-skin"]
     b = load_bundle(DEFAULT)
     assert b.trust.how == "pinned"
     OnnxRecogniser(b)
@@ -182,7 +182,7 @@ def _negated_pose_net(b: Path, meta: dict) -> None:
     g["sha256"] = hashlib.sha256(data).hexdigest()  # "its sha256 in bundle.json is updated"
 
 
-@pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built")
+@pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-skin is not built")
 @pytest.mark.parametrize("name", ["swapped_graph", "tiny_tau", "swapped_commands", "swapped_nod_commands"])
 def test_self_test_refuses_a_bundle_that_misbehaves(tmp_path: Path, name: str) -> None:
     def edit(b: Path, meta: dict) -> None:

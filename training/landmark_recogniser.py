@@ -233,8 +233,8 @@ class LandmarkRecogniser:
             got = intent_of(d.motion_class) if d.motion_class else None
             hits[key].append(int(got == intent_of(it["label"])))
             hits5.append(int(d.motion_class == it["label"]))
-        out = {f"acc3_{k}": float(np.mean(v)) if v else float("nan") for k, v in hits.items()}
-        fams = [out[f"acc3_{k}"] for k in hits if hits[k]]
+        out = {f"acc3_{k}": float(np.mean(v)) for k, v in hits.items() if v}
+        fams = list(out.values())
         out["acc3_mean"] = float(np.mean(fams))
         out["acc5"] = float(np.mean(hits5))
         return out

@@ -1,0 +1,228 @@
+"""The landmark bundle (stage observe_landmarks): exports, verifies (signature / pin), passes its self-test,
+refuses a tampered detector graph, and through `wheelintent run` keeps still, turns, nods and the driver."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnx")
+
+from wheelintent.core.landmark_pose import EYES_W0, NOSE_DEPTH, V0  # noqa: E402
+from wheelintent.export.landmark_bundle import write_landmark_bundle  # noqa: E402
+from wheelintent.runtime.bundle import BundleError, load_bundle  # noqa: E402
+from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
+from wheelintent.runtime.trust import PINNED_BUNDLE_SHA256, Trust, keygen  # noqa: E402
+from wheelintent.training.landmark_recogniser import LandmarkRecogniser  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = ROOT / "models" / "head-default"
+DEV = Trust(allow_unsigned=True)
+
+
+def _landmarks(yaw: float, pitch: float, mouth_open: float = 0.0) -> np.ndarray:
+    """5 image points of a generic frontal face (eye distance 60 px) turned by yaw / pitch (ratio model inverse)."""
+    d, h = 60.0, 70.0
+    u = -NOSE_DEPTH * np.tan(np.radians(yaw))
+    v = V0 - 0.31 * np.tan(np.radians(pitch))
+    ex, ey = 300.0, 250.0
+    mouth_y = ey + h + mouth_open
+    return np.array([[ex - d / 2, ey], [ex + d / 2, ey], [ex + u * d, ey + v * h],
+                     [ex - 22, mouth_y], [ex + 22, mouth_y]], np.float64)
+
+
+def _items(rng: np.random.Generator) -> list[dict]:
+    """Measured-window stand-ins: still windows (with jitter and talking), turns and nods of 15 degrees."""
+    items = []
+    shape = (576, 768, 3)
+    for subj in ("a", "b"):
+        for k in range(12):
+            jaw = k % 2
+            lms = [_landmarks(rng.normal(0, 0.4), rng.normal(0, 0.4), jaw * rng.uniform(0, 6)) for _ in range(10)]
+            items.append({"subject": subj, "family": "rotation" if k < 6 else "vertical", "label": "centre",
+                          "shape": shape, "landmarks": lms, "jaw": str(jaw), "source": "sequence"})
+        for fam, label, key in (("rotation", "centre_to_right", 0), ("rotation", "centre_to_left", 0),
+                                ("vertical", "centre_to_up", 1), ("vertical", "centre_to_down", 1)):
+            sign = 1 if label.endswith(("right", "up")) else -1
+            for _ in range(3):
+                ramp = np.clip(np.arange(10) - 3, 0, 5) / 5 * 15 * sign
+                lms = [_landmarks(r if key == 0 else 0.0, r if key == 1 else 0.0) for r in ramp]
+                items.append({"subject": subj, "family": fam, "label": label, "shape": shape, "landmarks": lms,
+                              "jaw": "0", "source": "sequence"})
+    return items
+
+
+@pytest.fixture(scope="module")
+def fitted() -> LandmarkRecogniser:
+    return LandmarkRecogniser().fit_items(_items(np.random.default_rng(0)))
+
+
+@pytest.fixture(scope="module")
+def bundle_dir(tmp_path_factory: pytest.TempPathFactory, fitted: LandmarkRecogniser) -> Path:
+    return write_landmark_bundle(fitted, tmp_path_factory.mktemp("lmk") / "b", provenance={"command": "test"})
+
+
+def test_fit_learns_rules_from_still_windows(fitted: LandmarkRecogniser) -> None:
+    r = fitted.rules_
+    assert r["rotation"]["kind"] == r["vertical"]["kind"] == "angle"
+    assert r["rotation"]["tau"] >= 3.0 and r["rotation"]["tau"] < 15.0
+    assert fitted.summary_["chosen"]["training_accuracy"]["acc3_mean"] > 0.9
+    assert fitted.summary_["training_subjects"] == ["a", "b"]
+
+
+def test_talking_moves_ratio_pitch_but_not_eyes_pitch() -> None:
+    """The mouth opening (talking) moves the ratio model's pitch; the eyes-only pitch does not move."""
+    from wheelintent.core.landmark_pose import landmark_pose
+
+    shut, open_ = _landmarks(0, 0), _landmarks(0, 0, mouth_open=8.0)
+    assert abs(landmark_pose(open_, (576, 768), "ratio")[1] - landmark_pose(shut, (576, 768), "ratio")[1]) > 3.0
+    assert abs(landmark_pose(open_, (576, 768), "eyes")[1] - landmark_pose(shut, (576, 768), "eyes")[1]) < 1e-6
+    assert EYES_W0 > 0
+
+
+def test_exported_bundle_verifies_and_passes_its_self_test(bundle_dir: Path, fitted: LandmarkRecogniser, tmp_path: Path) -> None:
+    meta = json.loads((bundle_dir / "bundle.json").read_text())
+    assert meta["stage"]["name"] == "observe_landmarks"
+    assert {g["role"] for g in meta["graphs"]} == {"face_pnet", "face_rnet", "face_onet"}
+    assert "graph" not in meta["features"]
+    assert meta["provenance"]["training_subjects"] == ["a", "b"]
+    assert meta["provenance"]["face_detector"]["licence"] == "MIT"
+    assert meta["selftest"]["crops"]["dtype"] == "uint8"
+    with pytest.raises(BundleError, match="not trusted"):
+        load_bundle(bundle_dir)  # unsigned, not pinned
+    rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
+    assert rec.computes_features and rec.stage.pose_method == fitted.pose_method_
+    priv, pub = keygen(tmp_path / "k")
+    signed = write_landmark_bundle(fitted, tmp_path / "signed", sign_key=priv)
+    assert load_bundle(signed, trust=Trust.from_files([pub])).trust.how == "signed"
+
+
+def test_a_tampered_detector_graph_is_refused(bundle_dir: Path, tmp_path: Path) -> None:
+    b = Path(shutil.copytree(bundle_dir, tmp_path / "flip"))
+    data = bytearray((b / "face_onet.onnx").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (b / "face_onet.onnx").write_bytes(bytes(data))
+    with pytest.raises(BundleError, match="SHA-256"):
+        load_bundle(b, trust=DEV)
+
+
+def test_a_detector_graph_swapped_with_its_hash_updated_fails_the_self_test(bundle_dir: Path, tmp_path: Path) -> None:
+    """Same inputs and outputs, zeroed O-Net weights, bundle.json hash updated: the self-test sees no face."""
+    import onnx
+    from onnx import numpy_helper
+
+    b = Path(shutil.copytree(bundle_dir, tmp_path / "swap"))
+    model = onnx.load(str(b / "face_onet.onnx"))
+    for init in model.graph.initializer:
+        arr = numpy_helper.to_array(init)
+        if arr.ndim == 4:  # the convolution kernels
+            init.CopyFrom(numpy_helper.from_array(np.zeros_like(arr), init.name))
+    data = model.SerializeToString()
+    (b / "face_onet.onnx").write_bytes(data)
+    meta = json.loads((b / "bundle.json").read_text())
+    next(g for g in meta["graphs"] if g["name"] == "face_onet")["sha256"] = hashlib.sha256(data).hexdigest()
+    (b / "bundle.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="self-test"):
+        OnnxRecogniser(load_bundle(b, trust=DEV))
+
+
+def test_recentre_forgets_the_driver(bundle_dir: Path) -> None:
+    rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
+    rec.stage.tracker.reference = object()  # a calibrated driver
+    rec.recentre()
+    assert rec.stage.tracker.reference is None
+
+
+# ------------------------------------------------------------------ the shipped default bundle
+needs_default = pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built")
+
+
+@needs_default
+def test_shipped_default_is_the_pinned_landmark_bundle() -> None:
+    assert hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest() == PINNED_BUNDLE_SHA256["head-default"]
+    b = load_bundle(DEFAULT)
+    assert b.trust.how == "pinned" and b.stage == "observe_landmarks"
+    OnnxRecogniser(b)  # its self-test passes
+
+
+def _run(capsys, source: Path, fps: float | None = None) -> list[dict]:
+    from wheelintent.cli import main
+
+    args = ["run", "--source", str(source)] + (["--fps", str(fps)] if fps else [])
+    assert main(args) == 0
+    return [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One new subject: a stationary, a turning and a nodding clip (plain scenes, 6 s each)."""
+    from wheelintent.dataset import load_dataset
+    from wheelintent.synth.generate import generate_dataset
+
+    d = generate_dataset(tmp_path_factory.mktemp("lmk-clips") / "d", "head", subjects=1, seed=4242,
+                         frames_per_pose=1, sequences_per_class=1, clips=3, clip_seconds=6.0, subject_offset=4242)
+    return {c.content: c.path for c in load_dataset(d).clips}
+
+
+def _fired(recs: list[dict]) -> list[dict]:
+    return [r["command"] for r in recs if r.get("fired")]
+
+
+@pytest.mark.slow
+@needs_default
+def test_default_bundle_still_clip_fires_nothing_turns_and_nods_fire_their_family(clips, capsys) -> None:
+    still = _run(capsys, clips["stationary"])
+    assert sum(r["observation"]["ok"] for r in still) > 0.9 * len(still)
+    assert not _fired(still)
+    turn = _fired(_run(capsys, clips["rotation"]))
+    assert turn and all(c["direction"] in ("left", "right") and c.get("speed", "keep") == "keep" for c in turn)
+    assert {c["direction"] for c in turn} == {"left", "right"}
+    nod = _fired(_run(capsys, clips["vertical"]))
+    assert nod and all(c["direction"] == "straight" and c["speed"] in ("faster", "slower") for c in nod)
+
+
+@pytest.mark.slow
+@needs_default
+def test_a_second_face_crossing_the_frame_never_steers(tmp_path: Path, capsys) -> None:
+    """The driver sits still; another person's face (turning) walks across behind; then the driver leaves
+    and the other face stays and turns in view: nothing fires, and with the driver gone nothing is observed."""
+    import cv2
+
+    from wheelintent.synth import SceneConfig, make_subject, render_head
+
+    rng = np.random.default_rng(5)
+    scene = SceneConfig(size=(576, 768), seed=5)
+    driver = make_subject(5100, 5)
+    other = make_subject(5101, 6)
+    still, _ = render_head(driver, 0.0, 0.0, scene, rng, noise=False)
+    empty = np.full_like(still, 90)
+    heads = []  # the other person's face, turning from -25 to 25 degrees and back, as a 0.6x patch
+    for yaw in list(np.linspace(-25, 25, 13)) + list(np.linspace(25, -25, 13)):
+        img, t = render_head(other, float(yaw), 0.0, scene, rng, noise=False)
+        x, y, w, h = (int(v) for v in t.box)
+        heads.append(cv2.resize(img[y:y + h, x:x + w], (int(w * 0.6), int(h * 0.6))))
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    n = 0
+    for i in range(150):
+        frame = (still if i < 90 else empty).copy()
+        if i >= 30:
+            p = heads[i % len(heads)]
+            ph, pw = p.shape[:2]
+            x = int(20 + (i - 30) * 5) if i < 90 else 40 + (i % 26) * 3
+            x = min(x, frame.shape[1] - pw - 1)
+            y = 40
+            frame[y:y + ph, x:x + pw] = p
+        cv2.imwrite(str(folder / f"{n:04d}.png"), frame)
+        n += 1
+    recs = _run(capsys, folder, fps=25)
+    assert len(recs) == 150
+    assert not _fired(recs), "a second face steered the chair"
+    assert not any(r["command"]["action"] == "drive" for r in recs)
+    assert sum(r["observation"]["ok"] for r in recs[60:90]) >= 20  # the driver is kept while the other passes
+    assert not any(r["observation"]["ok"] for r in recs[95:])  # never switched to the other face
