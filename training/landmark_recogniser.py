@@ -12,7 +12,9 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
   pitch change with and without jaw motion, per method) is in ``summary_["methods"]``.
 - per family ``tau``: the ``tau_quantile`` of |angle change| over every still training window
   (the centre windows of both families and windows of the stationary clips, resampled to the
-  nominal rate as the runtime does) x ``tau_margin``, never below ``tau_floor`` degrees;
+  nominal rate as the runtime does) x ``tau_margin``, never below ``tau_floor`` degrees; with
+  ``tau_quantile="auto"`` the quantile (0.9 .. 1.0) with the best training accuracy among those
+  that keep every still training window centre;
 - ``centre_level``: the median angle of those still windows (the runtime uses the user's neutral);
 - ``n_end`` (2..4) and the rotation rule's cross-talk ``dominance`` (a grid): the values with the
   best training accuracy (5 classes for n_end, 3 intents for dominance; ties -> the larger
@@ -49,6 +51,8 @@ STATE_FILE = "state.json"
 #: pose methods the estimator chooses between ("pnp" is kept out: docs/FACE_DETECTOR.md)
 CANDIDATE_METHODS = ("ratio", "eyes")
 DOMINANCE_GRID = (0.0, 0.5, 0.7, 1.0, 1.5)
+#: still-band quantiles tried when ``tau_quantile`` is "auto"
+QUANTILE_GRID = (0.9, 0.95, 0.99, 1.0)
 N_END_GRID = (2, 3, 4)
 
 
@@ -93,7 +97,7 @@ def resample_indices(n_frames: int, source_rate: float, rate: float, window: int
 class LandmarkRecogniser:
     """Angle rules for the landmark stage, learned on training subjects (module docstring)."""
 
-    def __init__(self, pose_method: str = "auto", tau_quantile: float = 0.99, tau_margin: float = 1.2,
+    def __init__(self, pose_method: str = "auto", tau_quantile: float | str = "auto", tau_margin: float = 1.2,
                  tau_floor: float = 3.0, dominance: float | str = "auto", n_end: int | str = "auto",
                  frame_rate: float = 25.0, window: int = 10, clip_stride_s: float = 0.2,
                  detector: dict[str, Any] | None = None, driver: dict[str, Any] | None = None,
@@ -182,7 +186,7 @@ class LandmarkRecogniser:
         return out
 
     def _rules(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
-               dominance: float, n_end: int) -> dict[str, Any]:
+               dominance: float, n_end: int, quantile: float) -> dict[str, Any]:
         """Angle rules from the still windows (tau, centre level) with this dominance and n_end."""
         still = [a for it, a in zip(items, angles, strict=True) if a is not None and it["label"] == "centre"]
         if len(still) < 5:
@@ -191,7 +195,7 @@ class LandmarkRecogniser:
         rules: dict[str, Any] = {}
         for fam, feat, col in (("rotation", "yaw", 0), ("vertical", "pitch", 1)):
             ch = np.abs([angle_change(a[:, col]) for a in still])
-            tau = float(np.quantile(ch, self.tau_quantile) * self.tau_margin)
+            tau = float(np.quantile(ch, quantile) * self.tau_margin)
             rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust",
                     "tau": max(tau, float(self.tau_floor)), "tau_learned": tau, "tau_floor": float(self.tau_floor),
                     "centre_level": float(np.median([a[:, col].mean() for a in still])), "n_end": int(n_end)}
@@ -212,16 +216,15 @@ class LandmarkRecogniser:
 
     def _score(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None], rules: dict[str, Any],
                neutrals: dict[str, np.ndarray]) -> dict[str, float]:
-        """Training accuracy (3 intents and 5 classes per family; undecided or faceless = wrong)."""
+        """Training accuracy (3 intents and 5 classes per family; undecided = wrong) over the windows with the face
+        in every frame (on the others the runtime holds, whatever the rules)."""
         from wheelintent.core.decision import decide
 
         hits: dict[str, list[int]] = {"rotation": [], "vertical": [], "still": []}
         hits5: list[int] = []
         for it, a in zip(items, angles, strict=True):
             key = it["family"]
-            if a is None:
-                hits[key].append(0)
-                hits5.append(0)
+            if a is None:  # a frame without the face: the runtime holds whatever the rule; no rule can change it
                 continue
             w = np.full((len(a), len(HEAD_FEATURE_NAMES)), np.nan)
             w[:, FEATURE_INDEX["yaw"]], w[:, FEATURE_INDEX["pitch"]] = a[:, 0], a[:, 1]
@@ -252,6 +255,7 @@ class LandmarkRecogniser:
         methods = CANDIDATE_METHODS if self.pose_method == "auto" else (self.pose_method,)
         doms = DOMINANCE_GRID if self.dominance == "auto" else (float(self.dominance),)
         n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
+        quants = QUANTILE_GRID if self.tau_quantile == "auto" else (float(self.tau_quantile),)
         report: dict[str, Any] = {}
         best: tuple | None = None
         for m in methods:
@@ -266,16 +270,20 @@ class LandmarkRecogniser:
                                          "pitch_change_q95": float(np.quantile(np.abs([angle_change(a[:, 1]) for a in still]), 0.95)),
                                          "yaw_change_q95": float(np.quantile(np.abs([angle_change(a[:, 0]) for a in still]), 0.95))}
             grid = []
-            for n_end in n_ends:
-                for dom in doms:
-                    rules = self._rules(items, ang, dom, n_end)
-                    sc = self._score(items, ang, rules, neutrals)
-                    grid.append({"n_end": n_end, "dominance": dom, **sc})
-            top_dom = max(grid, key=lambda g: (round(g["acc3_mean"], 9), g["dominance"]))
-            top = max((g for g in grid if g["dominance"] == top_dom["dominance"]),
+            for q in quants:
+                for n_end in n_ends:
+                    for dom in doms:
+                        rules = self._rules(items, ang, dom, n_end, q)
+                        sc = self._score(items, ang, rules, neutrals)
+                        grid.append({"quantile": q, "n_end": n_end, "dominance": dom, **sc})
+            # every still training window must stay centre; among those settings the best 3-intent accuracy
+            # (ties: the larger quantile and dominance, the safer), then n_end by 5-class accuracy
+            safe = [g for g in grid if g.get("acc3_still", 1.0) >= 1.0] or grid
+            top_q = max(safe, key=lambda g: (round(g["acc3_mean"], 9), g["quantile"], g["dominance"]))
+            top = max((g for g in safe if g["dominance"] == top_q["dominance"] and g["quantile"] == top_q["quantile"]),
                       key=lambda g: (round(g["acc5"], 9), -abs(g["n_end"] - 3)))
             report[m] = {"still_by_jaw": talk, "best": top, "grid": grid,
-                         "tau": {f: self._rules(items, ang, top["dominance"], top["n_end"])[f]["tau"]
+                         "tau": {f: self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])[f]["tau"]
                                  for f in ("rotation", "vertical")}}
             key = (round(top["acc3_mean"], 9), m == "eyes")
             if best is None or key > best[0]:
@@ -284,7 +292,7 @@ class LandmarkRecogniser:
         _, method, top = best
         ang = self._angles(items, method)
         self.pose_method_ = method
-        self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"])
+        self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])
         self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
         shapes = sorted({tuple(int(v) for v in it["shape"][:2]) for it in items})
@@ -296,7 +304,8 @@ class LandmarkRecogniser:
             "windows_with_face": sum(1 for a in ang if a is not None),
             "image_sizes": self.image_sizes_,
             "methods": report,
-            "chosen": {"pose_method": method, "dominance": top["dominance"], "n_end": top["n_end"],
+            "chosen": {"pose_method": method, "tau_quantile": top["quantile"], "dominance": top["dominance"],
+                       "n_end": top["n_end"],
                        "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")}},
         }
         return self
