@@ -1,0 +1,26 @@
+"""A face at the border: judged by the face its landmarks place (brows to chin), not by MTCNN's box, which
+reaches far above the brows (selfie framing: the box leaves the frame while the face is fully in view)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wheelintent.core.driver import at_edge
+from wheelintent.core.face_detect import Face
+
+SHAPE = (576, 768, 3)
+
+
+def _face(eye_y: float, box_top: float) -> Face:
+    lm = np.array([[330, eye_y], [430, eye_y], [380, eye_y + 60], [345, eye_y + 110], [415, eye_y + 110]], np.float32)
+    return Face((230.0, box_top, 530.0, box_top + 420.0), 0.99, lm)
+
+
+def test_box_over_the_top_edge_but_face_in_view_is_not_at_edge() -> None:
+    """Before (box rule): the box's top at y = -20 made every selfie frame at_edge, the face never observed."""
+    assert not at_edge(_face(eye_y=140.0, box_top=-20.0), SHAPE, 0.005)
+
+
+def test_face_cut_by_the_top_or_bottom_is_at_edge() -> None:
+    assert at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows above the frame
+    assert at_edge(_face(eye_y=420.0, box_top=300.0), SHAPE, 0.005)  # chin below the frame (mouth at 530 + 0.9 h)
