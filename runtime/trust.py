@@ -38,6 +38,8 @@ SIGNATURE_FORMAT = "wheelintent.sig/1"
 #: SHA-256 of the bundle.json of each bundle shipped in ``wheelintent.models`` (scripts/upgrade_default_bundle.py
 #: prints it). A shipped bundle is trusted by this pin, not by a key.
 PINNED_BUNDLE_SHA256: dict[str, str] = {
+    # the default: MTCNN face detector + landmark pose, angle rules learned (scripts/build_default_bundle.sh)
+    "head-default": "152f9b6e54d11677cd27333c926ffc93cd9f0cc56e54244baf7a2191a19b4149",
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
 }
