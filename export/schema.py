@@ -139,13 +139,16 @@ _HEAD_PARAMS = {
         "edge_margin": _num(0, 0.5, hi_open=True),
     },
 }
+#: the stage parameter schemas by name (tests check they require every field of their dataclasses)
+HEAD_PARAMS = _HEAD_PARAMS
 _LEVEL = _num(0, 255)
 _PROB = _num(0, 1)
 #: stage observe_landmarks: core.face_detect.DetectParams, core.driver.DriverParams, core.landmark_pose method
-_LANDMARK_PARAMS = {
+LANDMARK_PARAMS = {
     "type": "object",
     "additionalProperties": False,
     "required": ["detector", "driver", "pose_method"],
+    # every field: a missing one would silently become the dataclass default
     "properties": {
         "detector": {"type": "object", "additionalProperties": False,
                      "required": ["min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold",
@@ -322,7 +325,7 @@ BUNDLE_SCHEMA: dict = {
                                                                                         "skin": _SKIN})}}),
                 _when("name", "observe_hand", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
                                                                                         "skin": _SKIN})}}),
-                _when("name", "observe_landmarks", {"properties": {"params": _LANDMARK_PARAMS}}),
+                _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
             ],
         },
         "graphs": {"type": "array", "minItems": 1, "maxItems": 32, "items": _GRAPH},

@@ -26,7 +26,6 @@ pytest.importorskip("onnx")
 from wheelintent.core.face import HeadParams  # noqa: E402
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
-from wheelintent.export.schema import BUNDLE_SCHEMA  # noqa: E402
 from wheelintent.runtime.bundle import BundleError, load_bundle  # noqa: E402
 from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
 from wheelintent.runtime.safety import Policy  # noqa: E402
@@ -134,8 +133,15 @@ def _mutations(meta: dict):
 
 
 def test_schema_requires_every_head_parameter() -> None:
-    head = BUNDLE_SCHEMA["properties"]["stage"]["properties"]["params"]["properties"]["head"]
+    from wheelintent.core.driver import DriverParams
+    from wheelintent.core.face_detect import DetectParams
+    from wheelintent.export.schema import HEAD_PARAMS, LANDMARK_PARAMS
+
+    head = HEAD_PARAMS
     assert set(head["required"]) == set(head["properties"]) == set(HeadParams.__dataclass_fields__)
+    for key, cls in (("detector", DetectParams), ("driver", DriverParams)):  # stage observe_landmarks
+        sub = LANDMARK_PARAMS["properties"][key]
+        assert set(sub["required"]) == set(sub["properties"]) == set(cls.__dataclass_fields__)
 
 
 def test_every_mutation_is_refused_or_changes_nothing(tmp_path: Path) -> None:

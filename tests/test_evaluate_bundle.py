@@ -12,14 +12,15 @@ import pytest
 
 from wheelintent.cli import main
 from wheelintent.dataset import LABELS, DatasetWriter
-from wheelintent.runtime.cli import default_bundle
 from wheelintent.synth.generate import generate_dataset
 from wheelintent.training import bundle_eval
 from wheelintent.training.scoring import MOTION_INTENT, EvaluationError
 
-BUNDLE = default_bundle()
+#: the skin / pose-CNN bundle (its pose_net graph is edited below); the landmark default: test_landmark_bundle.py
+_SKIN = Path(__file__).resolve().parents[1] / "models" / "head-skin"
+BUNDLE = _SKIN if (_SKIN / "bundle.json").is_file() else None
 pytestmark = pytest.mark.skipif(
-    BUNDLE is None, reason="the shipped models/head-default is not installed"
+    BUNDLE is None, reason="the shipped models/head-skin is not installed"
 )
 
 

@@ -108,7 +108,7 @@ def run_frames(
     ``neutral``: the user's learned neutral pose (None = the bundle's training centre), what
     ``wheelintent run --neutral-seconds 0 --source FOLDER --fps RATE`` does without one.
     """
-    recogniser.reset()
+    recogniser.recentre()  # a new recording: fresh tracking and, for the landmark stage, a new driver
     sink = _Last()
     rt = Runtime(recogniser, [sink], policy=replace(policy, neutral_seconds=0.0), source_rate=rate)
     if neutral is not None:
@@ -128,11 +128,11 @@ def _features(
     recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool
 ) -> list[np.ndarray]:
     """The features of the frames where the face was found (tracking reset per image, or once)."""
-    recogniser.reset()
+    recogniser.recentre()
     out = []
     for image in images:
         if reset_each:
-            recogniser.reset()
+            recogniser.recentre()
         r = recogniser.frame(image)
         if r.ok and r.features is not None:
             out.append(r.features)
@@ -342,7 +342,7 @@ def read_poses(
     out = []
     bar = progress_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
-        recogniser.reset()
+        recogniser.recentre()
         r = recogniser.frame(_read_frame(rec))
         f = r.features if r.ok else None
         yaw = float(f[iy]) if f is not None and iy is not None else math.nan
