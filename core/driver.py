@@ -37,7 +37,7 @@ DetectFn = Callable[[np.ndarray], "list[Face]"]
 RefineFn = Callable[[np.ndarray, Sequence[Sequence[float]]], "list[Face | None]"]
 
 #: what :meth:`DriverTracker.step` reports; only "ok" carries a usable face
-STATUSES = ("ok", "no_face", "several_faces", "driver_lost", "at_edge")
+STATUSES = ("ok", "no_face", "no_driver", "several_faces", "driver_lost", "at_edge")
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,9 @@ class DriverParams:
     dominance: float = 1.5
     edge_margin: float = 0.005
     reanchor_iou: float = 0.5
+    #: a face smaller than this fraction of the frame's shorter side never becomes the driver (a person
+    #: walking by behind, when the user's own face is cut by the border and not found)
+    min_driver_frac: float = 0.15
 
     def __post_init__(self) -> None:
         if self.redetect_every < 0 or self.calib_frames < 1:
@@ -143,10 +146,20 @@ def face_extent(face: Face) -> tuple[float, float, float, float]:
 
 
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reaches the frame's border."""
+    """Whether the face is cut by (or touches) the frame's border.
+
+    Cut if the face its landmarks place (:func:`face_extent`) reaches the border, or MTCNN's box
+    reaches the left, right or bottom border (on a half-visible face O-Net squeezes the landmarks
+    into the visible part, but its box still meets the border). The box's top alone does not
+    count: it overshoots the brows, so in selfie framing it leaves the frame while the face is
+    fully in view.
+    """
     H, W = shape[:2]
     x1, y1, x2, y2 = face_extent(face)
-    return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)
+    if x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin):
+        return True
+    bx1, _, bx2, by2 = face.box
+    return bx1 <= margin * W or bx2 >= W * (1 - margin) or by2 >= H * (1 - margin)
 
 
 class DriverTracker:
@@ -160,6 +173,7 @@ class DriverTracker:
         self._last: Face | None = None
         self._since_detect = 0
         self._calib: list[tuple[float, float, float]] = []
+        self._short_side = 0.0
 
     def reset(self) -> None:
         """Forget the track (after a stall or an unreadable frame); the calibrated driver is kept."""
@@ -185,6 +199,8 @@ class DriverTracker:
             ref = self.reference
             return "ok", min(ok, key=lambda f: np.hypot(f.centre[0] - ref.cx, f.centre[1] - ref.cy))
         by_size = sorted(faces, key=lambda f: -f.size)
+        if by_size[0].size < self.params.min_driver_frac * self._short_side:
+            return "no_driver", None
         if len(by_size) > 1 and by_size[0].size < self.params.dominance * by_size[1].size:
             return "several_faces", None
         return "ok", by_size[0]
@@ -197,6 +213,7 @@ class DriverTracker:
     def step(self, frame: np.ndarray) -> TrackOutcome:
         """Track (or find) the driver in one frame."""
         p = self.params
+        self._short_side = float(min(frame.shape[:2]))
         tracked: Face | None = None
         if self._last is not None:
             (tracked,) = self.refine(frame, [self._last.box])

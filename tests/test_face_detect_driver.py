@@ -96,7 +96,7 @@ def test_a_lost_driver_is_reacquired_only_at_the_calibrated_size() -> None:
         t.step(FRAME)
     s.faces = []
     t.step(FRAME)
-    s.faces = [_face(320, 220, 60)]  # someone far behind, in line with the driver
+    s.faces = [_face(320, 220, 80)]  # someone behind, in line with the driver (over min_driver_frac)
     assert t.step(FRAME).status == "driver_lost"
     t.forget_driver()  # a recentre: now a new face may become the driver
     assert t.step(FRAME).ok

@@ -24,3 +24,21 @@ def test_box_over_the_top_edge_but_face_in_view_is_not_at_edge() -> None:
 def test_face_cut_by_the_top_or_bottom_is_at_edge() -> None:
     assert at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows above the frame
     assert at_edge(_face(eye_y=420.0, box_top=300.0), SHAPE, 0.005)  # chin below the frame (mouth at 530 + 0.9 h)
+
+
+def test_half_face_with_landmarks_squeezed_inside_is_at_edge() -> None:
+    """A face half out of the right border: the landmarks sit inside, the box meets the border."""
+    lm = np.array([[600, 200], [680, 200], [650, 250], [610, 290], [670, 290]], np.float32)
+    assert at_edge(Face((520.0, 120.0, 768.0, 330.0), 0.95, lm), SHAPE, 0.005)
+
+
+def test_a_small_face_alone_never_becomes_the_driver() -> None:
+    """Before: with the user's face cut by the border (not found), a person behind (43x52 px in a 720x1280
+    frame) became the driver and its head motions fired intents on a stationary clip."""
+    from wheelintent.core.driver import DriverTracker
+
+    frame = np.zeros((1280, 720, 3), np.uint8)
+    small = Face((560.0, 600.0, 603.0, 652.0), 0.99, np.zeros((5, 2), np.float32))
+    t = DriverTracker(lambda img: [small], lambda img, boxes: [small for _ in boxes])
+    outs = [t.step(frame) for _ in range(15)]
+    assert all(not o.ok and o.status == "no_driver" for o in outs) and t.reference is None
