@@ -125,12 +125,14 @@ def step_plausible(last: Face, new: Face, params: DriverParams) -> bool:
     return 1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
 
 
-#: the face (brows to chin, cheek to cheek) around its landmarks: above the eyes and below the mouth in
-#: eye-mouth distances, beyond the outer landmarks in eye distances (medians measured on rendered faces
-#: against synth's truth face box; MTCNN's own box reaches 0.4 eye-mouth distances above the brows)
-FACE_ABOVE_EYES = 0.6
-FACE_BELOW_MOUTH = 0.9
-FACE_BESIDE = 0.55
+#: the face (brows to chin, cheek to cheek) around its landmarks, at its smallest: above the eyes and below
+#: the mouth in eye-mouth distances, beyond the outer landmarks in eye distances (about the 5th percentiles
+#: measured on rendered faces against synth's truth face box; medians 0.6, 0.9, 0.55). When even this
+#: extent reaches the border, the face is cut. MTCNN's own box reaches 0.4 eye-mouth distances above the
+#: brows and beyond the cheeks, so it meets the border while the face is fully in view.
+FACE_ABOVE_EYES = 0.5
+FACE_BELOW_MOUTH = 0.65
+FACE_BESIDE = 0.45
 
 
 def face_extent(face: Face) -> tuple[float, float, float, float]:
@@ -146,20 +148,10 @@ def face_extent(face: Face) -> tuple[float, float, float, float]:
 
 
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face is cut by (or touches) the frame's border.
-
-    Cut if the face its landmarks place (:func:`face_extent`) reaches the border, or MTCNN's box
-    reaches the left, right or bottom border (on a half-visible face O-Net squeezes the landmarks
-    into the visible part, but its box still meets the border). The box's top alone does not
-    count: it overshoots the brows, so in selfie framing it leaves the frame while the face is
-    fully in view.
-    """
+    """Whether the face (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reaches the frame's border."""
     H, W = shape[:2]
     x1, y1, x2, y2 = face_extent(face)
-    if x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin):
-        return True
-    bx1, _, bx2, by2 = face.box
-    return bx1 <= margin * W or bx2 >= W * (1 - margin) or by2 >= H * (1 - margin)
+    return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)
 
 
 class DriverTracker:

@@ -23,13 +23,7 @@ def test_box_over_the_top_edge_but_face_in_view_is_not_at_edge() -> None:
 
 def test_face_cut_by_the_top_or_bottom_is_at_edge() -> None:
     assert at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows above the frame
-    assert at_edge(_face(eye_y=420.0, box_top=300.0), SHAPE, 0.005)  # chin below the frame (mouth at 530 + 0.9 h)
-
-
-def test_half_face_with_landmarks_squeezed_inside_is_at_edge() -> None:
-    """A face half out of the right border: the landmarks sit inside, the box meets the border."""
-    lm = np.array([[600, 200], [680, 200], [650, 250], [610, 290], [670, 290]], np.float32)
-    assert at_edge(Face((520.0, 120.0, 768.0, 330.0), 0.95, lm), SHAPE, 0.005)
+    assert at_edge(_face(eye_y=440.0, box_top=300.0), SHAPE, 0.005)  # chin below the frame (mouth at 550 + 0.65 h)
 
 
 def test_a_small_face_alone_never_becomes_the_driver() -> None:
