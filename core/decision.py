@@ -40,7 +40,8 @@ away from centre (|e - c| >= |s - c|: centre->side) from a motion back (the oppo
 side->centre). Confidence = min(1, (|change| - tau) / tau) for a motion, 1 - |change| / tau
 for centre. Cross-talk guard (rotation): when the rule names an ``other_feature`` (pitch)
 and ``dominance`` d > 0, a yaw change smaller than d x the pitch change over the same
-window is centre too (a nod seen as a slight turn by the estimator does not steer).
+window is centre too (a nod seen as a slight turn by the estimator does not steer); the
+vertical rule may name ``other_feature`` yaw likewise (a turn seen as a slight nod).
 Single frame: |angle - c| <= the rule's ``pose_threshold`` is centre, else the
 sign gives the side.
 
@@ -243,7 +244,8 @@ def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral:
     if rule["kind"] == "angle":
         feature = rule["feature"]
         centre = None if neutral is None else float(np.asarray(neutral)[FEATURE_INDEX[feature]])
-        return classify_angle_intent(intention_curve(w, feature), rule, centre)
+        other = intention_curve(w, rule["other_feature"]) if rule.get("other_feature") else None
+        return classify_angle_intent(intention_curve(w, feature), rule, centre, other)
     cols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
     return classify_vertical_intent(w[:, cols], rule)
 

@@ -208,12 +208,12 @@ _DEG = _num(-180, 180)
 _TAU = _num(0, 90, lo_open=True)  # degrees; 0 would make every jitter a motion
 
 
-def _angle_rule(family: str, feature: str, other: bool) -> dict:
+def _angle_rule(family: str, feature: str, other: str | None) -> dict:
     props = {"kind": {"const": "angle"}, "family": {"const": family}, "feature": {"const": feature},
              "tendency": {"const": "robust"}, "tau": _TAU, "tau_learned": _num(0, 90), "tau_floor": _num(0, 90),
              "centre_level": _DEG, "n_end": _N_END, "pose_threshold": _num(0, 90, lo_open=True)}
     if other:
-        props.update(other_feature={"enum": ["pitch", None]}, dominance=_num(0, 10))
+        props.update(other_feature={"enum": [other, None]}, dominance=_num(0, 10))
     return _obj(["kind", "family", "feature", "tau", "tau_floor", "centre_level", "n_end"], props)
 
 
@@ -243,7 +243,7 @@ ROTATION_RULE = {
                                         "n_end"], {
             **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
             "right_sign": {"type": "number", "enum": [1, -1]}})),
-        _when("kind", "angle", _angle_rule("rotation", "yaw", True)),
+        _when("kind", "angle", _angle_rule("rotation", "yaw", "pitch")),
         _when("kind", "learned", _learned_rule(ROTATION_MOTIONS)),
     ],
 }
@@ -258,7 +258,7 @@ VERTICAL_RULE = {
             "kind": {"const": "mean"}, "tendency": _TENDENCY,
             "classes": _nums({"enum": list(VERTICAL_MOTIONS)}, 2, 5),
             "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5), "scale": _nums(_num(0, 1e6), 3, 3)})),
-        _when("kind", "angle", _angle_rule("vertical", "pitch", False)),
+        _when("kind", "angle", _angle_rule("vertical", "pitch", "yaw")),
         _when("kind", "learned", _learned_rule(VERTICAL_MOTIONS)),
     ],
 }

@@ -160,13 +160,14 @@ def _run(capsys, source: Path, fps: float | None = None) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def clips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """One new subject: a stationary, a turning and a nodding clip (plain scenes, 6 s each)."""
+    """One new subject: a stationary, a turning and a nodding clip, among others (plain scenes, 6 s each)."""
     from wheelintent.dataset import load_dataset
     from wheelintent.synth.generate import generate_dataset
 
     d = generate_dataset(tmp_path_factory.mktemp("lmk-clips") / "d", "head", subjects=1, seed=4242,
-                         frames_per_pose=1, sequences_per_class=1, clips=3, clip_seconds=6.0, subject_offset=4242)
-    return {c.content: c.path for c in load_dataset(d).clips}
+                         frames_per_pose=0, sequences_per_class=0, clips=5, clip_seconds=6.0, subject_offset=4242)
+    # the clip kinds cycle with the subject (synth/motion.py CLIP_KINDS): keyed by the kind in the file name
+    return {c.path.stem.rsplit("-", 1)[-1]: c.path for c in load_dataset(d).clips}
 
 
 def _fired(recs: list[dict]) -> list[dict]:

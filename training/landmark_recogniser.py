@@ -16,7 +16,7 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
   ``tau_quantile="auto"`` the quantile (0.9 .. 1.0) with the best training accuracy among those
   that keep every still training window centre;
 - ``centre_level``: the median angle of those still windows (the runtime uses the user's neutral);
-- ``n_end`` (2..4) and the rotation rule's cross-talk ``dominance`` (a grid): the values with the
+- ``n_end`` (2..4) and the cross-talk ``dominance`` of both rules (yaw vs pitch and pitch vs yaw; a grid): the values with the
   best training accuracy (5 classes for n_end, 3 intents for dominance; ties -> the larger
   dominance, the safer).
 
@@ -199,8 +199,8 @@ class LandmarkRecogniser:
             rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust",
                     "tau": max(tau, float(self.tau_floor)), "tau_learned": tau, "tau_floor": float(self.tau_floor),
                     "centre_level": float(np.median([a[:, col].mean() for a in still])), "n_end": int(n_end)}
-            if fam == "rotation":
-                rule.update(other_feature="pitch", dominance=float(dominance))
+            # the cross-talk guard both ways: a nod seen as a slight turn, a turn seen as a slight nod
+            rule.update(other_feature="pitch" if fam == "rotation" else "yaw", dominance=float(dominance))
             rules[fam] = rule
         rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
         return rules
