@@ -42,7 +42,9 @@ TRAIN=(--data "$WORK/tr576" --data "$WORK/tr360" --data "$WORK/tr1280")
 for d in tr576 tr360 tr1280 te576 te360 te1280; do $WI data check "$WORK/$d" > /dev/null; done
 $WI train --indicator head --method landmarks "${TRAIN[@]}" --out "$WORK/state" --quiet
 rm -rf "$OUT"
-$WI export --state "$WORK/state" "${TRAIN[@]}" --out "$OUT"
+# the policy of the skin bundle (scripts/build_skin_bundle.sh): an intent confirmed by 3 windows, a window under
+# confidence 0.6 holds (a still head right after calibration fired once at 0.47 in `wheelintent demo`)
+$WI export --state "$WORK/state" "${TRAIN[@]}" --confirm 3 --min-confidence 0.6 --out "$OUT"
 echo "wrote $OUT"
 echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"head-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
 echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"
