@@ -25,7 +25,13 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.intents import DIRECTION, SPEED
-from wheelintent.export.bundle_writer import DEFAULT_POLICY, ExportError, _check_rules, _json_safe, _package_version
+from wheelintent.export.bundle_writer import (
+    DEFAULT_POLICY,
+    ExportError,
+    _check_rules,
+    _json_safe,
+    _package_version,
+)
 from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS
 
@@ -139,10 +145,14 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
     os.chmod(tmp, 0o777 & ~umask)
     try:
         entries, det_prov = _graph_entries(det_dir, tmp)
-        from wheelintent.runtime.face_detector import FaceDetector
-        from wheelintent.runtime.landmark_stage import LANDMARK_FEATURE_NAMES, LandmarkStage, STAGE_NAME
         from wheelintent.core.driver import DriverParams
         from wheelintent.core.face_detect import DetectParams
+        from wheelintent.runtime.face_detector import FaceDetector
+        from wheelintent.runtime.landmark_stage import (
+            LANDMARK_FEATURE_NAMES,
+            STAGE_NAME,
+            LandmarkStage,
+        )
 
         stage = LandmarkStage.from_parts(FaceDetector.from_dir(det_dir, DetectParams.from_dict(rec.detector_)),
                                          DriverParams.from_dict(rec.driver_), rec.pose_method_)
