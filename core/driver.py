@@ -37,7 +37,7 @@ DetectFn = Callable[[np.ndarray], "list[Face]"]
 RefineFn = Callable[[np.ndarray, Sequence[Sequence[float]]], "list[Face | None]"]
 
 #: what :meth:`DriverTracker.step` reports; only "ok" carries a usable face
-STATUSES = ("ok", "no_face", "several_faces", "driver_lost", "at_edge")
+STATUSES = ("ok", "no_face", "no_driver", "several_faces", "driver_lost", "at_edge")
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,9 @@ class DriverParams:
     dominance: float = 1.5
     edge_margin: float = 0.005
     reanchor_iou: float = 0.5
+    #: a face smaller than this fraction of the frame's shorter side never becomes the driver (a person
+    #: walking by behind, when the user's own face is cut by the border and not found)
+    min_driver_frac: float = 0.15
 
     def __post_init__(self) -> None:
         if self.redetect_every < 0 or self.calib_frames < 1:
@@ -122,10 +125,32 @@ def step_plausible(last: Face, new: Face, params: DriverParams) -> bool:
     return 1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
 
 
+#: the face (brows to chin, cheek to cheek) around its landmarks, at its smallest: above the eyes and below
+#: the mouth in eye-mouth distances, beyond the outer landmarks in eye distances (about the 5th percentiles
+#: measured on rendered faces against synth's truth face box; medians 0.6, 0.9, 0.55). When even this
+#: extent reaches the border, the face is cut. MTCNN's own box reaches 0.4 eye-mouth distances above the
+#: brows and beyond the cheeks, so it meets the border while the face is fully in view.
+FACE_ABOVE_EYES = 0.5
+FACE_BELOW_MOUTH = 0.65
+FACE_BESIDE = 0.45
+
+
+def face_extent(face: Face) -> tuple[float, float, float, float]:
+    """(x1, y1, x2, y2) of the face itself estimated from its 5 landmarks (the box if they are degenerate)."""
+    lm = np.asarray(face.landmarks, np.float64).reshape(5, 2)
+    eyes, mouth = 0.5 * (lm[0] + lm[1]), 0.5 * (lm[3] + lm[4])
+    h = float(np.hypot(*(mouth - eyes)))
+    d = float(np.hypot(*(lm[1] - lm[0])))
+    if not (np.all(np.isfinite(lm)) and h > 1e-6 and d > 1e-6):
+        return face.box
+    return (float(lm[:, 0].min()) - FACE_BESIDE * d, float(eyes[1]) - FACE_ABOVE_EYES * h,
+            float(lm[:, 0].max()) + FACE_BESIDE * d, float(mouth[1]) + FACE_BELOW_MOUTH * h)
+
+
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face box reaches the frame's border (within margin x the frame's size)."""
+    """Whether the face (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reaches the frame's border."""
     H, W = shape[:2]
-    x1, y1, x2, y2 = face.box
+    x1, y1, x2, y2 = face_extent(face)
     return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)
 
 
@@ -140,6 +165,7 @@ class DriverTracker:
         self._last: Face | None = None
         self._since_detect = 0
         self._calib: list[tuple[float, float, float]] = []
+        self._short_side = 0.0
 
     def reset(self) -> None:
         """Forget the track (after a stall or an unreadable frame); the calibrated driver is kept."""
@@ -165,6 +191,8 @@ class DriverTracker:
             ref = self.reference
             return "ok", min(ok, key=lambda f: np.hypot(f.centre[0] - ref.cx, f.centre[1] - ref.cy))
         by_size = sorted(faces, key=lambda f: -f.size)
+        if by_size[0].size < self.params.min_driver_frac * self._short_side:
+            return "no_driver", None
         if len(by_size) > 1 and by_size[0].size < self.params.dominance * by_size[1].size:
             return "several_faces", None
         return "ok", by_size[0]
@@ -177,6 +205,7 @@ class DriverTracker:
     def step(self, frame: np.ndarray) -> TrackOutcome:
         """Track (or find) the driver in one frame."""
         p = self.params
+        self._short_side = float(min(frame.shape[:2]))
         tracked: Face | None = None
         if self._last is not None:
             (tracked,) = self.refine(frame, [self._last.box])

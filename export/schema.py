@@ -34,10 +34,15 @@ GRAPH_ROLES = (
     "pose_classifier",  # feature vector -> class label / scores (MLP, SVM, k-means: 4.3)
     "curve_classifier",  # intention curve -> class scores (a learned curve classifier)
     "template_match",  # crop -> NCC scores against stored templates (3.5, 4.3.6)
+    "face_pnet",       # MTCNN P-Net: image pyramid level -> face box proposals (stage observe_landmarks)
+    "face_rnet",       # MTCNN R-Net: 24x24 candidates -> kept boxes
+    "face_onet",       # MTCNN O-Net: 48x48 candidates -> boxes, 5 landmarks, face probability
 )
 
 #: Per-frame stages the runtime knows (each a function of wheelintent.core).
-STAGES = ("observe_head", "observe_hand")
+STAGES = ("observe_head", "observe_hand", "observe_landmarks")
+#: stages that compute the whole feature vector themselves (no frame_features graph)
+FEATURE_STAGES = ("observe_landmarks",)
 
 #: The largest frame side (pixels) any bundle may state.
 MAX_SIDE = 16384
@@ -134,7 +139,35 @@ _HEAD_PARAMS = {
         "edge_margin": _num(0, 0.5, hi_open=True),
     },
 }
+#: the stage parameter schemas by name (tests check they require every field of their dataclasses)
+HEAD_PARAMS = _HEAD_PARAMS
 _LEVEL = _num(0, 255)
+_PROB = _num(0, 1)
+#: stage observe_landmarks: core.face_detect.DetectParams, core.driver.DriverParams, core.landmark_pose method
+LANDMARK_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["detector", "driver", "pose_method"],
+    # every field: a missing one would silently become the dataclass default
+    "properties": {
+        "detector": {"type": "object", "additionalProperties": False,
+                     "required": ["min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold",
+                                  "track_crops", "track_jitter"],
+                     "properties": {"min_face_frac": _num(0, 1, lo_open=True), "min_face_px": _num(12, MAX_SIDE),
+                                    "factor": _num(0, 1, lo_open=True, hi_open=True),
+                                    "thresholds": _nums(_PROB, 3, 3), "track_threshold": _PROB,
+                                    "track_crops": _int(1, 7), "track_jitter": _num(0, 0.5)}},
+        "driver": {"type": "object", "additionalProperties": False,
+                   "required": ["redetect_every", "calib_frames", "max_shift", "max_size_ratio", "max_step_ratio",
+                                "max_step_shift", "dominance", "edge_margin", "reanchor_iou", "min_driver_frac"],
+                   "properties": {"redetect_every": _int(0, 100000), "calib_frames": _int(1, 1000),
+                                  "max_shift": _num(0, 100, lo_open=True), "max_size_ratio": _num(1, 100),
+                                  "max_step_ratio": _num(1, 100), "max_step_shift": _num(0, 100, lo_open=True),
+                                  "dominance": _num(1, 100), "edge_margin": _num(-1, 0.5), "reanchor_iou": _PROB,
+                                  "min_driver_frac": _num(0, 1)}},
+        "pose_method": {"enum": ["ratio", "eyes", "pnp"]},
+    },
+}
 
 
 def _when(key: str, value: str, then: dict) -> dict:
@@ -175,12 +208,12 @@ _DEG = _num(-180, 180)
 _TAU = _num(0, 90, lo_open=True)  # degrees; 0 would make every jitter a motion
 
 
-def _angle_rule(family: str, feature: str, other: bool) -> dict:
+def _angle_rule(family: str, feature: str, other: str | None) -> dict:
     props = {"kind": {"const": "angle"}, "family": {"const": family}, "feature": {"const": feature},
              "tendency": {"const": "robust"}, "tau": _TAU, "tau_learned": _num(0, 90), "tau_floor": _num(0, 90),
              "centre_level": _DEG, "n_end": _N_END, "pose_threshold": _num(0, 90, lo_open=True)}
     if other:
-        props.update(other_feature={"enum": ["pitch", None]}, dominance=_num(0, 10))
+        props.update(other_feature={"enum": [other, None]}, dominance=_num(0, 10))
     return _obj(["kind", "family", "feature", "tau", "tau_floor", "centre_level", "n_end"], props)
 
 
@@ -210,7 +243,7 @@ ROTATION_RULE = {
                                         "n_end"], {
             **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
             "right_sign": {"type": "number", "enum": [1, -1]}})),
-        _when("kind", "angle", _angle_rule("rotation", "yaw", True)),
+        _when("kind", "angle", _angle_rule("rotation", "yaw", "pitch")),
         _when("kind", "learned", _learned_rule(ROTATION_MOTIONS)),
     ],
 }
@@ -225,7 +258,7 @@ VERTICAL_RULE = {
             "kind": {"const": "mean"}, "tendency": _TENDENCY,
             "classes": _nums({"enum": list(VERTICAL_MOTIONS)}, 2, 5),
             "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5), "scale": _nums(_num(0, 1e6), 3, 3)})),
-        _when("kind", "angle", _angle_rule("vertical", "pitch", False)),
+        _when("kind", "angle", _angle_rule("vertical", "pitch", "yaw")),
         _when("kind", "learned", _learned_rule(VERTICAL_MOTIONS)),
     ],
 }
@@ -241,8 +274,8 @@ SELFTEST_SCHEMA = _obj(["crops", "windows"], {
     "description": {"type": "string"},
     "source": {"type": "string"},
     "crops": _obj(["dtype", "shape", "data"], {
-        "dtype": {"const": "float16"},
-        "shape": _nums(_int(1, 512), 3, 3),
+        "dtype": {"enum": ["float16", "uint8"]},
+        "shape": _nums(_int(1, 512), 3, 4),
         "data": {"type": "string", "pattern": "^[A-Za-z0-9+/]*={0,2}$"},
     }),
     "windows": {"type": "array", "minItems": 3, "maxItems": 32, "items": _obj(["name", "frames", "expect"], {
@@ -285,17 +318,25 @@ BUNDLE_SCHEMA: dict = {
             "additionalProperties": False,
             "properties": {
                 "name": {"enum": list(STAGES)},
-                "params": _obj(["head"], {"head": _HEAD_PARAMS, "skin": _SKIN}),
+                "params": {"type": "object"},
                 "face_distance_graph": {"type": ["string", "null"]},
             },
+            "allOf": [
+                _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
+                                                                                        "skin": _SKIN})}}),
+                _when("name", "observe_hand", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
+                                                                                        "skin": _SKIN})}}),
+                _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
+            ],
         },
         "graphs": {"type": "array", "minItems": 1, "maxItems": 32, "items": _GRAPH},
         "features": {
             "type": "object",
-            "required": ["graph", "names"],
+            "required": ["names"],
             "additionalProperties": False,
             "properties": {
-                "graph": _NAME,
+                "graph": {**_NAME, "description": "the frame_features graph; absent for a stage that computes "
+                                                  "the features itself (FEATURE_STAGES)"},
                 "pose_graph": {"type": ["string", "null"], "pattern": _NAME["pattern"],
                                "description": "a pose_net graph whose outputs follow the frame_features graph's "
                                               "in features.names; null = those names are NaN"},
