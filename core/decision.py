@@ -51,7 +51,7 @@ Decision order (3.1): rotation first; the vertical rule runs only if rotation is
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -255,7 +255,7 @@ FamilyClassifier = Callable[[np.ndarray], "tuple[str | None, float]"]
 
 
 def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None = None,
-           classifiers: dict[str, FamilyClassifier] | None = None) -> Decision:
+           classifiers: Mapping[str, FamilyClassifier] | None = None) -> Decision:
     """The decision order of 3.1 on an (N, F) window: rotation first, vertical only if no rotation.
 
     ``rules`` holds ``"rotation"`` (a rotation intent rule with ``"feature"``) and

@@ -7,7 +7,7 @@ A back motion counts as the opposite intent: right->centre is "left", left->cent
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 ROTATION_CLASSES = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
 VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
@@ -57,7 +57,7 @@ def intent_of(motion_class: str) -> tuple[str | None, str | None]:
     return DIRECTION.get(motion_class), SPEED.get(motion_class)
 
 
-def learned_choice(proba: Sequence[float], classes: Sequence[str], min_confidence: float) -> tuple[str | None, float]:
+def learned_choice(proba: Iterable[float], classes: Sequence[str], min_confidence: float) -> tuple[str | None, float]:
     """A learned curve classifier's decision: the arg-max class, if its intent's summed probability reaches min_confidence.
 
     The confidence is the probability of the *command* (the arg-max class plus the classes giving

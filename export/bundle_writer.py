@@ -320,7 +320,7 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
             data = model.SerializeToString(deterministic=True)
             (tmp / f"{name}.onnx").write_bytes(data)
             entries.append(graph_entry(name, role, model, data, desc))
-        prov = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 "package_version": _package_version(), "training_data": [], "evaluation": evaluation}
         prov.update(_json_safe(provenance))
         if evaluation is not None:

@@ -33,7 +33,7 @@ from wheelintent.export.bundle_writer import (
     _package_version,
 )
 from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
-from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS
+from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS, selftest_pose
 
 #: frames a landmark bundle supports by default ((min h, min w), (max h, max w)): 640x360 to 1280x720 portrait
 DEFAULT_FRAME_SIZE = ((240, 320), (1920, 1920))
@@ -82,10 +82,9 @@ def selftest_frames(stage: Any, image_size: tuple[int, int], *, turn_deg: float 
     rng = np.random.default_rng(seed)
     side = SELFTEST_SHAPE[0]
     out = []
-    for name, yaw, pitch in SELFTEST_POSES:
-        yaw = turn_deg if name == "right" else -turn_deg if name == "left" else yaw
-        pitch = nod_deg if name == "up" else -nod_deg if name == "down" else pitch
-        image, _ = render_head(subj, float(yaw), float(pitch), scene, rng)
+    for name, yaw0, pitch0 in SELFTEST_POSES:
+        yaw, pitch = selftest_pose(name, yaw0, pitch0, turn_deg, nod_deg)
+        image, _ = render_head(subj, yaw, pitch, scene, rng)
         faces = stage.detector.detect(image)
         if not faces:
             raise SelfTestError(f"self-test frame {name!r}: the detector found no face")
@@ -160,7 +159,7 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
             selftest = _selftest_block(stage, rules, image_size)
         except ValueError as exc:
             raise ExportError(f"selftest: {exc}") from None
-        prov = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 "package_version": _package_version(), "training_data": [], "evaluation": None,
                 "training_subjects": list(rec.summary_["training_subjects"]),
                 "training_image_sizes": rec.image_sizes_, "training_summary": rec.summary_.get("chosen"),

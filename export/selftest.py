@@ -25,6 +25,18 @@ from wheelintent.runtime.selftest import encode_crops
 #: (name, yaw_deg, pitch_deg) of the rendered frames, in crop order
 SELFTEST_POSES = (("still_a", 0.0, 0.0), ("still_b", 0.4, -0.3), ("still_c", -0.3, 0.3), ("still_d", 0.2, 0.2),
                   ("right", None, 0.0), ("left", None, 0.0), ("down", 0.0, None), ("up", 0.0, None))
+
+
+def selftest_pose(name: str, yaw: float | None, pitch: float | None, turn_deg: float,
+                  nod_deg: float) -> tuple[float, float]:
+    """(yaw, pitch) in degrees of one :data:`SELFTEST_POSES` entry: a turn or nod takes the given size."""
+    y = turn_deg if name == "right" else -turn_deg if name == "left" else yaw
+    p = nod_deg if name == "up" else -nod_deg if name == "down" else pitch
+    if y is None or p is None:
+        raise ValueError(f"self-test pose {name!r} has no angle")
+    return float(y), float(p)
+
+
 #: window name -> (crop indices, expected command)
 SELFTEST_WINDOWS: dict[str, tuple[list[int], dict[str, str]]] = {
     "still": ([0, 1, 2, 3, 0, 1, 2, 3, 0, 1], {"direction": "straight", "speed": "keep"}),
@@ -62,10 +74,9 @@ def rendered_crops(observe: Callable[[np.ndarray], np.ndarray | None], image_siz
     subj = make_subject(subject, seed)
     rng = np.random.default_rng(seed)
     crops = []
-    for name, yaw, pitch in SELFTEST_POSES:
-        yaw = turn_deg if name == "right" else -turn_deg if name == "left" else yaw
-        pitch = nod_deg if name == "up" else -nod_deg if name == "down" else pitch
-        image, _ = render_head(subj, float(yaw), float(pitch), scene, rng)
+    for name, yaw0, pitch0 in SELFTEST_POSES:
+        yaw, pitch = selftest_pose(name, yaw0, pitch0, turn_deg, nod_deg)
+        image, _ = render_head(subj, yaw, pitch, scene, rng)
         crop = observe(image)
         if crop is None:
             raise SelfTestError(f"self-test frame {name!r} (yaw {yaw}, pitch {pitch}, {w}x{h}): the stage found no face")
@@ -130,8 +141,9 @@ def sequence_selftest(state: Any, data_dir: Any, vertical: bool = True) -> dict[
         exp = _expect(seq.label)
         if exp not in needed:
             continue
-        cut = [observe(img) for img in read_window(seq.frames)]
-        if any(c is None for c in cut) or len(cut) != state.window:
+        maybe = [observe(img) for img in read_window(seq.frames)]
+        cut = [c for c in maybe if c is not None]
+        if len(cut) != len(maybe) or len(cut) != state.window:
             continue
         feats = np.stack([head_frame_features(c, state.features) for c in cut])
         d = decide(feats, state.rules, None, classifiers=classifiers)

@@ -120,8 +120,10 @@ class HeadStage:
             raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
         dist = bundle.meta["stage"].get("face_distance_graph")
         self._dist_graph = _Graph(bundle, dist) if dist else None
-        self.face_distance: Callable[[np.ndarray], float] | None = (
-            (lambda crop: float(self._dist_graph(crop)[0])) if self._dist_graph else None)
+        self.face_distance: Callable[[np.ndarray], float] | None = None
+        if self._dist_graph is not None:
+            graph = self._dist_graph
+            self.face_distance = lambda crop: float(graph(crop)[0])
         if self.params.face_threshold is not None and self.face_distance is None:
             raise BundleError(BUNDLE_JSON, "stage.params.head.face_threshold is set but the bundle "
                                            "has no stage.face_distance_graph")
@@ -202,9 +204,10 @@ class OnnxRecogniser:
             pname = bundle.meta["features"].get("pose_graph")
             self._pose = _Graph(bundle, pname) if pname else None
             n_frame = fspec.outputs[0].shape[-1] if fspec.outputs[0].shape else None
+            n_pose = bundle.graphs[pname].outputs[0].shape[-1] if pname else 0
             #: NaN for the names no graph fills (a bundle without the learned pose estimator)
             self._pad = len(names) - (n_frame if isinstance(n_frame, int) else len(names)) - (
-                bundle.graphs[pname].outputs[0].shape[-1] if pname else 0)
+                n_pose if isinstance(n_pose, int) else 0)
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
         self._check_rules()

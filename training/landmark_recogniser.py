@@ -297,7 +297,7 @@ class LandmarkRecogniser:
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
         shapes = sorted({tuple(int(v) for v in it["shape"][:2]) for it in items})
         self.image_sizes_ = [list(s) for s in shapes]
-        self.summary_ = {
+        self.summary_: dict[str, Any] = {
             "training_subjects": sorted({it["subject"] for it in items}),
             "training_data": [str(d.root) for d in datasets],
             "windows": {k: sum(1 for it in items if it["family"] == k) for k in ("rotation", "vertical", "still")},
