@@ -30,6 +30,7 @@ and, for clips, ``runtime.loop.run`` over ``runtime.capture.open_video``.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -57,6 +58,8 @@ from wheelintent.runtime.loop import Runtime
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
+from wheelintent.training import runtime_clips
+from wheelintent.training.clip_eval import ClipError, clip_rate
 from wheelintent.training.scoring import EvaluationError, score
 
 #: gate actions that take a window's decision (the others refuse it: hold or stop)
@@ -203,8 +206,6 @@ def _read_seq(rec: SequenceRecord) -> list[np.ndarray]:
 
 
 def _video_rate(path: Path, fallback: float | None) -> float:
-    from wheelintent.training.clip_eval import ClipError, clip_rate
-
     try:
         return clip_rate(path, fallback)
     except ClipError as exc:
@@ -456,8 +457,6 @@ def evaluate_bundle(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Windows, poses and clips of the datasets through the runtime; the report dictionary."""
-    from wheelintent.training import runtime_clips
-
     if neutral not in NEUTRAL_MODES:
         raise EvaluationError(f"neutral {neutral!r}: one of {', '.join(NEUTRAL_MODES)}")
     if not pose_threshold > 0:
@@ -523,8 +522,6 @@ def _confusion_md(c: dict[str, Any]) -> list[str]:
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """report.md of a bundle evaluation."""
-    from wheelintent.training import runtime_clips
-
     out = [
         "# A bundle scored as the runtime runs it",
         "",
@@ -626,8 +623,6 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
 
 def write_report(rep: dict[str, Any], out_dir: str | Path) -> Path:
     """OUT/report.json and OUT/report.md; the path of report.md."""
-    import json
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")

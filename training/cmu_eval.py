@@ -29,12 +29,14 @@ and cmu_report.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from wheelintent.core.decision import classify_rotation_pose
@@ -43,8 +45,10 @@ from wheelintent.core.face import HeadParams, observe_head
 from wheelintent.core.features import HeadFeatureModel, head_frame_features
 from wheelintent.dataset import ImageReadError, load_dataset, read_image
 from wheelintent.training.eigen_fit import fit_eigenspace
-from wheelintent.training.evaluate import EvaluationError, require_classes, score
+from wheelintent.training.head_recogniser import HeadRecogniser
 from wheelintent.training.methods import PoseSample
+from wheelintent.training.pose_classifier import CnnConfig, CnnPoseClassifier
+from wheelintent.training.scoring import EvaluationError, require_classes, score
 
 ROTATION_METHODS = ("cog_mean", "cog_gauss", "intercept_mean", "intercept_gauss")
 ROTATION_POSES = ("centre", "left", "right")
@@ -71,8 +75,6 @@ class PoseFitter:
 
 def hog_features(image: np.ndarray) -> np.ndarray:
     """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells, 9 bins."""
-    import cv2
-
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     hog = cv2.HOGDescriptor((32, 32), (8, 8), (4, 4), (4, 4), 9)
     return hog.compute(cv2.resize(grey, (32, 32), interpolation=cv2.INTER_AREA)).ravel()
@@ -156,7 +158,6 @@ def choose_k_inner(features_by_k: dict[int, np.ndarray], poses: Sequence[str], s
 
 def default_pose_fitter() -> PoseFitter:
     """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance CnnConfig."""
-    from wheelintent.training.pose_classifier import CnnPoseClassifier
 
     return CnnPoseClassifier()
 
@@ -169,7 +170,6 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
     inner LOSO on the training subjects). ``pose_fitter`` makes a fresh learned classifier per fold
     (None: no learned_cnn row); it is fitted on the training subjects' images only.
     """
-    from wheelintent.training.head_recogniser import HeadRecogniser
 
     subjects = sorted({s.subject for s in samples})
     if len(subjects) < 2:
@@ -277,8 +277,6 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
 
 
 def _config_dict(cfg: Any) -> dict[str, Any] | None:
-    import dataclasses
-
     return dataclasses.asdict(cfg) if cfg is not None and dataclasses.is_dataclass(cfg) else None
 
 
@@ -367,7 +365,6 @@ def _fitter(seeds: int | None) -> Callable[[], PoseFitter]:
         return default_pose_fitter
     if seeds < 1:
         raise EvaluationError(f"--cnn-seeds {seeds}: must be at least 1")
-    from wheelintent.training.pose_classifier import CnnConfig, CnnPoseClassifier
 
     cfg = CnnConfig(seeds=tuple(range(seeds)))
     return lambda: CnnPoseClassifier(cfg)

@@ -34,8 +34,11 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.intents import learned_choice
+from wheelintent.dataset import load_dataset, read_window
 from wheelintent.dataset.format import LABELS
+from wheelintent.training import clip_eval
 from wheelintent.training.methods import TASK_FAMILY, Method, PoseSample, WindowSample
+from wheelintent.training.scoring import EvaluationError, require_held_out
 
 WINDOW = 10
 TASK_FEATURES: dict[str, tuple[str, ...]] = {
@@ -375,8 +378,6 @@ def load_learned_methods(state_dir: str | Path, methods: Sequence[Method]) -> li
 def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0,
                    indicator: str = "head") -> tuple[list, list]:
     """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training curves)."""
-    from wheelintent.training import clip_eval
-
     wins, subjects = [], []
     for clip in ds.clips:
         if clip.indicator != indicator or clip.content != "stationary":
@@ -400,9 +401,6 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
     ``learned_<family>_any``: the same model without the confidence bar (it decides every
     measured window, as the hand-set rules do), for a like-for-like comparison.
     """
-    from wheelintent.dataset import load_dataset, read_window
-    from wheelintent.training.evaluate import EvaluationError, require_held_out
-
     datasets = [load_dataset(d) for d in train_dirs]
     train_subjects = sorted({s for d in datasets for s in d.subjects})
     require_held_out(train_subjects, eval_subjects)

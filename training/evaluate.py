@@ -24,6 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from wheelintent.core.features import HEAD_FEATURE_NAMES
 from wheelintent.dataset import (
     Dataset,
     DatasetError,
@@ -36,7 +37,19 @@ from wheelintent.dataset import (
 )
 from wheelintent.dataset.format import LABELS
 from wheelintent.progress import open_bar
-from wheelintent.training.methods import TASK_FAMILY, TASK_INDICATOR, TASK_POSES, Method
+from wheelintent.training import (
+    bundle_eval,
+    curve_classifier,
+    frame_skip,
+    hand_methods,
+    head_methods,
+)
+from wheelintent.training import report as report_mod
+from wheelintent.training.hand_recogniser import STATE_FORMAT as HAND_FORMAT
+from wheelintent.training.hand_recogniser import HandTrainingError
+from wheelintent.training.head_recogniser import HeadTrainingError
+from wheelintent.training.jia_hu import JiaHuRotation, JiaHuVertical
+from wheelintent.training.methods import TASK_FAMILY, TASK_INDICATOR, TASK_POSES, Method, PoseSample
 from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the evaluators' one scoring home
     MOTION_INTENT,
     NONE,
@@ -101,8 +114,6 @@ class HeadCurveAdapter:
     """
 
     def __init__(self, method: Any) -> None:
-        from wheelintent.core.features import HEAD_FEATURE_NAMES
-
         self.method = method
         self.name: str = method.name
         self.task: str = method.task
@@ -311,8 +322,6 @@ def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: d
                curves: list[np.ndarray | None] | None, skips: Sequence[int], seed: int,
                progress: bool) -> list[dict[str, Any]]:
     """The frame-skipping experiment (5.4) of one method: thin and refill the curve, else blend frames."""
-    from wheelintent.training import frame_skip
-
     truth = [s.label for s in windows]
     labels = LABELS[TASK_FAMILY[task]]
     rows = []
@@ -452,14 +461,8 @@ def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tupl
     if not (bundle / "state.json").is_file():
         raise EvaluationError(f"{bundle}: an exported bundle without state.json; evaluate the state "
                               "directory `wheelintent train` wrote (the bundle's source)")
-    from wheelintent.training import curve_classifier, head_methods
-    from wheelintent.training.hand_recogniser import STATE_FORMAT as HAND_FORMAT
-    from wheelintent.training.hand_recogniser import HandTrainingError
-    from wheelintent.training.head_recogniser import HeadTrainingError
 
     if meta.get("format") == HAND_FORMAT:
-        from wheelintent.training import hand_methods
-
         try:
             hand: list[Method] = hand_methods.load_methods(bundle)
         except (HandTrainingError, curve_classifier.CurveClassifierError, KeyError, OSError) as exc:
@@ -504,9 +507,6 @@ class Renamed:
 
 def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]) -> list[Method]:
     """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on train_dirs."""
-    from wheelintent.training.jia_hu import JiaHuRotation, JiaHuVertical
-    from wheelintent.training.methods import PoseSample
-
     out: list[Method] = [Renamed(JiaHuRotation(modified=m).fit([], []), f"{JiaHuRotation(modified=m).name}_rotation")
                          for m in (False, True)]
     if not train_dirs:
@@ -598,8 +598,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
-    from wheelintent.training import bundle_eval
-
     given = [flag for flag, v in (("--methods", args.methods), ("--train-data", args.train_data),
                                   ("--comparison", args.comparison)) if v]
     if given:
@@ -622,8 +620,6 @@ def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate_state(args: argparse.Namespace) -> int:
-    from wheelintent.training import report as report_mod
-
     data = load_eval_data(args.data)
     methods, meta = load_methods(args.bundle, None)
     train_subj = training_subjects(meta)
@@ -632,8 +628,6 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
               "evaluation subjects are held out", file=sys.stderr)
     require_held_out(train_subj, data.subjects)
     if args.train_data:
-        from wheelintent.training import curve_classifier
-
         have = {m.name for m in methods}
         extra = [m for m in curve_classifier.fit_learned_methods(methods, args.train_data,
                                                                  eval_subjects=data.subjects)
@@ -659,10 +653,8 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
     rep["bundle"] = str(args.bundle)
     rep["training_subjects"] = train_subj
     if hand_state:
-        from wheelintent.training.hand_methods import stationary_report
-
         # no runtime hand stage yet: still windows slid over the stationary hand clips, through each method's rule
-        rep["stationary"] = stationary_report(methods, [(d, c) for d, c in data.clips if c.indicator == "hand"])
+        rep["stationary"] = hand_methods.stationary_report(methods, [(d, c) for d, c in data.clips if c.indicator == "hand"])
     out = report_mod.write_report(rep, args.report)
     print(report_mod.summary_text(rep))
     print(f"report written to {out}")

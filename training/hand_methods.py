@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.hand_features import HAND_FEATURE_NAMES
+from wheelintent.training import clip_eval
+from wheelintent.training.curve_classifier import LearnedCurveMethod
 from wheelintent.training.hand_recogniser import CLASSIFIERS, HandRecogniser
 from wheelintent.training.methods import TASK_FAMILY, PoseSample, WindowSample
 
@@ -113,8 +115,6 @@ class HandMethod:
 
 def hand_methods(recogniser: HandRecogniser, names: Sequence[str] | None = None) -> list[Any]:
     """Every hand method (or the named ones) over a fitted recogniser, the learned curve classifiers included."""
-    from wheelintent.training.curve_classifier import LearnedCurveMethod
-
     out: list[Any] = [HandMethod(n, recogniser) for n in (names or METHOD_NAMES)]
     for task, clf in getattr(recogniser, "learned_", {}).items():
         src = next((m for m in out if isinstance(m, HandMethod) and m.task == task), None) or \
@@ -135,8 +135,6 @@ def load_methods(state_dir: str | Path) -> list[Any]:
 def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], stride: int = 10,
                       per_clip: int = 40, nominal_rate: float = 25.0) -> list[dict[str, Any]]:
     """On windows slid over stationary hand clips: per method, the windows that fire a motion (should be 0)."""
-    from wheelintent.training import clip_eval
-
     wins = []
     for ds, clip in clips:
         if clip.content != "stationary":

@@ -55,10 +55,13 @@ from wheelintent.core.hand_features import (
     HAND_FEATURE_NAMES,
     HandFeatureModel,
     finger_region,
+    hand_frame_features,
     scaled_hand_k,
+    template_scores,
 )
 from wheelintent.dataset import Dataset, load_dataset, read_image, read_window
 from wheelintent.progress import open_bar
+from wheelintent.training.curve_classifier import CurveClassifier, _still_windows
 from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
 
 STATE_FORMAT = "wheelintent.hand_state/1"
@@ -238,7 +241,6 @@ class HandRecogniser:
 
     def frame_features(self, image: np.ndarray) -> np.ndarray | None:
         """The per-frame vector HAND_FEATURE_NAMES of one whole frame (None: no hand, or unsure)."""
-        from wheelintent.core.hand_features import hand_frame_features
 
         obs, _ = self._observe(image)
         if not obs.ok:
@@ -247,7 +249,6 @@ class HandRecogniser:
 
     def window_features(self, frames: Sequence[np.ndarray]) -> np.ndarray | None:
         """The (N, F) intention curves of a window, the hand tracked through it (None if any frame fails)."""
-        from wheelintent.core.hand_features import hand_frame_features
 
         track = HandTrack()
         rows = []
@@ -269,7 +270,6 @@ class HandRecogniser:
                    for s in d.sequences if s.indicator == "hand"]
         still, still_subj = [], []
         if self.learned:
-            from wheelintent.training.curve_classifier import _still_windows
 
             for d in datasets:
                 w, subj = _still_windows(d, indicator="hand")
@@ -323,7 +323,6 @@ class HandRecogniser:
             k=k, minor_ratio=self.minor_ratio, finger_from=base.finger_from, symmetry_image=self.symmetry_image,
             rotation_templates=tuple(templ[q] for q in HAND_POSES["rotation"]),
             vertical_templates=tuple(templ[q] for q in HAND_POSES["vertical"]))
-        from wheelintent.core.hand_features import hand_frame_features
 
         feats = [hand_frame_features(o.crop, o.points, o.theta, self.feature_model_, o.mask) if o.ok else None for o in obs]
         bar = open_bar(len(windows), "hand: windows", self.progress)
@@ -484,7 +483,6 @@ class HandRecogniser:
         rules["rotation_intent"]["height"] = rule
 
     def _fit_learned(self, windows: Sequence[WindowSample], wfeats: list) -> None:
-        from wheelintent.training.curve_classifier import CurveClassifier
 
         for fam, task in (("rotation", "hand_rotation"), ("vertical", "hand_vertical")):
             mine = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == fam and c is not None]
@@ -584,7 +582,6 @@ class HandRecogniser:
         rec.summary_ = state["summary"]
         rec.template_subject_ = state["summary"].get("template_subject")
         rec.learned_ = {}
-        from wheelintent.training.curve_classifier import CurveClassifier
 
         for task in ("hand_rotation", "hand_vertical"):
             p = d / f"learned_{task}.json"
@@ -605,7 +602,6 @@ def subject_templates(poses: Sequence[PoseSample], fingers: Sequence[np.ndarray 
 def template_accuracy(templ: dict[str, np.ndarray], poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None],
                       subject: str) -> float:
     """Single-frame accuracy (eq 3-47, both families) of one subject's templates on the OTHER training subjects."""
-    from wheelintent.core.hand_features import template_scores
 
     hits = []
     for fam in ("rotation", "vertical"):

@@ -64,6 +64,14 @@ from wheelintent.dataset.truth import TruthError, read_truth_angles
 from wheelintent.progress import track
 from wheelintent.training.eigen_fit import face_threshold, fit_eigenspace, held_out_distances
 from wheelintent.training.methods import PoseSample, WindowSample, constructor_params
+from wheelintent.training.pose_net import PoseNet
+from wheelintent.training.skin_fit import (
+    box_pixels,
+    evaluate_skin,
+    fit_adaboost,
+    fit_hsv_hist,
+    sample_pixels,
+)
 
 STATE_FORMAT = "wheelintent.head_state/1"
 ROTATION_FEATURES = ("cog", "intercept")
@@ -271,7 +279,6 @@ class HeadRecogniser:
                                 pose_angles=pose_angles, window_angles=window_angles)
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:
-        from wheelintent.training.skin_fit import box_pixels, sample_pixels
 
         rng = np.random.default_rng(self.seed)
         pick = sorted(rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False))
@@ -291,7 +298,6 @@ class HeadRecogniser:
         return out
 
     def _fit_skin(self, skin_pixels: dict[str, list] | None) -> None:
-        from wheelintent.training.skin_fit import evaluate_skin, fit_adaboost, fit_hsv_hist
 
         self.skin_report_: dict[str, Any] = {}
         default = default_skin_model()
@@ -550,7 +556,6 @@ class HeadRecogniser:
 
     def _fit_pose_net(self, crops: np.ndarray, angles: np.ndarray) -> None:
         """Train training.pose_net.PoseNet on at most pose_max_crops crops (seeded subsample)."""
-        from wheelintent.training.pose_net import PoseNet
 
         rng = np.random.default_rng(self.seed)
         if len(crops) > self.pose_max_crops:
@@ -574,7 +579,6 @@ class HeadRecogniser:
         user (in-sample MAE about 1.5 degrees against 3-5 held out), so a threshold learned in-sample
         would let a new user's still head fire.
         """
-        from wheelintent.training.pose_net import PoseNet
 
         subs = sorted(set(subjects.tolist()))
         if self.pose_folds < 2 or len(subs) < 2:

@@ -67,6 +67,7 @@ Held-out evaluation of every variant on the same tracking pass:
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 from collections.abc import Sequence
@@ -78,7 +79,10 @@ import cv2
 import numpy as np
 
 from wheelintent.core.ncc import best_match
-from wheelintent.training.methods import PoseSample, WindowSample
+from wheelintent.dataset import load_dataset, read_image, read_window
+from wheelintent.dataset.format import LABELS
+from wheelintent.training.methods import TASK_POSES, PoseSample, WindowSample
+from wheelintent.training.scoring import require_held_out, score
 
 Box = tuple[int, int, int, int]
 FRONTAL_CASCADE = "haarcascade_frontalface_alt2.xml"
@@ -703,8 +707,6 @@ def load_methods(directory: str | Path) -> list[_Base]:
 
 def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple[list, list]:
     """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per dataset)."""
-    from wheelintent.dataset import load_dataset
-
     frames, seqs = [], []
     for d in data_dirs:
         ds = load_dataset(d)
@@ -730,13 +732,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every variant is scored on the same observations (each frame and window is tracked once).
     """
-    import argparse
-
-    from wheelintent.dataset import read_image, read_window
-    from wheelintent.dataset.format import LABELS
-    from wheelintent.training.evaluate import require_held_out, score
-    from wheelintent.training.methods import TASK_POSES
-
     ap = argparse.ArgumentParser(description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
                                  "score it on held-out subjects (pose and intent level).")
     ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")

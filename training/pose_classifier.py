@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 #: The four poses, in the column order of predict_proba.
@@ -63,8 +64,6 @@ class CnnConfig:
 
 def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.ndarray:
     """Grey images -> float32 (N, 30, 32) in [0, 1], area-resized to INPUT_SIZE; refuses anything else by index."""
-    import cv2
-
     if len(images) == 0:
         raise PoseClassifierError(f"{name}: empty, need at least one image")
     out = np.empty((len(images), INPUT_SIZE[1], INPUT_SIZE[0]), np.float32)

@@ -16,6 +16,7 @@ features lie inside the box, not the box itself.
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any
 
@@ -29,8 +30,6 @@ def augment_batch(x, gen, max_shift: float = 0.05, max_scale: float = 0.08, max_
                   noise: float = 0.15, blur_prob: float = 0.3):  # noqa: ANN001, ANN201 - torch tensors
     """Augmented copies of a batch of normalised crops (n, 1, S, S) (torch): similarity warp, gamma/contrast,
     blur, noise, renormalised to zero mean / unit variance per crop."""
-    import math
-
     import torch
     import torch.nn.functional as F
 

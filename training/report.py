@@ -13,6 +13,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from wheelintent.dataset.format import LABELS
 from wheelintent.training.methods import TASK_FAMILY
 
@@ -182,7 +184,6 @@ def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     names = fig_data["feature_names"]
     wanted = [i for i, n in enumerate(names) if n in PLOT_FEATURES[task]] or list(range(min(3, len(names))))

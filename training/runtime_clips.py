@@ -22,6 +22,7 @@ the body leaves the view: those turns are not intents), so all their fired inten
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,13 +33,15 @@ import numpy as np
 
 from wheelintent.core.decision import ANGLE_FAMILIES
 from wheelintent.core.intents import DIRECTION, SPEED
-from wheelintent.dataset import Dataset
+from wheelintent.dataset import Dataset, DatasetError, load_datasets
 from wheelintent.dataset.truth import TruthError, read_truth_angles, read_truth_visible
-from wheelintent.runtime.bundle import Bundle
+from wheelintent.runtime.bundle import Bundle, BundleError, load_bundle
 from wheelintent.runtime.capture import CaptureError, open_video
+from wheelintent.runtime.cli import default_bundle
 from wheelintent.runtime.loop import Runtime, run
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command
+from wheelintent.runtime.trust import Trust, TrustError
 
 #: (family, sign of the angle change) -> the command word it asks for (direction for rotation, speed for
 #: vertical): that of the away motion to the side a positive / negative change moves to (core.decision,
@@ -308,18 +311,13 @@ def register(sub: Any) -> None:
 
 
 def _evaluate_clips(args: Any) -> int:
-    import json
-
-    from wheelintent.cli import CliError
-    from wheelintent.dataset import DatasetError, load_datasets
-    from wheelintent.runtime.bundle import BundleError, load_bundle
-    from wheelintent.runtime.cli import default_bundle
+    from wheelintent.cli import (
+        CliError,  # upward import, lazy: wheelintent.cli dispatches to this module
+    )
 
     root = args.bundle or default_bundle()
     if root is None:
         raise CliError("no --bundle given and the shipped models/head-default is not installed")
-    from wheelintent.runtime.trust import Trust, TrustError
-
     try:
         bundle = load_bundle(root, trust=Trust.from_files(args.trusted_key, allow_unsigned=args.allow_unsigned))
     except (BundleError, TrustError) as exc:
