@@ -92,6 +92,22 @@ def _nll(logits: np.ndarray, y: np.ndarray, t: float) -> float:
     return float(-logp[np.arange(len(y)), y].mean())
 
 
+def _two_d_logits(decision: np.ndarray) -> np.ndarray:
+    """Logits (N, classes) of a scikit-learn decision function; a binary model's one column z becomes [0, z].
+
+    softmax([0, z]) is sigmoid(z), scikit-learn's binary probability, so one softmax serves every model.
+    """
+    d = np.asarray(decision, dtype=np.float64)
+    return np.column_stack([np.zeros(len(d)), d]) if d.ndim == 1 else d
+
+
+def softmax_rows(logits: np.ndarray) -> np.ndarray:
+    """Row-wise softmax, shifted by each row's maximum (as scikit-learn's ``extmath.softmax``)."""
+    z = logits - logits.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
 def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
     """Temperature T minimising the log loss of softmax(logits / T) (Guo et al. 2017), T in [0.05, 20]."""
     grid = np.exp(np.linspace(np.log(0.05), np.log(20.0), 121))
@@ -167,20 +183,34 @@ class CurveClassifier:
                     if len(set(y[tr])) < len(present):
                         continue
                     model = self._pipeline(c).fit(x[tr], y[tr])
-                    logits[te] = model.decision_function(x[te])
+                    logits[te] = _two_d_logits(model.decision_function(x[te]))
                 loss = _nll(logits, y, fit_temperature(logits, y))
                 if best is None or loss < best:
                     best, best_c, oof_logits = loss, c, logits
         model = self._pipeline(best_c).fit(x, y)
         self.temperature_ = fit_temperature(oof_logits, y) if oof_logits is not None else 1.0
-        lr = model[-1]
-        lr.coef_ = lr.coef_ / self.temperature_
-        lr.intercept_ = lr.intercept_ / self.temperature_
-        self.model_ = model
+        scaler, lr = model[0], model[-1]
+        self._set_numbers(scaler.mean_, scaler.scale_, lr.coef_ / self.temperature_,
+                          lr.intercept_ / self.temperature_)
         self.classes_ = tuple(present)
         self.C_ = best_c
         self.n_train_ = int(len(y))
         return self
+
+    def _set_numbers(self, mean: Any, scale: Any, coef: Any, intercept: Any) -> None:
+        """The learned numbers, in this class's own arrays: scaler mean and scale, (classes, D) coef, intercept.
+
+        A binary model's single row w, b (scikit-learn's sigmoid) is kept as rows [0, w], [0, b]:
+        its softmax is the same probability, and every model is one matrix of the class count.
+        """
+        self.scaler_mean_ = np.asarray(mean, dtype=np.float64)
+        self.scaler_scale_ = np.asarray(scale, dtype=np.float64)
+        coef = np.asarray(coef, dtype=np.float64)
+        intercept = np.asarray(intercept, dtype=np.float64).reshape(-1)
+        if coef.ndim == 2 and coef.shape[0] == 1 and intercept.shape == (1,):
+            coef = np.vstack([np.zeros_like(coef), coef])
+            intercept = np.concatenate([[0.0], intercept])
+        self.coef_, self.intercept_ = coef, intercept
 
     def predict_proba(self, curves: np.ndarray) -> np.ndarray:
         """Calibrated class probabilities (N, classes); rows of NaN where a curve has NaN."""
@@ -188,7 +218,8 @@ class CurveClassifier:
         out = np.full((len(x), len(self.classes_)), np.nan)
         ok = np.all(np.isfinite(x), axis=1)
         if ok.any():
-            out[ok] = self.model_.predict_proba(x[ok])
+            z = (x[ok] - self.scaler_mean_) / self.scaler_scale_
+            out[ok] = softmax_rows(z @ self.coef_.T + self.intercept_)
         return out
 
     def intent_confidence(self, proba: np.ndarray) -> np.ndarray:
@@ -215,59 +246,64 @@ class CurveClassifier:
     # -- state (JSON only) ---------------------------------------------------------------
     def to_state(self) -> dict[str, Any]:
         """JSON-able learned state."""
-        scaler, lr = self.model_[0], self.model_[-1]
         return {
             "format": STATE_FORMAT, "task": self.task, "feature_names": list(self.feature_names),
             "features": list(self.features), "descriptor": list(DESCRIPTOR_NAMES),
             "descriptor_weights": descriptor_weights().tolist(),
             "min_confidence": self.min_confidence, "classes": list(self.classes_), "C": self.C_,
             "temperature": self.temperature_, "n_train": self.n_train_,
-            "scaler_mean": scaler.mean_.tolist(), "scaler_scale": scaler.scale_.tolist(),
-            "coef": lr.coef_.tolist(), "intercept": lr.intercept_.tolist(),
+            "scaler_mean": self.scaler_mean_.tolist(), "scaler_scale": self.scaler_scale_.tolist(),
+            "coef": self.coef_.tolist(), "intercept": self.intercept_.tolist(),
         }
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> CurveClassifier:
-        """Rebuild a fitted classifier from :meth:`to_state` output."""
-        from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import make_pipeline
-        from sklearn.preprocessing import StandardScaler
-
+        """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn needed)."""
         if state.get("format") != STATE_FORMAT:
             raise CurveClassifierError(f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}")
         try:
             self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),
                        features=state["features"])
-            scaler = StandardScaler()
-            scaler.mean_ = np.asarray(state["scaler_mean"], dtype=np.float64)
-            scaler.scale_ = np.asarray(state["scaler_scale"], dtype=np.float64)
-            scaler.var_ = scaler.scale_ ** 2
-            scaler.n_features_in_ = len(scaler.mean_)
-            lr = LogisticRegression()
-            lr.coef_ = np.asarray(state["coef"], dtype=np.float64)
-            lr.intercept_ = np.asarray(state["intercept"], dtype=np.float64)
-            lr.classes_ = np.arange(len(state["classes"]))
-            lr.n_features_in_ = lr.coef_.shape[1]
-            self.model_ = make_pipeline(scaler, lr)
+            self._set_numbers(state["scaler_mean"], state["scaler_scale"], state["coef"], state["intercept"])
             self.classes_ = tuple(state["classes"])
             self.C_ = float(state["C"])
             self.temperature_ = float(state["temperature"])
             self.n_train_ = int(state["n_train"])
         except (KeyError, TypeError, ValueError) as exc:
             raise CurveClassifierError(f"learned classifier state is incomplete or malformed: {exc}") from exc
-        if lr.coef_.shape != (len(self.classes_), len(scaler.mean_)) and not (
-                len(self.classes_) == 2 and lr.coef_.shape[0] == 1):
-            raise CurveClassifierError(f"learned classifier state: coef shape {lr.coef_.shape} does not match")
+        n = len(self.features) * len(DESCRIPTOR_NAMES)
+        shapes = (self.scaler_mean_.shape, self.scaler_scale_.shape, self.coef_.shape, self.intercept_.shape)
+        if shapes != ((n,), (n,), (len(self.classes_), n), (len(self.classes_),)):
+            raise CurveClassifierError(f"learned classifier state: scaler/coef/intercept shapes {shapes} do not "
+                                       f"match {len(self.classes_)} classes x {n} descriptors")
         return self
 
     def to_onnx(self) -> Any:
-        """The scaler + logistic regression as an ONNX model (input: the descriptor, float32)."""
+        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the descriptor, float32).
+
+        A second builder of the graph that export/graphs.learned_curve_graph builds (the exporter
+        uses that one); only the tests call this. To hand skl2onnx a model it rebuilds a
+        scikit-learn pipeline by setting its fitted attributes, the one place that still does.
+        """
         from skl2onnx import convert_sklearn
         from skl2onnx.common.data_types import FloatTensorType
+        from sklearn.linear_model import LogisticRegression
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
 
-        n = self.model_[0].mean_.shape[0]
-        return convert_sklearn(self.model_, initial_types=[("descriptor", FloatTensorType([None, n]))],
-                               options={id(self.model_[-1]): {"zipmap": False}}, target_opset=17)
+        n = self.scaler_mean_.shape[0]
+        scaler = StandardScaler()
+        scaler.mean_, scaler.scale_ = self.scaler_mean_, self.scaler_scale_
+        scaler.var_, scaler.n_features_in_ = self.scaler_scale_ ** 2, n
+        lr = LogisticRegression()
+        coef, intercept = self.coef_, self.intercept_
+        if len(self.classes_) == 2:  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
+            coef, intercept = (coef[1] - coef[0])[None], intercept[1:] - intercept[:1]
+        lr.coef_, lr.intercept_ = coef, intercept
+        lr.classes_, lr.n_features_in_ = np.arange(len(self.classes_)), n
+        model = make_pipeline(scaler, lr)
+        return convert_sklearn(model, initial_types=[("descriptor", FloatTensorType([None, n]))],
+                               options={id(lr): {"zipmap": False}}, target_opset=17)
 
 
 class LearnedCurveMethod:
