@@ -1,10 +1,13 @@
 """HostLink against the simulated microcontroller over a pty pair and over an in-process line;
-plus loop://. Real time, generous bounds: the measured figures are printed (run with -s)."""
+plus loop://. Timeouts, retries and the watchdog run on an injected clock (``clock=`` of HostLink
+and McuSim) that the test moves, so their deadlines are asserted exactly, whatever the load."""
 
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import Counter
 
 import pytest
 
@@ -32,6 +35,52 @@ def wait_for(predicate, timeout=2.0, step=0.005):
             return True
         time.sleep(step)
     return predicate()
+
+
+class ManualClock:
+    """A clock the test moves by hand; it counts the reads of each thread (to know a thread waits)."""
+
+    def __init__(self, step: float = 0.0) -> None:
+        self.t = time.monotonic()
+        self.step = step  # > 0: every read moves the clock on by this much (nobody has to move it)
+        self.reads: Counter[int] = Counter()
+        self._lock = threading.Lock()
+
+    def __call__(self) -> float:
+        with self._lock:
+            self.reads[threading.get_ident()] += 1
+            self.t += self.step
+            return self.t
+
+    def advance(self, dt: float) -> None:
+        with self._lock:
+            self.t += dt
+
+
+def advance_once_waiting(clock: ManualClock, thread: threading.Thread, dt: float, unchanged=None) -> None:
+    """Move the clock by ``dt`` once ``thread`` has read it again (so its deadline is already set).
+
+    With ``unchanged`` (a function of the state): first move to 1 ms short of ``dt``, let the thread
+    look at the clock again and check that ``unchanged()`` did not change (nothing happened early).
+    """
+    seen = clock.reads[thread.ident]
+    assert wait_for(lambda: clock.reads[thread.ident] > seen), f"{thread.name} never read the clock"
+    if unchanged is not None:
+        before = unchanged()
+        clock.advance(dt - 0.001)
+        seen = clock.reads[thread.ident]
+        assert wait_for(lambda: clock.reads[thread.ident] >= seen + 2), f"{thread.name} never looked again"
+        assert unchanged() == before, f"{thread.name} acted before {dt:g} s of the clock"
+        dt = 0.001
+    clock.advance(dt)
+
+
+def in_thread(fn) -> tuple[threading.Thread, dict]:
+    """Start ``fn`` in a thread; its return value lands in the dict under "ok"."""
+    result: dict = {}
+    worker = threading.Thread(target=lambda: result.setdefault("ok", fn()), name="sender", daemon=True)
+    worker.start()
+    return worker, result
 
 
 class Transport:
@@ -77,6 +126,16 @@ def transport(request):
     t.close()
 
 
+@pytest.fixture(params=["pty", "vline"])
+def clocked(request):
+    """A transport whose McuSim runs on a ManualClock (``clocked.clock``) that the host shares."""
+    clock = ManualClock()
+    t = Transport(request.param, clock=clock)
+    t.clock = clock
+    yield t
+    t.close()
+
+
 @pytest.fixture
 def vline():
     t = Transport("vline")
@@ -112,10 +171,11 @@ def test_handshake_and_every_message(transport):
 
 
 def test_loop_url_has_no_microcontroller_and_says_so():
-    t0 = time.monotonic()
+    clock = ManualClock(step=0.01)  # time passes only as the link reads it
+    t0 = clock.t
     with pytest.raises(LinkError, match="no answer to HELLO on loop://") as err:
-        HostLink.open("loop://", handshake_timeout=0.3)
-    assert time.monotonic() - t0 < 2.0
+        HostLink.open("loop://", handshake_timeout=0.3, clock=clock)
+    assert clock.t - t0 >= 0.3  # it waited the whole handshake_timeout of its clock before giving up
     assert "bad: {'type'" in str(err.value)  # it heard its own HELLOs echoed: host types are refused
 
 
@@ -152,18 +212,23 @@ class DropAcks(FaultModel):
         return [(now, data)]
 
 
-def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(transport):
-    with HostLink.open(transport.url, **FAST) as link:
+def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(clocked):
+    clock = clocked.clock
+    with HostLink.open(clocked.url, clock=clock, **FAST) as link:
         link.heartbeat(True, 30)
-        transport.set_mcu_faults(DropAcks(2))
-        t0 = time.perf_counter()
-        assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
-        took = time.perf_counter() - t0
-        print(f"\nINTENT ACKed on the 3rd attempt after {took * 1000:.0f} ms (ack_timeout 100 ms)")
-        assert link.stats["retries"] >= 2  # more only if an ACK took > 100 ms on a loaded machine
-        assert wait_for(lambda: transport.sim.ignored["duplicate"] == link.stats["retries"])
-        assert len(transport.applied(Intent)) == 1 and transport.sim.level == 1
-        assert 0.15 <= took < 1.0
+        clocked.set_mcu_faults(DropAcks(2))
+        t0 = clock.t
+        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
+        assert wait_for(lambda: len(clocked.applied(Intent)) == 1)  # the 1st attempt, its ACK dropped
+        for attempt in (1, 2):  # no ACK within ack_timeout of the clock: the same INTENT again
+            advance_once_waiting(clock, worker, FAST["ack_timeout"], unchanged=lambda: link.stats["retries"])
+            assert wait_for(lambda n=attempt: link.stats["retries"] == n)
+        worker.join(timeout=5)
+        assert result["ok"] is True
+        # exactly two retries: the clock stood still while the 3rd ACK was on its way
+        assert link.stats["retries"] == 2 and clock.t - t0 == pytest.approx(2 * FAST["ack_timeout"])
+        assert wait_for(lambda: clocked.sim.ignored["duplicate"] == 2)
+        assert len(clocked.applied(Intent)) == 1 and clocked.sim.level == 1
 
 
 def test_config_is_retried_too_and_applies_only_once_acked(transport):
@@ -177,28 +242,37 @@ def test_config_is_retried_too_and_applies_only_once_acked(transport):
         assert not link.is_up
 
 
-def test_retries_exhausted_send_stop_mark_down_then_recover(transport):
-    with HostLink.open(transport.url, **FAST) as link:
+def test_retries_exhausted_send_stop_mark_down_then_recover(clocked):
+    clock, sim = clocked.clock, clocked.sim
+    with HostLink.open(clocked.url, clock=clock, **FAST) as link:
         link.heartbeat(True, 30)
-        assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
-        transport.set_mcu_faults(FaultModel(drop=1.0))  # the MCU is heard no more
-        time.sleep(0.01)
-        t0 = time.perf_counter()
-        assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
-        took = time.perf_counter() - t0
-        print(f"\nINTENT given up after {took * 1000:.0f} ms (4 attempts x 100 ms), link: {link.down_reason}")
+        assert link.send_intent("straight", "faster", 0.9, "nod", clock())
+        clocked.set_mcu_faults(FaultModel(drop=1.0))  # the MCU is heard no more
+        clock.advance(0.01)  # a newer window
+        t0 = clock.t
+        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
+        assert wait_for(lambda: len(clocked.applied(Intent)) == 2)  # the 1st attempt reached the MCU
+        for attempt in range(1, 5):
+            advance_once_waiting(clock, worker, FAST["ack_timeout"])
+            if attempt < 4:
+                assert wait_for(lambda n=attempt: link.stats["retries"] == n)
+                link.heartbeat(True, 30)  # the watchdog stays fed: only the STOP may stop the chair
+        worker.join(timeout=5)
+        assert result["ok"] is False and link.stats["retries"] == 3
+        assert clock.t - t0 == pytest.approx(4 * FAST["ack_timeout"])  # 4 attempts x ack_timeout
         assert not link.is_up and "no ACK for INTENT after 4 attempt(s)" in link.down_reason
-        assert 0.35 <= took < 2.0
-        assert wait_for(lambda: transport.applied(Stop) and transport.applied(Stop)[-1] == Stop("link down"))
-        assert transport.sim.level == 0
-        assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())  # refused, no wait
-        transport.set_mcu_faults(None)  # the line heals
-        t0 = time.monotonic()
-        assert wait_for(lambda: (link.heartbeat(True, 30), link.is_up)[1], timeout=3.0, step=0.02)
-        print(f"link back up {time.monotonic() - t0:.2f} s after the line healed")
-        assert link.stats["reconnects"] == 1 and transport.sim.level == 0
-        time.sleep(0.01)
-        assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
+        assert wait_for(lambda: clocked.applied(Stop) and clocked.applied(Stop)[-1] == Stop("link down"))
+        assert sim.level == 0 and sim.watchdog_trips == 0
+        assert not link.send_intent("straight", "faster", 0.9, "nod", clock())  # refused, no wait
+        clocked.set_mcu_faults(None)  # the line heals
+        for _ in range(100):  # the perception loop's heartbeats re-HELLO every REHELLO_PERIOD
+            clock.advance(0.02)
+            link.heartbeat(True, 30)
+            if wait_for(lambda: link.is_up, timeout=0.05):
+                break
+        assert link.is_up and link.stats["reconnects"] == 1 and sim.level == 0
+        clock.advance(0.01)
+        assert link.send_intent("straight", "faster", 0.9, "nod", clock())
 
 
 def test_mcu_reset_is_detected_by_nack_not_ready_and_the_link_reconnects(vline):
@@ -223,15 +297,23 @@ def test_reconnect_re_applies_the_hosts_config_before_driving(vline):
 
 
 def test_silence_from_the_mcu_marks_the_link_down(vline):
-    link = HostLink.open(vline.url, silence_timeout=0.4, **FAST)
+    clock = ManualClock()
+    link = HostLink.open(vline.url, silence_timeout=0.4, clock=clock, **FAST)
     try:
         assert link.is_up
         vline.sim.close()  # stops answering and reporting STATUS
-        assert wait_for(lambda: not link.is_up, timeout=3.0)
-        assert "nothing received from the MCU" in link.down_reason
-        t0 = time.perf_counter()
-        link.stop("no answer")  # always sendable: returns, never raises
-        assert time.perf_counter() - t0 < 2.0
+        time.sleep(0.05)  # whatever was on its way has arrived
+        clock.advance(0.39)
+        assert link.is_up  # heard within silence_timeout of the clock
+        clock.advance(0.02)
+        assert not link.is_up and "nothing received from the MCU" in link.down_reason
+        t0 = clock.t
+        stopper, _ = in_thread(lambda: link.stop("no answer"))  # always sendable: returns, never raises
+        for _ in range(FAST["retries"] + 1):  # no ACK: it gives up after its attempts
+            advance_once_waiting(clock, stopper, FAST["ack_timeout"])
+        stopper.join(timeout=5)
+        assert not stopper.is_alive()
+        assert clock.t - t0 <= (FAST["retries"] + 1) * FAST["ack_timeout"] + 1e-9
     finally:
         link.close()
 
@@ -265,58 +347,78 @@ def test_a_stale_window_is_not_even_sent(vline):
         assert not vline.applied(Intent) and link.is_up
 
 
+def sim_steps(clock: ManualClock, sim: McuSim, n: int = 2) -> None:
+    """Wait until the simulator's loop has read the clock ``n`` more times (it ran on the present time)."""
+    seen = clock.reads[sim._thread.ident]
+    assert wait_for(lambda: clock.reads[sim._thread.ident] >= seen + n)
+
+
 def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
-    t = Transport("pty")
+    clock = ManualClock()
+    t = Transport("pty", clock=clock)
     try:
-        with HostLink.open(t.url, **FAST) as link:
+        with HostLink.open(t.url, clock=clock, **FAST) as link:
             assert link.config.watchdog_ms == 300
-            link.heartbeat(True, 50)
+            beats = 0
+
+            def beat() -> None:  # one frame of the perception loop at 50 Hz, the MCU has it before the next
+                nonlocal beats
+                clock.advance(0.02)
+                link.heartbeat(True, 50)
+                beats += 1
+                assert wait_for(lambda: len(t.applied(Heartbeat)) == beats)
+
             for _ in range(5):
-                time.sleep(0.02)
-                link.heartbeat(True, 50)
-                assert link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:  # the perception loop at 50 Hz
-                link.heartbeat(True, 50)
-                time.sleep(0.02)
+                beat()
+                assert link.send_intent("straight", "faster", 0.9, "nod", clock())
+            for _ in range(50):
+                beat()
             speed = t.sim.speed
             assert t.sim.watchdog_trips == 0 and speed > 0
-            last_beat = time.monotonic()
-            assert wait_for(lambda: t.sim.trips and t.sim.trips[-1].standstill is not None, timeout=3.0)
+            last_beat = clock.t
+            while clock.t - last_beat < 0.29:  # just inside the deadline: still driving
+                clock.advance(0.01)
+                sim_steps(clock, t.sim)
+            assert t.sim.watchdog_trips == 0
+            while not (t.sim.trips and t.sim.trips[-1].standstill is not None):
+                assert clock.t - last_beat < 2.0, "the chair never stood still"
+                clock.advance(0.01)
+                sim_steps(clock, t.sim)
             trip = t.sim.trips[-1]
             print(f"\npty: watchdog tripped {trip.trip_delay * 1000:.1f} ms after the last heartbeat "
                   f"(limit 300 ms), chair standing {trip.stop_delay * 1000:.1f} ms after it "
                   f"(from {trip.speed_at_trip:.0f} pm at 2000 pm/s)")
-            assert trip.last_feed <= last_beat
-            assert 0.300 <= trip.trip_delay <= 0.300 + 0.2
-            assert trip.stop_delay <= 0.300 + trip.speed_at_trip / 2000 + 0.2
+            assert trip.last_feed == pytest.approx(last_beat)
+            assert 0.300 <= trip.trip_delay <= 0.310 + 1e-9  # the first 10 ms step past the deadline
+            assert trip.stop_delay <= 0.300 + trip.speed_at_trip / 2000 + 0.02
             assert t.sim.watchdog_trips == 1 and t.sim.level == 0
-            assert wait_for(lambda: link.last_status.faults & Fault.WATCHDOG, timeout=1.0)
+            for _ in range(200):  # STATUS goes out on the MCU's clock
+                if link.last_status is not None and link.last_status.faults & Fault.WATCHDOG:
+                    break
+                clock.advance(0.01)
+                sim_steps(clock, t.sim)
+            assert link.last_status.faults & Fault.WATCHDOG
     finally:
         t.close()
 
 
 def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
-    import threading
-
-    with HostLink.open(vline.url, **FAST) as link:
+    clock = ManualClock()  # it never moves: the INTENT's first ACK wait would last for ever
+    with HostLink.open(vline.url, clock=clock, **FAST) as link:
         link.heartbeat(True, 30)
-        vline.line.set_faults("b", DropAcks(100))  # INTENT ACKs never arrive: 4 x 100 ms of retries
-        result = {}
-        worker = threading.Thread(target=lambda: result.setdefault(
-            "ok", link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())))
-        worker.start()
-        time.sleep(0.05)
-        t0 = time.perf_counter()
-        link.stop("user pressed stop")
-        took = time.perf_counter() - t0
-        worker.join()
-        print(f"\nSTOP ACKed {took * 1000:.1f} ms after stop() while an INTENT was being retried")
-        assert link.stats["stop_acked"] == 1 and took < 0.15
+        vline.line.set_faults("b", DropAcks(100))  # INTENT ACKs never arrive
+        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
+        assert wait_for(lambda: len(vline.applied(Intent)) == 1)  # the INTENT waits for its ACK
+        stopper, _ = in_thread(lambda: link.stop("user pressed stop"))
+        stopper.join(timeout=5)
+        assert not stopper.is_alive() and worker.is_alive()  # STOP ACKed while the INTENT still waits
+        assert link.stats["stop_acked"] == 1
+        advance_once_waiting(clock, worker, FAST["ack_timeout"])  # the INTENT's ACK wait runs out
+        worker.join(timeout=5)
         assert Stop("user pressed stop") in vline.applied(Stop)
         # the STOP cancels the INTENT's remaining retries (a retry after it could drive the chair again)
         assert result["ok"] is False and link.stats["intent_cancelled_by_stop"] == 1
-        assert link.stats["retries"] <= 1
+        assert link.stats["retries"] == 0
 
 
 def test_host_over_socket_url_to_a_simulator_listening_on_tcp():
