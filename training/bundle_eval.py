@@ -1,30 +1,15 @@
 """Score an exported bundle exactly as the runtime runs it: windows, single frames, long clips.
 
-``wheelintent evaluate --bundle BUNDLE_DIR --data DIR --report OUT`` (docs/EVALUATION.md). The
-bundle is loaded by the runtime's own loader (``runtime.bundle.load_bundle``: every check and
-refusal of ``wheelintent run`` applies) and every image goes through the runtime's classes:
-``OnnxRecogniser`` (the bundle's stage, its ONNX feature and pose graphs), ``Runtime`` (the
-window, the decision rules with the user's neutral pose, the safety gate of the bundle's policy)
-and, for clips, ``runtime.loop.run`` over ``runtime.capture.open_video``.
+``wheelintent evaluate --bundle BUNDLE_DIR --data DIR --report OUT`` (docs/EVALUATION.md says
+what each figure means). The bundle is loaded by the runtime's own loader
+(``runtime.bundle.load_bundle``: every check and refusal of ``wheelintent run`` applies) and
+every image goes through the runtime's classes (``OnnxRecogniser``, ``Runtime`` with the
+user's neutral pose and the bundle's safety gate), so that the figures are the chair's:
 
-- **Windows** (sequences.csv, 10 image paths or ``VIDEO#N``): each window's frames are fed, with
-  fresh tracking, to a fresh ``Runtime`` at the source's frame rate (dataset.json ``frame_rate``,
-  or the video's own), and the record of its last frame is the answer: its raw decision, and
-  whether the safety gate took it (action ``none`` / ``drive``; a window the gate refuses,
-  below ``min_confidence``, a drifting box, no face, is undecided). Undecided counts as wrong,
-  and so does a motion of the other family. The neutral pose is the subject's own (``--neutral
-  subject``, default): the runtime's ``NeutralPose`` fed the features of the subject's
-  ``centre`` frames of frames.csv (else of its centre windows), as if the user had held still
-  for calibration; ``--neutral bundle`` uses the training centre (``wheelintent run
-  --neutral-seconds 0``). A ``VIDEO#N`` window at a rate other than the bundle's gets the few
-  frames before it that the runtime's resampled window needs.
-- **Poses** (frames.csv): each image alone (fresh tracking), through ``OnnxRecogniser.frame``; the
-  share with a face observed; the estimated yaw / pitch (the bundle's ``yaw`` / ``pitch``
-  features) against ``yaw_deg`` / ``pitch_deg`` where given (absolute: mean absolute error and
-  bias over the frames with a face); and the pose class where given, relative to the subject's
-  neutral (the median yaw / pitch of the subject's *other* centre frames, else the bundle's
-  training centre): within ``--pose-threshold`` degrees on both axes is centre, else the side of
-  the axis that moved more. No face counts as wrong.
+- **Windows** (sequences.csv): each window fed, with fresh tracking, to a fresh ``Runtime``;
+  the answer is its last frame's record. Undecided (the gate refused, no face) counts as wrong.
+- **Poses** (frames.csv): each image alone through ``OnnxRecogniser.frame``: faces observed,
+  yaw / pitch error where the data gives angles, the pose class relative to the subject's neutral.
 - **Clips** (clips.csv): training/runtime_clips.py, the one clip evaluator.
 """
 

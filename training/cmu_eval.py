@@ -13,8 +13,8 @@ on every other subject's frames and the held-out subject's frames are classified
 - for reference (not a thesis method), HOG + logistic regression on the 4-way pose, held out by
   subject and, as Mitchell did, on a random half split of the images,
 - the 4-way pose (centre / left / right / up) by the decision order of 3.1: the rotation
-  method first, the up/straight rule only when it says centre. T. Mitchell's textbook network
-  reached 90% on this 4-way task with a random (not subject-held-out) split,
+  method first, the up/straight rule only when it says centre (docs/EVALUATION.md compares it
+  with T. Mitchell's textbook network, which used a random, not subject-held-out, split),
 - beyond the thesis, the learned 4-way classifier of training/pose_classifier.py (an ensemble of
   small CNNs, hyper-parameters fixed in advance in CnnConfig) fitted on the other subjects only.
 

@@ -8,14 +8,15 @@ curve**, so that export/ can compute it with one MatMul: for each feature v(1..1
   start = mean v(1..3), end = mean v(8..10), end - start, mid = mean v(4..7) - (start + end)/2,
   printed tendency v(1) - v(10) (eq 3-27), robust tendency -(9) x least-squares slope.
 
-The model is a scikit-learn ``Pipeline(StandardScaler, LogisticRegression)`` (multinomial) over
-the five motion classes of the family, ``centre`` (no motion) included, trained on the training
-subjects' windows plus, when the training data has stationary clips, windows slid over them as
-extra ``centre`` examples (so that a still, talking, swaying head fires nothing). The
-regularisation C is chosen by leave-subjects-out cross-validation, and the confidence is
-calibrated by temperature scaling on the out-of-fold probabilities; the temperature is folded
-into the coefficients, so the exported model is a plain logistic regression
-(skl2onnx-convertible, ``options={id(model): {"zipmap": False}}``). A window whose highest
+The model is fitted as a scikit-learn ``Pipeline(StandardScaler, LogisticRegression)``
+(multinomial) over the five motion classes of the family, ``centre`` (no motion) included,
+trained on the training subjects' windows plus, when the training data has stationary clips,
+windows slid over them as extra ``centre`` examples (so that a still, talking, swaying head
+fires nothing). The regularisation C is chosen by leave-subjects-out cross-validation, and the
+confidence is calibrated by temperature scaling on the out-of-fold probabilities; the
+temperature is folded into the coefficients. The learned numbers (scaler mean and scale,
+coefficients, intercepts) are then kept in this class's own arrays and predicted with numpy,
+so that a saved classifier needs no scikit-learn and no version of it. A window whose highest
 calibrated probability *of its intent* (the argmax class plus the class giving the same command,
 e.g. centre->right + left->centre = "right") is below ``min_confidence`` gets None (unsure: hold);
 ``core.intents.learned_choice`` is that rule's one home, used by the runtime's learned graphs too.

@@ -1,65 +1,16 @@
 """The comparison method of Jia and Hu (thesis 3.5): Haar cascades, CamShift, nose templates.
 
-Per frame (see docs/JIA_HU.md for every choice written out):
+Per frame: Viola-Jones detection with OpenCV's pretrained frontal and profile cascades
+(3.5.1), CamShift tracking of the face's hue (3.5.2, table 3-5), a second layer of the
+cascades inside the search window (table 3-6) and nose templates of ONE training subject
+matched by normalised cross-correlation (3.5.3, eq 3-44..3-47). Per 10-frame window: the
+**original** intent (the last frame's pose only, so every back motion reads as ``centre``:
+the point of the comparison) and the thesis's **modified** version (score curves per window
+and rule 3-38 / the rebuilt rule 3-50, :func:`score_curve_rule`). A window or frame the
+method cannot decide is None, which the evaluator counts as wrong.
 
-1. **Viola-Jones detection** (3.5.1) with OpenCV's pretrained Haar cascades
-   (``cv2.data.haarcascades``): frontal ``haarcascade_frontalface_alt2.xml`` and profile
-   ``haarcascade_profileface.xml``. The profile cascade finds faces whose nose points to
-   the image's LEFT edge, which in an unmirrored camera is a subject turned to their OWN
-   RIGHT; the image is flipped left-right to find the subject's own left (the boxes are
-   mapped back). Detection runs on a copy of the frame scaled to ``work_height`` rows;
-   minimum/maximum face sizes are fractions of the frame height.
-2. **CamShift tracking** (3.5.2, table 3-5) on the hue back-projection of the face's hue
-   histogram (pixels of low saturation or value masked out), started from the detection of
-   the window's first frame.
-3. **Second layer** (table 3-6): the three cascades run again inside the search window Phi,
-   the CamShift box grown by ``search_margin`` on each side, at face sizes ``track_scale`` times
-   the last detected face. Frontal -> centre (and nose templates for the vertical pose); only
-   one profile -> that side; both -> the larger box (equal -> centre). A frame where no
-   cascade fires in Phi gives no pose (None). OpenCV's frontal cascade still fires on faces
-   turned 30 degrees, so the frontal-first table reads many turned faces as centre; the
-   variant ``JiaHuParams(second_layer="largest_margin")`` (not the thesis's; method names end
-   in ``_margin``) takes the fired cascade with the largest margin instead.
-4. **Nose templates** (3.5.3, eq 3-44..3-47): the face box is cut, grey, area-resized to
-   ``face_size`` squared; three nose templates (centre, up, down: the mean nose patch of ONE
-   training subject for each pose) are matched by normalised cross-correlation
-   (``core.ncc``, values in [-1, 1]) over the face crop; the pose is the best template if its
-   score reaches the threshold. The printed threshold 2.5 cannot hold for a measure in
-   [-1, 1]; the threshold is learned: the ``nose_quantile`` (5%) quantile of the best score
-   over the training subjects' frontal faces (so 95% of true faces pass).
-
-Intent from a 10-frame window:
-
-- **original** (Jia and Hu): the last frame's pose only; pose ``p`` -> ``centre_to_p``,
-  centre -> ``centre``. It therefore reads every back motion (``right_to_centre``...) as
-  ``centre`` by construction; that is the point of the comparison.
-- **modified** (the thesis's 10-frame version): three score curves per window, where a
-  higher score means closer to that pose, and the rule :func:`score_curve_rule`:
-
-  * rotation (eq 3-48, 3-49, rule 3-38): the classifier margins of the frontal, right and
-    left cascades in Phi. The margin of a cascade is its **number of neighbours**: the raw
-    windows that passed the whole cascade (``detectMultiScale3`` with ``minNeighbors=0``)
-    in the cluster of its best detection, 0 when it did not fire; each window's three
-    curves are divided by their joint maximum (so they lie in [0, 1]; a window where no
-    cascade ever fired gives None). Printed lambda = 0.8.
-  * vertical (rule 3-50, lost in the text, rebuilt): the three nose-template best scores
-    M_centre(i), M_up(i), M_down(i) over the tracked face; printed lambda = 0.35.
-
-Rule 3-50 as rebuilt here (also used as 3-38 on the margins; a distance d is score -d):
-  delta_m = S_m(1) - S_m(10)            (eq 3-37; the printed sum telescopes to this)
-  e_s     = delta_centre - delta_s      for each side s (how much more the side's score
-                                         rose than the centre's over the window)
-  s*      = argmax_s |e_s|
-  |e_s*| <  lambda  -> centre            (no motion)
-  e_s*   >= lambda  -> centre_to_s*      (the face moved towards side s*)
-  e_s*   <= -lambda -> s*_to_centre      (the face came back from side s*)
-
-With ``learn=True`` (names ``*_learned``) lambda is the value that classifies the training
-windows best instead of the printed one.
-
-A window is None (cannot decide): original, when its last frame has no pose; modified,
-when fewer than ``min_face_frames`` (8) of its 10 frames have a face (nose scores of a
-missing frame are interpolated from its neighbours). The evaluator counts None as wrong.
+docs/JIA_HU.md writes out every choice (cascade files, sizes, the learned nose threshold,
+the margin of a cascade, rule 3-50 as rebuilt, the ``_margin`` and ``_learned`` variants).
 
 Held-out evaluation of every variant on the same tracking pass:
 ``python -m wheelintent.training.jia_hu --train TRAIN_DIR --test TEST_DIR``.
