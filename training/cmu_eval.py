@@ -162,6 +162,71 @@ def default_pose_fitter() -> PoseFitter:
     return CnnPoseClassifier()
 
 
+def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
+    """The head recogniser of this evaluation: the whole grey image is the crop, no skin, no face check."""
+    return HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
+
+
+def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
+                      chosen: dict[str, int]) -> tuple[HeadRecogniser, dict[str, HeadRecogniser]]:
+    """One recogniser per k chosen in the inner LOSO, fitted on the fold's training subjects; per method its own."""
+    recs = {kk: _whole_image_recogniser(crop_size, kk) for kk in sorted(set(chosen.values()))}
+    for r_ in recs.values():
+        r_.fit_samples(train, [])
+    return next(iter(recs.values())), {m: recs[chosen[m]] for m in ROTATION_METHODS}
+
+
+def _predict_fold(rec: HeadRecogniser, rec_of: dict[str, HeadRecogniser], train: Sequence[PoseSample],
+                  test: Sequence[PoseSample], components: int, pred: dict[str, list[str | None]]) -> None:
+    """One fold: fit the up/straight spaces and the HOG reference on ``train``; append each method's
+    prediction for every ``test`` image to ``pred`` (the rotation methods through their recognisers)."""
+    crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
+             for p in UP_POSES}
+    spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
+    clf = hog_classifier([s.image for s in train], [s.pose for s in train])
+    for s in test:
+        obs, _ = rec.observe(s.image)
+        feats = {id(r_): r_.frame_features(s.image)[0] for r_ in set(rec_of.values())}
+        for m in ROTATION_METHODS:
+            pred[m].append(rec_of[m].pose_from_features(feats[id(rec_of[m])], m))
+        for r in UP_RULES:
+            pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
+        pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
+
+
+def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: list[str],
+                 with_cnn: bool) -> list[dict[str, Any]]:
+    """Score the pooled held-out predictions of every method: rotation, up/straight, 4-way; per subject too."""
+    results: list[dict[str, Any]] = []
+    rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
+    up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
+    for m in ROTATION_METHODS:
+        results.append(score(m, "head_rotation", "pose", [truth[j] for j in rot_idx],
+                             [pred[m][j] for j in rot_idx], ROTATION_POSES))
+    if any(truth[j] == "up" for j in up_idx):
+        for r in UP_RULES:
+            results.append(score(r, "head_vertical", "pose", [truth[j] for j in up_idx],
+                                 [pred[r][j] for j in up_idx], UP_POSES))
+        for m in ROTATION_METHODS:
+            for r in UP_RULES:
+                four = [p if p in ("left", "right") or p is None else pred[r][j] for j, p in enumerate(pred[m])]
+                res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
+                res["per_subject"] = _per_subject(truth, four, subj_of)
+                results.append(res)
+    for name in (LEARNED, CNN) if with_cnn else (LEARNED,):
+        learned = score(name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index))
+        learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
+        results.append(learned)
+    for r in results:
+        if r["task"] == "head_rotation":
+            r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
+                                            [subj_of[j] for j in rot_idx])
+    for r in results:
+        if r.get("per_subject"):
+            r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
+    return results
+
+
 def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None = None, components: int = 10,
          progress: bool = False, pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter) -> dict[str, Any]:
     """Leave-one-subject-out predictions for every method; returns the report dictionary.
@@ -202,22 +267,15 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
             tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
             chosen_k[held] = {m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
                               for m in ROTATION_METHODS}
-            recs = {kk: HeadRecogniser(crop_size=crop_size, k=kk, localise="none", skin="default", verify_face=False)
-                    for kk in sorted(set(chosen_k[held].values()))}
-            for r_ in recs.values():
-                r_.fit_samples(train, [])
-            rec_of = {m: recs[chosen_k[held][m]] for m in ROTATION_METHODS}
-            rec = next(iter(recs.values()))
+            rec, rec_of = _fold_recognisers(train, crop_size, chosen_k[held])
             used_k = "inner"
         else:
-            rec = HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
-            rec.fit_samples(train, [])
+            rec = _whole_image_recogniser(crop_size, k).fit_samples(train, [])
             rec_of = dict.fromkeys(ROTATION_METHODS, rec)
             used_k = rec.feature_model_.k
-        crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
-                 for p in UP_POSES}
-        spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
-        clf = hog_classifier([s.image for s in train], [s.pose for s in train])
+        _predict_fold(rec, rec_of, train, test, components, pred)
+        truth += [s.pose for s in test]
+        subj_of += [s.subject for s in test]
         if pose_fitter is not None:
             learner = pose_fitter()
             learner.fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
@@ -226,43 +284,7 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
                 raise EvaluationError(f"fold {held}: the learned classifier was given the held-out subject")
             pred[CNN].extend(learner.predict([s.image for s in test]))
             cnn_config = getattr(learner, "config", None)
-        for s in test:
-            obs, _ = rec.observe(s.image)
-            truth.append(s.pose)
-            subj_of.append(s.subject)
-            feats = {id(r_): r_.frame_features(s.image)[0] for r_ in set(rec_of.values())}
-            for m in ROTATION_METHODS:
-                pred[m].append(rec_of[m].pose_from_features(feats[id(rec_of[m])], m))
-            for r in UP_RULES:
-                pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
-            pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
-    results: list[dict[str, Any]] = []
-    rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
-    up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
-    for m in ROTATION_METHODS:
-        results.append(score(m, "head_rotation", "pose", [truth[j] for j in rot_idx],
-                             [pred[m][j] for j in rot_idx], ROTATION_POSES))
-    if any(truth[j] == "up" for j in up_idx):
-        for r in UP_RULES:
-            results.append(score(r, "head_vertical", "pose", [truth[j] for j in up_idx],
-                                 [pred[r][j] for j in up_idx], UP_POSES))
-        for m in ROTATION_METHODS:
-            for r in UP_RULES:
-                four = [p if p in ("left", "right") or p is None else pred[r][j] for j, p in enumerate(pred[m])]
-                res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
-                res["per_subject"] = _per_subject(truth, four, subj_of)
-                results.append(res)
-    for name in (LEARNED, CNN) if pose_fitter is not None else (LEARNED,):
-        learned = score(name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index))
-        learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
-        results.append(learned)
-    for r in results:
-        if r["task"] == "head_rotation":
-            r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
-                                            [subj_of[j] for j in rot_idx])
-    for r in results:
-        if r.get("per_subject"):
-            r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
+    results = _score_folds(truth, pred, subj_of, with_cnn=pose_fitter is not None)
     extra: dict[str, Any] = {}
     if inner:
         extra["k_inner"] = {"candidates": list(K_CANDIDATES), "chosen_per_fold": chosen_k}

@@ -358,8 +358,19 @@ class HandRecogniser:
         return self
 
     def _fit_rules(self, poses: Sequence[PoseSample], feats: list, windows: Sequence[WindowSample], wfeats: list) -> None:
-        rot_poses, ver_poses = HAND_POSES["rotation"], HAND_POSES["vertical"]
-        # --- single-frame classifiers on (mean, std) of the rotation poses
+        scale = self._fit_classifiers(poses, feats)
+        rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
+        rot_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "rotation" and c is not None]
+        ver_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "vertical" and c is not None]
+        self._fit_two_curve_rules(rules, rot_w, scale)
+        self._fit_score_rules(rules, poses, feats, rot_w, ver_w)
+        self._fit_ellipse_rules(rules, poses, feats, ver_w)
+        self._fit_height(rules, poses, feats, rot_w)
+        self.rules_ = rules
+
+    def _fit_classifiers(self, poses: Sequence[PoseSample], feats: list) -> float:
+        """The MLP, SVM and k-means on the standardised (mean, std) of the rotation poses; the std of the mean."""
+        rot_poses = HAND_POSES["rotation"]
         rx = np.array([f[[0, 1]] for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses])
         ry = np.array([rot_poses.index(p.pose) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses])
         if len(set(ry.tolist())) < 3:
@@ -371,11 +382,10 @@ class HandRecogniser:
                              "mlp": fit_mlp(z, ry, self.mlp_hidden, self.mlp_epochs, self.seed),
                              "svm": fit_svm(z, ry, self.svm_c),
                              "kmeans": fit_kmeans(z, ry, self.seed)}
-        rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
-        rot_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "rotation" and c is not None]
-        ver_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "vertical" and c is not None]
-        # --- two-curve rule 4-30 / 4-31 per classifier and tendency
-        scale = float(std[0])
+        return float(std[0])
+
+    def _fit_two_curve_rules(self, rules: dict[str, Any], rot_w: list, scale: float) -> None:
+        """Rules 4-30 (nearest mean) / 4-31 (Gaussian) of each classifier on each tendency of the mean curve."""
         for kind in CLASSIFIERS:
             rules["rotation_pose"][kind] = {"kind": kind}
             if not rot_w:
@@ -398,7 +408,11 @@ class HandRecogniser:
                         "kind": rk, "classifier": kind, "tendency": tend, "lambda": self.rotation_lambda,
                         "sign": sign, "scale": scale, "classes": [classes[i] for i in keep],
                         "mu": [mu[i] for i in keep], "sigma": [sd[i] for i in keep]}
-        # --- template / HOG single frame: the best score, over a threshold learned as the training floor
+
+    def _fit_score_rules(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list,
+                         ver_w: list) -> None:
+        """Finger-template and HOG rules: best score per frame, rebuilt rule 3-50 per window; HOG's nearest mean."""
+        ver_poses = HAND_POSES["vertical"]
         for name, (fam, cols) in SCORE_SOURCES.items():
             idx = [_col(c) for c in cols]
             fam_poses = HAND_POSES[fam]
@@ -428,7 +442,10 @@ class HandRecogniser:
             rules["vertical_pose"]["hog_mean"] = {"kind": "nearest_mean", "columns": list(SCORE_SOURCES["hog"][1]),
                                                   "classes": list(ver_poses),
                                                   "mu": [hx[q].mean(axis=0).tolist() for q in ver_poses]}
-        # --- ellipse: centre level and lambda1 on the vertical training frames, lambda2 on the windows
+
+    def _fit_ellipse_rules(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, ver_w: list) -> None:
+        """The ellipse rules (eq 4-33, rebuilt rule 4-35): centre level and lambda1 on frames, lambda2 on windows."""
+        ver_poses = HAND_POSES["vertical"]
         pi = _col("phi")
         phis = {q: [float(f[pi]) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose == q] for q in ver_poses}
         c_level = float(np.median(phis["centre"])) if phis["centre"] else 0.0
@@ -451,8 +468,6 @@ class HandRecogniser:
             lam2 = _best(_grid([tendency(c, tend) for c in curves]), acc2)
             rules["vertical_intent"]["ellipse" + ("" if tend == "printed" else "_robust")] = {
                 "kind": "ellipse", "centre_level": c_level, "lambda1": lam1, "lambda2": lam2, "tendency": tend}
-        self._fit_height(rules, poses, feats, rot_w)
-        self.rules_ = rules
 
     def _fit_height(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list) -> None:
         """Beyond the thesis: the angle rule of core.decision on the hand-height curve (docs/HAND_METHODS.md)."""

@@ -163,6 +163,43 @@ def _stats(values: Sequence[float]) -> tuple[float, float]:
     return float(v.mean()), float(max(v.std(ddof=1) if len(v) > 1 else 0.0, 1e-6))
 
 
+@dataclasses.dataclass
+class _PoseCrops:
+    """What pass 1 of ``fit_samples`` found: face crops per pose, their subjects, background, angles."""
+
+    by_pose: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)
+    subjects_by_pose: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    background: list[np.ndarray] = dataclasses.field(default_factory=list)  # negatives for the face-threshold report
+    n_lost: int = 0
+    subjects: set[str] = dataclasses.field(default_factory=set)
+    angle_crops: list[np.ndarray] = dataclasses.field(default_factory=list)  # crops with known angles (pose net training)
+    angle_truth: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+    angle_subjects: list[str] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class _WindowFeatures:
+    """What pass 2 of ``fit_samples`` measured: the usable windows' (10, F) features, labels, crops."""
+
+    features: list[np.ndarray] = dataclasses.field(default_factory=list)
+    labels: list[tuple[str, str]] = dataclasses.field(default_factory=list)  # (family, motion class)
+    crops: list[list[np.ndarray]] = dataclasses.field(default_factory=list)
+    window_subjects: list[str] = dataclasses.field(default_factory=list)  # of the usable windows
+    subjects: list[str] = dataclasses.field(default_factory=list)  # of every window
+    keep_crops: bool = False
+
+
+def _check_fit_inputs(poses: Sequence[PoseSample], windows: Sequence[WindowSample],
+                      pose_angles: Sequence[Any] | None, window_angles: Sequence[Any] | None) -> None:
+    """Refuse angle lists that do not match their samples, and empty training data."""
+    if pose_angles is not None and len(pose_angles) != len(poses):
+        raise HeadTrainingError(f"pose_angles has {len(pose_angles)} entries for {len(poses)} pose frames")
+    if window_angles is not None and len(window_angles) != len(windows):
+        raise HeadTrainingError(f"window_angles has {len(window_angles)} entries for {len(windows)} windows")
+    if len(poses) == 0 and len(windows) == 0:
+        raise HeadTrainingError("no training frames and no training windows")
+
+
 class HeadRecogniser:
     """Every head method of chapter 3: localisation, per-frame features, frame and window rules."""
 
@@ -359,14 +396,34 @@ class HeadRecogniser:
         (N, 2) angles of ``windows[j]``'s frames (None where unknown) train the pose net;
         without any, no pose net (yaw and pitch are NaN and the angle rules are not trained).
         """
-        if pose_angles is not None and len(pose_angles) != len(poses):
-            raise HeadTrainingError(f"pose_angles has {len(pose_angles)} entries for {len(poses)} pose frames")
-        if window_angles is not None and len(window_angles) != len(windows):
-            raise HeadTrainingError(f"window_angles has {len(window_angles)} entries for {len(windows)} windows")
-        if len(poses) == 0 and len(windows) == 0:
-            raise HeadTrainingError("no training frames and no training windows")
+        _check_fit_inputs(poses, windows, pose_angles, window_angles)
         self._fit_skin(skin_pixels)
-        first = poses[0].image if len(poses) else windows[0].frames[0]
+        self._choose_localisation(poses[0].image if len(poses) else windows[0].frames[0])
+        crops = self._localise_poses(poses, windows, pose_angles)
+        vertical = self._fit_eigenspaces(crops, has_windows=bool(len(windows)))
+        wins = self._measure_windows(windows, window_angles, crops)
+        oof_pose = self._fit_pose_features(crops, wins)
+        pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in crops.by_pose.items()}
+        for p, ang in oof_pose.items():  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
+            pose_feats[p][:, len(THESIS_FEATURE_NAMES):] = ang
+        rules = self._fit_pose_rules(pose_feats, crops, vertical)
+        if len(windows) and not wins.features:
+            raise HeadTrainingError(f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame")
+        rot, ver = self._fit_intent_rules(rules, pose_feats, wins, vertical)
+        self.rules_ = rules
+        self.summary_ = {
+            "training_subjects": sorted(crops.subjects | set(wins.subjects)),
+            "pose_frames": {p: len(cs) for p, cs in crops.by_pose.items()},
+            "pose_frames_lost": crops.n_lost,
+            "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": self._n_bad_windows},
+            "skin": getattr(self, "skin_report_", {}),
+            "face": self.face_report_,
+            "pose_net": getattr(self, "pose_report_", None),
+        }
+        return self
+
+    def _choose_localisation(self, first: np.ndarray) -> None:
+        """Localisation (skin, or none for grey whole-face images), illumination, k: the first head params."""
         localise = self.localise
         if localise == "auto":
             localise = "none" if _is_grey(first) else "skin"
@@ -379,62 +436,65 @@ class HeadRecogniser:
                                        box_smoothing=self.box_smoothing)
         self.feature_model_ = HeadFeatureModel(self.crop_size, k)
 
-        # pass 1: localise the pose frames (or the ends of windows) without verification
-        pose_crops: dict[str, list[np.ndarray]] = {}
-        pose_subjects: dict[str, list[str]] = {}
-        neg_crops: list[np.ndarray] = []
-        n_lost = 0
-        subjects: set[str] = set()
-        angle_crops: list[np.ndarray] = []  # crops with known angles (pose net training)
-        angle_truth: list[tuple[float, float]] = []
-        angle_subjects: list[str] = []
+    def _localise_poses(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
+                        pose_angles: Sequence[tuple[float, float] | None] | None) -> _PoseCrops:
+        """Pass 1: the face crop of each pose frame (else of each window's ends), without verification."""
+        out = _PoseCrops()
+        illumination = self.head_params_.illumination
         for i_pose, ps in enumerate(track(poses, len(poses), "pose frames", self.progress)):
-            subjects.add(ps.subject)
+            out.subjects.add(ps.subject)
             o, _ = observe_head(ps.image, self.head_params_, None, None, self.skin_)
             if o.ok:
-                pose_crops.setdefault(ps.pose, []).append(o.crop)
+                out.by_pose.setdefault(ps.pose, []).append(o.crop)
                 ang = pose_angles[i_pose] if pose_angles is not None else None
                 if ang is not None:
-                    angle_crops.append(o.crop)
-                    angle_truth.append((float(ang[0]), float(ang[1])))
-                    angle_subjects.append(ps.subject)
-                pose_subjects.setdefault(ps.pose, []).append(ps.subject)
-                if len(neg_crops) < 200:
-                    neg_crops.extend(_background_crops(ps.image, o.box, self.crop_size, illumination))
+                    out.angle_crops.append(o.crop)
+                    out.angle_truth.append((float(ang[0]), float(ang[1])))
+                    out.angle_subjects.append(ps.subject)
+                out.subjects_by_pose.setdefault(ps.pose, []).append(ps.subject)
+                if len(out.background) < 200:
+                    out.background.extend(_background_crops(ps.image, o.box, self.crop_size, illumination))
             else:
-                n_lost += 1
-        if not pose_crops and len(windows):
+                out.n_lost += 1
+        if not out.by_pose and len(windows):
             for ws in track(windows, len(windows), "window ends", self.progress):
                 start, end = _ENDS[ws.label]
                 obs = self._observe_window(ws.frames, verify=False)
                 for o, pose in ((obs[0], start), (obs[-1], end)):
                     if o.ok:
-                        pose_crops.setdefault(pose, []).append(o.crop)
-                        pose_subjects.setdefault(pose, []).append(ws.subject)
-                        if len(neg_crops) < 200:
-                            neg_crops.extend(_background_crops(ws.frames[0], o.box, self.crop_size, illumination))
-        if not pose_crops:
+                        out.by_pose.setdefault(pose, []).append(o.crop)
+                        out.subjects_by_pose.setdefault(pose, []).append(ws.subject)
+                        if len(out.background) < 200:
+                            out.background.extend(_background_crops(ws.frames[0], o.box, self.crop_size, illumination))
+        if not out.by_pose:
             raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
-        labels_seen = set(pose_crops)
+        labels_seen = set(out.by_pose)
         if not len(windows) and len(labels_seen) < 2:
             raise HeadTrainingError(f"the training frames hold one pose only ({', '.join(sorted(labels_seen))}): "
                                     "a head task needs at least two poses (or windows of two motion classes)")
+        return out
+
+    def _fit_eigenspaces(self, crops: _PoseCrops, has_windows: bool) -> tuple[Eigenspace, ...]:
+        """The face and per-pose eigenspaces, and the eigenface threshold that verifies a face; the vertical spaces."""
+        pose_crops = crops.by_pose
         all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
         face_space = fit_eigenspace(all_crops, self.n_face_components, self.max_eigen_images, self.seed)
         vertical: tuple[Eigenspace, ...] = ()
         if all(p in pose_crops and len(pose_crops[p]) >= 2 for p in VERTICAL_POSES):
             vertical = tuple(fit_eigenspace(np.stack(pose_crops[p]), self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES)
+        k = self.feature_model_.k
         self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical, self.vertical_distance)
+        localise, illumination = self.head_params_.localise, self.head_params_.illumination
         threshold = None
         self.face_report_: dict[str, Any] = {}
-        subs = [s for p in pose_crops for s in pose_subjects.get(p, [])]
+        subs = [s for p in pose_crops for s in crops.subjects_by_pose.get(p, [])]
         if self.verify_face and localise == "skin" and len(set(subs)) < 2:
             # one subject: only in-sample distances, biased low -> no threshold that would hold for new users
             self.face_report_ = {"threshold": None, "why": "one training subject: no held-out faces to learn the eigenface threshold from"}
         elif self.verify_face and localise == "skin":
             held = held_out_distances(all_crops, subs, self.n_face_components, self.max_eigen_images, self.seed)
             threshold = face_threshold(all_crops, quantile=self.face_quantile, margin=self.face_margin, distances=held)
-            neg = np.array([reconstruction_distance(c, face_space) for c in neg_crops])
+            neg = np.array([reconstruction_distance(c, face_space) for c in crops.background])
             self.face_report_ = {
                 "held_out_face_distance_q50_q99": [float(np.quantile(held, 0.5)), float(np.quantile(held, 0.99))],
                 "threshold": threshold,
@@ -444,54 +504,61 @@ class HeadRecogniser:
         self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise,
                                        face_threshold=threshold, illumination=illumination,
                                        box_smoothing=self.box_smoothing)
+        return vertical
 
-        # pass 2: windows -> per-frame features with tracking and verification (crops kept for the pose net)
-        win_feats: list[np.ndarray] = []
-        win_labels: list[tuple[str, str]] = []
-        win_crops: list[list[np.ndarray]] = []
-        win_subjects: list[str] = []
+    def _measure_windows(self, windows: Sequence[WindowSample], window_angles: Sequence[np.ndarray | None] | None,
+                         crops: _PoseCrops) -> _WindowFeatures:
+        """Pass 2: each window's per-frame features, tracked and verified (crops kept for the pose net)."""
+        out = _WindowFeatures()
+        out.keep_crops = self.pose_net and (bool(crops.angle_crops) or (
+            window_angles is not None and any(a is not None for a in window_angles)))
         n_bad_windows = 0
-        keep_crops = self.pose_net and (bool(angle_crops) or (window_angles is not None and any(a is not None for a in window_angles)))
         for i_win, ws in enumerate(track(windows, len(windows), "windows", self.progress)):
-            subjects.add(ws.subject)
-            crops = self._window_crops(ws.frames)
+            out.subjects.append(ws.subject)
+            frame_crops = self._window_crops(ws.frames)
             w = np.stack([head_frame_features(c, self.feature_model_) if c is not None
-                          else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32) for c in crops])
+                          else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32) for c in frame_crops])
             if np.isnan(w[:, :3]).any():
                 n_bad_windows += 1
                 continue
             ang = window_angles[i_win] if window_angles is not None else None
-            if keep_crops and ang is not None:
-                angle_crops.extend(crops)
-                angle_truth.extend((float(a[0]), float(a[1])) for a in np.asarray(ang))
-                angle_subjects.extend([ws.subject] * len(crops))
-            win_feats.append(w)
-            win_labels.append((ws.family, ws.label))
-            win_crops.append(crops if keep_crops else [])
-            win_subjects.append(ws.subject)
+            if out.keep_crops and ang is not None:
+                crops.angle_crops.extend(frame_crops)
+                crops.angle_truth.extend((float(a[0]), float(a[1])) for a in np.asarray(ang))
+                crops.angle_subjects.extend([ws.subject] * len(frame_crops))
+            out.features.append(w)
+            out.labels.append((ws.family, ws.label))
+            out.crops.append(frame_crops if out.keep_crops else [])
+            out.window_subjects.append(ws.subject)
         self._n_bad_windows = n_bad_windows
+        return out
 
-        # beyond the thesis: the pose net on every crop with known angles -> yaw, pitch features
+    def _fit_pose_features(self, crops: _PoseCrops, wins: _WindowFeatures) -> dict[str, np.ndarray]:
+        """Beyond the thesis: the pose net on every crop with known angles -> the windows' yaw, pitch features.
+
+        Returns the held-out-subject (yaw, pitch) estimates of each pose's crops, for the angle rules.
+        """
         oof_pose: dict[str, np.ndarray] = {}
-        if keep_crops and len(angle_crops) >= 8:
-            all_angle_crops = np.stack(angle_crops)
-            all_angles = np.asarray(angle_truth, np.float32)
+        if wins.keep_crops and len(crops.angle_crops) >= 8:
+            all_angle_crops = np.stack(crops.angle_crops)
+            all_angles = np.asarray(crops.angle_truth, np.float32)
             self._fit_pose_net(all_angle_crops, all_angles)
-            nets = self._fold_pose_nets(all_angle_crops, all_angles, np.asarray(angle_subjects))
-            pose_all = [(p, s_, c) for p, cs in pose_crops.items() for s_, c in zip(pose_subjects.get(p, []), cs, strict=False)]
-            for w, crops, sub in zip(win_feats, win_crops, win_subjects, strict=True):
-                w[:, len(THESIS_FEATURE_NAMES):] = nets.get(sub, self.pose_net_).predict_torch(np.stack(crops))
-            if len(pose_all) == sum(len(cs) for cs in pose_crops.values()):
-                for p in pose_crops:
+            nets = self._fold_pose_nets(all_angle_crops, all_angles, np.asarray(crops.angle_subjects))
+            pose_all = [(p, s_, c) for p, cs in crops.by_pose.items()
+                        for s_, c in zip(crops.subjects_by_pose.get(p, []), cs, strict=False)]
+            for w, frame_crops, sub in zip(wins.features, wins.crops, wins.window_subjects, strict=True):
+                w[:, len(THESIS_FEATURE_NAMES):] = nets.get(sub, self.pose_net_).predict_torch(np.stack(frame_crops))
+            if len(pose_all) == sum(len(cs) for cs in crops.by_pose.values()):
+                for p in crops.by_pose:
                     rows = [(s_, c) for q, s_, c in pose_all if q == p]
                     oof_pose[p] = np.stack([nets.get(s_, self.pose_net_).predict_torch(c[None])[0] for s_, c in rows])
         elif hasattr(self, "pose_net_"):
             del self.pose_net_
+        return oof_pose
 
-        # per-frame features of the pose crops -> single-frame rules
-        pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in pose_crops.items()}
-        for p, ang in oof_pose.items():  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
-            pose_feats[p][:, len(THESIS_FEATURE_NAMES):] = ang
+    def _fit_pose_rules(self, pose_feats: dict[str, np.ndarray], crops: _PoseCrops,
+                        vertical: tuple[Eigenspace, ...]) -> dict[str, Any]:
+        """The single-frame rules: rotation (3-21..3-24) per feature, and lambda of eq 3-35."""
         rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
         rot_poses = [p for p in ROTATION_POSES if p in pose_feats]
         if len(rot_poses) >= 2:
@@ -504,20 +571,23 @@ class HeadRecogniser:
                         "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats]}
         if vertical:
             # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones are biased low)
+            pose_crops = crops.by_pose
             if self.vertical_distance == "residual":
-                own = np.concatenate([held_out_distances(np.stack(pose_crops[p]), pose_subjects.get(p, ["?"] * len(pose_crops[p])),
+                own = np.concatenate([held_out_distances(np.stack(pose_crops[p]), crops.subjects_by_pose.get(p, ["?"] * len(pose_crops[p])),
                                                          self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES])
             else:
                 own = np.concatenate([pose_feats[p][:, FEATURE_INDEX[f"d_{p}"]] for p in VERTICAL_POSES])
             rules["vertical_pose"]["pca"] = {"lambda": float(np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin)}
+        return rules
 
+    def _fit_intent_rules(self, rules: dict[str, Any], pose_feats: dict[str, np.ndarray], wins: _WindowFeatures,
+                          vertical: tuple[Eigenspace, ...]) -> tuple[list, list]:
+        """The window rules of each family, the angle rules, and the default rule per family; the windows used."""
         centre_level = {feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]])) if "centre" in pose_feats else 0.0 for feat in ROTATION_FEATURES}
-        rot = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "rotation"]
-        if len(windows) and not win_feats:
-            raise HeadTrainingError(f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame")
+        rot = [(w, lab) for w, (fam, lab) in zip(wins.features, wins.labels, strict=True) if fam == "rotation"]
         if rot:
             self._fit_rotation_intent(rules, rot, centre_level)
-        ver = [(w, lab) for w, (fam, lab) in zip(win_feats, win_labels, strict=True) if fam == "vertical"]
+        ver = [(w, lab) for w, (fam, lab) in zip(wins.features, wins.labels, strict=True) if fam == "vertical"]
         if ver and vertical:
             self._fit_vertical_intent(rules, ver)
         if self.feature_model_.pose is not None:
@@ -533,17 +603,7 @@ class HeadRecogniser:
             rules["default"] = thesis_default
         else:
             raise HeadTrainingError(f"default_rules = {self.default_rules!r} is not 'angle' or 'thesis'")
-        self.rules_ = rules
-        self.summary_ = {
-            "training_subjects": sorted(subjects),
-            "pose_frames": {p: len(cs) for p, cs in pose_crops.items()},
-            "pose_frames_lost": n_lost,
-            "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": n_bad_windows},
-            "skin": getattr(self, "skin_report_", {}),
-            "face": self.face_report_,
-            "pose_net": getattr(self, "pose_report_", None),
-        }
-        return self
+        return rot, ver
 
     def _window_crops(self, frames: Sequence[np.ndarray]) -> list[np.ndarray | None]:
         """The crops of a window's frames, tracked frame to frame with the eigenface check (None = lost)."""

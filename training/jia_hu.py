@@ -678,11 +678,7 @@ def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str])
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects.
-
-    Every variant is scored on the same observations (each frame and window is tracked once).
-    """
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
                                  "score it on held-out subjects (pose and intent level).")
     ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")
@@ -690,66 +686,94 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
     ap.add_argument("--save", default=None, help="directory to save the fitted states in")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
-    args = ap.parse_args(argv)
-    tr_frames, tr_seqs = _records(args.train, args.limit)
-    te_frames, te_seqs = _records(args.test, args.limit)
-    require_held_out({r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs})
-    params = JiaHuParams()
+    return ap
+
+
+def _all_variants() -> list[_Base]:
+    """Every variant: both second layers, original and modified, printed and learned lambda."""
     methods: list[_Base] = []
     for sl in ("table_3_6", "largest_margin"):
         p = JiaHuParams(second_layer=sl)
         methods += jia_hu_methods(p) + [JiaHuRotation(modified=True, params=p, learn=True),
                                         JiaHuVertical(modified=True, params=p, learn=True)]
-    t0 = time.perf_counter()
-    vert = [PoseSample(read_image(r.path), r.subject, r.pose) for r in tr_frames if r.pose in VERTICAL_CURVES]
+    return methods
+
+
+def _share_templates(methods: Sequence[_Base], frames: Sequence[Any], params: JiaHuParams) -> JiaHuVertical:
+    """Fit the nose templates once on the training frames and give them to every vertical variant."""
+    vert = [PoseSample(read_image(r.path), r.subject, r.pose) for r in frames if r.pose in VERTICAL_CURVES]
     ref = JiaHuVertical(params=params).fit_templates(vert)
-    del vert
     for m in methods:
         if isinstance(m, JiaHuVertical):
             m.templates_, m.threshold_, m.template_subject_ = ref.templates_, ref.threshold_, ref.template_subject_
+    return ref
+
+
+def _observe_windows(seqs: Sequence[Any], tracker: JiaHuTracker) -> list[list[JiaHuObservation]]:
+    return [observe_window(read_window(r.frames), tracker) for r in seqs]
+
+
+def _observe_frames(frames: Sequence[Any], tracker: JiaHuTracker) -> list[JiaHuObservation]:
+    """Each frame alone (the tracker reset before it)."""
+    out = []
+    for r in frames:
+        tracker.reset()
+        out.append(tracker.step(read_image(r.path)))
+    return out
+
+
+def _score_variants(methods: Sequence[_Base], frames: Sequence[Any], frame_obs: Sequence[JiaHuObservation],
+                    seqs: Sequence[Any], window_obs: Sequence[list[JiaHuObservation]]) -> list[dict[str, Any]]:
+    """Pose and intent scores of every variant on the same held-out observations (printed as they come)."""
+    results: list[dict[str, Any]] = []
+    for m in methods:
+        extra = f" lambda={m.lambda_:.3f}"
+        fi = [i for i, r in enumerate(frames) if r.pose in TASK_POSES[m.task]]
+        if {frames[i].pose for i in fi} - {"centre"}:
+            r = score(m.name, m.task, "pose", [frames[i].pose for i in fi],
+                      [m.decide_pose(frame_obs[i]) for i in fi], TASK_POSES[m.task])
+            results.append(r)
+            print(f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}")
+        si = [i for i, r in enumerate(seqs) if r.family == m.family]
+        if si:
+            r = score(m.name, m.task, "intent", [seqs[i].label for i in si],
+                      [m.decide_intent(window_obs[i]) for i in si], LABELS[m.family])
+            results.append(r)
+            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
+                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
+            print("    " + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()}))
+    return results
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects.
+
+    Every variant is scored on the same observations (each frame and window is tracked once).
+    """
+    args = _parser().parse_args(argv)
+    tr_frames, tr_seqs = _records(args.train, args.limit)
+    te_frames, te_seqs = _records(args.test, args.limit)
+    require_held_out({r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs})
+    params = JiaHuParams()
+    methods = _all_variants()
+    t0 = time.perf_counter()
+    ref = _share_templates(methods, tr_frames, params)
     tracker = JiaHuTracker(params, ref.templates_)
     print(f"templates from {ref.template_subject_}, NCC threshold {ref.threshold_:.3f} "
           f"({time.perf_counter() - t0:.0f} s)", flush=True)
-
-    def observe_seqs(seqs: list) -> list[list[JiaHuObservation]]:
-        return [observe_window(read_window(r.frames), tracker) for r in seqs]
-
-    def observe_frames(frames: list) -> list[JiaHuObservation]:
-        out = []
-        for r in frames:
-            tracker.reset()
-            out.append(tracker.step(read_image(r.path)))
-        return out
-
-    tr_obs = observe_seqs(tr_seqs)
+    tr_obs = _observe_windows(tr_seqs, tracker)
     for m in methods:
         sel = [i for i, r in enumerate(tr_seqs) if r.family == m.family]
         m.fit_lambda([tr_obs[i] for i in sel], [tr_seqs[i].label for i in sel])
         if args.save:
             m.save(args.save)
-    te_fobs = observe_frames(te_frames)
-    te_obs = observe_seqs(te_seqs)
+    te_fobs = _observe_frames(te_frames, tracker)
+    te_obs = _observe_windows(te_seqs, tracker)
     print(f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
           f"windows ({time.perf_counter() - t0:.0f} s)", flush=True)
     rates = detection_rates(te_fobs, [r.pose for r in te_frames])
     print("detection on held-out frames (full frame): " + json.dumps(rates))
-    results: list[dict[str, Any]] = []
-    for m in methods:
-        extra = f" lambda={m.lambda_:.3f}"
-        fi = [i for i, r in enumerate(te_frames) if r.pose in TASK_POSES[m.task]]
-        if {te_frames[i].pose for i in fi} - {"centre"}:
-            r = score(m.name, m.task, "pose", [te_frames[i].pose for i in fi],
-                      [m.decide_pose(te_fobs[i]) for i in fi], TASK_POSES[m.task])
-            results.append(r)
-            print(f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}")
-        si = [i for i, r in enumerate(te_seqs) if r.family == m.family]
-        if si:
-            r = score(m.name, m.task, "intent", [te_seqs[i].label for i in si],
-                      [m.decide_intent(te_obs[i]) for i in si], LABELS[m.family])
-            results.append(r)
-            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
-                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
-            print("    " + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()}))
+    results = _score_variants(methods, te_frames, te_fobs, te_seqs, te_obs)
     if args.json:
         Path(args.json).write_text(json.dumps({"detection": rates, "template_subject": ref.template_subject_,
                                                "ncc_threshold": ref.threshold_, "results": results}, indent=2),
