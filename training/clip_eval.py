@@ -39,7 +39,9 @@ def clip_rate(path: Path, dataset_rate: float | None) -> float:
     raise ClipError(f"{path}: the video states no frame rate and dataset.json has no frame_rate")
 
 
-def clip_windows(path: Path, rate: float, nominal_rate: float, stride: int) -> Iterator[tuple[float, list[np.ndarray]]]:
+def clip_windows(
+    path: Path, rate: float, nominal_rate: float, stride: int
+) -> Iterator[tuple[float, list[np.ndarray]]]:
     """Yield (start time in s, 10 frames at the nominal rate) every ``stride`` nominal frames."""
     if stride < 1:
         raise ValueError("stride must be at least 1 frame")

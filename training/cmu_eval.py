@@ -69,7 +69,9 @@ _ROTATION_RULES = {"cog_mean": (0, "mean"), "cog_gauss": (0, "gauss"),
 class PoseFitter:
     """What the LOSO loop needs of a learned 4-way classifier (training/pose_classifier.CnnPoseClassifier is one)."""
 
-    def fit(self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]) -> Any: ...
+    def fit(
+        self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]
+    ) -> Any: ...
     def predict(self, images: Sequence[np.ndarray]) -> Sequence[str | None]: ...
 
 
@@ -87,7 +89,9 @@ def hog_classifier(images: Sequence[np.ndarray], labels: Sequence[str], c: float
     from sklearn.preprocessing import StandardScaler
 
     x = np.stack([hog_features(im) for im in images])
-    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=3000)).fit(x, list(labels))
+    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=3000)).fit(
+        x, list(labels)
+    )
 
 
 def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float:
@@ -130,7 +134,9 @@ def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int
     return out
 
 
-def rotation_rule_accuracy(values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str) -> float:
+def rotation_rule_accuracy(
+    values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str
+) -> float:
     """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on one feature."""
     poses_a, subj_a = np.asarray(poses), np.asarray(subjects)
     hits = []
@@ -142,17 +148,23 @@ def rotation_rule_accuracy(values: np.ndarray, poses: Sequence[str], subjects: S
         v = [values[tr & (poses_a == p)] for p in classes]
         rule = {"kind": kind, "classes": classes, "mu": [float(x.mean()) for x in v],
                 "sigma": [float(max(x.std(ddof=1) if len(x) > 1 else 0.0, 1e-6)) for x in v]}
-        hits += [classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j] for j in np.flatnonzero(subj_a == held)]
+        hits += [
+            classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j]
+            for j in np.flatnonzero(subj_a == held)
+        ]
     return float(np.mean(hits)) if hits else 0.0
 
 
-def choose_k_inner(features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str],
-                   method: str) -> int:
+def choose_k_inner(
+    features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str], method: str
+) -> int:
     """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is best; ties -> first."""
     col, kind = _ROTATION_RULES[method]
     keep = [j for j, p in enumerate(poses) if p in ROTATION_POSES]
     p_r, s_r = [poses[j] for j in keep], [subjects[j] for j in keep]
-    accs = {k: rotation_rule_accuracy(f[keep, col], p_r, s_r, kind) for k, f in features_by_k.items()}
+    accs = {
+        k: rotation_rule_accuracy(f[keep, col], p_r, s_r, kind) for k, f in features_by_k.items()
+    }
     return max(accs, key=lambda k: (accs[k], -list(accs).index(k)))
 
 
@@ -164,7 +176,9 @@ def default_pose_fitter() -> PoseFitter:
 
 def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
     """The head recogniser of this evaluation: the whole grey image is the crop, no skin, no face check."""
-    return HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
+    return HeadRecogniser(
+        crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False
+    )
 
 
 def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
@@ -176,12 +190,22 @@ def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
     return next(iter(recs.values())), {m: recs[chosen[m]] for m in ROTATION_METHODS}
 
 
-def _predict_fold(rec: HeadRecogniser, rec_of: dict[str, HeadRecogniser], train: Sequence[PoseSample],
-                  test: Sequence[PoseSample], components: int, pred: dict[str, list[str | None]]) -> None:
+def _predict_fold(
+    rec: HeadRecogniser,
+    rec_of: dict[str, HeadRecogniser],
+    train: Sequence[PoseSample],
+    test: Sequence[PoseSample],
+    components: int,
+    pred: dict[str, list[str | None]],
+) -> None:
     """One fold: fit the up/straight spaces and the HOG reference on ``train``; append each method's
     prediction for every ``test`` image to ``pred`` (the rotation methods through their recognisers)."""
-    crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
-             for p in UP_POSES}
+    crops = {
+        p: np.stack(
+            [o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok]
+        )
+        for p in UP_POSES
+    }
     spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
     clf = hog_classifier([s.image for s in train], [s.pose for s in train])
     for s in test:
@@ -209,26 +233,40 @@ def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: l
                                  [pred[r][j] for j in up_idx], UP_POSES))
         for m in ROTATION_METHODS:
             for r in UP_RULES:
-                four = [p if p in ("left", "right") or p is None else pred[r][j] for j, p in enumerate(pred[m])]
+                four = [
+                    p if p in ("left", "right") or p is None else pred[r][j]
+                    for j, p in enumerate(pred[m])
+                ]
                 res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
                 res["per_subject"] = _per_subject(truth, four, subj_of)
                 results.append(res)
     for name in (LEARNED, CNN) if with_cnn else (LEARNED,):
-        learned = score(name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index))
+        learned = score(
+            name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index)
+        )
         learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
         results.append(learned)
     for r in results:
         if r["task"] == "head_rotation":
-            r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
-                                            [subj_of[j] for j in rot_idx])
+            r["per_subject"] = _per_subject(
+                [truth[j] for j in rot_idx],
+                [pred[r["method"]][j] for j in rot_idx],
+                [subj_of[j] for j in rot_idx],
+            )
     for r in results:
         if r.get("per_subject"):
             r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
     return results
 
 
-def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None = None, components: int = 10,
-         progress: bool = False, pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter) -> dict[str, Any]:
+def loso(
+    samples: Sequence[PoseSample],
+    crop_size: int = 32,
+    k: int | str | None = None,
+    components: int = 10,
+    progress: bool = False,
+    pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter,
+) -> dict[str, Any]:
     """Leave-one-subject-out predictions for every method; returns the report dictionary.
 
     ``k``: an int, None (the recogniser's default) or ``"inner"`` (chosen per fold and method by an
@@ -238,7 +276,9 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
 
     subjects = sorted({s.subject for s in samples})
     if len(subjects) < 2:
-        raise EvaluationError(f"leave-one-subject-out needs at least two subjects, got {len(subjects)}")
+        raise EvaluationError(
+            f"leave-one-subject-out needs at least two subjects, got {len(subjects)}"
+        )
     if isinstance(k, str) and k != "inner":
         raise EvaluationError(f"k = {k!r}: must be an integer, None or 'inner'")
     inner = k == "inner"
@@ -265,8 +305,10 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
         if inner:
             tr_idx = [j for j, s in enumerate(samples) if s.subject != held]
             tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
-            chosen_k[held] = {m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
-                              for m in ROTATION_METHODS}
+            chosen_k[held] = {
+                m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
+                for m in ROTATION_METHODS
+            }
             rec, rec_of = _fold_recognisers(train, crop_size, chosen_k[held])
             used_k = "inner"
         else:
@@ -278,10 +320,16 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
         subj_of += [s.subject for s in test]
         if pose_fitter is not None:
             learner = pose_fitter()
-            learner.fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
+            learner.fit(
+                [s.image for s in train], [s.pose for s in train], [s.subject for s in train]
+            )
             fitted_subjects[held] = sorted({s.subject for s in train})
-            if held in fitted_subjects[held]:  # pragma: no cover - the split above makes this impossible
-                raise EvaluationError(f"fold {held}: the learned classifier was given the held-out subject")
+            if (
+                held in fitted_subjects[held]
+            ):  # pragma: no cover - the split above makes this impossible
+                raise EvaluationError(
+                    f"fold {held}: the learned classifier was given the held-out subject"
+                )
             pred[CNN].extend(learner.predict([s.image for s in test]))
             cnn_config = getattr(learner, "config", None)
     results = _score_folds(truth, pred, subj_of, with_cnn=pose_fitter is not None)
@@ -291,18 +339,31 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
     if pose_fitter is not None:
         extra["learned_cnn"] = {"fitted_subjects_per_fold": fitted_subjects,
                                 "config": _config_dict(cnn_config)}
-    return {"format": "wheelintent.cmu_report/1", "subjects": subjects, "n_images": len(truth),
-            "crop_size": crop_size, "k": used_k, "components": components, "results": results, **extra,
-            "reference_random_split": {"method": LEARNED, "accuracy": random_split_accuracy(samples),
-                                       "note": "images halved at random, subjects in both halves "
-                                               "(Mitchell's setting); not a held-out result"}}
+    return {
+        "format": "wheelintent.cmu_report/1",
+        "subjects": subjects,
+        "n_images": len(truth),
+        "crop_size": crop_size,
+        "k": used_k,
+        "components": components,
+        "results": results,
+        **extra,
+        "reference_random_split": {
+            "method": LEARNED,
+            "accuracy": random_split_accuracy(samples),
+            "note": "images halved at random, subjects in both halves "
+            "(Mitchell's setting); not a held-out result",
+        },
+    }
 
 
 def _config_dict(cfg: Any) -> dict[str, Any] | None:
     return dataclasses.asdict(cfg) if cfg is not None and dataclasses.is_dataclass(cfg) else None
 
 
-def _per_subject(truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]) -> dict[str, float]:
+def _per_subject(
+    truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]
+) -> dict[str, float]:
     out: dict[str, list[bool]] = {}
     for t, p, s in zip(truth, pred, subj, strict=True):
         out.setdefault(s, []).append(t == p)
@@ -327,46 +388,77 @@ def load_samples(root: str | Path) -> list[PoseSample]:
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """cmu_report.md: accuracy per method, per-class counts, and the per-subject spread."""
-    lines = ["# Leave-one-subject-out pose evaluation", "",
-             f"{rep['n_images']} images of {len(rep['subjects'])} subjects; each subject is held out in "
-             f"turn and the methods are fitted on the others. Crop {rep['crop_size']}x{rep['crop_size']} "
-             f"(whole image), k = {rep['k']}, M' = {rep['components']} eigenfaces per pose.", "",
-             "| Method | Task | n | Accuracy | Per class (correct / n) | Worst subject |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "# Leave-one-subject-out pose evaluation",
+        "",
+        f"{rep['n_images']} images of {len(rep['subjects'])} subjects; each subject is held out in "
+        f"turn and the methods are fitted on the others. Crop {rep['crop_size']}x{rep['crop_size']} "
+        f"(whole image), k = {rep['k']}, M' = {rep['components']} eigenfaces per pose.",
+        "",
+        "| Method | Task | n | Accuracy | Per class (correct / n) | Worst subject |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rep["results"]:
         per = ", ".join(f"{k} {v['correct']}/{v['n']}" for k, v in r["per_class"].items())
         ps = r.get("per_subject") or {}
         worst = min(ps.items(), key=lambda kv: kv[1]) if ps else None
         w = f"{worst[0]} {100 * worst[1]:.0f}%" if worst else ""
-        lines.append(f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |")
+        lines.append(
+            f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |"
+        )
     four = [r for r in rep["results"] if r["task"] == "head_pose4" and r.get("per_subject")]
     if four:
         thesis = [r for r in four if r["method"] not in (LEARNED, CNN)]
-        cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [r for r in four if r["method"] in (LEARNED, CNN)]
+        cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [
+            r for r in four if r["method"] in (LEARNED, CNN)
+        ]
         lines += ["", "## 4-way pose per held-out subject", "",
                   "| Held-out subject | " + " | ".join(r["method"] for r in cols) + " |",
                   "| --- |" + " --- |" * len(cols)]
         for subj in rep["subjects"]:
-            lines.append(f"| {subj} | " + " | ".join(f"{100 * r['per_subject'].get(subj, float('nan')):.1f}%" for r in cols) + " |")
-        lines.append("| **mean over subjects** | " + " | ".join(f"**{100 * r['mean_over_subjects']:.1f}%**" for r in cols) + " |")
-        lines.append("| pooled over images | " + " | ".join(f"{100 * r['accuracy']:.1f}%" for r in cols) + " |")
+            lines.append(
+                f"| {subj} | "
+                + " | ".join(f"{100 * r['per_subject'].get(subj, float('nan')):.1f}%" for r in cols)
+                + " |"
+            )
+        lines.append(
+            "| **mean over subjects** | "
+            + " | ".join(f"**{100 * r['mean_over_subjects']:.1f}%**" for r in cols)
+            + " |"
+        )
+        lines.append(
+            "| pooled over images | "
+            + " | ".join(f"{100 * r['accuracy']:.1f}%" for r in cols)
+            + " |"
+        )
     ki = rep.get("k_inner")
     if ki:
-        lines += ["", f"k chosen per fold by an inner leave-one-subject-out on the training subjects only "
-                  f"(candidates {ki['candidates']}):", "",
-                  "| Held-out subject | " + " | ".join(ROTATION_METHODS) + " |", "| --- |" + " --- |" * len(ROTATION_METHODS)]
+        lines += [
+            "",
+            f"k chosen per fold by an inner leave-one-subject-out on the training subjects only "
+            f"(candidates {ki['candidates']}):",
+            "",
+            "| Held-out subject | " + " | ".join(ROTATION_METHODS) + " |",
+            "| --- |" + " --- |" * len(ROTATION_METHODS),
+        ]
         for subj, ch in ki["chosen_per_fold"].items():
             lines.append(f"| {subj} | " + " | ".join(str(ch[m]) for m in ROTATION_METHODS) + " |")
     cnn = rep.get("learned_cnn")
     if cnn and cnn.get("config"):
         c = cnn["config"]
-        lines += ["", f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
-                  f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
-                  f"flip with left/right swapped = {c['flip']}; each fold fitted on the other subjects only."]
+        lines += [
+            "",
+            f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
+            f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
+            f"flip with left/right swapped = {c['flip']}; each fold fitted on the other subjects only.",
+        ]
     ref = rep.get("reference_random_split")
     if ref:
-        lines += ["", f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
-                  f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%."]
+        lines += [
+            "",
+            f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
+            f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%.",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -393,25 +485,52 @@ def _fitter(seeds: int | None) -> Callable[[], PoseFitter]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m wheelintent.training.cmu_eval",
-                                description="Leave-one-subject-out pose evaluation (four rotation methods, "
-                                            "up/straight separation, 4-way pose) on grey whole-scene faces.")
+    p = argparse.ArgumentParser(
+        prog="python -m wheelintent.training.cmu_eval",
+        description="Leave-one-subject-out pose evaluation (four rotation methods, "
+        "up/straight separation, 4-way pose) on grey whole-scene faces.",
+    )
     p.add_argument("data", help="dataset directory (docs/DATASET.md), e.g. cmu-faces-dev")
-    p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write cmu_report.json/.md")
-    p.add_argument("--crop-size", type=int, default=32, help="crop side (default 32: native resolution)")
-    p.add_argument("--k", type=_k_arg, default=None,
-                   help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
-                        f"leave-one-subject-out on the training subjects from {K_CANDIDATES} (default: 9 scaled to the crop)")
-    p.add_argument("--no-cnn", action="store_true", help="skip the learned CNN row (it takes ~6 min on one core)")
-    p.add_argument("--cnn-seeds", type=int, default=None, metavar="N",
-                   help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)")
-    p.add_argument("--components", type=int, default=10, help="eigenfaces per pose space (default 10)")
+    p.add_argument(
+        "--report", required=True, metavar="OUT_DIR", help="where to write cmu_report.json/.md"
+    )
+    p.add_argument(
+        "--crop-size", type=int, default=32, help="crop side (default 32: native resolution)"
+    )
+    p.add_argument(
+        "--k",
+        type=_k_arg,
+        default=None,
+        help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
+        f"leave-one-subject-out on the training subjects from {K_CANDIDATES} (default: 9 scaled to the crop)",
+    )
+    p.add_argument(
+        "--no-cnn",
+        action="store_true",
+        help="skip the learned CNN row (it takes ~6 min on one core)",
+    )
+    p.add_argument(
+        "--cnn-seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)",
+    )
+    p.add_argument(
+        "--components", type=int, default=10, help="eigenfaces per pose space (default 10)"
+    )
     p.add_argument("--quiet", action="store_true", help="no per-fold progress on stderr")
     args = p.parse_args(argv)
     try:
         fitter = None if args.no_cnn else _fitter(args.cnn_seeds)
-        rep = loso(load_samples(args.data), args.crop_size, args.k, args.components, progress=not args.quiet,
-                   pose_fitter=fitter)
+        rep = loso(
+            load_samples(args.data),
+            args.crop_size,
+            args.k,
+            args.components,
+            progress=not args.quiet,
+            pose_fitter=fitter,
+        )
     except EvaluationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

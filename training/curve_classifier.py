@@ -50,9 +50,20 @@ TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "hand_vertical": ("phi", "hog_h", "hog_d1", "hog_d2", "mv_centre", "mv_up", "mv_down"),
 }
 #: used as well when the recogniser measures them (core.pose: the learned per-frame head angles)
-OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {"head_rotation": ("yaw",), "head_vertical": ("pitch",),
-                                                 "hand_rotation": (), "hand_vertical": ()}
-DESCRIPTOR_NAMES = ("start", "end", "end_minus_start", "mid_bulge", "tendency_printed", "tendency_robust")
+OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {
+    "head_rotation": ("yaw",),
+    "head_vertical": ("pitch",),
+    "hand_rotation": (),
+    "hand_vertical": (),
+}
+DESCRIPTOR_NAMES = (
+    "start",
+    "end",
+    "end_minus_start",
+    "mid_bulge",
+    "tendency_printed",
+    "tendency_robust",
+)
 STATE_FORMAT = "wheelintent.learned_curve/1"
 
 
@@ -126,10 +137,15 @@ class CurveClassifier:
             raise CurveClassifierError(f"task {task!r} is not one of {', '.join(TASK_FEATURES)}")
         self.auto_features = features is None
         if features is None:
-            features = [*TASK_FEATURES[task], *[f for f in OPTIONAL_FEATURES[task] if f in feature_names]]
+            features = [
+                *TASK_FEATURES[task],
+                *[f for f in OPTIONAL_FEATURES[task] if f in feature_names],
+            ]
         missing = [f for f in (*TASK_FEATURES[task], *features) if f not in feature_names]
         if missing:
-            raise CurveClassifierError(f"{task}: the curves lack feature(s) {', '.join(dict.fromkeys(missing))}")
+            raise CurveClassifierError(
+                f"{task}: the curves lack feature(s) {', '.join(dict.fromkeys(missing))}"
+            )
         self.task = task
         self.features = tuple(features)
         self.feature_names = tuple(feature_names)
@@ -149,18 +165,26 @@ class CurveClassifier:
 
         return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=2000))
 
-    def fit(self, curves: np.ndarray, labels: Sequence[str], groups: Sequence[str]) -> CurveClassifier:
+    def fit(
+        self, curves: np.ndarray, labels: Sequence[str], groups: Sequence[str]
+    ) -> CurveClassifier:
         """Learn from (N, 10, F) curves, their motion classes and their subjects."""
         from sklearn.model_selection import GroupKFold
 
         classes = LABELS[TASK_FAMILY[self.task]]
         bad = sorted({lbl for lbl in labels if lbl not in classes})
         if bad:
-            raise CurveClassifierError(f"{self.task}: label(s) {', '.join(bad)} are not {TASK_FAMILY[self.task]} classes")
+            raise CurveClassifierError(
+                f"{self.task}: label(s) {', '.join(bad)} are not {TASK_FAMILY[self.task]} classes"
+            )
         curves = np.asarray(curves, dtype=np.float64)
         if self.auto_features:  # an optional feature the recogniser does not measure is dropped
-            keep = [f for f in self.features if f in TASK_FEATURES[self.task] or
-                    np.isfinite(curves[:, :, self.feature_names.index(f)]).all(axis=1).mean() >= 0.9]
+            keep = [
+                f
+                for f in self.features
+                if f in TASK_FEATURES[self.task]
+                or np.isfinite(curves[:, :, self.feature_names.index(f)]).all(axis=1).mean() >= 0.9
+            ]
             self.features = tuple(keep)
         x = curve_descriptors(curves, self.feature_idx)
         ok = np.all(np.isfinite(x), axis=1)
@@ -169,9 +193,13 @@ class CurveClassifier:
         g = np.asarray(groups)[ok]
         present = [c for c in classes if c in set(y_lbl)]
         if len(present) < 2:
-            raise CurveClassifierError(f"{self.task}: training curves hold fewer than two classes ({present})")
+            raise CurveClassifierError(
+                f"{self.task}: training curves hold fewer than two classes ({present})"
+            )
         if "centre" not in present:
-            raise CurveClassifierError(f"{self.task}: no 'centre' (still) training curves: a still head must be learned")
+            raise CurveClassifierError(
+                f"{self.task}: no 'centre' (still) training curves: a still head must be learned"
+            )
         y = np.array([present.index(v) for v in y_lbl])
         n_groups = len(set(g))
         best_c, oof_logits = self.cs[len(self.cs) // 2], None
@@ -230,8 +258,12 @@ class CurveClassifier:
         so the confidence of a window is the summed probability of its intent group
         (``core.intents.learned_choice``, the runtime's rule too); NaN where a row is not finite.
         """
-        return np.array([learned_choice(row, self.classes_, 0.0)[1] if np.all(np.isfinite(row)) else np.nan
-                         for row in proba])
+        return np.array(
+            [
+                learned_choice(row, self.classes_, 0.0)[1] if np.all(np.isfinite(row)) else np.nan
+                for row in proba
+            ]
+        )
 
     def predict(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
         """Motion class per curve, None where unmeasured or its intent is less sure than min_confidence."""
@@ -261,22 +293,35 @@ class CurveClassifier:
     def from_state(cls, state: dict[str, Any]) -> CurveClassifier:
         """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn needed)."""
         if state.get("format") != STATE_FORMAT:
-            raise CurveClassifierError(f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}")
+            raise CurveClassifierError(
+                f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}"
+            )
         try:
             self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),
                        features=state["features"])
-            self._set_numbers(state["scaler_mean"], state["scaler_scale"], state["coef"], state["intercept"])
+            self._set_numbers(
+                state["scaler_mean"], state["scaler_scale"], state["coef"], state["intercept"]
+            )
             self.classes_ = tuple(state["classes"])
             self.C_ = float(state["C"])
             self.temperature_ = float(state["temperature"])
             self.n_train_ = int(state["n_train"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise CurveClassifierError(f"learned classifier state is incomplete or malformed: {exc}") from exc
+            raise CurveClassifierError(
+                f"learned classifier state is incomplete or malformed: {exc}"
+            ) from exc
         n = len(self.features) * len(DESCRIPTOR_NAMES)
-        shapes = (self.scaler_mean_.shape, self.scaler_scale_.shape, self.coef_.shape, self.intercept_.shape)
+        shapes = (
+            self.scaler_mean_.shape,
+            self.scaler_scale_.shape,
+            self.coef_.shape,
+            self.intercept_.shape,
+        )
         if shapes != ((n,), (n,), (len(self.classes_), n), (len(self.classes_),)):
-            raise CurveClassifierError(f"learned classifier state: scaler/coef/intercept shapes {shapes} do not "
-                                       f"match {len(self.classes_)} classes x {n} descriptors")
+            raise CurveClassifierError(
+                f"learned classifier state: scaler/coef/intercept shapes {shapes} do not "
+                f"match {len(self.classes_)} classes x {n} descriptors"
+            )
         return self
 
     def to_onnx(self) -> Any:
@@ -298,7 +343,9 @@ class CurveClassifier:
         scaler.var_, scaler.n_features_in_ = self.scaler_scale_ ** 2, n
         lr = LogisticRegression()
         coef, intercept = self.coef_, self.intercept_
-        if len(self.classes_) == 2:  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
+        if (
+            len(self.classes_) == 2
+        ):  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
             coef, intercept = (coef[1] - coef[0])[None], intercept[1:] - intercept[:1]
         lr.coef_, lr.intercept_ = coef, intercept
         lr.classes_, lr.n_features_in_ = np.arange(len(self.classes_)), n
@@ -320,7 +367,9 @@ class LearnedCurveMethod:
     def __init__(self, source: Any, task: str, min_confidence: float = 0.5,
                  classifier: CurveClassifier | None = None, name: str | None = None) -> None:
         if not hasattr(source, "intent_curves"):
-            raise CurveClassifierError(f"{source!r} exposes no intent_curves: cannot measure curves")
+            raise CurveClassifierError(
+                f"{source!r} exposes no intent_curves: cannot measure curves"
+            )
         self.source = source
         self.curve_source = getattr(source, "curve_source", source)
         self.task = task
@@ -329,8 +378,13 @@ class LearnedCurveMethod:
         self.min_confidence = min_confidence
         self.classifier_ = classifier
 
-    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
-            extra_centre: Sequence[Sequence[np.ndarray]] = (), extra_subjects: Sequence[str] = ()) -> LearnedCurveMethod:
+    def fit(
+        self,
+        poses: Sequence[PoseSample],
+        windows: Sequence[WindowSample],
+        extra_centre: Sequence[Sequence[np.ndarray]] = (),
+        extra_subjects: Sequence[str] = (),
+    ) -> LearnedCurveMethod:
         """Fit on the training subjects' windows of the task's family (plus still windows as centre)."""
         family = TASK_FAMILY[self.task]
         mine = [w for w in windows if w.family == family]
@@ -343,7 +397,9 @@ class LearnedCurveMethod:
             groups += list(extra_subjects)
         return self.fit_curves(curves, labels, groups)
 
-    def fit_curves(self, curves: Sequence[np.ndarray | None], labels: Sequence[str], groups: Sequence[str]) -> LearnedCurveMethod:
+    def fit_curves(
+        self, curves: Sequence[np.ndarray | None], labels: Sequence[str], groups: Sequence[str]
+    ) -> LearnedCurveMethod:
         keep = [i for i, c in enumerate(curves) if c is not None]
         if not keep:
             raise CurveClassifierError(f"{self.name}: no training window could be measured")
@@ -387,13 +443,19 @@ def _pick_source(methods: Sequence[Method], task: str) -> Any | None:
     """The first method of ``task`` that exposes intention curves with the task's features."""
     for m in methods:
         names = getattr(m, "feature_names", ())
-        if m.task == task and hasattr(m, "intent_curves") and all(f in names for f in TASK_FEATURES[task]) \
-                and not isinstance(m, LearnedCurveMethod):
+        if (
+            m.task == task
+            and hasattr(m, "intent_curves")
+            and all(f in names for f in TASK_FEATURES[task])
+            and not isinstance(m, LearnedCurveMethod)
+        ):
             return m
     return None
 
 
-def load_learned_methods(state_dir: str | Path, methods: Sequence[Method]) -> list[LearnedCurveMethod]:
+def load_learned_methods(
+    state_dir: str | Path, methods: Sequence[Method]
+) -> list[LearnedCurveMethod]:
     """The learned classifiers saved in a state directory, wired to the loaded head methods."""
     out = []
     for task in TASK_FEATURES:
@@ -428,9 +490,14 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
     return wins, subjects
 
 
-def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Path],
-                        eval_subjects: Sequence[str] = (), still_clips: bool = True,
-                        min_confidence: float = 0.5, always_decide: bool = True) -> list[LearnedCurveMethod]:
+def fit_learned_methods(
+    methods: Sequence[Method],
+    train_dirs: Sequence[str | Path],
+    eval_subjects: Sequence[str] = (),
+    still_clips: bool = True,
+    min_confidence: float = 0.5,
+    always_decide: bool = True,
+) -> list[LearnedCurveMethod]:
     """Fit a learned classifier per task on training data, through the loaded methods' curves.
 
     With ``still_clips``, windows slid over the training subjects' stationary clips are added
@@ -447,7 +514,9 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
         if src is None:
             continue
         family = TASK_FAMILY[task]
-        seqs = [s for d in datasets for s in d.sequences if s.indicator == "head" and s.family == family]
+        seqs = [
+            s for d in datasets for s in d.sequences if s.indicator == "head" and s.family == family
+        ]
         if not seqs:
             continue
         curves: list[np.ndarray | None] = []
@@ -471,6 +540,8 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
     return out
 
 
-def train_and_save(state_dir: str | Path, methods: Sequence[Method], train_dirs: Sequence[str | Path]) -> list[Path]:
+def train_and_save(
+    state_dir: str | Path, methods: Sequence[Method], train_dirs: Sequence[str | Path]
+) -> list[Path]:
     """Fit the learned classifiers on training data and save them into a state directory."""
     return [m.save(state_dir) for m in fit_learned_methods(methods, train_dirs)]

@@ -7,7 +7,9 @@ import numpy as np
 from wheelintent.core.eigenspace import Eigenspace, reconstruction_distance
 
 
-def fit_eigenspace(images: np.ndarray, n_components: int, max_images: int = 600, seed: int = 0) -> Eigenspace:
+def fit_eigenspace(
+    images: np.ndarray, n_components: int, max_images: int = 600, seed: int = 0
+) -> Eigenspace:
     """Eq 3-7..3-12: mean face Psi and the M' leading eigenfaces v_k = A u_k of C = A A^T.
 
     ``images`` is (M, D) (flattened crops) or (M, h, w). With M <= D the eigenvectors u_k
@@ -37,8 +39,13 @@ def fit_eigenspace(images: np.ndarray, n_components: int, max_images: int = 600,
     return Eigenspace(psi.astype(np.float32), np.ascontiguousarray(v.T, dtype=np.float32))
 
 
-def face_threshold(crops: np.ndarray, space: Eigenspace | None = None, quantile: float = 0.995, margin: float = 1.0,
-                   distances: np.ndarray | None = None) -> float:
+def face_threshold(
+    crops: np.ndarray,
+    space: Eigenspace | None = None,
+    quantile: float = 0.995,
+    margin: float = 1.0,
+    distances: np.ndarray | None = None,
+) -> float:
     """The eigenface acceptance threshold lambda_d (3.2.3.3) learned from training faces.
 
     A high quantile of the faces' reconstruction distances (eq 3-16; pass the
@@ -55,7 +62,14 @@ def face_threshold(crops: np.ndarray, space: Eigenspace | None = None, quantile:
     return float(np.quantile(d, quantile) * margin)
 
 
-def held_out_distances(crops: np.ndarray, subjects: list[str], n_components: int, max_images: int = 600, seed: int = 0, max_folds: int = 8) -> np.ndarray:
+def held_out_distances(
+    crops: np.ndarray,
+    subjects: list[str],
+    n_components: int,
+    max_images: int = 600,
+    seed: int = 0,
+    max_folds: int = 8,
+) -> np.ndarray:
     """Reconstruction distances (eq 3-16) of each subject's faces in an eigenspace fitted without them.
 
     In-sample distances are biased low (the eigenfaces fit the training faces); the

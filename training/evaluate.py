@@ -61,7 +61,9 @@ from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the eval
 )
 
 TASKS = tuple(TASK_POSES)
-FAMILY_TASK = {family: task for task, family in TASK_FAMILY.items() if TASK_INDICATOR[task] == "head"}
+FAMILY_TASK = {
+    family: task for task, family in TASK_FAMILY.items() if TASK_INDICATOR[task] == "head"
+}
 
 
 @runtime_checkable
@@ -137,7 +139,9 @@ class HeadCurveAdapter:
     def predict_curves(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
         if self.method.intent_rule not in self.curve_source.intent_methods():
             return [None] * len(curves)
-        return [None if c is None else self.method.intent_from_features(np.asarray(c)) for c in curves]
+        return [
+            None if c is None else self.method.intent_from_features(np.asarray(c)) for c in curves
+        ]
 
     def pose_features(self, images: Sequence[np.ndarray]) -> list[np.ndarray | None]:
         return [self.curve_source.frame_features(im)[0] for im in images]
@@ -219,12 +223,22 @@ def batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
 def _check_predictions(method: Method, got: Sequence[Any], want: int, what: str) -> list[Any]:
     got = list(got)
     if len(got) != want:
-        raise EvaluationError(f"method {method.name}: {what} returned {len(got)} answers for {want} items")
+        raise EvaluationError(
+            f"method {method.name}: {what} returned {len(got)} answers for {want} items"
+        )
     return got
 
 
-def _in_batches(method: Any, records: Sequence[Any], read: Callable[[Any], Any], call: Callable[[list], Sequence],
-                what: str, label: str, batch: int, progress: bool) -> list:
+def _in_batches(
+    method: Any,
+    records: Sequence[Any],
+    read: Callable[[Any], Any],
+    call: Callable[[list], Sequence],
+    what: str,
+    label: str,
+    batch: int,
+    progress: bool,
+) -> list:
     """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per item)."""
     out: list = []
     bar = open_bar(len(records), f"{method.name} {label}", progress)
@@ -241,21 +255,31 @@ def _in_batches(method: Any, records: Sequence[Any], read: Callable[[Any], Any],
 def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 32,
                   progress: bool = False) -> list[str | None]:
     """Run ``method.predict_pose`` over frames.csv rows in batches."""
-    return _in_batches(method, records, _read_frame, method.predict_pose, "predict_pose", "pose", batch, progress)
+    return _in_batches(
+        method, records, _read_frame, method.predict_pose, "predict_pose", "pose", batch, progress
+    )
 
 
 def window_curves(method: CurveMethod, records: Sequence[SequenceRecord], batch: int = 8,
                   progress: bool = False) -> list[np.ndarray | None]:
     """The intention curve of each window, through the method's own feature extraction."""
-    return _in_batches(method, records, _read_seq, method.intent_curves, "intent_curves", "curves", batch, progress)
+    return _in_batches(
+        method, records, _read_seq, method.intent_curves, "intent_curves", "curves", batch, progress
+    )
 
 
-def predict_windows(method: Method, records: Sequence[SequenceRecord], batch: int = 8,
-                    progress: bool = False,
-                    transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None) -> list[str | None]:
+def predict_windows(
+    method: Method,
+    records: Sequence[SequenceRecord],
+    batch: int = 8,
+    progress: bool = False,
+    transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None,
+) -> list[str | None]:
     """Run ``method.predict_intent`` over sequences.csv rows in batches (optionally transformed)."""
     read = _read_seq if transform is None else (lambda r: transform(_read_seq(r)))
-    return _in_batches(method, records, read, method.predict_intent, "predict_intent", "intent", batch, progress)
+    return _in_batches(
+        method, records, read, method.predict_intent, "predict_intent", "intent", batch, progress
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +301,11 @@ class CurveCache:
             bar = open_bar(len(records), f"{method.name} frame features", progress)
             for chunk in batches(records, 32):
                 images = [_read_frame(r) for r in chunk]
-                out.extend(_check_predictions(method, method.pose_features(images), len(images), "pose_features"))
+                out.extend(
+                    _check_predictions(
+                        method, method.pose_features(images), len(images), "pose_features"
+                    )
+                )
                 if bar is not None:
                     bar.update(len(chunk))
             if bar is not None:
@@ -304,7 +332,9 @@ def _check_methods(methods: Sequence[Method]) -> None:
     names = [m.name for m in methods]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise EvaluationError(f"two methods share the name(s) {', '.join(dup)}: report names must be unique")
+        raise EvaluationError(
+            f"two methods share the name(s) {', '.join(dup)}: report names must be unique"
+        )
 
 
 def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: CurveCache,
@@ -312,7 +342,9 @@ def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: Curv
     """Single-frame pose of one method (level ``pose``), through its shared frame features when it has them."""
     if isinstance(m, FeatureMethod):
         feats = cache.get_pose(m, task, frames, progress)
-        pred = _check_predictions(m, m.predict_pose_features(feats), len(feats), "predict_pose_features")
+        pred = _check_predictions(
+            m, m.predict_pose_features(feats), len(feats), "predict_pose_features"
+        )
     else:
         pred = predict_poses(m, frames, progress=progress)
     return score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task])
@@ -334,12 +366,25 @@ def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: d
             acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "curve"
         else:
             rng = np.random.default_rng(seed)
-            sp = predict_windows(m, windows, progress=progress,
-                                 transform=lambda w, n=n, rng=rng: frame_skip.skip_frames(w, n, rng))
+            sp = predict_windows(
+                m,
+                windows,
+                progress=progress,
+                transform=lambda w, n=n, rng=rng: frame_skip.skip_frames(w, n, rng),
+            )
             s = score(m.name, task, "intent", truth, sp, labels)
             acc, iacc, mode = s["accuracy"], s["intent_accuracy"], "frame_blend"
-        rows.append({"method": m.name, "task": task, "n": n, "kept_frames": frame_skip.kept_count(n),
-                     "accuracy": acc, "intent_accuracy": iacc, "refill": mode})
+        rows.append(
+            {
+                "method": m.name,
+                "task": task,
+                "n": n,
+                "kept_frames": frame_skip.kept_count(n),
+                "accuracy": acc,
+                "intent_accuracy": iacc,
+                "refill": mode,
+            }
+        )
     return rows
 
 
@@ -377,7 +422,9 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
             curves = None
             if isinstance(m, CurveMethod):
                 curves = cache.get(m, task, windows, progress)
-                pred = _check_predictions(m, m.predict_curves(curves), len(curves), "predict_curves")
+                pred = _check_predictions(
+                    m, m.predict_curves(curves), len(curves), "predict_curves"
+                )
                 figures.setdefault(task, {"feature_names": list(m.feature_names),
                                           "curves": _pick_curves(curves, truth, curves_per_class)})
             else:
@@ -401,7 +448,9 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
     }
 
 
-def _pick_curves(curves: Sequence[np.ndarray | None], truth: Sequence[str], k: int) -> dict[str, list]:
+def _pick_curves(
+    curves: Sequence[np.ndarray | None], truth: Sequence[str], k: int
+) -> dict[str, list]:
     """The first ``k`` measurable curves of each class (figures 3-10 / 3-13)."""
     out: dict[str, list] = {}
     for c, t in zip(curves, truth, strict=True):
@@ -452,15 +501,19 @@ def training_counts(meta: dict[str, Any]) -> dict[str, dict[str, dict[str, int]]
     return out
 
 
-def load_methods(bundle: str | Path, names: Sequence[str] | None = None) -> tuple[list[Method], dict[str, Any]]:
+def load_methods(
+    bundle: str | Path, names: Sequence[str] | None = None
+) -> tuple[list[Method], dict[str, Any]]:
     """Build every trained Method from a state directory (training/head_methods.py)."""
     bundle = Path(bundle)
     if not bundle.is_dir():
         raise EvaluationError(f"{bundle}: not a directory")
     meta = read_state_meta(bundle)
     if not (bundle / "state.json").is_file():
-        raise EvaluationError(f"{bundle}: an exported bundle without state.json; evaluate the state "
-                              "directory `wheelintent train` wrote (the bundle's source)")
+        raise EvaluationError(
+            f"{bundle}: an exported bundle without state.json; evaluate the state "
+            "directory `wheelintent train` wrote (the bundle's source)"
+        )
 
     if meta.get("format") == HAND_FORMAT:
         try:
@@ -481,7 +534,9 @@ def _select(methods: list[Method], names: Sequence[str] | None) -> list[Method]:
         known = {m.name for m in methods}
         unknown = [n for n in names if n not in known]
         if unknown:
-            raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; the bundle has {', '.join(sorted(known))}")
+            raise EvaluationError(
+                f"unknown method(s) {', '.join(unknown)}; the bundle has {', '.join(sorted(known))}"
+            )
         methods = [m for m in methods if m.name in names]
     return methods
 
@@ -505,13 +560,20 @@ class Renamed:
         return self.method.predict_intent(windows)
 
 
-def fit_comparison_methods(train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]) -> list[Method]:
+def fit_comparison_methods(
+    train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]
+) -> list[Method]:
     """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on train_dirs."""
-    out: list[Method] = [Renamed(JiaHuRotation(modified=m).fit([], []), f"{JiaHuRotation(modified=m).name}_rotation")
-                         for m in (False, True)]
+    out: list[Method] = [
+        Renamed(JiaHuRotation(modified=m).fit([], []), f"{JiaHuRotation(modified=m).name}_rotation")
+        for m in (False, True)
+    ]
     if not train_dirs:
-        print("note: --comparison without --train-data: Jia and Hu's vertical method (nose templates "
-              "from a training subject) is left out", file=sys.stderr)
+        print(
+            "note: --comparison without --train-data: Jia and Hu's vertical method (nose templates "
+            "from a training subject) is left out",
+            file=sys.stderr,
+        )
         return out
     try:
         datasets = load_datasets(train_dirs)
@@ -548,22 +610,43 @@ def register(sub: argparse._SubParsersAction) -> None:
             "directory of `wheelintent train`: every trained method on single frames and windows, in "
             "the layout of the thesis's tables 5-2..5-5, with the frame-skipping experiment of 5.4. "
             "Writes OUT_DIR/report.json and report.md. Refuses subjects that are also training "
-            "subjects (when the bundle or state records them)."),
+            "subjects (when the bundle or state records them)."
+        ),
     )
-    p.add_argument("--bundle", required=True, metavar="BUNDLE_OR_STATE_DIR",
-                   help="an exported bundle (bundle.json + ONNX graphs) or a state directory of `wheelintent train`")
+    p.add_argument(
+        "--bundle",
+        required=True,
+        metavar="BUNDLE_OR_STATE_DIR",
+        help="an exported bundle (bundle.json + ONNX graphs) or a state directory of `wheelintent train`",
+    )
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="evaluation dataset (repeat for several); docs/DATASET.md")
     p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write the report")
     b = p.add_argument_group("exported bundles")
-    b.add_argument("--neutral", choices=["subject", "bundle"], default="subject",
-                   help="the neutral pose windows are judged against: 'subject' (default) learns it from the "
-                        "subject's centre frames as the runtime learns it at start; 'bundle' uses the training centre")
-    b.add_argument("--pose-threshold", type=float, default=8.0, metavar="DEG",
-                   help="single frames: degrees from the subject's neutral within which a pose is centre (default 8)")
-    b.add_argument("--late", type=float, default=0.8, metavar="S",
-                   help="clips: seconds after a true motion's end an intent still counts for it (default 0.8)")
-    b.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    b.add_argument(
+        "--neutral",
+        choices=["subject", "bundle"],
+        default="subject",
+        help="the neutral pose windows are judged against: 'subject' (default) learns it from the "
+        "subject's centre frames as the runtime learns it at start; 'bundle' uses the training centre",
+    )
+    b.add_argument(
+        "--pose-threshold",
+        type=float,
+        default=8.0,
+        metavar="DEG",
+        help="single frames: degrees from the subject's neutral within which a pose is centre (default 8)",
+    )
+    b.add_argument(
+        "--late",
+        type=float,
+        default=0.8,
+        metavar="S",
+        help="clips: seconds after a true motion's end an intent still counts for it (default 0.8)",
+    )
+    b.add_argument(
+        "--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)"
+    )
     s = p.add_argument_group("state directories")
     s.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
     s.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
@@ -572,9 +655,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="training data for the methods the state does not hold: the learned curve "
                         "classifier (when the state has no learned_*.json) and, with --comparison, "
                         "Jia and Hu; its subjects count as training subjects in the held-out check")
-    s.add_argument("--comparison", action="store_true",
-                   help="also evaluate Jia and Hu's method (3.5), original and modified (slow: Haar "
-                        "cascades on every frame); the vertical one needs --train-data")
+    s.add_argument(
+        "--comparison",
+        action="store_true",
+        help="also evaluate Jia and Hu's method (3.5), original and modified (slow: Haar "
+        "cascades on every frame); the vertical one needs --train-data",
+    )
     s.add_argument("--seed", type=int, default=0, help="seed of the random refill of section 5.4")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)
@@ -590,8 +676,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         if (root / "bundle.json").is_file() and not (root / "state.json").is_file():
             return _cmd_evaluate_bundle(args)
         if not (root / "state.json").is_file():
-            raise EvaluationError(f"{root}: holds no bundle.json (an exported bundle, e.g. models/head-default) "
-                                  "and no state.json (a state directory of `wheelintent train`)")
+            raise EvaluationError(
+                f"{root}: holds no bundle.json (an exported bundle, e.g. models/head-default) "
+                "and no state.json (a state directory of `wheelintent train`)"
+            )
         return _cmd_evaluate_state(args)
     except (EvaluationError, DatasetError) as exc:
         raise CliError(str(exc)) from exc
@@ -601,10 +689,14 @@ def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
     given = [flag for flag, v in (("--methods", args.methods), ("--train-data", args.train_data),
                                   ("--comparison", args.comparison)) if v]
     if given:
-        raise EvaluationError(f"{', '.join(given)}: only for a state directory; {args.bundle} is an exported bundle")
+        raise EvaluationError(
+            f"{', '.join(given)}: only for a state directory; {args.bundle} is an exported bundle"
+        )
     bundle, recogniser = bundle_eval.open_bundle(args.bundle, threads=args.threads)
     datasets = load_datasets(args.data)
-    train_subj = training_subjects(bundle.meta) or training_subjects(bundle.meta.get("provenance") or {})
+    train_subj = training_subjects(bundle.meta) or training_subjects(
+        bundle.meta.get("provenance") or {}
+    )
     if train_subj is None:
         print(f"warning: {args.bundle} records no training subjects: cannot check that the "
               "evaluation subjects are held out", file=sys.stderr)
@@ -644,17 +736,23 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
         methods = [m for m in methods if m.name in args.methods]
     hand_state = meta.get("indicator") == "hand"
     if data.clips and not hand_state:
-        print(f"note: {len(data.clips)} clip(s) of clips.csv are not scored for a state directory: clips are "
-              "scored by the runtime's own loop on the exported bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
-              file=sys.stderr)
-    rep = evaluate(methods, data, skips=sorted(set(args.skip)), seed=args.seed, progress=not args.quiet)
+        print(
+            f"note: {len(data.clips)} clip(s) of clips.csv are not scored for a state directory: clips are "
+            "scored by the runtime's own loop on the exported bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
+            file=sys.stderr,
+        )
+    rep = evaluate(
+        methods, data, skips=sorted(set(args.skip)), seed=args.seed, progress=not args.quiet
+    )
     rep["default_rules"] = (meta.get("rules") or {}).get("default") or None
     rep["training_counts"] = training_counts(meta)
     rep["bundle"] = str(args.bundle)
     rep["training_subjects"] = train_subj
     if hand_state:
         # no runtime hand stage yet: still windows slid over the stationary hand clips, through each method's rule
-        rep["stationary"] = hand_methods.stationary_report(methods, [(d, c) for d, c in data.clips if c.indicator == "hand"])
+        rep["stationary"] = hand_methods.stationary_report(
+            methods, [(d, c) for d, c in data.clips if c.indicator == "hand"]
+        )
     out = report_mod.write_report(rep, args.report)
     print(report_mod.summary_text(rep))
     print(f"report written to {out}")

@@ -61,7 +61,9 @@ def skip_curve(curve: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
     return np.stack(ys)
 
 
-def skip_curves(curves: Sequence[np.ndarray | None], n: int, seed: int = 0) -> list[np.ndarray | None]:
+def skip_curves(
+    curves: Sequence[np.ndarray | None], n: int, seed: int = 0
+) -> list[np.ndarray | None]:
     """:func:`skip_curve` over many curves with one seeded generator (None stays None)."""
     rng = np.random.default_rng(seed)
     return [None if c is None else skip_curve(c, n, rng) for c in curves]

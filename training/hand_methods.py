@@ -38,16 +38,28 @@ def _table() -> tuple[tuple[str, str, str | None, str | None], ...]:
         for rk in ("mean", "gauss"):
             for suffix in ("", "_robust"):
                 rows.append((f"{kind}_{rk}{suffix}", "hand_rotation", kind, f"{kind}_{rk}{suffix}"))
-    rows += [("templates_rotation", "hand_rotation", "templates_rotation", "templates_rotation"),
-             ("templates_rotation_robust", "hand_rotation", "templates_rotation", "templates_rotation_robust"),
-             ("height", "hand_rotation", "height", "height"),
-             ("ellipse", "hand_vertical", "ellipse", "ellipse"),
-             ("ellipse_robust", "hand_vertical", "ellipse", "ellipse_robust"),
-             ("templates_vertical", "hand_vertical", "templates_vertical", "templates_vertical"),
-             ("templates_vertical_robust", "hand_vertical", "templates_vertical", "templates_vertical_robust"),
-             ("hog", "hand_vertical", "hog", "hog"),
-             ("hog_robust", "hand_vertical", "hog", "hog_robust"),
-             ("hog_mean", "hand_vertical", "hog_mean", "hog")]
+    rows += [
+        ("templates_rotation", "hand_rotation", "templates_rotation", "templates_rotation"),
+        (
+            "templates_rotation_robust",
+            "hand_rotation",
+            "templates_rotation",
+            "templates_rotation_robust",
+        ),
+        ("height", "hand_rotation", "height", "height"),
+        ("ellipse", "hand_vertical", "ellipse", "ellipse"),
+        ("ellipse_robust", "hand_vertical", "ellipse", "ellipse_robust"),
+        ("templates_vertical", "hand_vertical", "templates_vertical", "templates_vertical"),
+        (
+            "templates_vertical_robust",
+            "hand_vertical",
+            "templates_vertical",
+            "templates_vertical_robust",
+        ),
+        ("hog", "hand_vertical", "hog", "hog"),
+        ("hog_robust", "hand_vertical", "hog", "hog_robust"),
+        ("hog_mean", "hand_vertical", "hog_mean", "hog"),
+    ]
     return tuple(rows)
 
 
@@ -119,7 +131,9 @@ def hand_methods(recogniser: HandRecogniser, names: Sequence[str] | None = None)
     for task, clf in getattr(recogniser, "learned_", {}).items():
         src = next((m for m in out if isinstance(m, HandMethod) and m.task == task), None) or \
             HandMethod(next(n for n, t, _, _ in METHOD_TABLE if t == task), recogniser)
-        m = LearnedCurveMethod(src, task, clf.min_confidence, clf, name=f"learned_{TASK_FAMILY[task]}")
+        m = LearnedCurveMethod(
+            src, task, clf.min_confidence, clf, name=f"learned_{TASK_FAMILY[task]}"
+        )
         if names is None or m.name in names:
             out.append(m)
         if clf.min_confidence > 0 and (names is None or f"{m.name}_any" in names):

@@ -142,7 +142,12 @@ def fit_mlp(z: np.ndarray, y: np.ndarray, hidden: int, epochs: int, seed: int) -
 
     torch.manual_seed(seed)
     torch.set_num_threads(1)
-    net = torch.nn.Sequential(torch.nn.Linear(2, hidden), torch.nn.Sigmoid(), torch.nn.Linear(hidden, 3), torch.nn.Sigmoid())
+    net = torch.nn.Sequential(
+        torch.nn.Linear(2, hidden),
+        torch.nn.Sigmoid(),
+        torch.nn.Linear(hidden, 3),
+        torch.nn.Sigmoid(),
+    )
     xt = torch.tensor(z, dtype=torch.float32)
     target = torch.nn.functional.one_hot(torch.tensor(y, dtype=torch.long), 3).float()
     opt = torch.optim.Adam(net.parameters(), lr=0.02)
@@ -152,16 +157,22 @@ def fit_mlp(z: np.ndarray, y: np.ndarray, hidden: int, epochs: int, seed: int) -
         loss.backward()
         opt.step()
     l1, l2 = net[0], net[2]
-    return {"w1": l1.weight.detach().numpy().astype(float).tolist(), "b1": l1.bias.detach().numpy().astype(float).tolist(),
-            "w2": l2.weight.detach().numpy().astype(float).tolist(), "b2": l2.bias.detach().numpy().astype(float).tolist(),
-            "final_loss": float(loss.item())}
+    return {
+        "w1": l1.weight.detach().numpy().astype(float).tolist(),
+        "b1": l1.bias.detach().numpy().astype(float).tolist(),
+        "w2": l2.weight.detach().numpy().astype(float).tolist(),
+        "b2": l2.bias.detach().numpy().astype(float).tolist(),
+        "final_loss": float(loss.item()),
+    }
 
 
 def fit_svm(z: np.ndarray, y: np.ndarray, c: float) -> dict[str, Any]:
     """SVC with the kernel (1 + x.y)^1, one against one; each pairwise g(x) folded to w.x + b (exact for d = 1)."""
     from sklearn.svm import SVC
 
-    svc = SVC(kernel="poly", degree=1, gamma=1.0, coef0=1.0, C=c, decision_function_shape="ovo").fit(z, y)
+    svc = SVC(
+        kernel="poly", degree=1, gamma=1.0, coef0=1.0, C=c, decision_function_shape="ovo"
+    ).fit(z, y)
     classes = [int(v) for v in svc.classes_]
     starts = np.concatenate([[0], np.cumsum(svc.n_support_)])
     pairs, ws, bs = [], [], []
@@ -188,7 +199,11 @@ def fit_kmeans(z: np.ndarray, y: np.ndarray, seed: int) -> dict[str, Any]:
     labels = []
     for c in range(3):
         members = y[km.labels_ == c]
-        labels.append(HAND_POSES["rotation"][int(np.bincount(members, minlength=3).argmax())] if len(members) else "centre")
+        labels.append(
+            HAND_POSES["rotation"][int(np.bincount(members, minlength=3).argmax())]
+            if len(members)
+            else "centre"
+        )
     return {"centres": km.cluster_centers_.tolist(), "labels": labels}
 
 
@@ -211,12 +226,23 @@ def _grid(values: Sequence[float], n: int = 40) -> list[float]:
 class HandRecogniser:
     """Every hand method of chapter 4: localisation, per-frame features, frame and window rules."""
 
-    def __init__(self, hand_length_frac: float | None = None, seg_width: int = 192,
-                 crop_size: tuple[int, int] = (96, 64), k: int | None = None, minor_ratio: float = 0.45,
-                 symmetry_image: str = "mask",
-                 rotation_lambda: float = 0.6, mlp_hidden: int = 10, mlp_epochs: int = 1500, svm_c: float = 1.0,
-                 template_subject: str | None = "auto", learned: bool = True, seed: int = 0,
-                 progress: bool = False) -> None:
+    def __init__(
+        self,
+        hand_length_frac: float | None = None,
+        seg_width: int = 192,
+        crop_size: tuple[int, int] = (96, 64),
+        k: int | None = None,
+        minor_ratio: float = 0.45,
+        symmetry_image: str = "mask",
+        rotation_lambda: float = 0.6,
+        mlp_hidden: int = 10,
+        mlp_epochs: int = 1500,
+        svm_c: float = 1.0,
+        template_subject: str | None = "auto",
+        learned: bool = True,
+        seed: int = 0,
+        progress: bool = False,
+    ) -> None:
         self.hand_length_frac = hand_length_frac
         self.seg_width = seg_width
         self.crop_size = tuple(crop_size)
@@ -256,7 +282,9 @@ class HandRecogniser:
             obs, track = self._observe(im, track)
             if not obs.ok:
                 return None
-            rows.append(hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_, obs.mask))
+            rows.append(
+                hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_, obs.mask)
+            )
         return np.stack(rows)
 
     # ---------------------------------------------------------------- fitting
@@ -264,10 +292,18 @@ class HandRecogniser:
         """Fit on every hand frame and window of the datasets (all their subjects are training subjects)."""
         items = [data] if isinstance(data, (Dataset, str, Path)) else list(data)
         datasets = [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
-        poses = [PoseSample(read_image(f.path), f.subject, f.pose) for d in datasets for f in d.frames
-                 if f.indicator == "hand"]
-        windows = [WindowSample(read_window(s.frames), s.subject, s.family, s.label) for d in datasets
-                   for s in d.sequences if s.indicator == "hand"]
+        poses = [
+            PoseSample(read_image(f.path), f.subject, f.pose)
+            for d in datasets
+            for f in d.frames
+            if f.indicator == "hand"
+        ]
+        windows = [
+            WindowSample(read_window(s.frames), s.subject, s.family, s.label)
+            for d in datasets
+            for s in d.sequences
+            if s.indicator == "hand"
+        ]
         still, still_subj = [], []
         if self.learned:
 
@@ -275,17 +311,36 @@ class HandRecogniser:
                 w, subj = _still_windows(d, indicator="hand")
                 still += w
                 still_subj += subj
-        hp = self.hand_length_frac if self.hand_length_frac is not None else truth_hand_length(datasets)
-        return self.fit_samples(poses, windows, hand_length_frac=hp, still=still, still_subjects=still_subj)
+        hp = (
+            self.hand_length_frac
+            if self.hand_length_frac is not None
+            else truth_hand_length(datasets)
+        )
+        return self.fit_samples(
+            poses, windows, hand_length_frac=hp, still=still, still_subjects=still_subj
+        )
 
-    def fit_samples(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
-                    hand_length_frac: float | None = None, still: Sequence[Sequence[np.ndarray]] = (),
-                    still_subjects: Sequence[str] = ()) -> HandRecogniser:
+    def fit_samples(
+        self,
+        poses: Sequence[PoseSample],
+        windows: Sequence[WindowSample],
+        hand_length_frac: float | None = None,
+        still: Sequence[Sequence[np.ndarray]] = (),
+        still_subjects: Sequence[str] = (),
+    ) -> HandRecogniser:
         """Fit from labelled whole frames and windows (see the module docstring)."""
         if not poses:
-            raise HandTrainingError("no hand pose frames to train on (frames.csv rows with indicator 'hand')")
-        hp = hand_length_frac if hand_length_frac is not None else (self.hand_length_frac or HandParams().hand_length_frac)
-        self.hand_params_ = HandParams(seg_width=self.seg_width, hand_length_frac=float(hp), crop_size=self.crop_size)
+            raise HandTrainingError(
+                "no hand pose frames to train on (frames.csv rows with indicator 'hand')"
+            )
+        hp = (
+            hand_length_frac
+            if hand_length_frac is not None
+            else (self.hand_length_frac or HandParams().hand_length_frac)
+        )
+        self.hand_params_ = HandParams(
+            seg_width=self.seg_width, hand_length_frac=float(hp), crop_size=self.crop_size
+        )
         k = self.k if self.k is not None else scaled_hand_k(self.crop_size[1])
         bar = open_bar(len(poses), "hand: observe frames", self.progress)
         obs = []
@@ -297,34 +352,62 @@ class HandRecogniser:
             bar.close()
         found = sum(o.ok for o in obs)
         if found < 0.5 * len(poses):
-            raise HandTrainingError(f"a hand was found in only {found} of {len(poses)} training frames: check the "
-                                    "data (right hand, dorsal view, fingertips at the right) or the skin model")
+            raise HandTrainingError(
+                f"a hand was found in only {found} of {len(poses)} training frames: check the "
+                "data (right hand, dorsal view, fingertips at the right) or the skin model"
+            )
         # finger templates from one subject (4.3.6)
         subjects = sorted({p.subject for p in poses})
-        full = [s for s in subjects if all(any(p.subject == s and p.pose == q and o.ok for p, o in zip(poses, obs, strict=True))
-                                           for q in ("centre", "left", "right", "up", "down"))]
+        full = [
+            s
+            for s in subjects
+            if all(
+                any(
+                    p.subject == s and p.pose == q and o.ok for p, o in zip(poses, obs, strict=True)
+                )
+                for q in ("centre", "left", "right", "up", "down")
+            )
+        ]
         if not full:
-            raise HandTrainingError("no training subject has a found hand in every pose (centre, left, right, up, down) "
-                                    "for the finger templates")
+            raise HandTrainingError(
+                "no training subject has a found hand in every pose (centre, left, right, up, down) "
+                "for the finger templates"
+            )
         base = HandFeatureModel(k=k, minor_ratio=self.minor_ratio)
         fingers = [finger_region(o.crop, base.finger_from) if o.ok else None for o in obs]
         if self.template_subject not in (None, "auto", "first"):
             if self.template_subject not in full:
-                raise HandTrainingError(f"template subject {self.template_subject!r} is not a training subject with "
-                                        f"every pose (those are: {', '.join(full)})")
+                raise HandTrainingError(
+                    f"template subject {self.template_subject!r} is not a training subject with "
+                    f"every pose (those are: {', '.join(full)})"
+                )
             tsub = self.template_subject
         elif self.template_subject == "first" or len(full) == 1:
             tsub = full[0]
         else:
-            tsub = max(full, key=lambda s: template_accuracy(subject_templates(poses, fingers, s), poses, fingers, s))
+            tsub = max(
+                full,
+                key=lambda s: template_accuracy(
+                    subject_templates(poses, fingers, s), poses, fingers, s
+                ),
+            )
         templ = subject_templates(poses, fingers, tsub)
         self.template_subject_ = tsub
         self.feature_model_ = HandFeatureModel(
-            k=k, minor_ratio=self.minor_ratio, finger_from=base.finger_from, symmetry_image=self.symmetry_image,
+            k=k,
+            minor_ratio=self.minor_ratio,
+            finger_from=base.finger_from,
+            symmetry_image=self.symmetry_image,
             rotation_templates=tuple(templ[q] for q in HAND_POSES["rotation"]),
-            vertical_templates=tuple(templ[q] for q in HAND_POSES["vertical"]))
+            vertical_templates=tuple(templ[q] for q in HAND_POSES["vertical"]),
+        )
 
-        feats = [hand_frame_features(o.crop, o.points, o.theta, self.feature_model_, o.mask) if o.ok else None for o in obs]
+        feats = [
+            hand_frame_features(o.crop, o.points, o.theta, self.feature_model_, o.mask)
+            if o.ok
+            else None
+            for o in obs
+        ]
         bar = open_bar(len(windows), "hand: windows", self.progress)
         wfeats = []
         for w in windows:
@@ -337,8 +420,12 @@ class HandRecogniser:
         # learned threshold and class statistic (a still hand must fire nothing) and the learned classifiers
         labelled, labelled_feats = list(windows), list(wfeats)
         still_curves = [self.window_features(w) for w in still]
-        extra = [(WindowSample([], subj, fam, "centre"), c) for subj, c in zip(still_subjects, still_curves, strict=True)
-                 if c is not None for fam in ("rotation", "vertical")]
+        extra = [
+            (WindowSample([], subj, fam, "centre"), c)
+            for subj, c in zip(still_subjects, still_curves, strict=True)
+            if c is not None
+            for fam in ("rotation", "vertical")
+        ]
         windows = [*windows, *(w for w, _ in extra)]
         wfeats = [*wfeats, *(c for _, c in extra)]
         self._fit_rules(poses, feats, windows, wfeats)
@@ -346,22 +433,54 @@ class HandRecogniser:
         if self.learned:
             self._fit_learned(windows, wfeats)
         self.summary_ = {
-            "training_subjects": subjects, "template_subject": tsub,
-            "pose_frames": {q: sum(1 for p in poses if p.pose == q) for q in ("centre", "left", "right", "up", "down")},
+            "training_subjects": subjects,
+            "template_subject": tsub,
+            "pose_frames": {
+                q: sum(1 for p in poses if p.pose == q)
+                for q in ("centre", "left", "right", "up", "down")
+            },
             "frames_found": found,
-            "windows": {f: sum(1 for w in labelled if w.family == f) for f in ("rotation", "vertical")},
-            "windows_measured": {f: sum(1 for w, c in zip(labelled, labelled_feats, strict=True) if w.family == f and c is not None)
-                                 for f in ("rotation", "vertical")},
-            "still_windows": len(still), "still_windows_measured": sum(c is not None for c in still_curves),
+            "windows": {
+                f: sum(1 for w in labelled if w.family == f) for f in ("rotation", "vertical")
+            },
+            "windows_measured": {
+                f: sum(
+                    1
+                    for w, c in zip(labelled, labelled_feats, strict=True)
+                    if w.family == f and c is not None
+                )
+                for f in ("rotation", "vertical")
+            },
+            "still_windows": len(still),
+            "still_windows_measured": sum(c is not None for c in still_curves),
             "hand_length_frac": float(hp),
         }
         return self
 
-    def _fit_rules(self, poses: Sequence[PoseSample], feats: list, windows: Sequence[WindowSample], wfeats: list) -> None:
+    def _fit_rules(
+        self,
+        poses: Sequence[PoseSample],
+        feats: list,
+        windows: Sequence[WindowSample],
+        wfeats: list,
+    ) -> None:
         scale = self._fit_classifiers(poses, feats)
-        rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
-        rot_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "rotation" and c is not None]
-        ver_w = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == "vertical" and c is not None]
+        rules: dict[str, Any] = {
+            "rotation_pose": {},
+            "rotation_intent": {},
+            "vertical_pose": {},
+            "vertical_intent": {},
+        }
+        rot_w = [
+            (w, c)
+            for w, c in zip(windows, wfeats, strict=True)
+            if w.family == "rotation" and c is not None
+        ]
+        ver_w = [
+            (w, c)
+            for w, c in zip(windows, wfeats, strict=True)
+            if w.family == "vertical" and c is not None
+        ]
         self._fit_two_curve_rules(rules, rot_w, scale)
         self._fit_score_rules(rules, poses, feats, rot_w, ver_w)
         self._fit_ellipse_rules(rules, poses, feats, ver_w)
@@ -371,10 +490,24 @@ class HandRecogniser:
     def _fit_classifiers(self, poses: Sequence[PoseSample], feats: list) -> float:
         """The MLP, SVM and k-means on the standardised (mean, std) of the rotation poses; the std of the mean."""
         rot_poses = HAND_POSES["rotation"]
-        rx = np.array([f[[0, 1]] for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses])
-        ry = np.array([rot_poses.index(p.pose) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses])
+        rx = np.array(
+            [
+                f[[0, 1]]
+                for p, f in zip(poses, feats, strict=True)
+                if f is not None and p.pose in rot_poses
+            ]
+        )
+        ry = np.array(
+            [
+                rot_poses.index(p.pose)
+                for p, f in zip(poses, feats, strict=True)
+                if f is not None and p.pose in rot_poses
+            ]
+        )
         if len(set(ry.tolist())) < 3:
-            raise HandTrainingError("the rotation classifiers need found hands of all of centre, right and left")
+            raise HandTrainingError(
+                "the rotation classifiers need found hands of all of centre, right and left"
+            )
         mean, std = rx.mean(axis=0), np.maximum(rx.std(axis=0), 1e-9)
         scaler = {"mean": mean.tolist(), "std": std.tolist()}
         z = (rx - mean) / std
@@ -405,20 +538,41 @@ class HandRecogniser:
                 for rk in ("mean", "gauss"):
                     name = f"{kind}_{rk}" + ("" if tend == "printed" else "_robust")
                     rules["rotation_intent"][name] = {
-                        "kind": rk, "classifier": kind, "tendency": tend, "lambda": self.rotation_lambda,
-                        "sign": sign, "scale": scale, "classes": [classes[i] for i in keep],
-                        "mu": [mu[i] for i in keep], "sigma": [sd[i] for i in keep]}
+                        "kind": rk,
+                        "classifier": kind,
+                        "tendency": tend,
+                        "lambda": self.rotation_lambda,
+                        "sign": sign,
+                        "scale": scale,
+                        "classes": [classes[i] for i in keep],
+                        "mu": [mu[i] for i in keep],
+                        "sigma": [sd[i] for i in keep],
+                    }
 
-    def _fit_score_rules(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list,
-                         ver_w: list) -> None:
+    def _fit_score_rules(
+        self,
+        rules: dict[str, Any],
+        poses: Sequence[PoseSample],
+        feats: list,
+        rot_w: list,
+        ver_w: list,
+    ) -> None:
         """Finger-template and HOG rules: best score per frame, rebuilt rule 3-50 per window; HOG's nearest mean."""
         ver_poses = HAND_POSES["vertical"]
         for name, (fam, cols) in SCORE_SOURCES.items():
             idx = [_col(c) for c in cols]
             fam_poses = HAND_POSES[fam]
-            best = [float(np.max(f[idx])) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in fam_poses]
+            best = [
+                float(np.max(f[idx]))
+                for p, f in zip(poses, feats, strict=True)
+                if f is not None and p.pose in fam_poses
+            ]
             thr = float(np.quantile(best, 0.005)) if name != "hog" else -math.inf
-            rules[f"{fam}_pose"][name] = {"kind": "best_score", "columns": list(cols), "threshold": thr}
+            rules[f"{fam}_pose"][name] = {
+                "kind": "best_score",
+                "columns": list(cols),
+                "threshold": thr,
+            }
             fw = rot_w if fam == "rotation" else ver_w
             for tend in TENDENCIES:
                 suffix = "" if tend == "printed" else "_robust"
@@ -429,25 +583,57 @@ class HandRecogniser:
 
                 def acc(lam: float, curves=curves, labels=labels, tend=tend, fam=fam) -> float:
                     r = {"kind": "towards", "tendency": tend, "lambda": lam}
-                    return float(np.mean([score_curve_intent(c, fam, r)[0] == lab for c, lab in zip(curves, labels, strict=True)]))
+                    return float(
+                        np.mean(
+                            [
+                                score_curve_intent(c, fam, r)[0] == lab
+                                for c, lab in zip(curves, labels, strict=True)
+                            ]
+                        )
+                    )
+
                 spans = [tendency(c[:, j], tend) for c in curves for j in range(3)]
                 lam = _best(_grid(spans), acc)
-                rules[f"{fam}_intent"][name + suffix] = {"kind": "towards", "tendency": tend, "lambda": lam,
-                                                         "columns": list(cols)}
+                rules[f"{fam}_intent"][name + suffix] = {
+                    "kind": "towards",
+                    "tendency": tend,
+                    "lambda": lam,
+                    "columns": list(cols),
+                }
         # HOG beyond the literal argmax: nearest class mean of (h, d1, d2) on the training frames
         hidx = [_col(c) for c in SCORE_SOURCES["hog"][1]]
-        hx = {q: np.array([f[hidx] for p, f in zip(poses, feats, strict=True) if f is not None and p.pose == q])
-              for q in ver_poses}
+        hx = {
+            q: np.array(
+                [
+                    f[hidx]
+                    for p, f in zip(poses, feats, strict=True)
+                    if f is not None and p.pose == q
+                ]
+            )
+            for q in ver_poses
+        }
         if all(len(v) for v in hx.values()):
-            rules["vertical_pose"]["hog_mean"] = {"kind": "nearest_mean", "columns": list(SCORE_SOURCES["hog"][1]),
-                                                  "classes": list(ver_poses),
-                                                  "mu": [hx[q].mean(axis=0).tolist() for q in ver_poses]}
+            rules["vertical_pose"]["hog_mean"] = {
+                "kind": "nearest_mean",
+                "columns": list(SCORE_SOURCES["hog"][1]),
+                "classes": list(ver_poses),
+                "mu": [hx[q].mean(axis=0).tolist() for q in ver_poses],
+            }
 
-    def _fit_ellipse_rules(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, ver_w: list) -> None:
+    def _fit_ellipse_rules(
+        self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, ver_w: list
+    ) -> None:
         """The ellipse rules (eq 4-33, rebuilt rule 4-35): centre level and lambda1 on frames, lambda2 on windows."""
         ver_poses = HAND_POSES["vertical"]
         pi = _col("phi")
-        phis = {q: [float(f[pi]) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose == q] for q in ver_poses}
+        phis = {
+            q: [
+                float(f[pi])
+                for p, f in zip(poses, feats, strict=True)
+                if f is not None and p.pose == q
+            ]
+            for q in ver_poses
+        }
         c_level = float(np.median(phis["centre"])) if phis["centre"] else 0.0
         pv = [(q, v) for q in ver_poses for v in phis[q]]
 
@@ -455,7 +641,11 @@ class HandRecogniser:
             r = {"centre_level": c_level, "lambda1": lam}
             return float(np.mean([ellipse_pose(v, r) == q for q, v in pv]))
         lam1 = _best(_grid([v - c_level for _, v in pv]), acc1)
-        rules["vertical_pose"]["ellipse"] = {"kind": "ellipse", "centre_level": c_level, "lambda1": lam1}
+        rules["vertical_pose"]["ellipse"] = {
+            "kind": "ellipse",
+            "centre_level": c_level,
+            "lambda1": lam1,
+        }
         for tend in TENDENCIES:
             curves = [c[:, pi] for _, c in ver_w]
             labels = [w.label for w, _ in ver_w]
@@ -464,35 +654,73 @@ class HandRecogniser:
 
             def acc2(lam: float, curves=curves, labels=labels, tend=tend) -> float:
                 r = {"centre_level": c_level, "lambda1": lam1, "lambda2": lam, "tendency": tend}
-                return float(np.mean([ellipse_intent(c, r)[0] == lab for c, lab in zip(curves, labels, strict=True)]))
+                return float(
+                    np.mean(
+                        [
+                            ellipse_intent(c, r)[0] == lab
+                            for c, lab in zip(curves, labels, strict=True)
+                        ]
+                    )
+                )
+
             lam2 = _best(_grid([tendency(c, tend) for c in curves]), acc2)
             rules["vertical_intent"]["ellipse" + ("" if tend == "printed" else "_robust")] = {
-                "kind": "ellipse", "centre_level": c_level, "lambda1": lam1, "lambda2": lam2, "tendency": tend}
+                "kind": "ellipse",
+                "centre_level": c_level,
+                "lambda1": lam1,
+                "lambda2": lam2,
+                "tendency": tend,
+            }
 
-    def _fit_height(self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list) -> None:
+    def _fit_height(
+        self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list
+    ) -> None:
         """Beyond the thesis: the angle rule of core.decision on the hand-height curve (docs/HAND_METHODS.md)."""
         hi = _col("hand_height")
         rot_poses = HAND_POSES["rotation"]
         away = [angle_change(c[:, hi]) for w, c in rot_w if w.label == "centre_to_right"]
         sign = -1.0 if away and float(np.mean(away)) < 0 else 1.0
-        pv = [(p.pose, sign * float(f[hi])) for p, f in zip(poses, feats, strict=True) if f is not None and p.pose in rot_poses]
+        pv = [
+            (p.pose, sign * float(f[hi]))
+            for p, f in zip(poses, feats, strict=True)
+            if f is not None and p.pose in rot_poses
+        ]
         centre = [v for q, v in pv if q == "centre"]
         if not centre or not rot_w:
             return
-        rule: dict[str, Any] = {"kind": "angle", "family": "rotation", "feature": "hand_height", "sign": sign,
-                                "centre_level": float(np.median(centre)), "tau": 0.0, "tau_floor": 0.0,
-                                "pose_threshold": 0.0, "n_end": 3}
+        rule: dict[str, Any] = {
+            "kind": "angle",
+            "family": "rotation",
+            "feature": "hand_height",
+            "sign": sign,
+            "centre_level": float(np.median(centre)),
+            "tau": 0.0,
+            "tau_floor": 0.0,
+            "pose_threshold": 0.0,
+            "n_end": 3,
+        }
 
         def pacc(t: float) -> float:
             r = {**rule, "pose_threshold": max(t, 1e-9)}
             return float(np.mean([classify_angle_pose(v, r)[0] == q for q, v in pv]))
-        rule["pose_threshold"] = max(_best(_grid([v - rule["centre_level"] for _, v in pv]), pacc), 1e-9)
+
+        rule["pose_threshold"] = max(
+            _best(_grid([v - rule["centre_level"] for _, v in pv]), pacc), 1e-9
+        )
         curves = [sign * c[:, hi] for _, c in rot_w]
         labels = [w.label for w, _ in rot_w]
 
         def iacc(t: float) -> float:
             r = {**rule, "tau": max(t, 1e-9)}
-            return float(np.mean([classify_angle_intent(c, r)[0] == lab for c, lab in zip(curves, labels, strict=True)]))
+            return float(
+                np.mean(
+                    [
+                        classify_angle_intent(c, r)[0] == lab
+                        for c, lab in zip(curves, labels, strict=True)
+                    ]
+                )
+            )
+
         rule["tau"] = max(_best(_grid([angle_change(c) for c in curves]), iacc), 1e-9)
         rules["rotation_pose"]["height"] = rule
         rules["rotation_intent"]["height"] = rule
@@ -500,7 +728,11 @@ class HandRecogniser:
     def _fit_learned(self, windows: Sequence[WindowSample], wfeats: list) -> None:
 
         for fam, task in (("rotation", "hand_rotation"), ("vertical", "hand_vertical")):
-            mine = [(w, c) for w, c in zip(windows, wfeats, strict=True) if w.family == fam and c is not None]
+            mine = [
+                (w, c)
+                for w, c in zip(windows, wfeats, strict=True)
+                if w.family == fam and c is not None
+            ]
             if len({w.label for w, _ in mine}) < 2:
                 continue
             curves = [c for _, c in mine]
@@ -511,7 +743,9 @@ class HandRecogniser:
 
     # ---------------------------------------------------------------- predicting from features
     def pose_methods(self) -> list[str]:
-        return [f"{fam}:{n}" for fam in ("rotation", "vertical") for n in self.rules_[f"{fam}_pose"]]
+        return [
+            f"{fam}:{n}" for fam in ("rotation", "vertical") for n in self.rules_[f"{fam}_pose"]
+        ]
 
     def pose_from_features(self, f: np.ndarray | None, family: str, name: str) -> str | None:
         """Single-frame pose of one feature vector by the named rule of the family."""
@@ -521,7 +755,9 @@ class HandRecogniser:
         if rule["kind"] in CLASSIFIERS:
             return classify_frames(f[[0, 1]][None, :], rule["kind"], self.classifiers_)[0]
         if rule["kind"] == "best_score":
-            return best_score_pose(f[[_col(c) for c in rule["columns"]]], family, float(rule["threshold"]))
+            return best_score_pose(
+                f[[_col(c) for c in rule["columns"]]], family, float(rule["threshold"])
+            )
         if rule["kind"] == "nearest_mean":
             v = f[[_col(c) for c in rule["columns"]]]
             if not np.all(np.isfinite(v)):
@@ -531,7 +767,9 @@ class HandRecogniser:
         if rule["kind"] == "ellipse":
             return ellipse_pose(float(f[_col("phi")]), rule)
         if rule["kind"] == "angle":
-            return classify_angle_pose(float(rule["sign"]) * float(f[_col(rule["feature"])]), rule)[0]
+            return classify_angle_pose(float(rule["sign"]) * float(f[_col(rule["feature"])]), rule)[
+                0
+            ]
         raise ValueError(f"unknown pose rule kind {rule['kind']!r}")
 
     def intent_from_features(self, c: np.ndarray | None, family: str, name: str) -> str | None:
@@ -559,16 +797,28 @@ class HandRecogniser:
         fm = self.feature_model_
         for fam, ts in (("rotation", fm.rotation_templates), ("vertical", fm.vertical_templates)):
             np.save(out / f"templates_{fam}.npy", np.stack(ts).astype(np.float32))
-        state = {"format": STATE_FORMAT, "indicator": "hand", "params": {**self.get_params(), "crop_size": list(self.crop_size)},
-                 "hand_params": self.hand_params_.to_dict(),
-                 "feature_model": {"k": fm.k, "minor_ratio": fm.minor_ratio, "finger_from": fm.finger_from,
-                                   "symmetry_image": fm.symmetry_image},
-                 "classifiers": self.classifiers_, "rules": self.rules_, "summary": self.summary_,
-                 "training_subjects": self.summary_["training_subjects"],
-                 "feature_names": list(HAND_FEATURE_NAMES)}
+        state = {
+            "format": STATE_FORMAT,
+            "indicator": "hand",
+            "params": {**self.get_params(), "crop_size": list(self.crop_size)},
+            "hand_params": self.hand_params_.to_dict(),
+            "feature_model": {
+                "k": fm.k,
+                "minor_ratio": fm.minor_ratio,
+                "finger_from": fm.finger_from,
+                "symmetry_image": fm.symmetry_image,
+            },
+            "classifiers": self.classifiers_,
+            "rules": self.rules_,
+            "summary": self.summary_,
+            "training_subjects": self.summary_["training_subjects"],
+            "feature_names": list(HAND_FEATURE_NAMES),
+        }
         (out / "state.json").write_text(json.dumps(state, indent=1) + "\n", encoding="utf-8")
         for task, clf in self.learned_.items():
-            (out / f"learned_{task}.json").write_text(json.dumps(clf.to_state(), indent=1) + "\n", encoding="utf-8")
+            (out / f"learned_{task}.json").write_text(
+                json.dumps(clf.to_state(), indent=1) + "\n", encoding="utf-8"
+            )
         return out
 
     @classmethod
@@ -580,7 +830,9 @@ class HandRecogniser:
         except (OSError, ValueError) as exc:
             raise HandTrainingError(f"{d}/state.json: cannot read: {exc}") from exc
         if state.get("format") != STATE_FORMAT:
-            raise HandTrainingError(f"{d}/state.json: format {state.get('format')!r} is not {STATE_FORMAT!r}")
+            raise HandTrainingError(
+                f"{d}/state.json: format {state.get('format')!r} is not {STATE_FORMAT!r}"
+            )
         params = dict(state["params"])
         params["crop_size"] = tuple(params["crop_size"])
         rec = cls(**params)
@@ -588,10 +840,14 @@ class HandRecogniser:
         fmd = state["feature_model"]
         tr = np.load(d / "templates_rotation.npy")
         tv = np.load(d / "templates_vertical.npy")
-        rec.feature_model_ = HandFeatureModel(k=int(fmd["k"]), minor_ratio=float(fmd["minor_ratio"]),
-                                              finger_from=float(fmd["finger_from"]),
-                                              symmetry_image=str(fmd.get("symmetry_image", "grey")),
-                                              rotation_templates=tuple(tr), vertical_templates=tuple(tv))
+        rec.feature_model_ = HandFeatureModel(
+            k=int(fmd["k"]),
+            minor_ratio=float(fmd["minor_ratio"]),
+            finger_from=float(fmd["finger_from"]),
+            symmetry_image=str(fmd.get("symmetry_image", "grey")),
+            rotation_templates=tuple(tr),
+            vertical_templates=tuple(tv),
+        )
         rec.classifiers_ = state["classifiers"]
         rec.rules_ = state["rules"]
         rec.summary_ = state["summary"]
@@ -601,21 +857,33 @@ class HandRecogniser:
         for task in ("hand_rotation", "hand_vertical"):
             p = d / f"learned_{task}.json"
             if p.is_file():
-                rec.learned_[task] = CurveClassifier.from_state(json.loads(p.read_text(encoding="utf-8")))
+                rec.learned_[task] = CurveClassifier.from_state(
+                    json.loads(p.read_text(encoding="utf-8"))
+                )
         return rec
 
 
-def subject_templates(poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None], subject: str) -> dict[str, np.ndarray]:
+def subject_templates(
+    poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None], subject: str
+) -> dict[str, np.ndarray]:
     """The five finger templates (4.3.6, 4.4.1) of one subject: the mean finger region of its frames of each pose."""
     out = {}
     for q in ("centre", "right", "left", "up", "down"):
-        regions = [f for p, f in zip(poses, fingers, strict=True) if p.subject == subject and p.pose == q and f is not None]
+        regions = [
+            f
+            for p, f in zip(poses, fingers, strict=True)
+            if p.subject == subject and p.pose == q and f is not None
+        ]
         out[q] = make_template(np.mean(regions, axis=0))
     return out
 
 
-def template_accuracy(templ: dict[str, np.ndarray], poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None],
-                      subject: str) -> float:
+def template_accuracy(
+    templ: dict[str, np.ndarray],
+    poses: Sequence[PoseSample],
+    fingers: Sequence[np.ndarray | None],
+    subject: str,
+) -> float:
     """Single-frame accuracy (eq 3-47, both families) of one subject's templates on the OTHER training subjects."""
 
     hits = []
@@ -647,7 +915,11 @@ def truth_hand_length(datasets: Sequence[Dataset]) -> float | None:
         size = d.meta.get("size")
         if not p.is_file() or not size:
             continue
-        centre = {str(f.path.relative_to(d.root)) for f in d.frames if f.indicator == "hand" and f.pose == "centre"}
+        centre = {
+            str(f.path.relative_to(d.root))
+            for f in d.frames
+            if f.indicator == "hand" and f.pose == "centre"
+        }
         with p.open(newline="", encoding="utf-8") as fh:
             for row in csv.DictReader(fh):
                 if row["ref"] in centre and row["box_w"]:

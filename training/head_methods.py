@@ -58,7 +58,9 @@ METHOD_NAMES = tuple(m[0] for m in METHOD_TABLE)
 _SHARED: dict[tuple, tuple[Any, Any, HeadRecogniser]] = {}
 
 
-def _shared_fit(poses: Sequence[PoseSample], windows: Sequence[WindowSample], params: dict[str, Any]) -> HeadRecogniser:
+def _shared_fit(
+    poses: Sequence[PoseSample], windows: Sequence[WindowSample], params: dict[str, Any]
+) -> HeadRecogniser:
     key = (id(poses), id(windows), len(poses), len(windows), tuple(sorted(params.items())))
     hit = _SHARED.get(key)
     if hit is not None and hit[0] is poses and hit[1] is windows:
@@ -115,7 +117,9 @@ class HeadMethod:
         return self._rec().pose_from_features(features, self.pose_rule)
 
 
-def head_methods(recogniser: HeadRecogniser | None = None, names: Sequence[str] | None = None, **params: Any) -> list[HeadMethod]:
+def head_methods(
+    recogniser: HeadRecogniser | None = None, names: Sequence[str] | None = None, **params: Any
+) -> list[HeadMethod]:
     """Every head method (or the named ones), over a given fitted recogniser or unfitted with params."""
     return [HeadMethod(n, recogniser, **params) for n in (names or METHOD_NAMES)]
 

@@ -76,7 +76,13 @@ from wheelintent.training.skin_fit import (
 STATE_FORMAT = "wheelintent.head_state/1"
 ROTATION_FEATURES = ("cog", "intercept")
 ROTATION_POSES = ("centre", "left", "right")
-ROTATION_CLASSES = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
+ROTATION_CLASSES = (
+    "centre",
+    "centre_to_right",
+    "centre_to_left",
+    "right_to_centre",
+    "left_to_centre",
+)
 VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
 #: pose at the start and end of each motion class
 _ENDS = {
@@ -96,7 +102,10 @@ def _is_grey(img: np.ndarray) -> bool:
     if img.ndim == 2:
         return True
     small = img[::7, ::7]
-    return bool(np.array_equal(small[..., 0], small[..., 1]) and np.array_equal(small[..., 1], small[..., 2]))
+    return bool(
+        np.array_equal(small[..., 0], small[..., 1])
+        and np.array_equal(small[..., 1], small[..., 2])
+    )
 
 
 class _LazyPoses(Sequence):
@@ -132,7 +141,9 @@ def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) ->
     return [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
 
 
-def _background_crops(image: np.ndarray, box: tuple[int, int, int, int] | None, size: int, illumination: str = "none") -> list[np.ndarray]:
+def _background_crops(
+    image: np.ndarray, box: tuple[int, int, int, int] | None, size: int, illumination: str = "none"
+) -> list[np.ndarray]:
     """Crops the size of the face box from the four corners of the frame that miss the face (negatives)."""
     if box is None:
         return []
@@ -169,10 +180,14 @@ class _PoseCrops:
 
     by_pose: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)
     subjects_by_pose: dict[str, list[str]] = dataclasses.field(default_factory=dict)
-    background: list[np.ndarray] = dataclasses.field(default_factory=list)  # negatives for the face-threshold report
+    background: list[np.ndarray] = dataclasses.field(
+        default_factory=list
+    )  # negatives for the face-threshold report
     n_lost: int = 0
     subjects: set[str] = dataclasses.field(default_factory=set)
-    angle_crops: list[np.ndarray] = dataclasses.field(default_factory=list)  # crops with known angles (pose net training)
+    angle_crops: list[np.ndarray] = dataclasses.field(
+        default_factory=list
+    )  # crops with known angles (pose net training)
     angle_truth: list[tuple[float, float]] = dataclasses.field(default_factory=list)
     angle_subjects: list[str] = dataclasses.field(default_factory=list)
 
@@ -182,20 +197,30 @@ class _WindowFeatures:
     """What pass 2 of ``fit_samples`` measured: the usable windows' (10, F) features, labels, crops."""
 
     features: list[np.ndarray] = dataclasses.field(default_factory=list)
-    labels: list[tuple[str, str]] = dataclasses.field(default_factory=list)  # (family, motion class)
+    labels: list[tuple[str, str]] = dataclasses.field(
+        default_factory=list
+    )  # (family, motion class)
     crops: list[list[np.ndarray]] = dataclasses.field(default_factory=list)
     window_subjects: list[str] = dataclasses.field(default_factory=list)  # of the usable windows
     subjects: list[str] = dataclasses.field(default_factory=list)  # of every window
     keep_crops: bool = False
 
 
-def _check_fit_inputs(poses: Sequence[PoseSample], windows: Sequence[WindowSample],
-                      pose_angles: Sequence[Any] | None, window_angles: Sequence[Any] | None) -> None:
+def _check_fit_inputs(
+    poses: Sequence[PoseSample],
+    windows: Sequence[WindowSample],
+    pose_angles: Sequence[Any] | None,
+    window_angles: Sequence[Any] | None,
+) -> None:
     """Refuse angle lists that do not match their samples, and empty training data."""
     if pose_angles is not None and len(pose_angles) != len(poses):
-        raise HeadTrainingError(f"pose_angles has {len(pose_angles)} entries for {len(poses)} pose frames")
+        raise HeadTrainingError(
+            f"pose_angles has {len(pose_angles)} entries for {len(poses)} pose frames"
+        )
     if window_angles is not None and len(window_angles) != len(windows):
-        raise HeadTrainingError(f"window_angles has {len(window_angles)} entries for {len(windows)} windows")
+        raise HeadTrainingError(
+            f"window_angles has {len(window_angles)} entries for {len(windows)} windows"
+        )
     if len(poses) == 0 and len(windows) == 0:
         raise HeadTrainingError("no training frames and no training windows")
 
@@ -295,9 +320,13 @@ class HeadRecogniser:
         frames = [r for ds in datasets for r in ds.frames if r.indicator == "head"]
         seqs = [r for ds in datasets for r in ds.sequences if r.indicator == "head"]
         if not frames and not seqs:
-            raise HeadTrainingError("the data holds no head frames (frames.csv) and no head windows (sequences.csv)")
+            raise HeadTrainingError(
+                "the data holds no head frames (frames.csv) and no head windows (sequences.csv)"
+            )
         skin_pixels = None
-        labelled = [r for r in frames if r.mask is not None] or [r for r in frames if r.crop is not None]
+        labelled = [r for r in frames if r.mask is not None] or [
+            r for r in frames if r.crop is not None
+        ]
         if labelled and self.skin != "default":
             skin_pixels = self._read_skin_pixels(labelled)
         truth: dict[tuple[str, int | None], tuple[float, float]] = {}
@@ -311,14 +340,18 @@ class HeadRecogniser:
         window_angles = []
         for r in seqs:
             got = [truth.get((str(Path(f.path).resolve()), f.index)) for f in r.frames]
-            window_angles.append(None if any(g is None for g in got) else np.asarray(got, np.float32))
+            window_angles.append(
+                None if any(g is None for g in got) else np.asarray(got, np.float32)
+            )
         return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels,
                                 pose_angles=pose_angles, window_angles=window_angles)
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:
 
         rng = np.random.default_rng(self.seed)
-        pick = sorted(rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False))
+        pick = sorted(
+            rng.choice(len(records), size=min(self.max_skin_images, len(records)), replace=False)
+        )
         out: dict[str, list] = {}
         for i in track(pick, len(pick), "skin pixels", self.progress):
             r = records[int(i)]
@@ -329,7 +362,9 @@ class HeadRecogniser:
                 continue
             mask = read_image(r.mask, grey=True)
             if mask.shape != img.shape[:2]:
-                raise HeadTrainingError(f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {r.path} is {img.shape[1]}x{img.shape[0]}")
+                raise HeadTrainingError(
+                    f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {r.path} is {img.shape[1]}x{img.shape[0]}"
+                )
             s, b = sample_pixels([img], [mask], seed=int(i))
             out.setdefault(r.subject, []).append((s, b))
         return out
@@ -340,7 +375,9 @@ class HeadRecogniser:
         default = default_skin_model()
         if self.skin == "default" or not skin_pixels:
             if self.skin in ("hsv_hist", "adaboost"):
-                raise HeadTrainingError(f"skin = {self.skin!r} needs frames.csv rows with a skin mask; the data has none")
+                raise HeadTrainingError(
+                    f"skin = {self.skin!r} needs frames.csv rows with a skin mask; the data has none"
+                )
             self.skin_ = default
             self.skin_models_ = {"ycrcb_rule": default}
             return
@@ -365,13 +402,19 @@ class HeadRecogniser:
             self.skin_report_[name] = evaluate_skin(model, te_s, te_b)
         self.skin_report_["held_out_subjects"] = sorted(held)
         all_s, all_b = stack(subjects)
-        self.skin_models_ = {"ycrcb_rule": default, "hsv_hist": fit_hsv_hist(all_s, all_b), "adaboost": fit_adaboost(all_s, all_b, seed=self.seed)}
+        self.skin_models_ = {
+            "ycrcb_rule": default,
+            "hsv_hist": fit_hsv_hist(all_s, all_b),
+            "adaboost": fit_adaboost(all_s, all_b, seed=self.seed),
+        }
         if self.skin == "auto":
             best = max(candidates, key=lambda n: self.skin_report_[n]["balanced_accuracy"])
         elif self.skin in self.skin_models_:
             best = self.skin
         else:
-            raise HeadTrainingError(f"skin = {self.skin!r} is not one of auto, default, ycrcb_rule, hsv_hist, adaboost")
+            raise HeadTrainingError(
+                f"skin = {self.skin!r} is not one of auto, default, ycrcb_rule, hsv_hist, adaboost"
+            )
         self.skin_report_["chosen"] = best
         self.skin_ = self.skin_models_[best]
 
@@ -387,9 +430,14 @@ class HeadRecogniser:
     def _face_distance(self, crop: np.ndarray) -> float:
         return reconstruction_distance(crop, self.feature_model_.face)  # type: ignore[arg-type]
 
-    def fit_samples(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample], skin_pixels: dict[str, list] | None = None,
-                    pose_angles: Sequence[tuple[float, float] | None] | None = None,
-                    window_angles: Sequence[np.ndarray | None] | None = None) -> HeadRecogniser:
+    def fit_samples(
+        self,
+        poses: Sequence[PoseSample],
+        windows: Sequence[WindowSample],
+        skin_pixels: dict[str, list] | None = None,
+        pose_angles: Sequence[tuple[float, float] | None] | None = None,
+        window_angles: Sequence[np.ndarray | None] | None = None,
+    ) -> HeadRecogniser:
         """Fit from labelled still frames and 10-frame windows (images in memory or read lazily).
 
         ``pose_angles[i]`` = (yaw_deg, pitch_deg) of ``poses[i]`` and ``window_angles[j]`` = the
@@ -403,19 +451,33 @@ class HeadRecogniser:
         vertical = self._fit_eigenspaces(crops, has_windows=bool(len(windows)))
         wins = self._measure_windows(windows, window_angles, crops)
         oof_pose = self._fit_pose_features(crops, wins)
-        pose_feats = {p: np.stack([head_frame_features(c, self.feature_model_) for c in cs]) for p, cs in crops.by_pose.items()}
-        for p, ang in oof_pose.items():  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
+        pose_feats = {
+            p: np.stack([head_frame_features(c, self.feature_model_) for c in cs])
+            for p, cs in crops.by_pose.items()
+        }
+        for (
+            p,
+            ang,
+        ) in (
+            oof_pose.items()
+        ):  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
             pose_feats[p][:, len(THESIS_FEATURE_NAMES):] = ang
         rules = self._fit_pose_rules(pose_feats, crops, vertical)
         if len(windows) and not wins.features:
-            raise HeadTrainingError(f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame")
+            raise HeadTrainingError(
+                f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame"
+            )
         rot, ver = self._fit_intent_rules(rules, pose_feats, wins, vertical)
         self.rules_ = rules
         self.summary_ = {
             "training_subjects": sorted(crops.subjects | set(wins.subjects)),
             "pose_frames": {p: len(cs) for p, cs in crops.by_pose.items()},
             "pose_frames_lost": crops.n_lost,
-            "windows": {"rotation": len(rot), "vertical": len(ver), "unusable": self._n_bad_windows},
+            "windows": {
+                "rotation": len(rot),
+                "vertical": len(ver),
+                "unusable": self._n_bad_windows,
+            },
             "skin": getattr(self, "skin_report_", {}),
             "face": self.face_report_,
             "pose_net": getattr(self, "pose_report_", None),
@@ -432,8 +494,13 @@ class HeadRecogniser:
             illumination = "none" if localise == "none" else "log_highpass"
         self.illumination_ = illumination
         k = self.k if self.k is not None else max(1, int(round(self.k_frac * self.crop_size)))
-        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise, illumination=illumination,
-                                       box_smoothing=self.box_smoothing)
+        self.head_params_ = HeadParams(
+            crop_size=self.crop_size,
+            seg_width=self.seg_width,
+            localise=localise,
+            illumination=illumination,
+            box_smoothing=self.box_smoothing,
+        )
         self.feature_model_ = HeadFeatureModel(self.crop_size, k)
 
     def _localise_poses(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
@@ -453,7 +520,9 @@ class HeadRecogniser:
                     out.angle_subjects.append(ps.subject)
                 out.subjects_by_pose.setdefault(ps.pose, []).append(ps.subject)
                 if len(out.background) < 200:
-                    out.background.extend(_background_crops(ps.image, o.box, self.crop_size, illumination))
+                    out.background.extend(
+                        _background_crops(ps.image, o.box, self.crop_size, illumination)
+                    )
             else:
                 out.n_lost += 1
         if not out.by_pose and len(windows):
@@ -465,49 +534,86 @@ class HeadRecogniser:
                         out.by_pose.setdefault(pose, []).append(o.crop)
                         out.subjects_by_pose.setdefault(pose, []).append(ws.subject)
                         if len(out.background) < 200:
-                            out.background.extend(_background_crops(ws.frames[0], o.box, self.crop_size, illumination))
+                            out.background.extend(
+                                _background_crops(ws.frames[0], o.box, self.crop_size, illumination)
+                            )
         if not out.by_pose:
-            raise HeadTrainingError(f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows")
+            raise HeadTrainingError(
+                f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows"
+            )
         labels_seen = set(out.by_pose)
         if not len(windows) and len(labels_seen) < 2:
-            raise HeadTrainingError(f"the training frames hold one pose only ({', '.join(sorted(labels_seen))}): "
-                                    "a head task needs at least two poses (or windows of two motion classes)")
+            raise HeadTrainingError(
+                f"the training frames hold one pose only ({', '.join(sorted(labels_seen))}): "
+                "a head task needs at least two poses (or windows of two motion classes)"
+            )
         return out
 
     def _fit_eigenspaces(self, crops: _PoseCrops, has_windows: bool) -> tuple[Eigenspace, ...]:
         """The face and per-pose eigenspaces, and the eigenface threshold that verifies a face; the vertical spaces."""
         pose_crops = crops.by_pose
         all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
-        face_space = fit_eigenspace(all_crops, self.n_face_components, self.max_eigen_images, self.seed)
+        face_space = fit_eigenspace(
+            all_crops, self.n_face_components, self.max_eigen_images, self.seed
+        )
         vertical: tuple[Eigenspace, ...] = ()
         if all(p in pose_crops and len(pose_crops[p]) >= 2 for p in VERTICAL_POSES):
-            vertical = tuple(fit_eigenspace(np.stack(pose_crops[p]), self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES)
+            vertical = tuple(
+                fit_eigenspace(
+                    np.stack(pose_crops[p]),
+                    self.n_vertical_components,
+                    self.max_eigen_images,
+                    self.seed,
+                )
+                for p in VERTICAL_POSES
+            )
         k = self.feature_model_.k
-        self.feature_model_ = HeadFeatureModel(self.crop_size, k, face_space, vertical, self.vertical_distance)
+        self.feature_model_ = HeadFeatureModel(
+            self.crop_size, k, face_space, vertical, self.vertical_distance
+        )
         localise, illumination = self.head_params_.localise, self.head_params_.illumination
         threshold = None
         self.face_report_: dict[str, Any] = {}
         subs = [s for p in pose_crops for s in crops.subjects_by_pose.get(p, [])]
         if self.verify_face and localise == "skin" and len(set(subs)) < 2:
             # one subject: only in-sample distances, biased low -> no threshold that would hold for new users
-            self.face_report_ = {"threshold": None, "why": "one training subject: no held-out faces to learn the eigenface threshold from"}
+            self.face_report_ = {
+                "threshold": None,
+                "why": "one training subject: no held-out faces to learn the eigenface threshold from",
+            }
         elif self.verify_face and localise == "skin":
-            held = held_out_distances(all_crops, subs, self.n_face_components, self.max_eigen_images, self.seed)
-            threshold = face_threshold(all_crops, quantile=self.face_quantile, margin=self.face_margin, distances=held)
+            held = held_out_distances(
+                all_crops, subs, self.n_face_components, self.max_eigen_images, self.seed
+            )
+            threshold = face_threshold(
+                all_crops, quantile=self.face_quantile, margin=self.face_margin, distances=held
+            )
             neg = np.array([reconstruction_distance(c, face_space) for c in crops.background])
             self.face_report_ = {
-                "held_out_face_distance_q50_q99": [float(np.quantile(held, 0.5)), float(np.quantile(held, 0.99))],
+                "held_out_face_distance_q50_q99": [
+                    float(np.quantile(held, 0.5)),
+                    float(np.quantile(held, 0.99)),
+                ],
                 "threshold": threshold,
                 "background_crops": len(neg),
                 "background_rejected": float(np.mean(neg >= threshold)) if len(neg) else None,
             }
-        self.head_params_ = HeadParams(crop_size=self.crop_size, seg_width=self.seg_width, localise=localise,
-                                       face_threshold=threshold, illumination=illumination,
-                                       box_smoothing=self.box_smoothing)
+        self.head_params_ = HeadParams(
+            crop_size=self.crop_size,
+            seg_width=self.seg_width,
+            localise=localise,
+            face_threshold=threshold,
+            illumination=illumination,
+            box_smoothing=self.box_smoothing,
+        )
         return vertical
 
-    def _measure_windows(self, windows: Sequence[WindowSample], window_angles: Sequence[np.ndarray | None] | None,
-                         crops: _PoseCrops) -> _WindowFeatures:
+    def _measure_windows(
+        self,
+        windows: Sequence[WindowSample],
+        window_angles: Sequence[np.ndarray | None] | None,
+        crops: _PoseCrops,
+    ) -> _WindowFeatures:
         """Pass 2: each window's per-frame features, tracked and verified (crops kept for the pose net)."""
         out = _WindowFeatures()
         out.keep_crops = self.pose_net and (bool(crops.angle_crops) or (
@@ -516,8 +622,14 @@ class HeadRecogniser:
         for i_win, ws in enumerate(track(windows, len(windows), "windows", self.progress)):
             out.subjects.append(ws.subject)
             frame_crops = self._window_crops(ws.frames)
-            w = np.stack([head_frame_features(c, self.feature_model_) if c is not None
-                          else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32) for c in frame_crops])
+            w = np.stack(
+                [
+                    head_frame_features(c, self.feature_model_)
+                    if c is not None
+                    else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32)
+                    for c in frame_crops
+                ]
+            )
             if np.isnan(w[:, :3]).any():
                 n_bad_windows += 1
                 continue
@@ -543,15 +655,23 @@ class HeadRecogniser:
             all_angle_crops = np.stack(crops.angle_crops)
             all_angles = np.asarray(crops.angle_truth, np.float32)
             self._fit_pose_net(all_angle_crops, all_angles)
-            nets = self._fold_pose_nets(all_angle_crops, all_angles, np.asarray(crops.angle_subjects))
+            nets = self._fold_pose_nets(
+                all_angle_crops, all_angles, np.asarray(crops.angle_subjects)
+            )
             pose_all = [(p, s_, c) for p, cs in crops.by_pose.items()
                         for s_, c in zip(crops.subjects_by_pose.get(p, []), cs, strict=False)]
-            for w, frame_crops, sub in zip(wins.features, wins.crops, wins.window_subjects, strict=True):
-                w[:, len(THESIS_FEATURE_NAMES):] = nets.get(sub, self.pose_net_).predict_torch(np.stack(frame_crops))
+            for w, frame_crops, sub in zip(
+                wins.features, wins.crops, wins.window_subjects, strict=True
+            ):
+                w[:, len(THESIS_FEATURE_NAMES) :] = nets.get(sub, self.pose_net_).predict_torch(
+                    np.stack(frame_crops)
+                )
             if len(pose_all) == sum(len(cs) for cs in crops.by_pose.values()):
                 for p in crops.by_pose:
                     rows = [(s_, c) for q, s_, c in pose_all if q == p]
-                    oof_pose[p] = np.stack([nets.get(s_, self.pose_net_).predict_torch(c[None])[0] for s_, c in rows])
+                    oof_pose[p] = np.stack(
+                        [nets.get(s_, self.pose_net_).predict_torch(c[None])[0] for s_, c in rows]
+                    )
         elif hasattr(self, "pose_net_"):
             del self.pose_net_
         return oof_pose
@@ -559,7 +679,12 @@ class HeadRecogniser:
     def _fit_pose_rules(self, pose_feats: dict[str, np.ndarray], crops: _PoseCrops,
                         vertical: tuple[Eigenspace, ...]) -> dict[str, Any]:
         """The single-frame rules: rotation (3-21..3-24) per feature, and lambda of eq 3-35."""
-        rules: dict[str, Any] = {"rotation_pose": {}, "rotation_intent": {}, "vertical_pose": {}, "vertical_intent": {}}
+        rules: dict[str, Any] = {
+            "rotation_pose": {},
+            "rotation_intent": {},
+            "vertical_pose": {},
+            "vertical_intent": {},
+        }
         rot_poses = [p for p in ROTATION_POSES if p in pose_feats]
         if len(rot_poses) >= 2:
             for feat in ROTATION_FEATURES:
@@ -573,36 +698,80 @@ class HeadRecogniser:
             # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones are biased low)
             pose_crops = crops.by_pose
             if self.vertical_distance == "residual":
-                own = np.concatenate([held_out_distances(np.stack(pose_crops[p]), crops.subjects_by_pose.get(p, ["?"] * len(pose_crops[p])),
-                                                         self.n_vertical_components, self.max_eigen_images, self.seed) for p in VERTICAL_POSES])
+                own = np.concatenate(
+                    [
+                        held_out_distances(
+                            np.stack(pose_crops[p]),
+                            crops.subjects_by_pose.get(p, ["?"] * len(pose_crops[p])),
+                            self.n_vertical_components,
+                            self.max_eigen_images,
+                            self.seed,
+                        )
+                        for p in VERTICAL_POSES
+                    ]
+                )
             else:
-                own = np.concatenate([pose_feats[p][:, FEATURE_INDEX[f"d_{p}"]] for p in VERTICAL_POSES])
-            rules["vertical_pose"]["pca"] = {"lambda": float(np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin)}
+                own = np.concatenate(
+                    [pose_feats[p][:, FEATURE_INDEX[f"d_{p}"]] for p in VERTICAL_POSES]
+                )
+            rules["vertical_pose"]["pca"] = {
+                "lambda": float(
+                    np.quantile(own, self.pose_lambda_quantile) * self.pose_lambda_margin
+                )
+            }
         return rules
 
-    def _fit_intent_rules(self, rules: dict[str, Any], pose_feats: dict[str, np.ndarray], wins: _WindowFeatures,
-                          vertical: tuple[Eigenspace, ...]) -> tuple[list, list]:
+    def _fit_intent_rules(
+        self,
+        rules: dict[str, Any],
+        pose_feats: dict[str, np.ndarray],
+        wins: _WindowFeatures,
+        vertical: tuple[Eigenspace, ...],
+    ) -> tuple[list, list]:
         """The window rules of each family, the angle rules, and the default rule per family; the windows used."""
-        centre_level = {feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]])) if "centre" in pose_feats else 0.0 for feat in ROTATION_FEATURES}
-        rot = [(w, lab) for w, (fam, lab) in zip(wins.features, wins.labels, strict=True) if fam == "rotation"]
+        centre_level = {
+            feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]]))
+            if "centre" in pose_feats
+            else 0.0
+            for feat in ROTATION_FEATURES
+        }
+        rot = [
+            (w, lab)
+            for w, (fam, lab) in zip(wins.features, wins.labels, strict=True)
+            if fam == "rotation"
+        ]
         if rot:
             self._fit_rotation_intent(rules, rot, centre_level)
-        ver = [(w, lab) for w, (fam, lab) in zip(wins.features, wins.labels, strict=True) if fam == "vertical"]
+        ver = [
+            (w, lab)
+            for w, (fam, lab) in zip(wins.features, wins.labels, strict=True)
+            if fam == "vertical"
+        ]
         if ver and vertical:
             self._fit_vertical_intent(rules, ver)
         if self.feature_model_.pose is not None:
             self._fit_angle_rules(rules, pose_feats, rot, ver)
         if not any(rules.values()):
-            raise HeadTrainingError("nothing could be trained: the data needs at least two poses or two motion classes of a family")
+            raise HeadTrainingError(
+                "nothing could be trained: the data needs at least two poses or two motion classes of a family"
+            )
         thesis_default = self._choose_defaults(rules, rot, ver)
         rules["default_thesis"] = thesis_default
         if self.default_rules == "angle":
-            rules["default"] = {"rotation": "yaw_angle" if "yaw_angle" in rules["rotation_intent"] else thesis_default["rotation"],
-                                "vertical": "pitch_angle" if "pitch_angle" in rules["vertical_intent"] else thesis_default["vertical"]}
+            rules["default"] = {
+                "rotation": "yaw_angle"
+                if "yaw_angle" in rules["rotation_intent"]
+                else thesis_default["rotation"],
+                "vertical": "pitch_angle"
+                if "pitch_angle" in rules["vertical_intent"]
+                else thesis_default["vertical"],
+            }
         elif self.default_rules == "thesis":
             rules["default"] = thesis_default
         else:
-            raise HeadTrainingError(f"default_rules = {self.default_rules!r} is not 'angle' or 'thesis'")
+            raise HeadTrainingError(
+                f"default_rules = {self.default_rules!r} is not 'angle' or 'thesis'"
+            )
         return rot, ver
 
     def _window_crops(self, frames: Sequence[np.ndarray]) -> list[np.ndarray | None]:
@@ -621,17 +790,29 @@ class HeadRecogniser:
         if len(crops) > self.pose_max_crops:
             pick = np.sort(rng.choice(len(crops), size=self.pose_max_crops, replace=False))
             crops, angles = crops[pick], angles[pick]
-        net = PoseNet(channels=self.pose_channels, hidden=self.pose_hidden, epochs=self.pose_epochs, seed=self.seed,
-                      num_threads=self.pose_threads, progress=self.progress)
+        net = PoseNet(
+            channels=self.pose_channels,
+            hidden=self.pose_hidden,
+            epochs=self.pose_epochs,
+            seed=self.seed,
+            num_threads=self.pose_threads,
+            progress=self.progress,
+        )
         net.fit(crops, angles)
         self.pose_net_ = net
         self.feature_model_ = dataclasses.replace(self.feature_model_, pose=net.weights_)
         fitted = net.predict_torch(crops)
-        self.pose_report_ = {"crops": int(len(crops)), "params": net.weights_.n_params, "epochs": self.pose_epochs,
-                             "final_loss": net.loss_curve_[-1] if net.loss_curve_ else None,
-                             "in_sample_mae_deg": np.abs(fitted - angles).mean(axis=0).tolist()}
+        self.pose_report_ = {
+            "crops": int(len(crops)),
+            "params": net.weights_.n_params,
+            "epochs": self.pose_epochs,
+            "final_loss": net.loss_curve_[-1] if net.loss_curve_ else None,
+            "in_sample_mae_deg": np.abs(fitted - angles).mean(axis=0).tolist(),
+        }
 
-    def _fold_pose_nets(self, crops: np.ndarray, angles: np.ndarray, subjects: np.ndarray) -> dict[str, Any]:
+    def _fold_pose_nets(
+        self, crops: np.ndarray, angles: np.ndarray, subjects: np.ndarray
+    ) -> dict[str, Any]:
         """Subject -> a pose net trained without that subject (``pose_folds`` folds of the subjects), or {}.
 
         The angle rules' still threshold, neutral level and pose threshold are learned from these
@@ -651,17 +832,31 @@ class HeadRecogniser:
             idx = np.flatnonzero(~np.isin(subjects, sorted(held)))
             if len(idx) > self.pose_max_crops:
                 idx = np.sort(rng.choice(idx, size=self.pose_max_crops, replace=False))
-            net = PoseNet(channels=self.pose_channels, hidden=self.pose_hidden, epochs=self.pose_epochs, seed=self.seed + 1 + f,
-                          num_threads=self.pose_threads,
-                          progress=self.progress).fit(crops[idx], angles[idx])
+            net = PoseNet(
+                channels=self.pose_channels,
+                hidden=self.pose_hidden,
+                epochs=self.pose_epochs,
+                seed=self.seed + 1 + f,
+                num_threads=self.pose_threads,
+                progress=self.progress,
+            ).fit(crops[idx], angles[idx])
             for s_ in held:
                 out[s_] = net
-        oof = np.stack([np.abs(out[s_].predict_torch(crops[subjects == s_]) - angles[subjects == s_]).mean(axis=0) for s_ in subs])
+        oof = np.stack(
+            [
+                np.abs(out[s_].predict_torch(crops[subjects == s_]) - angles[subjects == s_]).mean(
+                    axis=0
+                )
+                for s_ in subs
+            ]
+        )
         self.pose_report_["out_of_fold_mae_deg"] = oof.mean(axis=0).tolist()
         self.pose_report_["folds"] = k
         return out
 
-    def _fit_angle_rules(self, rules: dict, pose_feats: dict[str, np.ndarray], rot: list, ver: list) -> None:
+    def _fit_angle_rules(
+        self, rules: dict, pose_feats: dict[str, np.ndarray], rot: list, ver: list
+    ) -> None:
         """The angle rules of core.decision (kind "angle") on the estimated yaw / pitch.
 
         Neutral level: the mean estimated angle of the centre pose frames (else of the centre
@@ -683,9 +878,22 @@ class HeadRecogniser:
                 cw = [w[:, j].mean() for w, lab in items if lab == "centre"]
                 centre = float(np.mean(cw)) if cw else 0.0
             still = [abs(angle_change(w[:, j])) for w, lab in [*items, *others] if lab == "centre"]
-            tau = _still_threshold(still, self.angle_quantile, self.angle_z, self.angle_margin) if still else 0.0
-            rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust", "tau": max(tau, self.angle_tau_floor),
-                    "tau_learned": tau, "tau_floor": self.angle_tau_floor, "centre_level": centre, "n_end": 3}
+            tau = (
+                _still_threshold(still, self.angle_quantile, self.angle_z, self.angle_margin)
+                if still
+                else 0.0
+            )
+            rule = {
+                "kind": "angle",
+                "family": fam,
+                "feature": feat,
+                "tendency": "robust",
+                "tau": max(tau, self.angle_tau_floor),
+                "tau_learned": tau,
+                "tau_floor": self.angle_tau_floor,
+                "centre_level": centre,
+                "n_end": 3,
+            }
             if fam == "rotation" and self.angle_dominance > 0:
                 rule.update(other_feature="pitch", dominance=self.angle_dominance)
             if items:
@@ -695,22 +903,42 @@ class HeadRecogniser:
                 best, best_acc = 8.0, -1.0
                 for thr in np.arange(2.0, 20.01, 0.5):
                     r = {**rule, "pose_threshold": float(thr)}
-                    acc = np.mean([np.mean([classify_angle_pose(float(v), r)[0] == p for v in pose_feats[p][:, j]]) for p in poses])
+                    acc = np.mean(
+                        [
+                            np.mean(
+                                [
+                                    classify_angle_pose(float(v), r)[0] == p
+                                    for v in pose_feats[p][:, j]
+                                ]
+                            )
+                            for p in poses
+                        ]
+                    )
                     if acc > best_acc + 1e-9:
                         best, best_acc = float(thr), float(acc)
-                rules[f"{fam}_pose"][name] = {"kind": "angle", "family": fam, "feature": feat, "centre_level": centre,
-                                              "pose_threshold": best}
+                rules[f"{fam}_pose"][name] = {
+                    "kind": "angle",
+                    "family": fam,
+                    "feature": feat,
+                    "centre_level": centre,
+                    "pose_threshold": best,
+                }
 
     def _fit_rotation_intent(self, rules: dict, rot: list, centre_level: dict[str, float]) -> None:
         labels = {lab for _, lab in rot}
         groups = [g for g, members in ROTATION_GROUPS.items() if labels & set(members)]
         if len(groups) < 2:
-            raise HeadTrainingError(f"the usable rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two "
-                                    f"classes ({self._n_bad_windows} windows were unusable: the face was lost in a frame)")
+            raise HeadTrainingError(
+                f"the usable rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two "
+                f"classes ({self._n_bad_windows} windows were unusable: the face was lost in a frame)"
+            )
         for feat in ROTATION_FEATURES:
             curves = [(intention_curve(w, feat), lab) for w, lab in rot]
             for tend in ("printed", "robust"):
-                deltas = {g: [tendency(v, tend) for v, lab in curves if lab in ROTATION_GROUPS[g]] for g in groups}
+                deltas = {
+                    g: [tendency(v, tend) for v, lab in curves if lab in ROTATION_GROUPS[g]]
+                    for g in groups
+                }
                 stats = [_stats(deltas[g]) for g in groups]
                 suffix = "" if tend == "printed" else "_robust"
                 for kind in ("mean", "gauss"):
@@ -727,7 +955,9 @@ class HeadRecogniser:
             else:
                 sign = -1.0 if np.median(left) > 0 else 1.0
             if still:
-                tau = _still_threshold(still, self.deadband_quantile, self.deadband_z, self.deadband_margin)
+                tau = _still_threshold(
+                    still, self.deadband_quantile, self.deadband_z, self.deadband_margin
+                )
             else:  # no still windows: half the smallest typical motion
                 moving = np.abs(np.concatenate([right, left]))
                 tau = float(0.5 * np.quantile(moving, 0.05))
@@ -738,8 +968,10 @@ class HeadRecogniser:
     def _fit_vertical_intent(self, rules: dict, ver: list) -> None:
         labels = sorted({lab for _, lab in ver})
         if len(labels) < 2:
-            raise HeadTrainingError(f"the usable vertical windows hold one class only ({labels[0]}): need at least two classes "
-                                    f"({self._n_bad_windows} windows were unusable: the face was lost in a frame)")
+            raise HeadTrainingError(
+                f"the usable vertical windows hold one class only ({labels[0]}): need at least two classes "
+                f"({self._n_bad_windows} windows were unusable: the face was lost in a frame)"
+            )
         dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]
         for tend in ("printed", "robust"):
             deltas = np.array([[tendency(w[:, c], tend) for c in dcols] for w, _ in ver])
@@ -747,14 +979,26 @@ class HeadRecogniser:
             scores = np.array([vertical_scores(d).max() for d in deltas])
             still = scores[labs == "centre"]
             if len(still):
-                lam = _still_threshold(still, self.vertical_quantile, self.deadband_z, self.vertical_margin)
+                lam = _still_threshold(
+                    still, self.vertical_quantile, self.deadband_z, self.vertical_margin
+                )
             else:
                 lam = float(0.5 * np.quantile(scores, 0.05))
             suffix = "" if tend == "printed" else "_robust"
-            rules["vertical_intent"][f"pca{suffix}"] = {"kind": "towards", "tendency": tend, "lambda": lam}
+            rules["vertical_intent"][f"pca{suffix}"] = {
+                "kind": "towards",
+                "tendency": tend,
+                "lambda": lam,
+            }
             mu = [deltas[labs == lab].mean(axis=0).tolist() for lab in labels]
             scale = deltas.std(axis=0).tolist()
-            rules["vertical_intent"][f"pca_mean{suffix}"] = {"kind": "mean", "tendency": tend, "classes": labels, "mu": mu, "scale": scale}
+            rules["vertical_intent"][f"pca_mean{suffix}"] = {
+                "kind": "mean",
+                "tendency": tend,
+                "classes": labels,
+                "mu": mu,
+                "scale": scale,
+            }
 
     def _choose_defaults(self, rules: dict, rot: list, ver: list) -> dict[str, str | None]:
         """Default rule per family: among the rules whose threshold is learned on still windows (the
@@ -762,8 +1006,18 @@ class HeadRecogniser:
         preferring those that keep >= 99% of the still training windows still."""
         out: dict[str, str | None] = {"rotation": None, "vertical": None}
         for fam, items, table, fn in (
-            ("rotation", rot, rules["rotation_intent"], lambda w, r: classify_rotation_intent(intention_curve(w, r["feature"]), r)[0]),
-            ("vertical", ver, rules["vertical_intent"], lambda w, r: classify_vertical_intent(w[:, 3:6], r)[0]),
+            (
+                "rotation",
+                rot,
+                rules["rotation_intent"],
+                lambda w, r: classify_rotation_intent(intention_curve(w, r["feature"]), r)[0],
+            ),
+            (
+                "vertical",
+                ver,
+                rules["vertical_intent"],
+                lambda w, r: classify_vertical_intent(w[:, 3:6], r)[0],
+            ),
         ):
             best, best_key = None, None
             for name, rule in table.items():
@@ -771,7 +1025,11 @@ class HeadRecogniser:
                     continue
                 pred = [fn(w, rule) for w, _ in items]
                 acc = float(np.mean([p == lab for p, (_, lab) in zip(pred, items, strict=True)]))
-                still = [p == "centre" for p, (_, lab) in zip(pred, items, strict=True) if lab == "centre"]
+                still = [
+                    p == "centre"
+                    for p, (_, lab) in zip(pred, items, strict=True)
+                    if lab == "centre"
+                ]
                 still_ok = float(np.mean(still)) if still else 1.0
                 key = (still_ok >= 0.99, acc)
                 if best_key is None or key > best_key:
@@ -781,16 +1039,22 @@ class HeadRecogniser:
 
     # ------------------------------------------------------------------ applying
     def _check_fitted(self, localisation_only: bool = False) -> None:
-        if not hasattr(self, "feature_model_") or not (localisation_only or hasattr(self, "rules_")):
+        if not hasattr(self, "feature_model_") or not (
+            localisation_only or hasattr(self, "rules_")
+        ):
             raise RuntimeError("HeadRecogniser is not fitted: call fit() or load() first")
 
-    def observe(self, image: np.ndarray, track: TrackState | None = None) -> tuple[HeadObservation, TrackState]:
+    def observe(
+        self, image: np.ndarray, track: TrackState | None = None
+    ) -> tuple[HeadObservation, TrackState]:
         """Localise (track) the face in one frame with the learned skin model and eigenface check."""
         self._check_fitted(localisation_only=True)
         dist = self._face_distance if self.head_params_.face_threshold is not None else None
         return observe_head(image, self.head_params_, track, dist, self.skin_)
 
-    def frame_features(self, image: np.ndarray, track: TrackState | None = None) -> tuple[np.ndarray | None, TrackState]:
+    def frame_features(
+        self, image: np.ndarray, track: TrackState | None = None
+    ) -> tuple[np.ndarray | None, TrackState]:
         """Per-frame HEAD_FEATURE_NAMES of one frame, or None when no face is found."""
         o, track = self.observe(image, track)
         if not o.ok:
@@ -803,7 +1067,9 @@ class HeadRecogniser:
         rows = []
         for f in frames:
             v, track = self.frame_features(f, track)
-            rows.append(v if v is not None else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32))
+            rows.append(
+                v if v is not None else np.full(len(HEAD_FEATURE_NAMES), np.nan, np.float32)
+            )
         return np.stack(rows)
 
     def pose_from_features(self, feats: np.ndarray | None, method: str) -> str | None:
@@ -842,19 +1108,26 @@ class HeadRecogniser:
         self._check_fitted()
         return [self.pose_from_features(self.frame_features(img)[0], method) for img in images]
 
-    def predict_intent(self, windows: Sequence[Sequence[np.ndarray]], method: str) -> list[str | None]:
+    def predict_intent(
+        self, windows: Sequence[Sequence[np.ndarray]], method: str
+    ) -> list[str | None]:
         """Motion class of each window of whole frames (None where the face is lost)."""
         self._check_fitted()
         return [self.intent_from_features(self.window_features(w), method) for w in windows]
 
-    def decision_rules(self, rotation: str | None = None, vertical: str | None = None) -> dict[str, Any]:
+    def decision_rules(
+        self, rotation: str | None = None, vertical: str | None = None
+    ) -> dict[str, Any]:
         """The ``rules`` argument of core.decision.decide: the named (or default) rotation and vertical rules."""
         self._check_fitted()
         r = rotation or self.rules_["default"]["rotation"]
         v = vertical or self.rules_["default"]["vertical"]
         if r is None:
             raise RuntimeError("no rotation window rule was trained")
-        return {"rotation": self.rules_["rotation_intent"][r], "vertical": self.rules_["vertical_intent"][v] if v else None}
+        return {
+            "rotation": self.rules_["rotation_intent"][r],
+            "vertical": self.rules_["vertical_intent"][v] if v else None,
+        }
 
     def decide(self, frames: Sequence[np.ndarray], neutral: np.ndarray | None = None) -> Decision:
         """The decision of 3.1 on a window of whole frames with the default rules."""
@@ -894,8 +1167,14 @@ class HeadRecogniser:
             "crop_size": fm.crop_size,
             "k": fm.k,
             "vertical_distance": fm.vertical_distance,
-            "pose_net": None if fm.pose is None else {"input_pool": fm.pose.input_pool, "crop_size": fm.pose.crop_size,
-                                                      "outputs": ["yaw_deg", "pitch_deg"], "params": fm.pose.n_params},
+            "pose_net": None
+            if fm.pose is None
+            else {
+                "input_pool": fm.pose.input_pool,
+                "crop_size": fm.pose.crop_size,
+                "outputs": ["yaw_deg", "pitch_deg"],
+                "params": fm.pose.n_params,
+            },
             "crop_normalisation": "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance",
             "skin": self.skin_.to_dict(),
             "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
@@ -904,7 +1183,9 @@ class HeadRecogniser:
             "training_subjects": self.summary_["training_subjects"],
             "summary": self.summary_,
         }
-        (out / "state.json").write_text(json.dumps(state, indent=1, default=float), encoding="utf-8")
+        (out / "state.json").write_text(
+            json.dumps(state, indent=1, default=float), encoding="utf-8"
+        )
         return out
 
     @classmethod
@@ -919,7 +1200,9 @@ class HeadRecogniser:
         except ValueError as exc:
             raise HeadTrainingError(f"{path}: not valid JSON ({exc})") from exc
         if state.get("format") != STATE_FORMAT:
-            raise HeadTrainingError(f"{path}: format is {state.get('format')!r}, expected {STATE_FORMAT!r}")
+            raise HeadTrainingError(
+                f"{path}: format is {state.get('format')!r}, expected {STATE_FORMAT!r}"
+            )
         params = {k: v for k, v in state.get("params", {}).items() if k in cls().get_params()}
         rec = cls(**params)
 
@@ -929,22 +1212,47 @@ class HeadRecogniser:
                 raise HeadTrainingError(f"{d}: array {name!r} is missing")
             return np.load(d / fname, allow_pickle=False)
 
-        face = Eigenspace(get("face_mean"), get("face_basis")) if "face_mean" in state["arrays"] else None
-        vertical = tuple(Eigenspace(get(f"vertical_{p}_mean"), get(f"vertical_{p}_basis")) for p in VERTICAL_POSES) if f"vertical_{VERTICAL_POSES[0]}_mean" in state["arrays"] else ()
+        face = (
+            Eigenspace(get("face_mean"), get("face_basis"))
+            if "face_mean" in state["arrays"]
+            else None
+        )
+        vertical = (
+            tuple(
+                Eigenspace(get(f"vertical_{p}_mean"), get(f"vertical_{p}_basis"))
+                for p in VERTICAL_POSES
+            )
+            if f"vertical_{VERTICAL_POSES[0]}_mean" in state["arrays"]
+            else ()
+        )
         pose = None
         if state.get("pose_net"):
             parr = {n[len("pose_"):]: get(n) for n in state["arrays"] if n.startswith("pose_")}
             try:
-                pose = PoseNetWeights.from_arrays(int(state["pose_net"]["crop_size"]), parr, int(state["pose_net"].get("input_pool", 1)))
+                pose = PoseNetWeights.from_arrays(
+                    int(state["pose_net"]["crop_size"]),
+                    parr,
+                    int(state["pose_net"].get("input_pool", 1)),
+                )
             except (KeyError, ValueError) as exc:
                 raise HeadTrainingError(f"{path}: pose_net: {exc}") from None
-        rec.feature_model_ = HeadFeatureModel(int(state["crop_size"]), int(state["k"]), face, vertical,
-                                              str(state.get("vertical_distance", "in_space")), pose)
+        rec.feature_model_ = HeadFeatureModel(
+            int(state["crop_size"]),
+            int(state["k"]),
+            face,
+            vertical,
+            str(state.get("vertical_distance", "in_space")),
+            pose,
+        )
         rec.head_params_ = HeadParams.from_dict(state["head_params"])
         rec.skin_ = SkinModel.from_dict(state["skin"])
-        rec.skin_models_ = {n: SkinModel.from_dict(m) for n, m in state.get("skin_models", {}).items()}
+        rec.skin_models_ = {
+            n: SkinModel.from_dict(m) for n, m in state.get("skin_models", {}).items()
+        }
         rec.rules_ = state["rules"]
-        rec.summary_ = state.get("summary", {"training_subjects": state.get("training_subjects", [])})
+        rec.summary_ = state.get(
+            "summary", {"training_subjects": state.get("training_subjects", [])}
+        )
         return rec
 
 

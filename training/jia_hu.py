@@ -86,7 +86,9 @@ class JiaHuParams:
         if not 1.0 < self.scale_factor < 2.0:
             raise ValueError(f"JiaHuParams.scale_factor = {self.scale_factor}: must be in (1, 2)")
         if self.second_layer not in ("table_3_6", "largest_margin"):
-            raise ValueError(f"JiaHuParams.second_layer = {self.second_layer!r}: 'table_3_6' or 'largest_margin'")
+            raise ValueError(
+                f"JiaHuParams.second_layer = {self.second_layer!r}: 'table_3_6' or 'largest_margin'"
+            )
         if not 0.0 < self.min_face_frac < self.max_face_frac <= 1.0:
             raise ValueError("JiaHuParams: need 0 < min_face_frac < max_face_frac <= 1")
 
@@ -115,11 +117,15 @@ class JiaHuObservation:
     left: CascadeAnswer | None = None  # the subject's own left (found on the flipped image)
     rotation_pose: str | None = None
     nose_scores: np.ndarray | None = None  # (3,) centre, up, down, or None without templates
-    patch: np.ndarray | None = None  # the face patch (face_size^2 float32 grey) the scores come from
+    patch: np.ndarray | None = (
+        None  # the face patch (face_size^2 float32 grey) the scores come from
+    )
 
     def margins(self) -> np.ndarray:
         """(3,) classifier margins in ROTATION_CURVES order (centre, right, left)."""
-        return np.array([a.margin if a is not None else 0.0 for a in (self.frontal, self.right, self.left)])
+        return np.array(
+            [a.margin if a is not None else 0.0 for a in (self.frontal, self.right, self.left)]
+        )
 
 
 def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
@@ -156,7 +162,11 @@ def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuP
 
 def largest_margin(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
     """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin wins."""
-    fired = [(a.margin, k) for k, a in (("centre", frontal), ("right", right), ("left", left)) if a.box is not None]
+    fired = [
+        (a.margin, k)
+        for k, a in (("centre", frontal), ("right", right), ("left", left))
+        if a.box is not None
+    ]
     if not fired:
         return None
     fired.sort(key=lambda t: -t[0])
@@ -218,7 +228,9 @@ def face_patch(grey: np.ndarray, box: Box, size: int) -> np.ndarray | None:
     x0, y0, x1, y1 = max(0, x), max(0, y), min(W, x + w), min(H, y + h)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
-    return cv2.resize(grey[y0:y1, x0:x1], (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    return cv2.resize(grey[y0:y1, x0:x1], (size, size), interpolation=cv2.INTER_AREA).astype(
+        np.float32
+    )
 
 
 def nose_region(face: np.ndarray, nose_box: tuple[float, float, float, float]) -> np.ndarray:
@@ -293,7 +305,9 @@ class JiaHuTracker:
         p = self.params
         H, W = frame_bgr.shape[:2]
         f = p.work_height / H
-        small = cv2.resize(frame_bgr, (max(1, int(round(W * f))), p.work_height), interpolation=cv2.INTER_AREA)
+        small = cv2.resize(
+            frame_bgr, (max(1, int(round(W * f))), p.work_height), interpolation=cv2.INTER_AREA
+        )
         colour = small.ndim == 3 and small.shape[2] == 3
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY) if colour else small.reshape(small.shape[:2])
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if colour else None
@@ -335,15 +349,31 @@ class JiaHuTracker:
             w, h = self._face_wh
             face = (int(round(cx - w / 2)), int(round(cy - h / 2)), w, h)
         if face is None:
-            return JiaHuObservation(False, "lost" if reason == "lost" else "no_face", None, fr, ri, le)
+            return JiaHuObservation(
+                False, "lost" if reason == "lost" else "no_face", None, fr, ri, le
+            )
         patch = face_patch(grey, face, p.face_size)
         scores = None
         if self.templates is not None and patch is not None:
             scores = nose_scores(patch, self.templates)
         s = 1.0 / f
-        full_box = (int(round(face[0] * s)), int(round(face[1] * s)), int(round(face[2] * s)), int(round(face[3] * s)))
-        return JiaHuObservation(True, "ok" if pose is not None else "no_detection", full_box, fr, ri, le, pose,
-                                scores, patch)
+        full_box = (
+            int(round(face[0] * s)),
+            int(round(face[1] * s)),
+            int(round(face[2] * s)),
+            int(round(face[3] * s)),
+        )
+        return JiaHuObservation(
+            True,
+            "ok" if pose is not None else "no_detection",
+            full_box,
+            fr,
+            ri,
+            le,
+            pose,
+            scores,
+            patch,
+        )
 
 
 def observe_window(frames: Sequence[np.ndarray], tracker: JiaHuTracker) -> list[JiaHuObservation]:
@@ -413,7 +443,9 @@ def vertical_curves(obs: Sequence[JiaHuObservation], min_face_frames: int = 8) -
     return np.stack([np.interp(idx, have, known[m]) for m in range(known.shape[0])])
 
 
-def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]) -> float:
+def learn_lambda(
+    curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]
+) -> float:
     """The lambda of score_curve_rule that classifies the training windows best (ties: the larger)."""
     if not curves:
         raise ValueError("learn_lambda: no training windows with curves")
@@ -424,7 +456,12 @@ def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tup
     grid = np.unique(np.concatenate([[0.0], np.asarray(strengths) + 1e-9]))
     best, best_acc = 0.0, -1.0
     for lam in grid:
-        acc = np.mean([score_curve_rule(c, float(lam), sides)[0] == y for c, y in zip(curves, labels, strict=True)])
+        acc = np.mean(
+            [
+                score_curve_rule(c, float(lam), sides)[0] == y
+                for c, y in zip(curves, labels, strict=True)
+            ]
+        )
         if acc >= best_acc:
             best, best_acc = float(lam), float(acc)
     return best
@@ -434,7 +471,9 @@ def frame_pose(o: JiaHuObservation, second_layer: str = "table_3_6") -> str | No
     """The rotation pose of an observed frame by the given second-layer decision."""
     if not o.ok or o.frontal is None or o.right is None or o.left is None:
         return None
-    return (table_3_6 if second_layer == "table_3_6" else largest_margin)(o.frontal, o.right, o.left)
+    return (table_3_6 if second_layer == "table_3_6" else largest_margin)(
+        o.frontal, o.right, o.left
+    )
 
 
 @dataclass
@@ -446,8 +485,11 @@ class _Base:
 
     @property
     def name(self) -> str:
-        return (("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
-                + ("_margin" if self.params.second_layer == "largest_margin" else ""))
+        return (
+            ("jia_hu_modified" if self.modified else "jia_hu")
+            + ("_learned" if self.learn else "")
+            + ("_margin" if self.params.second_layer == "largest_margin" else "")
+        )
 
     @property
     def family(self) -> str:
@@ -465,7 +507,9 @@ class _Base:
         k = self.params.min_face_frames
         return rotation_curves(obs, k) if self.task == "head_rotation" else vertical_curves(obs, k)
 
-    def fit_lambda(self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]) -> None:
+    def fit_lambda(
+        self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]
+    ) -> None:
         """Set lambda_: the printed value, or (learn and modified) the best on observed training windows."""
         printed = LAMBDA_ROTATION if self.task == "head_rotation" else LAMBDA_VERTICAL
         self.lambda_ = self.lam if self.lam is not None else printed
@@ -490,7 +534,9 @@ class _Base:
         if not obs:
             raise ValueError(f"{self.name}: empty window")
         if not self.modified:
-            return original_intent(obs, self.task, getattr(self, "threshold_", None), self.params.second_layer)
+            return original_intent(
+                obs, self.task, getattr(self, "threshold_", None), self.params.second_layer
+            )
         c = self.curves(obs)
         return None if c is None else score_curve_rule(c, self.lambda_, self.sides)[0]
 
@@ -532,13 +578,22 @@ class _Base:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         state: dict[str, Any] = {
-            "format": STATE_FORMAT, "class": type(self).__name__, "modified": self.modified,
-            "learn": self.learn, "lam": self.lam, "params": asdict(self.params), "lambda": self.lambda_,
+            "format": STATE_FORMAT,
+            "class": type(self).__name__,
+            "modified": self.modified,
+            "learn": self.learn,
+            "lam": self.lam,
+            "params": asdict(self.params),
+            "lambda": self.lambda_,
         }
         if isinstance(self, JiaHuVertical):
             state.update(threshold=self.threshold_, template_subject=self.template_subject_,
                          templates=f"{self.state_stem}.templates.npy")
-            np.save(d / state["templates"], np.stack(self.templates_).astype(np.float32), allow_pickle=False)
+            np.save(
+                d / state["templates"],
+                np.stack(self.templates_).astype(np.float32),
+                allow_pickle=False,
+            )
         path = d / f"{self.state_stem}.json"
         path.write_text(json.dumps(state, indent=2), encoding="utf-8")
         return path
@@ -584,15 +639,21 @@ class JiaHuVertical(_Base):
         for p, f in zip(vp, patches, strict=True):
             if f is not None:
                 by_subject.setdefault(p.subject, {}).setdefault(p.pose, []).append(f)
-        candidates = [s for s, d in by_subject.items() if all(len(d.get(k, [])) > 0 for k in VERTICAL_CURVES)]
+        candidates = [
+            s for s, d in by_subject.items() if all(len(d.get(k, [])) > 0 for k in VERTICAL_CURVES)
+        ]
         if self.template_subject is not None:
             if self.template_subject not in candidates:
-                raise ValueError(f"JiaHuVertical.fit: template subject {self.template_subject!r} has no "
-                                 "detected frontal face in every pose (centre, up, down)")
+                raise ValueError(
+                    f"JiaHuVertical.fit: template subject {self.template_subject!r} has no "
+                    "detected frontal face in every pose (centre, up, down)"
+                )
             candidates = [self.template_subject]
         if not candidates:
-            raise ValueError("JiaHuVertical.fit: no training subject has a detected frontal face in all of "
-                             "centre, up and down: cannot cut nose templates")
+            raise ValueError(
+                "JiaHuVertical.fit: no training subject has a detected frontal face in all of "
+                "centre, up and down: cannot cut nose templates"
+            )
         best = None
         for s in sorted(candidates):
             tpl = [np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
@@ -601,7 +662,11 @@ class JiaHuVertical(_Base):
                       if f is not None and (p.subject != s or len(candidates) == 1)]
             sc = [(y, nose_scores(f, tpl)) for y, f in others]
             sc = [(y, v) for y, v in sc if v is not None]
-            acc = float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc])) if sc else 0.0
+            acc = (
+                float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc]))
+                if sc
+                else 0.0
+            )
             if best is None or acc > best[0]:
                 best = (acc, s, tpl, sc)
         _, self.template_subject_, self.templates_, sc = best
@@ -619,8 +684,12 @@ class JiaHuVertical(_Base):
 def jia_hu_methods(params: JiaHuParams | None = None, learn: bool = False) -> list[_Base]:
     """The four Jia and Hu methods: rotation and vertical, original and modified."""
     p = params or JiaHuParams()
-    return [JiaHuRotation(modified=False, params=p), JiaHuRotation(modified=True, params=p, learn=learn),
-            JiaHuVertical(modified=False, params=p), JiaHuVertical(modified=True, params=p, learn=learn)]
+    return [
+        JiaHuRotation(modified=False, params=p),
+        JiaHuRotation(modified=True, params=p, learn=learn),
+        JiaHuVertical(modified=False, params=p),
+        JiaHuVertical(modified=True, params=p, learn=learn),
+    ]
 
 
 def load_method(path: str | Path) -> _Base:
@@ -631,13 +700,17 @@ def load_method(path: str | Path) -> _Base:
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: cannot read Jia and Hu state: {exc}") from exc
     if not isinstance(st, dict) or st.get("format") != STATE_FORMAT:
-        raise ValueError(f"{path}: not a {STATE_FORMAT} state (format {st.get('format') if isinstance(st, dict) else None!r})")
+        raise ValueError(
+            f"{path}: not a {STATE_FORMAT} state (format {st.get('format') if isinstance(st, dict) else None!r})"
+        )
     try:
         raw = dict(st["params"])
         raw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
         params = JiaHuParams(**raw)
         cls = {"JiaHuRotation": JiaHuRotation, "JiaHuVertical": JiaHuVertical}[st["class"]]
-        m = cls(modified=bool(st["modified"]), params=params, lam=st["lam"], learn=bool(st["learn"]))
+        m = cls(
+            modified=bool(st["modified"]), params=params, lam=st["lam"], learn=bool(st["learn"])
+        )
         m.lambda_ = float(st["lambda"])
         if isinstance(m, JiaHuVertical):
             m.threshold_ = float(st["threshold"])
@@ -666,7 +739,9 @@ def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple
     return frames, seqs
 
 
-def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str]) -> dict[str, dict[str, int]]:
+def detection_rates(
+    observed: Sequence[JiaHuObservation], labels: Sequence[str]
+) -> dict[str, dict[str, int]]:
     """Per true pose: how many frames, and on how many each cascade (and any) fired (full frame)."""
     out: dict[str, dict[str, int]] = {}
     for o, y in zip(observed, labels, strict=True):
@@ -679,11 +754,17 @@ def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str])
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
-                                 "score it on held-out subjects (pose and intent level).")
+    ap = argparse.ArgumentParser(
+        description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
+        "score it on held-out subjects (pose and intent level)."
+    )
     ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")
-    ap.add_argument("--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)")
-    ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
+    ap.add_argument(
+        "--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)"
+    )
+    ap.add_argument(
+        "--limit", type=int, default=None, help="at most this many frames and windows per dataset"
+    )
     ap.add_argument("--save", default=None, help="directory to save the fitted states in")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
     return ap
@@ -699,13 +780,23 @@ def _all_variants() -> list[_Base]:
     return methods
 
 
-def _share_templates(methods: Sequence[_Base], frames: Sequence[Any], params: JiaHuParams) -> JiaHuVertical:
+def _share_templates(
+    methods: Sequence[_Base], frames: Sequence[Any], params: JiaHuParams
+) -> JiaHuVertical:
     """Fit the nose templates once on the training frames and give them to every vertical variant."""
-    vert = [PoseSample(read_image(r.path), r.subject, r.pose) for r in frames if r.pose in VERTICAL_CURVES]
+    vert = [
+        PoseSample(read_image(r.path), r.subject, r.pose)
+        for r in frames
+        if r.pose in VERTICAL_CURVES
+    ]
     ref = JiaHuVertical(params=params).fit_templates(vert)
     for m in methods:
         if isinstance(m, JiaHuVertical):
-            m.templates_, m.threshold_, m.template_subject_ = ref.templates_, ref.threshold_, ref.template_subject_
+            m.templates_, m.threshold_, m.template_subject_ = (
+                ref.templates_,
+                ref.threshold_,
+                ref.template_subject_,
+            )
     return ref
 
 
@@ -722,8 +813,13 @@ def _observe_frames(frames: Sequence[Any], tracker: JiaHuTracker) -> list[JiaHuO
     return out
 
 
-def _score_variants(methods: Sequence[_Base], frames: Sequence[Any], frame_obs: Sequence[JiaHuObservation],
-                    seqs: Sequence[Any], window_obs: Sequence[list[JiaHuObservation]]) -> list[dict[str, Any]]:
+def _score_variants(
+    methods: Sequence[_Base],
+    frames: Sequence[Any],
+    frame_obs: Sequence[JiaHuObservation],
+    seqs: Sequence[Any],
+    window_obs: Sequence[list[JiaHuObservation]],
+) -> list[dict[str, Any]]:
     """Pose and intent scores of every variant on the same held-out observations (printed as they come)."""
     results: list[dict[str, Any]] = []
     for m in methods:
@@ -733,7 +829,9 @@ def _score_variants(methods: Sequence[_Base], frames: Sequence[Any], frame_obs: 
             r = score(m.name, m.task, "pose", [frames[i].pose for i in fi],
                       [m.decide_pose(frame_obs[i]) for i in fi], TASK_POSES[m.task])
             results.append(r)
-            print(f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}")
+            print(
+                f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}"
+            )
         si = [i for i, r in enumerate(seqs) if r.family == m.family]
         if si:
             r = score(m.name, m.task, "intent", [seqs[i].label for i in si],
@@ -741,7 +839,10 @@ def _score_variants(methods: Sequence[_Base], frames: Sequence[Any], frame_obs: 
             results.append(r)
             print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
                   f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
-            print("    " + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()}))
+            print(
+                "    "
+                + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()})
+            )
     return results
 
 
@@ -753,7 +854,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     tr_frames, tr_seqs = _records(args.train, args.limit)
     te_frames, te_seqs = _records(args.test, args.limit)
-    require_held_out({r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs})
+    require_held_out(
+        {r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs}
+    )
     params = JiaHuParams()
     methods = _all_variants()
     t0 = time.perf_counter()
@@ -769,15 +872,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             m.save(args.save)
     te_fobs = _observe_frames(te_frames, tracker)
     te_obs = _observe_windows(te_seqs, tracker)
-    print(f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
-          f"windows ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(
+        f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
+        f"windows ({time.perf_counter() - t0:.0f} s)",
+        flush=True,
+    )
     rates = detection_rates(te_fobs, [r.pose for r in te_frames])
     print("detection on held-out frames (full frame): " + json.dumps(rates))
     results = _score_variants(methods, te_frames, te_fobs, te_seqs, te_obs)
     if args.json:
-        Path(args.json).write_text(json.dumps({"detection": rates, "template_subject": ref.template_subject_,
-                                               "ncc_threshold": ref.threshold_, "results": results}, indent=2),
-                                   encoding="utf-8")
+        Path(args.json).write_text(
+            json.dumps(
+                {
+                    "detection": rates,
+                    "template_subject": ref.template_subject_,
+                    "ncc_threshold": ref.threshold_,
+                    "results": results,
+                },
+                indent=2,
+            ),
+            encoding="utf-8",
+        )
     return 0
 
 

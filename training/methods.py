@@ -26,7 +26,12 @@ TASK_POSES: dict[str, tuple[str, ...]] = {
 TASK_FAMILY = {"head_rotation": "rotation", "head_vertical": "vertical",
                "hand_rotation": "rotation", "hand_vertical": "vertical"}
 #: the indicator (dataset column ``indicator``) each task reads
-TASK_INDICATOR = {"head_rotation": "head", "head_vertical": "head", "hand_rotation": "hand", "hand_vertical": "hand"}
+TASK_INDICATOR = {
+    "head_rotation": "head",
+    "head_vertical": "head",
+    "hand_rotation": "hand",
+    "hand_vertical": "hand",
+}
 
 
 def constructor_params(estimator: object) -> dict[str, Any]:

@@ -134,7 +134,9 @@ def load_net(name: str, state_dict_path: str | Path) -> nn.Module:
 def export_onnx(net: nn.Module, name: str, out: str | Path, opset: int = 17) -> None:
     """Export one net to ONNX (P-Net with dynamic batch, H and W; R/O-Net with dynamic batch)."""
     side = NET_INPUT_SIZE[name]
-    example = torch.zeros(2, 3, side or 48, side or 64)  # batch 2: a size-1 dim would be specialised
+    example = torch.zeros(
+        2, 3, side or 48, side or 64
+    )  # batch 2: a size-1 dim would be specialised
     batch = torch.export.Dim("batch", min=1, max=4096)
     if side is None:
         h = torch.export.Dim("height", min=12, max=8192)

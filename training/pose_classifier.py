@@ -57,9 +57,13 @@ class CnnConfig:
     def __post_init__(self) -> None:
         """Refuse values that cannot train."""
         if self.epochs < 1 or self.batch_size < 1 or not self.seeds:
-            raise PoseClassifierError(f"CnnConfig: epochs, batch_size must be >= 1 and seeds non-empty, got {self}")
+            raise PoseClassifierError(
+                f"CnnConfig: epochs, batch_size must be >= 1 and seeds non-empty, got {self}"
+            )
         if self.lr <= 0 or self.threads < 1:
-            raise PoseClassifierError(f"CnnConfig: lr must be > 0 and threads >= 1, got lr={self.lr}, threads={self.threads}")
+            raise PoseClassifierError(
+                f"CnnConfig: lr must be > 0 and threads >= 1, got lr={self.lr}, threads={self.threads}"
+            )
 
 
 def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.ndarray:
@@ -72,7 +76,9 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
         if a.ndim == 3 and a.shape[2] == 3:
             a = cv2.cvtColor(a if a.dtype == np.uint8 else a.astype(np.float32), cv2.COLOR_BGR2GRAY)
         if a.ndim != 2 or min(a.shape) < 4:
-            raise PoseClassifierError(f"{name}[{i}]: expected a grey HxW image (H, W >= 4), got shape {a.shape}")
+            raise PoseClassifierError(
+                f"{name}[{i}]: expected a grey HxW image (H, W >= 4), got shape {a.shape}"
+            )
         if a.dtype == np.uint8:
             f = a.astype(np.float32) / 255.0
         elif np.issubdtype(a.dtype, np.floating):
@@ -80,7 +86,9 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
             if not np.all(np.isfinite(f)):
                 raise PoseClassifierError(f"{name}[{i}]: contains NaN or infinite pixels")
         else:
-            raise PoseClassifierError(f"{name}[{i}]: pixel type {a.dtype} not supported (uint8 or float)")
+            raise PoseClassifierError(
+                f"{name}[{i}]: pixel type {a.dtype} not supported (uint8 or float)"
+            )
         if f.shape != (INPUT_SIZE[1], INPUT_SIZE[0]):
             f = cv2.resize(f, INPUT_SIZE, interpolation=cv2.INTER_AREA)
         out[i] = f
@@ -104,7 +112,9 @@ def encode_labels(labels: Sequence[str], n: int) -> np.ndarray:
         raise PoseClassifierError(f"labels: unknown pose(s) {bad}; expected one of {list(POSES4)}")
     y = np.array([POSES4.index(lab) for lab in labels], np.int64)
     if len(set(y.tolist())) < 2:
-        raise PoseClassifierError(f"labels: need at least two different poses, got only {sorted(set(labels))}")
+        raise PoseClassifierError(
+            f"labels: need at least two different poses, got only {sorted(set(labels))}"
+        )
     return y
 
 
@@ -115,8 +125,15 @@ def _network(cfg: CnnConfig) -> Any:
     c1, c2, c3 = cfg.channels
     layers: list[Any] = []
     for cin, cout in ((1, c1), (c1, c2), (c2, c3)):
-        layers += [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(), nn.MaxPool2d(2)]
-    return nn.Sequential(*layers, nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c3 * 3 * 4, len(POSES4)))
+        layers += [
+            nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+        ]
+    return nn.Sequential(
+        *layers, nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c3 * 3 * 4, len(POSES4))
+    )
 
 
 def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
@@ -135,7 +152,9 @@ def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
     tx = (torch.rand(n, generator=gen) * 2 - 1) * cfg.max_shift_px * 2 / w
     ty = (torch.rand(n, generator=gen) * 2 - 1) * cfg.max_shift_px * 2 / h
     cos, sin = torch.cos(ang) / sc, torch.sin(ang) / sc
-    theta = torch.stack([torch.stack([cos, -sin * h / w, tx], 1), torch.stack([sin * w / h, cos, ty], 1)], 1)
+    theta = torch.stack(
+        [torch.stack([cos, -sin * h / w, tx], 1), torch.stack([sin * w / h, cos, ty], 1)], 1
+    )
     grid = F.affine_grid(theta, list(x.shape), align_corners=False)
     x = F.grid_sample(x, grid, padding_mode="border", align_corners=False)
     gamma = torch.exp((torch.rand(n, 1, 1, 1, generator=gen) * 2 - 1) * cfg.max_log_gamma)
@@ -206,7 +225,9 @@ class CnnPoseClassifier:
             p = torch.stack([torch.softmax(net(x), 1) for net in self.nets_]).mean(0)
         return p.numpy().astype(np.float64)
 
-    def predict(self, images: Sequence[np.ndarray], min_confidence: float = 0.0) -> list[str | None]:
+    def predict(
+        self, images: Sequence[np.ndarray], min_confidence: float = 0.0
+    ) -> list[str | None]:
         """The most probable pose of each image; None where its probability is below ``min_confidence``."""
         p = self.predict_proba(images)
         best = p.argmax(1)

@@ -26,8 +26,15 @@ from wheelintent.core.pose import PoseNetWeights, pose_forward
 from wheelintent.training.methods import constructor_params
 
 
-def augment_batch(x, gen, max_shift: float = 0.05, max_scale: float = 0.08, max_rot_deg: float = 5.0,
-                  noise: float = 0.15, blur_prob: float = 0.3):  # noqa: ANN001, ANN201 - torch tensors
+def augment_batch(
+    x,
+    gen,
+    max_shift: float = 0.05,
+    max_scale: float = 0.08,
+    max_rot_deg: float = 5.0,
+    noise: float = 0.15,
+    blur_prob: float = 0.3,
+):  # noqa: ANN001, ANN201 - torch tensors
     """Augmented copies of a batch of normalised crops (n, 1, S, S) (torch): similarity warp, gamma/contrast,
     blur, noise, renormalised to zero mean / unit variance per crop."""
     import torch
@@ -59,17 +66,36 @@ def augment_batch(x, gen, max_shift: float = 0.05, max_scale: float = 0.08, max_
         k = k / k.sum()
         y = F.conv2d(F.pad(y, (2, 2, 0, 0), mode="reflect"), k.view(1, 1, 1, 5))
         y = F.conv2d(F.pad(y, (0, 0, 2, 2), mode="reflect"), k.view(1, 1, 5, 1))
-    y = (y - y.mean(dim=(1, 2, 3), keepdim=True)) / y.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
-    return y + torch.randn(y.shape, generator=gen) * (noise * torch.rand(n, generator=gen)).view(n, 1, 1, 1)
+    y = (y - y.mean(dim=(1, 2, 3), keepdim=True)) / y.std(dim=(1, 2, 3), keepdim=True).clamp_min(
+        1e-6
+    )
+    return y + torch.randn(y.shape, generator=gen) * (noise * torch.rand(n, generator=gen)).view(
+        n, 1, 1, 1
+    )
 
 
 class PoseNet:
     """Sklearn-style head-pose regressor: crops (n, S, S) float32 -> angles (n, 2) degrees (yaw, pitch)."""
 
-    def __init__(self, channels: tuple[int, ...] = (8, 16, 32, 32), hidden: int = 32, input_pool: int = 2, epochs: int = 20,
-                 batch_size: int = 64, lr: float = 3e-3, weight_decay: float = 1e-4, angle_scale: float = 20.0,
-                 augment: bool = True, max_shift: float = 0.05, max_scale: float = 0.08, max_rot_deg: float = 5.0,
-                 noise: float = 0.15, seed: int = 0, num_threads: int = 1, progress: bool = False) -> None:
+    def __init__(
+        self,
+        channels: tuple[int, ...] = (8, 16, 32, 32),
+        hidden: int = 32,
+        input_pool: int = 2,
+        epochs: int = 20,
+        batch_size: int = 64,
+        lr: float = 3e-3,
+        weight_decay: float = 1e-4,
+        angle_scale: float = 20.0,
+        augment: bool = True,
+        max_shift: float = 0.05,
+        max_scale: float = 0.08,
+        max_rot_deg: float = 5.0,
+        noise: float = 0.15,
+        seed: int = 0,
+        num_threads: int = 1,
+        progress: bool = False,
+    ) -> None:
         self.channels = tuple(channels)
         self.hidden = hidden
         self.input_pool = input_pool
@@ -95,17 +121,31 @@ class PoseNet:
         import torch
         from torch import nn
 
-        torch.manual_seed(self.seed)  # before the layers: their initial weights are drawn as they are built
+        torch.manual_seed(
+            self.seed
+        )  # before the layers: their initial weights are drawn as they are built
         layers: list[nn.Module] = [nn.AvgPool2d(self.input_pool)] if self.input_pool > 1 else []
         c = 1
         side = crop_size // self.input_pool
         for o in self.channels:
-            layers += [nn.Conv2d(c, o, 3, padding=1, bias=False), nn.BatchNorm2d(o), nn.ReLU(), nn.MaxPool2d(2)]
+            layers += [
+                nn.Conv2d(c, o, 3, padding=1, bias=False),
+                nn.BatchNorm2d(o),
+                nn.ReLU(),
+                nn.MaxPool2d(2),
+            ]
             c = o
             side //= 2
         if side < 1:
-            raise ValueError(f"PoseNet: {len(self.channels)} pooling blocks after a {self.input_pool}x pool need larger crops than {crop_size} px")
-        layers += [nn.Flatten(), nn.Linear(c * side * side, self.hidden), nn.ReLU(), nn.Linear(self.hidden, 2)]
+            raise ValueError(
+                f"PoseNet: {len(self.channels)} pooling blocks after a {self.input_pool}x pool need larger crops than {crop_size} px"
+            )
+        layers += [
+            nn.Flatten(),
+            nn.Linear(c * side * side, self.hidden),
+            nn.ReLU(),
+            nn.Linear(self.hidden, 2),
+        ]
         return nn.Sequential(*layers)
 
     def fit(self, crops: np.ndarray, angles: np.ndarray) -> PoseNet:
@@ -117,7 +157,9 @@ class PoseNet:
         if x.ndim != 3 or x.shape[1] != x.shape[2]:
             raise ValueError(f"PoseNet.fit: crops must be (n, S, S), got {x.shape}")
         if y.shape != (len(x), 2) or not np.all(np.isfinite(y)):
-            raise ValueError(f"PoseNet.fit: angles must be finite (n, 2) = ({len(x)}, 2), got {y.shape}")
+            raise ValueError(
+                f"PoseNet.fit: angles must be finite (n, 2) = ({len(x)}, 2), got {y.shape}"
+            )
         if len(x) < 8:
             raise ValueError(f"PoseNet.fit: {len(x)} crops are too few to train on")
         threads = torch.get_num_threads()
@@ -127,7 +169,9 @@ class PoseNet:
             gen = torch.Generator().manual_seed(self.seed)
             opt = torch.optim.AdamW(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
             steps = self.epochs * int(np.ceil(len(x) / self.batch_size))
-            sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=self.lr, total_steps=max(steps, 1))
+            sched = torch.optim.lr_scheduler.OneCycleLR(
+                opt, max_lr=self.lr, total_steps=max(steps, 1)
+            )
             target = torch.from_numpy(y / self.angle_scale)
             epochs = range(self.epochs)
             if self.progress:
@@ -148,7 +192,9 @@ class PoseNet:
                         continue
                     xb = xt[idx]
                     if self.augment:
-                        xb = augment_batch(xb, gen, self.max_shift, self.max_scale, self.max_rot_deg, self.noise)
+                        xb = augment_batch(
+                            xb, gen, self.max_shift, self.max_scale, self.max_rot_deg, self.noise
+                        )
                     loss = torch.nn.functional.smooth_l1_loss(net(xb), target[idx], beta=0.25)
                     opt.zero_grad()
                     loss.backward()
@@ -173,14 +219,27 @@ class PoseNet:
         for i, m in enumerate(mods):
             if isinstance(m, nn.Conv2d):
                 bn = mods[i + 1]
-                g = (bn.weight / (bn.running_var + bn.eps).sqrt()).detach().numpy().astype(np.float64)
+                g = (
+                    (bn.weight / (bn.running_var + bn.eps).sqrt())
+                    .detach()
+                    .numpy()
+                    .astype(np.float64)
+                )
                 w = m.weight.detach().numpy().astype(np.float64) * g[:, None, None, None]
                 b = bn.bias.detach().numpy() - bn.running_mean.detach().numpy() * g
                 convs.append((w.astype(np.float32), b.astype(np.float32)))
             elif isinstance(m, nn.Linear):
-                fcs.append((m.weight.detach().numpy().astype(np.float32).copy(), m.bias.detach().numpy().astype(np.float32).copy()))
+                fcs.append(
+                    (
+                        m.weight.detach().numpy().astype(np.float32).copy(),
+                        m.bias.detach().numpy().astype(np.float32).copy(),
+                    )
+                )
         w, b = fcs[-1]
-        fcs[-1] = ((w * self.angle_scale).astype(np.float32), (b * self.angle_scale).astype(np.float32))
+        fcs[-1] = (
+            (w * self.angle_scale).astype(np.float32),
+            (b * self.angle_scale).astype(np.float32),
+        )
         return PoseNetWeights(crop_size, tuple(convs), tuple(fcs), int(self.input_pool))
 
     def predict(self, crops: np.ndarray) -> np.ndarray:
@@ -190,7 +249,11 @@ class PoseNet:
         x = np.asarray(crops, np.float32)
         if x.ndim == 2:
             x = x[None]
-        return np.stack([pose_forward(c, self.weights_) for c in x]) if len(x) else np.zeros((0, 2), np.float32)
+        return (
+            np.stack([pose_forward(c, self.weights_) for c in x])
+            if len(x)
+            else np.zeros((0, 2), np.float32)
+        )
 
     def predict_torch(self, crops: np.ndarray) -> np.ndarray:
         """The same through torch (batched, faster for many crops); equal to :meth:`predict` up to rounding."""
@@ -203,7 +266,9 @@ class PoseNet:
             if wts.input_pool > 1:
                 x = F.avg_pool2d(x, wts.input_pool)
             for w, b in wts.convs:
-                x = F.max_pool2d(F.relu(F.conv2d(x, torch.from_numpy(w), torch.from_numpy(b), padding=1)), 2)
+                x = F.max_pool2d(
+                    F.relu(F.conv2d(x, torch.from_numpy(w), torch.from_numpy(b), padding=1)), 2
+                )
             x = x.flatten(1)
             for i, (w, b) in enumerate(wts.fcs):
                 x = F.linear(x, torch.from_numpy(w), torch.from_numpy(b))

@@ -19,32 +19,59 @@ from wheelintent.dataset.format import LABELS
 from wheelintent.training.methods import TASK_FAMILY
 
 TABLES = {
-    ("head_rotation", "pose"): ("5-2", "Single-frame pose classification rate of heads in rotation"),
+    ("head_rotation", "pose"): (
+        "5-2",
+        "Single-frame pose classification rate of heads in rotation",
+    ),
     ("head_rotation", "intent"): ("5-3", "10-frame intent recognition rate for heads in rotation"),
-    ("head_vertical", "pose"): ("5-4", "Single-frame pose classification rate of heads in vertical motion"),
-    ("head_vertical", "intent"): ("5-5", "10-frame intent recognition rate for heads in vertical motion"),
-    ("hand_rotation", "pose"): ("5-6", "Single-frame pose classification rate of hands in rotation"),
+    ("head_vertical", "pose"): (
+        "5-4",
+        "Single-frame pose classification rate of heads in vertical motion",
+    ),
+    ("head_vertical", "intent"): (
+        "5-5",
+        "10-frame intent recognition rate for heads in vertical motion",
+    ),
+    ("hand_rotation", "pose"): (
+        "5-6",
+        "Single-frame pose classification rate of hands in rotation",
+    ),
     ("hand_rotation", "intent"): ("5-7", "10-frame intent recognition rate for hands in rotation"),
-    ("hand_vertical", "pose"): ("5-8", "Single-frame pose classification rate of hands in vertical motion"),
-    ("hand_vertical", "intent"): ("5-9", "10-frame intent recognition rate for hands in vertical motion"),
+    ("hand_vertical", "pose"): (
+        "5-8",
+        "Single-frame pose classification rate of hands in vertical motion",
+    ),
+    ("hand_vertical", "intent"): (
+        "5-9",
+        "10-frame intent recognition rate for hands in vertical motion",
+    ),
 }
 REPORT_TASKS = ("head_rotation", "head_vertical", "hand_rotation", "hand_vertical")
-INTENT_ORDER = {"head_rotation": ("centre", "right", "left"), "head_vertical": ("centre", "up", "down"),
-                "hand_rotation": ("centre", "right", "left"), "hand_vertical": ("centre", "up", "down")}
+INTENT_ORDER = {
+    "head_rotation": ("centre", "right", "left"),
+    "head_vertical": ("centre", "up", "down"),
+    "hand_rotation": ("centre", "right", "left"),
+    "hand_vertical": ("centre", "up", "down"),
+}
 POSE_ORDER = dict(INTENT_ORDER)
 #: features plotted per task when the method's feature names contain them (figures 3-10, 3-13;
 #: hands: 4-7 symmetry means, 4-9 rotation template matches, 4-14 ellipse angle, 4-11 vertical
 #: template matches, 4-16 HOG components)
-PLOT_FEATURES = {"head_rotation": ("cog", "intercept"), "head_vertical": ("d_centre", "d_up", "d_down"),
-                 "hand_rotation": ("sym_mean", "mr_centre", "mr_right", "mr_left"),
-                 "hand_vertical": ("phi", "mv_centre", "mv_up", "mv_down", "hog_h", "hog_d1", "hog_d2")}
+PLOT_FEATURES = {
+    "head_rotation": ("cog", "intercept"),
+    "head_vertical": ("d_centre", "d_up", "d_down"),
+    "hand_rotation": ("sym_mean", "mr_centre", "mr_right", "mr_left"),
+    "hand_vertical": ("phi", "mv_centre", "mv_up", "mv_down", "hog_h", "hog_d1", "hog_d2"),
+}
 
 
 def _pct(x: float | None) -> str:
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}%"
 
 
-def _class_rows(per: dict[str, dict[str, int]], order: tuple[str, ...], train: dict[str, int] | None) -> list[str]:
+def _class_rows(
+    per: dict[str, dict[str, int]], order: tuple[str, ...], train: dict[str, int] | None
+) -> list[str]:
     rows = []
     tn = tc = ttr = 0
     for label in [*order, *[k for k in per if k not in order]]:
@@ -54,8 +81,12 @@ def _class_rows(per: dict[str, dict[str, int]], order: tuple[str, ...], train: d
         tr = train.get(label) if train else None
         tn, tc = tn + n, tc + c
         ttr += tr or 0
-        rows.append(f"| | {label} | {tr if tr is not None else '—'} | {n} | {c} | {n - c} | {_pct(c / n if n else None)} |")
-    rows.append(f"| | **total** | {ttr if train else '—'} | {tn} | {tc} | {tn - tc} | **{_pct(tc / tn if tn else None)}** |")
+        rows.append(
+            f"| | {label} | {tr if tr is not None else '—'} | {n} | {c} | {n - c} | {_pct(c / n if n else None)} |"
+        )
+    rows.append(
+        f"| | **total** | {ttr if train else '—'} | {tn} | {tc} | {tn - tc} | **{_pct(tc / tn if tn else None)}** |"
+    )
     return rows
 
 
@@ -81,7 +112,12 @@ def thesis_table(rep: dict[str, Any], task: str, level: str, by: str = "intent")
             lines.append(f"| **{r['method']}** | | | | | | |")
             lines += _class_rows(r["per_class"], LABELS[TASK_FAMILY[task]], train_counts)
     else:
-        lines += [f"### Table {num}: {title}", "", head, "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"### Table {num}: {title}",
+            "",
+            head,
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for r in entries:
             lines.append(f"| **{r['method']}** | | | | | | |")
             lines += _class_rows(r["per_class"], POSE_ORDER[task], train_counts)
@@ -102,8 +138,10 @@ def summary_rows(rep: dict[str, Any]) -> list[str]:
     lines = ["| Method | Task | Level | n | Accuracy | Intent accuracy (3 intents) | Undecided |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for r in rep["results"]:
-        lines.append(f"| {r['method']} | {r['task']} | {r['level']} | {r['n']} | {_pct(r['accuracy'])} | "
-                     f"{_pct(r.get('intent_accuracy')) if r['level'] == 'intent' else ''} | {r['undecided']} |")
+        lines.append(
+            f"| {r['method']} | {r['task']} | {r['level']} | {r['n']} | {_pct(r['accuracy'])} | "
+            f"{_pct(r.get('intent_accuracy')) if r['level'] == 'intent' else ''} | {r['undecided']} |"
+        )
     return lines
 
 
@@ -114,8 +152,10 @@ def skip_table(rep: dict[str, Any]) -> list[str]:
         return []
     ns = sorted({r["n"] for r in rows})
     kept = {r["n"]: r["kept_frames"] for r in rows}
-    lines = ["| Method | Task | refill | " + " | ".join(f"n={n} ({kept[n]} frames)" for n in ns) + " |",
-             "| --- | --- | --- |" + " --- |" * len(ns)]
+    lines = [
+        "| Method | Task | refill | " + " | ".join(f"n={n} ({kept[n]} frames)" for n in ns) + " |",
+        "| --- | --- | --- |" + " --- |" * len(ns),
+    ]
     keys = []
     for r in rows:
         if (r["method"], r["task"]) not in keys:
@@ -123,21 +163,37 @@ def skip_table(rep: dict[str, Any]) -> list[str]:
     for m, t in keys:
         got = {r["n"]: r for r in rows if r["method"] == m and r["task"] == t}
         mode = next((r["refill"] for r in got.values() if r["refill"] != "none"), "none")
-        cells = [f"{_pct(got[n]['intent_accuracy'])} / {_pct(got[n]['accuracy'])}" if n in got else "" for n in ns]
+        cells = [
+            f"{_pct(got[n]['intent_accuracy'])} / {_pct(got[n]['accuracy'])}" if n in got else ""
+            for n in ns
+        ]
         lines.append(f"| {m} | {t} | {mode} | " + " | ".join(cells) + " |")
     return lines
 
 
 def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
     """The whole report.md."""
-    out = ["# Evaluation report", "",
-           f"Bundle: `{rep.get('bundle', '?')}`  ",
-           f"Evaluation data: {', '.join(f'`{d}`' for d in rep['datasets'])}  ",
-           f"Evaluation subjects ({len(rep['subjects'])}): {', '.join(rep['subjects'])}  ",
-           "Training subjects: " + (", ".join(rep["training_subjects"]) if rep.get("training_subjects")
-                                    else "not recorded by the bundle"), "",
-           "Every number is on subjects held out from training. A method that cannot decide is "
-           "counted wrong (column `none`).", "", "## Summary", "", *summary_rows(rep), ""]
+    out = [
+        "# Evaluation report",
+        "",
+        f"Bundle: `{rep.get('bundle', '?')}`  ",
+        f"Evaluation data: {', '.join(f'`{d}`' for d in rep['datasets'])}  ",
+        f"Evaluation subjects ({len(rep['subjects'])}): {', '.join(rep['subjects'])}  ",
+        "Training subjects: "
+        + (
+            ", ".join(rep["training_subjects"])
+            if rep.get("training_subjects")
+            else "not recorded by the bundle"
+        ),
+        "",
+        "Every number is on subjects held out from training. A method that cannot decide is "
+        "counted wrong (column `none`).",
+        "",
+        "## Summary",
+        "",
+        *summary_rows(rep),
+        "",
+    ]
     for task in REPORT_TASKS:
         for level in ("pose", "intent"):
             out += thesis_table(rep, task, level)
@@ -147,30 +203,49 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
     if conf:
         out += ["## Confusion matrices", ""]
         for r in conf:
-            out += [f"**{r['method']}** — {r['task']}, {r['level']} (n = {r['n']})", "", *confusion_md(r), ""]
+            out += [
+                f"**{r['method']}** — {r['task']}, {r['level']} (n = {r['n']})",
+                "",
+                *confusion_md(r),
+                "",
+            ]
     if rep.get("frame_skipping"):
-        out += ["## Frame skipping (section 5.4)", "",
-                "Every n-th frame of each window kept (frames n, 2n, ...), the curve refilled to 10 points "
-                f"by random interpolation (seed {rep.get('seed', 0)}). Cells: intent accuracy (three "
-                "intents) / motion-class accuracy (five classes). `refill`: `curve` = the intention curve "
-                "is thinned and refilled as in the thesis; `frame_blend` = the method exposes no curve, "
-                "so refilled frames are blends of the kept frames.", "", *skip_table(rep), ""]
+        out += [
+            "## Frame skipping (section 5.4)",
+            "",
+            "Every n-th frame of each window kept (frames n, 2n, ...), the curve refilled to 10 points "
+            f"by random interpolation (seed {rep.get('seed', 0)}). Cells: intent accuracy (three "
+            "intents) / motion-class accuracy (five classes). `refill`: `curve` = the intention curve "
+            "is thinned and refilled as in the thesis; `frame_blend` = the method exposes no curve, "
+            "so refilled frames are blends of the kept frames.",
+            "",
+            *skip_table(rep),
+            "",
+        ]
     if rep.get("stationary"):
-        out += ["## Stationary clips", "",
-                "Windows slid (stride 10 frames) over the stationary clips (a still hand: sway, no intended "
-                "motion), through each method's own window rule: `fired` should be 0.", "",
-                "| Method | Task | Windows | Fired a motion | Undecided (hold) |", "| --- | --- | --- | --- | --- |",
-                *[f"| {r['method']} | {r['task']} | {r['windows']} | {r['fired']} | {r['undecided']} |"
-                  for r in rep["stationary"]], ""]
+        out += [
+            "## Stationary clips",
+            "",
+            "Windows slid (stride 10 frames) over the stationary clips (a still hand: sway, no intended "
+            "motion), through each method's own window rule: `fired` should be 0.",
+            "",
+            "| Method | Task | Windows | Fired a motion | Undecided (hold) |",
+            "| --- | --- | --- | --- | --- |",
+            *[
+                f"| {r['method']} | {r['task']} | {r['windows']} | {r['fired']} | {r['undecided']} |"
+                for r in rep["stationary"]
+            ],
+            "",
+        ]
     if figures:
         out += ["## Figures", ""]
         captions = {
             "curves_head_rotation.png": "Intention curves per motion class (test data), as figure 3-10.",
             "curves_head_vertical.png": "Intention curves (eigenspace distances) per motion class (test data), as figure 3-13.",
             "curves_hand_rotation.png": "Intention curves per motion class (test data): symmetry means (figure 4-7) "
-                                        "and finger-template matches (figure 4-9).",
+            "and finger-template matches (figure 4-9).",
             "curves_hand_vertical.png": "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
-                                        "finger-template matches (figure 4-11), HOG components (figure 4-16).",
+            "finger-template matches (figure 4-11), HOG components (figure 4-16).",
             "frame_skipping.png": "Intent accuracy against the skip step n (section 5.4, figures 5-7/5-8).",
             "accuracy.png": "Accuracy of every method at pose and intent level.",
         }
@@ -186,13 +261,22 @@ def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     names = fig_data["feature_names"]
-    wanted = [i for i, n in enumerate(names) if n in PLOT_FEATURES[task]] or list(range(min(3, len(names))))
+    wanted = [i for i, n in enumerate(names) if n in PLOT_FEATURES[task]] or list(
+        range(min(3, len(names)))
+    )
     curves = fig_data["curves"]
-    classes = [c for c in LABELS[TASK_FAMILY[task]] if c in curves] + [c for c in curves if c not in LABELS[TASK_FAMILY[task]]]
+    classes = [c for c in LABELS[TASK_FAMILY[task]] if c in curves] + [
+        c for c in curves if c not in LABELS[TASK_FAMILY[task]]
+    ]
     if not classes or not wanted:
         return False
-    fig, axes = plt.subplots(len(wanted), len(classes), figsize=(2.6 * len(classes), 2.2 * len(wanted)),
-                             squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        len(wanted),
+        len(classes),
+        figsize=(2.6 * len(classes), 2.2 * len(wanted)),
+        squeeze=False,
+        sharex=True,
+    )
     for col, label in enumerate(classes):
         arr = np.asarray(curves[label], dtype=float)
         for row, fi in enumerate(wanted):
@@ -206,7 +290,9 @@ def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
             ax.tick_params(labelsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("frame", fontsize=8)
-    fig.suptitle(f"{task.replace('_', ' ')}: intention curves per motion class (test data)", fontsize=10)
+    fig.suptitle(
+        f"{task.replace('_', ' ')}: intention curves per motion class (test data)", fontsize=10
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -231,7 +317,11 @@ def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
                 methods.append(r["method"])
         colours = plt.get_cmap("tab20")
         for i, m in enumerate(methods):
-            got = sorted((r["n"], r["intent_accuracy"]) for r in rows if r["task"] == task and r["method"] == m)
+            got = sorted(
+                (r["n"], r["intent_accuracy"])
+                for r in rows
+                if r["task"] == task and r["method"] == m
+            )
             ax.plot([g[0] for g in got], [100 * (g[1] or 0) for g in got], marker="os^vD"[i % 5],
                     linestyle=("-", "--", ":")[(i // 5) % 3], color=colours(i % 20), label=m)
         ax.set_xticks(sorted({r["n"] for r in rows}))
@@ -257,7 +347,9 @@ def _plot_accuracy(rep: dict[str, Any], path: Path) -> bool:
     if not res:
         return False
     labels = [f"{r['method']}\n{r['level']}" for r in res]
-    values = [100 * (r.get("intent_accuracy") if r["level"] == "intent" else r["accuracy"]) for r in res]
+    values = [
+        100 * (r.get("intent_accuracy") if r["level"] == "intent" else r["accuracy"]) for r in res
+    ]
     colours = ["tab:blue" if r["task"].endswith("_rotation") else "tab:orange" for r in res]
     fig, ax = plt.subplots(figsize=(max(5.0, 0.7 * len(res)), 3.8))
     ax.bar(range(len(res)), values, color=colours)
@@ -298,15 +390,24 @@ def summary_text(rep: dict[str, Any]) -> str:
     lines = [f"{'method':<24} {'task':<14} {'level':<7} {'n':>5} {'acc':>7} {'intent3':>8}"]
     for r in rep["results"]:
         ia = _pct(r.get("intent_accuracy")) if r["level"] == "intent" else ""
-        lines.append(f"{r['method']:<24} {r['task']:<14} {r['level']:<7} {r['n']:>5} {_pct(r['accuracy']):>7} {ia:>8}")
+        lines.append(
+            f"{r['method']:<24} {r['task']:<14} {r['level']:<7} {r['n']:>5} {_pct(r['accuracy']):>7} {ia:>8}"
+        )
     skip = rep.get("frame_skipping") or []
     if skip:
-        lines.append("frame skipping, intent accuracy (3 intents) for n = " + ",".join(str(n) for n in sorted({r['n'] for r in skip})))
+        lines.append(
+            "frame skipping, intent accuracy (3 intents) for n = "
+            + ",".join(str(n) for n in sorted({r["n"] for r in skip}))
+        )
         keys = []
         for r in skip:
             if (r["method"], r["task"]) not in keys:
                 keys.append((r["method"], r["task"]))
         for m, t in keys:
-            vals = [_pct(r["intent_accuracy"]) for r in sorted(skip, key=lambda r: r["n"]) if r["method"] == m and r["task"] == t]
+            vals = [
+                _pct(r["intent_accuracy"])
+                for r in sorted(skip, key=lambda r: r["n"])
+                if r["method"] == m and r["task"] == t
+            ]
             lines.append(f"  {m:<22} {t:<14} " + " ".join(f"{v:>7}" for v in vals))
     return "\n".join(lines)

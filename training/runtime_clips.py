@@ -46,8 +46,13 @@ from wheelintent.runtime.trust import Trust, TrustError
 #: (family, sign of the angle change) -> the command word it asks for (direction for rotation, speed for
 #: vertical): that of the away motion to the side a positive / negative change moves to (core.decision,
 #: core.intents); the fired commands are compared with it
-SIGN_COMMAND = {(fam, sign): (DIRECTION if fam == "rotation" else SPEED)[ANGLE_FAMILIES[fam]["away"][ANGLE_FAMILIES[fam]["sides"][k]]]
-                 for fam in ANGLE_FAMILIES for k, sign in ((0, 1), (1, -1))}
+SIGN_COMMAND = {
+    (fam, sign): (DIRECTION if fam == "rotation" else SPEED)[
+        ANGLE_FAMILIES[fam]["away"][ANGLE_FAMILIES[fam]["sides"][k]]
+    ]
+    for fam in ANGLE_FAMILIES
+    for k, sign in ((0, 1), (1, -1))
+}
 _AXIS = {"rotation": 0, "vertical": 1}
 
 
@@ -85,7 +90,9 @@ def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_
     k = max(1, min(int(smooth), len(a)))
     kernel = np.ones(k) / k
     for family, j in _AXIS.items():
-        s = np.convolve(np.pad(a[:, j], (k // 2, k - 1 - k // 2), mode="edge"), kernel, mode="valid")
+        s = np.convolve(
+            np.pad(a[:, j], (k // 2, k - 1 - k // 2), mode="edge"), kernel, mode="valid"
+        )
         v = np.gradient(s) * rate
         sign = np.where(v > speed_deg_s, 1, np.where(v < -speed_deg_s, -1, 0))
         i = 0
@@ -98,7 +105,9 @@ def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_
                 e += 1
             moved = float(s[e] - s[i])
             if abs(moved) >= min_deg:
-                out.append(Motion(family, SIGN_COMMAND[(family, int(sign[i]))], i / rate, e / rate, moved))
+                out.append(
+                    Motion(family, SIGN_COMMAND[(family, int(sign[i]))], i / rate, e / rate, moved)
+                )
             i = e + 1
     return sorted(out, key=lambda m: m.t0)
 
@@ -131,7 +140,9 @@ class _Recorder:
         if command.fired:
             raw = record.get("raw") or {}
             fam = raw.get("family")
-            self.events.append((float(record["t"]), fam, command.direction if fam == "rotation" else command.speed))
+            self.events.append(
+                (float(record["t"]), fam, command.direction if fam == "rotation" else command.speed)
+            )
             self.classes.append(command.motion_class)
 
     def stop(self, reason: str) -> None:
@@ -141,15 +152,27 @@ class _Recorder:
         pass
 
 
-def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: Sequence[Motion], stationary: bool,
-               late_s: float = 0.8, uncounted: Sequence[Motion] = ()) -> dict[str, Any]:
+def score_clip(
+    fired: Sequence[tuple[float, str | None, str | None]],
+    motions: Sequence[Motion],
+    stationary: bool,
+    late_s: float = 0.8,
+    uncounted: Sequence[Motion] = (),
+) -> dict[str, Any]:
     """Hits, misses and false intents of one clip's fired (t, family, intent) against its true motions.
 
     An intent that matches one of the ``uncounted`` motions (begun while the neutral pose was
     learned) is neither a hit nor false.
     """
     def match(ms: Sequence[Motion], t: float, fam: str | None, intent: str | None) -> int | None:
-        return next((i for i, m in enumerate(ms) if m.family == fam and m.intent == intent and m.t0 <= t <= m.t1 + late_s), None)
+        return next(
+            (
+                i
+                for i, m in enumerate(ms)
+                if m.family == fam and m.intent == intent and m.t0 <= t <= m.t1 + late_s
+            ),
+            None,
+        )
 
     hit: set[int] = set()
     false = skipped = 0
@@ -162,7 +185,13 @@ def score_clip(fired: Sequence[tuple[float, str | None, str | None]], motions: S
         else:
             false += 1
     n = 0 if stationary else len(motions)
-    return {"fired": len(fired), "false": false, "of_uncounted_motions": skipped, "motions": n, "hit": len(hit) if n else 0}
+    return {
+        "fired": len(fired),
+        "false": false,
+        "of_uncounted_motions": skipped,
+        "motions": n,
+        "hit": len(hit) if n else 0,
+    }
 
 
 def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
@@ -183,9 +212,13 @@ def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
 def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
     """Share of frames with a face observed, and among the frames with the face fully in view (if known)."""
     n = len(rec.observed)
-    out: dict[str, Any] = {"observed_frames": sum(rec.observed),
-                           "observed_share": sum(rec.observed) / n if n else None,
-                           "in_view_frames": None, "observed_in_view": None, "observed_in_view_share": None}
+    out: dict[str, Any] = {
+        "observed_frames": sum(rec.observed),
+        "observed_share": sum(rec.observed) / n if n else None,
+        "in_view_frames": None,
+        "observed_in_view": None,
+        "observed_in_view_share": None,
+    }
     if n and all(v is not None for v in visible):
         inview = [o for o, v in zip(rec.observed, visible, strict=True) if v >= FULLY_IN_VIEW]  # type: ignore[operator]
         out.update(in_view_frames=len(inview), observed_in_view=sum(inview),
@@ -218,22 +251,48 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
         stationary = clip.content == "stationary"
         s = score_clip(rec.events, motions, stationary, late_s, early)
         minutes = frames / rate / 60.0
-        rows.append({"clip": str(Path(clip.path).name), "dataset": ds.name, "line": clip.line, "subject": clip.subject,
-                     "content": clip.content, "frames": frames, "frame_rate": rate, "minutes": minutes,
-                     **_observed(rec, [visibles[str(ds.root)].get((resolved, i)) for i in range(frames)]),
-                     "truth": has_truth, **s,
-                     "wrong_family": wrong_family([f for _, f, _ in rec.events], clip.content),
-                     "motions_while_calibrating": len(early),
-                     "fired_per_min": s["fired"] / minutes if minutes else 0.0,
-                     "intents": [{"t": round(t, 2), "family": f, "intent": i, "motion_class": c}
-                                 for (t, f, i), c in zip(rec.events, rec.classes, strict=True)],
-                     "true_motions": [{"family": m.family, "intent": m.intent, "t0": round(m.t0, 2), "t1": round(m.t1, 2),
-                                       "degrees": round(m.degrees, 1)} for m in motions]})
+        rows.append(
+            {
+                "clip": str(Path(clip.path).name),
+                "dataset": ds.name,
+                "line": clip.line,
+                "subject": clip.subject,
+                "content": clip.content,
+                "frames": frames,
+                "frame_rate": rate,
+                "minutes": minutes,
+                **_observed(
+                    rec, [visibles[str(ds.root)].get((resolved, i)) for i in range(frames)]
+                ),
+                "truth": has_truth,
+                **s,
+                "wrong_family": wrong_family([f for _, f, _ in rec.events], clip.content),
+                "motions_while_calibrating": len(early),
+                "fired_per_min": s["fired"] / minutes if minutes else 0.0,
+                "intents": [
+                    {"t": round(t, 2), "family": f, "intent": i, "motion_class": c}
+                    for (t, f, i), c in zip(rec.events, rec.classes, strict=True)
+                ],
+                "true_motions": [
+                    {
+                        "family": m.family,
+                        "intent": m.intent,
+                        "t0": round(m.t0, 2),
+                        "t1": round(m.t1, 2),
+                        "degrees": round(m.degrees, 1),
+                    }
+                    for m in motions
+                ],
+            }
+        )
         if progress:
             r = rows[-1]
             obs = "-" if r["observed_share"] is None else f"{100 * r['observed_share']:.0f}%"
-            print(f"{r['clip']}: face in {obs} of frames, fired {s['fired']} (false {s['false']}, wrong family "
-                  f"{r['wrong_family']}), motions hit {s['hit']}/{s['motions']}", file=sys.stderr)
+            print(
+                f"{r['clip']}: face in {obs} of frames, fired {s['fired']} (false {s['false']}, wrong family "
+                f"{r['wrong_family']}), motions hit {s['hit']}/{s['motions']}",
+                file=sys.stderr,
+            )
     return {"format": "wheelintent.runtime_clips/2", "bundle": str(bundle.root), "late_s": late_s,
             "policy": bundle.policy, "clips": rows, "totals": clip_totals(rows)}
 
@@ -241,10 +300,21 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
 def clip_totals(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per clip content: clips, minutes, frames observed, fired / false / wrong-family intents, recall."""
     totals: dict[str, dict[str, Any]] = {}
-    keys = ("minutes", "frames", "observed_frames", "fired", "false", "wrong_family", "motions", "hit")
+    keys = (
+        "minutes",
+        "frames",
+        "observed_frames",
+        "fired",
+        "false",
+        "wrong_family",
+        "motions",
+        "hit",
+    )
     for r in rows:
-        t = totals.setdefault(r["content"], {"clips": 0, **dict.fromkeys(keys, 0), "in_view_frames": 0,
-                                             "observed_in_view": 0})
+        t = totals.setdefault(
+            r["content"],
+            {"clips": 0, **dict.fromkeys(keys, 0), "in_view_frames": 0, "observed_in_view": 0},
+        )
         for key in keys:
             t[key] += r[key]
         for key in ("in_view_frames", "observed_in_view"):
@@ -252,7 +322,9 @@ def clip_totals(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         t["clips"] += 1
     for t in totals.values():
         t["observed_share"] = t["observed_frames"] / t["frames"] if t["frames"] else None
-        t["observed_in_view_share"] = t["observed_in_view"] / t["in_view_frames"] if t["in_view_frames"] else None
+        t["observed_in_view_share"] = (
+            t["observed_in_view"] / t["in_view_frames"] if t["in_view_frames"] else None
+        )
         t["fired_per_min"] = t["fired"] / t["minutes"] if t["minutes"] else 0.0
         t["false_per_min"] = t["false"] / t["minutes"] if t["minutes"] else 0.0
         t["recall"] = t["hit"] / t["motions"] if t["motions"] else None
@@ -265,26 +337,40 @@ def _pct(x: float | None) -> str:
 
 def clip_markdown(rep: dict[str, Any]) -> list[str]:
     """The clip tables (per content, per clip) as Markdown lines."""
-    lines = ["| content | clips | minutes | face observed | face observed, fully in view | fired | fired/min "
-             "| wrong family | false | false/min | true motions | hit | recall |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| content | clips | minutes | face observed | face observed, fully in view | fired | fired/min "
+        "| wrong family | false | false/min | true motions | hit | recall |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for c, t in sorted(rep["totals"].items()):
-        lines.append(f"| {c} | {t['clips']} | {t['minutes']:.2f} | {_pct(t['observed_share'])} "
-                     f"| {_pct(t['observed_in_view_share'])} | {t['fired']} | {t['fired_per_min']:.1f} "
-                     f"| {t['wrong_family']} | {t['false']} | {t['false_per_min']:.1f} | {t['motions']} | {t['hit']} "
-                     f"| {_pct(t['recall'])} |")
-    lines += ["", "| clip | content | face observed | fired | wrong family | false | hit / motions |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines.append(
+            f"| {c} | {t['clips']} | {t['minutes']:.2f} | {_pct(t['observed_share'])} "
+            f"| {_pct(t['observed_in_view_share'])} | {t['fired']} | {t['fired_per_min']:.1f} "
+            f"| {t['wrong_family']} | {t['false']} | {t['false_per_min']:.1f} | {t['motions']} | {t['hit']} "
+            f"| {_pct(t['recall'])} |"
+        )
+    lines += [
+        "",
+        "| clip | content | face observed | fired | wrong family | false | hit / motions |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rep["clips"]:
-        lines.append(f"| {r['clip']} | {r['content']} | {_pct(r['observed_share'])} | {r['fired']} | {r['wrong_family']} "
-                     f"| {r['false']} | {r['hit']} / {r['motions']} |")
+        lines.append(
+            f"| {r['clip']} | {r['content']} | {_pct(r['observed_share'])} | {r['fired']} | {r['wrong_family']} "
+            f"| {r['false']} | {r['hit']} / {r['motions']} |"
+        )
     return lines
 
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """The clip report as a Markdown table per content and one per clip."""
-    lines = ["# The runtime on long clips", "", f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`", "",
-             *clip_markdown(rep)]
+    lines = [
+        "# The runtime on long clips",
+        "",
+        f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`",
+        "",
+        *clip_markdown(rep),
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -294,19 +380,46 @@ def register(sub: Any) -> None:
         "evaluate-clips",
         help="run a bundle as on the chair over every long clip of labelled data; count fired and false intents",
         description="Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate and policy) "
-                    "over every head clip of clips.csv, as on a camera, and report the intents it fired: per clip, "
-                    "per minute, false ones (every intent on a clip tagged stationary; with synthetic truth.csv, "
-                    "an intent that matches no true motion of its family and direction), and the recall of the "
-                    "true motions. Writes OUT/clips_report.json and clips_report.md.")
-    p.add_argument("--bundle", default=None, help="bundle directory (default: the shipped models/head-default)")
-    p.add_argument("--data", action="append", required=True, metavar="DIR", help="dataset with clips.csv (repeat for several)")
-    p.add_argument("--report", required=True, metavar="OUT_DIR", help="directory for clips_report.json and clips_report.md")
-    p.add_argument("--late", type=float, default=0.8, help="seconds after a motion's end an intent still counts for it (default 0.8)")
+        "over every head clip of clips.csv, as on a camera, and report the intents it fired: per clip, "
+        "per minute, false ones (every intent on a clip tagged stationary; with synthetic truth.csv, "
+        "an intent that matches no true motion of its family and direction), and the recall of the "
+        "true motions. Writes OUT/clips_report.json and clips_report.md.",
+    )
+    p.add_argument(
+        "--bundle", default=None, help="bundle directory (default: the shipped models/head-default)"
+    )
+    p.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="DIR",
+        help="dataset with clips.csv (repeat for several)",
+    )
+    p.add_argument(
+        "--report",
+        required=True,
+        metavar="OUT_DIR",
+        help="directory for clips_report.json and clips_report.md",
+    )
+    p.add_argument(
+        "--late",
+        type=float,
+        default=0.8,
+        help="seconds after a motion's end an intent still counts for it (default 0.8)",
+    )
     p.add_argument("--quiet", action="store_true", help="no per-clip lines on stderr")
-    p.add_argument("--trusted-key", action="append", default=[], metavar="PUB.pem",
-                   help="a public key whose signature of the bundle is trusted (as for `wheelintent run`)")
-    p.add_argument("--allow-unsigned", action="store_true",
-                   help="evaluate a bundle no trusted key signed (a freshly exported one; evaluation drives no chair)")
+    p.add_argument(
+        "--trusted-key",
+        action="append",
+        default=[],
+        metavar="PUB.pem",
+        help="a public key whose signature of the bundle is trusted (as for `wheelintent run`)",
+    )
+    p.add_argument(
+        "--allow-unsigned",
+        action="store_true",
+        help="evaluate a bundle no trusted key signed (a freshly exported one; evaluation drives no chair)",
+    )
     p.set_defaults(func=_evaluate_clips)
 
 
@@ -319,7 +432,9 @@ def _evaluate_clips(args: Any) -> int:
     if root is None:
         raise CliError("no --bundle given and the shipped models/head-default is not installed")
     try:
-        bundle = load_bundle(root, trust=Trust.from_files(args.trusted_key, allow_unsigned=args.allow_unsigned))
+        bundle = load_bundle(
+            root, trust=Trust.from_files(args.trusted_key, allow_unsigned=args.allow_unsigned)
+        )
     except (BundleError, TrustError) as exc:
         raise CliError(str(exc)) from None
     try:
@@ -336,7 +451,9 @@ def _evaluate_clips(args: Any) -> int:
     (out / "clips_report.md").write_text(render_markdown(rep), encoding="utf-8")
     for c, t in sorted(rep["totals"].items()):
         rec = "-" if t["recall"] is None else f"{100 * t['recall']:.1f}%"
-        print(f"{c}: {t['clips']} clips, {t['minutes']:.2f} min, fired {t['fired']}, false {t['false']} "
-              f"({t['false_per_min']:.1f}/min), true motions hit {t['hit']}/{t['motions']} ({rec})")
+        print(
+            f"{c}: {t['clips']} clips, {t['minutes']:.2f} min, fired {t['fired']}, false {t['false']} "
+            f"({t['false_per_min']:.1f}/min), true motions hit {t['hit']}/{t['motions']} ({rec})"
+        )
     print(f"wrote {out}/clips_report.json and clips_report.md")
     return 0

@@ -18,13 +18,17 @@ from wheelintent.core.skin import SkinModel, classify_pixels, hsv_bins
 THESIS_HSV_THRESHOLD = 2000.0 / 69601.0
 
 
-def sample_pixels(images: Sequence[np.ndarray], masks: Sequence[np.ndarray], per_image: int = 400, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def sample_pixels(
+    images: Sequence[np.ndarray], masks: Sequence[np.ndarray], per_image: int = 400, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Up to ``per_image`` skin and as many background BGR pixels from each (image, mask) pair."""
     rng = np.random.default_rng(seed)
     skin, bg = [], []
     for img, mask in zip(images, masks, strict=True):
         if img.shape[:2] != mask.shape[:2]:
-            raise ValueError(f"sample_pixels: mask {mask.shape[:2]} and image {img.shape[:2]} differ in size")
+            raise ValueError(
+                f"sample_pixels: mask {mask.shape[:2]} and image {img.shape[:2]} differ in size"
+            )
         flat = img.reshape(-1, 3)
         m = (mask.reshape(-1) if mask.ndim == 2 else mask[..., 0].reshape(-1)) > 0
         for sel, out in ((np.flatnonzero(m), skin), (np.flatnonzero(~m), bg)):
@@ -42,7 +46,9 @@ def balanced_accuracy(pred: np.ndarray, skin_n: int) -> float:
     return 0.5 * (tpr + tnr)
 
 
-def fit_hsv_hist(skin: np.ndarray, background: np.ndarray | None = None, bins: int = 100) -> SkinModel:
+def fit_hsv_hist(
+    skin: np.ndarray, background: np.ndarray | None = None, bins: int = 100
+) -> SkinModel:
     """Eq 3-1: H and S histograms of the skin pixels as frequencies; the threshold from the negatives.
 
     With background pixels the normalised threshold maximises balanced accuracy on the
@@ -57,15 +63,26 @@ def fit_hsv_hist(skin: np.ndarray, background: np.ndarray | None = None, bins: i
         hs, ss = h_freq[h_bin], s_freq[s_bin]
         hbg, sbg = h_freq[hb], s_freq[sb]
         best = -1.0
-        for t in np.unique(np.concatenate([np.quantile(np.minimum(hs, ss), np.linspace(0, 0.2, 41)), [THESIS_HSV_THRESHOLD]])):
+        for t in np.unique(
+            np.concatenate(
+                [np.quantile(np.minimum(hs, ss), np.linspace(0, 0.2, 41)), [THESIS_HSV_THRESHOLD]]
+            )
+        ):
             acc = 0.5 * (np.mean((hs >= t) & (ss >= t)) + np.mean(~((hbg >= t) & (sbg >= t))))
             if acc > best:
                 best, threshold = acc, float(t)
-    params = {"bins": bins, "h_freq": [float(v) for v in h_freq], "s_freq": [float(v) for v in s_freq], "threshold": threshold}
+    params = {
+        "bins": bins,
+        "h_freq": [float(v) for v in h_freq],
+        "s_freq": [float(v) for v in s_freq],
+        "threshold": threshold,
+    }
     return SkinModel.create("hsv_hist", params)
 
 
-def _best_disc(crcb: np.ndarray, y: np.ndarray, w: np.ndarray, centres: np.ndarray) -> tuple[float, float, float, float]:
+def _best_disc(
+    crcb: np.ndarray, y: np.ndarray, w: np.ndarray, centres: np.ndarray
+) -> tuple[float, float, float, float]:
     """The disc (cr, cb, r) with the lowest weighted error (eq 3-2: inside = skin) among candidate centres."""
     best = (np.inf, 0.0, 0.0, 0.0)
     signed = np.where(y, -w, w)  # entering the disc: skin lowers the error, background raises it
@@ -81,7 +98,14 @@ def _best_disc(crcb: np.ndarray, y: np.ndarray, w: np.ndarray, centres: np.ndarr
     return best
 
 
-def fit_adaboost(skin: np.ndarray, background: np.ndarray | None = None, intervals: int = 4, rounds: int = 8, n_centres: int = 48, seed: int = 0) -> SkinModel:
+def fit_adaboost(
+    skin: np.ndarray,
+    background: np.ndarray | None = None,
+    intervals: int = 4,
+    rounds: int = 8,
+    n_centres: int = 48,
+    seed: int = 0,
+) -> SkinModel:
     """Table 3-1: per Y interval, T rounds of discrete AdaBoost over discs in (Cr, Cb) (eq 3-2, 3-3).
 
     Intervals are Y quantiles of the skin pixels (so a Y outside the skin's range is
@@ -89,9 +113,15 @@ def fit_adaboost(skin: np.ndarray, background: np.ndarray | None = None, interva
     candidate centres drawn from the weighted skin pixels; alpha_t = 1/2 log((1-e)/e).
     """
     rng = np.random.default_rng(seed)
-    ycc_s = cv2.cvtColor(skin.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float64)
+    ycc_s = (
+        cv2.cvtColor(skin.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float64)
+    )
     bg = background if background is not None else np.zeros((0, 3), np.uint8)
-    ycc_b = cv2.cvtColor(bg.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float64) if len(bg) else np.zeros((0, 3))
+    ycc_b = (
+        cv2.cvtColor(bg.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float64)
+        if len(bg)
+        else np.zeros((0, 3))
+    )
     edges = np.quantile(ycc_s[:, 0], np.linspace(0.0, 1.0, intervals + 1))
     edges[0] -= 1e-6
     edges[-1] += 1e-6
@@ -105,7 +135,11 @@ def fit_adaboost(skin: np.ndarray, background: np.ndarray | None = None, interva
         crcb = np.concatenate([s_sel[:, 1:], b_sel[:, 1:]]) if len(b_sel) else s_sel[:, 1:]
         y = np.concatenate([np.ones(len(s_sel), bool), np.zeros(len(b_sel), bool)])
         # table 3-1: weights 1/n, balanced between the two classes when negatives exist
-        w = np.where(y, 0.5 / len(s_sel), 0.5 / max(len(b_sel), 1)) if len(b_sel) else np.full(len(y), 1.0 / len(y))
+        w = (
+            np.where(y, 0.5 / len(s_sel), 0.5 / max(len(b_sel), 1))
+            if len(b_sel)
+            else np.full(len(y), 1.0 / len(y))
+        )
         discs, alphas = [], []
         for _ in range(rounds):
             w = w / w.sum()
@@ -138,7 +172,9 @@ def evaluate_skin(model: SkinModel, skin: np.ndarray, background: np.ndarray) ->
     }
 
 
-def box_pixels(image: np.ndarray, box: tuple[int, int, int, int], per_image: int = 400, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def box_pixels(
+    image: np.ndarray, box: tuple[int, int, int, int], per_image: int = 400, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Weak pixel labels from a head box when no mask exists: cheeks/nose as skin, far background as not.
 
     Skin: the box's central 40% of width and rows 40-75% of its height (cheeks, nose;
@@ -160,5 +196,9 @@ def box_pixels(image: np.ndarray, box: tuple[int, int, int, int], per_image: int
     out = []
     for value in (255, 0):
         sel = np.flatnonzero(m == value)
-        out.append(flat[rng.choice(sel, size=min(per_image, len(sel)), replace=False)] if len(sel) else np.zeros((0, 3), np.uint8))
+        out.append(
+            flat[rng.choice(sel, size=min(per_image, len(sel)), replace=False)]
+            if len(sel)
+            else np.zeros((0, 3), np.uint8)
+        )
     return out[0], out[1]
