@@ -528,7 +528,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
         ]
         for fam, e in rep["windows"].items():
             out.append(
-                f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** | {_pct(e['accuracy'])} | {e['undecided']} "
+                f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** "
+                f"| {_pct(e['accuracy'])} | {e['undecided']} "
                 f"| {e['other_family']} | {_pct(e['decision_only']['intent_accuracy'])} |"
             )
         for fam, e in rep["windows"].items():
@@ -559,7 +560,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
                 continue
             y, q = g["yaw_deg"], g["pitch_deg"]
             out.append(
-                f"| {name} | {g['n']} | {_pct(g['observed_share'])} | {_pct(g['pose']['accuracy'])} "
+                f"| {name} | {g['n']} | {_pct(g['observed_share'])} "
+                f"| {_pct(g['pose']['accuracy'])} "
                 f"| {_deg(y['mae'])} ({y['measured']}/{y['labelled']}) | {_deg(y['bias'])} "
                 f"| {_deg(q['mae'])} ({q['measured']}/{q['labelled']}) | {_deg(q['bias'])} |"
             )
@@ -594,13 +596,15 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
         if isinstance(g, dict):
             lines.append(
                 f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
-                f"pose accuracy {_pct(g['pose']['accuracy'])}, yaw MAE {_deg(g['yaw_deg']['mae'])}, "
+                f"pose accuracy {_pct(g['pose']['accuracy'])}, "
+                f"yaw MAE {_deg(g['yaw_deg']['mae'])}, "
                 f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
             )
     for c, t in sorted(((rep.get("clips") or {}).get("totals") or {}).items()):
         lines.append(
             f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
-            f"{_pct(t['observed_in_view_share'])}), fired {t['fired']} ({t['fired_per_min']:.1f}/min), "
+            f"{_pct(t['observed_in_view_share'])}), fired "
+            f"{t['fired']} ({t['fired_per_min']:.1f}/min), "
             f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}"
         )
     return lines

@@ -392,7 +392,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
         "# Leave-one-subject-out pose evaluation",
         "",
         f"{rep['n_images']} images of {len(rep['subjects'])} subjects; each subject is held out in "
-        f"turn and the methods are fitted on the others. Crop {rep['crop_size']}x{rep['crop_size']} "
+        "turn and the methods are fitted on the others. "
+        f"Crop {rep['crop_size']}x{rep['crop_size']} "
         f"(whole image), k = {rep['k']}, M' = {rep['components']} eigenfaces per pose.",
         "",
         "| Method | Task | n | Accuracy | Per class (correct / n) | Worst subject |",
@@ -450,13 +451,15 @@ def render_markdown(rep: dict[str, Any]) -> str:
             "",
             f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
             f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
-            f"flip with left/right swapped = {c['flip']}; each fold fitted on the other subjects only.",
+            f"flip with left/right swapped = {c['flip']}; "
+            "each fold fitted on the other subjects only.",
         ]
     ref = rep.get("reference_random_split")
     if ref:
         lines += [
             "",
-            f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
+            "For comparison with Mitchell's random split: "
+            f"{ref['method']} on images halved at random "
             f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%.",
         ]
     return "\n".join(lines) + "\n"
@@ -502,7 +505,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=_k_arg,
         default=None,
         help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
-        f"leave-one-subject-out on the training subjects from {K_CANDIDATES} (default: 9 scaled to the crop)",
+        "leave-one-subject-out on the training subjects "
+        f"from {K_CANDIDATES} (default: 9 scaled to the crop)",
     )
     p.add_argument(
         "--no-cnn",

@@ -294,7 +294,8 @@ class CurveClassifier:
         """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn needed)."""
         if state.get("format") != STATE_FORMAT:
             raise CurveClassifierError(
-                f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}"
+                "learned classifier state: format "
+                f"{state.get('format')!r}, expected {STATE_FORMAT!r}"
             )
         try:
             self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),

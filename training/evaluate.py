@@ -601,14 +601,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         "evaluate",
         help="score an exported bundle as the runtime runs it (or trained methods of a state directory)",
         description=(
-            "With an exported bundle (a directory with bundle.json, e.g. models/head-default): score it "
-            "exactly as `wheelintent run` runs it (the runtime's loader, ONNX graphs, neutral pose, "
-            "safety gate and policy) on labelled data: intent accuracy per family of the windows of "
-            "sequences.csv (3 intents; undecided counts as wrong), the pose and yaw/pitch of the images "
-            "of frames.csv, and, on the clips of clips.csv, the share of frames with a face, intents per "
+            "With an exported bundle (a directory with "
+            "bundle.json, e.g. models/head-default): score it "
+            "exactly as `wheelintent run` runs it (the "
+            "runtime's loader, ONNX graphs, neutral pose, "
+            "safety gate and policy) on labelled data: "
+            "intent accuracy per family of the windows of "
+            "sequences.csv (3 intents; undecided counts as "
+            "wrong), the pose and yaw/pitch of the images "
+            "of frames.csv, and, on the clips of clips.csv, "
+            "the share of frames with a face, intents per "
             "minute, wrong-family intents and the recall of true motions (truth.csv). With a state "
-            "directory of `wheelintent train`: every trained method on single frames and windows, in "
-            "the layout of the thesis's tables 5-2..5-5, with the frame-skipping experiment of 5.4. "
+            "directory of `wheelintent train`: every "
+            "trained method on single frames and windows, in "
+            "the layout of the thesis's tables 5-2..5-5, "
+            "with the frame-skipping experiment of 5.4. "
             "Writes OUT_DIR/report.json and report.md. Refuses subjects that are also training "
             "subjects (when the bundle or state records them)."
         ),
@@ -628,7 +635,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["subject", "bundle"],
         default="subject",
         help="the neutral pose windows are judged against: 'subject' (default) learns it from the "
-        "subject's centre frames as the runtime learns it at start; 'bundle' uses the training centre",
+        "subject's centre frames as the runtime learns "
+        "it at start; 'bundle' uses the training centre",
     )
     b.add_argument(
         "--pose-threshold",
@@ -737,8 +745,10 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
     hand_state = meta.get("indicator") == "hand"
     if data.clips and not hand_state:
         print(
-            f"note: {len(data.clips)} clip(s) of clips.csv are not scored for a state directory: clips are "
-            "scored by the runtime's own loop on the exported bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
+            f"note: {len(data.clips)} clip(s) of clips.csv "
+            "are not scored for a state directory: clips are "
+            "scored by the runtime's own loop on the exported "
+            "bundle (`wheelintent evaluate --bundle BUNDLE_DIR`)",
             file=sys.stderr,
         )
     rep = evaluate(

@@ -370,7 +370,8 @@ class HandRecogniser:
         ]
         if not full:
             raise HandTrainingError(
-                "no training subject has a found hand in every pose (centre, left, right, up, down) "
+                "no training subject has a found hand in "
+                "every pose (centre, left, right, up, down) "
                 "for the finger templates"
             )
         base = HandFeatureModel(k=k, minor_ratio=self.minor_ratio)

@@ -363,7 +363,8 @@ class HeadRecogniser:
             mask = read_image(r.mask, grey=True)
             if mask.shape != img.shape[:2]:
                 raise HeadTrainingError(
-                    f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {r.path} is {img.shape[1]}x{img.shape[0]}"
+                    f"{r.mask}: mask is {mask.shape[1]}x{mask.shape[0]}, "
+                    f"its image {r.path} is {img.shape[1]}x{img.shape[0]}"
                 )
             s, b = sample_pixels([img], [mask], seed=int(i))
             out.setdefault(r.subject, []).append((s, b))
@@ -376,7 +377,8 @@ class HeadRecogniser:
         if self.skin == "default" or not skin_pixels:
             if self.skin in ("hsv_hist", "adaboost"):
                 raise HeadTrainingError(
-                    f"skin = {self.skin!r} needs frames.csv rows with a skin mask; the data has none"
+                    f"skin = {self.skin!r} needs frames.csv "
+                    "rows with a skin mask; the data has none"
                 )
             self.skin_ = default
             self.skin_models_ = {"ycrcb_rule": default}
@@ -465,7 +467,8 @@ class HeadRecogniser:
         rules = self._fit_pose_rules(pose_feats, crops, vertical)
         if len(windows) and not wins.features:
             raise HeadTrainingError(
-                f"no usable windows: in each of the {len(windows)} windows the face was lost in at least one frame"
+                f"no usable windows: in each of the {len(windows)} "
+                "windows the face was lost in at least one frame"
             )
         rot, ver = self._fit_intent_rules(rules, pose_feats, wins, vertical)
         self.rules_ = rules
@@ -539,7 +542,8 @@ class HeadRecogniser:
                             )
         if not out.by_pose:
             raise HeadTrainingError(
-                f"no usable frames: the face was found in none of the {len(poses)} frames / {len(windows)} windows"
+                "no usable frames: the face was found in none of "
+                f"the {len(poses)} frames / {len(windows)} windows"
             )
         labels_seen = set(out.by_pose)
         if not len(windows) and len(labels_seen) < 2:
@@ -753,7 +757,8 @@ class HeadRecogniser:
             self._fit_angle_rules(rules, pose_feats, rot, ver)
         if not any(rules.values()):
             raise HeadTrainingError(
-                "nothing could be trained: the data needs at least two poses or two motion classes of a family"
+                "nothing could be trained: the data needs at "
+                "least two poses or two motion classes of a family"
             )
         thesis_default = self._choose_defaults(rules, rot, ver)
         rules["default_thesis"] = thesis_default
@@ -929,8 +934,10 @@ class HeadRecogniser:
         groups = [g for g, members in ROTATION_GROUPS.items() if labels & set(members)]
         if len(groups) < 2:
             raise HeadTrainingError(
-                f"the usable rotation windows hold one intent only ({', '.join(sorted(labels))}): need at least two "
-                f"classes ({self._n_bad_windows} windows were unusable: the face was lost in a frame)"
+                "the usable rotation windows hold one intent only "
+                f"({', '.join(sorted(labels))}): need at least two "
+                f"classes ({self._n_bad_windows} windows "
+                "were unusable: the face was lost in a frame)"
             )
         for feat in ROTATION_FEATURES:
             curves = [(intention_curve(w, feat), lab) for w, lab in rot]
@@ -969,7 +976,8 @@ class HeadRecogniser:
         labels = sorted({lab for _, lab in ver})
         if len(labels) < 2:
             raise HeadTrainingError(
-                f"the usable vertical windows hold one class only ({labels[0]}): need at least two classes "
+                "the usable vertical windows hold one class "
+                f"only ({labels[0]}): need at least two classes "
                 f"({self._n_bad_windows} windows were unusable: the face was lost in a frame)"
             )
         dcols = [FEATURE_INDEX[f"d_{p}"] for p in VERTICAL_POSES]

@@ -701,7 +701,8 @@ def load_method(path: str | Path) -> _Base:
         raise ValueError(f"{path}: cannot read Jia and Hu state: {exc}") from exc
     if not isinstance(st, dict) or st.get("format") != STATE_FORMAT:
         raise ValueError(
-            f"{path}: not a {STATE_FORMAT} state (format {st.get('format') if isinstance(st, dict) else None!r})"
+            f"{path}: not a {STATE_FORMAT} state (format "
+            f"{st.get('format') if isinstance(st, dict) else None!r})"
         )
     try:
         raw = dict(st["params"])
@@ -830,7 +831,8 @@ def _score_variants(
                       [m.decide_pose(frame_obs[i]) for i in fi], TASK_POSES[m.task])
             results.append(r)
             print(
-                f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}"
+                f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} "
+                f"acc={r['accuracy']:.3f} undecided={r['undecided']}"
             )
         si = [i for i, r in enumerate(seqs) if r.family == m.family]
         if si:
@@ -873,7 +875,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     te_fobs = _observe_frames(te_frames, tracker)
     te_obs = _observe_windows(te_seqs, tracker)
     print(
-        f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
+        f"observed {len(tr_seqs)} training windows, "
+        f"{len(te_frames)} test frames and {len(te_seqs)} test "
         f"windows ({time.perf_counter() - t0:.0f} s)",
         flush=True,
     )

@@ -62,7 +62,8 @@ class CnnConfig:
             )
         if self.lr <= 0 or self.threads < 1:
             raise PoseClassifierError(
-                f"CnnConfig: lr must be > 0 and threads >= 1, got lr={self.lr}, threads={self.threads}"
+                "CnnConfig: lr must be > 0 and threads >= "
+                f"1, got lr={self.lr}, threads={self.threads}"
             )
 
 

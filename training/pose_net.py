@@ -138,7 +138,8 @@ class PoseNet:
             side //= 2
         if side < 1:
             raise ValueError(
-                f"PoseNet: {len(self.channels)} pooling blocks after a {self.input_pool}x pool need larger crops than {crop_size} px"
+                f"PoseNet: {len(self.channels)} pooling blocks after a "
+                f"{self.input_pool}x pool need larger crops than {crop_size} px"
             )
         layers += [
             nn.Flatten(),

@@ -82,10 +82,12 @@ def _class_rows(
         tn, tc = tn + n, tc + c
         ttr += tr or 0
         rows.append(
-            f"| | {label} | {tr if tr is not None else '—'} | {n} | {c} | {n - c} | {_pct(c / n if n else None)} |"
+            f"| | {label} | {tr if tr is not None else '—'} | "
+            f"{n} | {c} | {n - c} | {_pct(c / n if n else None)} |"
         )
     rows.append(
-        f"| | **total** | {ttr if train else '—'} | {tn} | {tc} | {tn - tc} | **{_pct(tc / tn if tn else None)}** |"
+        f"| | **total** | {ttr if train else '—'} | {tn} | {tc} "
+        f"| {tn - tc} | **{_pct(tc / tn if tn else None)}** |"
     )
     return rows
 
@@ -140,7 +142,8 @@ def summary_rows(rep: dict[str, Any]) -> list[str]:
     for r in rep["results"]:
         lines.append(
             f"| {r['method']} | {r['task']} | {r['level']} | {r['n']} | {_pct(r['accuracy'])} | "
-            f"{_pct(r.get('intent_accuracy')) if r['level'] == 'intent' else ''} | {r['undecided']} |"
+            f"{_pct(r.get('intent_accuracy')) if r['level'] == 'intent' else ''} "
+            f"| {r['undecided']} |"
         )
     return lines
 
@@ -213,10 +216,13 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
         out += [
             "## Frame skipping (section 5.4)",
             "",
-            "Every n-th frame of each window kept (frames n, 2n, ...), the curve refilled to 10 points "
+            "Every n-th frame of each window kept (frames "
+            "n, 2n, ...), the curve refilled to 10 points "
             f"by random interpolation (seed {rep.get('seed', 0)}). Cells: intent accuracy (three "
-            "intents) / motion-class accuracy (five classes). `refill`: `curve` = the intention curve "
-            "is thinned and refilled as in the thesis; `frame_blend` = the method exposes no curve, "
+            "intents) / motion-class accuracy (five classes). "
+            "`refill`: `curve` = the intention curve "
+            "is thinned and refilled as in the thesis; "
+            "`frame_blend` = the method exposes no curve, "
             "so refilled frames are blends of the kept frames.",
             "",
             *skip_table(rep),
@@ -226,13 +232,15 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
         out += [
             "## Stationary clips",
             "",
-            "Windows slid (stride 10 frames) over the stationary clips (a still hand: sway, no intended "
+            "Windows slid (stride 10 frames) over the "
+            "stationary clips (a still hand: sway, no intended "
             "motion), through each method's own window rule: `fired` should be 0.",
             "",
             "| Method | Task | Windows | Fired a motion | Undecided (hold) |",
             "| --- | --- | --- | --- | --- |",
             *[
-                f"| {r['method']} | {r['task']} | {r['windows']} | {r['fired']} | {r['undecided']} |"
+                f"| {r['method']} | {r['task']} | {r['windows']} "
+                f"| {r['fired']} | {r['undecided']} |"
                 for r in rep["stationary"]
             ],
             "",
@@ -391,7 +399,8 @@ def summary_text(rep: dict[str, Any]) -> str:
     for r in rep["results"]:
         ia = _pct(r.get("intent_accuracy")) if r["level"] == "intent" else ""
         lines.append(
-            f"{r['method']:<24} {r['task']:<14} {r['level']:<7} {r['n']:>5} {_pct(r['accuracy']):>7} {ia:>8}"
+            f"{r['method']:<24} {r['task']:<14} {r['level']:<7} "
+            f"{r['n']:>5} {_pct(r['accuracy']):>7} {ia:>8}"
         )
     skip = rep.get("frame_skipping") or []
     if skip:

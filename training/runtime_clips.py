@@ -289,7 +289,8 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
             r = rows[-1]
             obs = "-" if r["observed_share"] is None else f"{100 * r['observed_share']:.0f}%"
             print(
-                f"{r['clip']}: face in {obs} of frames, fired {s['fired']} (false {s['false']}, wrong family "
+                f"{r['clip']}: face in {obs} of frames, fired "
+                f"{s['fired']} (false {s['false']}, wrong family "
                 f"{r['wrong_family']}), motions hit {s['hit']}/{s['motions']}",
                 file=sys.stderr,
             )
@@ -338,7 +339,8 @@ def _pct(x: float | None) -> str:
 def clip_markdown(rep: dict[str, Any]) -> list[str]:
     """The clip tables (per content, per clip) as Markdown lines."""
     lines = [
-        "| content | clips | minutes | face observed | face observed, fully in view | fired | fired/min "
+        "| content | clips | minutes | face observed | "
+        "face observed, fully in view | fired | fired/min "
         "| wrong family | false | false/min | true motions | hit | recall |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -346,7 +348,8 @@ def clip_markdown(rep: dict[str, Any]) -> list[str]:
         lines.append(
             f"| {c} | {t['clips']} | {t['minutes']:.2f} | {_pct(t['observed_share'])} "
             f"| {_pct(t['observed_in_view_share'])} | {t['fired']} | {t['fired_per_min']:.1f} "
-            f"| {t['wrong_family']} | {t['false']} | {t['false_per_min']:.1f} | {t['motions']} | {t['hit']} "
+            f"| {t['wrong_family']} | {t['false']} | "
+            f"{t['false_per_min']:.1f} | {t['motions']} | {t['hit']} "
             f"| {_pct(t['recall'])} |"
         )
     lines += [
@@ -356,7 +359,8 @@ def clip_markdown(rep: dict[str, Any]) -> list[str]:
     ]
     for r in rep["clips"]:
         lines.append(
-            f"| {r['clip']} | {r['content']} | {_pct(r['observed_share'])} | {r['fired']} | {r['wrong_family']} "
+            f"| {r['clip']} | {r['content']} | {_pct(r['observed_share'])} "
+            f"| {r['fired']} | {r['wrong_family']} "
             f"| {r['false']} | {r['hit']} / {r['motions']} |"
         )
     return lines
@@ -380,8 +384,10 @@ def register(sub: Any) -> None:
         "evaluate-clips",
         help="run a bundle as on the chair over every long clip of labelled data; count fired and false intents",
         description="Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate and policy) "
-        "over every head clip of clips.csv, as on a camera, and report the intents it fired: per clip, "
-        "per minute, false ones (every intent on a clip tagged stationary; with synthetic truth.csv, "
+        "over every head clip of clips.csv, as on a "
+        "camera, and report the intents it fired: per clip, "
+        "per minute, false ones (every intent on a clip "
+        "tagged stationary; with synthetic truth.csv, "
         "an intent that matches no true motion of its family and direction), and the recall of the "
         "true motions. Writes OUT/clips_report.json and clips_report.md.",
     )
@@ -452,7 +458,8 @@ def _evaluate_clips(args: Any) -> int:
     for c, t in sorted(rep["totals"].items()):
         rec = "-" if t["recall"] is None else f"{100 * t['recall']:.1f}%"
         print(
-            f"{c}: {t['clips']} clips, {t['minutes']:.2f} min, fired {t['fired']}, false {t['false']} "
+            f"{c}: {t['clips']} clips, {t['minutes']:.2f} "
+            f"min, fired {t['fired']}, false {t['false']} "
             f"({t['false_per_min']:.1f}/min), true motions hit {t['hit']}/{t['motions']} ({rec})"
         )
     print(f"wrote {out}/clips_report.json and clips_report.md")
