@@ -1,1 +1,2 @@
-"""Model building: fits skin models, eigenspaces, templates, classifiers and thresholds; evaluates them."""
+"""Model building: fits skin models, eigenspaces, templates, classifiers and thresholds; evaluates
+them."""

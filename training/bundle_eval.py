@@ -131,7 +131,8 @@ def learned_neutral(features: Sequence[np.ndarray], rate: float) -> NeutralPose 
     """The runtime's NeutralPose learned from exactly these features (None if there are none)."""
     if not features:
         return None
-    # labelled still frames, not a live stream: a subject with 1-2 centre frames still gets their median
+    # labelled still frames, not a live stream: a subject with 1-2 centre frames still gets their
+    # median
     n = NeutralPose((len(features) - 0.5) / rate, rate, min_samples=min(3, len(features)))
     for i, f in enumerate(features):
         n.update(f, i / rate)  # source time: the frames as if filmed one after another at ``rate``
@@ -207,7 +208,8 @@ def context_frames(rate: float, nominal: float, size: int, tolerance: float = 0.
 def window_images(
     rec: SequenceRecord, ds: Dataset, bundle: Bundle
 ) -> tuple[list[np.ndarray], float]:
-    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their rate."""
+    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their
+    rate."""
     first = rec.frames[0]
     if first.index is None:
         return _read_seq(rec), float(ds.frame_rate or bundle.frame_rate)
@@ -234,7 +236,8 @@ def score_windows(
     neutrals: dict[str, dict[str, Any]],
     progress: bool = False,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window rows."""
+    """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window
+    rows."""
     policy = Policy.from_dict(bundle.policy)
     rows: list[dict[str, Any]] = []
     bar = open_bar(len(pairs), "windows", progress)
@@ -369,7 +372,8 @@ def _training_centre(bundle: Bundle) -> tuple[float, float]:
 def score_poses(
     bundle: Bundle, readings: Sequence[PoseReading], threshold: float
 ) -> dict[str, Any]:
-    """Face observed, angle errors and pose class (vs the subject's other centre frames), per dataset
+    """Face observed, angle errors and pose class (vs the subject's other centre frames), per
+    dataset
     and in all."""
     centre = _training_centre(bundle)
     preds = []

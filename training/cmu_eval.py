@@ -67,7 +67,8 @@ _ROTATION_RULES = {"cog_mean": (0, "mean"), "cog_gauss": (0, "gauss"),
 
 
 class PoseFitter:
-    """What the LOSO loop needs of a learned 4-way classifier (training/pose_classifier.CnnPoseClassifier is one)."""
+    """What the LOSO loop needs of a learned 4-way classifier
+    (training/pose_classifier.CnnPoseClassifier is one)."""
 
     def fit(
         self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]
@@ -76,7 +77,8 @@ class PoseFitter:
 
 
 def hog_features(image: np.ndarray) -> np.ndarray:
-    """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells, 9 bins."""
+    """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells,
+    9 bins."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     hog = cv2.HOGDescriptor((32, 32), (8, 8), (4, 4), (4, 4), 9)
     return hog.compute(cv2.resize(grey, (32, 32), interpolation=cv2.INTER_AREA)).ravel()
@@ -95,7 +97,8 @@ def hog_classifier(images: Sequence[np.ndarray], labels: Sequence[str], c: float
 
 
 def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float:
-    """The reference classifier on Mitchell's kind of split: images halved at random (subjects shared)."""
+    """The reference classifier on Mitchell's kind of split: images halved at random (subjects
+    shared)."""
     rng = np.random.default_rng(seed)
     idx = rng.permutation(len(samples))
     half = len(idx) // 2
@@ -108,14 +111,16 @@ def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float
 
 
 def up_straight(crop: np.ndarray, spaces: Sequence[Any], rule: str) -> str:
-    """Eq 3-35 on two poses: the pose whose eigenspace distance is smallest (within-space or reconstruction)."""
+    """Eq 3-35 on two poses: the pose whose eigenspace distance is smallest (within-space or
+    reconstruction)."""
     dist = class_distance if rule == "pca_within" else reconstruction_distance
     d = [dist(crop, s) for s in spaces]
     return UP_POSES[int(np.argmin(d))]
 
 
 def whole_image_crops(samples: Sequence[PoseSample], crop_size: int) -> list[np.ndarray | None]:
-    """The normalised crop of each whole image (3.2.3 with no localisation): a function of the image alone."""
+    """The normalised crop of each whole image (3.2.3 with no localisation): a function of the image
+    alone."""
     params = HeadParams(crop_size=crop_size, localise="none", illumination="none")
     out: list[np.ndarray | None] = []
     for s in samples:
@@ -125,7 +130,8 @@ def whole_image_crops(samples: Sequence[PoseSample], crop_size: int) -> list[np.
 
 
 def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int) -> np.ndarray:
-    """(N, 2) COG (eq 3-19) and intercept (eq 3-20) of the symmetry curve with half-width k; NaN for no crop."""
+    """(N, 2) COG (eq 3-19) and intercept (eq 3-20) of the symmetry curve with half-width k; NaN for
+    no crop."""
     model = HeadFeatureModel(crop_size, k)
     out = np.full((len(crops), 2), np.nan)
     for i, c in enumerate(crops):
@@ -137,7 +143,8 @@ def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int
 def rotation_rule_accuracy(
     values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str
 ) -> float:
-    """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on one feature."""
+    """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on
+    one feature."""
     poses_a, subj_a = np.asarray(poses), np.asarray(subjects)
     hits = []
     for held in sorted(set(subjects)):
@@ -158,7 +165,8 @@ def rotation_rule_accuracy(
 def choose_k_inner(
     features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str], method: str
 ) -> int:
-    """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is best; ties -> first."""
+    """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is
+    best; ties -> first."""
     col, kind = _ROTATION_RULES[method]
     keep = [j for j, p in enumerate(poses) if p in ROTATION_POSES]
     p_r, s_r = [poses[j] for j in keep], [subjects[j] for j in keep]
@@ -169,13 +177,15 @@ def choose_k_inner(
 
 
 def default_pose_fitter() -> PoseFitter:
-    """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance CnnConfig."""
+    """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance
+    CnnConfig."""
 
     return CnnPoseClassifier()
 
 
 def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
-    """The head recogniser of this evaluation: the whole grey image is the crop, no skin, no face check."""
+    """The head recogniser of this evaluation: the whole grey image is the crop, no skin, no face
+    check."""
     return HeadRecogniser(
         crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False
     )
@@ -183,7 +193,8 @@ def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
 
 def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
                       chosen: dict[str, int]) -> tuple[HeadRecogniser, dict[str, HeadRecogniser]]:
-    """One recogniser per k chosen in the inner LOSO, fitted on the fold's training subjects; per method its own."""
+    """One recogniser per k chosen in the inner LOSO, fitted on the fold's training subjects; per
+    method its own."""
     recs = {kk: _whole_image_recogniser(crop_size, kk) for kk in sorted(set(chosen.values()))}
     for r_ in recs.values():
         r_.fit_samples(train, [])
@@ -199,7 +210,8 @@ def _predict_fold(
     pred: dict[str, list[str | None]],
 ) -> None:
     """One fold: fit the up/straight spaces and the HOG reference on ``train``; append each method's
-    prediction for every ``test`` image to ``pred`` (the rotation methods through their recognisers)."""
+    prediction for every ``test`` image to ``pred`` (the rotation methods through their
+    recognisers)."""
     crops = {
         p: np.stack(
             [o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok]
@@ -220,7 +232,8 @@ def _predict_fold(
 
 def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: list[str],
                  with_cnn: bool) -> list[dict[str, Any]]:
-    """Score the pooled held-out predictions of every method: rotation, up/straight, 4-way; per subject too."""
+    """Score the pooled held-out predictions of every method: rotation, up/straight, 4-way; per
+    subject too."""
     results: list[dict[str, Any]] = []
     rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
     up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]

@@ -2,8 +2,9 @@
 
 Input: the (10, F) window of per-frame head features (``core.features.HEAD_FEATURE_NAMES``)
 that the head recogniser measures. Of the task's features (rotation: cog, intercept, slope,
-and yaw when measured; vertical: d_centre, d_up, d_down, and pitch when measured) it sees a **descriptor that is linear in the
-curve**, so that export/ can compute it with one MatMul: for each feature v(1..10)
+and yaw when measured; vertical: d_centre, d_up, d_down, and pitch when measured) it sees a
+**descriptor that is linear in the curve**, so that export/ can compute it with one MatMul: for each
+feature v(1..10)
 
   start = mean v(1..3), end = mean v(8..10), end - start, mid = mean v(4..7) - (start + end)/2,
   printed tendency v(1) - v(10) (eq 3-27), robust tendency -(9) x least-squares slope.
@@ -105,9 +106,11 @@ def _nll(logits: np.ndarray, y: np.ndarray, t: float) -> float:
 
 
 def _two_d_logits(decision: np.ndarray) -> np.ndarray:
-    """Logits (N, classes) of a scikit-learn decision function; a binary model's one column z becomes [0, z].
+    """Logits (N, classes) of a scikit-learn decision function; a binary model's one column z
+    becomes [0, z].
 
-    softmax([0, z]) is sigmoid(z), scikit-learn's binary probability, so one softmax serves every model.
+    softmax([0, z]) is sigmoid(z), scikit-learn's binary probability, so one softmax serves every
+    model.
     """
     d = np.asarray(decision, dtype=np.float64)
     return np.column_stack([np.zeros(len(d)), d]) if d.ndim == 1 else d
@@ -121,7 +124,8 @@ def softmax_rows(logits: np.ndarray) -> np.ndarray:
 
 
 def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
-    """Temperature T minimising the log loss of softmax(logits / T) (Guo et al. 2017), T in [0.05, 20]."""
+    """Temperature T minimising the log loss of softmax(logits / T) (Guo et al. 2017), T in [0.05,
+    20]."""
     grid = np.exp(np.linspace(np.log(0.05), np.log(20.0), 121))
     losses = [_nll(logits, y, t) for t in grid]
     return float(grid[int(np.argmin(losses))])
@@ -227,7 +231,8 @@ class CurveClassifier:
         return self
 
     def _set_numbers(self, mean: Any, scale: Any, coef: Any, intercept: Any) -> None:
-        """The learned numbers, in this class's own arrays: scaler mean and scale, (classes, D) coef, intercept.
+        """The learned numbers, in this class's own arrays: scaler mean and scale, (classes, D)
+        coef, intercept.
 
         A binary model's single row w, b (scikit-learn's sigmoid) is kept as rows [0, w], [0, b]:
         its softmax is the same probability, and every model is one matrix of the class count.
@@ -252,7 +257,8 @@ class CurveClassifier:
         return out
 
     def intent_confidence(self, proba: np.ndarray) -> np.ndarray:
-        """Probability of the argmax class's *intent* (its class plus the one giving the same command).
+        """Probability of the argmax class's *intent* (its class plus the one giving the same
+        command).
 
         Centre->right and left->centre both mean "right": the command is what must be sure,
         so the confidence of a window is the summed probability of its intent group
@@ -266,7 +272,8 @@ class CurveClassifier:
         )
 
     def predict(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
-        """Motion class per curve, None where unmeasured or its intent is less sure than min_confidence."""
+        """Motion class per curve, None where unmeasured or its intent is less sure than
+        min_confidence."""
         idx = [i for i, c in enumerate(curves) if c is not None]
         out: list[str | None] = [None] * len(curves)
         if not idx:
@@ -291,7 +298,8 @@ class CurveClassifier:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> CurveClassifier:
-        """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn needed)."""
+        """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn
+        needed)."""
         if state.get("format") != STATE_FORMAT:
             raise CurveClassifierError(
                 "learned classifier state: format "
@@ -326,7 +334,8 @@ class CurveClassifier:
         return self
 
     def to_onnx(self) -> Any:
-        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the descriptor, float32).
+        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the
+        descriptor, float32).
 
         A second builder of the graph that export/graphs.learned_curve_graph builds (the exporter
         uses that one); only the tests call this. To hand skl2onnx a model it rebuilds a
@@ -386,7 +395,8 @@ class LearnedCurveMethod:
         extra_centre: Sequence[Sequence[np.ndarray]] = (),
         extra_subjects: Sequence[str] = (),
     ) -> LearnedCurveMethod:
-        """Fit on the training subjects' windows of the task's family (plus still windows as centre)."""
+        """Fit on the training subjects' windows of the task's family (plus still windows as
+        centre)."""
         family = TASK_FAMILY[self.task]
         mine = [w for w in windows if w.family == family]
         curves = list(self.source.intent_curves([w.frames for w in mine]))
@@ -477,7 +487,8 @@ def load_learned_methods(
 
 def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0,
                    indicator: str = "head") -> tuple[list, list]:
-    """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training curves)."""
+    """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training
+    curves)."""
     wins, subjects = [], []
     for clip in ds.clips:
         if clip.indicator != indicator or clip.content != "stationary":

@@ -70,7 +70,8 @@ def held_out_distances(
     seed: int = 0,
     max_folds: int = 8,
 ) -> np.ndarray:
-    """Reconstruction distances (eq 3-16) of each subject's faces in an eigenspace fitted without them.
+    """Reconstruction distances (eq 3-16) of each subject's faces in an eigenspace fitted without
+    them.
 
     In-sample distances are biased low (the eigenfaces fit the training faces); the
     threshold for new users is learned from these leave-subject-out distances. With one

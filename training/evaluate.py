@@ -239,7 +239,8 @@ def _in_batches(
     batch: int,
     progress: bool,
 ) -> list:
-    """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per item)."""
+    """Read ``records`` in batches, pass each batch to ``call`` and check its answers (one per
+    item)."""
     out: list = []
     bar = open_bar(len(records), f"{method.name} {label}", progress)
     for chunk in batches(records, batch):
@@ -339,7 +340,8 @@ def _check_methods(methods: Sequence[Method]) -> None:
 
 def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: CurveCache,
                 progress: bool) -> dict[str, Any]:
-    """Single-frame pose of one method (level ``pose``), through its shared frame features when it has them."""
+    """Single-frame pose of one method (level ``pose``), through its shared frame features when it
+    has them."""
     if isinstance(m, FeatureMethod):
         feats = cache.get_pose(m, task, frames, progress)
         pred = _check_predictions(
@@ -353,7 +355,8 @@ def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: Curv
 def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: dict[str, Any],
                curves: list[np.ndarray | None] | None, skips: Sequence[int], seed: int,
                progress: bool) -> list[dict[str, Any]]:
-    """The frame-skipping experiment (5.4) of one method: thin and refill the curve, else blend frames."""
+    """The frame-skipping experiment (5.4) of one method: thin and refill the curve, else blend
+    frames."""
     truth = [s.label for s in windows]
     labels = LABELS[TASK_FAMILY[task]]
     rows = []
@@ -491,7 +494,8 @@ def training_subjects(meta: dict[str, Any]) -> list[str] | None:
 
 
 def training_counts(meta: dict[str, Any]) -> dict[str, dict[str, dict[str, int]]]:
-    """Per task and level, the training items per class the state records (the tables' "Training set")."""
+    """Per task and level, the training items per class the state records (the tables' "Training
+    set")."""
     frames = ((meta.get("summary") or {}).get("pose_frames")) or {}
     out: dict[str, dict[str, dict[str, int]]] = {}
     for task, poses in TASK_POSES.items():
@@ -563,7 +567,8 @@ class Renamed:
 def fit_comparison_methods(
     train_dirs: Sequence[str | Path], eval_subjects: Sequence[str]
 ) -> list[Method]:
-    """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on train_dirs."""
+    """Jia and Hu (3.5), original and modified; the vertical ones fit nose templates on
+    train_dirs."""
     out: list[Method] = [
         Renamed(JiaHuRotation(modified=m).fit([], []), f"{JiaHuRotation(modified=m).name}_rotation")
         for m in (False, True)
@@ -759,7 +764,8 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
     rep["bundle"] = str(args.bundle)
     rep["training_subjects"] = train_subj
     if hand_state:
-        # no runtime hand stage yet: still windows slid over the stationary hand clips, through each method's rule
+        # no runtime hand stage yet: still windows slid over the stationary hand clips, through each
+        # method's rule
         rep["stationary"] = hand_methods.stationary_report(
             methods, [(d, c) for d, c in data.clips if c.indicator == "hand"]
         )

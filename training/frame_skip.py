@@ -1,4 +1,5 @@
-"""Section 5.4: keep every n-th frame of a 10-frame window and refill the curve by random interpolation.
+"""Section 5.4: keep every n-th frame of a 10-frame window and refill the curve by random
+interpolation.
 
 With n = 1..5 the thesis keeps m = 10, 5, 3, 2, 2 frames: frames n, 2n, ... (1-based) of the
 window, i.e. 0-based indices n-1, 2n-1, ... Between two consecutive kept points (x_a, y_a) and

@@ -69,7 +69,8 @@ METHOD_NAMES = tuple(m[0] for m in METHOD_TABLE)
 
 
 class HandMethod:
-    """One chapter-4 method over a shared, fitted HandRecogniser (a Method, CurveMethod and FeatureMethod)."""
+    """One chapter-4 method over a shared, fitted HandRecogniser (a Method, CurveMethod and
+    FeatureMethod)."""
 
     feature_names = tuple(HAND_FEATURE_NAMES)
 
@@ -107,7 +108,8 @@ class HandMethod:
         return [rec.pose_from_features(f, self.family, self.pose_rule) for f in features]
 
     def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
-        """Single-frame pose of each whole frame (None: no hand found, or below the rule's threshold)."""
+        """Single-frame pose of each whole frame (None: no hand found, or below the rule's
+        threshold)."""
         return self.predict_pose_features(self.pose_features(images))
 
     # CurveMethod
@@ -121,12 +123,14 @@ class HandMethod:
         return [rec.intent_from_features(c, self.family, self.intent_rule) for c in curves]
 
     def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
-        """Motion class of each 10-frame window (None: the hand was lost in a frame, or no rule accepts it)."""
+        """Motion class of each 10-frame window (None: the hand was lost in a frame, or no rule
+        accepts it)."""
         return self.predict_curves(self.intent_curves(windows))
 
 
 def hand_methods(recogniser: HandRecogniser, names: Sequence[str] | None = None) -> list[Any]:
-    """Every hand method (or the named ones) over a fitted recogniser, the learned curve classifiers included."""
+    """Every hand method (or the named ones) over a fitted recogniser, the learned curve classifiers
+    included."""
     out: list[Any] = [HandMethod(n, recogniser) for n in (names or METHOD_NAMES)]
     for task, clf in getattr(recogniser, "learned_", {}).items():
         src = next((m for m in out if isinstance(m, HandMethod) and m.task == task), None) or \
@@ -148,7 +152,8 @@ def load_methods(state_dir: str | Path) -> list[Any]:
 
 def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], stride: int = 10,
                       per_clip: int = 40, nominal_rate: float = 25.0) -> list[dict[str, Any]]:
-    """On windows slid over stationary hand clips: per method, the windows that fire a motion (should be 0)."""
+    """On windows slid over stationary hand clips: per method, the windows that fire a motion
+    (should be 0)."""
     wins = []
     for ds, clip in clips:
         if clip.content != "stationary":

@@ -101,7 +101,8 @@ def mlp_forward(z: np.ndarray, s: dict[str, Any]) -> np.ndarray:
 
 
 def svm_votes(z: np.ndarray, s: dict[str, Any]) -> np.ndarray:
-    """Eq 4-21, one against one: each pairwise g(x) = w.x + b votes for its pair's first (g > 0) or second class."""
+    """Eq 4-21, one against one: each pairwise g(x) = w.x + b votes for its pair's first (g > 0) or
+    second class."""
     votes = np.zeros((len(z), 3))
     for (a, b), w, c in zip(s["pairs"], s["w"], s["b"], strict=True):
         g = z @ np.asarray(w) + float(c)
@@ -111,7 +112,8 @@ def svm_votes(z: np.ndarray, s: dict[str, Any]) -> np.ndarray:
 
 
 def classify_frames(x: np.ndarray, kind: str, state: dict[str, Any]) -> list[str | None]:
-    """The rotation pose (centre, right, left) of each (mean, std) row by the MLP, SVM or k-means."""
+    """The rotation pose (centre, right, left) of each (mean, std) row by the MLP, SVM or
+    k-means."""
     x = np.asarray(x, dtype=np.float64).reshape(-1, 2)
     ok = np.all(np.isfinite(x), axis=1)
     out: list[str | None] = [None] * len(x)
@@ -137,7 +139,8 @@ def classify_frames(x: np.ndarray, kind: str, state: dict[str, Any]) -> list[str
 
 
 def fit_mlp(z: np.ndarray, y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, Any]:
-    """MLP 2-hidden-3 with sigmoid units, back-propagation of the squared error to one-hot targets (torch)."""
+    """MLP 2-hidden-3 with sigmoid units, back-propagation of the squared error to one-hot targets
+    (torch)."""
     import torch
 
     torch.manual_seed(seed)
@@ -167,7 +170,8 @@ def fit_mlp(z: np.ndarray, y: np.ndarray, hidden: int, epochs: int, seed: int) -
 
 
 def fit_svm(z: np.ndarray, y: np.ndarray, c: float) -> dict[str, Any]:
-    """SVC with the kernel (1 + x.y)^1, one against one; each pairwise g(x) folded to w.x + b (exact for d = 1)."""
+    """SVC with the kernel (1 + x.y)^1, one against one; each pairwise g(x) folded to w.x + b (exact
+    for d = 1)."""
     from sklearn.svm import SVC
 
     svc = SVC(
@@ -192,7 +196,8 @@ def fit_svm(z: np.ndarray, y: np.ndarray, c: float) -> dict[str, Any]:
 
 
 def fit_kmeans(z: np.ndarray, y: np.ndarray, seed: int) -> dict[str, Any]:
-    """k-means, k = 3 (eq 4-22..4-25); each cluster takes the most frequent training class among its points."""
+    """k-means, k = 3 (eq 4-22..4-25); each cluster takes the most frequent training class among its
+    points."""
     from sklearn.cluster import KMeans
 
     km = KMeans(n_clusters=3, n_init=10, random_state=seed).fit(z)
@@ -211,7 +216,8 @@ def fit_kmeans(z: np.ndarray, y: np.ndarray, seed: int) -> dict[str, Any]:
 # learning thresholds
 
 def _best(candidates: Sequence[float], accuracy) -> float:
-    """The candidate with the highest training accuracy (ties: the largest, i.e. the most cautious)."""
+    """The candidate with the highest training accuracy (ties: the largest, i.e. the most
+    cautious)."""
     scored = [(accuracy(float(c)), float(c)) for c in candidates]
     return max(scored)[1]
 
@@ -274,7 +280,8 @@ class HandRecogniser:
         return hand_frame_features(obs.crop, obs.points, obs.theta, self.feature_model_, obs.mask)
 
     def window_features(self, frames: Sequence[np.ndarray]) -> np.ndarray | None:
-        """The (N, F) intention curves of a window, the hand tracked through it (None if any frame fails)."""
+        """The (N, F) intention curves of a window, the hand tracked through it (None if any frame
+        fails)."""
 
         track = HandTrack()
         rows = []
@@ -289,7 +296,8 @@ class HandRecogniser:
 
     # ---------------------------------------------------------------- fitting
     def fit(self, data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> HandRecogniser:
-        """Fit on every hand frame and window of the datasets (all their subjects are training subjects)."""
+        """Fit on every hand frame and window of the datasets (all their subjects are training
+        subjects)."""
         items = [data] if isinstance(data, (Dataset, str, Path)) else list(data)
         datasets = [d if isinstance(d, Dataset) else load_dataset(d) for d in items]
         poses = [
@@ -417,8 +425,10 @@ class HandRecogniser:
                 bar.update(1)
         if bar is not None:
             bar.close()
-        # windows slid over the training stationary clips: extra centre examples of BOTH families, for every
-        # learned threshold and class statistic (a still hand must fire nothing) and the learned classifiers
+        # windows slid over the training stationary clips: extra centre examples of BOTH families,
+        # for every
+        # learned threshold and class statistic (a still hand must fire nothing) and the learned
+        # classifiers
         labelled, labelled_feats = list(windows), list(wfeats)
         still_curves = [self.window_features(w) for w in still]
         extra = [
@@ -489,7 +499,8 @@ class HandRecogniser:
         self.rules_ = rules
 
     def _fit_classifiers(self, poses: Sequence[PoseSample], feats: list) -> float:
-        """The MLP, SVM and k-means on the standardised (mean, std) of the rotation poses; the std of the mean."""
+        """The MLP, SVM and k-means on the standardised (mean, std) of the rotation poses; the std
+        of the mean."""
         rot_poses = HAND_POSES["rotation"]
         rx = np.array(
             [
@@ -519,7 +530,8 @@ class HandRecogniser:
         return float(std[0])
 
     def _fit_two_curve_rules(self, rules: dict[str, Any], rot_w: list, scale: float) -> None:
-        """Rules 4-30 (nearest mean) / 4-31 (Gaussian) of each classifier on each tendency of the mean curve."""
+        """Rules 4-30 (nearest mean) / 4-31 (Gaussian) of each classifier on each tendency of the
+        mean curve."""
         for kind in CLASSIFIERS:
             rules["rotation_pose"][kind] = {"kind": kind}
             if not rot_w:
@@ -558,7 +570,8 @@ class HandRecogniser:
         rot_w: list,
         ver_w: list,
     ) -> None:
-        """Finger-template and HOG rules: best score per frame, rebuilt rule 3-50 per window; HOG's nearest mean."""
+        """Finger-template and HOG rules: best score per frame, rebuilt rule 3-50 per window; HOG's
+        nearest mean."""
         ver_poses = HAND_POSES["vertical"]
         for name, (fam, cols) in SCORE_SOURCES.items():
             idx = [_col(c) for c in cols]
@@ -624,7 +637,8 @@ class HandRecogniser:
     def _fit_ellipse_rules(
         self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, ver_w: list
     ) -> None:
-        """The ellipse rules (eq 4-33, rebuilt rule 4-35): centre level and lambda1 on frames, lambda2 on windows."""
+        """The ellipse rules (eq 4-33, rebuilt rule 4-35): centre level and lambda1 on frames,
+        lambda2 on windows."""
         ver_poses = HAND_POSES["vertical"]
         pi = _col("phi")
         phis = {
@@ -676,7 +690,8 @@ class HandRecogniser:
     def _fit_height(
         self, rules: dict[str, Any], poses: Sequence[PoseSample], feats: list, rot_w: list
     ) -> None:
-        """Beyond the thesis: the angle rule of core.decision on the hand-height curve (docs/HAND_METHODS.md)."""
+        """Beyond the thesis: the angle rule of core.decision on the hand-height curve
+        (docs/HAND_METHODS.md)."""
         hi = _col("hand_height")
         rot_poses = HAND_POSES["rotation"]
         away = [angle_change(c[:, hi]) for w, c in rot_w if w.label == "centre_to_right"]
@@ -867,7 +882,8 @@ class HandRecogniser:
 def subject_templates(
     poses: Sequence[PoseSample], fingers: Sequence[np.ndarray | None], subject: str
 ) -> dict[str, np.ndarray]:
-    """The five finger templates (4.3.6, 4.4.1) of one subject: the mean finger region of its frames of each pose."""
+    """The five finger templates (4.3.6, 4.4.1) of one subject: the mean finger region of its frames
+    of each pose."""
     out = {}
     for q in ("centre", "right", "left", "up", "down"):
         regions = [
@@ -885,7 +901,8 @@ def template_accuracy(
     fingers: Sequence[np.ndarray | None],
     subject: str,
 ) -> float:
-    """Single-frame accuracy (eq 3-47, both families) of one subject's templates on the OTHER training subjects."""
+    """Single-frame accuracy (eq 3-47, both families) of one subject's templates on the OTHER
+    training subjects."""
 
     hits = []
     for fam in ("rotation", "vertical"):
@@ -897,7 +914,8 @@ def template_accuracy(
 
 
 def make_template(region: np.ndarray, margin: float = TEMPLATE_MARGIN) -> np.ndarray:
-    """A finger template: the region without a ``margin`` border (so that NCC can search shifts), zero mean, unit variance."""
+    """A finger template: the region without a ``margin`` border (so that NCC can search shifts),
+    zero mean, unit variance."""
     r = np.asarray(region, dtype=np.float32)
     my, mx = int(round(margin * r.shape[0])), int(round(margin * r.shape[1]))
     t = r[my:r.shape[0] - my, mx:r.shape[1] - mx]
@@ -908,7 +926,8 @@ def make_template(region: np.ndarray, margin: float = TEMPLATE_MARGIN) -> np.nda
 
 
 def truth_hand_length(datasets: Sequence[Dataset]) -> float | None:
-    """The typical hand length Hp as a fraction of the frame width: the median visible-hand box width on
+    """The typical hand length Hp as a fraction of the frame width: the median visible-hand box
+    width on
     the centre pose frames of synthetic truth.csv files (None when the data has none)."""
     widths = []
     for d in datasets:

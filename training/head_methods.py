@@ -48,7 +48,8 @@ METHOD_TABLE: tuple[tuple[str, str, str, str], ...] = (
     ("pca_robust", "head_vertical", "pca", "pca_robust"),
     ("pca_mean", "head_vertical", "pca", "pca_mean"),
     ("pca_mean_robust", "head_vertical", "pca", "pca_mean_robust"),
-    # beyond the thesis: the learned pose net's yaw / pitch with the angle rules (the trained defaults)
+    # beyond the thesis: the learned pose net's yaw / pitch with the angle rules (the trained
+    # defaults)
     ("yaw_angle", "head_rotation", "yaw_angle", "yaw_angle"),
     ("pitch_angle", "head_vertical", "pitch_angle", "pitch_angle"),
 )
@@ -95,21 +96,24 @@ class HeadMethod:
         return self.recogniser_
 
     def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
-        """Single-frame pose of each whole frame, None where no face is found or the rule is missing."""
+        """Single-frame pose of each whole frame, None where no face is found or the rule is
+        missing."""
         rec = self._rec()
         if self.pose_rule not in rec.pose_methods():
             return [None] * len(images)
         return rec.predict_pose(images, self.pose_rule)
 
     def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
-        """Motion class of each 10-frame window, None where the face is lost or the rule is missing."""
+        """Motion class of each 10-frame window, None where the face is lost or the rule is
+        missing."""
         rec = self._rec()
         if self.intent_rule not in rec.intent_methods():
             return [None] * len(windows)
         return rec.predict_intent(windows, self.intent_rule)
 
     def intent_from_features(self, window_features: np.ndarray) -> str | None:
-        """Motion class of an (N, F) window of per-frame features (reuse features across methods)."""
+        """Motion class of an (N, F) window of per-frame features (reuse features across
+        methods)."""
         return self._rec().intent_from_features(window_features, self.intent_rule)
 
     def pose_from_features(self, features: np.ndarray | None) -> str | None:
@@ -120,7 +124,8 @@ class HeadMethod:
 def head_methods(
     recogniser: HeadRecogniser | None = None, names: Sequence[str] | None = None, **params: Any
 ) -> list[HeadMethod]:
-    """Every head method (or the named ones), over a given fitted recogniser or unfitted with params."""
+    """Every head method (or the named ones), over a given fitted recogniser or unfitted with
+    params."""
     return [HeadMethod(n, recogniser, **params) for n in (names or METHOD_NAMES)]
 
 

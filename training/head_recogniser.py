@@ -144,7 +144,8 @@ def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) ->
 def _background_crops(
     image: np.ndarray, box: tuple[int, int, int, int] | None, size: int, illumination: str = "none"
 ) -> list[np.ndarray]:
-    """Crops the size of the face box from the four corners of the frame that miss the face (negatives)."""
+    """Crops the size of the face box from the four corners of the frame that miss the face
+    (negatives)."""
     if box is None:
         return []
     H, W = image.shape[:2]
@@ -176,7 +177,8 @@ def _stats(values: Sequence[float]) -> tuple[float, float]:
 
 @dataclasses.dataclass
 class _PoseCrops:
-    """What pass 1 of ``fit_samples`` found: face crops per pose, their subjects, background, angles."""
+    """What pass 1 of ``fit_samples`` found: face crops per pose, their subjects, background,
+    angles."""
 
     by_pose: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)
     subjects_by_pose: dict[str, list[str]] = dataclasses.field(default_factory=dict)
@@ -194,7 +196,8 @@ class _PoseCrops:
 
 @dataclasses.dataclass
 class _WindowFeatures:
-    """What pass 2 of ``fit_samples`` measured: the usable windows' (10, F) features, labels, crops."""
+    """What pass 2 of ``fit_samples`` measured: the usable windows' (10, F) features, labels,
+    crops."""
 
     features: list[np.ndarray] = dataclasses.field(default_factory=list)
     labels: list[tuple[str, str]] = dataclasses.field(
@@ -315,7 +318,8 @@ class HeadRecogniser:
 
     # ------------------------------------------------------------------ fitting
     def fit(self, data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> HeadRecogniser:
-        """Fit on every head row of one or more datasets (all their subjects are training subjects)."""
+        """Fit on every head row of one or more datasets (all their subjects are training
+        subjects)."""
         datasets = _as_datasets(data)
         frames = [r for ds in datasets for r in ds.frames if r.indicator == "head"]
         seqs = [r for ds in datasets for r in ds.sequences if r.indicator == "head"]
@@ -488,7 +492,8 @@ class HeadRecogniser:
         return self
 
     def _choose_localisation(self, first: np.ndarray) -> None:
-        """Localisation (skin, or none for grey whole-face images), illumination, k: the first head params."""
+        """Localisation (skin, or none for grey whole-face images), illumination, k: the first head
+        params."""
         localise = self.localise
         if localise == "auto":
             localise = "none" if _is_grey(first) else "skin"
@@ -508,7 +513,8 @@ class HeadRecogniser:
 
     def _localise_poses(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
                         pose_angles: Sequence[tuple[float, float] | None] | None) -> _PoseCrops:
-        """Pass 1: the face crop of each pose frame (else of each window's ends), without verification."""
+        """Pass 1: the face crop of each pose frame (else of each window's ends), without
+        verification."""
         out = _PoseCrops()
         illumination = self.head_params_.illumination
         for i_pose, ps in enumerate(track(poses, len(poses), "pose frames", self.progress)):
@@ -554,7 +560,8 @@ class HeadRecogniser:
         return out
 
     def _fit_eigenspaces(self, crops: _PoseCrops, has_windows: bool) -> tuple[Eigenspace, ...]:
-        """The face and per-pose eigenspaces, and the eigenface threshold that verifies a face; the vertical spaces."""
+        """The face and per-pose eigenspaces, and the eigenface threshold that verifies a face; the
+        vertical spaces."""
         pose_crops = crops.by_pose
         all_crops = np.stack([c for cs in pose_crops.values() for c in cs])
         face_space = fit_eigenspace(
@@ -580,7 +587,8 @@ class HeadRecogniser:
         self.face_report_: dict[str, Any] = {}
         subs = [s for p in pose_crops for s in crops.subjects_by_pose.get(p, [])]
         if self.verify_face and localise == "skin" and len(set(subs)) < 2:
-            # one subject: only in-sample distances, biased low -> no threshold that would hold for new users
+            # one subject: only in-sample distances, biased low -> no threshold that would hold for
+            # new users
             self.face_report_ = {
                 "threshold": None,
                 "why": "one training subject: no held-out faces to learn the eigenface threshold from",
@@ -618,7 +626,8 @@ class HeadRecogniser:
         window_angles: Sequence[np.ndarray | None] | None,
         crops: _PoseCrops,
     ) -> _WindowFeatures:
-        """Pass 2: each window's per-frame features, tracked and verified (crops kept for the pose net)."""
+        """Pass 2: each window's per-frame features, tracked and verified (crops kept for the pose
+        net)."""
         out = _WindowFeatures()
         out.keep_crops = self.pose_net and (bool(crops.angle_crops) or (
             window_angles is not None and any(a is not None for a in window_angles)))
@@ -650,9 +659,11 @@ class HeadRecogniser:
         return out
 
     def _fit_pose_features(self, crops: _PoseCrops, wins: _WindowFeatures) -> dict[str, np.ndarray]:
-        """Beyond the thesis: the pose net on every crop with known angles -> the windows' yaw, pitch features.
+        """Beyond the thesis: the pose net on every crop with known angles -> the windows' yaw,
+        pitch features.
 
-        Returns the held-out-subject (yaw, pitch) estimates of each pose's crops, for the angle rules.
+        Returns the held-out-subject (yaw, pitch) estimates of each pose's crops, for the angle
+        rules.
         """
         oof_pose: dict[str, np.ndarray] = {}
         if wins.keep_crops and len(crops.angle_crops) >= 8:
@@ -699,7 +710,8 @@ class HeadRecogniser:
                         "feature": feat, "kind": kind, "classes": rot_poses,
                         "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats]}
         if vertical:
-            # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones are biased low)
+            # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones
+            # are biased low)
             pose_crops = crops.by_pose
             if self.vertical_distance == "residual":
                 own = np.concatenate(
@@ -732,7 +744,8 @@ class HeadRecogniser:
         wins: _WindowFeatures,
         vertical: tuple[Eigenspace, ...],
     ) -> tuple[list, list]:
-        """The window rules of each family, the angle rules, and the default rule per family; the windows used."""
+        """The window rules of each family, the angle rules, and the default rule per family; the
+        windows used."""
         centre_level = {
             feat: float(np.mean(pose_feats["centre"][:, FEATURE_INDEX[feat]]))
             if "centre" in pose_feats
@@ -780,7 +793,8 @@ class HeadRecogniser:
         return rot, ver
 
     def _window_crops(self, frames: Sequence[np.ndarray]) -> list[np.ndarray | None]:
-        """The crops of a window's frames, tracked frame to frame with the eigenface check (None = lost)."""
+        """The crops of a window's frames, tracked frame to frame with the eigenface check (None =
+        lost)."""
         track: TrackState | None = None
         out: list[np.ndarray | None] = []
         for f in frames:
@@ -818,12 +832,13 @@ class HeadRecogniser:
     def _fold_pose_nets(
         self, crops: np.ndarray, angles: np.ndarray, subjects: np.ndarray
     ) -> dict[str, Any]:
-        """Subject -> a pose net trained without that subject (``pose_folds`` folds of the subjects), or {}.
+        """Subject -> a pose net trained without that subject (``pose_folds`` folds of the
+        subjects), or {}.
 
         The angle rules' still threshold, neutral level and pose threshold are learned from these
         out-of-fold estimates: on its own training subjects the net is far steadier than on a new
-        user (in-sample MAE about 1.5 degrees against 3-5 held out), so a threshold learned in-sample
-        would let a new user's still head fire.
+        user (in-sample MAE about 1.5 degrees against 3-5 held out), so a threshold learned
+        in-sample would let a new user's still head fire.
         """
 
         subs = sorted(set(subjects.tolist()))
@@ -1055,7 +1070,8 @@ class HeadRecogniser:
     def observe(
         self, image: np.ndarray, track: TrackState | None = None
     ) -> tuple[HeadObservation, TrackState]:
-        """Localise (track) the face in one frame with the learned skin model and eigenface check."""
+        """Localise (track) the face in one frame with the learned skin model and eigenface
+        check."""
         self._check_fitted(localisation_only=True)
         dist = self._face_distance if self.head_params_.face_threshold is not None else None
         return observe_head(image, self.head_params_, track, dist, self.skin_)
@@ -1070,7 +1086,8 @@ class HeadRecogniser:
         return head_frame_features(o.crop, self.feature_model_), track
 
     def window_features(self, frames: Sequence[np.ndarray]) -> np.ndarray:
-        """(N, F) per-frame features of a window, tracked frame to frame; NaN rows where the face is lost."""
+        """(N, F) per-frame features of a window, tracked frame to frame; NaN rows where the face is
+        lost."""
         track: TrackState | None = None
         rows = []
         for f in frames:
@@ -1126,7 +1143,8 @@ class HeadRecogniser:
     def decision_rules(
         self, rotation: str | None = None, vertical: str | None = None
     ) -> dict[str, Any]:
-        """The ``rules`` argument of core.decision.decide: the named (or default) rotation and vertical rules."""
+        """The ``rules`` argument of core.decision.decide: the named (or default) rotation and
+        vertical rules."""
         self._check_fitted()
         r = rotation or self.rules_["default"]["rotation"]
         v = vertical or self.rules_["default"]["vertical"]

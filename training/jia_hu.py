@@ -145,7 +145,8 @@ def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
 
 def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuParams,
                 min_size: int, max_size: int, flip: bool = False) -> CascadeAnswer:
-    """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes back."""
+    """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes
+    back."""
     img = cv2.flip(grey, 1) if flip else grey
     side = min(img.shape[:2])
     if side < min_size:
@@ -161,7 +162,8 @@ def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuP
 
 
 def largest_margin(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
-    """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin wins."""
+    """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin
+    wins."""
     fired = [
         (a.margin, k)
         for k, a in (("centre", frontal), ("right", right), ("left", left))
@@ -193,7 +195,8 @@ def table_3_6(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer)
 
 
 def score_curve_rule(curves: np.ndarray, lam: float, sides: tuple[str, str]) -> tuple[str, float]:
-    """Rebuilt rule 3-50 (and 3-38 on scores): the five classes from three score curves (module doc).
+    """Rebuilt rule 3-50 (and 3-38 on scores): the five classes from three score curves (module
+    doc).
 
     ``curves`` is (3, N): centre, side A, side B, higher = closer to that pose. Returns the
     motion class and the evidence |e_s*|.
@@ -446,7 +449,8 @@ def vertical_curves(obs: Sequence[JiaHuObservation], min_face_frames: int = 8) -
 def learn_lambda(
     curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]
 ) -> float:
-    """The lambda of score_curve_rule that classifies the training windows best (ties: the larger)."""
+    """The lambda of score_curve_rule that classifies the training windows best (ties: the
+    larger)."""
     if not curves:
         raise ValueError("learn_lambda: no training windows with curves")
     strengths = []
@@ -510,7 +514,8 @@ class _Base:
     def fit_lambda(
         self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]
     ) -> None:
-        """Set lambda_: the printed value, or (learn and modified) the best on observed training windows."""
+        """Set lambda_: the printed value, or (learn and modified) the best on observed training
+        windows."""
         printed = LAMBDA_ROTATION if self.task == "head_rotation" else LAMBDA_VERTICAL
         self.lambda_ = self.lam if self.lam is not None else printed
         if self.modified and self.learn:
@@ -530,7 +535,8 @@ class _Base:
         return [observe_window(w.frames, tr) for w in ws], [w.label for w in ws]
 
     def decide_intent(self, obs: Sequence[JiaHuObservation]) -> str | None:
-        """Motion class of an observed window: original (last frame) or modified (rule on curves)."""
+        """Motion class of an observed window: original (last frame) or modified (rule on
+        curves)."""
         if not obs:
             raise ValueError(f"{self.name}: empty window")
         if not self.modified:
@@ -541,7 +547,8 @@ class _Base:
         return None if c is None else score_curve_rule(c, self.lambda_, self.sides)[0]
 
     def decide_pose(self, o: JiaHuObservation) -> str | None:
-        """Single-frame pose of an observed frame (rotation: table 3-6; vertical: nose on a frontal face)."""
+        """Single-frame pose of an observed frame (rotation: table 3-6; vertical: nose on a frontal
+        face)."""
         pose = frame_pose(o, self.params.second_layer)
         if self.task == "head_rotation" or pose is None:
             return pose
@@ -612,14 +619,16 @@ class JiaHuRotation(_Base):
     task: str = "head_rotation"
 
     def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuRotation:
-        """Pretrained cascades: only lambda (modified, learn=True) is learned from training windows."""
+        """Pretrained cascades: only lambda (modified, learn=True) is learned from training
+        windows."""
         self.fit_lambda(*self._observe_training_windows(windows))
         return self
 
 
 @dataclass
 class JiaHuVertical(_Base):
-    """Jia and Hu's head vertical (speed) recogniser with nose templates, original or modified (3.5.3)."""
+    """Jia and Hu's head vertical (speed) recogniser with nose templates, original or modified
+    (3.5.3)."""
 
     task: str = "head_vertical"
     template_subject: str | None = None  # None: chosen on the training subjects (see fit)
@@ -731,7 +740,8 @@ def load_methods(directory: str | Path) -> list[_Base]:
 
 
 def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple[list, list]:
-    """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per dataset)."""
+    """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per
+    dataset)."""
     frames, seqs = [], []
     for d in data_dirs:
         ds = load_dataset(d)
@@ -784,7 +794,8 @@ def _all_variants() -> list[_Base]:
 def _share_templates(
     methods: Sequence[_Base], frames: Sequence[Any], params: JiaHuParams
 ) -> JiaHuVertical:
-    """Fit the nose templates once on the training frames and give them to every vertical variant."""
+    """Fit the nose templates once on the training frames and give them to every vertical
+    variant."""
     vert = [
         PoseSample(read_image(r.path), r.subject, r.pose)
         for r in frames
@@ -821,7 +832,8 @@ def _score_variants(
     seqs: Sequence[Any],
     window_obs: Sequence[list[JiaHuObservation]],
 ) -> list[dict[str, Any]]:
-    """Pose and intent scores of every variant on the same held-out observations (printed as they come)."""
+    """Pose and intent scores of every variant on the same held-out observations (printed as they
+    come)."""
     results: list[dict[str, Any]] = []
     for m in methods:
         extra = f" lambda={m.lambda_:.3f}"
@@ -849,7 +861,8 @@ def _score_variants(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects.
+    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out
+    subjects.
 
     Every variant is scored on the same observations (each frame and window is tracked once).
     """

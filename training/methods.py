@@ -35,7 +35,8 @@ TASK_INDICATOR = {
 
 
 def constructor_params(estimator: object) -> dict[str, Any]:
-    """scikit-learn's ``get_params``: every ``__init__`` parameter (keyword-only too) and its value."""
+    """scikit-learn's ``get_params``: every ``__init__`` parameter (keyword-only too) and its
+    value."""
     sig = inspect.signature(type(estimator).__init__)
     return {name: getattr(estimator, name) for name, p in sig.parameters.items()
             if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
@@ -66,7 +67,8 @@ class Method(Protocol):
 
     #: short id used in reports, e.g. ``"cog_mean"``
     name: str
-    #: a key of ``TASK_POSES``: ``"head_rotation"``, ``"head_vertical"``, ``"hand_rotation"``, ``"hand_vertical"``
+    #: a key of ``TASK_POSES``: ``"head_rotation"``, ``"head_vertical"``, ``"hand_rotation"``,
+    #: ``"hand_vertical"``
     task: str
 
     def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> Method:

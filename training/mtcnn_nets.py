@@ -122,7 +122,8 @@ NETS: dict[str, type[nn.Module]] = {"pnet": PNet, "rnet": RNet, "onet": ONet}
 
 
 def load_net(name: str, state_dict_path: str | Path) -> nn.Module:
-    """One net with its weights from a facenet-pytorch state dict file (strict: every tensor must match)."""
+    """One net with its weights from a facenet-pytorch state dict file (strict: every tensor must
+    match)."""
     if name not in NETS:
         raise ValueError(f"unknown MTCNN net {name!r}: one of {', '.join(NETS)}")
     state = torch.load(str(state_dict_path), map_location="cpu", weights_only=True)

@@ -1,4 +1,5 @@
-"""A learned 4-way head-pose classifier (centre / left / right / up) on small grey images (beyond the thesis).
+"""A learned 4-way head-pose classifier (centre / left / right / up) on small grey images (beyond
+the thesis).
 
 The thesis classifies pose from hand-made features (3.3.4, 3.4); this module is the learned
 alternative for grey whole-scene images such as cmu-faces-dev (32x30, head and shoulders): a
@@ -31,12 +32,14 @@ FLIP_LABEL: dict[str, str] = {"centre": "centre", "left": "right", "right": "lef
 
 
 class PoseClassifierError(ValueError):
-    """Input the pose classifier cannot use: the message names the argument, the item and the problem."""
+    """Input the pose classifier cannot use: the message names the argument, the item and the
+    problem."""
 
 
 @dataclass(frozen=True)
 class CnnConfig:
-    """Hyper-parameters of the CNN pose classifier, all fixed in advance (none is chosen on test subjects)."""
+    """Hyper-parameters of the CNN pose classifier, all fixed in advance (none is chosen on test
+    subjects)."""
 
     epochs: int = 40
     batch_size: int = 32
@@ -68,7 +71,8 @@ class CnnConfig:
 
 
 def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.ndarray:
-    """Grey images -> float32 (N, 30, 32) in [0, 1], area-resized to INPUT_SIZE; refuses anything else by index."""
+    """Grey images -> float32 (N, 30, 32) in [0, 1], area-resized to INPUT_SIZE; refuses anything
+    else by index."""
     if len(images) == 0:
         raise PoseClassifierError(f"{name}: empty, need at least one image")
     out = np.empty((len(images), INPUT_SIZE[1], INPUT_SIZE[0]), np.float32)
@@ -97,7 +101,8 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
 
 
 def standardise(x: np.ndarray) -> np.ndarray:
-    """Per-image normalisation: each image to zero mean and unit variance (a flat image stays zero)."""
+    """Per-image normalisation: each image to zero mean and unit variance (a flat image stays
+    zero)."""
     axes = tuple(range(1, x.ndim))
     mu = x.mean(axis=axes, keepdims=True)
     sd = x.std(axis=axes, keepdims=True)
@@ -105,7 +110,8 @@ def standardise(x: np.ndarray) -> np.ndarray:
 
 
 def encode_labels(labels: Sequence[str], n: int) -> np.ndarray:
-    """Pose names -> indices into POSES4, refusing unknown names and a count that does not match the images."""
+    """Pose names -> indices into POSES4, refusing unknown names and a count that does not match the
+    images."""
     if len(labels) != n:
         raise PoseClassifierError(f"labels: {len(labels)} labels for {n} images")
     bad = sorted({str(lab) for lab in labels if lab not in POSES4})
@@ -120,7 +126,8 @@ def encode_labels(labels: Sequence[str], n: int) -> np.ndarray:
 
 
 def _network(cfg: CnnConfig) -> Any:
-    """Three conv-BN-ReLU-maxpool stages (30x32 -> 3x4), dropout, one linear layer to the four poses."""
+    """Three conv-BN-ReLU-maxpool stages (30x32 -> 3x4), dropout, one linear layer to the four
+    poses."""
     import torch.nn as nn
 
     c1, c2, c3 = cfg.channels
@@ -138,7 +145,8 @@ def _network(cfg: CnnConfig) -> Any:
 
 
 def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
-    """Random flip (left/right labels swapped), affine shift/scale/rotation, gamma, then standardise and add noise."""
+    """Random flip (left/right labels swapped), affine shift/scale/rotation, gamma, then standardise
+    and add noise."""
     import torch
     import torch.nn.functional as F
 
@@ -167,7 +175,8 @@ def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
 
 
 def train_network(x: np.ndarray, y: np.ndarray, cfg: CnnConfig, seed: int) -> Any:
-    """One seeded network trained with AdamW and a one-cycle learning rate on images in [0, 1] (N, H, W)."""
+    """One seeded network trained with AdamW and a one-cycle learning rate on images in [0, 1] (N,
+    H, W)."""
     import torch
     import torch.nn as nn
 
@@ -196,7 +205,8 @@ def train_network(x: np.ndarray, y: np.ndarray, cfg: CnnConfig, seed: int) -> An
 
 
 class CnnPoseClassifier:
-    """An ensemble of small CNNs over the four poses; fit on labelled grey images, predict poses or probabilities."""
+    """An ensemble of small CNNs over the four poses; fit on labelled grey images, predict poses or
+    probabilities."""
 
     def __init__(self, config: CnnConfig | None = None) -> None:
         self.config = config or CnnConfig()
@@ -205,7 +215,8 @@ class CnnPoseClassifier:
 
     def fit(self, images: Sequence[np.ndarray], labels: Sequence[str],
             subjects: Sequence[str] | None = None) -> CnnPoseClassifier:
-        """Train one network per seed; ``subjects`` (optional) is recorded so callers can check who was trained on."""
+        """Train one network per seed; ``subjects`` (optional) is recorded so callers can check who
+        was trained on."""
         x = prepare_images(images)
         y = encode_labels(labels, len(x))
         if subjects is not None and len(subjects) != len(x):
@@ -229,7 +240,8 @@ class CnnPoseClassifier:
     def predict(
         self, images: Sequence[np.ndarray], min_confidence: float = 0.0
     ) -> list[str | None]:
-        """The most probable pose of each image; None where its probability is below ``min_confidence``."""
+        """The most probable pose of each image; None where its probability is below
+        ``min_confidence``."""
         p = self.predict_proba(images)
         best = p.argmax(1)
         return [POSES4[b] if p[i, b] >= min_confidence else None for i, b in enumerate(best)]

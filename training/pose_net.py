@@ -1,4 +1,5 @@
-"""A small CNN that regresses the head's (yaw_deg, pitch_deg) from the normalised face crop (beyond the thesis).
+"""A small CNN that regresses the head's (yaw_deg, pitch_deg) from the normalised face crop (beyond
+the thesis).
 
 ``PoseNet(**params).fit(crops, angles)`` trains in torch on CPU (seeded; ``num_threads``
 threads); ``predict(crops)`` gives (n, 2) degrees; ``weights_`` is the numpy
@@ -35,7 +36,8 @@ def augment_batch(
     noise: float = 0.15,
     blur_prob: float = 0.3,
 ):  # noqa: ANN001, ANN201 - torch tensors
-    """Augmented copies of a batch of normalised crops (n, 1, S, S) (torch): similarity warp, gamma/contrast,
+    """Augmented copies of a batch of normalised crops (n, 1, S, S) (torch): similarity warp,
+    gamma/contrast,
     blur, noise, renormalised to zero mean / unit variance per crop."""
     import torch
     import torch.nn.functional as F
@@ -75,7 +77,8 @@ def augment_batch(
 
 
 class PoseNet:
-    """Sklearn-style head-pose regressor: crops (n, S, S) float32 -> angles (n, 2) degrees (yaw, pitch)."""
+    """Sklearn-style head-pose regressor: crops (n, S, S) float32 -> angles (n, 2) degrees (yaw,
+    pitch)."""
 
     def __init__(
         self,
@@ -212,7 +215,8 @@ class PoseNet:
         return self
 
     def _fold(self, net, crop_size: int) -> PoseNetWeights:  # noqa: ANN001
-        """Numpy weights with each batch norm folded into its convolution and the angle scale into the last layer."""
+        """Numpy weights with each batch norm folded into its convolution and the angle scale into
+        the last layer."""
         from torch import nn
 
         mods = list(net)
@@ -244,7 +248,8 @@ class PoseNet:
         return PoseNetWeights(crop_size, tuple(convs), tuple(fcs), int(self.input_pool))
 
     def predict(self, crops: np.ndarray) -> np.ndarray:
-        """(n, 2) (yaw_deg, pitch_deg) of normalised crops (n, S, S), by the folded numpy weights."""
+        """(n, 2) (yaw_deg, pitch_deg) of normalised crops (n, S, S), by the folded numpy
+        weights."""
         if not hasattr(self, "weights_"):
             raise RuntimeError("PoseNet is not fitted: call fit() first")
         x = np.asarray(crops, np.float32)
@@ -257,7 +262,8 @@ class PoseNet:
         )
 
     def predict_torch(self, crops: np.ndarray) -> np.ndarray:
-        """The same through torch (batched, faster for many crops); equal to :meth:`predict` up to rounding."""
+        """The same through torch (batched, faster for many crops); equal to :meth:`predict` up to
+        rounding."""
         import torch
         import torch.nn.functional as F
 

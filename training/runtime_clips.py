@@ -1,4 +1,5 @@
-"""The one clip evaluator: the edge runtime on labelled long clips, what the chair would have been told.
+"""The one clip evaluator: the edge runtime on labelled long clips, what the chair would have been
+told.
 
 It runs a bundle exactly as on the chair (:func:`wheelintent.runtime.loop.run` over
 :func:`wheelintent.runtime.capture.open_video`: the ONNX graphs, the neutral pose learned at
@@ -43,8 +44,10 @@ from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command
 from wheelintent.runtime.trust import Trust, TrustError
 
-#: (family, sign of the angle change) -> the command word it asks for (direction for rotation, speed for
-#: vertical): that of the away motion to the side a positive / negative change moves to (core.decision,
+#: (family, sign of the angle change) -> the command word it asks for (direction for rotation, speed
+#: for
+#: vertical): that of the away motion to the side a positive / negative change moves to
+#: (core.decision,
 #: core.intents); the fired commands are compared with it
 SIGN_COMMAND = {
     (fam, sign): (DIRECTION if fam == "rotation" else SPEED)[
@@ -57,12 +60,14 @@ _AXIS = {"rotation": 0, "vertical": 1}
 
 
 class ClipRunError(ValueError):
-    """Clips that cannot be evaluated (no clips.csv rows, an unreadable video): the message names it."""
+    """Clips that cannot be evaluated (no clips.csv rows, an unreadable video): the message names
+    it."""
 
 
 @dataclass(frozen=True)
 class Motion:
-    """One true head motion of a clip: its family, what it asks for, when (s), and by how much (degrees)."""
+    """One true head motion of a clip: its family, what it asks for, when (s), and by how much
+    (degrees)."""
 
     family: str
     intent: str
@@ -73,7 +78,8 @@ class Motion:
 
 def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_deg: float = 5.0,
                  smooth: int = 5) -> list[Motion]:
-    """The motions in per-frame (yaw, pitch) truth: runs faster than speed_deg_s, moving at least min_deg.
+    """The motions in per-frame (yaw, pitch) truth: runs faster than speed_deg_s, moving at least
+    min_deg.
 
     The angle is smoothed by a ``smooth``-frame moving average (breathing, sway and talking are
     slower or smaller); a run is a maximal stretch of frames whose speed exceeds ``speed_deg_s``
@@ -112,14 +118,16 @@ def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_
     return sorted(out, key=lambda m: m.t0)
 
 
-#: the clip tag -> the family whose intents are wrong on it (None: every intent is wrong; mixed: none is)
+#: the clip tag -> the family whose intents are wrong on it (None: every intent is wrong; mixed:
+#: none is)
 WRONG_FAMILY = {"rotation": "vertical", "vertical": "rotation"}
 #: a frame whose truth.csv ``visible`` fraction reaches this has the face fully in view
 FULLY_IN_VIEW = 0.999
 
 
 def wrong_family(families: Sequence[str | None], content: str) -> int:
-    """Fired intents the clip's tag does not allow: all on a stationary clip, the other family's on a one-family clip."""
+    """Fired intents the clip's tag does not allow: all on a stationary clip, the other family's on
+    a one-family clip."""
     if content == "stationary":
         return len(families)
     if content in WRONG_FAMILY:
@@ -159,7 +167,8 @@ def score_clip(
     late_s: float = 0.8,
     uncounted: Sequence[Motion] = (),
 ) -> dict[str, Any]:
-    """Hits, misses and false intents of one clip's fired (t, family, intent) against its true motions.
+    """Hits, misses and false intents of one clip's fired (t, family, intent) against its true
+    motions.
 
     An intent that matches one of the ``uncounted`` motions (begun while the neutral pose was
     learned) is neither a hit nor false.
@@ -195,7 +204,8 @@ def score_clip(
 
 
 def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
-    """One clip through the runtime loop as ``wheelintent run --source CLIP`` runs it: (records, rate, frames)."""
+    """One clip through the runtime loop as ``wheelintent run --source CLIP`` runs it: (records,
+    rate, frames)."""
     try:
         source = open_video(path)
     except CaptureError as exc:
@@ -210,7 +220,8 @@ def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
 
 
 def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
-    """Share of frames with a face observed, and among the frames with the face fully in view (if known)."""
+    """Share of frames with a face observed, and among the frames with the face fully in view (if
+    known)."""
     n = len(rec.observed)
     out: dict[str, Any] = {
         "observed_frames": sum(rec.observed),
@@ -228,7 +239,8 @@ def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
 
 def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8,
                    progress: bool = False) -> dict[str, Any]:
-    """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip content."""
+    """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip
+    content."""
 
     clips = [(ds, c) for ds in datasets for c in ds.clips if c.indicator == "head"]
     if not clips:
@@ -299,7 +311,8 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
 
 
 def clip_totals(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per clip content: clips, minutes, frames observed, fired / false / wrong-family intents, recall."""
+    """Per clip content: clips, minutes, frames observed, fired / false / wrong-family intents,
+    recall."""
     totals: dict[str, dict[str, Any]] = {}
     keys = (
         "minutes",

@@ -49,7 +49,8 @@ def balanced_accuracy(pred: np.ndarray, skin_n: int) -> float:
 def fit_hsv_hist(
     skin: np.ndarray, background: np.ndarray | None = None, bins: int = 100
 ) -> SkinModel:
-    """Eq 3-1: H and S histograms of the skin pixels as frequencies; the threshold from the negatives.
+    """Eq 3-1: H and S histograms of the skin pixels as frequencies; the threshold from the
+    negatives.
 
     With background pixels the normalised threshold maximises balanced accuracy on the
     training pixels; without, it is the thesis's 2000 / 69,601.
@@ -83,7 +84,8 @@ def fit_hsv_hist(
 def _best_disc(
     crcb: np.ndarray, y: np.ndarray, w: np.ndarray, centres: np.ndarray
 ) -> tuple[float, float, float, float]:
-    """The disc (cr, cb, r) with the lowest weighted error (eq 3-2: inside = skin) among candidate centres."""
+    """The disc (cr, cb, r) with the lowest weighted error (eq 3-2: inside = skin) among candidate
+    centres."""
     best = (np.inf, 0.0, 0.0, 0.0)
     signed = np.where(y, -w, w)  # entering the disc: skin lowers the error, background raises it
     base = float(w[y].sum())  # error with an empty disc: every skin pixel missed
@@ -106,7 +108,8 @@ def fit_adaboost(
     n_centres: int = 48,
     seed: int = 0,
 ) -> SkinModel:
-    """Table 3-1: per Y interval, T rounds of discrete AdaBoost over discs in (Cr, Cb) (eq 3-2, 3-3).
+    """Table 3-1: per Y interval, T rounds of discrete AdaBoost over discs in (Cr, Cb) (eq 3-2,
+    3-3).
 
     Intervals are Y quantiles of the skin pixels (so a Y outside the skin's range is
     non-skin). Each round the disc with the least weighted error is chosen among
@@ -163,7 +166,8 @@ def fit_adaboost(
 
 
 def evaluate_skin(model: SkinModel, skin: np.ndarray, background: np.ndarray) -> dict[str, float]:
-    """True-positive rate, true-negative rate and balanced accuracy of a model on labelled pixels."""
+    """True-positive rate, true-negative rate and balanced accuracy of a model on labelled
+    pixels."""
     pred = classify_pixels(np.concatenate([skin, background]), model.kind, model.params)
     return {
         "tpr": float(pred[: len(skin)].mean()),
@@ -175,7 +179,8 @@ def evaluate_skin(model: SkinModel, skin: np.ndarray, background: np.ndarray) ->
 def box_pixels(
     image: np.ndarray, box: tuple[int, int, int, int], per_image: int = 400, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Weak pixel labels from a head box when no mask exists: cheeks/nose as skin, far background as not.
+    """Weak pixel labels from a head box when no mask exists: cheeks/nose as skin, far background as
+    not.
 
     Skin: the box's central 40% of width and rows 40-75% of its height (cheeks, nose;
     eyes and mouth are the few wrong labels). Background: pixels outside the box grown
