@@ -604,7 +604,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``wheelintent evaluate``."""
     p = sub.add_parser(
         "evaluate",
-        help="score an exported bundle as the runtime runs it (or trained methods of a state directory)",
+        help=(
+            "score an exported bundle as the runtime runs "
+            "it (or trained methods of a state directory)"
+        ),
         description=(
             "With an exported bundle (a directory with "
             "bundle.json, e.g. models/head-default): score it "
@@ -629,7 +632,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--bundle",
         required=True,
         metavar="BUNDLE_OR_STATE_DIR",
-        help="an exported bundle (bundle.json + ONNX graphs) or a state directory of `wheelintent train`",
+        help=(
+            "an exported bundle (bundle.json + ONNX graphs) "
+            "or a state directory of `wheelintent train`"
+        ),
     )
     p.add_argument("--data", required=True, action="append", metavar="DIR",
                    help="evaluation dataset (repeat for several); docs/DATASET.md")
@@ -648,7 +654,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=8.0,
         metavar="DEG",
-        help="single frames: degrees from the subject's neutral within which a pose is centre (default 8)",
+        help=(
+            "single frames: degrees from the subject's "
+            "neutral within which a pose is centre (default 8)"
+        ),
     )
     b.add_argument(
         "--late",

@@ -591,7 +591,10 @@ class HeadRecogniser:
             # new users
             self.face_report_ = {
                 "threshold": None,
-                "why": "one training subject: no held-out faces to learn the eigenface threshold from",
+                "why": (
+                    "one training subject: no held-out faces "
+                    "to learn the eigenface threshold from"
+                ),
             }
         elif self.verify_face and localise == "skin":
             held = held_out_distances(
@@ -1201,7 +1204,10 @@ class HeadRecogniser:
                 "outputs": ["yaw_deg", "pitch_deg"],
                 "params": fm.pose.n_params,
             },
-            "crop_normalisation": "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance",
+            "crop_normalisation": (
+                "grey, INTER_AREA resize to "
+                "crop_size^2, zero mean, unit variance"
+            ),
             "skin": self.skin_.to_dict(),
             "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
             "rules": self.rules_,

@@ -395,7 +395,10 @@ def register(sub: Any) -> None:
     """Add ``wheelintent evaluate-clips``."""
     p = sub.add_parser(
         "evaluate-clips",
-        help="run a bundle as on the chair over every long clip of labelled data; count fired and false intents",
+        help=(
+            "run a bundle as on the chair over every long clip "
+            "of labelled data; count fired and false intents"
+        ),
         description="Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate and policy) "
         "over every head clip of clips.csv, as on a "
         "camera, and report the intents it fired: per clip, "
@@ -437,7 +440,10 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--allow-unsigned",
         action="store_true",
-        help="evaluate a bundle no trusted key signed (a freshly exported one; evaluation drives no chair)",
+        help=(
+            "evaluate a bundle no trusted key signed (a "
+            "freshly exported one; evaluation drives no chair)"
+        ),
     )
     p.set_defaults(func=_evaluate_clips)
 
