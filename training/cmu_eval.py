@@ -517,9 +517,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--k",
         type=_k_arg,
         default=None,
-        help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
-        "leave-one-subject-out on the training subjects "
-        f"from {K_CANDIDATES} (default: 9 scaled to the crop)",
+        help=(
+            "symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an "
+            "inner leave-one-subject-out on the training subjects "
+            f"from {K_CANDIDATES} (default: 9 scaled to the crop)"
+        ),
     )
     p.add_argument(
         "--no-cnn",

@@ -256,10 +256,14 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
                 "Intention curves (eigenspace distances) per "
                 "motion class (test data), as figure 3-13."
             ),
-            "curves_hand_rotation.png": "Intention curves per motion class (test data): symmetry means (figure 4-7) "
-            "and finger-template matches (figure 4-9).",
-            "curves_hand_vertical.png": "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
-            "finger-template matches (figure 4-11), HOG components (figure 4-16).",
+            "curves_hand_rotation.png": (
+                "Intention curves per motion class (test data): symmetry means (figure 4-7) "
+                "and finger-template matches (figure 4-9)."
+            ),
+            "curves_hand_vertical.png": (
+                "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
+                "finger-template matches (figure 4-11), HOG components (figure 4-16)."
+            ),
             "frame_skipping.png": (
                 "Intent accuracy against the skip "
                 "step n (section 5.4, figures 5-7/5-8)."

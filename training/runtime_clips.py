@@ -399,13 +399,14 @@ def register(sub: Any) -> None:
             "run a bundle as on the chair over every long clip "
             "of labelled data; count fired and false intents"
         ),
-        description="Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate and policy) "
-        "over every head clip of clips.csv, as on a "
-        "camera, and report the intents it fired: per clip, "
-        "per minute, false ones (every intent on a clip "
-        "tagged stationary; with synthetic truth.csv, "
-        "an intent that matches no true motion of its family and direction), and the recall of the "
-        "true motions. Writes OUT/clips_report.json and clips_report.md.",
+        description=(
+            "Run the edge runtime (the bundle's ONNX graphs, neutral-pose learning, safety gate "
+            "and policy) over every head clip of clips.csv, as on a camera, and report the intents "
+            "it fired: per clip, per minute, false ones (every intent on a clip tagged stationary; "
+            "with synthetic truth.csv, an intent that matches no true motion of its family and "
+            "direction), and the recall of the true motions. Writes OUT/clips_report.json and "
+            "clips_report.md."
+        ),
     )
     p.add_argument(
         "--bundle", default=None, help="bundle directory (default: the shipped models/head-default)"
