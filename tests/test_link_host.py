@@ -4,6 +4,7 @@ and McuSim) that the test moves, so their deadlines are asserted exactly, whatev
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -45,16 +46,42 @@ class ManualClock:
         self.step = step  # > 0: every read moves the clock on by this much (nobody has to move it)
         self.reads: Counter[int] = Counter()
         self._lock = threading.Lock()
+        self._real_since: float | None = None
 
     def __call__(self) -> float:
         with self._lock:
             self.reads[threading.get_ident()] += 1
+            if self._real_since is not None:
+                now = time.monotonic()
+                self.t += now - self._real_since
+                self._real_since = now
             self.t += self.step
             return self.t
 
     def advance(self, dt: float) -> None:
         with self._lock:
             self.t += dt
+
+    def hold(self) -> None:
+        """From now on the clock moves only by :meth:`advance` (and ``step``)."""
+        self()
+        with self._lock:
+            self._real_since = None
+
+    def follow_real(self) -> None:
+        """From now on the clock also runs on with real time (nothing can wait on it for ever)."""
+        with self._lock:
+            if self._real_since is None:
+                self._real_since = time.monotonic()
+
+    @contextlib.contextmanager
+    def real_at_exit(self):
+        """Whatever happens inside (a failed assert too), the clock runs on in real time afterwards,
+        so that closing the link (a STOP that waits for its ACK) cannot hang."""
+        try:
+            yield self
+        finally:
+            self.follow_real()
 
 
 def advance_once_waiting(clock: ManualClock, thread: threading.Thread, dt: float, unchanged=None) -> None:
@@ -130,9 +157,11 @@ def transport(request):
 def clocked(request):
     """A transport whose McuSim runs on a ManualClock (``clocked.clock``) that the host shares."""
     clock = ManualClock()
+    clock.follow_real()
     t = Transport(request.param, clock=clock)
     t.clock = clock
     yield t
+    clock.follow_real()
     t.close()
 
 
@@ -214,7 +243,8 @@ class DropAcks(FaultModel):
 
 def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(clocked):
     clock = clocked.clock
-    with HostLink.open(clocked.url, clock=clock, **FAST) as link:
+    with HostLink.open(clocked.url, clock=clock, **FAST) as link, clock.real_at_exit():
+        clock.hold()  # opened in real time (HELLO resent every 100 ms); held from here
         link.heartbeat(True, 30)
         clocked.set_mcu_faults(DropAcks(2))
         t0 = clock.t
@@ -244,7 +274,8 @@ def test_config_is_retried_too_and_applies_only_once_acked(transport):
 
 def test_retries_exhausted_send_stop_mark_down_then_recover(clocked):
     clock, sim = clocked.clock, clocked.sim
-    with HostLink.open(clocked.url, clock=clock, **FAST) as link:
+    with HostLink.open(clocked.url, clock=clock, **FAST) as link, clock.real_at_exit():
+        clock.hold()  # opened in real time (HELLO resent every 100 ms); held from here
         link.heartbeat(True, 30)
         assert link.send_intent("straight", "faster", 0.9, "nod", clock())
         clocked.set_mcu_faults(FaultModel(drop=1.0))  # the MCU is heard no more
@@ -265,13 +296,10 @@ def test_retries_exhausted_send_stop_mark_down_then_recover(clocked):
         assert sim.level == 0 and sim.watchdog_trips == 0
         assert not link.send_intent("straight", "faster", 0.9, "nod", clock())  # refused, no wait
         clocked.set_mcu_faults(None)  # the line heals
-        for _ in range(100):  # the perception loop's heartbeats re-HELLO every REHELLO_PERIOD
-            clock.advance(0.02)
-            link.heartbeat(True, 30)
-            if wait_for(lambda: link.is_up, timeout=0.05):
-                break
-        assert link.is_up and link.stats["reconnects"] == 1 and sim.level == 0
-        clock.advance(0.01)
+        clock.follow_real()  # reconnecting: no timing asserted, real time as on the chair
+        assert wait_for(lambda: (link.heartbeat(True, 30), link.is_up)[1], timeout=3.0, step=0.02)
+        assert link.stats["reconnects"] == 1 and sim.level == 0
+        time.sleep(0.01)
         assert link.send_intent("straight", "faster", 0.9, "nod", clock())
 
 
@@ -298,7 +326,9 @@ def test_reconnect_re_applies_the_hosts_config_before_driving(vline):
 
 def test_silence_from_the_mcu_marks_the_link_down(vline):
     clock = ManualClock()
+    clock.follow_real()
     link = HostLink.open(vline.url, silence_timeout=0.4, clock=clock, **FAST)
+    clock.hold()
     try:
         assert link.is_up
         vline.sim.close()  # stops answering and reporting STATUS
@@ -315,6 +345,7 @@ def test_silence_from_the_mcu_marks_the_link_down(vline):
         assert not stopper.is_alive()
         assert clock.t - t0 <= (FAST["retries"] + 1) * FAST["ack_timeout"] + 1e-9
     finally:
+        clock.follow_real()
         link.close()
 
 
@@ -355,9 +386,11 @@ def sim_steps(clock: ManualClock, sim: McuSim, n: int = 2) -> None:
 
 def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
     clock = ManualClock()
+    clock.follow_real()
     t = Transport("pty", clock=clock)
     try:
-        with HostLink.open(t.url, clock=clock, **FAST) as link:
+        with HostLink.open(t.url, clock=clock, **FAST) as link, clock.real_at_exit():
+            clock.hold()  # opened in real time (HELLO resent every 100 ms); held from here
             assert link.config.watchdog_ms == 300
             beats = 0
 
@@ -399,12 +432,15 @@ def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
                 sim_steps(clock, t.sim)
             assert link.last_status.faults & Fault.WATCHDOG
     finally:
+        clock.follow_real()
         t.close()
 
 
 def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
-    clock = ManualClock()  # it never moves: the INTENT's first ACK wait would last for ever
-    with HostLink.open(vline.url, clock=clock, **FAST) as link:
+    clock = ManualClock()  # held after the handshake: the INTENT's first ACK wait would last for ever
+    clock.follow_real()
+    with HostLink.open(vline.url, clock=clock, **FAST) as link, clock.real_at_exit():
+        clock.hold()  # opened in real time (HELLO resent every 100 ms); held from here
         link.heartbeat(True, 30)
         vline.line.set_faults("b", DropAcks(100))  # INTENT ACKs never arrive
         worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
