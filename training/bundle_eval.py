@@ -1,35 +1,21 @@
 """Score an exported bundle exactly as the runtime runs it: windows, single frames, long clips.
 
-``wheelintent evaluate --bundle BUNDLE_DIR --data DIR --report OUT`` (docs/EVALUATION.md). The
-bundle is loaded by the runtime's own loader (``runtime.bundle.load_bundle``: every check and
-refusal of ``wheelintent run`` applies) and every image goes through the runtime's classes:
-``OnnxRecogniser`` (the bundle's stage, its ONNX feature and pose graphs), ``Runtime`` (the
-window, the decision rules with the user's neutral pose, the safety gate of the bundle's policy)
-and, for clips, ``runtime.loop.run`` over ``runtime.capture.open_video``.
+``wheelintent evaluate --bundle BUNDLE_DIR --data DIR --report OUT`` (docs/EVALUATION.md says
+what each figure means). The bundle is loaded by the runtime's own loader
+(``runtime.bundle.load_bundle``: every check and refusal of ``wheelintent run`` applies) and
+every image goes through the runtime's classes (``OnnxRecogniser``, ``Runtime`` with the
+user's neutral pose and the bundle's safety gate), so that the figures are the chair's:
 
-- **Windows** (sequences.csv, 10 image paths or ``VIDEO#N``): each window's frames are fed, with
-  fresh tracking, to a fresh ``Runtime`` at the source's frame rate (dataset.json ``frame_rate``,
-  or the video's own), and the record of its last frame is the answer: its raw decision, and
-  whether the safety gate took it (action ``none`` / ``drive``; a window the gate refuses,
-  below ``min_confidence``, a drifting box, no face, is undecided). Undecided counts as wrong,
-  and so does a motion of the other family. The neutral pose is the subject's own (``--neutral
-  subject``, default): the runtime's ``NeutralPose`` fed the features of the subject's
-  ``centre`` frames of frames.csv (else of its centre windows), as if the user had held still
-  for calibration; ``--neutral bundle`` uses the training centre (``wheelintent run
-  --neutral-seconds 0``). A ``VIDEO#N`` window at a rate other than the bundle's gets the few
-  frames before it that the runtime's resampled window needs.
-- **Poses** (frames.csv): each image alone (fresh tracking), through ``OnnxRecogniser.frame``; the
-  share with a face observed; the estimated yaw / pitch (the bundle's ``yaw`` / ``pitch``
-  features) against ``yaw_deg`` / ``pitch_deg`` where given (absolute: mean absolute error and
-  bias over the frames with a face); and the pose class where given, relative to the subject's
-  neutral (the median yaw / pitch of the subject's *other* centre frames, else the bundle's
-  training centre): within ``--pose-threshold`` degrees on both axes is centre, else the side of
-  the axis that moved more. No face counts as wrong.
+- **Windows** (sequences.csv): each window fed, with fresh tracking, to a fresh ``Runtime``;
+  the answer is its last frame's record. Undecided (the gate refused, no face) counts as wrong.
+- **Poses** (frames.csv): each image alone through ``OnnxRecogniser.frame``: faces observed,
+  yaw / pitch error where the data gives angles, the pose class relative to the subject's neutral.
 - **Clips** (clips.csv): training/runtime_clips.py, the one clip evaluator.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -57,6 +43,8 @@ from wheelintent.runtime.loop import Runtime
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
+from wheelintent.training import runtime_clips
+from wheelintent.training.clip_eval import ClipError, clip_rate
 from wheelintent.training.scoring import EvaluationError, score
 
 #: gate actions that take a window's decision (the others refuse it: hold or stop)
@@ -143,7 +131,8 @@ def learned_neutral(features: Sequence[np.ndarray], rate: float) -> NeutralPose 
     """The runtime's NeutralPose learned from exactly these features (None if there are none)."""
     if not features:
         return None
-    # labelled still frames, not a live stream: a subject with 1-2 centre frames still gets their median
+    # labelled still frames, not a live stream: a subject with 1-2 centre frames still gets their
+    # median
     n = NeutralPose((len(features) - 0.5) / rate, rate, min_samples=min(3, len(features)))
     for i, f in enumerate(features):
         n.update(f, i / rate)  # source time: the frames as if filmed one after another at ``rate``
@@ -203,8 +192,6 @@ def _read_seq(rec: SequenceRecord) -> list[np.ndarray]:
 
 
 def _video_rate(path: Path, fallback: float | None) -> float:
-    from wheelintent.training.clip_eval import ClipError, clip_rate
-
     try:
         return clip_rate(path, fallback)
     except ClipError as exc:
@@ -221,7 +208,8 @@ def context_frames(rate: float, nominal: float, size: int, tolerance: float = 0.
 def window_images(
     rec: SequenceRecord, ds: Dataset, bundle: Bundle
 ) -> tuple[list[np.ndarray], float]:
-    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their rate."""
+    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their
+    rate."""
     first = rec.frames[0]
     if first.index is None:
         return _read_seq(rec), float(ds.frame_rate or bundle.frame_rate)
@@ -248,7 +236,8 @@ def score_windows(
     neutrals: dict[str, dict[str, Any]],
     progress: bool = False,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window rows."""
+    """Per family: 3-intent and 5-class accuracy of the gated (and raw) decision; per-window
+    rows."""
     policy = Policy.from_dict(bundle.policy)
     rows: list[dict[str, Any]] = []
     bar = open_bar(len(pairs), "windows", progress)
@@ -383,7 +372,8 @@ def _training_centre(bundle: Bundle) -> tuple[float, float]:
 def score_poses(
     bundle: Bundle, readings: Sequence[PoseReading], threshold: float
 ) -> dict[str, Any]:
-    """Face observed, angle errors and pose class (vs the subject's other centre frames), per dataset
+    """Face observed, angle errors and pose class (vs the subject's other centre frames), per
+    dataset
     and in all."""
     centre = _training_centre(bundle)
     preds = []
@@ -456,8 +446,6 @@ def evaluate_bundle(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Windows, poses and clips of the datasets through the runtime; the report dictionary."""
-    from wheelintent.training import runtime_clips
-
     if neutral not in NEUTRAL_MODES:
         raise EvaluationError(f"neutral {neutral!r}: one of {', '.join(NEUTRAL_MODES)}")
     if not pose_threshold > 0:
@@ -523,8 +511,6 @@ def _confusion_md(c: dict[str, Any]) -> list[str]:
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """report.md of a bundle evaluation."""
-    from wheelintent.training import runtime_clips
-
     out = [
         "# A bundle scored as the runtime runs it",
         "",
@@ -546,7 +532,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
         ]
         for fam, e in rep["windows"].items():
             out.append(
-                f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** | {_pct(e['accuracy'])} | {e['undecided']} "
+                f"| {fam} | {e['n']} | **{_pct(e['intent_accuracy'])}** "
+                f"| {_pct(e['accuracy'])} | {e['undecided']} "
                 f"| {e['other_family']} | {_pct(e['decision_only']['intent_accuracy'])} |"
             )
         for fam, e in rep["windows"].items():
@@ -577,7 +564,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
                 continue
             y, q = g["yaw_deg"], g["pitch_deg"]
             out.append(
-                f"| {name} | {g['n']} | {_pct(g['observed_share'])} | {_pct(g['pose']['accuracy'])} "
+                f"| {name} | {g['n']} | {_pct(g['observed_share'])} "
+                f"| {_pct(g['pose']['accuracy'])} "
                 f"| {_deg(y['mae'])} ({y['measured']}/{y['labelled']}) | {_deg(y['bias'])} "
                 f"| {_deg(q['mae'])} ({q['measured']}/{q['labelled']}) | {_deg(q['bias'])} |"
             )
@@ -612,13 +600,15 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
         if isinstance(g, dict):
             lines.append(
                 f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
-                f"pose accuracy {_pct(g['pose']['accuracy'])}, yaw MAE {_deg(g['yaw_deg']['mae'])}, "
+                f"pose accuracy {_pct(g['pose']['accuracy'])}, "
+                f"yaw MAE {_deg(g['yaw_deg']['mae'])}, "
                 f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
             )
     for c, t in sorted(((rep.get("clips") or {}).get("totals") or {}).items()):
         lines.append(
             f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
-            f"{_pct(t['observed_in_view_share'])}), fired {t['fired']} ({t['fired_per_min']:.1f}/min), "
+            f"{_pct(t['observed_in_view_share'])}), fired "
+            f"{t['fired']} ({t['fired_per_min']:.1f}/min), "
             f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}"
         )
     return lines
@@ -626,8 +616,6 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
 
 def write_report(rep: dict[str, Any], out_dir: str | Path) -> Path:
     """OUT/report.json and OUT/report.md; the path of report.md."""
-    import json
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")

@@ -13,8 +13,8 @@ on every other subject's frames and the held-out subject's frames are classified
 - for reference (not a thesis method), HOG + logistic regression on the 4-way pose, held out by
   subject and, as Mitchell did, on a random half split of the images,
 - the 4-way pose (centre / left / right / up) by the decision order of 3.1: the rotation
-  method first, the up/straight rule only when it says centre. T. Mitchell's textbook network
-  reached 90% on this 4-way task with a random (not subject-held-out) split,
+  method first, the up/straight rule only when it says centre (docs/EVALUATION.md compares it
+  with T. Mitchell's textbook network, which used a random, not subject-held-out, split),
 - beyond the thesis, the learned 4-way classifier of training/pose_classifier.py (an ensemble of
   small CNNs, hyper-parameters fixed in advance in CnnConfig) fitted on the other subjects only.
 
@@ -29,12 +29,14 @@ and cmu_report.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from wheelintent.core.decision import classify_rotation_pose
@@ -43,8 +45,10 @@ from wheelintent.core.face import HeadParams, observe_head
 from wheelintent.core.features import HeadFeatureModel, head_frame_features
 from wheelintent.dataset import ImageReadError, load_dataset, read_image
 from wheelintent.training.eigen_fit import fit_eigenspace
-from wheelintent.training.evaluate import EvaluationError, require_classes, score
+from wheelintent.training.head_recogniser import HeadRecogniser
 from wheelintent.training.methods import PoseSample
+from wheelintent.training.pose_classifier import CnnConfig, CnnPoseClassifier
+from wheelintent.training.scoring import EvaluationError, require_classes, score
 
 ROTATION_METHODS = ("cog_mean", "cog_gauss", "intercept_mean", "intercept_gauss")
 ROTATION_POSES = ("centre", "left", "right")
@@ -63,16 +67,18 @@ _ROTATION_RULES = {"cog_mean": (0, "mean"), "cog_gauss": (0, "gauss"),
 
 
 class PoseFitter:
-    """What the LOSO loop needs of a learned 4-way classifier (training/pose_classifier.CnnPoseClassifier is one)."""
+    """What the LOSO loop needs of a learned 4-way classifier
+    (training/pose_classifier.CnnPoseClassifier is one)."""
 
-    def fit(self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]) -> Any: ...
+    def fit(
+        self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]
+    ) -> Any: ...
     def predict(self, images: Sequence[np.ndarray]) -> Sequence[str | None]: ...
 
 
 def hog_features(image: np.ndarray) -> np.ndarray:
-    """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells, 9 bins."""
-    import cv2
-
+    """HOG (Dalal & Triggs; OpenCV) of the grey image area-resized to 32x32: 8x8 blocks, 4x4 cells,
+    9 bins."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     hog = cv2.HOGDescriptor((32, 32), (8, 8), (4, 4), (4, 4), 9)
     return hog.compute(cv2.resize(grey, (32, 32), interpolation=cv2.INTER_AREA)).ravel()
@@ -85,11 +91,14 @@ def hog_classifier(images: Sequence[np.ndarray], labels: Sequence[str], c: float
     from sklearn.preprocessing import StandardScaler
 
     x = np.stack([hog_features(im) for im in images])
-    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=3000)).fit(x, list(labels))
+    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=3000)).fit(
+        x, list(labels)
+    )
 
 
 def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float:
-    """The reference classifier on Mitchell's kind of split: images halved at random (subjects shared)."""
+    """The reference classifier on Mitchell's kind of split: images halved at random (subjects
+    shared)."""
     rng = np.random.default_rng(seed)
     idx = rng.permutation(len(samples))
     half = len(idx) // 2
@@ -102,14 +111,16 @@ def random_split_accuracy(samples: Sequence[PoseSample], seed: int = 0) -> float
 
 
 def up_straight(crop: np.ndarray, spaces: Sequence[Any], rule: str) -> str:
-    """Eq 3-35 on two poses: the pose whose eigenspace distance is smallest (within-space or reconstruction)."""
+    """Eq 3-35 on two poses: the pose whose eigenspace distance is smallest (within-space or
+    reconstruction)."""
     dist = class_distance if rule == "pca_within" else reconstruction_distance
     d = [dist(crop, s) for s in spaces]
     return UP_POSES[int(np.argmin(d))]
 
 
 def whole_image_crops(samples: Sequence[PoseSample], crop_size: int) -> list[np.ndarray | None]:
-    """The normalised crop of each whole image (3.2.3 with no localisation): a function of the image alone."""
+    """The normalised crop of each whole image (3.2.3 with no localisation): a function of the image
+    alone."""
     params = HeadParams(crop_size=crop_size, localise="none", illumination="none")
     out: list[np.ndarray | None] = []
     for s in samples:
@@ -119,7 +130,8 @@ def whole_image_crops(samples: Sequence[PoseSample], crop_size: int) -> list[np.
 
 
 def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int) -> np.ndarray:
-    """(N, 2) COG (eq 3-19) and intercept (eq 3-20) of the symmetry curve with half-width k; NaN for no crop."""
+    """(N, 2) COG (eq 3-19) and intercept (eq 3-20) of the symmetry curve with half-width k; NaN for
+    no crop."""
     model = HeadFeatureModel(crop_size, k)
     out = np.full((len(crops), 2), np.nan)
     for i, c in enumerate(crops):
@@ -128,8 +140,11 @@ def rotation_features(crops: Sequence[np.ndarray | None], crop_size: int, k: int
     return out
 
 
-def rotation_rule_accuracy(values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str) -> float:
-    """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on one feature."""
+def rotation_rule_accuracy(
+    values: np.ndarray, poses: Sequence[str], subjects: Sequence[str], kind: str
+) -> float:
+    """Leave-one-subject-out accuracy of a 3.3.4 rule (nearest mean or Gaussian, eq 3-21..3-24) on
+    one feature."""
     poses_a, subj_a = np.asarray(poses), np.asarray(subjects)
     hits = []
     for held in sorted(set(subjects)):
@@ -140,40 +155,143 @@ def rotation_rule_accuracy(values: np.ndarray, poses: Sequence[str], subjects: S
         v = [values[tr & (poses_a == p)] for p in classes]
         rule = {"kind": kind, "classes": classes, "mu": [float(x.mean()) for x in v],
                 "sigma": [float(max(x.std(ddof=1) if len(x) > 1 else 0.0, 1e-6)) for x in v]}
-        hits += [classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j] for j in np.flatnonzero(subj_a == held)]
+        hits += [
+            classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j]
+            for j in np.flatnonzero(subj_a == held)
+        ]
     return float(np.mean(hits)) if hits else 0.0
 
 
-def choose_k_inner(features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str],
-                   method: str) -> int:
-    """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is best; ties -> first."""
+def choose_k_inner(
+    features_by_k: dict[int, np.ndarray], poses: Sequence[str], subjects: Sequence[str], method: str
+) -> int:
+    """The k whose inner leave-one-subject-out accuracy (over the given, training-only, subjects) is
+    best; ties -> first."""
     col, kind = _ROTATION_RULES[method]
     keep = [j for j, p in enumerate(poses) if p in ROTATION_POSES]
     p_r, s_r = [poses[j] for j in keep], [subjects[j] for j in keep]
-    accs = {k: rotation_rule_accuracy(f[keep, col], p_r, s_r, kind) for k, f in features_by_k.items()}
+    accs = {
+        k: rotation_rule_accuracy(f[keep, col], p_r, s_r, kind) for k, f in features_by_k.items()
+    }
     return max(accs, key=lambda k: (accs[k], -list(accs).index(k)))
 
 
 def default_pose_fitter() -> PoseFitter:
-    """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance CnnConfig."""
-    from wheelintent.training.pose_classifier import CnnPoseClassifier
+    """The learned classifier of the report: CnnPoseClassifier with the fixed-in-advance
+    CnnConfig."""
 
     return CnnPoseClassifier()
 
 
-def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None = None, components: int = 10,
-         progress: bool = False, pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter) -> dict[str, Any]:
+def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
+    """The head recogniser of this evaluation: the whole grey image is the crop, no skin, no face
+    check."""
+    return HeadRecogniser(
+        crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False
+    )
+
+
+def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
+                      chosen: dict[str, int]) -> tuple[HeadRecogniser, dict[str, HeadRecogniser]]:
+    """One recogniser per k chosen in the inner LOSO, fitted on the fold's training subjects; per
+    method its own."""
+    recs = {kk: _whole_image_recogniser(crop_size, kk) for kk in sorted(set(chosen.values()))}
+    for r_ in recs.values():
+        r_.fit_samples(train, [])
+    return next(iter(recs.values())), {m: recs[chosen[m]] for m in ROTATION_METHODS}
+
+
+def _predict_fold(
+    rec: HeadRecogniser,
+    rec_of: dict[str, HeadRecogniser],
+    train: Sequence[PoseSample],
+    test: Sequence[PoseSample],
+    components: int,
+    pred: dict[str, list[str | None]],
+) -> None:
+    """One fold: fit the up/straight spaces and the HOG reference on ``train``; append each method's
+    prediction for every ``test`` image to ``pred`` (the rotation methods through their
+    recognisers)."""
+    crops = {
+        p: np.stack(
+            [o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok]
+        )
+        for p in UP_POSES
+    }
+    spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
+    clf = hog_classifier([s.image for s in train], [s.pose for s in train])
+    for s in test:
+        obs, _ = rec.observe(s.image)
+        feats = {id(r_): r_.frame_features(s.image)[0] for r_ in set(rec_of.values())}
+        for m in ROTATION_METHODS:
+            pred[m].append(rec_of[m].pose_from_features(feats[id(rec_of[m])], m))
+        for r in UP_RULES:
+            pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
+        pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
+
+
+def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: list[str],
+                 with_cnn: bool) -> list[dict[str, Any]]:
+    """Score the pooled held-out predictions of every method: rotation, up/straight, 4-way; per
+    subject too."""
+    results: list[dict[str, Any]] = []
+    rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
+    up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
+    for m in ROTATION_METHODS:
+        results.append(score(m, "head_rotation", "pose", [truth[j] for j in rot_idx],
+                             [pred[m][j] for j in rot_idx], ROTATION_POSES))
+    if any(truth[j] == "up" for j in up_idx):
+        for r in UP_RULES:
+            results.append(score(r, "head_vertical", "pose", [truth[j] for j in up_idx],
+                                 [pred[r][j] for j in up_idx], UP_POSES))
+        for m in ROTATION_METHODS:
+            for r in UP_RULES:
+                four = [
+                    p if p in ("left", "right") or p is None else pred[r][j]
+                    for j, p in enumerate(pred[m])
+                ]
+                res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
+                res["per_subject"] = _per_subject(truth, four, subj_of)
+                results.append(res)
+    for name in (LEARNED, CNN) if with_cnn else (LEARNED,):
+        learned = score(
+            name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index)
+        )
+        learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
+        results.append(learned)
+    for r in results:
+        if r["task"] == "head_rotation":
+            r["per_subject"] = _per_subject(
+                [truth[j] for j in rot_idx],
+                [pred[r["method"]][j] for j in rot_idx],
+                [subj_of[j] for j in rot_idx],
+            )
+    for r in results:
+        if r.get("per_subject"):
+            r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
+    return results
+
+
+def loso(
+    samples: Sequence[PoseSample],
+    crop_size: int = 32,
+    k: int | str | None = None,
+    components: int = 10,
+    progress: bool = False,
+    pose_fitter: Callable[[], PoseFitter] | None = default_pose_fitter,
+) -> dict[str, Any]:
     """Leave-one-subject-out predictions for every method; returns the report dictionary.
 
     ``k``: an int, None (the recogniser's default) or ``"inner"`` (chosen per fold and method by an
     inner LOSO on the training subjects). ``pose_fitter`` makes a fresh learned classifier per fold
     (None: no learned_cnn row); it is fitted on the training subjects' images only.
     """
-    from wheelintent.training.head_recogniser import HeadRecogniser
 
     subjects = sorted({s.subject for s in samples})
     if len(subjects) < 2:
-        raise EvaluationError(f"leave-one-subject-out needs at least two subjects, got {len(subjects)}")
+        raise EvaluationError(
+            f"leave-one-subject-out needs at least two subjects, got {len(subjects)}"
+        )
     if isinstance(k, str) and k != "inner":
         raise EvaluationError(f"k = {k!r}: must be an integer, None or 'inner'")
     inner = k == "inner"
@@ -200,89 +318,65 @@ def loso(samples: Sequence[PoseSample], crop_size: int = 32, k: int | str | None
         if inner:
             tr_idx = [j for j, s in enumerate(samples) if s.subject != held]
             tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
-            chosen_k[held] = {m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
-                              for m in ROTATION_METHODS}
-            recs = {kk: HeadRecogniser(crop_size=crop_size, k=kk, localise="none", skin="default", verify_face=False)
-                    for kk in sorted(set(chosen_k[held].values()))}
-            for r_ in recs.values():
-                r_.fit_samples(train, [])
-            rec_of = {m: recs[chosen_k[held][m]] for m in ROTATION_METHODS}
-            rec = next(iter(recs.values()))
+            chosen_k[held] = {
+                m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
+                for m in ROTATION_METHODS
+            }
+            rec, rec_of = _fold_recognisers(train, crop_size, chosen_k[held])
             used_k = "inner"
         else:
-            rec = HeadRecogniser(crop_size=crop_size, k=k, localise="none", skin="default", verify_face=False)
-            rec.fit_samples(train, [])
+            rec = _whole_image_recogniser(crop_size, k).fit_samples(train, [])
             rec_of = dict.fromkeys(ROTATION_METHODS, rec)
             used_k = rec.feature_model_.k
-        crops = {p: np.stack([o.crop for o in (rec.observe(s.image)[0] for s in train if s.pose == p) if o.ok])
-                 for p in UP_POSES}
-        spaces = [fit_eigenspace(crops[p], components) for p in UP_POSES]
-        clf = hog_classifier([s.image for s in train], [s.pose for s in train])
+        _predict_fold(rec, rec_of, train, test, components, pred)
+        truth += [s.pose for s in test]
+        subj_of += [s.subject for s in test]
         if pose_fitter is not None:
             learner = pose_fitter()
-            learner.fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
+            learner.fit(
+                [s.image for s in train], [s.pose for s in train], [s.subject for s in train]
+            )
             fitted_subjects[held] = sorted({s.subject for s in train})
-            if held in fitted_subjects[held]:  # pragma: no cover - the split above makes this impossible
-                raise EvaluationError(f"fold {held}: the learned classifier was given the held-out subject")
+            if (
+                held in fitted_subjects[held]
+            ):  # pragma: no cover - the split above makes this impossible
+                raise EvaluationError(
+                    f"fold {held}: the learned classifier was given the held-out subject"
+                )
             pred[CNN].extend(learner.predict([s.image for s in test]))
             cnn_config = getattr(learner, "config", None)
-        for s in test:
-            obs, _ = rec.observe(s.image)
-            truth.append(s.pose)
-            subj_of.append(s.subject)
-            feats = {id(r_): r_.frame_features(s.image)[0] for r_ in set(rec_of.values())}
-            for m in ROTATION_METHODS:
-                pred[m].append(rec_of[m].pose_from_features(feats[id(rec_of[m])], m))
-            for r in UP_RULES:
-                pred[r].append(up_straight(obs.crop, spaces, r) if obs.ok else None)
-            pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
-    results: list[dict[str, Any]] = []
-    rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
-    up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
-    for m in ROTATION_METHODS:
-        results.append(score(m, "head_rotation", "pose", [truth[j] for j in rot_idx],
-                             [pred[m][j] for j in rot_idx], ROTATION_POSES))
-    if any(truth[j] == "up" for j in up_idx):
-        for r in UP_RULES:
-            results.append(score(r, "head_vertical", "pose", [truth[j] for j in up_idx],
-                                 [pred[r][j] for j in up_idx], UP_POSES))
-        for m in ROTATION_METHODS:
-            for r in UP_RULES:
-                four = [p if p in ("left", "right") or p is None else pred[r][j] for j, p in enumerate(pred[m])]
-                res = score(f"{m}+{r}", "head_pose4", "pose", truth, four, POSES4)
-                res["per_subject"] = _per_subject(truth, four, subj_of)
-                results.append(res)
-    for name in (LEARNED, CNN) if pose_fitter is not None else (LEARNED,):
-        learned = score(name, "head_pose4", "pose", truth, pred[name], sorted(set(truth), key=POSES4.index))
-        learned["per_subject"] = _per_subject(truth, pred[name], subj_of)
-        results.append(learned)
-    for r in results:
-        if r["task"] == "head_rotation":
-            r["per_subject"] = _per_subject([truth[j] for j in rot_idx], [pred[r["method"]][j] for j in rot_idx],
-                                            [subj_of[j] for j in rot_idx])
-    for r in results:
-        if r.get("per_subject"):
-            r["mean_over_subjects"] = float(np.mean(list(r["per_subject"].values())))
+    results = _score_folds(truth, pred, subj_of, with_cnn=pose_fitter is not None)
     extra: dict[str, Any] = {}
     if inner:
         extra["k_inner"] = {"candidates": list(K_CANDIDATES), "chosen_per_fold": chosen_k}
     if pose_fitter is not None:
         extra["learned_cnn"] = {"fitted_subjects_per_fold": fitted_subjects,
                                 "config": _config_dict(cnn_config)}
-    return {"format": "wheelintent.cmu_report/1", "subjects": subjects, "n_images": len(truth),
-            "crop_size": crop_size, "k": used_k, "components": components, "results": results, **extra,
-            "reference_random_split": {"method": LEARNED, "accuracy": random_split_accuracy(samples),
-                                       "note": "images halved at random, subjects in both halves "
-                                               "(Mitchell's setting); not a held-out result"}}
+    return {
+        "format": "wheelintent.cmu_report/1",
+        "subjects": subjects,
+        "n_images": len(truth),
+        "crop_size": crop_size,
+        "k": used_k,
+        "components": components,
+        "results": results,
+        **extra,
+        "reference_random_split": {
+            "method": LEARNED,
+            "accuracy": random_split_accuracy(samples),
+            "note": "images halved at random, subjects in both halves "
+            "(Mitchell's setting); not a held-out result",
+        },
+    }
 
 
 def _config_dict(cfg: Any) -> dict[str, Any] | None:
-    import dataclasses
-
     return dataclasses.asdict(cfg) if cfg is not None and dataclasses.is_dataclass(cfg) else None
 
 
-def _per_subject(truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]) -> dict[str, float]:
+def _per_subject(
+    truth: Sequence[str], pred: Sequence[str | None], subj: Sequence[str]
+) -> dict[str, float]:
     out: dict[str, list[bool]] = {}
     for t, p, s in zip(truth, pred, subj, strict=True):
         out.setdefault(s, []).append(t == p)
@@ -307,46 +401,80 @@ def load_samples(root: str | Path) -> list[PoseSample]:
 
 def render_markdown(rep: dict[str, Any]) -> str:
     """cmu_report.md: accuracy per method, per-class counts, and the per-subject spread."""
-    lines = ["# Leave-one-subject-out pose evaluation", "",
-             f"{rep['n_images']} images of {len(rep['subjects'])} subjects; each subject is held out in "
-             f"turn and the methods are fitted on the others. Crop {rep['crop_size']}x{rep['crop_size']} "
-             f"(whole image), k = {rep['k']}, M' = {rep['components']} eigenfaces per pose.", "",
-             "| Method | Task | n | Accuracy | Per class (correct / n) | Worst subject |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "# Leave-one-subject-out pose evaluation",
+        "",
+        f"{rep['n_images']} images of {len(rep['subjects'])} subjects; each subject is held out in "
+        "turn and the methods are fitted on the others. "
+        f"Crop {rep['crop_size']}x{rep['crop_size']} "
+        f"(whole image), k = {rep['k']}, M' = {rep['components']} eigenfaces per pose.",
+        "",
+        "| Method | Task | n | Accuracy | Per class (correct / n) | Worst subject |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rep["results"]:
         per = ", ".join(f"{k} {v['correct']}/{v['n']}" for k, v in r["per_class"].items())
         ps = r.get("per_subject") or {}
         worst = min(ps.items(), key=lambda kv: kv[1]) if ps else None
         w = f"{worst[0]} {100 * worst[1]:.0f}%" if worst else ""
-        lines.append(f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |")
+        lines.append(
+            f"| {r['method']} | {r['task']} | {r['n']} | {100 * r['accuracy']:.1f}% | {per} | {w} |"
+        )
     four = [r for r in rep["results"] if r["task"] == "head_pose4" and r.get("per_subject")]
     if four:
         thesis = [r for r in four if r["method"] not in (LEARNED, CNN)]
-        cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [r for r in four if r["method"] in (LEARNED, CNN)]
+        cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [
+            r for r in four if r["method"] in (LEARNED, CNN)
+        ]
         lines += ["", "## 4-way pose per held-out subject", "",
                   "| Held-out subject | " + " | ".join(r["method"] for r in cols) + " |",
                   "| --- |" + " --- |" * len(cols)]
         for subj in rep["subjects"]:
-            lines.append(f"| {subj} | " + " | ".join(f"{100 * r['per_subject'].get(subj, float('nan')):.1f}%" for r in cols) + " |")
-        lines.append("| **mean over subjects** | " + " | ".join(f"**{100 * r['mean_over_subjects']:.1f}%**" for r in cols) + " |")
-        lines.append("| pooled over images | " + " | ".join(f"{100 * r['accuracy']:.1f}%" for r in cols) + " |")
+            lines.append(
+                f"| {subj} | "
+                + " | ".join(f"{100 * r['per_subject'].get(subj, float('nan')):.1f}%" for r in cols)
+                + " |"
+            )
+        lines.append(
+            "| **mean over subjects** | "
+            + " | ".join(f"**{100 * r['mean_over_subjects']:.1f}%**" for r in cols)
+            + " |"
+        )
+        lines.append(
+            "| pooled over images | "
+            + " | ".join(f"{100 * r['accuracy']:.1f}%" for r in cols)
+            + " |"
+        )
     ki = rep.get("k_inner")
     if ki:
-        lines += ["", f"k chosen per fold by an inner leave-one-subject-out on the training subjects only "
-                  f"(candidates {ki['candidates']}):", "",
-                  "| Held-out subject | " + " | ".join(ROTATION_METHODS) + " |", "| --- |" + " --- |" * len(ROTATION_METHODS)]
+        lines += [
+            "",
+            f"k chosen per fold by an inner leave-one-subject-out on the training subjects only "
+            f"(candidates {ki['candidates']}):",
+            "",
+            "| Held-out subject | " + " | ".join(ROTATION_METHODS) + " |",
+            "| --- |" + " --- |" * len(ROTATION_METHODS),
+        ]
         for subj, ch in ki["chosen_per_fold"].items():
             lines.append(f"| {subj} | " + " | ".join(str(ch[m]) for m in ROTATION_METHODS) + " |")
     cnn = rep.get("learned_cnn")
     if cnn and cnn.get("config"):
         c = cnn["config"]
-        lines += ["", f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
-                  f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
-                  f"flip with left/right swapped = {c['flip']}; each fold fitted on the other subjects only."]
+        lines += [
+            "",
+            f"{CNN}: training/pose_classifier.py, fixed in advance: {c['epochs']} epochs, "
+            f"ensemble of seeds {c['seeds']}, channels {c['channels']}, lr {c['lr']}, "
+            f"flip with left/right swapped = {c['flip']}; "
+            "each fold fitted on the other subjects only.",
+        ]
     ref = rep.get("reference_random_split")
     if ref:
-        lines += ["", f"For comparison with Mitchell's random split: {ref['method']} on images halved at random "
-                  f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%."]
+        lines += [
+            "",
+            "For comparison with Mitchell's random split: "
+            f"{ref['method']} on images halved at random "
+            f"(subjects in both halves, not held out): {100 * ref['accuracy']:.1f}%.",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -367,32 +495,61 @@ def _fitter(seeds: int | None) -> Callable[[], PoseFitter]:
         return default_pose_fitter
     if seeds < 1:
         raise EvaluationError(f"--cnn-seeds {seeds}: must be at least 1")
-    from wheelintent.training.pose_classifier import CnnConfig, CnnPoseClassifier
 
     cfg = CnnConfig(seeds=tuple(range(seeds)))
     return lambda: CnnPoseClassifier(cfg)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m wheelintent.training.cmu_eval",
-                                description="Leave-one-subject-out pose evaluation (four rotation methods, "
-                                            "up/straight separation, 4-way pose) on grey whole-scene faces.")
+    p = argparse.ArgumentParser(
+        prog="python -m wheelintent.training.cmu_eval",
+        description="Leave-one-subject-out pose evaluation (four rotation methods, "
+        "up/straight separation, 4-way pose) on grey whole-scene faces.",
+    )
     p.add_argument("data", help="dataset directory (docs/DATASET.md), e.g. cmu-faces-dev")
-    p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write cmu_report.json/.md")
-    p.add_argument("--crop-size", type=int, default=32, help="crop side (default 32: native resolution)")
-    p.add_argument("--k", type=_k_arg, default=None,
-                   help="symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an inner "
-                        f"leave-one-subject-out on the training subjects from {K_CANDIDATES} (default: 9 scaled to the crop)")
-    p.add_argument("--no-cnn", action="store_true", help="skip the learned CNN row (it takes ~6 min on one core)")
-    p.add_argument("--cnn-seeds", type=int, default=None, metavar="N",
-                   help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)")
-    p.add_argument("--components", type=int, default=10, help="eigenfaces per pose space (default 10)")
+    p.add_argument(
+        "--report", required=True, metavar="OUT_DIR", help="where to write cmu_report.json/.md"
+    )
+    p.add_argument(
+        "--crop-size", type=int, default=32, help="crop side (default 32: native resolution)"
+    )
+    p.add_argument(
+        "--k",
+        type=_k_arg,
+        default=None,
+        help=(
+            "symmetry half-width k: an integer, or 'inner' to choose it per fold and method by an "
+            "inner leave-one-subject-out on the training subjects "
+            f"from {K_CANDIDATES} (default: 9 scaled to the crop)"
+        ),
+    )
+    p.add_argument(
+        "--no-cnn",
+        action="store_true",
+        help="skip the learned CNN row (it takes ~6 min on one core)",
+    )
+    p.add_argument(
+        "--cnn-seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ensemble size of the CNN (default: CnnConfig's 3; fewer is faster, for quick looks)",
+    )
+    p.add_argument(
+        "--components", type=int, default=10, help="eigenfaces per pose space (default 10)"
+    )
     p.add_argument("--quiet", action="store_true", help="no per-fold progress on stderr")
     args = p.parse_args(argv)
     try:
         fitter = None if args.no_cnn else _fitter(args.cnn_seeds)
-        rep = loso(load_samples(args.data), args.crop_size, args.k, args.components, progress=not args.quiet,
-                   pose_fitter=fitter)
+        rep = loso(
+            load_samples(args.data),
+            args.crop_size,
+            args.k,
+            args.components,
+            progress=not args.quiet,
+            pose_fitter=fitter,
+        )
     except EvaluationError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

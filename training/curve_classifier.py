@@ -2,20 +2,22 @@
 
 Input: the (10, F) window of per-frame head features (``core.features.HEAD_FEATURE_NAMES``)
 that the head recogniser measures. Of the task's features (rotation: cog, intercept, slope,
-and yaw when measured; vertical: d_centre, d_up, d_down, and pitch when measured) it sees a **descriptor that is linear in the
-curve**, so that export/ can compute it with one MatMul: for each feature v(1..10)
+and yaw when measured; vertical: d_centre, d_up, d_down, and pitch when measured) it sees a
+**descriptor that is linear in the curve**, so that export/ can compute it with one MatMul: for each
+feature v(1..10)
 
   start = mean v(1..3), end = mean v(8..10), end - start, mid = mean v(4..7) - (start + end)/2,
   printed tendency v(1) - v(10) (eq 3-27), robust tendency -(9) x least-squares slope.
 
-The model is a scikit-learn ``Pipeline(StandardScaler, LogisticRegression)`` (multinomial) over
-the five motion classes of the family, ``centre`` (no motion) included, trained on the training
-subjects' windows plus, when the training data has stationary clips, windows slid over them as
-extra ``centre`` examples (so that a still, talking, swaying head fires nothing). The
-regularisation C is chosen by leave-subjects-out cross-validation, and the confidence is
-calibrated by temperature scaling on the out-of-fold probabilities; the temperature is folded
-into the coefficients, so the exported model is a plain logistic regression
-(skl2onnx-convertible, ``options={id(model): {"zipmap": False}}``). A window whose highest
+The model is fitted as a scikit-learn ``Pipeline(StandardScaler, LogisticRegression)``
+(multinomial) over the five motion classes of the family, ``centre`` (no motion) included,
+trained on the training subjects' windows plus, when the training data has stationary clips,
+windows slid over them as extra ``centre`` examples (so that a still, talking, swaying head
+fires nothing). The regularisation C is chosen by leave-subjects-out cross-validation, and the
+confidence is calibrated by temperature scaling on the out-of-fold probabilities; the
+temperature is folded into the coefficients. The learned numbers (scaler mean and scale,
+coefficients, intercepts) are then kept in this class's own arrays and predicted with numpy,
+so that a saved classifier needs no scikit-learn and no version of it. A window whose highest
 calibrated probability *of its intent* (the argmax class plus the class giving the same command,
 e.g. centre->right + left->centre = "right") is below ``min_confidence`` gets None (unsure: hold);
 ``core.intents.learned_choice`` is that rule's one home, used by the runtime's learned graphs too.
@@ -34,8 +36,11 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.intents import learned_choice
+from wheelintent.dataset import load_dataset, read_window
 from wheelintent.dataset.format import LABELS
+from wheelintent.training import clip_eval
 from wheelintent.training.methods import TASK_FAMILY, Method, PoseSample, WindowSample
+from wheelintent.training.scoring import EvaluationError, require_held_out
 
 WINDOW = 10
 TASK_FEATURES: dict[str, tuple[str, ...]] = {
@@ -46,9 +51,20 @@ TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "hand_vertical": ("phi", "hog_h", "hog_d1", "hog_d2", "mv_centre", "mv_up", "mv_down"),
 }
 #: used as well when the recogniser measures them (core.pose: the learned per-frame head angles)
-OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {"head_rotation": ("yaw",), "head_vertical": ("pitch",),
-                                                 "hand_rotation": (), "hand_vertical": ()}
-DESCRIPTOR_NAMES = ("start", "end", "end_minus_start", "mid_bulge", "tendency_printed", "tendency_robust")
+OPTIONAL_FEATURES: dict[str, tuple[str, ...]] = {
+    "head_rotation": ("yaw",),
+    "head_vertical": ("pitch",),
+    "hand_rotation": (),
+    "hand_vertical": (),
+}
+DESCRIPTOR_NAMES = (
+    "start",
+    "end",
+    "end_minus_start",
+    "mid_bulge",
+    "tendency_printed",
+    "tendency_robust",
+)
 STATE_FORMAT = "wheelintent.learned_curve/1"
 
 
@@ -89,8 +105,27 @@ def _nll(logits: np.ndarray, y: np.ndarray, t: float) -> float:
     return float(-logp[np.arange(len(y)), y].mean())
 
 
+def _two_d_logits(decision: np.ndarray) -> np.ndarray:
+    """Logits (N, classes) of a scikit-learn decision function; a binary model's one column z
+    becomes [0, z].
+
+    softmax([0, z]) is sigmoid(z), scikit-learn's binary probability, so one softmax serves every
+    model.
+    """
+    d = np.asarray(decision, dtype=np.float64)
+    return np.column_stack([np.zeros(len(d)), d]) if d.ndim == 1 else d
+
+
+def softmax_rows(logits: np.ndarray) -> np.ndarray:
+    """Row-wise softmax, shifted by each row's maximum (as scikit-learn's ``extmath.softmax``)."""
+    z = logits - logits.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
 def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
-    """Temperature T minimising the log loss of softmax(logits / T) (Guo et al. 2017), T in [0.05, 20]."""
+    """Temperature T minimising the log loss of softmax(logits / T) (Guo et al. 2017), T in [0.05,
+    20]."""
     grid = np.exp(np.linspace(np.log(0.05), np.log(20.0), 121))
     losses = [_nll(logits, y, t) for t in grid]
     return float(grid[int(np.argmin(losses))])
@@ -106,10 +141,15 @@ class CurveClassifier:
             raise CurveClassifierError(f"task {task!r} is not one of {', '.join(TASK_FEATURES)}")
         self.auto_features = features is None
         if features is None:
-            features = [*TASK_FEATURES[task], *[f for f in OPTIONAL_FEATURES[task] if f in feature_names]]
+            features = [
+                *TASK_FEATURES[task],
+                *[f for f in OPTIONAL_FEATURES[task] if f in feature_names],
+            ]
         missing = [f for f in (*TASK_FEATURES[task], *features) if f not in feature_names]
         if missing:
-            raise CurveClassifierError(f"{task}: the curves lack feature(s) {', '.join(dict.fromkeys(missing))}")
+            raise CurveClassifierError(
+                f"{task}: the curves lack feature(s) {', '.join(dict.fromkeys(missing))}"
+            )
         self.task = task
         self.features = tuple(features)
         self.feature_names = tuple(feature_names)
@@ -129,18 +169,26 @@ class CurveClassifier:
 
         return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=2000))
 
-    def fit(self, curves: np.ndarray, labels: Sequence[str], groups: Sequence[str]) -> CurveClassifier:
+    def fit(
+        self, curves: np.ndarray, labels: Sequence[str], groups: Sequence[str]
+    ) -> CurveClassifier:
         """Learn from (N, 10, F) curves, their motion classes and their subjects."""
         from sklearn.model_selection import GroupKFold
 
         classes = LABELS[TASK_FAMILY[self.task]]
         bad = sorted({lbl for lbl in labels if lbl not in classes})
         if bad:
-            raise CurveClassifierError(f"{self.task}: label(s) {', '.join(bad)} are not {TASK_FAMILY[self.task]} classes")
+            raise CurveClassifierError(
+                f"{self.task}: label(s) {', '.join(bad)} are not {TASK_FAMILY[self.task]} classes"
+            )
         curves = np.asarray(curves, dtype=np.float64)
         if self.auto_features:  # an optional feature the recogniser does not measure is dropped
-            keep = [f for f in self.features if f in TASK_FEATURES[self.task] or
-                    np.isfinite(curves[:, :, self.feature_names.index(f)]).all(axis=1).mean() >= 0.9]
+            keep = [
+                f
+                for f in self.features
+                if f in TASK_FEATURES[self.task]
+                or np.isfinite(curves[:, :, self.feature_names.index(f)]).all(axis=1).mean() >= 0.9
+            ]
             self.features = tuple(keep)
         x = curve_descriptors(curves, self.feature_idx)
         ok = np.all(np.isfinite(x), axis=1)
@@ -149,9 +197,13 @@ class CurveClassifier:
         g = np.asarray(groups)[ok]
         present = [c for c in classes if c in set(y_lbl)]
         if len(present) < 2:
-            raise CurveClassifierError(f"{self.task}: training curves hold fewer than two classes ({present})")
+            raise CurveClassifierError(
+                f"{self.task}: training curves hold fewer than two classes ({present})"
+            )
         if "centre" not in present:
-            raise CurveClassifierError(f"{self.task}: no 'centre' (still) training curves: a still head must be learned")
+            raise CurveClassifierError(
+                f"{self.task}: no 'centre' (still) training curves: a still head must be learned"
+            )
         y = np.array([present.index(v) for v in y_lbl])
         n_groups = len(set(g))
         best_c, oof_logits = self.cs[len(self.cs) // 2], None
@@ -164,20 +216,35 @@ class CurveClassifier:
                     if len(set(y[tr])) < len(present):
                         continue
                     model = self._pipeline(c).fit(x[tr], y[tr])
-                    logits[te] = model.decision_function(x[te])
+                    logits[te] = _two_d_logits(model.decision_function(x[te]))
                 loss = _nll(logits, y, fit_temperature(logits, y))
                 if best is None or loss < best:
                     best, best_c, oof_logits = loss, c, logits
         model = self._pipeline(best_c).fit(x, y)
         self.temperature_ = fit_temperature(oof_logits, y) if oof_logits is not None else 1.0
-        lr = model[-1]
-        lr.coef_ = lr.coef_ / self.temperature_
-        lr.intercept_ = lr.intercept_ / self.temperature_
-        self.model_ = model
+        scaler, lr = model[0], model[-1]
+        self._set_numbers(scaler.mean_, scaler.scale_, lr.coef_ / self.temperature_,
+                          lr.intercept_ / self.temperature_)
         self.classes_ = tuple(present)
         self.C_ = best_c
         self.n_train_ = int(len(y))
         return self
+
+    def _set_numbers(self, mean: Any, scale: Any, coef: Any, intercept: Any) -> None:
+        """The learned numbers, in this class's own arrays: scaler mean and scale, (classes, D)
+        coef, intercept.
+
+        A binary model's single row w, b (scikit-learn's sigmoid) is kept as rows [0, w], [0, b]:
+        its softmax is the same probability, and every model is one matrix of the class count.
+        """
+        self.scaler_mean_ = np.asarray(mean, dtype=np.float64)
+        self.scaler_scale_ = np.asarray(scale, dtype=np.float64)
+        coef = np.asarray(coef, dtype=np.float64)
+        intercept = np.asarray(intercept, dtype=np.float64).reshape(-1)
+        if coef.ndim == 2 and coef.shape[0] == 1 and intercept.shape == (1,):
+            coef = np.vstack([np.zeros_like(coef), coef])
+            intercept = np.concatenate([[0.0], intercept])
+        self.coef_, self.intercept_ = coef, intercept
 
     def predict_proba(self, curves: np.ndarray) -> np.ndarray:
         """Calibrated class probabilities (N, classes); rows of NaN where a curve has NaN."""
@@ -185,21 +252,28 @@ class CurveClassifier:
         out = np.full((len(x), len(self.classes_)), np.nan)
         ok = np.all(np.isfinite(x), axis=1)
         if ok.any():
-            out[ok] = self.model_.predict_proba(x[ok])
+            z = (x[ok] - self.scaler_mean_) / self.scaler_scale_
+            out[ok] = softmax_rows(z @ self.coef_.T + self.intercept_)
         return out
 
     def intent_confidence(self, proba: np.ndarray) -> np.ndarray:
-        """Probability of the argmax class's *intent* (its class plus the one giving the same command).
+        """Probability of the argmax class's *intent* (its class plus the one giving the same
+        command).
 
         Centre->right and left->centre both mean "right": the command is what must be sure,
         so the confidence of a window is the summed probability of its intent group
         (``core.intents.learned_choice``, the runtime's rule too); NaN where a row is not finite.
         """
-        return np.array([learned_choice(row, self.classes_, 0.0)[1] if np.all(np.isfinite(row)) else np.nan
-                         for row in proba])
+        return np.array(
+            [
+                learned_choice(row, self.classes_, 0.0)[1] if np.all(np.isfinite(row)) else np.nan
+                for row in proba
+            ]
+        )
 
     def predict(self, curves: Sequence[np.ndarray | None]) -> list[str | None]:
-        """Motion class per curve, None where unmeasured or its intent is less sure than min_confidence."""
+        """Motion class per curve, None where unmeasured or its intent is less sure than
+        min_confidence."""
         idx = [i for i, c in enumerate(curves) if c is not None]
         out: list[str | None] = [None] * len(curves)
         if not idx:
@@ -212,59 +286,82 @@ class CurveClassifier:
     # -- state (JSON only) ---------------------------------------------------------------
     def to_state(self) -> dict[str, Any]:
         """JSON-able learned state."""
-        scaler, lr = self.model_[0], self.model_[-1]
         return {
             "format": STATE_FORMAT, "task": self.task, "feature_names": list(self.feature_names),
             "features": list(self.features), "descriptor": list(DESCRIPTOR_NAMES),
             "descriptor_weights": descriptor_weights().tolist(),
             "min_confidence": self.min_confidence, "classes": list(self.classes_), "C": self.C_,
             "temperature": self.temperature_, "n_train": self.n_train_,
-            "scaler_mean": scaler.mean_.tolist(), "scaler_scale": scaler.scale_.tolist(),
-            "coef": lr.coef_.tolist(), "intercept": lr.intercept_.tolist(),
+            "scaler_mean": self.scaler_mean_.tolist(), "scaler_scale": self.scaler_scale_.tolist(),
+            "coef": self.coef_.tolist(), "intercept": self.intercept_.tolist(),
         }
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> CurveClassifier:
-        """Rebuild a fitted classifier from :meth:`to_state` output."""
-        from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import make_pipeline
-        from sklearn.preprocessing import StandardScaler
-
+        """Rebuild a fitted classifier from :meth:`to_state` output (numpy only: no scikit-learn
+        needed)."""
         if state.get("format") != STATE_FORMAT:
-            raise CurveClassifierError(f"learned classifier state: format {state.get('format')!r}, expected {STATE_FORMAT!r}")
+            raise CurveClassifierError(
+                "learned classifier state: format "
+                f"{state.get('format')!r}, expected {STATE_FORMAT!r}"
+            )
         try:
             self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),
                        features=state["features"])
-            scaler = StandardScaler()
-            scaler.mean_ = np.asarray(state["scaler_mean"], dtype=np.float64)
-            scaler.scale_ = np.asarray(state["scaler_scale"], dtype=np.float64)
-            scaler.var_ = scaler.scale_ ** 2
-            scaler.n_features_in_ = len(scaler.mean_)
-            lr = LogisticRegression()
-            lr.coef_ = np.asarray(state["coef"], dtype=np.float64)
-            lr.intercept_ = np.asarray(state["intercept"], dtype=np.float64)
-            lr.classes_ = np.arange(len(state["classes"]))
-            lr.n_features_in_ = lr.coef_.shape[1]
-            self.model_ = make_pipeline(scaler, lr)
+            self._set_numbers(
+                state["scaler_mean"], state["scaler_scale"], state["coef"], state["intercept"]
+            )
             self.classes_ = tuple(state["classes"])
             self.C_ = float(state["C"])
             self.temperature_ = float(state["temperature"])
             self.n_train_ = int(state["n_train"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise CurveClassifierError(f"learned classifier state is incomplete or malformed: {exc}") from exc
-        if lr.coef_.shape != (len(self.classes_), len(scaler.mean_)) and not (
-                len(self.classes_) == 2 and lr.coef_.shape[0] == 1):
-            raise CurveClassifierError(f"learned classifier state: coef shape {lr.coef_.shape} does not match")
+            raise CurveClassifierError(
+                f"learned classifier state is incomplete or malformed: {exc}"
+            ) from exc
+        n = len(self.features) * len(DESCRIPTOR_NAMES)
+        shapes = (
+            self.scaler_mean_.shape,
+            self.scaler_scale_.shape,
+            self.coef_.shape,
+            self.intercept_.shape,
+        )
+        if shapes != ((n,), (n,), (len(self.classes_), n), (len(self.classes_),)):
+            raise CurveClassifierError(
+                f"learned classifier state: scaler/coef/intercept shapes {shapes} do not "
+                f"match {len(self.classes_)} classes x {n} descriptors"
+            )
         return self
 
     def to_onnx(self) -> Any:
-        """The scaler + logistic regression as an ONNX model (input: the descriptor, float32)."""
+        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the
+        descriptor, float32).
+
+        A second builder of the graph that export/graphs.learned_curve_graph builds (the exporter
+        uses that one); only the tests call this. To hand skl2onnx a model it rebuilds a
+        scikit-learn pipeline by setting its fitted attributes, the one place that still does.
+        """
         from skl2onnx import convert_sklearn
         from skl2onnx.common.data_types import FloatTensorType
+        from sklearn.linear_model import LogisticRegression
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
 
-        n = self.model_[0].mean_.shape[0]
-        return convert_sklearn(self.model_, initial_types=[("descriptor", FloatTensorType([None, n]))],
-                               options={id(self.model_[-1]): {"zipmap": False}}, target_opset=17)
+        n = self.scaler_mean_.shape[0]
+        scaler = StandardScaler()
+        scaler.mean_, scaler.scale_ = self.scaler_mean_, self.scaler_scale_
+        scaler.var_, scaler.n_features_in_ = self.scaler_scale_ ** 2, n
+        lr = LogisticRegression()
+        coef, intercept = self.coef_, self.intercept_
+        if (
+            len(self.classes_) == 2
+        ):  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
+            coef, intercept = (coef[1] - coef[0])[None], intercept[1:] - intercept[:1]
+        lr.coef_, lr.intercept_ = coef, intercept
+        lr.classes_, lr.n_features_in_ = np.arange(len(self.classes_)), n
+        model = make_pipeline(scaler, lr)
+        return convert_sklearn(model, initial_types=[("descriptor", FloatTensorType([None, n]))],
+                               options={id(lr): {"zipmap": False}}, target_opset=17)
 
 
 class LearnedCurveMethod:
@@ -280,7 +377,9 @@ class LearnedCurveMethod:
     def __init__(self, source: Any, task: str, min_confidence: float = 0.5,
                  classifier: CurveClassifier | None = None, name: str | None = None) -> None:
         if not hasattr(source, "intent_curves"):
-            raise CurveClassifierError(f"{source!r} exposes no intent_curves: cannot measure curves")
+            raise CurveClassifierError(
+                f"{source!r} exposes no intent_curves: cannot measure curves"
+            )
         self.source = source
         self.curve_source = getattr(source, "curve_source", source)
         self.task = task
@@ -289,9 +388,15 @@ class LearnedCurveMethod:
         self.min_confidence = min_confidence
         self.classifier_ = classifier
 
-    def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
-            extra_centre: Sequence[Sequence[np.ndarray]] = (), extra_subjects: Sequence[str] = ()) -> LearnedCurveMethod:
-        """Fit on the training subjects' windows of the task's family (plus still windows as centre)."""
+    def fit(
+        self,
+        poses: Sequence[PoseSample],
+        windows: Sequence[WindowSample],
+        extra_centre: Sequence[Sequence[np.ndarray]] = (),
+        extra_subjects: Sequence[str] = (),
+    ) -> LearnedCurveMethod:
+        """Fit on the training subjects' windows of the task's family (plus still windows as
+        centre)."""
         family = TASK_FAMILY[self.task]
         mine = [w for w in windows if w.family == family]
         curves = list(self.source.intent_curves([w.frames for w in mine]))
@@ -303,7 +408,9 @@ class LearnedCurveMethod:
             groups += list(extra_subjects)
         return self.fit_curves(curves, labels, groups)
 
-    def fit_curves(self, curves: Sequence[np.ndarray | None], labels: Sequence[str], groups: Sequence[str]) -> LearnedCurveMethod:
+    def fit_curves(
+        self, curves: Sequence[np.ndarray | None], labels: Sequence[str], groups: Sequence[str]
+    ) -> LearnedCurveMethod:
         keep = [i for i, c in enumerate(curves) if c is not None]
         if not keep:
             raise CurveClassifierError(f"{self.name}: no training window could be measured")
@@ -347,13 +454,19 @@ def _pick_source(methods: Sequence[Method], task: str) -> Any | None:
     """The first method of ``task`` that exposes intention curves with the task's features."""
     for m in methods:
         names = getattr(m, "feature_names", ())
-        if m.task == task and hasattr(m, "intent_curves") and all(f in names for f in TASK_FEATURES[task]) \
-                and not isinstance(m, LearnedCurveMethod):
+        if (
+            m.task == task
+            and hasattr(m, "intent_curves")
+            and all(f in names for f in TASK_FEATURES[task])
+            and not isinstance(m, LearnedCurveMethod)
+        ):
             return m
     return None
 
 
-def load_learned_methods(state_dir: str | Path, methods: Sequence[Method]) -> list[LearnedCurveMethod]:
+def load_learned_methods(
+    state_dir: str | Path, methods: Sequence[Method]
+) -> list[LearnedCurveMethod]:
     """The learned classifiers saved in a state directory, wired to the loaded head methods."""
     out = []
     for task in TASK_FEATURES:
@@ -374,9 +487,8 @@ def load_learned_methods(state_dir: str | Path, methods: Sequence[Method]) -> li
 
 def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0,
                    indicator: str = "head") -> tuple[list, list]:
-    """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training curves)."""
-    from wheelintent.training import clip_eval
-
+    """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training
+    curves)."""
     wins, subjects = [], []
     for clip in ds.clips:
         if clip.indicator != indicator or clip.content != "stationary":
@@ -390,9 +502,14 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
     return wins, subjects
 
 
-def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Path],
-                        eval_subjects: Sequence[str] = (), still_clips: bool = True,
-                        min_confidence: float = 0.5, always_decide: bool = True) -> list[LearnedCurveMethod]:
+def fit_learned_methods(
+    methods: Sequence[Method],
+    train_dirs: Sequence[str | Path],
+    eval_subjects: Sequence[str] = (),
+    still_clips: bool = True,
+    min_confidence: float = 0.5,
+    always_decide: bool = True,
+) -> list[LearnedCurveMethod]:
     """Fit a learned classifier per task on training data, through the loaded methods' curves.
 
     With ``still_clips``, windows slid over the training subjects' stationary clips are added
@@ -400,9 +517,6 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
     ``learned_<family>_any``: the same model without the confidence bar (it decides every
     measured window, as the hand-set rules do), for a like-for-like comparison.
     """
-    from wheelintent.dataset import load_dataset, read_window
-    from wheelintent.training.evaluate import EvaluationError, require_held_out
-
     datasets = [load_dataset(d) for d in train_dirs]
     train_subjects = sorted({s for d in datasets for s in d.subjects})
     require_held_out(train_subjects, eval_subjects)
@@ -412,7 +526,9 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
         if src is None:
             continue
         family = TASK_FAMILY[task]
-        seqs = [s for d in datasets for s in d.sequences if s.indicator == "head" and s.family == family]
+        seqs = [
+            s for d in datasets for s in d.sequences if s.indicator == "head" and s.family == family
+        ]
         if not seqs:
             continue
         curves: list[np.ndarray | None] = []
@@ -436,6 +552,8 @@ def fit_learned_methods(methods: Sequence[Method], train_dirs: Sequence[str | Pa
     return out
 
 
-def train_and_save(state_dir: str | Path, methods: Sequence[Method], train_dirs: Sequence[str | Path]) -> list[Path]:
+def train_and_save(
+    state_dir: str | Path, methods: Sequence[Method], train_dirs: Sequence[str | Path]
+) -> list[Path]:
     """Fit the learned classifiers on training data and save them into a state directory."""
     return [m.save(state_dir) for m in fit_learned_methods(methods, train_dirs)]

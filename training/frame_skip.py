@@ -1,4 +1,5 @@
-"""Section 5.4: keep every n-th frame of a 10-frame window and refill the curve by random interpolation.
+"""Section 5.4: keep every n-th frame of a 10-frame window and refill the curve by random
+interpolation.
 
 With n = 1..5 the thesis keeps m = 10, 5, 3, 2, 2 frames: frames n, 2n, ... (1-based) of the
 window, i.e. 0-based indices n-1, 2n-1, ... Between two consecutive kept points (x_a, y_a) and
@@ -61,7 +62,9 @@ def skip_curve(curve: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarra
     return np.stack(ys)
 
 
-def skip_curves(curves: Sequence[np.ndarray | None], n: int, seed: int = 0) -> list[np.ndarray | None]:
+def skip_curves(
+    curves: Sequence[np.ndarray | None], n: int, seed: int = 0
+) -> list[np.ndarray | None]:
     """:func:`skip_curve` over many curves with one seeded generator (None stays None)."""
     rng = np.random.default_rng(seed)
     return [None if c is None else skip_curve(c, n, rng) for c in curves]

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.hand_features import HAND_FEATURE_NAMES
+from wheelintent.training import clip_eval
+from wheelintent.training.curve_classifier import LearnedCurveMethod
 from wheelintent.training.hand_recogniser import CLASSIFIERS, HandRecogniser
 from wheelintent.training.methods import TASK_FAMILY, PoseSample, WindowSample
 
@@ -36,16 +38,28 @@ def _table() -> tuple[tuple[str, str, str | None, str | None], ...]:
         for rk in ("mean", "gauss"):
             for suffix in ("", "_robust"):
                 rows.append((f"{kind}_{rk}{suffix}", "hand_rotation", kind, f"{kind}_{rk}{suffix}"))
-    rows += [("templates_rotation", "hand_rotation", "templates_rotation", "templates_rotation"),
-             ("templates_rotation_robust", "hand_rotation", "templates_rotation", "templates_rotation_robust"),
-             ("height", "hand_rotation", "height", "height"),
-             ("ellipse", "hand_vertical", "ellipse", "ellipse"),
-             ("ellipse_robust", "hand_vertical", "ellipse", "ellipse_robust"),
-             ("templates_vertical", "hand_vertical", "templates_vertical", "templates_vertical"),
-             ("templates_vertical_robust", "hand_vertical", "templates_vertical", "templates_vertical_robust"),
-             ("hog", "hand_vertical", "hog", "hog"),
-             ("hog_robust", "hand_vertical", "hog", "hog_robust"),
-             ("hog_mean", "hand_vertical", "hog_mean", "hog")]
+    rows += [
+        ("templates_rotation", "hand_rotation", "templates_rotation", "templates_rotation"),
+        (
+            "templates_rotation_robust",
+            "hand_rotation",
+            "templates_rotation",
+            "templates_rotation_robust",
+        ),
+        ("height", "hand_rotation", "height", "height"),
+        ("ellipse", "hand_vertical", "ellipse", "ellipse"),
+        ("ellipse_robust", "hand_vertical", "ellipse", "ellipse_robust"),
+        ("templates_vertical", "hand_vertical", "templates_vertical", "templates_vertical"),
+        (
+            "templates_vertical_robust",
+            "hand_vertical",
+            "templates_vertical",
+            "templates_vertical_robust",
+        ),
+        ("hog", "hand_vertical", "hog", "hog"),
+        ("hog_robust", "hand_vertical", "hog", "hog_robust"),
+        ("hog_mean", "hand_vertical", "hog_mean", "hog"),
+    ]
     return tuple(rows)
 
 
@@ -55,7 +69,8 @@ METHOD_NAMES = tuple(m[0] for m in METHOD_TABLE)
 
 
 class HandMethod:
-    """One chapter-4 method over a shared, fitted HandRecogniser (a Method, CurveMethod and FeatureMethod)."""
+    """One chapter-4 method over a shared, fitted HandRecogniser (a Method, CurveMethod and
+    FeatureMethod)."""
 
     feature_names = tuple(HAND_FEATURE_NAMES)
 
@@ -93,7 +108,8 @@ class HandMethod:
         return [rec.pose_from_features(f, self.family, self.pose_rule) for f in features]
 
     def predict_pose(self, images: Sequence[np.ndarray]) -> list[str | None]:
-        """Single-frame pose of each whole frame (None: no hand found, or below the rule's threshold)."""
+        """Single-frame pose of each whole frame (None: no hand found, or below the rule's
+        threshold)."""
         return self.predict_pose_features(self.pose_features(images))
 
     # CurveMethod
@@ -107,19 +123,21 @@ class HandMethod:
         return [rec.intent_from_features(c, self.family, self.intent_rule) for c in curves]
 
     def predict_intent(self, windows: Sequence[Sequence[np.ndarray]]) -> list[str | None]:
-        """Motion class of each 10-frame window (None: the hand was lost in a frame, or no rule accepts it)."""
+        """Motion class of each 10-frame window (None: the hand was lost in a frame, or no rule
+        accepts it)."""
         return self.predict_curves(self.intent_curves(windows))
 
 
 def hand_methods(recogniser: HandRecogniser, names: Sequence[str] | None = None) -> list[Any]:
-    """Every hand method (or the named ones) over a fitted recogniser, the learned curve classifiers included."""
-    from wheelintent.training.curve_classifier import LearnedCurveMethod
-
+    """Every hand method (or the named ones) over a fitted recogniser, the learned curve classifiers
+    included."""
     out: list[Any] = [HandMethod(n, recogniser) for n in (names or METHOD_NAMES)]
     for task, clf in getattr(recogniser, "learned_", {}).items():
         src = next((m for m in out if isinstance(m, HandMethod) and m.task == task), None) or \
             HandMethod(next(n for n, t, _, _ in METHOD_TABLE if t == task), recogniser)
-        m = LearnedCurveMethod(src, task, clf.min_confidence, clf, name=f"learned_{TASK_FAMILY[task]}")
+        m = LearnedCurveMethod(
+            src, task, clf.min_confidence, clf, name=f"learned_{TASK_FAMILY[task]}"
+        )
         if names is None or m.name in names:
             out.append(m)
         if clf.min_confidence > 0 and (names is None or f"{m.name}_any" in names):
@@ -134,9 +152,8 @@ def load_methods(state_dir: str | Path) -> list[Any]:
 
 def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], stride: int = 10,
                       per_clip: int = 40, nominal_rate: float = 25.0) -> list[dict[str, Any]]:
-    """On windows slid over stationary hand clips: per method, the windows that fire a motion (should be 0)."""
-    from wheelintent.training import clip_eval
-
+    """On windows slid over stationary hand clips: per method, the windows that fire a motion
+    (should be 0)."""
     wins = []
     for ds, clip in clips:
         if clip.content != "stationary":

@@ -1,65 +1,16 @@
 """The comparison method of Jia and Hu (thesis 3.5): Haar cascades, CamShift, nose templates.
 
-Per frame (see docs/JIA_HU.md for every choice written out):
+Per frame: Viola-Jones detection with OpenCV's pretrained frontal and profile cascades
+(3.5.1), CamShift tracking of the face's hue (3.5.2, table 3-5), a second layer of the
+cascades inside the search window (table 3-6) and nose templates of ONE training subject
+matched by normalised cross-correlation (3.5.3, eq 3-44..3-47). Per 10-frame window: the
+**original** intent (the last frame's pose only, so every back motion reads as ``centre``:
+the point of the comparison) and the thesis's **modified** version (score curves per window
+and rule 3-38 / the rebuilt rule 3-50, :func:`score_curve_rule`). A window or frame the
+method cannot decide is None, which the evaluator counts as wrong.
 
-1. **Viola-Jones detection** (3.5.1) with OpenCV's pretrained Haar cascades
-   (``cv2.data.haarcascades``): frontal ``haarcascade_frontalface_alt2.xml`` and profile
-   ``haarcascade_profileface.xml``. The profile cascade finds faces whose nose points to
-   the image's LEFT edge, which in an unmirrored camera is a subject turned to their OWN
-   RIGHT; the image is flipped left-right to find the subject's own left (the boxes are
-   mapped back). Detection runs on a copy of the frame scaled to ``work_height`` rows;
-   minimum/maximum face sizes are fractions of the frame height.
-2. **CamShift tracking** (3.5.2, table 3-5) on the hue back-projection of the face's hue
-   histogram (pixels of low saturation or value masked out), started from the detection of
-   the window's first frame.
-3. **Second layer** (table 3-6): the three cascades run again inside the search window Phi,
-   the CamShift box grown by ``search_margin`` on each side, at face sizes ``track_scale`` times
-   the last detected face. Frontal -> centre (and nose templates for the vertical pose); only
-   one profile -> that side; both -> the larger box (equal -> centre). A frame where no
-   cascade fires in Phi gives no pose (None). OpenCV's frontal cascade still fires on faces
-   turned 30 degrees, so the frontal-first table reads many turned faces as centre; the
-   variant ``JiaHuParams(second_layer="largest_margin")`` (not the thesis's; method names end
-   in ``_margin``) takes the fired cascade with the largest margin instead.
-4. **Nose templates** (3.5.3, eq 3-44..3-47): the face box is cut, grey, area-resized to
-   ``face_size`` squared; three nose templates (centre, up, down: the mean nose patch of ONE
-   training subject for each pose) are matched by normalised cross-correlation
-   (``core.ncc``, values in [-1, 1]) over the face crop; the pose is the best template if its
-   score reaches the threshold. The printed threshold 2.5 cannot hold for a measure in
-   [-1, 1]; the threshold is learned: the ``nose_quantile`` (5%) quantile of the best score
-   over the training subjects' frontal faces (so 95% of true faces pass).
-
-Intent from a 10-frame window:
-
-- **original** (Jia and Hu): the last frame's pose only; pose ``p`` -> ``centre_to_p``,
-  centre -> ``centre``. It therefore reads every back motion (``right_to_centre``...) as
-  ``centre`` by construction; that is the point of the comparison.
-- **modified** (the thesis's 10-frame version): three score curves per window, where a
-  higher score means closer to that pose, and the rule :func:`score_curve_rule`:
-
-  * rotation (eq 3-48, 3-49, rule 3-38): the classifier margins of the frontal, right and
-    left cascades in Phi. The margin of a cascade is its **number of neighbours**: the raw
-    windows that passed the whole cascade (``detectMultiScale3`` with ``minNeighbors=0``)
-    in the cluster of its best detection, 0 when it did not fire; each window's three
-    curves are divided by their joint maximum (so they lie in [0, 1]; a window where no
-    cascade ever fired gives None). Printed lambda = 0.8.
-  * vertical (rule 3-50, lost in the text, rebuilt): the three nose-template best scores
-    M_centre(i), M_up(i), M_down(i) over the tracked face; printed lambda = 0.35.
-
-Rule 3-50 as rebuilt here (also used as 3-38 on the margins; a distance d is score -d):
-  delta_m = S_m(1) - S_m(10)            (eq 3-37; the printed sum telescopes to this)
-  e_s     = delta_centre - delta_s      for each side s (how much more the side's score
-                                         rose than the centre's over the window)
-  s*      = argmax_s |e_s|
-  |e_s*| <  lambda  -> centre            (no motion)
-  e_s*   >= lambda  -> centre_to_s*      (the face moved towards side s*)
-  e_s*   <= -lambda -> s*_to_centre      (the face came back from side s*)
-
-With ``learn=True`` (names ``*_learned``) lambda is the value that classifies the training
-windows best instead of the printed one.
-
-A window is None (cannot decide): original, when its last frame has no pose; modified,
-when fewer than ``min_face_frames`` (8) of its 10 frames have a face (nose scores of a
-missing frame are interpolated from its neighbours). The evaluator counts None as wrong.
+docs/JIA_HU.md writes out every choice (cascade files, sizes, the learned nose threshold,
+the margin of a cascade, rule 3-50 as rebuilt, the ``_margin`` and ``_learned`` variants).
 
 Held-out evaluation of every variant on the same tracking pass:
 ``python -m wheelintent.training.jia_hu --train TRAIN_DIR --test TEST_DIR``.
@@ -67,6 +18,7 @@ Held-out evaluation of every variant on the same tracking pass:
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 from collections.abc import Sequence
@@ -78,7 +30,10 @@ import cv2
 import numpy as np
 
 from wheelintent.core.ncc import best_match
-from wheelintent.training.methods import PoseSample, WindowSample
+from wheelintent.dataset import load_dataset, read_image, read_window
+from wheelintent.dataset.format import LABELS
+from wheelintent.training.methods import TASK_POSES, PoseSample, WindowSample
+from wheelintent.training.scoring import require_held_out, score
 
 Box = tuple[int, int, int, int]
 FRONTAL_CASCADE = "haarcascade_frontalface_alt2.xml"
@@ -131,7 +86,9 @@ class JiaHuParams:
         if not 1.0 < self.scale_factor < 2.0:
             raise ValueError(f"JiaHuParams.scale_factor = {self.scale_factor}: must be in (1, 2)")
         if self.second_layer not in ("table_3_6", "largest_margin"):
-            raise ValueError(f"JiaHuParams.second_layer = {self.second_layer!r}: 'table_3_6' or 'largest_margin'")
+            raise ValueError(
+                f"JiaHuParams.second_layer = {self.second_layer!r}: 'table_3_6' or 'largest_margin'"
+            )
         if not 0.0 < self.min_face_frac < self.max_face_frac <= 1.0:
             raise ValueError("JiaHuParams: need 0 < min_face_frac < max_face_frac <= 1")
 
@@ -160,11 +117,15 @@ class JiaHuObservation:
     left: CascadeAnswer | None = None  # the subject's own left (found on the flipped image)
     rotation_pose: str | None = None
     nose_scores: np.ndarray | None = None  # (3,) centre, up, down, or None without templates
-    patch: np.ndarray | None = None  # the face patch (face_size^2 float32 grey) the scores come from
+    patch: np.ndarray | None = (
+        None  # the face patch (face_size^2 float32 grey) the scores come from
+    )
 
     def margins(self) -> np.ndarray:
         """(3,) classifier margins in ROTATION_CURVES order (centre, right, left)."""
-        return np.array([a.margin if a is not None else 0.0 for a in (self.frontal, self.right, self.left)])
+        return np.array(
+            [a.margin if a is not None else 0.0 for a in (self.frontal, self.right, self.left)]
+        )
 
 
 def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
@@ -184,7 +145,8 @@ def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
 
 def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuParams,
                 min_size: int, max_size: int, flip: bool = False) -> CascadeAnswer:
-    """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes back."""
+    """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes
+    back."""
     img = cv2.flip(grey, 1) if flip else grey
     side = min(img.shape[:2])
     if side < min_size:
@@ -200,8 +162,13 @@ def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuP
 
 
 def largest_margin(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer) -> str | None:
-    """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin wins."""
-    fired = [(a.margin, k) for k, a in (("centre", frontal), ("right", right), ("left", left)) if a.box is not None]
+    """Variant of table 3-6 (not the thesis's): of the cascades that fired, the largest margin
+    wins."""
+    fired = [
+        (a.margin, k)
+        for k, a in (("centre", frontal), ("right", right), ("left", left))
+        if a.box is not None
+    ]
     if not fired:
         return None
     fired.sort(key=lambda t: -t[0])
@@ -228,7 +195,8 @@ def table_3_6(frontal: CascadeAnswer, right: CascadeAnswer, left: CascadeAnswer)
 
 
 def score_curve_rule(curves: np.ndarray, lam: float, sides: tuple[str, str]) -> tuple[str, float]:
-    """Rebuilt rule 3-50 (and 3-38 on scores): the five classes from three score curves (module doc).
+    """Rebuilt rule 3-50 (and 3-38 on scores): the five classes from three score curves (module
+    doc).
 
     ``curves`` is (3, N): centre, side A, side B, higher = closer to that pose. Returns the
     motion class and the evidence |e_s*|.
@@ -263,7 +231,9 @@ def face_patch(grey: np.ndarray, box: Box, size: int) -> np.ndarray | None:
     x0, y0, x1, y1 = max(0, x), max(0, y), min(W, x + w), min(H, y + h)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
-    return cv2.resize(grey[y0:y1, x0:x1], (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    return cv2.resize(grey[y0:y1, x0:x1], (size, size), interpolation=cv2.INTER_AREA).astype(
+        np.float32
+    )
 
 
 def nose_region(face: np.ndarray, nose_box: tuple[float, float, float, float]) -> np.ndarray:
@@ -338,7 +308,9 @@ class JiaHuTracker:
         p = self.params
         H, W = frame_bgr.shape[:2]
         f = p.work_height / H
-        small = cv2.resize(frame_bgr, (max(1, int(round(W * f))), p.work_height), interpolation=cv2.INTER_AREA)
+        small = cv2.resize(
+            frame_bgr, (max(1, int(round(W * f))), p.work_height), interpolation=cv2.INTER_AREA
+        )
         colour = small.ndim == 3 and small.shape[2] == 3
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY) if colour else small.reshape(small.shape[:2])
         hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if colour else None
@@ -380,15 +352,31 @@ class JiaHuTracker:
             w, h = self._face_wh
             face = (int(round(cx - w / 2)), int(round(cy - h / 2)), w, h)
         if face is None:
-            return JiaHuObservation(False, "lost" if reason == "lost" else "no_face", None, fr, ri, le)
+            return JiaHuObservation(
+                False, "lost" if reason == "lost" else "no_face", None, fr, ri, le
+            )
         patch = face_patch(grey, face, p.face_size)
         scores = None
         if self.templates is not None and patch is not None:
             scores = nose_scores(patch, self.templates)
         s = 1.0 / f
-        full_box = (int(round(face[0] * s)), int(round(face[1] * s)), int(round(face[2] * s)), int(round(face[3] * s)))
-        return JiaHuObservation(True, "ok" if pose is not None else "no_detection", full_box, fr, ri, le, pose,
-                                scores, patch)
+        full_box = (
+            int(round(face[0] * s)),
+            int(round(face[1] * s)),
+            int(round(face[2] * s)),
+            int(round(face[3] * s)),
+        )
+        return JiaHuObservation(
+            True,
+            "ok" if pose is not None else "no_detection",
+            full_box,
+            fr,
+            ri,
+            le,
+            pose,
+            scores,
+            patch,
+        )
 
 
 def observe_window(frames: Sequence[np.ndarray], tracker: JiaHuTracker) -> list[JiaHuObservation]:
@@ -458,8 +446,11 @@ def vertical_curves(obs: Sequence[JiaHuObservation], min_face_frames: int = 8) -
     return np.stack([np.interp(idx, have, known[m]) for m in range(known.shape[0])])
 
 
-def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]) -> float:
-    """The lambda of score_curve_rule that classifies the training windows best (ties: the larger)."""
+def learn_lambda(
+    curves: Sequence[np.ndarray], labels: Sequence[str], sides: tuple[str, str]
+) -> float:
+    """The lambda of score_curve_rule that classifies the training windows best (ties: the
+    larger)."""
     if not curves:
         raise ValueError("learn_lambda: no training windows with curves")
     strengths = []
@@ -469,7 +460,12 @@ def learn_lambda(curves: Sequence[np.ndarray], labels: Sequence[str], sides: tup
     grid = np.unique(np.concatenate([[0.0], np.asarray(strengths) + 1e-9]))
     best, best_acc = 0.0, -1.0
     for lam in grid:
-        acc = np.mean([score_curve_rule(c, float(lam), sides)[0] == y for c, y in zip(curves, labels, strict=True)])
+        acc = np.mean(
+            [
+                score_curve_rule(c, float(lam), sides)[0] == y
+                for c, y in zip(curves, labels, strict=True)
+            ]
+        )
         if acc >= best_acc:
             best, best_acc = float(lam), float(acc)
     return best
@@ -479,7 +475,9 @@ def frame_pose(o: JiaHuObservation, second_layer: str = "table_3_6") -> str | No
     """The rotation pose of an observed frame by the given second-layer decision."""
     if not o.ok or o.frontal is None or o.right is None or o.left is None:
         return None
-    return (table_3_6 if second_layer == "table_3_6" else largest_margin)(o.frontal, o.right, o.left)
+    return (table_3_6 if second_layer == "table_3_6" else largest_margin)(
+        o.frontal, o.right, o.left
+    )
 
 
 @dataclass
@@ -491,8 +489,11 @@ class _Base:
 
     @property
     def name(self) -> str:
-        return (("jia_hu_modified" if self.modified else "jia_hu") + ("_learned" if self.learn else "")
-                + ("_margin" if self.params.second_layer == "largest_margin" else ""))
+        return (
+            ("jia_hu_modified" if self.modified else "jia_hu")
+            + ("_learned" if self.learn else "")
+            + ("_margin" if self.params.second_layer == "largest_margin" else "")
+        )
 
     @property
     def family(self) -> str:
@@ -510,8 +511,11 @@ class _Base:
         k = self.params.min_face_frames
         return rotation_curves(obs, k) if self.task == "head_rotation" else vertical_curves(obs, k)
 
-    def fit_lambda(self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]) -> None:
-        """Set lambda_: the printed value, or (learn and modified) the best on observed training windows."""
+    def fit_lambda(
+        self, observed: Sequence[Sequence[JiaHuObservation]], labels: Sequence[str]
+    ) -> None:
+        """Set lambda_: the printed value, or (learn and modified) the best on observed training
+        windows."""
         printed = LAMBDA_ROTATION if self.task == "head_rotation" else LAMBDA_VERTICAL
         self.lambda_ = self.lam if self.lam is not None else printed
         if self.modified and self.learn:
@@ -531,16 +535,20 @@ class _Base:
         return [observe_window(w.frames, tr) for w in ws], [w.label for w in ws]
 
     def decide_intent(self, obs: Sequence[JiaHuObservation]) -> str | None:
-        """Motion class of an observed window: original (last frame) or modified (rule on curves)."""
+        """Motion class of an observed window: original (last frame) or modified (rule on
+        curves)."""
         if not obs:
             raise ValueError(f"{self.name}: empty window")
         if not self.modified:
-            return original_intent(obs, self.task, getattr(self, "threshold_", None), self.params.second_layer)
+            return original_intent(
+                obs, self.task, getattr(self, "threshold_", None), self.params.second_layer
+            )
         c = self.curves(obs)
         return None if c is None else score_curve_rule(c, self.lambda_, self.sides)[0]
 
     def decide_pose(self, o: JiaHuObservation) -> str | None:
-        """Single-frame pose of an observed frame (rotation: table 3-6; vertical: nose on a frontal face)."""
+        """Single-frame pose of an observed frame (rotation: table 3-6; vertical: nose on a frontal
+        face)."""
         pose = frame_pose(o, self.params.second_layer)
         if self.task == "head_rotation" or pose is None:
             return pose
@@ -577,13 +585,22 @@ class _Base:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         state: dict[str, Any] = {
-            "format": STATE_FORMAT, "class": type(self).__name__, "modified": self.modified,
-            "learn": self.learn, "lam": self.lam, "params": asdict(self.params), "lambda": self.lambda_,
+            "format": STATE_FORMAT,
+            "class": type(self).__name__,
+            "modified": self.modified,
+            "learn": self.learn,
+            "lam": self.lam,
+            "params": asdict(self.params),
+            "lambda": self.lambda_,
         }
         if isinstance(self, JiaHuVertical):
             state.update(threshold=self.threshold_, template_subject=self.template_subject_,
                          templates=f"{self.state_stem}.templates.npy")
-            np.save(d / state["templates"], np.stack(self.templates_).astype(np.float32), allow_pickle=False)
+            np.save(
+                d / state["templates"],
+                np.stack(self.templates_).astype(np.float32),
+                allow_pickle=False,
+            )
         path = d / f"{self.state_stem}.json"
         path.write_text(json.dumps(state, indent=2), encoding="utf-8")
         return path
@@ -602,14 +619,16 @@ class JiaHuRotation(_Base):
     task: str = "head_rotation"
 
     def fit(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample]) -> JiaHuRotation:
-        """Pretrained cascades: only lambda (modified, learn=True) is learned from training windows."""
+        """Pretrained cascades: only lambda (modified, learn=True) is learned from training
+        windows."""
         self.fit_lambda(*self._observe_training_windows(windows))
         return self
 
 
 @dataclass
 class JiaHuVertical(_Base):
-    """Jia and Hu's head vertical (speed) recogniser with nose templates, original or modified (3.5.3)."""
+    """Jia and Hu's head vertical (speed) recogniser with nose templates, original or modified
+    (3.5.3)."""
 
     task: str = "head_vertical"
     template_subject: str | None = None  # None: chosen on the training subjects (see fit)
@@ -629,15 +648,21 @@ class JiaHuVertical(_Base):
         for p, f in zip(vp, patches, strict=True):
             if f is not None:
                 by_subject.setdefault(p.subject, {}).setdefault(p.pose, []).append(f)
-        candidates = [s for s, d in by_subject.items() if all(len(d.get(k, [])) > 0 for k in VERTICAL_CURVES)]
+        candidates = [
+            s for s, d in by_subject.items() if all(len(d.get(k, [])) > 0 for k in VERTICAL_CURVES)
+        ]
         if self.template_subject is not None:
             if self.template_subject not in candidates:
-                raise ValueError(f"JiaHuVertical.fit: template subject {self.template_subject!r} has no "
-                                 "detected frontal face in every pose (centre, up, down)")
+                raise ValueError(
+                    f"JiaHuVertical.fit: template subject {self.template_subject!r} has no "
+                    "detected frontal face in every pose (centre, up, down)"
+                )
             candidates = [self.template_subject]
         if not candidates:
-            raise ValueError("JiaHuVertical.fit: no training subject has a detected frontal face in all of "
-                             "centre, up and down: cannot cut nose templates")
+            raise ValueError(
+                "JiaHuVertical.fit: no training subject has a detected frontal face in all of "
+                "centre, up and down: cannot cut nose templates"
+            )
         best = None
         for s in sorted(candidates):
             tpl = [np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
@@ -646,7 +671,11 @@ class JiaHuVertical(_Base):
                       if f is not None and (p.subject != s or len(candidates) == 1)]
             sc = [(y, nose_scores(f, tpl)) for y, f in others]
             sc = [(y, v) for y, v in sc if v is not None]
-            acc = float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc])) if sc else 0.0
+            acc = (
+                float(np.mean([VERTICAL_CURVES[int(np.argmax(v))] == y for y, v in sc]))
+                if sc
+                else 0.0
+            )
             if best is None or acc > best[0]:
                 best = (acc, s, tpl, sc)
         _, self.template_subject_, self.templates_, sc = best
@@ -664,8 +693,12 @@ class JiaHuVertical(_Base):
 def jia_hu_methods(params: JiaHuParams | None = None, learn: bool = False) -> list[_Base]:
     """The four Jia and Hu methods: rotation and vertical, original and modified."""
     p = params or JiaHuParams()
-    return [JiaHuRotation(modified=False, params=p), JiaHuRotation(modified=True, params=p, learn=learn),
-            JiaHuVertical(modified=False, params=p), JiaHuVertical(modified=True, params=p, learn=learn)]
+    return [
+        JiaHuRotation(modified=False, params=p),
+        JiaHuRotation(modified=True, params=p, learn=learn),
+        JiaHuVertical(modified=False, params=p),
+        JiaHuVertical(modified=True, params=p, learn=learn),
+    ]
 
 
 def load_method(path: str | Path) -> _Base:
@@ -676,13 +709,18 @@ def load_method(path: str | Path) -> _Base:
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: cannot read Jia and Hu state: {exc}") from exc
     if not isinstance(st, dict) or st.get("format") != STATE_FORMAT:
-        raise ValueError(f"{path}: not a {STATE_FORMAT} state (format {st.get('format') if isinstance(st, dict) else None!r})")
+        raise ValueError(
+            f"{path}: not a {STATE_FORMAT} state (format "
+            f"{st.get('format') if isinstance(st, dict) else None!r})"
+        )
     try:
         raw = dict(st["params"])
         raw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
         params = JiaHuParams(**raw)
         cls = {"JiaHuRotation": JiaHuRotation, "JiaHuVertical": JiaHuVertical}[st["class"]]
-        m = cls(modified=bool(st["modified"]), params=params, lam=st["lam"], learn=bool(st["learn"]))
+        m = cls(
+            modified=bool(st["modified"]), params=params, lam=st["lam"], learn=bool(st["learn"])
+        )
         m.lambda_ = float(st["lambda"])
         if isinstance(m, JiaHuVertical):
             m.threshold_ = float(st["threshold"])
@@ -702,9 +740,8 @@ def load_methods(directory: str | Path) -> list[_Base]:
 
 
 def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple[list, list]:
-    """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per dataset)."""
-    from wheelintent.dataset import load_dataset
-
+    """The head frames.csv and sequences.csv rows of datasets (at most ``limit`` of each per
+    dataset)."""
     frames, seqs = [], []
     for d in data_dirs:
         ds = load_dataset(d)
@@ -713,7 +750,9 @@ def _records(data_dirs: Sequence[str | Path], limit: int | None = None) -> tuple
     return frames, seqs
 
 
-def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str]) -> dict[str, dict[str, int]]:
+def detection_rates(
+    observed: Sequence[JiaHuObservation], labels: Sequence[str]
+) -> dict[str, dict[str, int]]:
     """Per true pose: how many frames, and on how many each cascade (and any) fired (full frame)."""
     out: dict[str, dict[str, int]] = {}
     for o, y in zip(observed, labels, strict=True):
@@ -725,89 +764,151 @@ def detection_rates(observed: Sequence[JiaHuObservation], labels: Sequence[str])
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out subjects.
-
-    Every variant is scored on the same observations (each frame and window is tracked once).
-    """
-    import argparse
-
-    from wheelintent.dataset import read_image, read_window
-    from wheelintent.dataset.format import LABELS
-    from wheelintent.training.evaluate import require_held_out, score
-    from wheelintent.training.methods import TASK_POSES
-
-    ap = argparse.ArgumentParser(description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
-                                 "score it on held-out subjects (pose and intent level).")
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        description="Fit Jia and Hu's method (thesis 3.5) on training subjects and "
+        "score it on held-out subjects (pose and intent level)."
+    )
     ap.add_argument("--train", nargs="+", required=True, help="training dataset directories")
-    ap.add_argument("--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)")
-    ap.add_argument("--limit", type=int, default=None, help="at most this many frames and windows per dataset")
+    ap.add_argument(
+        "--test", nargs="+", required=True, help="evaluation dataset directories (other subjects)"
+    )
+    ap.add_argument(
+        "--limit", type=int, default=None, help="at most this many frames and windows per dataset"
+    )
     ap.add_argument("--save", default=None, help="directory to save the fitted states in")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
-    args = ap.parse_args(argv)
-    tr_frames, tr_seqs = _records(args.train, args.limit)
-    te_frames, te_seqs = _records(args.test, args.limit)
-    require_held_out({r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs})
-    params = JiaHuParams()
+    return ap
+
+
+def _all_variants() -> list[_Base]:
+    """Every variant: both second layers, original and modified, printed and learned lambda."""
     methods: list[_Base] = []
     for sl in ("table_3_6", "largest_margin"):
         p = JiaHuParams(second_layer=sl)
         methods += jia_hu_methods(p) + [JiaHuRotation(modified=True, params=p, learn=True),
                                         JiaHuVertical(modified=True, params=p, learn=True)]
-    t0 = time.perf_counter()
-    vert = [PoseSample(read_image(r.path), r.subject, r.pose) for r in tr_frames if r.pose in VERTICAL_CURVES]
+    return methods
+
+
+def _share_templates(
+    methods: Sequence[_Base], frames: Sequence[Any], params: JiaHuParams
+) -> JiaHuVertical:
+    """Fit the nose templates once on the training frames and give them to every vertical
+    variant."""
+    vert = [
+        PoseSample(read_image(r.path), r.subject, r.pose)
+        for r in frames
+        if r.pose in VERTICAL_CURVES
+    ]
     ref = JiaHuVertical(params=params).fit_templates(vert)
-    del vert
     for m in methods:
         if isinstance(m, JiaHuVertical):
-            m.templates_, m.threshold_, m.template_subject_ = ref.templates_, ref.threshold_, ref.template_subject_
+            m.templates_, m.threshold_, m.template_subject_ = (
+                ref.templates_,
+                ref.threshold_,
+                ref.template_subject_,
+            )
+    return ref
+
+
+def _observe_windows(seqs: Sequence[Any], tracker: JiaHuTracker) -> list[list[JiaHuObservation]]:
+    return [observe_window(read_window(r.frames), tracker) for r in seqs]
+
+
+def _observe_frames(frames: Sequence[Any], tracker: JiaHuTracker) -> list[JiaHuObservation]:
+    """Each frame alone (the tracker reset before it)."""
+    out = []
+    for r in frames:
+        tracker.reset()
+        out.append(tracker.step(read_image(r.path)))
+    return out
+
+
+def _score_variants(
+    methods: Sequence[_Base],
+    frames: Sequence[Any],
+    frame_obs: Sequence[JiaHuObservation],
+    seqs: Sequence[Any],
+    window_obs: Sequence[list[JiaHuObservation]],
+) -> list[dict[str, Any]]:
+    """Pose and intent scores of every variant on the same held-out observations (printed as they
+    come)."""
+    results: list[dict[str, Any]] = []
+    for m in methods:
+        extra = f" lambda={m.lambda_:.3f}"
+        fi = [i for i, r in enumerate(frames) if r.pose in TASK_POSES[m.task]]
+        if {frames[i].pose for i in fi} - {"centre"}:
+            r = score(m.name, m.task, "pose", [frames[i].pose for i in fi],
+                      [m.decide_pose(frame_obs[i]) for i in fi], TASK_POSES[m.task])
+            results.append(r)
+            print(
+                f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} "
+                f"acc={r['accuracy']:.3f} undecided={r['undecided']}"
+            )
+        si = [i for i, r in enumerate(seqs) if r.family == m.family]
+        if si:
+            r = score(m.name, m.task, "intent", [seqs[i].label for i in si],
+                      [m.decide_intent(window_obs[i]) for i in si], LABELS[m.family])
+            results.append(r)
+            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
+                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
+            print(
+                "    "
+                + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()})
+            )
+    return results
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m wheelintent.training.jia_hu --train DIR --test DIR``: fit, score held-out
+    subjects.
+
+    Every variant is scored on the same observations (each frame and window is tracked once).
+    """
+    args = _parser().parse_args(argv)
+    tr_frames, tr_seqs = _records(args.train, args.limit)
+    te_frames, te_seqs = _records(args.test, args.limit)
+    require_held_out(
+        {r.subject for r in tr_frames + tr_seqs}, {r.subject for r in te_frames + te_seqs}
+    )
+    params = JiaHuParams()
+    methods = _all_variants()
+    t0 = time.perf_counter()
+    ref = _share_templates(methods, tr_frames, params)
     tracker = JiaHuTracker(params, ref.templates_)
     print(f"templates from {ref.template_subject_}, NCC threshold {ref.threshold_:.3f} "
           f"({time.perf_counter() - t0:.0f} s)", flush=True)
-
-    def observe_seqs(seqs: list) -> list[list[JiaHuObservation]]:
-        return [observe_window(read_window(r.frames), tracker) for r in seqs]
-
-    def observe_frames(frames: list) -> list[JiaHuObservation]:
-        out = []
-        for r in frames:
-            tracker.reset()
-            out.append(tracker.step(read_image(r.path)))
-        return out
-
-    tr_obs = observe_seqs(tr_seqs)
+    tr_obs = _observe_windows(tr_seqs, tracker)
     for m in methods:
         sel = [i for i, r in enumerate(tr_seqs) if r.family == m.family]
         m.fit_lambda([tr_obs[i] for i in sel], [tr_seqs[i].label for i in sel])
         if args.save:
             m.save(args.save)
-    te_fobs = observe_frames(te_frames)
-    te_obs = observe_seqs(te_seqs)
-    print(f"observed {len(tr_seqs)} training windows, {len(te_frames)} test frames and {len(te_seqs)} test "
-          f"windows ({time.perf_counter() - t0:.0f} s)", flush=True)
+    te_fobs = _observe_frames(te_frames, tracker)
+    te_obs = _observe_windows(te_seqs, tracker)
+    print(
+        f"observed {len(tr_seqs)} training windows, "
+        f"{len(te_frames)} test frames and {len(te_seqs)} test "
+        f"windows ({time.perf_counter() - t0:.0f} s)",
+        flush=True,
+    )
     rates = detection_rates(te_fobs, [r.pose for r in te_frames])
     print("detection on held-out frames (full frame): " + json.dumps(rates))
-    results: list[dict[str, Any]] = []
-    for m in methods:
-        extra = f" lambda={m.lambda_:.3f}"
-        fi = [i for i, r in enumerate(te_frames) if r.pose in TASK_POSES[m.task]]
-        if {te_frames[i].pose for i in fi} - {"centre"}:
-            r = score(m.name, m.task, "pose", [te_frames[i].pose for i in fi],
-                      [m.decide_pose(te_fobs[i]) for i in fi], TASK_POSES[m.task])
-            results.append(r)
-            print(f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} acc={r['accuracy']:.3f} undecided={r['undecided']}")
-        si = [i for i, r in enumerate(te_seqs) if r.family == m.family]
-        if si:
-            r = score(m.name, m.task, "intent", [te_seqs[i].label for i in si],
-                      [m.decide_intent(te_obs[i]) for i in si], LABELS[m.family])
-            results.append(r)
-            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
-                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
-            print("    " + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()}))
+    results = _score_variants(methods, te_frames, te_fobs, te_seqs, te_obs)
     if args.json:
-        Path(args.json).write_text(json.dumps({"detection": rates, "template_subject": ref.template_subject_,
-                                               "ncc_threshold": ref.threshold_, "results": results}, indent=2),
-                                   encoding="utf-8")
+        Path(args.json).write_text(
+            json.dumps(
+                {
+                    "detection": rates,
+                    "template_subject": ref.template_subject_,
+                    "ncc_threshold": ref.threshold_,
+                    "results": results,
+                },
+                indent=2,
+            ),
+            encoding="utf-8",
+        )
     return 0
 
 

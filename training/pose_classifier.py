@@ -1,4 +1,5 @@
-"""A learned 4-way head-pose classifier (centre / left / right / up) on small grey images (beyond the thesis).
+"""A learned 4-way head-pose classifier (centre / left / right / up) on small grey images (beyond
+the thesis).
 
 The thesis classifies pose from hand-made features (3.3.4, 3.4); this module is the learned
 alternative for grey whole-scene images such as cmu-faces-dev (32x30, head and shoulders): a
@@ -19,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 #: The four poses, in the column order of predict_proba.
@@ -30,12 +32,14 @@ FLIP_LABEL: dict[str, str] = {"centre": "centre", "left": "right", "right": "lef
 
 
 class PoseClassifierError(ValueError):
-    """Input the pose classifier cannot use: the message names the argument, the item and the problem."""
+    """Input the pose classifier cannot use: the message names the argument, the item and the
+    problem."""
 
 
 @dataclass(frozen=True)
 class CnnConfig:
-    """Hyper-parameters of the CNN pose classifier, all fixed in advance (none is chosen on test subjects)."""
+    """Hyper-parameters of the CNN pose classifier, all fixed in advance (none is chosen on test
+    subjects)."""
 
     epochs: int = 40
     batch_size: int = 32
@@ -56,15 +60,19 @@ class CnnConfig:
     def __post_init__(self) -> None:
         """Refuse values that cannot train."""
         if self.epochs < 1 or self.batch_size < 1 or not self.seeds:
-            raise PoseClassifierError(f"CnnConfig: epochs, batch_size must be >= 1 and seeds non-empty, got {self}")
+            raise PoseClassifierError(
+                f"CnnConfig: epochs, batch_size must be >= 1 and seeds non-empty, got {self}"
+            )
         if self.lr <= 0 or self.threads < 1:
-            raise PoseClassifierError(f"CnnConfig: lr must be > 0 and threads >= 1, got lr={self.lr}, threads={self.threads}")
+            raise PoseClassifierError(
+                "CnnConfig: lr must be > 0 and threads >= "
+                f"1, got lr={self.lr}, threads={self.threads}"
+            )
 
 
 def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.ndarray:
-    """Grey images -> float32 (N, 30, 32) in [0, 1], area-resized to INPUT_SIZE; refuses anything else by index."""
-    import cv2
-
+    """Grey images -> float32 (N, 30, 32) in [0, 1], area-resized to INPUT_SIZE; refuses anything
+    else by index."""
     if len(images) == 0:
         raise PoseClassifierError(f"{name}: empty, need at least one image")
     out = np.empty((len(images), INPUT_SIZE[1], INPUT_SIZE[0]), np.float32)
@@ -73,7 +81,9 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
         if a.ndim == 3 and a.shape[2] == 3:
             a = cv2.cvtColor(a if a.dtype == np.uint8 else a.astype(np.float32), cv2.COLOR_BGR2GRAY)
         if a.ndim != 2 or min(a.shape) < 4:
-            raise PoseClassifierError(f"{name}[{i}]: expected a grey HxW image (H, W >= 4), got shape {a.shape}")
+            raise PoseClassifierError(
+                f"{name}[{i}]: expected a grey HxW image (H, W >= 4), got shape {a.shape}"
+            )
         if a.dtype == np.uint8:
             f = a.astype(np.float32) / 255.0
         elif np.issubdtype(a.dtype, np.floating):
@@ -81,7 +91,9 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
             if not np.all(np.isfinite(f)):
                 raise PoseClassifierError(f"{name}[{i}]: contains NaN or infinite pixels")
         else:
-            raise PoseClassifierError(f"{name}[{i}]: pixel type {a.dtype} not supported (uint8 or float)")
+            raise PoseClassifierError(
+                f"{name}[{i}]: pixel type {a.dtype} not supported (uint8 or float)"
+            )
         if f.shape != (INPUT_SIZE[1], INPUT_SIZE[0]):
             f = cv2.resize(f, INPUT_SIZE, interpolation=cv2.INTER_AREA)
         out[i] = f
@@ -89,7 +101,8 @@ def prepare_images(images: Sequence[np.ndarray], name: str = "images") -> np.nda
 
 
 def standardise(x: np.ndarray) -> np.ndarray:
-    """Per-image normalisation: each image to zero mean and unit variance (a flat image stays zero)."""
+    """Per-image normalisation: each image to zero mean and unit variance (a flat image stays
+    zero)."""
     axes = tuple(range(1, x.ndim))
     mu = x.mean(axis=axes, keepdims=True)
     sd = x.std(axis=axes, keepdims=True)
@@ -97,7 +110,8 @@ def standardise(x: np.ndarray) -> np.ndarray:
 
 
 def encode_labels(labels: Sequence[str], n: int) -> np.ndarray:
-    """Pose names -> indices into POSES4, refusing unknown names and a count that does not match the images."""
+    """Pose names -> indices into POSES4, refusing unknown names and a count that does not match the
+    images."""
     if len(labels) != n:
         raise PoseClassifierError(f"labels: {len(labels)} labels for {n} images")
     bad = sorted({str(lab) for lab in labels if lab not in POSES4})
@@ -105,23 +119,34 @@ def encode_labels(labels: Sequence[str], n: int) -> np.ndarray:
         raise PoseClassifierError(f"labels: unknown pose(s) {bad}; expected one of {list(POSES4)}")
     y = np.array([POSES4.index(lab) for lab in labels], np.int64)
     if len(set(y.tolist())) < 2:
-        raise PoseClassifierError(f"labels: need at least two different poses, got only {sorted(set(labels))}")
+        raise PoseClassifierError(
+            f"labels: need at least two different poses, got only {sorted(set(labels))}"
+        )
     return y
 
 
 def _network(cfg: CnnConfig) -> Any:
-    """Three conv-BN-ReLU-maxpool stages (30x32 -> 3x4), dropout, one linear layer to the four poses."""
+    """Three conv-BN-ReLU-maxpool stages (30x32 -> 3x4), dropout, one linear layer to the four
+    poses."""
     import torch.nn as nn
 
     c1, c2, c3 = cfg.channels
     layers: list[Any] = []
     for cin, cout in ((1, c1), (c1, c2), (c2, c3)):
-        layers += [nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(), nn.MaxPool2d(2)]
-    return nn.Sequential(*layers, nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c3 * 3 * 4, len(POSES4)))
+        layers += [
+            nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+        ]
+    return nn.Sequential(
+        *layers, nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c3 * 3 * 4, len(POSES4))
+    )
 
 
 def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
-    """Random flip (left/right labels swapped), affine shift/scale/rotation, gamma, then standardise and add noise."""
+    """Random flip (left/right labels swapped), affine shift/scale/rotation, gamma, then standardise
+    and add noise."""
     import torch
     import torch.nn.functional as F
 
@@ -136,7 +161,9 @@ def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
     tx = (torch.rand(n, generator=gen) * 2 - 1) * cfg.max_shift_px * 2 / w
     ty = (torch.rand(n, generator=gen) * 2 - 1) * cfg.max_shift_px * 2 / h
     cos, sin = torch.cos(ang) / sc, torch.sin(ang) / sc
-    theta = torch.stack([torch.stack([cos, -sin * h / w, tx], 1), torch.stack([sin * w / h, cos, ty], 1)], 1)
+    theta = torch.stack(
+        [torch.stack([cos, -sin * h / w, tx], 1), torch.stack([sin * w / h, cos, ty], 1)], 1
+    )
     grid = F.affine_grid(theta, list(x.shape), align_corners=False)
     x = F.grid_sample(x, grid, padding_mode="border", align_corners=False)
     gamma = torch.exp((torch.rand(n, 1, 1, 1, generator=gen) * 2 - 1) * cfg.max_log_gamma)
@@ -148,7 +175,8 @@ def _augment(x: Any, y: Any, cfg: CnnConfig, gen: Any) -> tuple[Any, Any]:
 
 
 def train_network(x: np.ndarray, y: np.ndarray, cfg: CnnConfig, seed: int) -> Any:
-    """One seeded network trained with AdamW and a one-cycle learning rate on images in [0, 1] (N, H, W)."""
+    """One seeded network trained with AdamW and a one-cycle learning rate on images in [0, 1] (N,
+    H, W)."""
     import torch
     import torch.nn as nn
 
@@ -177,7 +205,8 @@ def train_network(x: np.ndarray, y: np.ndarray, cfg: CnnConfig, seed: int) -> An
 
 
 class CnnPoseClassifier:
-    """An ensemble of small CNNs over the four poses; fit on labelled grey images, predict poses or probabilities."""
+    """An ensemble of small CNNs over the four poses; fit on labelled grey images, predict poses or
+    probabilities."""
 
     def __init__(self, config: CnnConfig | None = None) -> None:
         self.config = config or CnnConfig()
@@ -186,7 +215,8 @@ class CnnPoseClassifier:
 
     def fit(self, images: Sequence[np.ndarray], labels: Sequence[str],
             subjects: Sequence[str] | None = None) -> CnnPoseClassifier:
-        """Train one network per seed; ``subjects`` (optional) is recorded so callers can check who was trained on."""
+        """Train one network per seed; ``subjects`` (optional) is recorded so callers can check who
+        was trained on."""
         x = prepare_images(images)
         y = encode_labels(labels, len(x))
         if subjects is not None and len(subjects) != len(x):
@@ -207,8 +237,11 @@ class CnnPoseClassifier:
             p = torch.stack([torch.softmax(net(x), 1) for net in self.nets_]).mean(0)
         return p.numpy().astype(np.float64)
 
-    def predict(self, images: Sequence[np.ndarray], min_confidence: float = 0.0) -> list[str | None]:
-        """The most probable pose of each image; None where its probability is below ``min_confidence``."""
+    def predict(
+        self, images: Sequence[np.ndarray], min_confidence: float = 0.0
+    ) -> list[str | None]:
+        """The most probable pose of each image; None where its probability is below
+        ``min_confidence``."""
         p = self.predict_proba(images)
         best = p.argmax(1)
         return [POSES4[b] if p[i, b] >= min_confidence else None for i, b in enumerate(best)]
