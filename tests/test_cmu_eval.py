@@ -26,6 +26,10 @@ from wheelintent.training.pose_classifier import (
 _OFFSET = {"centre": (0, 0), "left": (7, 0), "right": (-7, 0), "up": (0, -7)}
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def _face(pose: str, subject: int, rng: np.random.Generator) -> np.ndarray:
     """A 30x32 grey scene: dark background, a bright head blob whose position (and dark 'nose') follows the pose."""
     yy, xx = np.mgrid[0:30, 0:32].astype(np.float32)

@@ -34,6 +34,10 @@ MOTION_ENDS = {
 }
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def blob(dx: float, dy: float) -> np.ndarray:
     """A dark scene with one bright square whose centre is shifted by (dx, dy)."""
     img = np.full((H, W, 3), 20, np.uint8)

@@ -19,9 +19,9 @@ from wheelintent.training.scoring import MOTION_INTENT, EvaluationError
 #: the skin / pose-CNN bundle (its pose_net graph is edited below); the landmark default: test_landmark_bundle.py
 _SKIN = Path(__file__).resolve().parents[1] / "models" / "head-skin"
 BUNDLE = _SKIN if (_SKIN / "bundle.json").is_file() else None
-pytestmark = pytest.mark.skipif(
-    BUNDLE is None, reason="the shipped models/head-skin is not installed"
-)
+# renders synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(BUNDLE is None, reason="the shipped models/head-skin is not installed")]
 
 
 @pytest.fixture(scope="module")

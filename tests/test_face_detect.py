@@ -135,7 +135,6 @@ def test_bad_input_is_named() -> None:
 
 # --- the shipped ONNX detector on rendered faces -------------------------------------------------
 
-synth = pytest.importorskip("wheelintent.synth")
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,10 @@ from wheelintent.runtime.face_detector import DEFAULT_DIR, GRAPHS, FaceDetector,
 ort = pytest.importorskip("onnxruntime")
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def _prov() -> dict:
     return json.loads((DEFAULT_DIR / "provenance.json").read_text())
 

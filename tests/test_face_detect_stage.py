@@ -6,8 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-synth = pytest.importorskip("wheelintent.synth")
-
 from wheelintent.core.driver import DriverParams  # noqa: E402
 from wheelintent.runtime.face_detector import FaceDetector  # noqa: E402
 from wheelintent.runtime.landmark_stage import LANDMARK_FEATURE_NAMES, LandmarkStage  # noqa: E402

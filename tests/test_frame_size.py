@@ -79,7 +79,7 @@ def test_a_frame_outside_the_range_is_refused_per_frame(tmp_path: Path) -> None:
     assert rec.frame(head_frame()[:, :, 0]).reason == "frame_size_unsupported"  # not a colour image
 
 
-synth = pytest.importorskip("wheelintent.synth")
+import wheelintent.synth as synth  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,10 @@ from wheelintent.training.hand_recogniser import HandRecogniser
 SIZE = (144, 192)
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("hand")

@@ -27,6 +27,10 @@ ROT = ("right", "left")
 VER = ("up", "down")
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 class _NoseLeftCascade:
     """A stand-in for the profile cascade: fires where a bright blob sits in the left half.
 

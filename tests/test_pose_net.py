@@ -17,6 +17,9 @@ from wheelintent.core.pose import PoseNetWeights, pose_forward  # noqa: E402
 from wheelintent.export import graphs  # noqa: E402
 from wheelintent.training.pose_net import PoseNet  # noqa: E402
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
 
 def _toy(n: int, seed: int, size: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """Crops with a blob at (centre + yaw/2, centre - pitch/2) pixels, normalised like observe_head's crops."""
@@ -98,7 +101,7 @@ def test_bad_weights_and_inputs_are_refused() -> None:
 
 
 # ------------------------------------------------------------------ synthetic subjects (slow)
-synth = pytest.importorskip("wheelintent.synth")
+import wheelintent.synth as synth  # noqa: E402
 
 
 @pytest.fixture(scope="module")

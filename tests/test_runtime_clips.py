@@ -37,7 +37,7 @@ def test_score_counts_hits_once_and_false_intents() -> None:
     assert (s["false"], s["of_uncounted_motions"]) == (0, 1)
 
 
-synth = pytest.importorskip("wheelintent.synth")
+import wheelintent.synth as synth  # noqa: E402
 
 
 @pytest.mark.slow

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 pytest.importorskip("onnx")
-synth = pytest.importorskip("wheelintent.synth")
+import wheelintent.synth as synth  # noqa: E402
+
 if not hasattr(synth, "generate_dataset"):  # pragma: no cover - synth not landed
     pytest.skip("wheelintent.synth.generate_dataset is not available", allow_module_level=True)
 

@@ -18,6 +18,10 @@ from wheelintent.synth.subjects import MONK_SCALE
 SIZE = (288, 384)
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def _truth(root: Path) -> dict[str, dict]:
     with (root / "truth.csv").open(newline="", encoding="utf-8") as fh:
         return {r["ref"]: r for r in csv.DictReader(fh)}

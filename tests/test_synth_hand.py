@@ -15,6 +15,10 @@ from wheelintent.synth.hand_render import render_hand
 SIZE = (288, 384)
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def hand_set(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth_hand") / "set"

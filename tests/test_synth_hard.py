@@ -24,6 +24,10 @@ from wheelintent.synth.scene import SKIN_BACKDROPS, background
 SIZE = (288, 384)
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def _rows(path: Path) -> list[dict]:
     with path.open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))

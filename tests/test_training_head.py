@@ -27,6 +27,10 @@ FAMILY_LABELS = {"rotation": ("centre", "centre_to_right", "centre_to_left", "ri
                  "vertical": ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")}
 
 
+# renders or trains on synthetic data: the full suite (CI) runs it, the fast lane skips it
+pytestmark = pytest.mark.slow
+
+
 def _look(i: int) -> dict:
     rng = np.random.default_rng(100 + i)
     return {"skin": list(SKIN_TONES.values())[i % 4], "size": int(rng.uniform(70, 100)), "shape": (288, 384),
@@ -179,7 +183,7 @@ def test_cli_train_writes_state_and_reports_errors(tmp_path: Path, capsys: pytes
 
 @pytest.fixture(scope="session")
 def synth_data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    synth = pytest.importorskip("wheelintent.synth", reason="wheelintent.synth (the 3-D head renderer) is not available")
+    import wheelintent.synth as synth
     if not hasattr(synth, "generate_dataset"):
         pytest.skip("wheelintent.synth.generate_dataset is not available yet")
     root = tmp_path_factory.mktemp("synth_head")
