@@ -42,7 +42,6 @@ from wheelintent.core.features import HEAD_FEATURE_NAMES, HeadFeatureModel, head
 from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.core.skin import SkinModel
 from wheelintent.export import graphs
-from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.export.selftest import (
     SELFTEST_WINDOWS,
     SelfTestError,
@@ -51,6 +50,7 @@ from wheelintent.export.selftest import (
     selftest_block,
     sequence_selftest,
 )
+from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 
 #: max |ONNX - numpy| per feature allowed, relative to max(1, |numpy|) (float32 sums in another order)
 FEATURE_TOLERANCE = 1e-4
@@ -253,6 +253,20 @@ def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: i
     return worst
 
 
+def sign_and_move(tmp: Path, out_dir: Path, sign_key: str | Path | None) -> None:
+    """The last step of every exporter: sign the verified bundle in ``tmp`` (if a key is given), then move it to ``out_dir``."""
+    if sign_key is not None:
+        from wheelintent.runtime.trust import TrustError, sign_bundle
+
+        try:
+            sign_bundle(tmp, sign_key)
+        except TrustError as exc:
+            raise ExportError(str(exc)) from None
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    tmp.rename(out_dir)
+
+
 def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
                       evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
                       extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
@@ -357,16 +371,7 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
         (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
         parity_check(state, tmp)
         learned_parity_check(state, tmp)
-        if sign_key is not None:
-            from wheelintent.runtime.trust import TrustError, sign_bundle
-
-            try:
-                sign_bundle(tmp, sign_key)
-            except TrustError as exc:
-                raise ExportError(str(exc)) from None
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
+        sign_and_move(tmp, out_dir, sign_key)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

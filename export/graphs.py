@@ -31,7 +31,7 @@ from onnx import TensorProto, helper, numpy_helper
 from wheelintent.core.eigenspace import Eigenspace
 from wheelintent.core.features import THESIS_FEATURE_NAMES, HeadFeatureModel, curve_positions
 from wheelintent.core.pose import POSE_OUTPUTS, PoseNetWeights
-from wheelintent.export.schema import ONNX_IR_VERSION, ONNX_OPSET
+from wheelintent.runtime.schema import ONNX_IR_VERSION, ONNX_OPSET
 
 PRODUCER = "wheelintent.export"
 

@@ -31,9 +31,10 @@ from wheelintent.export.bundle_writer import (
     _check_rules,
     _json_safe,
     _package_version,
+    sign_and_move,
 )
-from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS, selftest_pose
+from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 
 #: frames a landmark bundle supports by default ((min h, min w), (max h, max w)): 640x360 to 1280x720 portrait
 DEFAULT_FRAME_SIZE = ((240, 320), (1920, 1920))
@@ -198,16 +199,7 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
             OnnxRecogniser(load_bundle(tmp, trust=BUILDER_CHECK))
         except BundleError as exc:
             raise ExportError(f"the written bundle is refused by the runtime: {exc.problem}") from None
-        if sign_key is not None:
-            from wheelintent.runtime.trust import TrustError, sign_bundle
-
-            try:
-                sign_bundle(tmp, sign_key)
-            except TrustError as exc:
-                raise ExportError(str(exc)) from None
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
+        sign_and_move(tmp, out_dir, sign_key)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -23,9 +23,9 @@ from typing import Any
 import onnxruntime as ort
 
 from wheelintent.core.features import POSE_FEATURE_NAMES
-from wheelintent.export.schema import BUNDLE_SCHEMA, FEATURE_STAGES, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.runtime.jsoncheck import StrictJSONError, check, loads_strict
-from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports
+from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports, session_options
+from wheelintent.runtime.schema import BUNDLE_SCHEMA, FEATURE_STAGES, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.runtime.trust import Trust, TrustError, Verdict
 
 BUNDLE_JSON = "bundle.json"
@@ -127,16 +127,6 @@ class Bundle:
 def sha256_file(path: str | Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def session_options(threads: int = 1) -> ort.SessionOptions:
-    """onnxruntime options for small per-frame graphs: ``threads`` intra-op threads, sequential."""
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.log_severity_level = 3
-    return opts
 
 
 def _tensor(d: dict) -> TensorSpec:

@@ -17,6 +17,7 @@ import numpy as np
 import onnxruntime as ort
 
 from wheelintent.core.face_detect import DetectParams, Face, detect_faces, refine_faces
+from wheelintent.runtime.onnxinfo import session_options
 
 #: the detector's graphs: name -> the outputs core.face_detect expects, in order
 GRAPHS: dict[str, tuple[str, ...]] = {
@@ -31,16 +32,6 @@ PROVENANCE = "provenance.json"
 
 class FaceDetectorError(ValueError):
     """A detector folder or graph the runtime refuses (names the file and the problem)."""
-
-
-def session_options(threads: int = 1) -> ort.SessionOptions:
-    """onnxruntime options for small per-frame graphs: ``threads`` intra-op threads, sequential."""
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.log_severity_level = 3
-    return opts
 
 
 class _Net:

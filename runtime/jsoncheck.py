@@ -1,7 +1,7 @@
 """A small validator for the subset of JSON Schema that ``bundle.json``'s schema uses.
 
 The runtime's base install has no ``jsonschema``; this checks the same schema
-(``wheelintent.export.schema.BUNDLE_SCHEMA``) and refuses a schema keyword it does not
+(``wheelintent.runtime.schema.BUNDLE_SCHEMA``) and refuses a schema keyword it does not
 implement, so that it can never silently skip a rule. The test suite checks that it
 agrees with ``jsonschema`` on valid and broken bundles.
 """

@@ -1,4 +1,5 @@
-"""Read the opset imports of an ONNX model file without the ``onnx`` package.
+"""ONNX without the ``onnx`` package: a model file's opset imports, and the onnxruntime session options
+of the runtime's small per-frame graphs (one home for the bundle loader and the face detector).
 
 The runtime may not import ``onnx`` (a training extra), and onnxruntime does not report a
 model's opset. A ModelProto is a protobuf message; its field 8 (``opset_import``) is a
@@ -7,6 +8,8 @@ walks the top-level fields only, skipping everything else by its wire type.
 """
 
 from __future__ import annotations
+
+import onnxruntime as ort
 
 
 class OnnxFormatError(ValueError):
@@ -64,3 +67,13 @@ def opset_imports(model_bytes: bytes) -> dict[str, int]:
                     version = v2
             out[domain] = version
     return out
+
+
+def session_options(threads: int = 1) -> ort.SessionOptions:
+    """onnxruntime options for small per-frame graphs: ``threads`` intra-op threads, sequential."""
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.log_severity_level = 3
+    return opts

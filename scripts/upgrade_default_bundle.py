@@ -26,10 +26,10 @@ import tempfile
 from pathlib import Path
 
 from wheelintent.export.bundle_writer import default_frame_size, default_min_face_px
-from wheelintent.export.schema import SCHEMA_VERSION
 from wheelintent.export.selftest import SELFTEST_WINDOWS, rendered_crops, selftest_block
 from wheelintent.runtime.bundle import load_bundle
 from wheelintent.runtime.recogniser import HeadStage, OnnxRecogniser
+from wheelintent.runtime.schema import SCHEMA_VERSION
 from wheelintent.runtime.trust import BUILDER_CHECK
 
 _PLACEHOLDER = {"crops": {"dtype": "float16", "shape": [1, 1, 1], "data": "AAA="},

@@ -135,7 +135,7 @@ def _mutations(meta: dict):
 def test_schema_requires_every_head_parameter() -> None:
     from wheelintent.core.driver import DriverParams
     from wheelintent.core.face_detect import DetectParams
-    from wheelintent.export.schema import HEAD_PARAMS, LANDMARK_PARAMS
+    from wheelintent.runtime.schema import HEAD_PARAMS, LANDMARK_PARAMS
 
     head = HEAD_PARAMS
     assert set(head["required"]) == set(head["properties"]) == set(HeadParams.__dataclass_fields__)

@@ -12,8 +12,8 @@ pytest.importorskip("onnx")
 
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
-from wheelintent.export.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION  # noqa: E402
 from wheelintent.runtime.jsoncheck import check  # noqa: E402
+from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -14,8 +14,8 @@ from wheelintent.core.ncc import best_match  # noqa: E402
 from wheelintent.export import graphs  # noqa: E402
 from wheelintent.export.bundle_writer import FEATURE_TOLERANCE  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
-from wheelintent.export.schema import ONNX_OPSET  # noqa: E402
 from wheelintent.runtime.onnxinfo import opset_imports  # noqa: E402
+from wheelintent.runtime.schema import ONNX_OPSET  # noqa: E402
 
 
 def _run(model, **inputs):
