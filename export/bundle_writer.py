@@ -253,6 +253,23 @@ def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: i
     return worst
 
 
+def motion_commands() -> dict[str, dict[str, str]]:
+    """decision.commands of a head bundle: every motion class -> its (direction, speed) (core.intents)."""
+    return {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+            **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}
+
+
+def write_meta(tmp: Path, meta: dict[str, Any]) -> None:
+    """Check ``meta`` against the bundle schema, then write it as ``tmp/bundle.json`` (NaN refused)."""
+    from wheelintent.runtime.jsoncheck import check
+
+    errors = check(meta, BUNDLE_SCHEMA)
+    if errors:
+        raise ExportError("bundle.json would not follow the schema: " + "; ".join(errors[:5]))
+    text = json.dumps(meta, indent=2, allow_nan=False, sort_keys=False)
+    (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
+
+
 def sign_and_move(tmp: Path, out_dir: Path, sign_key: str | Path | None) -> None:
     """The last step of every exporter: sign the verified bundle in ``tmp`` (if a key is given), then move it to ``out_dir``."""
     if sign_key is not None:
@@ -356,19 +373,12 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
                          "names": list(HEAD_FEATURE_NAMES),
                          "tolerance": FEATURE_TOLERANCE},
             "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
-                         "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
-                                      **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}},
+                         "commands": motion_commands()},
             "policy": {**DEFAULT_POLICY, **(policy or {})},
             "selftest": selftest,
             "provenance": prov,
         }
-        from wheelintent.runtime.jsoncheck import check
-
-        errors = check(meta, BUNDLE_SCHEMA)
-        if errors:
-            raise ExportError("bundle.json would not follow the schema: " + "; ".join(errors[:5]))
-        text = json.dumps(meta, indent=2, allow_nan=False, sort_keys=False)
-        (tmp / "bundle.json").write_text(text + "\n", encoding="utf-8")
+        write_meta(tmp, meta)
         parity_check(state, tmp)
         learned_parity_check(state, tmp)
         sign_and_move(tmp, out_dir, sign_key)

@@ -24,17 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.export.bundle_writer import (
     DEFAULT_POLICY,
     ExportError,
     _check_rules,
     _json_safe,
     _package_version,
+    motion_commands,
     sign_and_move,
+    write_meta,
 )
 from wheelintent.export.selftest import SELFTEST_POSES, SELFTEST_WINDOWS, selftest_pose
-from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
+from wheelintent.runtime.schema import ONNX_OPSET, SCHEMA_VERSION
 
 #: frames a landmark bundle supports by default ((min h, min w), (max h, max w)): 640x360 to 1280x720 portrait
 DEFAULT_FRAME_SIZE = ((240, 320), (1920, 1920))
@@ -179,18 +180,12 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
             "graphs": entries,
             "features": {"names": list(LANDMARK_FEATURE_NAMES)},
             "decision": {"order": ["rotation", "vertical"], "rules": rules,
-                         "commands": {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
-                                      **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}},
+                         "commands": motion_commands()},
             "policy": {**DEFAULT_POLICY, **(policy or {})},
             "selftest": selftest,
             "provenance": prov,
         }
-        from wheelintent.runtime.jsoncheck import check
-
-        errors = check(meta, BUNDLE_SCHEMA)
-        if errors:
-            raise ExportError("bundle.json would not follow the schema: " + "; ".join(errors[:5]))
-        (tmp / "bundle.json").write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        write_meta(tmp, meta)
         from wheelintent.runtime.bundle import BundleError, load_bundle
         from wheelintent.runtime.recogniser import OnnxRecogniser
         from wheelintent.runtime.trust import BUILDER_CHECK

@@ -32,8 +32,6 @@ from wheelintent.dataset import (
     FrameRecord,
     ImageReadError,
     SequenceRecord,
-    read_image,
-    read_window,
 )
 from wheelintent.dataset.io import read_video_frames
 from wheelintent.progress import open_bar
@@ -45,7 +43,12 @@ from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
 from wheelintent.training import runtime_clips
 from wheelintent.training.clip_eval import ClipError, clip_rate
-from wheelintent.training.scoring import EvaluationError, score
+from wheelintent.training.scoring import (
+    EvaluationError,
+    read_frame_record,
+    read_sequence_record,
+    score,
+)
 
 #: gate actions that take a window's decision (the others refuse it: hold or stop)
 ACCEPTED = ("none", "drive")
@@ -151,7 +154,7 @@ def subject_neutrals(
             for f in ds.frames
             if f.subject == subj and f.indicator == "head" and f.pose == "centre"
         ]
-        feats = _features(recogniser, [_read_frame(f) for f in frames], reset_each=True)
+        feats = _features(recogniser, [read_frame_record(f) for f in frames], reset_each=True)
         source = f"{len(feats)} of {len(frames)} centre frames (frames.csv)"
         if not feats:
             wins = [
@@ -161,7 +164,7 @@ def subject_neutrals(
                 if s.subject == subj and s.indicator == "head" and s.label == "centre"
             ]
             for w in wins:
-                feats += _features(recogniser, _read_seq(w), reset_each=False)
+                feats += _features(recogniser, read_sequence_record(w), reset_each=False)
             source = f"{len(feats)} frames of {len(wins)} centre windows (sequences.csv)"
         neutral = learned_neutral(feats, rate)
         out[subj] = {
@@ -175,20 +178,6 @@ def subject_neutrals(
 
 # ---------------------------------------------------------------------------------------------
 # windows
-
-
-def _read_frame(rec: FrameRecord) -> np.ndarray:
-    try:
-        return read_image(rec.path)
-    except ImageReadError as exc:
-        raise EvaluationError(f"frames.csv line {rec.line}: {exc}") from exc
-
-
-def _read_seq(rec: SequenceRecord) -> list[np.ndarray]:
-    try:
-        return read_window(rec.frames)
-    except ImageReadError as exc:
-        raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
 
 
 def _video_rate(path: Path, fallback: float | None) -> float:
@@ -212,7 +201,7 @@ def window_images(
     rate."""
     first = rec.frames[0]
     if first.index is None:
-        return _read_seq(rec), float(ds.frame_rate or bundle.frame_rate)
+        return read_sequence_record(rec), float(ds.frame_rate or bundle.frame_rate)
     rate = _video_rate(first.path, ds.frame_rate)
     pad = min(first.index, context_frames(rate, bundle.frame_rate, bundle.window))
     idx = list(range(first.index - pad, first.index)) + [int(f.index) for f in rec.frames]  # type: ignore[arg-type]
@@ -333,7 +322,7 @@ def read_poses(
     bar = open_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
         recogniser.recentre()
-        r = recogniser.frame(_read_frame(rec))
+        r = recogniser.frame(read_frame_record(rec))
         f = r.features if r.ok else None
         yaw = float(f[iy]) if f is not None and iy is not None else math.nan
         pitch = float(f[ip]) if f is not None and ip is not None else math.nan

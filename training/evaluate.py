@@ -29,11 +29,8 @@ from wheelintent.dataset import (
     Dataset,
     DatasetError,
     FrameRecord,
-    ImageReadError,
     SequenceRecord,
     load_datasets,
-    read_image,
-    read_window,
 )
 from wheelintent.dataset.format import LABELS
 from wheelintent.progress import open_bar
@@ -55,6 +52,8 @@ from wheelintent.training.scoring import (  # noqa: F401 - re-exported: the eval
     NONE,
     TASK_INTENTS,
     EvaluationError,
+    read_frame_record,
+    read_sequence_record,
     require_classes,
     require_held_out,
     score,
@@ -200,20 +199,6 @@ def load_eval_data(dirs: Sequence[str | Path], indicator: str | None = None) -> 
     return data
 
 
-def _read_frame(rec: FrameRecord) -> np.ndarray:
-    try:
-        return read_image(rec.path)
-    except ImageReadError as exc:
-        raise EvaluationError(f"frames.csv line {rec.line}: {exc}") from exc
-
-
-def _read_seq(rec: SequenceRecord) -> list[np.ndarray]:
-    try:
-        return read_window(rec.frames)
-    except ImageReadError as exc:
-        raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
-
-
 def batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
     """Consecutive slices of at most ``size`` items (so that images never all sit in memory)."""
     for i in range(0, len(items), size):
@@ -257,7 +242,7 @@ def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 3
                   progress: bool = False) -> list[str | None]:
     """Run ``method.predict_pose`` over frames.csv rows in batches."""
     return _in_batches(
-        method, records, _read_frame, method.predict_pose, "predict_pose", "pose", batch, progress
+        method, records, read_frame_record, method.predict_pose, "predict_pose", "pose", batch, progress
     )
 
 
@@ -265,7 +250,7 @@ def window_curves(method: CurveMethod, records: Sequence[SequenceRecord], batch:
                   progress: bool = False) -> list[np.ndarray | None]:
     """The intention curve of each window, through the method's own feature extraction."""
     return _in_batches(
-        method, records, _read_seq, method.intent_curves, "intent_curves", "curves", batch, progress
+        method, records, read_sequence_record, method.intent_curves, "intent_curves", "curves", batch, progress
     )
 
 
@@ -277,7 +262,7 @@ def predict_windows(
     transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None,
 ) -> list[str | None]:
     """Run ``method.predict_intent`` over sequences.csv rows in batches (optionally transformed)."""
-    read = _read_seq if transform is None else (lambda r: transform(_read_seq(r)))
+    read = read_sequence_record if transform is None else (lambda r: transform(read_sequence_record(r)))
     return _in_batches(
         method, records, read, method.predict_intent, "predict_intent", "intent", batch, progress
     )
@@ -301,7 +286,7 @@ class CurveCache:
             out: list[np.ndarray | None] = []
             bar = open_bar(len(records), f"{method.name} frame features", progress)
             for chunk in batches(records, 32):
-                images = [_read_frame(r) for r in chunk]
+                images = [read_frame_record(r) for r in chunk]
                 out.extend(
                     _check_predictions(
                         method, method.pose_features(images), len(images), "pose_features"
@@ -585,7 +570,7 @@ def fit_comparison_methods(
     except DatasetError as exc:
         raise EvaluationError(str(exc)) from exc
     require_held_out(sorted({s for ds in datasets for s in ds.subjects}), eval_subjects)
-    poses = [PoseSample(_read_frame(f), f.subject, f.pose) for ds in datasets for f in ds.frames
+    poses = [PoseSample(read_frame_record(f), f.subject, f.pose) for ds in datasets for f in ds.frames
              if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]]
     for modified in (False, True):
         try:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.intents import DIRECTION, SPEED
+from wheelintent.dataset import FrameRecord, ImageReadError, SequenceRecord, read_image, read_window
 
 NONE = "none"
 
@@ -109,3 +110,19 @@ def require_held_out(train_subjects: Iterable[str] | None, eval_subjects: Iterab
             f"subject(s) {', '.join(both)} are in the evaluation data and also in the training "
             "data recorded in the bundle: results must be on held-out subjects only"
         )
+
+
+def read_frame_record(rec: FrameRecord) -> np.ndarray:
+    """The image of a frames.csv row; an unreadable one is an EvaluationError naming the line."""
+    try:
+        return read_image(rec.path)
+    except ImageReadError as exc:
+        raise EvaluationError(f"frames.csv line {rec.line}: {exc}") from exc
+
+
+def read_sequence_record(rec: SequenceRecord) -> list[np.ndarray]:
+    """The frames of a sequences.csv row; an unreadable one is an EvaluationError naming the line."""
+    try:
+        return read_window(rec.frames)
+    except ImageReadError as exc:
+        raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
