@@ -20,8 +20,8 @@ per frame, the driver's, or a reason why not:
   view but none is, the result is ``"driver_lost"``: the tracker never adopts another face
   silently, however long the driver is away. Only :meth:`forget_driver` (a recentre, which
   also re-learns the neutral pose) lets a new face become the driver.
-- A face whose box touches the frame border (``edge_margin``) is tracked but reported
-  ``"at_edge"``: its landmarks are a guess.
+- A face whose features (eyes, nose, mouth and a small margin, :func:`face_extent`) touch the
+  frame border (``edge_margin``) is tracked but reported ``"at_edge"``: its landmarks are a guess.
 """
 
 from __future__ import annotations
@@ -125,18 +125,20 @@ def step_plausible(last: Face, new: Face, params: DriverParams) -> bool:
     return 1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
 
 
-#: the face (brows to chin, cheek to cheek) around its landmarks, at its smallest: above the eyes and below
-#: the mouth in eye-mouth distances, beyond the outer landmarks in eye distances (about the 5th percentiles
-#: measured on rendered faces against synth's truth face box; medians 0.6, 0.9, 0.55). When even this
-#: extent reaches the border, the face is cut. MTCNN's own box reaches 0.4 eye-mouth distances above the
-#: brows and beyond the cheeks, so it meets the border while the face is fully in view.
-FACE_ABOVE_EYES = 0.5
-FACE_BELOW_MOUTH = 0.65
-FACE_BESIDE = 0.45
+#: the part of the face the pose reads, around its landmarks: above the eyes and below the mouth in
+#: eye-mouth distances, beyond the outer landmarks in eye distances (a little more than the eyes, the
+#: nose and the mouth corners themselves; the face reaches about 0.6 / 0.9 / 0.55 beyond them). A face
+#: is cut when this part reaches the border: a chin or a forehead cut by the border moves no landmark,
+#: O-Net sees its crop padded as in training, and the pose holds. The earlier rule (the whole face
+#: from its 5th-percentile extents) reported ``at_edge`` on 182 of 1035 fully-in-view frames of the
+#: hard selfie scenes (docs/FACE_DETECTOR.md).
+FACE_ABOVE_EYES = 0.25
+FACE_BELOW_MOUTH = 0.3
+FACE_BESIDE = 0.2
 
 
 def face_extent(face: Face) -> tuple[float, float, float, float]:
-    """(x1, y1, x2, y2) of the face itself estimated from its 5 landmarks (the box if they are degenerate)."""
+    """(x1, y1, x2, y2) of the part of the face the pose reads, from its 5 landmarks (the box if they are degenerate)."""
     lm = np.asarray(face.landmarks, np.float64).reshape(5, 2)
     eyes, mouth = 0.5 * (lm[0] + lm[1]), 0.5 * (lm[3] + lm[4])
     h = float(np.hypot(*(mouth - eyes)))
@@ -148,7 +150,7 @@ def face_extent(face: Face) -> tuple[float, float, float, float]:
 
 
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reaches the frame's border."""
+    """Whether the face's features (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reach the frame's border."""
     H, W = shape[:2]
     x1, y1, x2, y2 = face_extent(face)
     return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)

@@ -22,8 +22,16 @@ def test_box_over_the_top_edge_but_face_in_view_is_not_at_edge() -> None:
 
 
 def test_face_cut_by_the_top_or_bottom_is_at_edge() -> None:
-    assert at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows above the frame
-    assert at_edge(_face(eye_y=440.0, box_top=300.0), SHAPE, 0.005)  # chin below the frame (mouth at 550 + 0.65 h)
+    assert at_edge(_face(eye_y=20.0, box_top=-100.0), SHAPE, 0.005)  # the eyes 20 px below the top
+    assert at_edge(_face(eye_y=440.0, box_top=300.0), SHAPE, 0.005)  # the mouth at 550, 26 px above the bottom
+    assert at_edge(_face(eye_y=140.0, box_top=-20.0), (576, 440, 3), 0.005)  # the right mouth corner at 415
+
+
+def test_a_cut_forehead_or_chin_is_not_at_edge() -> None:
+    """Before: the whole-face rule (0.5 h above the eyes, 0.65 h below the mouth) reported at_edge on 18% of
+    the fully-in-view frames of the hard selfie scenes, where the chin nears the bottom edge."""
+    assert not at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows at the top edge, eyes in view
+    assert not at_edge(_face(eye_y=400.0, box_top=260.0), SHAPE, 0.005)  # chin at 576: mouth 66 px above
 
 
 def test_a_small_face_alone_never_becomes_the_driver() -> None:
