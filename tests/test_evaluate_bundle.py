@@ -315,5 +315,28 @@ def test_a_video_window_at_another_rate_gets_the_runtime_its_context(
     }
     assert rows["late"]["frame_rate"] == pytest.approx(30.0)
     assert rows["late"]["window"] != "filling"  # 3 frames before it let the runtime resample 9/25 s
-    # at the start of the video there is nothing before the window: the runtime cannot fill it
-    assert rows["first"]["window"] == "filling" and rows["first"]["gated"] is None
+    assert rows["late"]["held_frames"] == 0
+    # at the start of the video there is nothing before the window: its first frame is held for the 3
+    # (before: the window was never filled, undecided, and every 30 fps image-file window with it)
+    assert rows["first"]["held_frames"] == 3 and rows["first"]["window"] != "filling"
+
+
+def test_an_image_file_window_at_another_rate_is_decided(synth: Path, tmp_path: Path) -> None:
+    """Ten image files at 30 fps span 0.30 s, the 25 fps bundle's window 0.36 s: the first is held."""
+    src = cv2.VideoCapture(str(next((synth / "clips").glob("*rotation*.mp4"))))
+    root = tmp_path / "i30"
+    (root / "f").mkdir(parents=True)
+    paths = []
+    for i in range(10):
+        ok, frame = src.read()
+        assert ok
+        cv2.imwrite(str(root / "f" / f"{i}.png"), frame)
+        paths.append(f"f/{i}.png")
+    w = DatasetWriter(root, "i30", "tests", "MIT", 30)
+    w.add_sequence("w", "p1", "head", "rotation", "centre", paths)
+    w.close()
+    from wheelintent.dataset import load_datasets
+
+    bundle, rec = bundle_eval.open_bundle(BUNDLE)
+    (row,) = bundle_eval.evaluate_bundle(bundle, rec, load_datasets([root]))["window_rows"]
+    assert row["held_frames"] == 3 and row["window"] != "filling"

@@ -196,19 +196,31 @@ def context_frames(rate: float, nominal: float, size: int, tolerance: float = 0.
 
 def window_images(
     rec: SequenceRecord, ds: Dataset, bundle: Bundle
-) -> tuple[list[np.ndarray], float]:
-    """The images to feed for one window (VIDEO#N: with the context the runtime needs), their
-    rate."""
+) -> tuple[list[np.ndarray], float, int]:
+    """The images to feed for one window, their rate, and how many of them are held copies.
+
+    A window at another rate than the bundle's spans less time than the runtime's window
+    (ten frames at 30 fps: 0.30 s; a 25 fps bundle needs 0.36 s). A ``VIDEO#N`` window gets
+    the frames before it from its video; where there are none (an image-file window, or a
+    window at the start of its video) the first frame is held for the missing ones, as if
+    the head rested there just before the labelled motion (docs/EVALUATION.md).
+    """
     first = rec.frames[0]
     if first.index is None:
-        return read_sequence_record(rec), float(ds.frame_rate or bundle.frame_rate)
-    rate = _video_rate(first.path, ds.frame_rate)
-    pad = min(first.index, context_frames(rate, bundle.frame_rate, bundle.window))
-    idx = list(range(first.index - pad, first.index)) + [int(f.index) for f in rec.frames]  # type: ignore[arg-type]
-    try:
-        return read_video_frames(first.path, idx), rate
-    except ImageReadError as exc:
-        raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
+        rate = float(ds.frame_rate or bundle.frame_rate)
+        images = read_sequence_record(rec)
+        need, have = context_frames(rate, bundle.frame_rate, bundle.window), 0
+    else:
+        rate = _video_rate(first.path, ds.frame_rate)
+        need = context_frames(rate, bundle.frame_rate, bundle.window)
+        have = min(first.index, need)
+        idx = list(range(first.index - have, first.index)) + [int(f.index) for f in rec.frames]  # type: ignore[arg-type]
+        try:
+            images = read_video_frames(first.path, idx)
+        except ImageReadError as exc:
+            raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
+    held = need - have
+    return [images[0]] * held + list(images), rate, held
 
 
 def window_answer(record: dict[str, Any]) -> tuple[str | None, str | None]:
@@ -231,7 +243,7 @@ def score_windows(
     rows: list[dict[str, Any]] = []
     bar = open_bar(len(pairs), "windows", progress)
     for ds, rec in pairs:
-        images, rate = window_images(rec, ds, bundle)
+        images, rate, held = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
         record = run_frames(recogniser, policy, images, rate, neutral)
         decided, gated = window_answer(record)
@@ -250,6 +262,7 @@ def score_windows(
                 "window": record["window"]["reason"] or "ok",
                 "confidence": raw.get("confidence"),
                 "frame_rate": rate,
+                "held_frames": held,
             }
         )
         bar.update(1)
@@ -285,6 +298,7 @@ def score_windows(
             "undecided": raw_entry["undecided"],
         }
         entry["refused_by"] = _count(r["reason"] for r in fr if r["gated"] is None)
+        entry["held_windows"] = sum(1 for r in fr if r["held_frames"])
         out[fam] = entry
     return out, rows
 
@@ -513,7 +527,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
             "",
             f"Neutral pose: {rep['neutral']}. Undecided (no face, refused by the safety gate) "
             "and the other "
-            "family's motions count as wrong.",
+            "family's motions count as wrong. A window shorter than the bundle's (another frame "
+            "rate, nothing before it) has its first frame held for the missing time.",
             "",
             "| family | windows | intent, 3 intents | motion, 5 classes | undecided | other family "
             "| decision alone (before the gate), 3 intents |",
@@ -528,6 +543,8 @@ def render_markdown(rep: dict[str, Any]) -> str:
         for fam, e in rep["windows"].items():
             c = e["intent_confusion"]
             out += ["", f"{fam}, 3 intents (rows true, columns decided):", "", *_confusion_md(c)]
+            if e.get("held_windows"):
+                out += ["", f"Windows with the first frame held: {e['held_windows']}"]
             if e["refused_by"]:
                 out.append("")
                 out.append(
