@@ -27,6 +27,12 @@ the neutral vector), so a person's own proportions cancel to first order:
   generic 3-D 5-point face, focal length = the image's longer side, principal point at the
   centre; the head's forward axis gives yaw and pitch.
 
+Nods pivot about the neck, behind and below the eyes, so the eye line rises as the face tips up
+and sinks as it tips down, by about half an eye distance for 20 degrees; the 5 landmarks on
+O-Net's 48-pixel crop measure the pitch itself coarsely (about half the true change for the eyes
+model). :func:`lifted_pitch` adds that rise to a window's pitch curve, with a gain the trainer
+learns (``training/landmark_recogniser.py``, docs/FACE_DETECTOR.md).
+
 Every function is pure; a degenerate set of points (coincident eyes, mouth above the eyes,
 non-finite values) gives NaN angles, which the window marks undecidable (hold).
 """
@@ -135,6 +141,29 @@ def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float
     pitch = math.degrees(math.atan2(-fwd[1], -fwd[2]))
     roll = math.degrees(math.atan2(right[1], right[0]))
     return yaw, pitch, roll
+
+
+def eye_line(landmarks: np.ndarray) -> tuple[float, float]:
+    """(y of the eyes' midpoint, inter-ocular distance) of 5 landmarks, pixels (NaN if not finite)."""
+    p = np.asarray(landmarks, np.float64).reshape(5, 2)
+    if not np.all(np.isfinite(p[:2])):
+        return math.nan, math.nan
+    return float(0.5 * (p[0, 1] + p[1, 1])), float(np.hypot(*(p[1] - p[0])))
+
+
+def lifted_pitch(pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: float) -> np.ndarray:
+    """A window's pitch curve plus ``gain`` x the eye line's rise from its window mean, in eye distances read as
+    radians (module docstring); eye_y (image y, down) and eye_d in one unit. NaN where an input is."""
+    p = np.asarray(pitch, np.float64)
+    if gain == 0:
+        return p
+    y, d = np.asarray(eye_y, np.float64), np.asarray(eye_d, np.float64)
+    if y.shape != p.shape or d.shape != p.shape:
+        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d {d.shape} must match")
+    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(d))) or float(np.median(d)) <= 0:
+        return np.full_like(p, math.nan)
+    rise = -(y - y.mean()) / float(np.median(d))
+    return p + gain * np.degrees(rise)
 
 
 def landmark_pose(landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio") -> tuple[float, float, float]:

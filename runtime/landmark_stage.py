@@ -10,7 +10,9 @@ Per frame: ``core.driver.DriverTracker`` (acquisition by the full MTCNN pyramid 
 every ``redetect_every`` frames, O-Net alone on the last box otherwise; the calibrated
 driver only, never another face), then ``core.landmark_pose`` on the driver's landmarks.
 Features (:data:`LANDMARK_FEATURE_NAMES`): yaw, pitch, roll in degrees; the face's size and
-centre as fractions of the frame's width / height; O-Net's face probability.
+centre as fractions of the frame's width / height; O-Net's face probability; the eye line's
+height and the eye distance, both as fractions of the frame's height (for the nod's lift,
+``core.landmark_pose.lifted_pitch``, with ``stage.params.lift_gain``; 0 = pitch alone).
 
 Per window: ``core.decision.decide`` with the bundle's angle rules (kind ``"angle"`` on yaw
 and pitch) and the user's neutral vector, exactly as for the pose-net bundles: the window is
@@ -20,7 +22,7 @@ stage does not compute NaN (no angle rule reads them).
 The bundle carries (integration note in docs/FACE_DETECTOR.md): three graphs with roles
 ``face_pnet``, ``face_rnet``, ``face_onet`` (models/face-detector), ``stage.name =
 "observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
-"pose_method": "ratio" | "eyes" | "pnp"}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+"pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0}``, ``features.names = LANDMARK_FEATURE_NAMES``.
 
 Self-test (runtime/selftest.py): the bundle's samples are small BGR frames
 (:data:`SELFTEST_SHAPE`, uint8) of one rendered face each; :meth:`LandmarkStage.selftest_features`
@@ -38,12 +40,14 @@ from wheelintent.core.decision import Decision, decide
 from wheelintent.core.driver import DriverParams, DriverTracker, TrackOutcome
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
-from wheelintent.core.landmark_pose import METHODS, landmark_pose
+from wheelintent.core.landmark_pose import METHODS, eye_line, landmark_pose, lifted_pitch
 from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
 from wheelintent.runtime.face_detector import FaceDetector
 
 #: what the stage computes per frame, in this order
-LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", "face_x", "face_y", "face_score")
+LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", "face_x", "face_y", "face_score",
+                                            "eye_y", "eye_d")
+_PITCH, _EYE_Y, _EYE_D = (LANDMARK_FEATURE_NAMES.index(n) for n in ("pitch", "eye_y", "eye_d"))
 #: the bundle graph role of each detector net
 GRAPH_ROLES: dict[str, str] = {"pnet": "face_pnet", "rnet": "face_rnet", "onet": "face_onet"}
 STAGE_NAME = "observe_landmarks"
@@ -64,7 +68,7 @@ class LandmarkStage:
     def __init__(self, bundle: Any) -> None:
         stage = bundle.meta["stage"]
         params = stage.get("params") or {}
-        unknown = sorted(set(params) - {"detector", "driver", "pose_method"})
+        unknown = sorted(set(params) - {"detector", "driver", "pose_method", "lift_gain"})
         if unknown:
             raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
                                            "(a newer bundle than this runtime)")
@@ -87,21 +91,25 @@ class LandmarkStage:
             if isinstance(rule, dict) and rule.get("kind") not in RULE_KINDS:
                 raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
                                                f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})")
-        self._setup(FaceDetector(sessions, detect), driver, method)
+        gain = params.get("lift_gain", 0.0)
+        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not 0.0 <= gain <= 5.0:
+            raise BundleError(BUNDLE_JSON, f"stage.params.lift_gain {gain!r} must be a number in 0..5")
+        self._setup(FaceDetector(sessions, detect), driver, method, float(gain))
 
     @classmethod
     def from_parts(cls, detector: FaceDetector, driver: DriverParams | None = None,
-                   pose_method: str = "ratio") -> LandmarkStage:
+                   pose_method: str = "ratio", lift_gain: float = 0.0) -> LandmarkStage:
         """A stage from a loaded detector (tests, benchmarks), without a bundle."""
         if pose_method not in METHODS:
             raise ValueError(f"pose_method {pose_method!r} is not one of {', '.join(METHODS)}")
         self = cls.__new__(cls)
-        self._setup(detector, driver or DriverParams(), pose_method)
+        self._setup(detector, driver or DriverParams(), pose_method, float(lift_gain))
         return self
 
-    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str) -> None:
+    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str, lift_gain: float) -> None:
         self.detector = detector
         self.pose_method = method
+        self.lift_gain = lift_gain
         self.tracker = DriverTracker(detector.detect, detector.refine, driver)
         #: the last frame's tracking outcome (acquired or tracked, other faces seen)
         self.last: TrackOutcome | None = None
@@ -146,7 +154,8 @@ class LandmarkStage:
             return None
         H, W = shape[:2]
         cx, cy = face.centre
-        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score], np.float32)
+        ey, ed = eye_line(face.landmarks)
+        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score, ey / H, ed / H], np.float32)
 
     def selftest_features(self, sample: np.ndarray) -> np.ndarray:
         """Features of one self-test frame by a fresh acquisition (full detector, then O-Net on the box); the track is untouched."""
@@ -161,10 +170,12 @@ class LandmarkStage:
         return feats
 
     def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
-        """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch; rest NaN)."""
-        w = np.asarray(window, np.float64)
+        """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch with the eye
+        line's lift; rest NaN)."""
+        w = np.array(window, np.float64)
         if w.ndim != 2 or w.shape[1] != len(self.names):
             raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
+        w[:, _PITCH] = lifted_pitch(w[:, _PITCH], w[:, _EYE_Y], w[:, _EYE_D], self.lift_gain)
         full = np.full((w.shape[0], len(HEAD_FEATURE_NAMES)), np.nan)
         full_neutral = None if neutral is None else np.full(len(HEAD_FEATURE_NAMES), np.nan)
         for i, name in enumerate(self.names):

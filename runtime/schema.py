@@ -166,6 +166,8 @@ LANDMARK_PARAMS = {
                                   "dominance": _num(1, 100), "edge_margin": _num(-1, 0.5), "reanchor_iou": _PROB,
                                   "min_driver_frac": _num(0, 1)}},
         "pose_method": {"enum": ["ratio", "eyes", "pnp"]},
+        # optional (a bundle without it: pitch alone): the eye line's lift added to the pitch curve
+        "lift_gain": _num(0, 5),
     },
 }
 

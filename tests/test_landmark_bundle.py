@@ -131,6 +131,33 @@ def test_a_detector_graph_swapped_with_its_hash_updated_fails_the_self_test(bund
         OnnxRecogniser(load_bundle(b, trust=DEV))
 
 
+@pytest.mark.parametrize("gain", [-0.5, 9.0, "1", True])
+def test_a_lift_gain_out_of_range_is_refused(bundle_dir: Path, tmp_path: Path, gain: object) -> None:
+    b = Path(shutil.copytree(bundle_dir, tmp_path / "lift"))
+    meta = json.loads((b / "bundle.json").read_text())
+    meta["stage"]["params"]["lift_gain"] = gain
+    (b / "bundle.json").write_text(json.dumps(meta))
+    with pytest.raises(BundleError, match="lift_gain"):
+        OnnxRecogniser(load_bundle(b, trust=DEV))
+
+
+def test_the_stage_decides_on_the_lifted_pitch(bundle_dir: Path) -> None:
+    """A window whose pitch stays still while the eye line rises by 0.3 eye distances: a nod up with the lift,
+    centre without it (the bundle's own gain, then gain 0)."""
+    from wheelintent.runtime.landmark_stage import LANDMARK_FEATURE_NAMES
+
+    rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
+    w = np.zeros((10, len(LANDMARK_FEATURE_NAMES)))
+    idx = {n: i for i, n in enumerate(LANDMARK_FEATURE_NAMES)}
+    w[:, idx["eye_d"]] = 0.1
+    w[:, idx["eye_y"]] = 0.5 - np.linspace(0.0, 0.03, 10)
+    rules = rec.bundle.meta["decision"]["rules"]
+    rec.stage.lift_gain = 1.0
+    assert rec.stage.decide(w, rules, None).speed == "slower"
+    rec.stage.lift_gain = 0.0
+    assert rec.stage.decide(w, rules, None).motion_class == "centre"
+
+
 def test_recentre_forgets_the_driver(bundle_dir: Path) -> None:
     rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
     rec.stage.tracker.reference = object()  # a calibrated driver
@@ -186,15 +213,38 @@ def test_default_bundle_still_clip_fires_nothing_turns_and_nods_fire_their_inten
     assert nod and all(c["direction"] == "straight" and c["speed"] in ("faster", "slower") for c in nod)
 
 
+def _truth_speeds(clip: Path, after_s: float) -> set[str]:
+    """The speed intents of a clip's nods by truth.csv: each run of ``intended`` frames that starts after
+    ``after_s`` (the neutral-learning seconds) and moves the pitch by 8 degrees or more."""
+    import csv
+
+    rows = [r for r in csv.DictReader(open(clip.parent.parent / "truth.csv")) if r["ref"].startswith(f"clips/{clip.name}#")]
+    rows.sort(key=lambda r: int(r["ref"].rsplit("#", 1)[1]))
+    rate = json.loads((clip.parent.parent / "dataset.json").read_text())["frame_rate"]
+    speeds, run = set(), []
+    for r in rows + [None]:
+        if r is not None and r["intended"] == "1":
+            run.append(r)
+            continue
+        if run and int(run[0]["ref"].rsplit("#", 1)[1]) / rate >= after_s:
+            change = float(run[-1]["pitch_deg"]) - float(run[0]["pitch_deg"])
+            if abs(change) >= 8.0:
+                speeds.add("slower" if change > 0 else "faster")
+        run = []
+    return speeds
+
+
 @pytest.mark.slow
 @needs_default
-@pytest.mark.xfail(strict=True, reason="known defects (docs/EVALUATION.md): on this turning clip one window's eyes-pitch "
-                                       "change passes the vertical tau while the yaw settles, and a speed intent fires; "
-                                       "on the nodding clip the nods down fire nothing (only 'slower' fires)")
-def test_default_bundle_turning_clip_fires_no_speed_intent_and_nods_fire_both(clips, capsys) -> None:
+def test_default_bundle_turning_clip_fires_no_speed_intent_and_nods_fire_what_truth_says(clips, capsys) -> None:
+    """Before (pitch alone, no eye-line lift): on the turning clip one window's pitch change passed the vertical
+    tau while the yaw settled, and a speed intent fired. The nodding clip nods down during the neutral's 2 s
+    (not decidable), back up, then up: truth gives 'slower' twice."""
     turn = _fired(_run(capsys, clips["rotation"]))
+    assert turn and all(c["speed"] == "keep" for c in turn)
     nod = _fired(_run(capsys, clips["vertical"]))
-    assert all(c["speed"] == "keep" for c in turn) and {c["speed"] for c in nod} == {"faster", "slower"}
+    expected = _truth_speeds(clips["vertical"], after_s=2.0)
+    assert expected and {c["speed"] for c in nod} == expected and all(c["direction"] == "straight" for c in nod)
 
 
 @pytest.mark.slow

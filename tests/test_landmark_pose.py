@@ -107,3 +107,30 @@ def test_landmark_pose_dispatches_and_refuses_unknown_methods() -> None:
     assert landmark_pose(pts, (300, 400), "pnp") == pnp_pose(pts, (300, 400))
     with pytest.raises(ValueError, match="ratio"):
         landmark_pose(pts, (300, 400), "cnn")
+
+
+def test_lifted_pitch_adds_the_eye_lines_rise_in_eye_distances() -> None:
+    from wheelintent.core.landmark_pose import lifted_pitch
+
+    pitch = np.zeros(10)
+    d = np.full(10, 50.0)
+    y = 300.0 - np.linspace(0.0, 10.0, 10)  # the eyes rise by 10 px = 0.2 eye distances over the window
+    out = lifted_pitch(pitch, y, d, 1.0)
+    assert out[-1] - out[0] == pytest.approx(np.degrees(0.2))
+    assert abs(out.mean()) < 1e-9  # relative to the window's own mean height
+    assert lifted_pitch(pitch, y, d, 0.5)[-1] == pytest.approx(0.5 * out[-1])
+    # scale: the same rise at twice the size is half the lift; gain 0 is the pitch alone
+    assert lifted_pitch(pitch, 300.0 - np.linspace(0, 10, 10), d * 2, 1.0)[-1] == pytest.approx(out[-1] / 2)
+    assert np.array_equal(lifted_pitch(pitch + 3.0, y, d, 0.0), pitch + 3.0)
+
+
+def test_lifted_pitch_refuses_what_it_cannot_measure() -> None:
+    from wheelintent.core.landmark_pose import eye_line, lifted_pitch
+
+    y, d = np.full(4, 10.0), np.full(4, 5.0)
+    assert np.all(np.isnan(lifted_pitch(np.zeros(4), np.array([1.0, np.nan, 1.0, 1.0]), d, 1.0)))
+    assert np.all(np.isnan(lifted_pitch(np.zeros(4), y, np.zeros(4), 1.0)))
+    with pytest.raises(ValueError, match="must match"):
+        lifted_pitch(np.zeros(4), y[:3], d, 1.0)
+    lm = np.array([[10, 20], [30, 22], [20, 30], [12, 40], [28, 40]], np.float64)
+    assert eye_line(lm) == pytest.approx((21.0, np.hypot(20, 2)))

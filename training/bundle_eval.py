@@ -41,6 +41,7 @@ from wheelintent.runtime.loop import Runtime
 from wheelintent.runtime.neutral import NeutralPose
 from wheelintent.runtime.recogniser import OnnxRecogniser
 from wheelintent.runtime.safety import Command, Policy
+from wheelintent.runtime.trust import Trust
 from wheelintent.training import runtime_clips
 from wheelintent.training.clip_eval import ClipError, clip_rate
 from wheelintent.training.scoring import (
@@ -57,8 +58,16 @@ DEFAULT_POSE_THRESHOLD = 8.0
 _TASK = {"rotation": "head_rotation", "vertical": "head_vertical"}
 
 
+#: an evaluation scores a bundle and drives nothing: a bundle fresh from `wheelintent export`, not yet signed,
+#: is scored too (every other check of the loader holds), and the report says how it was trusted
+EVALUATION_TRUST = Trust(allow_unsigned=True)
+
+
 def open_bundle(root: str | Path, threads: int = 1) -> tuple[Bundle, OnnxRecogniser]:
-    """The bundle through the runtime's own loader and recogniser; a clear error if refused."""
+    """The bundle through the runtime's own loader and recogniser; a clear error if refused.
+
+    Trust: :data:`EVALUATION_TRUST` (pinned, signed or unsigned; ``bundle.trust`` says which).
+    """
     root = Path(root)
     if not (root / "bundle.json").is_file():
         raise EvaluationError(
@@ -66,7 +75,7 @@ def open_bundle(root: str | Path, threads: int = 1) -> tuple[Bundle, OnnxRecogni
             "(`wheelintent export` writes one)"
         )
     try:
-        bundle = load_bundle(root, threads=threads)
+        bundle = load_bundle(root, threads=threads, trust=EVALUATION_TRUST)
         return bundle, OnnxRecogniser(bundle)
     except BundleError as exc:
         raise EvaluationError(f"bundle refused: {exc}") from None
@@ -465,6 +474,7 @@ def evaluate_bundle(
     rep: dict[str, Any] = {
         "format": "wheelintent.bundle_report/1",
         "bundle": str(bundle.root),
+        "bundle_trust": bundle.trust.how if bundle.trust else None,
         "bundle_state_sha256": (bundle.meta.get("provenance") or {}).get("state_sha256"),
         "policy": bundle.policy,
         "datasets": [str(d.root) for d in datasets],
@@ -517,7 +527,7 @@ def render_markdown(rep: dict[str, Any]) -> str:
     out = [
         "# A bundle scored as the runtime runs it",
         "",
-        f"Bundle: `{rep['bundle']}`; policy: `{rep['policy']}`",
+        f"Bundle: `{rep['bundle']}` ({rep.get('bundle_trust') or 'trust unknown'}); policy: `{rep['policy']}`",
         f"Data: {', '.join(f'`{d}`' for d in rep['datasets'])}; {len(rep['subjects'])} subject(s)",
         "",
     ]

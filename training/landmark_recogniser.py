@@ -5,6 +5,9 @@ Beyond the thesis (docs/FACE_DETECTOR.md, issue 9). The per-frame stage is the r
 nothing about it is learned. What is learned, on the *training subjects only*, is what turns
 its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
 
+- ``lift_gain_``: the gain of the eye line's rise added to the pitch curve
+  (``core.landmark_pose.lifted_pitch``: a nod pivots about the neck, so the eyes rise and sink with
+  it), from ``LIFT_GRID`` by training accuracy (ties: the smaller gain);
 - ``pose_method_``: ``"ratio"`` (pitch from the nose between the eye and mouth lines) or
   ``"eyes"`` (pitch from the nose below the eyes: the mouth, which moves when the user talks,
   unused), whichever gives the better training accuracy (3 intents, both families, still
@@ -16,6 +19,8 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
   ``tau_quantile="auto"`` the quantile (0.9 .. 1.0) with the best training accuracy among those
   that keep every still training window centre;
 - ``centre_level``: the median angle of those still windows (the runtime uses the user's neutral);
+- the windows are scored as the runtime's gate takes them: a decision under ``min_confidence``
+  (the exported policy's; scripts/build_default_bundle.sh exports 0.6) is undecided;
 - ``n_end`` (2..4) and the cross-talk ``dominance`` of both rules (yaw vs pitch and pitch vs yaw; a grid): the values with the
   best training accuracy (5 classes for n_end, 3 intents for dominance; ties -> the larger
   dominance, the safer).
@@ -43,7 +48,7 @@ from wheelintent.core.driver import DriverParams
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.intents import intent_of
-from wheelintent.core.landmark_pose import landmark_pose
+from wheelintent.core.landmark_pose import eye_line, landmark_pose, lifted_pitch
 from wheelintent.dataset import Dataset, load_dataset, read_window
 
 STATE_FORMAT = "wheelintent.landmark_state/1"
@@ -54,6 +59,8 @@ DOMINANCE_GRID = (0.0, 0.5, 0.7, 1.0, 1.5)
 #: still-band quantiles tried when ``tau_quantile`` is "auto"
 QUANTILE_GRID = (0.9, 0.95, 0.99, 1.0)
 N_END_GRID = (2, 3, 4)
+#: gains of the eye line's lift added to the pitch curve (``core.landmark_pose.lifted_pitch``), when "auto"
+LIFT_GRID = (0.0, 0.5, 0.75, 1.0, 1.25)
 
 
 class LandmarkTrainingError(ValueError):
@@ -101,8 +108,11 @@ class LandmarkRecogniser:
                  tau_floor: float = 3.0, dominance: float | str = "auto", n_end: int | str = "auto",
                  frame_rate: float = 25.0, window: int = 10, clip_stride_s: float = 0.2,
                  detector: dict[str, Any] | None = None, driver: dict[str, Any] | None = None,
-                 min_face_px: int = 20, progress: bool = False) -> None:
+                 min_face_px: int = 20, lift_gain: float | str = "auto", min_confidence: float = 0.6,
+                 progress: bool = False) -> None:
         self.pose_method = pose_method
+        self.min_confidence = min_confidence
+        self.lift_gain = lift_gain
         self.tau_quantile = tau_quantile
         self.tau_margin = tau_margin
         self.tau_floor = tau_floor
@@ -119,7 +129,7 @@ class LandmarkRecogniser:
     def get_params(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in ("pose_method", "tau_quantile", "tau_margin", "tau_floor", "dominance",
                                               "n_end", "frame_rate", "window", "clip_stride_s", "detector", "driver",
-                                              "min_face_px")}
+                                              "min_face_px", "lift_gain", "min_confidence")}
 
     # ------------------------------------------------------------------ measuring
     def _stage(self):
@@ -174,19 +184,22 @@ class LandmarkRecogniser:
 
     # ------------------------------------------------------------------ learning
     @staticmethod
-    def _angles(items: Sequence[dict[str, Any]], method: str) -> list[np.ndarray | None]:
-        """(N, 2) yaw / pitch of each window by ``method``; None where a frame has no face (the runtime would not decide)."""
+    def _angles(items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0) -> list[np.ndarray | None]:
+        """(N, 2) yaw / pitch (with the eye line's lift) of each window by ``method``, as the runtime's stage
+        decides on them; None where a frame has no face (the runtime would not decide)."""
         out = []
         for it in items:
             if any(lm is None for lm in it["landmarks"]):
                 out.append(None)
                 continue
             a = np.array([landmark_pose(lm, it["shape"], method)[:2] for lm in it["landmarks"]])
+            eyes = np.array([eye_line(lm) for lm in it["landmarks"]])
+            a[:, 1] = lifted_pitch(a[:, 1], eyes[:, 0], eyes[:, 1], lift_gain)
             out.append(a if np.all(np.isfinite(a)) else None)
         return out
 
     def _rules(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
-               dominance: float, n_end: int, quantile: float) -> dict[str, Any]:
+               dominance: float, n_end: int, quantile: float | dict[str, float]) -> dict[str, Any]:
         """Angle rules from the still windows (tau, centre level) with this dominance and n_end."""
         still = [a for it, a in zip(items, angles, strict=True) if a is not None and it["label"] == "centre"]
         if len(still) < 5:
@@ -195,7 +208,8 @@ class LandmarkRecogniser:
         rules: dict[str, Any] = {}
         for fam, feat, col in (("rotation", "yaw", 0), ("vertical", "pitch", 1)):
             ch = np.abs([angle_change(a[:, col]) for a in still])
-            tau = float(np.quantile(ch, quantile) * self.tau_margin)
+            q = quantile[fam] if isinstance(quantile, dict) else quantile
+            tau = float(np.quantile(ch, q) * self.tau_margin)
             rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust",
                     "tau": max(tau, float(self.tau_floor)), "tau_learned": tau, "tau_floor": float(self.tau_floor),
                     "centre_level": float(np.median([a[:, col].mean() for a in still])), "n_end": int(n_end)}
@@ -204,6 +218,25 @@ class LandmarkRecogniser:
             rules[fam] = rule
         rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
         return rules
+
+    def _per_family_quantiles(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
+                              neutrals: dict[str, np.ndarray], top: dict[str, Any],
+                              quants: Sequence[float]) -> dict[str, Any]:
+        """The chosen setting with each family's still-band quantile chosen on its own (one family's nods need a
+        wide band, the other's turns need not), keeping every still window centre; ties -> the larger quantile."""
+        q = {"rotation": top["quantile"], "vertical": top["quantile"]}
+        best = dict(top, quantile=dict(q))
+        for fam in ("rotation", "vertical"):
+            for cand in quants:
+                trial = dict(best["quantile"], **{fam: cand})
+                sc = self._score(items, angles, self._rules(items, angles, top["dominance"], top["n_end"], trial),
+                                 neutrals)
+                if sc.get("acc3_still", 1.0) < 1.0:
+                    continue
+                key = (round(sc["acc3_mean"], 9), cand)
+                if key > (round(best["acc3_mean"], 9), best["quantile"][fam]):
+                    best = dict(best, **sc, quantile=trial)
+        return best
 
     @staticmethod
     def _neutrals(items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None]) -> dict[str, np.ndarray]:
@@ -233,8 +266,11 @@ class LandmarkRecogniser:
                 neu = np.full(len(HEAD_FEATURE_NAMES), np.nan)
                 neu[FEATURE_INDEX["yaw"]], neu[FEATURE_INDEX["pitch"]] = neutrals[it["subject"]]
             d = decide(w, rules, neu)
-            got = intent_of(d.motion_class) if d.motion_class else None
-            hits[key].append(int(got == intent_of(it["label"])))
+            # a decision under the runtime's min_confidence is held by its safety gate: undecided
+            got = intent_of(d.motion_class) if d.motion_class and d.confidence >= self.min_confidence else None
+            want = intent_of(it["label"])
+            # a still window is right when it moves nothing (centre, or held by the gate)
+            hits[key].append(int(got == want or (key == "still" and got is None)))
             hits5.append(int(d.motion_class == it["label"]))
         out = {f"acc3_{k}": float(np.mean(v)) for k, v in hits.items() if v}
         fams = list(out.values())
@@ -256,10 +292,11 @@ class LandmarkRecogniser:
         doms = DOMINANCE_GRID if self.dominance == "auto" else (float(self.dominance),)
         n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
         quants = QUANTILE_GRID if self.tau_quantile == "auto" else (float(self.tau_quantile),)
+        gains = LIFT_GRID if self.lift_gain == "auto" else (float(self.lift_gain),)
         report: dict[str, Any] = {}
         best: tuple | None = None
-        for m in methods:
-            ang = self._angles(items, m)
+        for m, gain in ((m, g) for m in methods for g in gains):
+            ang = self._angles(items, m, gain)
             neutrals = self._neutrals(items, ang)
             talk = {}
             for jaw in ("0", "1"):
@@ -282,16 +319,18 @@ class LandmarkRecogniser:
             top_q = max(safe, key=lambda g: (round(g["acc3_mean"], 9), g["quantile"], g["dominance"]))
             top = max((g for g in safe if g["dominance"] == top_q["dominance"] and g["quantile"] == top_q["quantile"]),
                       key=lambda g: (round(g["acc5"], 9), -abs(g["n_end"] - 3)))
-            report[m] = {"still_by_jaw": talk, "best": top, "grid": grid,
+            top = self._per_family_quantiles(items, ang, neutrals, top, quants)
+            report[f"{m}, lift {gain:g}"] = {"pose_method": m, "lift_gain": gain, "still_by_jaw": talk, "best": top, "grid": grid,
                          "tau": {f: self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])[f]["tau"]
                                  for f in ("rotation", "vertical")}}
-            key = (round(top["acc3_mean"], 9), m == "eyes")
+            key = (round(top["acc3_mean"], 9), m == "eyes", -gain)
             if best is None or key > best[0]:
-                best = (key, m, top)
+                best = (key, m, gain, top)
         assert best is not None
-        _, method, top = best
-        ang = self._angles(items, method)
+        _, method, gain, top = best
+        ang = self._angles(items, method, gain)
         self.pose_method_ = method
+        self.lift_gain_ = gain
         self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])
         self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
@@ -304,7 +343,7 @@ class LandmarkRecogniser:
             "windows_with_face": sum(1 for a in ang if a is not None),
             "image_sizes": self.image_sizes_,
             "methods": report,
-            "chosen": {"pose_method": method, "tau_quantile": top["quantile"], "dominance": top["dominance"],
+            "chosen": {"pose_method": method, "lift_gain": gain, "tau_quantile": top["quantile"], "dominance": top["dominance"],
                        "n_end": top["n_end"],
                        "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")}},
         }
@@ -313,7 +352,8 @@ class LandmarkRecogniser:
     # ------------------------------------------------------------------ state
     def stage_params(self) -> dict[str, Any]:
         """bundle.json ``stage.params`` of the fitted recogniser."""
-        return {"detector": self.detector_, "driver": self.driver_, "pose_method": self.pose_method_}
+        return {"detector": self.detector_, "driver": self.driver_, "pose_method": self.pose_method_,
+                "lift_gain": self.lift_gain_}
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``out_dir/state.json`` (plain JSON)."""
@@ -322,7 +362,7 @@ class LandmarkRecogniser:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         state = {"format": STATE_FORMAT, "method": "landmarks", "params": self.get_params(),
-                 "pose_method": self.pose_method_, "rules": self.rules_, "detector": self.detector_,
+                 "pose_method": self.pose_method_, "lift_gain": self.lift_gain_, "rules": self.rules_, "detector": self.detector_,
                  "driver": self.driver_, "image_sizes": self.image_sizes_, "summary": self.summary_}
         (out / STATE_FILE).write_text(json.dumps(state, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         return out
@@ -339,6 +379,7 @@ class LandmarkRecogniser:
             raise LandmarkTrainingError(f"{path}: format {state.get('format')!r} is not {STATE_FORMAT!r}")
         self = cls(**{k: v for k, v in state["params"].items() if k != "progress"})
         self.pose_method_ = state["pose_method"]
+        self.lift_gain_ = float(state.get("lift_gain", 0.0))
         self.rules_ = state["rules"]
         self.detector_ = state["detector"]
         self.driver_ = state["driver"]
