@@ -34,6 +34,7 @@ from wheelintent.dataset import (
     SequenceRecord,
 )
 from wheelintent.dataset.io import read_video_frames
+from wheelintent.dataset.truth import TruthError, read_truth_visible
 from wheelintent.progress import open_bar
 from wheelintent.runtime.bundle import Bundle, BundleError, load_bundle
 from wheelintent.runtime.capture import Frame
@@ -232,6 +233,14 @@ def window_images(
     return [images[0]] * held + list(images), rate, held
 
 
+def _window_in_view(rec: SequenceRecord, visible: dict) -> bool | None:
+    """Whether truth.csv has the face fully in view in every frame of a window (None: no truth for it)."""
+    vs = [visible.get((str(f.path.resolve()), f.index)) for f in rec.frames]
+    if any(v is None for v in vs):
+        return None
+    return all(v >= runtime_clips.FULLY_IN_VIEW for v in vs)
+
+
 def window_answer(record: dict[str, Any]) -> tuple[str | None, str | None]:
     """(raw decision, the decision the safety gate took) of a window's record; None = undecided."""
     raw = record.get("raw") or {}
@@ -250,8 +259,14 @@ def score_windows(
     rows."""
     policy = Policy.from_dict(bundle.policy)
     rows: list[dict[str, Any]] = []
+    visibles: dict[str, dict] = {}
     bar = open_bar(len(pairs), "windows", progress)
     for ds, rec in pairs:
+        if str(ds.root) not in visibles:
+            try:
+                visibles[str(ds.root)] = read_truth_visible(ds.root)
+            except TruthError as exc:
+                raise EvaluationError(str(exc)) from exc
         images, rate, held = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
         record = run_frames(recogniser, policy, images, rate, neutral)
@@ -272,6 +287,7 @@ def score_windows(
                 "confidence": raw.get("confidence"),
                 "frame_rate": rate,
                 "held_frames": held,
+                "in_view": _window_in_view(rec, visibles[str(ds.root)]),
             }
         )
         bar.update(1)
@@ -308,6 +324,11 @@ def score_windows(
         }
         entry["refused_by"] = _count(r["reason"] for r in fr if r["gated"] is None)
         entry["held_windows"] = sum(1 for r in fr if r["held_frames"])
+        seen = [r for r in fr if r["in_view"]]
+        if any(r["in_view"] is not None for r in fr):
+            sub = score("bundle", _TASK[fam], "intent", [r["label"] for r in seen],
+                        [in_family(r["gated"]) for r in seen], LABELS[fam]) if seen else None
+            entry["face_in_view"] = {"n": len(seen), "intent_accuracy": sub["intent_accuracy"] if sub else None}
         out[fam] = entry
     return out, rows
 
@@ -553,6 +574,10 @@ def render_markdown(rep: dict[str, Any]) -> str:
         for fam, e in rep["windows"].items():
             c = e["intent_confusion"]
             out += ["", f"{fam}, 3 intents (rows true, columns decided):", "", *_confusion_md(c)]
+            if e.get("face_in_view"):
+                v = e["face_in_view"]
+                out += ["", f"Windows with the face fully in view in every frame (truth.csv): {v['n']}, "
+                            f"intent accuracy **{_pct(v['intent_accuracy'])}**"]
             if e.get("held_windows"):
                 out += ["", f"Windows with the first frame held: {e['held_windows']}"]
             if e["refused_by"]:
@@ -611,6 +636,8 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
         lines.append(
             f"windows {fam}: {e['n']}, intent accuracy (3 intents) {_pct(e['intent_accuracy'])}, "
             f"undecided {e['undecided']}, other family {e['other_family']}"
+            + (f"; face fully in view: {e['face_in_view']['n']}, "
+               f"{_pct(e['face_in_view']['intent_accuracy'])}" if e.get("face_in_view") else "")
         )
     for name, g in (rep.get("poses") or {}).items():
         if isinstance(g, dict):
