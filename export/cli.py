@@ -43,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--selftest-data", default=None, metavar="DIR",
                    help="build the bundle's behavioural self-test from this labelled dataset's sequences "
                         "(default: rendered synthetic frames)")
+    p.add_argument("--no-skin-calibration", action="store_true",
+                   help="hand bundles: no calibration box at start-up, the fixed skin model throughout "
+                        "(default: the user's skin colour from the box, then adapted while tracking)")
     p.add_argument("--sign-key", default=None, metavar="KEY.pem",
                    help="sign the bundle with this Ed25519 private key (as `wheelintent sign` does)")
     p.set_defaults(func=_export)
@@ -130,6 +133,18 @@ def _export(args: argparse.Namespace) -> int:
         state = args.state
         from wheelintent.training.landmark_recogniser import is_landmark_state
 
+        if _is_hand_state(state):  # `wheelintent train --indicator hand`: the hand bundle (stage observe_hand)
+            from wheelintent.core.skin_calibration import CalibrationParams
+            from wheelintent.export.hand_bundle import write_hand_bundle
+
+            try:
+                out = write_hand_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
+                                        rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
+                                        frame_rate=args.frame_rate, sign_key=args.sign_key,
+                                        calibration=CalibrationParams(enabled=not args.no_skin_calibration))
+            except (ExportError, KeyError, ValueError) as exc:
+                raise CliError(str(exc)) from None
+            return _report(out, args)
         if is_landmark_state(state):  # `wheelintent train --method landmarks`: the MTCNN landmark bundle
             from wheelintent.export.landmark_bundle import write_landmark_bundle
 
@@ -146,6 +161,14 @@ def _export(args: argparse.Namespace) -> int:
     except (ExportError, KeyError, ValueError) as exc:
         raise CliError(str(exc)) from None
     return _report(out, args)
+
+
+def _is_hand_state(state_dir: str | Path) -> bool:
+    """True for a state directory of ``wheelintent train --indicator hand``."""
+    try:
+        return json.loads((Path(state_dir) / "state.json").read_text(encoding="utf-8")).get("indicator") == "hand"
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _report(out: Path, args: argparse.Namespace) -> int:
@@ -170,4 +193,6 @@ def _command_line(args: argparse.Namespace) -> str:
             parts.append(f"--{opt.replace('_', '-')} {value}")
     if args.frame_rate != 25.0:
         parts.append(f"--frame-rate {args.frame_rate}")
+    if getattr(args, "no_skin_calibration", False):
+        parts.append("--no-skin-calibration")
     return " ".join(parts)

@@ -77,7 +77,7 @@ class Runtime:
         self.observers = list(observers)
         self.window = FeatureWindow(bundle.window, bundle.frame_rate, source_rate)
         self.neutral = NeutralPose(self.policy.neutral_seconds, source_rate or bundle.frame_rate)
-        self.gate = SafetyGate(self.policy, recogniser.commands)
+        self.gate = SafetyGate(self.policy, recogniser.commands, getattr(bundle, "indicator", "head"))
         self.summary = RunSummary()
         self._recentre = threading.Event()
         self.quit = threading.Event()

@@ -9,8 +9,9 @@ yaw / pitch from the landmarks) computes that vector itself: no feature graph ru
 indicator (``core.decision.decide`` for the head, rotation first then vertical: the order
 the bundle states) with the bundle's rules and the user's neutral vector.
 
-Adding the hand means one more entry in :data:`STAGES`; the bundle schema and the loop
-do not change.
+``observe_hand`` (runtime/hand_stage.py: the user's skin colour from a calibration box, the
+hand cut from the arm, tracking) gives the hand's points, which its ``frame_features`` graph
+turns into (phi, hand_height); its windows are decided vertical first (4.1).
 
 A frame outside the bundle's ``frames.frame_size`` range is not observed (reason
 ``frame_size_unsupported``), and neither is a face box smaller than ``frames.min_face_px``
@@ -37,6 +38,7 @@ from wheelintent.core.features import HEAD_FEATURE_NAMES
 from wheelintent.core.intents import learned_choice
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model
 from wheelintent.runtime.bundle import BUNDLE_JSON, Bundle, BundleError
+from wheelintent.runtime.hand_stage import HandStage
 from wheelintent.runtime.landmark_stage import LandmarkStage
 from wheelintent.runtime.selftest import selftest_problems
 
@@ -168,7 +170,8 @@ class HeadStage:
 
 #: per-frame stage name -> its run-time implementation. A stage with ``computes_features = True``
 #: (observe_landmarks) returns the feature vector itself and runs no frame_features graph.
-STAGES: dict[str, type] = {"observe_head": HeadStage, "observe_landmarks": LandmarkStage}
+#: observe_hand (runtime/hand_stage.py) feeds the hand points to its frame_features graph.
+STAGES: dict[str, type] = {"observe_head": HeadStage, "observe_landmarks": LandmarkStage, "observe_hand": HandStage}
 
 
 class OnnxRecogniser:
@@ -221,6 +224,8 @@ class OnnxRecogniser:
         """Run the rules once on a still window of the right shape: a malformed rule is refused at load."""
         if self.computes_features:  # the stage's own vector: a still head at the neutral pose
             feats = np.zeros(self.stage.crop_shape, np.float32)
+        elif hasattr(self.stage, "rule_check_sample"):  # a stage whose graph input is not a fixed-size crop
+            feats = self.features_of_crop(self.stage.rule_check_sample())
         else:
             crop = np.zeros(self.stage.crop_shape, np.float32)
             crop[:, : crop.shape[1] // 2] = 1.0
@@ -254,7 +259,10 @@ class OnnxRecogniser:
     def selftest_features(self, sample: np.ndarray) -> np.ndarray:
         """The feature vector of one self-test sample, through the bundle's own graphs."""
         own = getattr(self.stage, "selftest_features", None)
-        return own(sample) if own is not None else self.features_of_crop(sample)
+        if own is not None:
+            return own(sample)
+        prep = getattr(self.stage, "selftest_crop", None)  # a sample the stage turns into its graph's input
+        return self.features_of_crop(prep(sample) if prep is not None else sample)
 
     def frame(self, image: np.ndarray | None, reason: str = "unreadable") -> FrameResult:
         """Observe one frame and compute its features through ONNX (None image = unreadable)."""
@@ -270,7 +278,7 @@ class OnnxRecogniser:
         if not ok or crop is None:
             return FrameResult(False, why, box, None, t1 - t0, 0.0)
         if box is None or min(box[2], box[3]) < self.min_face_px:
-            return FrameResult(False, FACE_TOO_SMALL, box, None, t1 - t0, 0.0)
+            return FrameResult(False, getattr(self.stage, "too_small_reason", FACE_TOO_SMALL), box, None, t1 - t0, 0.0)
         feats = self.features_of_crop(crop)
         t2 = time.perf_counter()
         return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)

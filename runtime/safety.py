@@ -20,7 +20,8 @@ Policy (from the bundle's ``policy``, docs/BUNDLE.md):
 - "centre" (a still head) fires nothing;
 - a window over which the face box travelled more than ``max_box_drift`` face sizes (the
   body leaning or leaving the view, not a head motion; core.face.box_drift) is undecided:
-  ``on_low_confidence``.
+  ``on_low_confidence`` (reason ``head_translating``; ``hand_translating`` for a hand bundle,
+  whose box is the hand's).
 
 Actions: ``"drive"`` (send the confirmed intent), ``"none"`` (safe, nothing new to send),
 ``"hold"`` (unsure: send nothing new, report tracking lost), ``"stop"`` (stop the chair).
@@ -93,9 +94,11 @@ class Command:
 class SafetyGate:
     """Turns each window's (validity, raw decision) into a :class:`Command` under a :class:`Policy`."""
 
-    def __init__(self, policy: Policy, commands: dict[str, dict[str, str]]) -> None:
+    def __init__(self, policy: Policy, commands: dict[str, dict[str, str]], indicator: str = "head") -> None:
         self.policy = policy
         self.commands = commands
+        #: the drift reason names what travelled: "head_translating" or "hand_translating"
+        self.drift_reason = f"{indicator}_translating"
         self._class: str | None = None
         self._streak = 0
         self._since_fire: int | None = None
@@ -119,7 +122,7 @@ class SafetyGate:
             return Command(p.on_no_observation, reason or "no_observation")
         if drift > p.max_box_drift:  # the head travelled across the view: no head motion to read
             self.reset()
-            return Command(p.on_low_confidence, "head_translating", confidence=confidence)
+            return Command(p.on_low_confidence, self.drift_reason, confidence=confidence)
         if motion_class is None:
             self.reset()
             return Command(p.on_low_confidence, reason or "unsure", confidence=confidence)

@@ -170,6 +170,37 @@ LANDMARK_PARAMS = {
 }
 
 
+#: stage observe_hand: core.hand.HandParams (every field: a missing one would become the dataclass default)
+HAND_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["seg_width", "dilate_ref", "ref_width", "hand_length_frac", "min_area_frac", "second_frac",
+                 "crop_width_frac", "crop_height_frac", "crop_size", "track_margin", "edge_margin"],
+    "properties": {
+        "seg_width": _int(32, MAX_SIDE), "dilate_ref": _int(0, 256), "ref_width": _int(16, MAX_SIDE),
+        "hand_length_frac": _num(0.02, 1), "min_area_frac": _num(0, 1, lo_open=True, hi_open=True),
+        "second_frac": _num(0, 1, lo_open=True), "crop_width_frac": _num(0, 10, lo_open=True),
+        "crop_height_frac": _num(0, 10, lo_open=True), "crop_size": _nums(_int(16, 512), 2, 2),
+        "track_margin": _num(0, 10), "edge_margin": _num(0, 0.5, hi_open=True),
+    },
+}
+#: stage observe_hand: core.skin_calibration.CalibrationParams (the user's skin colour from a box at start-up)
+CALIBRATION_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["enabled", "box", "seconds", "bins", "ratio", "smooth", "y_range", "min_box_share",
+                 "max_outside_share", "adapt_rate", "adapt_every", "max_adapt"],
+    "properties": {
+        "enabled": {"type": "boolean"},
+        "box": _nums(_num(0, 1), 4, 4),
+        "seconds": _num(0, 60, lo_open=True), "bins": _int(8, 256), "ratio": _num(0, 1000, lo_open=True),
+        "smooth": _num(0, 16), "y_range": _nums(_num(0, 255), 2, 2), "min_box_share": _num(0, 1),
+        "max_outside_share": _num(0, 1), "adapt_rate": _num(0, 1), "adapt_every": _int(1, 100000),
+        "max_adapt": _num(0, 1),
+    },
+}
+
+
 def _when(key: str, value: str, then: dict) -> dict:
     """``if`` the object's ``key`` is ``value`` ``then`` it follows ``then``."""
     return {"if": {"type": "object", "required": [key], "properties": {key: {"const": value}}}, "then": then}
@@ -217,6 +248,19 @@ def _angle_rule(family: str, feature: str, other: str | None) -> dict:
     return _obj(["kind", "family", "feature", "tau", "tau_floor", "centre_level", "n_end"], props)
 
 
+#: the hand's rotation rule (stage observe_hand): the angle rule on the hand-height curve, times its learned sign
+#: (core.hand_decision, docs/HAND_METHODS.md "height"); tau and levels in units of Hp, not degrees
+_HAND_HEIGHT_RULE = _obj(["kind", "family", "feature", "sign", "tau", "tau_floor", "centre_level", "n_end"], {
+    "kind": {"const": "angle"}, "family": {"const": "rotation"}, "feature": {"const": "hand_height"},
+    "sign": {"type": "number", "enum": [1, -1]}, "tendency": {"const": "robust"},
+    "tau": _num(0, 10, lo_open=True), "tau_floor": _num(0, 10), "centre_level": _num(-10, 10),
+    "n_end": _N_END, "pose_threshold": _num(0, 10, lo_open=True)})
+#: the hand's vertical rule: the ellipse mask (eq 4-33) and the rebuilt rule 4-35 on phi (radians)
+_ELLIPSE_RULE = _obj(["kind", "centre_level", "lambda1", "lambda2", "tendency"], {
+    "kind": {"const": "ellipse"}, "centre_level": _num(-1.6, 1.6), "lambda1": _num(0, 1.6),
+    "lambda2": _num(0, 1.6, lo_open=True), "tendency": _TENDENCY})
+
+
 def _learned_rule(classes: tuple[str, ...]) -> dict:
     return _obj(["kind", "graph", "classes", "min_confidence"],
                 {"kind": {"const": "learned"}, "graph": _NAME,
@@ -243,14 +287,17 @@ ROTATION_RULE = {
                                         "n_end"], {
             **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
             "right_sign": {"type": "number", "enum": [1, -1]}})),
-        _when("kind", "angle", _angle_rule("rotation", "yaw", "pitch")),
+        _when("kind", "angle", {"type": "object", "required": ["feature"],
+                                "properties": {"feature": {"enum": ["yaw", "hand_height"]}},
+                                "allOf": [_when("feature", "yaw", _angle_rule("rotation", "yaw", "pitch")),
+                                          _when("feature", "hand_height", _HAND_HEIGHT_RULE)]}),
         _when("kind", "learned", _learned_rule(ROTATION_MOTIONS)),
     ],
 }
 VERTICAL_RULE = {
     "type": ["object", "null"],
     "required": ["kind"],
-    "properties": {"kind": {"enum": ["towards", "mean", "angle", "learned"]}},
+    "properties": {"kind": {"enum": ["towards", "mean", "angle", "learned", "ellipse"]}},
     "allOf": [
         _when("kind", "towards", _obj(["kind", "tendency", "lambda"], {
             "kind": {"const": "towards"}, "tendency": _TENDENCY, "lambda": _num(0, 1e6, lo_open=True)})),
@@ -260,6 +307,7 @@ VERTICAL_RULE = {
             "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5), "scale": _nums(_num(0, 1e6), 3, 3)})),
         _when("kind", "angle", _angle_rule("vertical", "pitch", "yaw")),
         _when("kind", "learned", _learned_rule(VERTICAL_MOTIONS)),
+        _when("kind", "ellipse", _ELLIPSE_RULE),
     ],
 }
 _RULES = _obj(["rotation"], {
@@ -324,8 +372,8 @@ BUNDLE_SCHEMA: dict = {
             "allOf": [
                 _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
                                                                                         "skin": _SKIN})}}),
-                _when("name", "observe_hand", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
-                                                                                        "skin": _SKIN})}}),
+                _when("name", "observe_hand", {"properties": {"params": _obj(["hand", "calibration"], {
+                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS})}}),
                 _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
             ],
         },

@@ -93,13 +93,17 @@ def run_frames(
     images: Sequence[np.ndarray],
     rate: float,
     neutral: NeutralPose | None,
+    skin: Any = None,
 ) -> dict[str, Any]:
     """Frames through a fresh Runtime (fresh tracking, no neutral learning); the last record.
 
     ``neutral``: the user's learned neutral pose (None = the bundle's training centre), what
     ``wheelintent run --neutral-seconds 0 --source FOLDER --fps RATE`` does without one.
+    ``skin``: the user's skin calibration for the hand stage (:func:`subject_neutrals` learns it).
     """
     recogniser.recentre()  # a new recording: fresh tracking and, for the landmark stage, a new driver
+    if skin is not None:
+        recogniser.stage.set_user_skin(skin)  # the subject's calibration box, learned once (hand stage)
     sink = _Last()
     rt = Runtime(recogniser, [sink], policy=replace(policy, neutral_seconds=0.0), source_rate=rate)
     if neutral is not None:
@@ -116,14 +120,18 @@ def run_frames(
 
 
 def _features(
-    recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool
+    recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool, skin: Any = None
 ) -> list[np.ndarray]:
     """The features of the frames where the face was found (tracking reset per image, or once)."""
     recogniser.recentre()
+    if skin is not None:
+        recogniser.stage.set_user_skin(skin)
     out = []
     for image in images:
         if reset_each:
             recogniser.recentre()
+            if skin is not None:
+                recogniser.stage.set_user_skin(skin)
         r = recogniser.frame(image)
         if r.ok and r.features is not None:
             out.append(r.features)
@@ -147,24 +155,27 @@ def subject_neutrals(
 ) -> dict[str, dict[str, Any]]:
     """Per subject: the NeutralPose from its centre frames, else its centre windows; its source."""
     out: dict[str, dict[str, Any]] = {}
+    ind = recogniser.bundle.indicator
     for subj in subjects:
         frames = [
             f
             for ds in datasets
             for f in ds.frames
-            if f.subject == subj and f.indicator == "head" and f.pose == "centre"
+            if f.subject == subj and f.indicator == ind and f.pose == "centre"
         ]
-        feats = _features(recogniser, [read_frame_record(f) for f in frames], reset_each=True)
+        images = [read_frame_record(f) for f in frames]
+        skin, skin_note = _subject_skin(recogniser, images)
+        feats = _features(recogniser, images, reset_each=True, skin=skin)
         source = f"{len(feats)} of {len(frames)} centre frames (frames.csv)"
         if not feats:
             wins = [
                 s
                 for ds in datasets
                 for s in ds.sequences
-                if s.subject == subj and s.indicator == "head" and s.label == "centre"
+                if s.subject == subj and s.indicator == ind and s.label == "centre"
             ]
             for w in wins:
-                feats += _features(recogniser, read_sequence_record(w), reset_each=False)
+                feats += _features(recogniser, read_sequence_record(w), reset_each=False, skin=skin)
             source = f"{len(feats)} frames of {len(wins)} centre windows (sequences.csv)"
         neutral = learned_neutral(feats, rate)
         out[subj] = {
@@ -173,7 +184,25 @@ def subject_neutrals(
             if neutral is not None
             else "the bundle's training centre (no centre frame of the subject with a face)",
         }
+        if skin_note is not None:
+            out[subj].update(skin=skin, skin_source=skin_note)
     return out
+
+
+def _subject_skin(recogniser: OnnxRecogniser, images: Sequence[np.ndarray]) -> tuple[Any, str | None]:
+    """The hand stage's skin calibration from a subject's centre frames (the hand at rest in the box).
+
+    (None, None) for a stage without calibration; (None, why) when it is refused (the windows are then
+    observed with the bundle's fixed skin model, as a chair would not be: it would stay stopped).
+    """
+    stage = recogniser.stage
+    if not getattr(getattr(stage, "calibration", None), "enabled", False):
+        return None, None
+    usable = [im for im in images if im is not None]
+    hists, problem = stage.calibrate_images(usable) if usable else (None, "no centre frames")
+    if hists is None:
+        return None, f"skin calibration refused: {problem}"
+    return hists, f"skin calibrated on {len(usable)} centre frames (frames.csv)"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -233,7 +262,8 @@ def score_windows(
     for ds, rec in pairs:
         images, rate = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
-        record = run_frames(recogniser, policy, images, rate, neutral)
+        skin = (neutrals.get(rec.subject) or {}).get("skin")
+        record = run_frames(recogniser, policy, images, rate, neutral, skin)
         decided, gated = window_answer(record)
         raw = record.get("raw") or {}
         rows.append(
@@ -313,15 +343,22 @@ class PoseReading:
 
 
 def read_poses(
-    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False
+    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False,
+    skins: dict[str, Any] | None = None,
 ) -> list[PoseReading]:
-    """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features."""
+    """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features.
+
+    ``skins``: per subject, the hand stage's skin calibration (:func:`subject_neutrals`).
+    """
     names = list(recogniser.bundle.feature_names)
     iy, ip = (names.index(n) if n in names else None for n in ("yaw", "pitch"))
     out = []
     bar = open_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
         recogniser.recentre()
+        skin = (skins or {}).get(rec.subject)
+        if skin is not None:
+            recogniser.stage.set_user_skin(skin)
         r = recogniser.frame(read_frame_record(rec))
         f = r.features if r.ok else None
         yaw = float(f[iy]) if f is not None and iy is not None else math.nan
@@ -457,6 +494,7 @@ def evaluate_bundle(
         "subjects": sorted({s for d in datasets for s in d.subjects}),
         "neutral": neutral,
     }
+    neutrals: dict[str, dict[str, Any]] = {}
     if seqs:
         subjects = sorted({s.subject for _, s in seqs})
         neutrals = (
@@ -465,11 +503,15 @@ def evaluate_bundle(
             else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects}
         )
         rep["neutral_sources"] = {s: v["source"] for s, v in neutrals.items()}
+        skins = {s: v["skin_source"] for s, v in neutrals.items() if "skin_source" in v}
+        if skins:
+            rep["skin_sources"] = skins
         rep["windows"], rep["window_rows"] = score_windows(
             bundle, recogniser, seqs, neutrals, progress
         )
     if frames:
-        rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress), pose_threshold)
+        skins = {s: v["skin"] for s, v in neutrals.items() if v.get("skin") is not None}
+        rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress, skins), pose_threshold)
     if clips:
         rep["clips"] = runtime_clips.evaluate_clips(
             bundle, datasets, late_s=late_s, progress=progress

@@ -203,6 +203,12 @@ def score_clip(
     }
 
 
+def skin_calibration_seconds(bundle: Bundle) -> float:
+    """Seconds of the hand stage's skin calibration box at start-up (0 when the bundle has none)."""
+    calib = (bundle.meta["stage"].get("params") or {}).get("calibration") or {}
+    return float(calib.get("seconds", 0.0)) if calib.get("enabled") else 0.0
+
+
 def run_clip(bundle: Bundle, path: str | Path) -> tuple[_Recorder, float, int]:
     """One clip through the runtime loop as ``wheelintent run --source CLIP`` runs it: (records,
     rate, frames)."""
@@ -242,16 +248,16 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
     """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip
     content."""
 
-    clips = [(ds, c) for ds in datasets for c in ds.clips if c.indicator == "head"]
+    clips = [(ds, c) for ds in datasets for c in ds.clips if c.indicator == bundle.indicator]
     if not clips:
-        raise ClipRunError("the data holds no head clips (clips.csv)")
+        raise ClipRunError(f"the data holds no {bundle.indicator} clips (clips.csv)")
     rows: list[dict[str, Any]] = []
     try:
         truths = {str(ds.root): read_truth_angles(ds.root) for ds in datasets}
         visibles = {str(ds.root): read_truth_visible(ds.root) for ds in datasets}
     except TruthError as exc:
         raise ClipRunError(str(exc)) from None
-    calibrating = float(bundle.policy.get("neutral_seconds", 0.0))
+    calibrating = float(bundle.policy.get("neutral_seconds", 0.0)) + skin_calibration_seconds(bundle)
     for ds, clip in clips:
         rec, rate, frames = run_clip(bundle, clip.path)
         resolved = str(Path(clip.path).resolve())

@@ -1,0 +1,264 @@
+"""The hand stage (``observe_hand``): the user's skin colour, the hand cut from the arm, its geometry in ONNX.
+
+The same interface as ``runtime.recogniser.HeadStage`` (``names``, ``order``, ``crop_shape``,
+``reset``, ``observe``, ``decide``); the recogniser, the window, the neutral pose, the safety gate,
+the commands and the link are the head's (runtime/loop.py).
+
+Per frame:
+
+1. **Skin calibration** (core/skin_calibration.py), when the bundle's ``stage.params.calibration``
+   is enabled: for the first ``seconds`` x the bundle's nominal frame rate frames the user holds
+   the hand in the calibration box; the stage sums the box's and the outside's CrCb histograms
+   and reports ``skin_calibrating`` (the chair is stopped). Then the learned model is checked on
+   the last frame (skin in the box, little outside it); refused, it reports
+   ``skin_calibration_failed`` and calibrates again from the next frame. Disabled: the bundle's
+   fixed skin model (``stage.params.skin``, default Chai & Ngan).
+2. ``core.hand.observe_hand`` with that model (skin, dilation, components, the arm cut of eq
+   4-1..4-6, tracking): ``no_skin`` / ``lost`` (no hand, or it left the view), ``two_regions``
+   (a second hand or a skin-coloured object as large), ``at_edge`` (the fingertips at the
+   border), ``flat_crop`` are reasons: the window is not valid, the policy stops the chair.
+3. While tracked, every ``adapt_every`` frames the model adapts to the tracked hand's own skin
+   pixels (bounded: core/skin_calibration.py).
+4. The hand's pixels relative to their centroid in units of Hp (``HandObservation.points``,
+   an (N, 2) array) go through the bundle's ``frame_features`` graph, which computes
+   :data:`HAND_BUNDLE_FEATURES`: phi, the ellipse-mask angle (eq 4-32), and the hand height
+   (beyond the thesis), exactly as ``core.hand_features`` does in numpy.
+
+Per window (decision order of 4.1, ``core.hand_decision.decide_hand``): the vertical rule first
+(ellipse, rebuilt rule 4-35), the rotation rule (the angle rule on the signed hand-height curve)
+only if there is no vertical motion; the user's neutral phi and height replace the training
+centre levels.
+
+Self-test (runtime/selftest.py): the samples are binary skin masks at the segmentation width of
+rendered hands (uint8, 0/1); :meth:`HandStage.selftest_crop` labels them, cuts the arm and returns
+the hand points, which the recogniser sends through the bundle's own graph, so a swapped graph or a
+tampered rule fails the self-test windows (still, turns, tilts).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import cv2
+import numpy as np
+
+from wheelintent.core.decision import Decision, classify_angle_intent
+from wheelintent.core.hand import HandParams, HandTrack, arm_cut, dilation_size, hand_points, observe_hand, skin_regions
+from wheelintent.core.hand_decision import decide_hand, ellipse_intent
+from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model, skin_mask
+from wheelintent.core.skin_calibration import (
+    CalibrationParams,
+    SkinHistograms,
+    adapt,
+    box_histograms,
+    box_pixels,
+    calibrate,
+    calibration_problem,
+    histogram,
+    skin_model,
+    skin_share,
+)
+from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
+
+STAGE_NAME = "observe_hand"
+#: what the bundle's frame_features graph computes from the hand points, in this order
+HAND_BUNDLE_FEATURES: tuple[str, ...] = ("phi", "hand_height")
+#: the frame_features graph's input: the hand points (N, 2), N free
+POINTS_SHAPE = ("points", 2)
+#: reasons of this stage beyond core.hand.HAND_REASONS
+CALIBRATING = "skin_calibrating"
+CALIBRATION_FAILED = "skin_calibration_failed"
+HAND_TOO_SMALL = "hand_too_small"
+
+
+def _check_rules(rules: dict[str, Any]) -> None:
+    rot, ver = rules.get("rotation"), rules.get("vertical")
+    if not (isinstance(rot, dict) and rot.get("kind") == "angle" and rot.get("feature") == "hand_height"):
+        raise BundleError(BUNDLE_JSON, f"decision.rules.rotation: stage {STAGE_NAME!r} decides rotation by the angle "
+                                       "rule on hand_height (kind 'angle', feature 'hand_height')")
+    if ver is not None and not (isinstance(ver, dict) and ver.get("kind") == "ellipse"):
+        raise BundleError(BUNDLE_JSON, f"decision.rules.vertical: stage {STAGE_NAME!r} decides vertical motion by "
+                                       "the ellipse rule (kind 'ellipse')")
+
+
+def _finite(x: Any) -> float | None:
+    v = float(x)
+    return v if math.isfinite(v) else None
+
+
+class HandStage:
+    """Skin calibration + ``observe_hand`` + the ONNX hand geometry (module docstring)."""
+
+    names = HAND_BUNDLE_FEATURES
+    order = ("vertical", "rotation")
+    crop_shape = POINTS_SHAPE
+    too_small_reason = HAND_TOO_SMALL
+
+    def __init__(self, bundle: Any) -> None:
+        params = bundle.meta["stage"]["params"]
+        unknown = sorted(set(params) - {"hand", "skin", "calibration"})
+        if unknown:
+            raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
+                                           "(a newer bundle than this runtime)")
+        try:
+            self.params = HandParams.from_dict(params["hand"])
+            self.calibration = CalibrationParams.from_dict(params["calibration"])
+        except (TypeError, ValueError, KeyError) as exc:
+            raise BundleError(BUNDLE_JSON, f"stage.params: {exc}") from None
+        try:
+            self.skin = SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+        except (SkinModelError, TypeError, KeyError, ValueError) as exc:
+            raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
+        _check_rules(bundle.meta["decision"]["rules"])
+        self.calibration_frames = max(1, int(math.ceil(self.calibration.seconds * bundle.frame_rate)))
+        shape = bundle.meta["selftest"]["crops"]["shape"]
+        self.selftest_shape = tuple(int(v) for v in shape[1:])
+        self.track = HandTrack()
+        self.forget_driver()
+
+    # ------------------------------------------------------------------ skin
+    @property
+    def model(self) -> SkinModel:
+        """The skin model in use: the user's calibrated one, or the bundle's fixed one."""
+        return self.user_skin if self.user_skin is not None else self.skin
+
+    @property
+    def calibrated(self) -> bool:
+        return not self.calibration.enabled or self.user_skin is not None
+
+    def forget_driver(self) -> None:
+        """Forget the user's skin colour and the track (recentre: calibrate again from the next frames)."""
+        self.track = HandTrack()
+        self.user_skin: SkinModel | None = None
+        self.hists: SkinHistograms | None = None
+        self._fg = self._bg = None
+        self._calib_n = 0
+        self._since_adapt = 0
+        #: why the last calibration was refused (None: none refused)
+        self.calibration_note: str | None = None
+
+    def set_user_skin(self, hists: SkinHistograms) -> None:
+        """Use these calibration histograms as the user's (the evaluator's per-subject calibration)."""
+        self.hists = hists
+        self.user_skin = skin_model(hists, self.calibration)
+        self._since_adapt = 0
+
+    def calibrate_images(self, images: list[np.ndarray]) -> tuple[SkinHistograms | None, str | None]:
+        """The calibration of these frames (the hand in the box) as the runtime would learn it, and any refusal."""
+        fg = bg = None
+        for im in images:
+            a, b = box_histograms(im, self.calibration)
+            fg, bg = (a, b) if fg is None else (fg + a, bg + b)
+        if fg is None or bg is None:
+            return None, "no frames"
+        hists = calibrate(fg, bg, self.calibration)
+        problem = calibration_problem(skin_share(images[-1], skin_model(hists, self.calibration),
+                                                 self.calibration), self.calibration)
+        return (None, problem) if problem else (hists, None)
+
+    def _calibrate(self, image: np.ndarray) -> tuple[bool, str, Any, None]:
+        a, b = box_histograms(image, self.calibration)
+        self._fg, self._bg = (a, b) if self._fg is None else (self._fg + a, self._bg + b)
+        self._calib_n += 1
+        x0, y0, x1, y1 = box_pixels(image.shape, self.calibration.box)
+        box = (x0, y0, x1 - x0, y1 - y0)
+        if self._calib_n < self.calibration_frames:
+            return False, CALIBRATING, box, None
+        hists = calibrate(self._fg, self._bg, self.calibration)
+        problem = calibration_problem(skin_share(image, skin_model(hists, self.calibration), self.calibration),
+                                      self.calibration)
+        self._fg = self._bg = None
+        self._calib_n = 0
+        if problem:
+            self.calibration_note = problem
+            return False, CALIBRATION_FAILED, box, None
+        self.calibration_note = None
+        self.set_user_skin(hists)
+        return False, CALIBRATING, box, None
+
+    def _adapt(self, image: np.ndarray, box: tuple[int, int, int, int]) -> None:
+        self._since_adapt += 1
+        if self.hists is None or self._since_adapt < self.calibration.adapt_every or self.calibration.max_adapt <= 0:
+            return
+        self._since_adapt = 0
+        x, y, w, h = box
+        patch = np.ascontiguousarray(image[max(0, y):y + h, max(0, x):x + w])
+        if patch.size == 0:
+            return
+        keep = skin_mask(patch, self.model).astype(bool)  # only colours the model already calls skin
+        self.hists = adapt(self.hists, histogram(patch, self.calibration, keep), self.calibration)
+        self.user_skin = skin_model(self.hists, self.calibration)
+
+    # ------------------------------------------------------------------ per frame
+    def reset(self) -> None:
+        """Forget the track (stall, unreadable frame); the user's skin colour is kept."""
+        self.track = HandTrack()
+
+    def observe(self, image: np.ndarray) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
+        """(ok, reason, hand box (x, y, w, h), hand points (N, 2)) of one BGR frame."""
+        if image is None or image.size == 0:
+            raise ValueError("observe_hand: empty frame")
+        if image.ndim != 3 or image.shape[2] != 3:
+            return False, "no_colour", None, None
+        if not self.calibrated:
+            return self._calibrate(image)
+        obs, self.track = observe_hand(image, self.params, self.track, self.model)
+        if not obs.ok or obs.points is None or obs.box is None:
+            return False, obs.reason, obs.box, None
+        if self.calibration.enabled:
+            self._adapt(image, obs.box)
+        return True, "ok", obs.box, np.ascontiguousarray(obs.points, dtype=np.float32)
+
+    # ------------------------------------------------------------------ self-test and rule check
+    def selftest_crop(self, sample: np.ndarray) -> np.ndarray:
+        """The hand points of one self-test sample (a 0/1 skin mask at the segmentation width)."""
+        mask = np.asarray(sample, np.uint8)
+        if mask.ndim != 2 or mask.shape[1] != self.params.seg_width:
+            raise ValueError(f"a self-test sample must be a mask {self.params.seg_width} wide, got {list(mask.shape)}")
+        labels, areas = skin_regions(mask, dilation_size(self.params))
+        if len(areas) <= 1:
+            raise ValueError("no skin region in it")
+        region = (labels == int(np.argmax(areas[1:]) + 1)).astype(np.uint8)
+        hp = self.params.hand_length_frac * self.params.seg_width
+        cut = arm_cut(region, hp)
+        if cut is None:  # pragma: no cover - a labelled region is never empty
+            raise ValueError("no hand in it")
+        return hand_points(region, cut, hp)
+
+    @staticmethod
+    def rule_check_sample() -> np.ndarray:
+        """A level hand-like blob of points (an ellipse 1 x 0.4 Hp) for the load-time rule check."""
+        ys, xs = np.mgrid[-20:21, -50:51].astype(np.float32) / 100.0
+        inside = (xs / 0.5) ** 2 + (ys / 0.2) ** 2 <= 1.0
+        return np.stack([xs[inside], ys[inside]], axis=1).astype(np.float32)
+
+    # ------------------------------------------------------------------ per window
+    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+        """Decision order of 4.1 on an (N, 2) window of (phi, hand_height): vertical first, then rotation."""
+        w = np.asarray(window, np.float64)
+        if w.ndim != 2 or w.shape[1] != len(self.names):
+            raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
+        rot, ver = rules["rotation"], rules.get("vertical")
+        sign = float(rot["sign"])
+        n_phi = n_h = None
+        if neutral is not None:
+            n = np.asarray(neutral, np.float64).reshape(-1)
+            n_phi = _finite(n[0])
+            n_h = None if _finite(n[1]) is None else sign * float(n[1])
+
+        def vertical() -> tuple[str | None, float]:
+            return ellipse_intent(w[:, 0], ver, n_phi) if ver is not None else ("centre", 1.0)
+
+        def rotation() -> tuple[str | None, float]:
+            return classify_angle_intent(sign * w[:, 1], rot, n_h)
+
+        return decide_hand(vertical, rotation)
+
+
+def annotate_box(image: np.ndarray, stage: HandStage) -> np.ndarray:
+    """The frame with the calibration box drawn (what the user is shown while the stage calibrates)."""
+    out = image.copy()
+    x0, y0, x1, y1 = box_pixels(image.shape, stage.calibration.box)
+    cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), (0, 255, 255), 2)
+    return out

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Rebuild the shipped hand bundle, models/hand-default (stage observe_hand, docs/HAND_METHODS.md "Runtime"):
+# the methods chosen by measurement on held-out synthetic subjects (rotation: the angle rule on the hand
+# height; vertical: the ellipse mask with the robust tendency), the user's skin colour from a calibration box
+# at start-up, adapted while tracking.
+#   bash scripts/build_hand_bundle.sh      (needs the training extras: bash scripts/setup.sh --dev)
+#
+# Training: 6 synthetic subjects (synth-hand-s000..s005, seed 11), 288x384 at 25 fps: 20 frames per pose,
+#   8 windows per motion class, one 8 s clip each (the stationary ones give still windows).
+# Evaluation: 3 other subjects (s100..s102, seed 23), never used for training or for choosing anything.
+# Rendered sets are reused when they exist (delete $WORK to render again): about 4 min of rendering on
+# 2 cores, then about 5 min of training and a few seconds of export.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+WI=.venv/bin/wheelintent
+WORK=${WORK:-out/hand}
+OUT=${OUT:-models/hand-default}
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+mkdir -p "$WORK"
+[ -f "$WORK/train/dataset.json" ] || $WI synth --indicator hand --subjects 6 --seed 11 --subject-offset 0 \
+  --frames-per-pose 20 --sequences-per-class 8 --clips 1 --clip-seconds 8 --size 288x384 --out "$WORK/train"
+[ -f "$WORK/test/dataset.json" ] || $WI synth --indicator hand --subjects 3 --seed 23 --subject-offset 100 \
+  --frames-per-pose 20 --sequences-per-class 8 --clips 2 --clip-seconds 8 --size 288x384 --out "$WORK/test"
+for d in train test; do $WI data check "$WORK/$d" > /dev/null; done
+[ -f "$WORK/state/state.json" ] || $WI train --indicator hand --data "$WORK/train" --out "$WORK/state" --quiet
+rm -rf "$OUT"
+# the policy of the head bundles: an intent confirmed by 3 windows, a window under confidence 0.6 holds
+$WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
+  --confirm 3 --min-confidence 0.6 --out "$OUT"
+echo "wrote $OUT"
+echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"hand-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
+echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"
+echo "  $WI evaluate --bundle $OUT --data $WORK/test --report $WORK/report --quiet"
