@@ -26,6 +26,12 @@ Full statement, with the rebuilt lost rules, in docs/HAND_METHODS.md.
   centre (|theta' - c| <= lambda1, or it started on the side it moves to: centre->side) or
   comes back (it started on the other side: other->centre).
 - Decision order (4.1): vertical first; rotation only if there is no vertical motion.
+- Cross-talk guard (beyond the thesis; :func:`hand_window_decision`, the runtime's hand window):
+  turning the hand also moves the ellipse angle a little, so with vertical first a turn can read
+  as a tilt. The ellipse rule's motion stands only if its change, in units of its lambda2,
+  reaches ``dominance`` x the signed hand-height change in units of the height rule's tau;
+  otherwise the vertical step is centre and the rotation rule decides (``dominance`` learned on
+  the training windows of both families; 0 = no guard).
 """
 
 from __future__ import annotations
@@ -37,7 +43,13 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.curves import tendency
-from wheelintent.core.decision import VERTICAL_MOTIONS, Decision, classify_vertical_intent
+from wheelintent.core.decision import (
+    VERTICAL_MOTIONS,
+    Decision,
+    angle_change,
+    classify_angle_intent,
+    classify_vertical_intent,
+)
 from wheelintent.core.intents import ROTATION_CLASSES, VERTICAL_CLASSES, command_for
 
 #: single-frame poses of each hand family, in the thesis's order (centre, omega_2, omega_3)
@@ -168,3 +180,40 @@ def decide_hand(vertical: FamilyRule, rotation: FamilyRule) -> Decision:
         d, s = command_for("rotation", rot)
         return Decision(rot, "rotation", rconf, d, s, "rotation")
     return Decision("centre", None, min(vconf, rconf), "straight", "keep", "still")
+
+
+def change_ratios(phi: np.ndarray, signed_height: np.ndarray, vertical_rule: dict[str, Any],
+                  rotation_rule: dict[str, Any]) -> tuple[float, float]:
+    """(|tendency of phi| / lambda2, |change of the signed height| / tau): each family's change in its rule's units."""
+    rv = abs(tendency(np.asarray(phi, np.float64), vertical_rule["tendency"])) / max(float(vertical_rule["lambda2"]),
+                                                                                    1e-12)
+    tau = max(float(rotation_rule["tau"]), float(rotation_rule.get("tau_floor", 0.0)), 1e-12)
+    return rv, abs(angle_change(np.asarray(signed_height, np.float64))) / tau
+
+
+def hand_window_decision(phi: np.ndarray, height: np.ndarray, rotation_rule: dict[str, Any],
+                         vertical_rule: dict[str, Any] | None, neutral_phi: float | None = None,
+                         neutral_height: float | None = None) -> Decision:
+    """One hand window: the ellipse rule (rebuilt 4-35) first, the signed hand-height angle rule after (4.1),
+    with the cross-talk guard of the module docstring; the user's neutral phi / height replace the centre levels."""
+    sign = float(rotation_rule["sign"])
+    p = np.asarray(phi, np.float64)
+    h = sign * np.asarray(height, np.float64)
+    nh = sign * float(neutral_height) if neutral_height is not None and math.isfinite(neutral_height) else None
+    nphi = float(neutral_phi) if neutral_phi is not None and math.isfinite(neutral_phi) else None
+
+    def vertical() -> tuple[str | None, float]:
+        if vertical_rule is None:
+            return "centre", 1.0
+        label, conf = ellipse_intent(p, vertical_rule, nphi)
+        dom = float(vertical_rule.get("dominance", 0.0))
+        if label not in (None, "centre") and dom > 0 and np.all(np.isfinite(h)):
+            rv, rh = change_ratios(p, h, vertical_rule, rotation_rule)
+            if rv < dom * rh:  # the hand turned more than it tilted: not a vertical motion
+                return "centre", 0.0
+        return label, conf
+
+    def rotation() -> tuple[str | None, float]:
+        return classify_angle_intent(h, rotation_rule, nh)
+
+    return decide_hand(vertical, rotation)

@@ -21,8 +21,9 @@ BGR uint8 pixels; the runtime's hand stage (runtime/hand_stage.py) owns the stat
   ``(1 - w) fg_calibration + w fg_adapted`` with ``w = max_adapt`` at most, and ``bg`` stays the
   calibration's. Bounded two ways: only colours already classified skin are learned (the model
   can reweight its skin colours under changing light, it cannot take in a new colour), and the
-  calibration histogram always keeps ``1 - max_adapt`` of the weight, so a colour the
-  calibration saw mostly outside the box (the armrest) stays below the ratio.
+  calibration histogram always keeps ``1 - max_adapt`` of the weight, and a colour is skin only
+  if the calibration's own ratio fg / bg reaches ``(1 - max_adapt) x ratio``: a colour the
+  calibration saw mostly outside the box (the armrest) can never become skin.
 
 The model is applied as a :class:`core.skin.SkinModel` lookup table (kind ``"calibrated"``), so
 ``core.hand.observe_hand`` takes it unchanged.
@@ -51,7 +52,7 @@ class CalibrationParams:
     #: the calibration box (x0, y0, x1, y1) as fractions of the frame's width and height
     box: tuple[float, float, float, float] = (0.38, 0.4, 0.6, 0.58)
     seconds: float = 1.2
-    bins: int = 32
+    bins: int = 64
     ratio: float = 2.0
     smooth: float = 1.0
     y_range: tuple[float, float] = (30.0, 250.0)
@@ -151,9 +152,12 @@ def calibrate(fg_counts: np.ndarray, bg_counts: np.ndarray, params: CalibrationP
 
 
 def skin_table(hists: SkinHistograms, params: CalibrationParams) -> np.ndarray:
-    """(bins, bins) bool: the CrCb cells that are skin, fg >= ratio * bg (and fg > 0)."""
+    """(bins, bins) bool: the CrCb cells that are skin: fg >= ratio * bg (fg the blended foreground), and
+    the calibration's own fg >= (1 - max_adapt) ratio * bg (adaptation never admits a colour the calibration
+    saw mostly outside the box)."""
     fg = hists.foreground()
-    return (fg > 0) & (fg >= params.ratio * hists.bg)
+    floor = (1.0 - params.max_adapt) * params.ratio * hists.bg
+    return (fg > 0) & (fg >= params.ratio * hists.bg) & (hists.fg >= floor)
 
 
 @functools.lru_cache(maxsize=4)

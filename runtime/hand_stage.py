@@ -24,10 +24,10 @@ Per frame:
    :data:`HAND_BUNDLE_FEATURES`: phi, the ellipse-mask angle (eq 4-32), and the hand height
    (beyond the thesis), exactly as ``core.hand_features`` does in numpy.
 
-Per window (decision order of 4.1, ``core.hand_decision.decide_hand``): the vertical rule first
-(ellipse, rebuilt rule 4-35), the rotation rule (the angle rule on the signed hand-height curve)
-only if there is no vertical motion; the user's neutral phi and height replace the training
-centre levels.
+Per window (``core.hand_decision.hand_window_decision``, the decision order of 4.1): the vertical
+rule first (ellipse, rebuilt rule 4-35, with its cross-talk guard against the hand height), the
+rotation rule (the angle rule on the signed hand-height curve) only if there is no vertical
+motion; the user's neutral phi and height replace the training centre levels.
 
 Self-test (runtime/selftest.py): the samples are binary skin masks at the segmentation width of
 rendered hands (uint8, 0/1); :meth:`HandStage.selftest_crop` labels them, cuts the arm and returns
@@ -43,9 +43,17 @@ from typing import Any
 import cv2
 import numpy as np
 
-from wheelintent.core.decision import Decision, classify_angle_intent
-from wheelintent.core.hand import HandParams, HandTrack, arm_cut, dilation_size, hand_points, observe_hand, skin_regions
-from wheelintent.core.hand_decision import decide_hand, ellipse_intent
+from wheelintent.core.decision import Decision
+from wheelintent.core.hand import (
+    HandParams,
+    HandTrack,
+    arm_cut,
+    dilation_size,
+    hand_points,
+    observe_hand,
+    skin_regions,
+)
+from wheelintent.core.hand_decision import hand_window_decision
 from wheelintent.core.skin import SkinModel, SkinModelError, default_skin_model, skin_mask
 from wheelintent.core.skin_calibration import (
     CalibrationParams,
@@ -239,21 +247,11 @@ class HandStage:
         w = np.asarray(window, np.float64)
         if w.ndim != 2 or w.shape[1] != len(self.names):
             raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
-        rot, ver = rules["rotation"], rules.get("vertical")
-        sign = float(rot["sign"])
         n_phi = n_h = None
         if neutral is not None:
             n = np.asarray(neutral, np.float64).reshape(-1)
-            n_phi = _finite(n[0])
-            n_h = None if _finite(n[1]) is None else sign * float(n[1])
-
-        def vertical() -> tuple[str | None, float]:
-            return ellipse_intent(w[:, 0], ver, n_phi) if ver is not None else ("centre", 1.0)
-
-        def rotation() -> tuple[str | None, float]:
-            return classify_angle_intent(sign * w[:, 1], rot, n_h)
-
-        return decide_hand(vertical, rotation)
+            n_phi, n_h = _finite(n[0]), _finite(n[1])
+        return hand_window_decision(w[:, 0], w[:, 1], rules["rotation"], rules.get("vertical"), n_phi, n_h)
 
 
 def annotate_box(image: np.ndarray, stage: HandStage) -> np.ndarray:

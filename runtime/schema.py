@@ -258,7 +258,7 @@ _HAND_HEIGHT_RULE = _obj(["kind", "family", "feature", "sign", "tau", "tau_floor
 #: the hand's vertical rule: the ellipse mask (eq 4-33) and the rebuilt rule 4-35 on phi (radians)
 _ELLIPSE_RULE = _obj(["kind", "centre_level", "lambda1", "lambda2", "tendency"], {
     "kind": {"const": "ellipse"}, "centre_level": _num(-1.6, 1.6), "lambda1": _num(0, 1.6),
-    "lambda2": _num(0, 1.6, lo_open=True), "tendency": _TENDENCY})
+    "lambda2": _num(0, 1.6, lo_open=True), "tendency": _TENDENCY, "dominance": _num(0, 100)})
 
 
 def _learned_rule(classes: tuple[str, ...]) -> dict:

@@ -45,8 +45,10 @@ from wheelintent.core.hand_decision import (
     FAMILY_CLASSES,
     HAND_POSES,
     best_score_pose,
+    change_ratios,
     ellipse_intent,
     ellipse_pose,
+    hand_window_decision,
     score_curve_intent,
     two_curve_rotation,
 )
@@ -496,7 +498,29 @@ class HandRecogniser:
         self._fit_score_rules(rules, poses, feats, rot_w, ver_w)
         self._fit_ellipse_rules(rules, poses, feats, ver_w)
         self._fit_height(rules, poses, feats, rot_w)
+        self._fit_order_guard(rules, rot_w + ver_w)
         self.rules_ = rules
+
+    def _fit_order_guard(self, rules: dict[str, Any], both: list) -> None:
+        """Beyond the thesis: the cross-talk guard of each ellipse rule against the ``height`` rule
+        (core.hand_decision.hand_window_decision), its ``dominance`` the best on the training windows
+        of both families (0 = no guard; ties: the smaller)."""
+        rot = rules["rotation_intent"].get("height")
+        if rot is None or not both:
+            return
+        pi, hi = _col("phi"), _col("hand_height")
+        for rule in rules["vertical_intent"].values():
+            if rule.get("kind") != "ellipse":
+                continue
+            ratios = [change_ratios(c[:, pi], rot["sign"] * c[:, hi], rule, rot) for _, c in both]
+            cands = [0.0] + sorted({round(rv / rh, 4) for rv, rh in ratios if rh > 0 and 0 < rv / rh < 10})
+
+            def acc(d: float, rule=rule) -> float:
+                r = {**rule, "dominance": d}
+                return float(np.mean([hand_window_decision(c[:, pi], c[:, hi], rot, r).motion_class == w.label
+                                      for w, c in both]))
+            scores = [acc(d) for d in cands]
+            rule["dominance"] = float(cands[int(np.argmax(scores))])
 
     def _fit_classifiers(self, poses: Sequence[PoseSample], feats: list) -> float:
         """The MLP, SVM and k-means on the standardised (mean, std) of the rotation poses; the std
