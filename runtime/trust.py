@@ -42,6 +42,8 @@ PINNED_BUNDLE_SHA256: dict[str, str] = {
     "head-default": "fb35a52e932ca42dbacd7a4a283638b1cec3ba4e3c6858bf6ad8a9e5494c121a",
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
+    # the hand bundle: stage observe_hand, rules height / ellipse_robust (scripts/build_hand_bundle.sh)
+    "hand-default": "328c184c1c4cb052b3f405f6a292f3ba979ffe7acf50a458fc868a76475ecac5",
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.
