@@ -196,3 +196,25 @@ def test_wheelintent_run_drives_the_hand_bundle_like_the_head(bundle_dir: Path, 
     rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()]
     assert len(rows) == 60 and not any(r["fired"] for r in rows)
     assert rows[0]["observation"]["reason"] == "skin_calibrating"
+
+
+_SHIPPED = Path(__file__).resolve().parents[1] / "models" / "hand-default"
+
+
+@pytest.mark.skipif(not (_SHIPPED / "bundle.json").is_file(), reason="models/hand-default is not installed")
+def test_evaluate_scores_the_shipped_hand_bundle_as_the_runtime_runs_it(tmp_path: Path) -> None:
+    from wheelintent.cli import main
+    from wheelintent.synth.generate import generate_dataset
+
+    data = generate_dataset(tmp_path / "d", "hand", subjects=1, seed=31, subject_offset=930, frames_per_pose=2,
+                            sequences_per_class=1, clips=1, clip_seconds=6.0, size=SIZE, progress=False)
+    out = tmp_path / "rep"
+    assert main(["evaluate", "--bundle", str(_SHIPPED), "--data", str(data), "--report", str(out), "--quiet"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["tasks"] == ["hand_rotation", "hand_vertical"]
+    assert rep["skin_sources"] == {"synth-hand-s930": "skin calibrated on 2 centre frames (frames.csv)"}
+    assert {r["family"] for r in rep["window_rows"]} == {"rotation", "vertical"}
+    assert rep["poses"]["all"]["observed_share"] == 1.0
+    (clip,) = rep["clips"]["clips"]
+    assert clip["content"] == "stationary" and clip["fired"] == 0  # a still hand fires nothing
+    assert "hand observed" in (out / "report.md").read_text()

@@ -54,7 +54,11 @@ from wheelintent.training.scoring import (
 ACCEPTED = ("none", "drive")
 NEUTRAL_MODES = ("subject", "bundle")
 DEFAULT_POSE_THRESHOLD = 8.0
-_TASK = {"rotation": "head_rotation", "vertical": "head_vertical"}
+
+
+def _task(bundle: Bundle, family: str) -> str:
+    """The report's task name of a family: head_rotation, hand_vertical, ... (the bundle's indicator)."""
+    return f"{bundle.indicator}_{family}"
 
 
 def open_bundle(root: str | Path, threads: int = 1) -> tuple[Bundle, OnnxRecogniser]:
@@ -295,11 +299,11 @@ def score_windows(
             return p if p in LABELS[fam] else None  # noqa: B023 - used at once
 
         entry = score(
-            "bundle", _TASK[fam], "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
+            "bundle", _task(bundle, fam), "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
         )
         raw_entry = score(
             "bundle",
-            _TASK[fam],
+            _task(bundle, fam),
             "intent",
             truth,
             [in_family(r["decided"]) for r in fr],
@@ -493,6 +497,7 @@ def evaluate_bundle(
         "datasets": [str(d.root) for d in datasets],
         "subjects": sorted({s for d in datasets for s in d.subjects}),
         "neutral": neutral,
+        "indicator": ind,
     }
     neutrals: dict[str, dict[str, Any]] = {}
     if seqs:
@@ -509,6 +514,7 @@ def evaluate_bundle(
         rep["windows"], rep["window_rows"] = score_windows(
             bundle, recogniser, seqs, neutrals, progress
         )
+        rep["tasks"] = [_task(bundle, fam) for fam in rep["windows"]]
     if frames:
         skins = {s: v["skin"] for s, v in neutrals.items() if v.get("skin") is not None}
         rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress, skins), pose_threshold)
@@ -517,6 +523,11 @@ def evaluate_bundle(
             bundle, datasets, late_s=late_s, progress=progress
         )
     return rep
+
+
+def _what(rep: dict[str, Any]) -> str:
+    """What the bundle observes: "face" (head bundles) or "hand"."""
+    return "hand" if rep.get("indicator") == "hand" else "face"
 
 
 def _pct(x: float | None) -> str:
@@ -586,7 +597,7 @@ def render_markdown(rep: dict[str, Any]) -> str:
             f"{p['threshold_deg']:g} degrees; "
             "no face counts as wrong. Angle errors over the frames with a face (degrees).",
             "",
-            "| data | frames | face observed | pose accuracy | yaw MAE (n) | yaw bias "
+            f"| data | frames | {_what(rep)} observed | pose accuracy | yaw MAE (n) | yaw bias "
             "| pitch MAE (n) | pitch bias |",
             "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
@@ -630,14 +641,14 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
     for name, g in (rep.get("poses") or {}).items():
         if isinstance(g, dict):
             lines.append(
-                f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
+                f"poses {name}: {g['n']} frames, {_what(rep)} observed {_pct(g['observed_share'])}, "
                 f"pose accuracy {_pct(g['pose']['accuracy'])}, "
                 f"yaw MAE {_deg(g['yaw_deg']['mae'])}, "
                 f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
             )
     for c, t in sorted(((rep.get("clips") or {}).get("totals") or {}).items()):
         lines.append(
-            f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
+            f"clips {c}: {t['clips']}, {_what(rep)} observed {_pct(t['observed_share'])} (fully in view "
             f"{_pct(t['observed_in_view_share'])}), fired "
             f"{t['fired']} ({t['fired_per_min']:.1f}/min), "
             f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}"
