@@ -146,3 +146,21 @@ def test_undecidable_hand_windows_hold() -> None:
     nan = np.full(10, np.nan)
     assert hand_window_decision(nan, np.full(10, 0.45), ROT, VER).motion_class is None
     assert hand_window_decision(np.full(10, -0.1), nan, ROT, VER).motion_class is None
+
+
+def test_the_hand_stage_schema_requires_every_field_and_refuses_foreign_rule_kinds() -> None:
+    from wheelintent.core.hand import HandParams
+    from wheelintent.runtime.jsoncheck import check
+    from wheelintent.runtime.schema import BUNDLE_SCHEMA, CALIBRATION_PARAMS, HAND_PARAMS
+
+    for schema, cls in ((HAND_PARAMS, HandParams), (CALIBRATION_PARAMS, CalibrationParams)):
+        assert set(schema["required"]) == set(schema["properties"]) == set(cls.__dataclass_fields__)
+    assert check(HandParams().to_dict(), HAND_PARAMS) == []
+    assert check(CalibrationParams().to_dict(), CALIBRATION_PARAMS) == []
+    rules = BUNDLE_SCHEMA["properties"]["decision"]["properties"]["rules"]
+    ok = {"rotation": ROT, "vertical": {**VER, "dominance": 0.9}}
+    assert check(ok, rules) == []
+    assert check({"rotation": {**ROT, "sign": 2}, "vertical": VER}, rules)      # sign is +-1
+    assert check({"rotation": {k: v for k, v in ROT.items() if k != "sign"}}, rules)  # sign required
+    assert check({"rotation": ROT, "vertical": {**VER, "lambda2": 0}}, rules)   # a zero dead band fires on jitter
+    assert check({"rotation": {**ROT, "feature": "yaw", "sign": 1}}, rules)     # the head's angle rule has no sign
