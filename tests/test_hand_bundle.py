@@ -104,6 +104,15 @@ def test_a_tampered_rule_is_refused_by_the_self_test(bundle_dir: Path, tmp_path:
         OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
 
 
+def test_a_rule_the_hand_stage_cannot_feed_is_refused_by_name(bundle_dir: Path, tmp_path: Path) -> None:
+    def towards(meta, _):  # noqa: ANN001 - a head rule: valid schema, but the hand stage has no d_centre curves
+        meta["decision"]["rules"]["vertical"] = {"kind": "towards", "tendency": "robust", "lambda": 0.1}
+
+    out = _tampered(bundle_dir, tmp_path, towards)
+    with pytest.raises(BundleError, match="decision.rules.vertical.*ellipse"):
+        OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
+
+
 def test_a_swapped_graph_is_refused(bundle_dir: Path, tmp_path: Path) -> None:
     import hashlib
 
