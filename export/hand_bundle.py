@@ -151,9 +151,9 @@ def selftest_masks(params: Any, image_size: tuple[int, int], *, turn_deg: float 
     sh = max(1, int(round(h * sw / w)))
     out = []
     for name, yaw0, pitch0 in HAND_SELFTEST_POSES:
-        yaw = turn_deg if name == "right" else -turn_deg if name == "left" else yaw0
-        pitch = tilt_deg if name == "up" else -tilt_deg if name == "down" else pitch0
-        image, _ = render_hand(subj, float(yaw), float(pitch), scene, rng, noise=False)
+        yaw = turn_deg if name == "right" else -turn_deg if name == "left" else float(yaw0 or 0.0)
+        pitch = tilt_deg if name == "up" else -tilt_deg if name == "down" else float(pitch0 or 0.0)
+        image, _ = render_hand(subj, yaw, pitch, scene, rng, noise=False)
         small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
         out.append(skin_mask(small, default_skin_model()))
     return np.stack(out).astype(np.uint8)

@@ -140,7 +140,8 @@ class HandStage:
         self.track = HandTrack()
         self.user_skin: SkinModel | None = None
         self.hists: SkinHistograms | None = None
-        self._fg = self._bg = None
+        self._fg: np.ndarray | None = None
+        self._bg: np.ndarray | None = None
         self._calib_n = 0
         self._since_adapt = 0
         #: why the last calibration was refused (None: none refused)
@@ -167,13 +168,14 @@ class HandStage:
 
     def _calibrate(self, image: np.ndarray) -> tuple[bool, str, Any, None]:
         a, b = box_histograms(image, self.calibration)
-        self._fg, self._bg = (a, b) if self._fg is None else (self._fg + a, self._bg + b)
+        fg, bg = (a, b) if self._fg is None or self._bg is None else (self._fg + a, self._bg + b)
+        self._fg, self._bg = fg, bg
         self._calib_n += 1
         x0, y0, x1, y1 = box_pixels(image.shape, self.calibration.box)
         box = (x0, y0, x1 - x0, y1 - y0)
         if self._calib_n < self.calibration_frames:
             return False, CALIBRATING, box, None
-        hists = calibrate(self._fg, self._bg, self.calibration)
+        hists = calibrate(fg, bg, self.calibration)
         problem = calibration_problem(skin_share(image, skin_model(hists, self.calibration), self.calibration),
                                       self.calibration)
         self._fg = self._bg = None
