@@ -642,7 +642,7 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
         if isinstance(g, dict):
             lines.append(
                 f"poses {name}: {g['n']} frames, {_what(rep)} observed {_pct(g['observed_share'])}, "
-                f"pose accuracy {_pct(g['pose']['accuracy'])}, "
+                f"pose accuracy {_pct(g['pose']['accuracy'] if rep['poses'].get('measures_angles') else None)}, "
                 f"yaw MAE {_deg(g['yaw_deg']['mae'])}, "
                 f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
             )
