@@ -507,6 +507,13 @@ def evaluate_bundle(
             if neutral == "subject"
             else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects}
         )
+        if neutral != "subject":  # the hand stage's skin calibration is the user's, whatever the neutral
+            for subj in subjects:
+                images = [read_frame_record(f) for ds in datasets for f in ds.frames
+                          if f.subject == subj and f.indicator == ind and f.pose == "centre"]
+                skin, note = _subject_skin(recogniser, images)
+                if note is not None:
+                    neutrals[subj].update(skin=skin, skin_source=note)
         rep["neutral_sources"] = {s: v["source"] for s, v in neutrals.items()}
         skins = {s: v["skin_source"] for s, v in neutrals.items() if "skin_source" in v}
         if skins:
