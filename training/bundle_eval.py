@@ -56,7 +56,11 @@ from wheelintent.training.scoring import (
 ACCEPTED = ("none", "drive")
 NEUTRAL_MODES = ("subject", "bundle")
 DEFAULT_POSE_THRESHOLD = 8.0
-_TASK = {"rotation": "head_rotation", "vertical": "head_vertical"}
+
+
+def _task(bundle: Bundle, family: str) -> str:
+    """The report's task name of a family: head_rotation, hand_vertical, ... (the bundle's indicator)."""
+    return f"{bundle.indicator}_{family}"
 
 
 #: an evaluation scores a bundle and drives nothing: a bundle fresh from `wheelintent export`, not yet signed,
@@ -103,13 +107,17 @@ def run_frames(
     images: Sequence[np.ndarray],
     rate: float,
     neutral: NeutralPose | None,
+    skin: Any = None,
 ) -> dict[str, Any]:
     """Frames through a fresh Runtime (fresh tracking, no neutral learning); the last record.
 
     ``neutral``: the user's learned neutral pose (None = the bundle's training centre), what
     ``wheelintent run --neutral-seconds 0 --source FOLDER --fps RATE`` does without one.
+    ``skin``: the user's skin calibration for the hand stage (:func:`subject_neutrals` learns it).
     """
     recogniser.recentre()  # a new recording: fresh tracking and, for the landmark stage, a new driver
+    if skin is not None:
+        recogniser.stage.set_user_skin(skin)  # the subject's calibration box, learned once (hand stage)
     sink = _Last()
     rt = Runtime(recogniser, [sink], policy=replace(policy, neutral_seconds=0.0), source_rate=rate)
     if neutral is not None:
@@ -126,14 +134,18 @@ def run_frames(
 
 
 def _features(
-    recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool
+    recogniser: OnnxRecogniser, images: Sequence[np.ndarray], reset_each: bool, skin: Any = None
 ) -> list[np.ndarray]:
     """The features of the frames where the face was found (tracking reset per image, or once)."""
     recogniser.recentre()
+    if skin is not None:
+        recogniser.stage.set_user_skin(skin)
     out = []
     for image in images:
         if reset_each:
             recogniser.recentre()
+            if skin is not None:
+                recogniser.stage.set_user_skin(skin)
         r = recogniser.frame(image)
         if r.ok and r.features is not None:
             out.append(r.features)
@@ -157,24 +169,27 @@ def subject_neutrals(
 ) -> dict[str, dict[str, Any]]:
     """Per subject: the NeutralPose from its centre frames, else its centre windows; its source."""
     out: dict[str, dict[str, Any]] = {}
+    ind = recogniser.bundle.indicator
     for subj in subjects:
         frames = [
             f
             for ds in datasets
             for f in ds.frames
-            if f.subject == subj and f.indicator == "head" and f.pose == "centre"
+            if f.subject == subj and f.indicator == ind and f.pose == "centre"
         ]
-        feats = _features(recogniser, [read_frame_record(f) for f in frames], reset_each=True)
+        images = [read_frame_record(f) for f in frames]
+        skin, skin_note = _subject_skin(recogniser, images)
+        feats = _features(recogniser, images, reset_each=True, skin=skin)
         source = f"{len(feats)} of {len(frames)} centre frames (frames.csv)"
         if not feats:
             wins = [
                 s
                 for ds in datasets
                 for s in ds.sequences
-                if s.subject == subj and s.indicator == "head" and s.label == "centre"
+                if s.subject == subj and s.indicator == ind and s.label == "centre"
             ]
             for w in wins:
-                feats += _features(recogniser, read_sequence_record(w), reset_each=False)
+                feats += _features(recogniser, read_sequence_record(w), reset_each=False, skin=skin)
             source = f"{len(feats)} frames of {len(wins)} centre windows (sequences.csv)"
         neutral = learned_neutral(feats, rate)
         out[subj] = {
@@ -183,7 +198,25 @@ def subject_neutrals(
             if neutral is not None
             else "the bundle's training centre (no centre frame of the subject with a face)",
         }
+        if skin_note is not None:
+            out[subj].update(skin=skin, skin_source=skin_note)
     return out
+
+
+def _subject_skin(recogniser: OnnxRecogniser, images: Sequence[np.ndarray]) -> tuple[Any, str | None]:
+    """The hand stage's skin calibration from a subject's centre frames (the hand at rest in the box).
+
+    (None, None) for a stage without calibration; (None, why) when it is refused (the windows are then
+    observed with the bundle's fixed skin model, as a chair would not be: it would stay stopped).
+    """
+    stage = recogniser.stage
+    if not getattr(getattr(stage, "calibration", None), "enabled", False):
+        return None, None
+    usable = [im for im in images if im is not None]
+    hists, problem = stage.calibrate_images(usable) if usable else (None, "no centre frames")
+    if hists is None:
+        return None, f"skin calibration refused: {problem}"
+    return hists, f"skin calibrated on {len(usable)} centre frames (frames.csv)"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,7 +302,8 @@ def score_windows(
                 raise EvaluationError(str(exc)) from exc
         images, rate, held = window_images(rec, ds, bundle)
         neutral = (neutrals.get(rec.subject) or {}).get("neutral")
-        record = run_frames(recogniser, policy, images, rate, neutral)
+        skin = (neutrals.get(rec.subject) or {}).get("skin")
+        record = run_frames(recogniser, policy, images, rate, neutral, skin)
         decided, gated = window_answer(record)
         raw = record.get("raw") or {}
         rows.append(
@@ -303,11 +337,11 @@ def score_windows(
             return p if p in LABELS[fam] else None  # noqa: B023 - used at once
 
         entry = score(
-            "bundle", _TASK[fam], "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
+            "bundle", _task(bundle, fam), "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
         )
         raw_entry = score(
             "bundle",
-            _TASK[fam],
+            _task(bundle, fam),
             "intent",
             truth,
             [in_family(r["decided"]) for r in fr],
@@ -357,15 +391,22 @@ class PoseReading:
 
 
 def read_poses(
-    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False
+    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False,
+    skins: dict[str, Any] | None = None,
 ) -> list[PoseReading]:
-    """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features."""
+    """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features.
+
+    ``skins``: per subject, the hand stage's skin calibration (:func:`subject_neutrals`).
+    """
     names = list(recogniser.bundle.feature_names)
     iy, ip = (names.index(n) if n in names else None for n in ("yaw", "pitch"))
     out = []
     bar = open_bar(len(pairs), "poses", progress)
     for ds, rec in pairs:
         recogniser.recentre()
+        skin = (skins or {}).get(rec.subject)
+        if skin is not None:
+            recogniser.stage.set_user_skin(skin)
         r = recogniser.frame(read_frame_record(rec))
         f = r.features if r.ok else None
         yaw = float(f[iy]) if f is not None and iy is not None else math.nan
@@ -501,7 +542,9 @@ def evaluate_bundle(
         "datasets": [str(d.root) for d in datasets],
         "subjects": sorted({s for d in datasets for s in d.subjects}),
         "neutral": neutral,
+        "indicator": ind,
     }
+    neutrals: dict[str, dict[str, Any]] = {}
     if seqs:
         subjects = sorted({s.subject for _, s in seqs})
         neutrals = (
@@ -509,17 +552,34 @@ def evaluate_bundle(
             if neutral == "subject"
             else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects}
         )
+        if neutral != "subject":  # the hand stage's skin calibration is the user's, whatever the neutral
+            for subj in subjects:
+                images = [read_frame_record(f) for ds in datasets for f in ds.frames
+                          if f.subject == subj and f.indicator == ind and f.pose == "centre"]
+                skin, note = _subject_skin(recogniser, images)
+                if note is not None:
+                    neutrals[subj].update(skin=skin, skin_source=note)
         rep["neutral_sources"] = {s: v["source"] for s, v in neutrals.items()}
+        skins = {s: v["skin_source"] for s, v in neutrals.items() if "skin_source" in v}
+        if skins:
+            rep["skin_sources"] = skins
         rep["windows"], rep["window_rows"] = score_windows(
             bundle, recogniser, seqs, neutrals, progress
         )
+        rep["tasks"] = [_task(bundle, fam) for fam in rep["windows"]]
     if frames:
-        rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress), pose_threshold)
+        skins = {s: v["skin"] for s, v in neutrals.items() if v.get("skin") is not None}
+        rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress, skins), pose_threshold)
     if clips:
         rep["clips"] = runtime_clips.evaluate_clips(
             bundle, datasets, late_s=late_s, progress=progress
         )
     return rep
+
+
+def _what(rep: dict[str, Any]) -> str:
+    """What the bundle observes: "face" (head bundles) or "hand"."""
+    return "hand" if rep.get("indicator") == "hand" else "face"
 
 
 def _pct(x: float | None) -> str:
@@ -596,7 +656,7 @@ def render_markdown(rep: dict[str, Any]) -> str:
             f"{p['threshold_deg']:g} degrees; "
             "no face counts as wrong. Angle errors over the frames with a face (degrees).",
             "",
-            "| data | frames | face observed | pose accuracy | yaw MAE (n) | yaw bias "
+            f"| data | frames | {_what(rep)} observed | pose accuracy | yaw MAE (n) | yaw bias "
             "| pitch MAE (n) | pitch bias |",
             "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
@@ -642,14 +702,14 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
     for name, g in (rep.get("poses") or {}).items():
         if isinstance(g, dict):
             lines.append(
-                f"poses {name}: {g['n']} frames, face observed {_pct(g['observed_share'])}, "
-                f"pose accuracy {_pct(g['pose']['accuracy'])}, "
+                f"poses {name}: {g['n']} frames, {_what(rep)} observed {_pct(g['observed_share'])}, "
+                f"pose accuracy {_pct(g['pose']['accuracy'] if rep['poses'].get('measures_angles') else None)}, "
                 f"yaw MAE {_deg(g['yaw_deg']['mae'])}, "
                 f"pitch MAE {_deg(g['pitch_deg']['mae'])}"
             )
     for c, t in sorted(((rep.get("clips") or {}).get("totals") or {}).items()):
         lines.append(
-            f"clips {c}: {t['clips']}, face observed {_pct(t['observed_share'])} (fully in view "
+            f"clips {c}: {t['clips']}, {_what(rep)} observed {_pct(t['observed_share'])} (fully in view "
             f"{_pct(t['observed_in_view_share'])}), fired "
             f"{t['fired']} ({t['fired_per_min']:.1f}/min), "
             f"wrong family {t['wrong_family']}, recall {_pct(t['recall'])}"
