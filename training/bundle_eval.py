@@ -360,7 +360,7 @@ def score_windows(
         entry["held_windows"] = sum(1 for r in fr if r["held_frames"])
         seen = [r for r in fr if r["in_view"]]
         if any(r["in_view"] is not None for r in fr):
-            sub = score("bundle", _TASK[fam], "intent", [r["label"] for r in seen],
+            sub = score("bundle", _task(bundle, fam), "intent", [r["label"] for r in seen],
                         [in_family(r["gated"]) for r in seen], LABELS[fam]) if seen else None
             entry["face_in_view"] = {"n": len(seen), "intent_accuracy": sub["intent_accuracy"] if sub else None}
         out[fam] = entry
