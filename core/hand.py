@@ -30,7 +30,9 @@ Eq 4-6 takes y_min, y_max over the whole region R; here they are taken over the 
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -120,39 +122,80 @@ def dilation_size(params: HandParams) -> int:
     return max(3, int(math.ceil(params.dilate_ref * params.seg_width / params.ref_width)))
 
 
-def arm_cut(region: np.ndarray, hand_length: float) -> ArmCut | None:
+def arm_cut(region: np.ndarray, hand_length: float, origin: tuple[int, int] = (0, 0)) -> ArmCut | None:
     """Eq 4-1..4-6: cut the hand from the arm at hand_length * cos(theta) left of the region's right limit.
 
-    ``region`` is a binary image of one skin region; ``hand_length`` is Hp in its pixels.
-    Returns None for an empty region.
+    ``region`` is a binary image of one skin region; ``hand_length`` is Hp in its pixels;
+    ``origin`` (x, y) is where ``region`` sits in a larger image (a component's bounding box):
+    the cut column and the box are then in that image's pixels. Returns None for an empty region.
     """
     r = np.asarray(region) > 0
-    ys, xs = np.nonzero(r)
-    if xs.size == 0:
+    cols = np.flatnonzero(r.any(axis=0))
+    if cols.size == 0:
         return None
-    x_max, x_min = int(xs.max()), int(xs.min())                       # eq 4-1
-    y1 = int(ys[xs == x_max].max())                                    # eq 4-2
-    y2 = int(ys[xs == x_min].min())                                    # eq 4-3
+    ox, oy = origin
+    c_min, c_max = int(cols[0]), int(cols[-1])
+    x_max, x_min = c_max + ox, c_min + ox                              # eq 4-1
+    y1 = int(np.flatnonzero(r[:, c_max])[-1]) + oy                     # eq 4-2
+    y2 = int(np.flatnonzero(r[:, c_min])[0]) + oy                      # eq 4-3
     theta = math.atan((y1 - y2) / (x_max - x_min)) if x_max > x_min else 0.0  # eq 4-4
     x_cut = max(x_min, int(math.floor(x_max - hand_length * math.cos(theta))))  # eq 4-5
-    sel = xs >= x_cut
-    hy = ys[sel]
-    y_min, y_max = int(hy.min()), int(hy.max())                        # eq 4-6 (over the hand part)
-    return ArmCut(theta, x_cut, (x_cut, y_min, x_max - x_cut + 1, y_max - y_min + 1), int(sel.sum()))
+    part = r[:, x_cut - ox:]
+    rows = np.flatnonzero(part.any(axis=1))
+    y_min, y_max = int(rows[0]) + oy, int(rows[-1]) + oy                # eq 4-6 (over the hand part)
+    return ArmCut(theta, x_cut, (x_cut, y_min, x_max - x_cut + 1, y_max - y_min + 1), int(np.count_nonzero(part)))
 
 
 def skin_regions(mask: np.ndarray, dilate: int) -> tuple[np.ndarray, np.ndarray]:
     """Dilate a skin mask and label its 8-connected components (4.2); (labels, areas by label, 0 = background)."""
-    m = cv2.dilate(np.asarray(mask, np.uint8), np.ones((dilate, dilate), np.uint8))
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    labels, stats = _components(_dilate(np.asarray(mask, np.uint8), dilate))
     return labels, stats[:, cv2.CC_STAT_AREA].copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _square(size: int) -> np.ndarray:
+    k = np.ones((size, size), np.uint8)
+    k.setflags(write=False)
+    return k
+
+
+def _dilate(mask: np.ndarray, size: int) -> np.ndarray:
+    return cv2.dilate(mask, _square(size))
+
+
+def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    return labels, stats
+
+
+def area_downscale(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``cv2.resize(image, size, interpolation=cv2.INTER_AREA)`` of a uint8 image, the same pixels, faster.
+
+    OpenCV's area shrink by an integer factor k averages k x k blocks and rounds; only k = 2 is
+    vectorised. For k = 4, 8, 16 the image is widened to 16 bits and scaled by k^2 first, so that
+    log2(k) exact 2x area steps give each block's sum, which is divided by k^2 and rounded as
+    OpenCV rounds (tested equal to cv2.resize).
+    """
+    h, w = image.shape[:2]
+    sw, sh = size
+    k = w // sw if sw > 0 else 0
+    if image.dtype != np.uint8 or k not in (4, 8, 16) or w != k * sw or h != k * sh:
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    wide = image.astype(np.uint16)
+    wide <<= 2 * (k.bit_length() - 1)
+    while wide.shape[1] > sw:
+        wide = cv2.resize(wide, (wide.shape[1] // 2, wide.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    return cv2.convertScaleAbs(wide, alpha=1.0 / (k * k))
 
 
 def hand_points(region: np.ndarray, cut: ArmCut, hand_length: float) -> np.ndarray:
     """The cut region's pixels (x right, y down) relative to their centroid, in units of Hp (4.4.2)."""
     x, y, w, h = cut.box
-    sub = np.asarray(region)[y:y + h, x:x + w] > 0
-    ys, xs = np.nonzero(sub)
+    return _centred_points(np.asarray(region)[y:y + h, x:x + w] > 0, hand_length)
+
+
+def _centred_points(hand: np.ndarray, hand_length: float) -> np.ndarray:
+    ys, xs = np.nonzero(hand)
     pts = np.stack([xs, ys], axis=1).astype(np.float32)
     pts -= pts.mean(axis=0, keepdims=True)
     return pts / np.float32(hand_length)
@@ -189,6 +232,24 @@ def region_crop(region: np.ndarray, rect: tuple[float, float, float, float], siz
                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
+def _hand_mask(labels: np.ndarray, label: int, x_cut: int, rect: tuple[float, float, float, float],
+               size: tuple[int, int]) -> np.ndarray:
+    """region_crop of the component ``label`` right of ``x_cut`` (the detected hand), built only over ``rect``."""
+    x, y, w, h = rect
+    if not (w / size[0] > 1 or h / size[1] > 1):  # enlarging (a small seg_width): the general path
+        hand = (labels == label).astype(np.uint8)
+        hand[:, :x_cut] = 0
+        return region_crop(hand, rect, size)
+    x0, y0 = int(np.floor(x)), int(np.floor(y))
+    x1, y1 = int(np.ceil(x + w)), int(np.ceil(y + h))
+    sub = np.zeros((y1 - y0, x1 - x0), np.float32)
+    ix0, iy0 = max(x0, x_cut, 0), max(y0, 0)
+    ix1, iy1 = min(x1, labels.shape[1]), min(y1, labels.shape[0])
+    if ix1 > ix0 and iy1 > iy0:
+        sub[iy0 - y0:iy1 - y0, ix0 - x0:ix1 - x0] = labels[iy0:iy1, ix0:ix1] == label
+    return cv2.resize(sub, size, interpolation=cv2.INTER_AREA)
+
+
 def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams) -> np.ndarray | None:
     """A patch of crop_width_frac x crop_height_frac Hp centred on the hand box, normalised (None if flat or outside)."""
     H, W = frame_bgr.shape[:2]
@@ -215,8 +276,13 @@ def _search_window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
 
 
 def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | None = None,
-                 skin: SkinModel | None = None) -> tuple[HandObservation, HandTrack]:
-    """Find (or track) the hand in one frame, cut it from the arm and measure it (thesis 4.2)."""
+                 skin: SkinModel | None = None, *,
+                 lap: Callable[[str], None] | None = None) -> tuple[HandObservation, HandTrack]:
+    """Find (or track) the hand in one frame, cut it from the arm and measure it (thesis 4.2).
+
+    ``lap`` (for benchmarks) is called with each stage's name as it ends: ``skin``, ``dilate``,
+    ``components``, ``arm_cut``, ``crop`` (the grey crop, the hand's points and its mask).
+    """
     if frame_bgr is None or frame_bgr.size == 0:
         raise ValueError("observe_hand: empty frame")
     if frame_bgr.dtype != np.uint8:
@@ -224,13 +290,20 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     state = track or HandTrack()
     if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
         return HandObservation(False, "no_colour"), state
+    tick = lap if lap is not None else _no_lap
     H, W = frame_bgr.shape[:2]
     model = skin if skin is not None else default_skin_model()
     wx, wy, ww, wh = _search_window(state.box, params.track_margin, frame_bgr.shape) if state.box else (0, 0, W, H)
     scale = W / params.seg_width
     sw, sh = max(1, int(round(ww / scale))), max(1, int(round(wh / scale)))
-    small = cv2.resize(frame_bgr[wy:wy + wh, wx:wx + ww], (sw, sh), interpolation=cv2.INTER_AREA)
-    labels, areas = skin_regions(skin_mask(small, model), dilation_size(params))
+    small = area_downscale(frame_bgr[wy:wy + wh, wx:wx + ww], (sw, sh))
+    skin_px = skin_mask(small, model)
+    tick("skin")
+    grown = _dilate(skin_px, dilation_size(params))
+    tick("dilate")
+    labels, stats = _components(grown)
+    areas = stats[:, cv2.CC_STAT_AREA]
+    tick("components")
     fail = "lost" if state.box is not None else "no_skin"
     lost = HandTrack(None, state.misses + 1)
     seg_area = params.seg_width * (H / scale)
@@ -242,9 +315,11 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
         return HandObservation(False, fail), lost
     if len(order) > 1 and areas[int(order[1])] >= params.second_frac * areas[best]:
         return HandObservation(False, "two_regions"), lost
-    region = (labels == best).astype(np.uint8)
+    left, top, rw_, rh_ = (int(v) for v in stats[best, :4])
+    region = labels[top:top + rh_, left:left + rw_] == best  # the component within its bounding box
     hp_seg = params.hand_length_frac * params.seg_width
-    cut = arm_cut(region, hp_seg)
+    cut = arm_cut(region, hp_seg, origin=(left, top))
+    tick("arm_cut")
     if cut is None:  # pragma: no cover - a labelled component is never empty
         return HandObservation(False, fail), lost
     bx, by, bw, bh = cut.box
@@ -256,9 +331,13 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     crop = hand_crop(frame_bgr, box, params.hand_length_frac * W, params)
     if crop is None:
         return HandObservation(False, "flat_crop", box, theta=cut.theta), lost
-    pts = hand_points(region, cut, hp_seg)
-    hand = region.copy()
-    hand[:, :cut.x_cut] = 0  # the detected hand: the arm cut off (eq 4-5)
+    pts = _centred_points(region[by - top:by - top + bh, bx - left:bx - left + bw], hp_seg)
     rx, ry, rw, rh = crop_rect(box, params.hand_length_frac * W, params)
-    mask = region_crop(hand, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale), params.crop_size)
+    mask = _hand_mask(labels, best, cut.x_cut, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale),
+                      params.crop_size)
+    tick("crop")
     return HandObservation(True, "ok", box, crop, pts, cut.theta, mask), HandTrack(box, 0)
+
+
+def _no_lap(stage: str) -> None:
+    """The default ``lap`` of observe_hand: no timing."""

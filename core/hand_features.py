@@ -27,7 +27,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import cv2
@@ -86,17 +88,39 @@ def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, m
 
     ``points`` (N, 2) are (x right, y down) relative to the ellipse's centre; an angle > 0
     turns the major axis so that its right end rises in the image.
+
+    A point (x, y) is inside when (u / a)^2 + (v / b)^2 <= 1 with (u, v) the point in the turned
+    ellipse's axes; for one row y that is an interval of x (a quadratic in x), so the points are
+    grouped by row (the hand's pixels share few rows) and each (row, angle) count is two binary
+    searches in the row's sorted x: O(rows x angles x log N) instead of O(N x angles).
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    a = np.asarray(angles, dtype=np.float64)
+    a = np.asarray(angles, dtype=np.float64).reshape(-1)
     if major <= 0 or minor <= 0:
         raise ValueError(f"ellipse_counts: axes must be positive, got {major}, {minor}")
-    x, y_up = p[:, 0], -p[:, 1]
-    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
-    u = x[None, :] * c + y_up[None, :] * s
-    v = -x[None, :] * s + y_up[None, :] * c
-    inside = (u / (major / 2)) ** 2 + (v / (minor / 2)) ** 2 <= 1.0
-    return inside.sum(axis=1)
+    if len(p) == 0:
+        return np.zeros(len(a), dtype=np.int64)
+    order = np.lexsort((p[:, 0], p[:, 1]))
+    xs, ys = p[order, 0], p[order, 1]
+    rows, per_row = np.unique(ys, return_counts=True)
+    ia, ib = 1.0 / (major / 2) ** 2, 1.0 / (minor / 2) ** 2
+    c, s = np.cos(a)[None, :], np.sin(a)[None, :]
+    y_up = -rows[:, None]
+    # ia u^2 + ib v^2 with u = x c + y s, v = -x s + y c:  qa x^2 + qb x + qc <= 0
+    qa = ia * c * c + ib * s * s
+    qb = 2.0 * c * s * (ia - ib) * y_up
+    qc = (ia * s * s + ib * c * c) * y_up * y_up - 1.0
+    disc = qb * qb - 4.0 * qa * qc
+    root = np.sqrt(np.maximum(disc, 0.0))
+    lo, hi = (-qb - root) / (2.0 * qa), (-qb + root) / (2.0 * qa)
+    # one sorted key over all rows: row r's x shifted by r * span, so a search never leaves its row
+    span = float(xs.max() - xs.min()) + float(np.abs(hi).max() + np.abs(lo).max()) + 1.0
+    shift = np.arange(len(rows), dtype=np.float64) * span
+    key = xs + np.repeat(shift, per_row)
+    n = (np.searchsorted(key, (hi + shift[:, None]).ravel(), "right")
+         - np.searchsorted(key, (lo + shift[:, None]).ravel(), "left"))
+    n = np.where(disc.ravel() >= 0.0, n, 0).reshape(len(rows), len(a))
+    return n.sum(axis=0)
 
 
 def ellipse_angle(points: np.ndarray, minor: float = 0.45, steps: int = ELLIPSE_STEPS,
@@ -122,6 +146,19 @@ def ellipse_angle(points: np.ndarray, minor: float = 0.45, steps: int = ELLIPSE_
     return float(fine[counts == counts.max()].mean())
 
 
+_TAN_22_5 = np.float32(math.tan(math.radians(22.5)))
+
+
+@functools.lru_cache(maxsize=8)
+def _hog_cell_index(ny: int, nx: int, cell: int) -> np.ndarray:
+    """5 x (the index of the cell holding each pixel) over the cells' rows and columns (read-only)."""
+    r = np.arange(ny * cell)[:, None] // cell
+    c = np.arange(nx * cell)[None, :] // cell
+    out = (5 * (r * nx + c)).astype(np.intp)
+    out.setflags(write=False)
+    return out
+
+
 def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
                    canny: tuple[int, int] = (50, 150)) -> np.ndarray:
     """Eq 4-36/4-37 and 4.5: the five HOG components (percent) of a grey crop (module docstring)."""
@@ -136,27 +173,32 @@ def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
     smooth = cv2.GaussianBlur(edges, (0, 0), sigma)  # R = G_rect (x) I_E (eq 4-37)
     gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
-    mag = np.hypot(gx, gy)
-    # edge orientation (perpendicular to the gradient) in image coordinates with y up, mod 180
-    edge_deg = (np.degrees(np.arctan2(-gy, gx)) + 90.0) % 180.0
-    # bins centred on 0 (horizontal), 90 (vertical), 45 ("/" rising right), 135 ("\" falling)
-    bin_of = np.array([0, 2, 1, 3])[((edge_deg + 22.5) // 45.0).astype(int) % 4]
-    peak = float(mag.max())
-    flat = mag <= HOG_FLAT * peak if peak > 0 else np.ones(mag.shape, bool)
+    mag = cv2.magnitude(gx, gy)
     h, w = img.shape
     ny, nx = h // cell, w // cell
     if ny == 0 or nx == 0:
         raise ValueError(f"hog_components: image {img.shape} is smaller than one {cell}x{cell} cell")
+    peak = float(mag.max())
+    # the edge orientation (perpendicular to the gradient, y up, mod 180) binned to the nearest of
+    # 0 / 45 / 90 / 135 degrees is the gradient's, 90 degrees on: a gradient within 22.5 degrees of
+    # the horizontal is a vertical edge, within 22.5 of the vertical a horizontal edge, otherwise
+    # "/" (diagonal1) when gx and the upward gradient -gy differ in sign and "\\" when they agree
+    ax, ay = np.abs(gx), np.abs(gy)
+    bins = np.where(ay * _TAN_22_5 > ax, 0, np.where(ax * _TAN_22_5 > ay, 1, np.where((gx * gy) > 0, 2, 3)))
+    weight = mag
+    if peak > 0:
+        flat = mag <= HOG_FLAT * peak
+        weight = np.where(flat, np.float32(peak), mag)  # a flat pixel counts as one full-weight vote
+    else:
+        flat = np.ones(mag.shape, bool)
+        weight = np.ones(mag.shape, np.float32)
+    bins = np.where(flat, 4, bins)
     sl = (slice(0, ny * cell), slice(0, nx * cell))
-    onehot = np.zeros((5, ny * cell, nx * cell), np.float32)
-    b, m, fl = bin_of[sl], mag[sl], flat[sl]
-    for k in range(4):
-        onehot[k] = np.where((b == k) & ~fl, m, 0.0)
-    onehot[4] = fl * (peak if peak > 0 else 1.0)  # a flat pixel counts as one full-weight vote
-    cells = onehot.reshape(5, ny, cell, nx, cell).sum(axis=(2, 4))
-    tot = cells.sum(axis=0, keepdims=True)
+    idx = _hog_cell_index(ny, nx, cell) + bins[sl]
+    cells = np.bincount(idx.ravel(), weights=weight[sl].ravel(), minlength=ny * nx * 5).reshape(ny * nx, 5)
+    tot = cells.sum(axis=1, keepdims=True)
     cells = cells / np.maximum(tot, 1e-12)
-    return (100.0 * cells.mean(axis=(1, 2))).astype(np.float64)
+    return 100.0 * cells.mean(axis=0)
 
 
 #: the per-frame hand feature vector, in this order (NaN where a part of the model is missing)
@@ -204,25 +246,56 @@ def template_scores(finger: np.ndarray, templates: tuple[np.ndarray, ...]) -> np
 
 
 def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, model: HandFeatureModel,
-                        mask: np.ndarray | None = None) -> np.ndarray:
-    """The vector HAND_FEATURE_NAMES of one observed hand (crop, points, theta and mask of core.hand.observe_hand)."""
-    img = np.asarray(crop, dtype=np.float32)
+                        mask: np.ndarray | None = None, names: Collection[str] | None = None) -> np.ndarray:
+    """The vector HAND_FEATURE_NAMES of one observed hand (crop, points, theta and mask of core.hand.observe_hand).
+
+    ``names`` (default: all) computes only the parts of the model those features need (e.g. a
+    bundle whose methods read phi and hand_height alone); the other entries stay NaN.
+    """
+    want = _feature_groups(names)
     out = np.full(len(HAND_FEATURE_NAMES), np.nan, dtype=np.float64)
-    if model.symmetry_image == "mask":
-        if mask is None:
-            raise ValueError("hand_frame_features: the model's symmetry curve is on the hand mask, but no mask was given")
-        out[0:2] = curve_stats(vertical_symmetry_curve(np.asarray(mask, np.float32), model.k))
-    elif model.symmetry_image == "grey":
-        out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
-    else:
-        raise ValueError(f"HandFeatureModel.symmetry_image = {model.symmetry_image!r}: must be 'mask' or 'grey'")
-    out[2] = ellipse_angle(points, model.minor_ratio)
-    out[3:8] = hog_components(img)
-    finger = finger_region(img, model.finger_from)
-    if len(model.rotation_templates) == 3:
-        out[8:11] = template_scores(finger, model.rotation_templates)
-    if len(model.vertical_templates) == 3:
-        out[11:14] = template_scores(finger, model.vertical_templates)
+    img = np.asarray(crop, dtype=np.float32)
+    if "sym" in want:
+        if model.symmetry_image == "mask":
+            if mask is None:
+                raise ValueError("hand_frame_features: the model's symmetry curve is on the hand mask, but no mask was given")
+            out[0:2] = curve_stats(vertical_symmetry_curve(np.asarray(mask, np.float32), model.k))
+        elif model.symmetry_image == "grey":
+            out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
+        else:
+            raise ValueError(f"HandFeatureModel.symmetry_image = {model.symmetry_image!r}: must be 'mask' or 'grey'")
+    if "phi" in want:
+        out[2] = ellipse_angle(points, model.minor_ratio)
+    if "hog" in want:
+        out[3:8] = hog_components(img)
+    if "mr" in want or "mv" in want:
+        finger = finger_region(img, model.finger_from)
+        if "mr" in want and len(model.rotation_templates) == 3:
+            out[8:11] = template_scores(finger, model.rotation_templates)
+        if "mv" in want and len(model.vertical_templates) == 3:
+            out[11:14] = template_scores(finger, model.vertical_templates)
     out[14] = float(theta)
-    out[15] = hand_height(points)
+    if "height" in want:
+        out[15] = hand_height(points)
     return out
+
+
+#: the part of the per-frame work each feature needs (hand_frame_features' ``names``)
+_FEATURE_GROUP = {
+    "sym_mean": "sym", "sym_std": "sym", "phi": "phi",
+    "hog_h": "hog", "hog_v": "hog", "hog_d1": "hog", "hog_d2": "hog", "hog_none": "hog",
+    "mr_centre": "mr", "mr_right": "mr", "mr_left": "mr", "mv_centre": "mv", "mv_up": "mv", "mv_down": "mv",
+    "arm_theta": "theta", "hand_height": "height",
+}
+
+
+def _feature_groups(names: Collection[str] | None) -> frozenset[str]:
+    if names is None:
+        return frozenset(_FEATURE_GROUP.values())
+    if isinstance(names, str):
+        raise ValueError(f"hand_frame_features: names must be a collection of feature names, not the string {names!r}")
+    unknown = sorted(set(names) - set(_FEATURE_GROUP))
+    if unknown:
+        raise ValueError(f"hand_frame_features: unknown feature name(s) {', '.join(map(repr, unknown))}; "
+                         f"known: {', '.join(HAND_FEATURE_NAMES)}")
+    return frozenset(_FEATURE_GROUP[n] for n in names)
