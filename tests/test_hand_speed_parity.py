@@ -1,8 +1,9 @@
 """The fast hand pipeline gives the outputs of the old one (commit da00dc0) on synth-rendered frames.
 
 The fixture (tests/hand_fixture.py) froze, at da00dc0, observe_hand's reason, box, theta, crop,
-mask and points and hand_frame_features' vector on 19 rendered frames (576x768 and 288x384,
-each found from scratch and while tracking). Tolerances: reasons, boxes and point counts exact;
+mask and points and hand_frame_features' vector on 18 rendered frames (576x768 and 288x384,
+each found from scratch and while tracking). Detection must give the old outputs; tracking now
+gives the detection's (see test_tracking_segments_as_detection_does). Tolerances: reasons, boxes and point counts exact;
 theta 1e-9 rad; crop and mask to the float16 they are stored in (4e-3, 1e-3); the stored sample of
 points 1e-5 Hp; the features 1e-4 (HOG in percent 1e-3), phi exact.
 """
@@ -61,24 +62,64 @@ def test_synth_renders_the_frozen_frames(frozen, now) -> None:
     assert {"ok", "at_edge", "lost", "no_skin"} <= set(frozen["reason"].tolist())
 
 
-def test_observation_matches_the_old_code(frozen, now) -> None:
-    for i, (obs, *_rest) in enumerate(now):
-        assert obs.reason == frozen["reason"][i], i
-        box = obs.box if obs.box is not None else (-1, -1, -1, -1)
-        assert tuple(box) == tuple(frozen["box"][i]), i
-        if obs.theta is None:
-            assert np.isnan(frozen["theta"][i]), i
-        else:
-            assert obs.theta == pytest.approx(float(frozen["theta"][i]), abs=1e-9), i
-        if not obs.ok:
+def _same_observation(obs, frozen, i: int) -> None:
+    """obs equals the frozen observation i (module docstring's tolerances)."""
+    assert obs.reason == frozen["reason"][i], i
+    box = obs.box if obs.box is not None else (-1, -1, -1, -1)
+    assert tuple(box) == tuple(frozen["box"][i]), i
+    if obs.theta is None:
+        assert np.isnan(frozen["theta"][i]), i
+    else:
+        assert obs.theta == pytest.approx(float(frozen["theta"][i]), abs=1e-9), i
+    if not obs.ok:
+        return
+    np.testing.assert_allclose(obs.crop, frozen["crop"][i].astype(np.float32), atol=4e-3, err_msg=str(i))
+    np.testing.assert_allclose(obs.mask, frozen["mask"][i].astype(np.float32), atol=1e-3, err_msg=str(i))
+    assert obs.crop.dtype == obs.mask.dtype == obs.points.dtype == np.float32
+    assert len(obs.points) == frozen["n_points"][i], i
+    order = np.lexsort((obs.points[:, 1], obs.points[:, 0]))
+    sample = obs.points[order][::7][:600]
+    np.testing.assert_allclose(sample, frozen["points_sorted"][i][:len(sample)], atol=1e-5, err_msg=str(i))
+
+
+def test_detection_matches_the_old_code(frozen, now) -> None:
+    detected = [i for i in range(len(now)) if not frozen["tracked"][i]]
+    assert len(detected) == len(now) // 2
+    for i in detected:
+        _same_observation(now[i][0], frozen, i)
+
+
+def _jumps() -> set[tuple[int, int]]:
+    """(sequence, frame) whose hand moved (shift_cm) since the frame before: its region may leave the window."""
+    out = set()
+    for si, (_s, _size, poses) in enumerate(hand_fixture.SEQUENCES):
+        out |= {(si, fi) for fi in range(1, len(poses)) if poses[fi][2] != poses[fi - 1][2]}
+    return out
+
+
+def test_tracking_segments_as_detection_does(frozen, now) -> None:
+    """The tracking window lies on the segmentation grid, so a tracked hand gives the detection's result.
+
+    (At da00dc0 the window was resampled on its own grid: tracked boxes moved by up to 4 px and
+    arm angles by 0.01 rad against the detection of the same frame, e.g. frame 1 of sequence 0.)
+    The detection's "no_skin" is "lost" while tracking; a hand that jumped may leave the window.
+    """
+    jumps = _jumps()
+    compared = 0
+    for i in range(len(now)):
+        if not frozen["tracked"][i]:
             continue
-        np.testing.assert_allclose(obs.crop, frozen["crop"][i].astype(np.float32), atol=4e-3, err_msg=str(i))
-        np.testing.assert_allclose(obs.mask, frozen["mask"][i].astype(np.float32), atol=1e-3, err_msg=str(i))
-        assert obs.crop.dtype == obs.mask.dtype == obs.points.dtype == np.float32
-        assert len(obs.points) == frozen["n_points"][i], i
-        order = np.lexsort((obs.points[:, 1], obs.points[:, 0]))
-        sample = obs.points[order][::7][:600]
-        np.testing.assert_allclose(sample, frozen["points_sorted"][i][:len(sample)], atol=1e-5, err_msg=str(i))
+        obs = now[i][0]
+        key = (int(frozen["seq"][i]), int(frozen["idx"][i]))
+        if key in jumps:
+            continue
+        if frozen["reason"][i - 1] == "no_skin":
+            assert obs.reason == "lost", i
+            continue
+        _same_observation(obs, frozen, i - 1)  # the same frame's frozen detection
+        compared += 1
+    assert compared >= 12
+    assert frozen["reason"][3] == "ok" and tuple(frozen["box"][2]) != tuple(frozen["box"][3])  # the old jitter
 
 
 def test_features_match_the_old_code(frozen, now) -> None:
@@ -86,7 +127,7 @@ def test_features_match_the_old_code(frozen, now) -> None:
     rest = [j for j in range(len(HAND_FEATURE_NAMES)) if j not in HOG and j != phi]
     n_ok = 0
     for i, (obs, f, g, _d) in enumerate(now):
-        if not obs.ok:
+        if not obs.ok or frozen["tracked"][i]:
             continue
         n_ok += 1
         for got, key in ((f, "features"), (g, "features_grey")):
@@ -95,4 +136,4 @@ def test_features_match_the_old_code(frozen, now) -> None:
             assert got[phi] == want[phi], (i, key)
             np.testing.assert_allclose(got[rest], want[rest], rtol=1e-4, atol=1e-4, err_msg=f"{i} {key}")
             np.testing.assert_allclose(got[HOG], want[HOG], atol=1e-3, err_msg=f"{i} {key}")
-    assert n_ok >= 30
+    assert n_ok >= 15
