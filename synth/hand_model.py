@@ -106,6 +106,7 @@ class HandModel:
     is_hand: np.ndarray     # (N,) bool, palm/fingers/thumb (not forearm or sleeve)
     tris: np.ndarray
     fingertip: np.ndarray   # (3,) middle fingertip
+    is_skin: np.ndarray     # (N,) bool, bare skin: the hand and the forearm, not the sleeve
 
 
 def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float, float], width: float,
@@ -185,7 +186,7 @@ def build_hand(s: Subject) -> HandModel:
         st = s.forearm_width * (1.75 + 1.3 * sp ** 0.8) + 0.5
         sc = np.stack([sx, np.full_like(sx, 0.3 * W), -0.3 - 0.6 * sp], axis=1)
         parts.append((*tube(sc, sw, st, caps=(True, False)), "sleeve"))
-    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos = [], [], [], [], [], [], [], [], []
+    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos, skin_v = [], [], [], [], [], [], [], [], [], []
     off = 0
     for v, n, sp_, tr, kind in parts:
         R, C = v.shape[:2]
@@ -233,9 +234,11 @@ def build_hand(s: Subject) -> HandModel:
         follow.append(fo)
         flex.append(fl)
         is_hand.append(np.full(len(fv), hand_part))
+        skin_v.append(np.full(len(fv), kind != "sleeve"))
         tris.append(tr + off)
         off += len(fv)
     mid_tip = tips[1]
     return HandModel(np.concatenate(verts).astype(np.float32), np.concatenate(normals).astype(np.float32),
                      np.concatenate(alb), np.concatenate(gloss), np.concatenate(follow), np.concatenate(flex),
-                     np.concatenate(aos), np.concatenate(is_hand), np.concatenate(tris), mid_tip.astype(np.float32))
+                     np.concatenate(aos), np.concatenate(is_hand), np.concatenate(tris), mid_tip.astype(np.float32),
+                     np.concatenate(skin_v))

@@ -79,6 +79,20 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
                 rng: np.random.Generator, expr: Expression | None = None,
                 noise: bool = True) -> tuple[np.ndarray, Truth]:
     """Render the subject's right hand at (rotation, flexion) in the scene: BGR frame and truth."""
+    frame, truth, _ = render_hand_skin(subject, yaw_deg, pitch_deg, scene, rng, expr, noise)
+    return frame, truth
+
+
+def render_hand_skin(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
+                     rng: np.random.Generator, expr: Expression | None = None,
+                     noise: bool = True) -> tuple[np.ndarray, Truth, np.ndarray]:
+    """render_hand, and the frame's skin truth: a bool mask of the pixels whose visible surface is bare skin.
+
+    Skin is the hand (nails included, as a hand-drawn mask would have them) and the forearm;
+    the sleeve and the scene are not. A pixel is in the mask when its centre is covered by
+    skin (the rasteriser's test), before the optical blur that mixes the outline's pixels.
+    The frame is the very frame render_hand gives with the same arguments and generator state.
+    """
     expr = expr or Expression()
     m = build_hand(subject)
     h, w = scene.size
@@ -114,11 +128,12 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     y1 = int(np.clip(np.ceil(xy[:, 1].max()) + 3, 0, h))
     box = None
     visible = 0.0
+    skin = np.zeros((h, w), bool)
     if x1 - x0 > 2 and y1 - y0 > 2:
         fr = rasterize(xy, depth, m.tris, (x0, y0, x1 - x0, y1 - y0))
         mask = fr.mask
         attr = np.concatenate([nc, m.albedo, m.gloss[:, None], m.is_hand[:, None].astype(np.float32),
-                               m.ao[:, None]], axis=1)
+                               m.ao[:, None], m.is_skin[:, None].astype(np.float32)], axis=1)
         a = fr.interpolate(m.tris, attr)
         nrm = a[:, 0:3] / np.maximum(np.linalg.norm(a[:, 0:3], axis=1, keepdims=True), 1e-6)
         alb = a[:, 3:6]
@@ -135,7 +150,10 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         hand_px = np.zeros(mask.shape, bool)
         hand_px[mask] = a[:, 7] > 0.5
         box = pixel_box(hand_px, x0, y0)
+        skin_px = np.zeros(mask.shape, bool)
+        skin_px[mask] = a[:, 9] > 0.5
+        skin[y0:y1, x0:x1] = skin_px
         visible = visible_fraction(xy[m.is_hand], w, h)
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
-    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible)
+    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible), skin
