@@ -112,7 +112,7 @@ def main() -> None:
           f"{args.frames} frames ({len(skin_px)} skin / {len(bg_px)} background pixels), tested on "
           f"{args.test_subjects} other subjects x {args.frames} frames ({n_truth} of {n_px} pixels skin, "
           f"{100 * n_truth / n_px:.1f}%)")
-    print(f"| model | level | precision | recall | F1 | min precision (tone) | min recall (tone) |")
+    print("| model | level | precision | recall | F1 | min precision (tone) | min recall (tone) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, model in models.items():
         for level in ("frame", "seg"):
