@@ -3,7 +3,7 @@
 Usage::
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/skin_masks.py [--train-subjects 6] [--test-subjects 10] \\
-        [--frames 6] [--size 288x384] [--seed 5]
+        [--frames 6] [--size 288x384] [--seed 5] [--scene plain|hard]
 
 Frames come from ``synth.hand_render.render_hand_skin`` (the hand renderer with its skin truth:
 the pixels whose visible surface is the bare hand or forearm; the sleeve, the armrest and the
@@ -45,8 +45,9 @@ class Scene:
     skin: np.ndarray
 
 
-def render(indices: range, frames: int, size: tuple[int, int], seed: int) -> list[Scene]:
-    """``frames`` random hand frames of each subject index, with their skin truth."""
+def render(indices: range, frames: int, size: tuple[int, int], seed: int, hard: bool = False) -> list[Scene]:
+    """``frames`` random hand frames of each subject index, with their skin truth (``hard``: HandHard.random)."""
+    from wheelintent.synth.hand_hard import HandHard
     from wheelintent.synth.hand_render import render_hand_skin
     from wheelintent.synth.scene import SceneConfig
     from wheelintent.synth.subjects import make_subject
@@ -57,7 +58,9 @@ def render(indices: range, frames: int, size: tuple[int, int], seed: int) -> lis
         s = make_subject(i, seed, "hand")
         for _ in range(frames):
             scene = SceneConfig.random(rng, size, "hand")
-            frame, _, skin = render_hand_skin(s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng)
+            style = HandHard.random(np.random.default_rng([seed, i, 99, len(out)])) if hard else None
+            frame, _, skin = render_hand_skin(s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng,
+                                              hard=style)
             out.append(Scene(i, s.monk_tone, frame, skin))
     return out
 
@@ -91,14 +94,18 @@ def main() -> None:
     ap.add_argument("--size", default="288x384", help="HEIGHTxWIDTH")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--seg-width", type=int, default=192)
+    ap.add_argument("--scene", choices=("plain", "hard"), default="plain",
+                    help="hard: synth.hand_hard.HandHard.random scenes (skin-like armrests and sleeves, laps, floors, "
+                         "window light, the other hand), for fitting and testing alike")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     from wheelintent.core.skin import default_skin_model, skin_mask
     from wheelintent.training.skin_fit import fit_adaboost, fit_hsv_hist, sample_pixels
 
     size = tuple(int(v) for v in args.size.lower().split("x"))
-    train = render(range(args.train_subjects), args.frames, size, args.seed)  # type: ignore[arg-type]
-    test = render(range(100, 100 + args.test_subjects), args.frames, size, args.seed)  # type: ignore[arg-type]
+    hard = args.scene == "hard"
+    train = render(range(args.train_subjects), args.frames, size, args.seed, hard)  # type: ignore[arg-type]
+    test = render(range(100, 100 + args.test_subjects), args.frames, size, args.seed, hard)  # type: ignore[arg-type]
     skin_px, bg_px = sample_pixels([s.frame for s in train], [s.skin.astype(np.uint8) for s in train], seed=args.seed)
     models = {
         "ycrcb_rule": default_skin_model(),
@@ -108,7 +115,7 @@ def main() -> None:
     }
     n_truth = sum(int(s.skin.sum()) for s in test)
     n_px = sum(s.skin.size for s in test)
-    print(f"skin models on synthetic hand scenes, {size[0]}x{size[1]}: fitted on {args.train_subjects} subjects x "
+    print(f"skin models on {args.scene} synthetic hand scenes, {size[0]}x{size[1]}: fitted on {args.train_subjects} subjects x "
           f"{args.frames} frames ({len(skin_px)} skin / {len(bg_px)} background pixels), tested on "
           f"{args.test_subjects} other subjects x {args.frames} frames ({n_truth} of {n_px} pixels skin, "
           f"{100 * n_truth / n_px:.1f}%)")

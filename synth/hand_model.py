@@ -137,8 +137,12 @@ def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float
 
 
 @lru_cache(maxsize=16)
-def build_hand(s: Subject) -> HandModel:
-    """Build (and cache) the subject's right hand and forearm mesh with per-vertex albedo."""
+def build_hand(s: Subject, sleeve_from_cm: float | None = None) -> HandModel:
+    """Build (and cache) the subject's right hand and forearm mesh with per-vertex albedo.
+
+    ``sleeve_from_cm`` (< 0, hard scenes) sets where the sleeve's cuff is on the forearm (cm from
+    the wrist); by default it is 9-12 cm up the arm.
+    """
     rng = np.random.default_rng(s.texture_seed + 5)
     L = s.hand_length
     W = s.hand_width
@@ -180,7 +184,8 @@ def build_hand(s: Subject) -> HandModel:
     fc = np.stack([fx, np.full_like(fx, 0.3 * W), -0.3 - 0.6 * fprof], axis=1)
     parts.append((*tube(fc, fw, ftk, caps=(False, True)), "forearm"))
     if s.sleeve:
-        sx = np.linspace(-9.0 - 3.0 * rng.random(), -36.0, 16)
+        cuff = -9.0 - 3.0 * rng.random()
+        sx = np.linspace(cuff if sleeve_from_cm is None else float(sleeve_from_cm), -36.0, 16)
         sp = np.clip(-sx / 34.0, 0, 1)
         sw = s.forearm_width * (2.75 + 0.9 * sp ** 0.8) + 0.5
         st = s.forearm_width * (1.75 + 1.3 * sp ** 0.8) + 0.5
