@@ -100,9 +100,14 @@ def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, m
         raise ValueError(f"ellipse_counts: axes must be positive, got {major}, {minor}")
     if len(p) == 0:
         return np.zeros(len(a), dtype=np.int64)
-    order = np.lexsort((p[:, 0], p[:, 1]))
-    xs, ys = p[order, 0], p[order, 1]
-    rows, per_row = np.unique(ys, return_counts=True)
+    xs, ys = p[:, 0], p[:, 1]
+    dy = np.diff(ys)
+    if not np.all((dy > 0) | ((dy == 0) & (np.diff(xs) >= 0))):  # observe_hand's points come sorted by row, then x
+        order = np.lexsort((xs, ys))
+        xs, ys = xs[order], ys[order]
+        dy = np.diff(ys)
+    starts = np.concatenate(([0], np.flatnonzero(dy) + 1))
+    rows, per_row = ys[starts], np.diff(np.append(starts, len(ys)))
     ia, ib = 1.0 / (major / 2) ** 2, 1.0 / (minor / 2) ** 2
     c, s = np.cos(a)[None, :], np.sin(a)[None, :]
     y_up = -rows[:, None]

@@ -47,7 +47,7 @@ def test_ellipse_counts_equal_the_definition(seed: int) -> None:
     grid = np.stack([xs[keep], ys[keep]], 1).astype(np.float32)
     grid = (grid - grid.mean(0)) / np.float32(100.0)
     scattered = rng.normal(0, 0.3, (700, 2))
-    for pts in (grid[rng.permutation(len(grid))], scattered):
+    for pts in (grid, grid[rng.permutation(len(grid))], scattered):  # sorted by row as observe_hand gives, or not
         for major, minor in ((1.0, 0.45), (0.8, 0.6)):
             np.testing.assert_array_equal(ellipse_counts(pts, angles, major, minor),
                                           _inside_reference(pts, angles, major, minor))
