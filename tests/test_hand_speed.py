@@ -132,7 +132,8 @@ def test_a_feature_subset_computes_only_those_features() -> None:
         groups = {hf._FEATURE_GROUP[n] for n in names}
         for j, n in enumerate(HAND_FEATURE_NAMES):
             if hf._FEATURE_GROUP[n] in groups or n == "arm_theta":
-                assert part[j] == full[j], n
+                # (not ==: with several OpenCV threads, HOG's filters differ in the last float bits run to run)
+                assert part[j] == pytest.approx(full[j], rel=1e-7, abs=1e-9), n
             else:
                 assert np.isnan(part[j]), n
     # the mask is needed only when the symmetry curve is asked for
