@@ -43,6 +43,8 @@ class Scene:
     tone: int
     frame: np.ndarray
     skin: np.ndarray
+    box: tuple[int, int, int, int] | None
+    visible: float
 
 
 def render(indices: range, frames: int, size: tuple[int, int], seed: int, hard: bool = False) -> list[Scene]:
@@ -59,9 +61,9 @@ def render(indices: range, frames: int, size: tuple[int, int], seed: int, hard: 
         for _ in range(frames):
             scene = SceneConfig.random(rng, size, "hand")
             style = HandHard.random(np.random.default_rng([seed, i, 99, len(out)])) if hard else None
-            frame, _, skin = render_hand_skin(s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng,
+            frame, truth, skin = render_hand_skin(s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng,
                                               hard=style)
-            out.append(Scene(i, s.monk_tone, frame, skin))
+            out.append(Scene(i, s.monk_tone, frame, skin, truth.box, truth.visible))
     return out
 
 
@@ -81,6 +83,14 @@ def counts(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.array([np.count_nonzero(pred & truth), np.count_nonzero(pred & ~truth), np.count_nonzero(~pred & truth)])
 
 
+def iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
+    """Intersection over union of two (x, y, w, h) boxes."""
+    ix = max(0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
+    iy = max(0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    return inter / float(a[2] * a[3] + b[2] * b[3] - inter)
+
+
 def pr(c: np.ndarray) -> tuple[float, float]:
     tp, fp, fn = (float(v) for v in c)
     return (tp / (tp + fp) if tp + fp else float("nan")), (tp / (tp + fn) if tp + fn else float("nan"))
@@ -94,6 +104,8 @@ def main() -> None:
     ap.add_argument("--size", default="288x384", help="HEIGHTxWIDTH")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--seg-width", type=int, default=192)
+    ap.add_argument("--hand-length", type=float, default=0.5625,
+                    help="Hp as a fraction of the frame width for the pipeline table (the trained states' value)")
     ap.add_argument("--scene", choices=("plain", "hard"), default="plain",
                     help="hard: synth.hand_hard.HandHard.random scenes (skin-like armrests and sleeves, laps, floors, "
                          "window light, the other hand), for fitting and testing alike")
@@ -139,6 +151,26 @@ def main() -> None:
             wr = min(subj, key=lambda k: subj[k][1])
             print(f"| {name} | {level} | {100 * p:.1f}% | {100 * r:.1f}% | {100 * f1:.1f}% | "
                   f"{100 * subj[wp][0]:.1f}% ({tone[wp]}) | {100 * subj[wr][1]:.1f}% ({tone[wr]}) |")
+    in_view = [sc for sc in test if sc.box is not None and sc.visible >= 0.999]
+    print()
+    print(f"the hand pipeline (core.hand.observe_hand, hand_length_frac {args.hand_length}) with each model, on the "
+          f"{len(in_view)} test frames whose hand is wholly in view: found = 'ok' and its box overlaps the true "
+          "hand box (IoU >= 0.5)")
+    print("| model | found | ok, wrong box | two_regions | no_skin | at_edge | other |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    from wheelintent.core.hand import HandParams, observe_hand
+
+    params = HandParams(hand_length_frac=args.hand_length)
+    for name, model in models.items():
+        tally = {"found": 0, "wrong": 0, "two_regions": 0, "no_skin": 0, "at_edge": 0, "other": 0}
+        for sc in in_view:
+            obs, _ = observe_hand(sc.frame, params, skin=model)
+            if obs.ok:
+                tally["found" if iou(obs.box, sc.box) >= 0.5 else "wrong"] += 1  # type: ignore[arg-type]
+            else:
+                tally[obs.reason if obs.reason in tally else "other"] += 1
+        n = max(1, len(in_view))
+        print(f"| {name} | " + " | ".join(f"{100 * v / n:.1f}%" for v in tally.values()) + " |")
 
 
 if __name__ == "__main__":
