@@ -186,7 +186,7 @@ def area_downscale(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     k = w // sw if sw > 0 else 0
     if image.dtype != np.uint8 or k not in (4, 8, 16) or w != k * sw or h != k * sh:
         return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-    wide = image.astype(np.uint16)
+    wide: np.ndarray = image.astype(np.uint16)
     wide <<= 2 * (k.bit_length() - 1)
     while wide.shape[1] > sw:
         wide = cv2.resize(wide, (wide.shape[1] // 2, wide.shape[0] // 2), interpolation=cv2.INTER_AREA)
