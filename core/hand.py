@@ -22,8 +22,7 @@ the image's right, the forearm entering from the left):
 6. tracking (4.1: "repeating the detection task on a smaller region that is slightly bigger
    than the hand detected region of the previous frame"): with a hand in the track state the
    search is limited to the last box grown by ``track_margin`` on each side (to the frame's
-   left edge, where the arm enters), its edges on the segmentation grid, so that a hand inside
-   the window segments exactly as the full frame's detection would; a miss there gives ``"lost"``.
+   left edge, where the arm enters); a miss there gives ``"lost"``.
 
 Speed (issue 10): the integer-factor area downscale runs as exact 2x steps on 16 bits
 (:func:`area_downscale`); the arm cut, the points and the mask work on the hand's component
@@ -272,20 +271,11 @@ def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: Ha
     return normalise_crop(_grey(patch), params.crop_size)
 
 
-def _search_window(box: Box, margin: float, shape: tuple[int, ...], scale: float = 1.0) -> Box:
-    """The tracking window: the last box grown by ``margin``, to the frame's left edge, on the segmentation grid.
-
-    With an integer ``scale`` (frame pixels per segmentation pixel) the window's edges are moved
-    out to multiples of it, so that the window's area downscale is the full frame's restricted to
-    the window: a tracked hand then segments exactly as it would be detected.
-    """
+def _search_window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
     x, y, w, h = box
     H, W = shape[:2]
     x1 = min(W, int(x + w + margin * w))
     y0, y1 = max(0, int(y - margin * h)), min(H, int(y + h + margin * h))
-    k = int(round(scale))
-    if k > 1 and abs(scale - k) < 1e-9:
-        y0, y1, x1 = y0 // k * k, min(H, -(-y1 // k) * k), min(W, -(-x1 // k) * k)
     return 0, y0, x1, y1 - y0  # to the left edge: the arm enters there and the cut needs its end
 
 
@@ -307,9 +297,8 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     tick = lap if lap is not None else _no_lap
     H, W = frame_bgr.shape[:2]
     model = skin if skin is not None else default_skin_model()
+    wx, wy, ww, wh = _search_window(state.box, params.track_margin, frame_bgr.shape) if state.box else (0, 0, W, H)
     scale = W / params.seg_width
-    wx, wy, ww, wh = (_search_window(state.box, params.track_margin, frame_bgr.shape, scale) if state.box
-                      else (0, 0, W, H))
     sw, sh = max(1, int(round(ww / scale))), max(1, int(round(wh / scale)))
     small = area_downscale(frame_bgr[wy:wy + wh, wx:wx + ww], (sw, sh))
     skin_px = skin_mask(small, model)

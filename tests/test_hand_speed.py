@@ -12,7 +12,6 @@ from wheelintent.core import hand_features as hf
 from wheelintent.core.hand import (
     HandParams,
     HandTrack,
-    _search_window,
     area_downscale,
     arm_cut,
     observe_hand,
@@ -77,32 +76,6 @@ def test_arm_cut_with_an_origin_is_the_cut_of_the_whole_image() -> None:
     sub = full[y0:ys.max() + 1, x0:xs.max() + 1]
     assert arm_cut(sub, 90.0, origin=(x0, y0)) == arm_cut(full, 90.0)
     assert arm_cut(sub, 90.0) != arm_cut(full, 90.0)  # the origin matters (x0 > 0 or y0 > 0)
-
-
-def test_the_tracking_window_lies_on_the_segmentation_grid() -> None:
-    x, y, w, h = _search_window((203, 131, 301, 97), 0.4, (576, 768), scale=4.0)
-    assert x == 0 and y % 4 == 0 and w % 4 == 0 and h % 4 == 0
-    px, py, pw, ph = _search_window((203, 131, 301, 97), 0.4, (576, 768))  # the plain window (scale 1)
-    assert (px, py, pw, ph) == (0, 92, 624, 174)
-    assert y <= py and y + h >= py + ph and w >= pw and y > py - 4 and y + h < py + ph + 4
-    # clipped to the frame; a non-integer scale keeps the plain window
-    assert _search_window((600, 500, 200, 90), 0.4, (576, 768), scale=4.0) == (0, 464, 768, 112)
-    assert _search_window((203, 131, 301, 97), 0.4, (480, 640), scale=10 / 3) == (0, 92, 624, 174)
-
-
-def test_a_still_hand_tracked_gives_the_detection() -> None:
-    img = np.full((240, 320, 3), 90, np.uint8)
-    cv2.rectangle(img, (0, 100), (250, 140), (110, 140, 200), -1)
-    cv2.circle(img, (240, 118), 26, (110, 140, 200), -1)
-    params = HandParams(seg_width=160, hand_length_frac=0.4)
-    first, track = observe_hand(img, params)
-    assert first.ok
-    for _ in range(3):
-        again, track = observe_hand(img, params, track)
-        assert again.ok and again.box == first.box and again.theta == first.theta
-        np.testing.assert_array_equal(again.points, first.points)
-        np.testing.assert_array_equal(again.mask, first.mask)
-        np.testing.assert_array_equal(again.crop, first.crop)
 
 
 def test_observe_hand_laps_every_stage_in_order() -> None:

@@ -2,8 +2,7 @@
 
 The fixture (tests/hand_fixture.py) froze, at da00dc0, observe_hand's reason, box, theta, crop,
 mask and points and hand_frame_features' vector on 18 rendered frames (576x768 and 288x384,
-each found from scratch and while tracking). Detection must give the old outputs; tracking now
-gives the detection's (see test_tracking_segments_as_detection_does). Tolerances: reasons, boxes and point counts exact;
+each found from scratch and while tracking). Tolerances: reasons, boxes and point counts exact;
 theta 1e-9 rad; crop and mask to the float16 they are stored in (4e-3, 1e-3); the stored sample of
 points 1e-5 Hp; the features 1e-4 (HOG in percent 1e-3), phi exact.
 """
@@ -82,44 +81,9 @@ def _same_observation(obs, frozen, i: int) -> None:
     np.testing.assert_allclose(sample, frozen["points_sorted"][i][:len(sample)], atol=1e-5, err_msg=str(i))
 
 
-def test_detection_matches_the_old_code(frozen, now) -> None:
-    detected = [i for i in range(len(now)) if not frozen["tracked"][i]]
-    assert len(detected) == len(now) // 2
-    for i in detected:
-        _same_observation(now[i][0], frozen, i)
-
-
-def _jumps() -> set[tuple[int, int]]:
-    """(sequence, frame) whose hand moved (shift_cm) since the frame before: its region may leave the window."""
-    out = set()
-    for si, (_s, _size, poses) in enumerate(hand_fixture.SEQUENCES):
-        out |= {(si, fi) for fi in range(1, len(poses)) if poses[fi][2] != poses[fi - 1][2]}
-    return out
-
-
-def test_tracking_segments_as_detection_does(frozen, now) -> None:
-    """The tracking window lies on the segmentation grid, so a tracked hand gives the detection's result.
-
-    (At da00dc0 the window was resampled on its own grid: tracked boxes moved by up to 4 px and
-    arm angles by 0.01 rad against the detection of the same frame, e.g. frame 1 of sequence 0.)
-    The detection's "no_skin" is "lost" while tracking; a hand that jumped may leave the window.
-    """
-    jumps = _jumps()
-    compared = 0
+def test_observation_matches_the_old_code(frozen, now) -> None:
     for i in range(len(now)):
-        if not frozen["tracked"][i]:
-            continue
-        obs = now[i][0]
-        key = (int(frozen["seq"][i]), int(frozen["idx"][i]))
-        if key in jumps:
-            continue
-        if frozen["reason"][i - 1] == "no_skin":
-            assert obs.reason == "lost", i
-            continue
-        _same_observation(obs, frozen, i - 1)  # the same frame's frozen detection
-        compared += 1
-    assert compared >= 12
-    assert frozen["reason"][3] == "ok" and tuple(frozen["box"][2]) != tuple(frozen["box"][3])  # the old jitter
+        _same_observation(now[i][0], frozen, i)
 
 
 def test_features_match_the_old_code(frozen, now) -> None:
@@ -127,7 +91,7 @@ def test_features_match_the_old_code(frozen, now) -> None:
     rest = [j for j in range(len(HAND_FEATURE_NAMES)) if j not in HOG and j != phi]
     n_ok = 0
     for i, (obs, f, g, _d) in enumerate(now):
-        if not obs.ok or frozen["tracked"][i]:
+        if not obs.ok:
             continue
         n_ok += 1
         for got, key in ((f, "features"), (g, "features_grey")):
@@ -136,4 +100,4 @@ def test_features_match_the_old_code(frozen, now) -> None:
             assert got[phi] == want[phi], (i, key)
             np.testing.assert_allclose(got[rest], want[rest], rtol=1e-4, atol=1e-4, err_msg=f"{i} {key}")
             np.testing.assert_allclose(got[HOG], want[HOG], atol=1e-3, err_msg=f"{i} {key}")
-    assert n_ok >= 15
+    assert n_ok >= 30
