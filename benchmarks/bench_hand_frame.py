@@ -23,7 +23,9 @@ when other processes share the core):
   ``symmetry``, ``ellipse``, ``hog``, ``templates``, ``height`` are timed apart;
 - ``total``: ``observe_hand`` + ``hand_frame_features`` end to end, tracking;
 - ``total_subset`` (new only): the same with ``names=`` the features of the best rotation and
-  vertical methods (``height``: hand_height; ``ellipse*``: phi; and arm_theta).
+  vertical methods (``height``: hand_height; ``ellipse*``: phi; and arm_theta);
+- ``detect_skin``, ``detect_total``: the skin stage and the total of a frame found from scratch
+  (no track: the whole frame is downscaled).
 """
 
 from __future__ import annotations
@@ -212,6 +214,19 @@ def main() -> None:
                         fmod.hand_frame_features(o2.crop, o2.points, o2.theta, fm, o2.mask)  # noqa: B023
                     return nxt
                 tracks[v] = timed(total, into.setdefault("total", []))
+                # from scratch (no track): the detection frame's skin stage and total
+                det: dict[str, list[tuple[float, float]]] = {}
+                if v == "old":
+                    old_observe_staged(hm, im, params, hm.HandTrack(), Clock(det))
+                else:
+                    hm.observe_hand(im, params, lap=Clock(det))
+                into.setdefault("detect_skin", []).extend(det.get("skin", []))
+
+                def detect() -> None:
+                    o4, _ = hm.observe_hand(im, params)  # noqa: B023
+                    if o4.ok:
+                        fmod.hand_frame_features(o4.crop, o4.points, o4.theta, fm, o4.mask)  # noqa: B023
+                timed(detect, into.setdefault("detect_total", []))
                 if v == "new":
                     def subset() -> None:
                         o3, _ = hm.observe_hand(im, params, tracks[v])  # noqa: B023
@@ -225,7 +240,7 @@ def main() -> None:
     print(f"medians in ms; wall = perf_counter, cpu = this thread's CPU time; load average {os.getloadavg()[0]:.1f}")
     head = "".join(f" {v + ' wall':>9} {v + ' cpu':>8}" for v in versions)
     print(f"  {'stage':<13}{head}")
-    for k in (*STAGES, *PARTS, "total", "total_subset"):
+    for k in (*STAGES, *PARTS, "total", "total_subset", "detect_skin", "detect_total"):
         cells = []
         for v in versions:
             vals = laps[v].get(k)
