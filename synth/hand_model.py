@@ -106,6 +106,7 @@ class HandModel:
     is_hand: np.ndarray     # (N,) bool, palm/fingers/thumb (not forearm or sleeve)
     tris: np.ndarray
     fingertip: np.ndarray   # (3,) middle fingertip
+    is_skin: np.ndarray     # (N,) bool, bare skin: the hand and the forearm, not the sleeve
 
 
 def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float, float], width: float,
@@ -136,8 +137,12 @@ def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float
 
 
 @lru_cache(maxsize=16)
-def build_hand(s: Subject) -> HandModel:
-    """Build (and cache) the subject's right hand and forearm mesh with per-vertex albedo."""
+def build_hand(s: Subject, sleeve_from_cm: float | None = None) -> HandModel:
+    """Build (and cache) the subject's right hand and forearm mesh with per-vertex albedo.
+
+    ``sleeve_from_cm`` (< 0, hard scenes) sets where the sleeve's cuff is on the forearm (cm from
+    the wrist); by default it is 9-12 cm up the arm.
+    """
     rng = np.random.default_rng(s.texture_seed + 5)
     L = s.hand_length
     W = s.hand_width
@@ -179,13 +184,14 @@ def build_hand(s: Subject) -> HandModel:
     fc = np.stack([fx, np.full_like(fx, 0.3 * W), -0.3 - 0.6 * fprof], axis=1)
     parts.append((*tube(fc, fw, ftk, caps=(False, True)), "forearm"))
     if s.sleeve:
-        sx = np.linspace(-9.0 - 3.0 * rng.random(), -36.0, 16)
+        cuff = -9.0 - 3.0 * rng.random()
+        sx = np.linspace(cuff if sleeve_from_cm is None else float(sleeve_from_cm), -36.0, 16)
         sp = np.clip(-sx / 34.0, 0, 1)
         sw = s.forearm_width * (2.75 + 0.9 * sp ** 0.8) + 0.5
         st = s.forearm_width * (1.75 + 1.3 * sp ** 0.8) + 0.5
         sc = np.stack([sx, np.full_like(sx, 0.3 * W), -0.3 - 0.6 * sp], axis=1)
         parts.append((*tube(sc, sw, st, caps=(True, False)), "sleeve"))
-    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos = [], [], [], [], [], [], [], [], []
+    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos, skin_v = [], [], [], [], [], [], [], [], [], []
     off = 0
     for v, n, sp_, tr, kind in parts:
         R, C = v.shape[:2]
@@ -233,9 +239,11 @@ def build_hand(s: Subject) -> HandModel:
         follow.append(fo)
         flex.append(fl)
         is_hand.append(np.full(len(fv), hand_part))
+        skin_v.append(np.full(len(fv), kind != "sleeve"))
         tris.append(tr + off)
         off += len(fv)
     mid_tip = tips[1]
     return HandModel(np.concatenate(verts).astype(np.float32), np.concatenate(normals).astype(np.float32),
                      np.concatenate(alb), np.concatenate(gloss), np.concatenate(follow), np.concatenate(flex),
-                     np.concatenate(aos), np.concatenate(is_hand), np.concatenate(tris), mid_tip.astype(np.float32))
+                     np.concatenate(aos), np.concatenate(is_hand), np.concatenate(tris), mid_tip.astype(np.float32),
+                     np.concatenate(skin_v))
