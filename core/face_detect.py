@@ -52,8 +52,12 @@ class DetectParams:
     min_face_px: float = 12.0
     factor: float = 0.709
     thresholds: tuple[float, float, float] = (0.6, 0.7, 0.7)
-    #: O-Net probability a tracked face must keep (mean over its views)
-    track_threshold: float = 0.7
+    #: O-Net probability a tracked face must keep (mean over its views). Lower than acquisition's 0.7: a
+    #: tracked box must also move on plausibly (core.driver.step_plausible), and a face whose O-Net score
+    #: hovers about 0.7 (dark or low-contrast faces) was re-acquired every frame, each acquisition moving
+    #: the box and the landmarks with it: yaw jumps of 6 degrees that fired turns on a still head
+    #: (docs/FACE_DETECTOR.md)
+    track_threshold: float = 0.5
     #: O-Net views per tracked face (1 = the box alone; up to 7: shifted and scaled copies, averaged)
     track_crops: int = 1
     #: shift / scale of those views, fraction of the box's side
