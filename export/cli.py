@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from wheelintent.errors import CliError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -65,7 +67,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _sign(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.runtime.bundle import BundleError, read_meta
     from wheelintent.runtime.trust import TrustError, key_id, load_private_key, sign_bundle
 
@@ -80,7 +81,6 @@ def _sign(args: argparse.Namespace) -> int:
 
 
 def _keygen(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.runtime.trust import TrustError, keygen
 
     try:
@@ -92,8 +92,6 @@ def _keygen(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
-
     try:
         import onnx  # noqa: F401
     except ImportError:

@@ -9,6 +9,8 @@ import sys
 import time
 from typing import Any
 
+from wheelintent.errors import CliError
+
 _PORT_HELP = ("pyserial port or URL: /dev/ttyUSB0, a pty path, loop://, socket://HOST:PORT, "
               "vline://NAME?end=a (in-process)")
 
@@ -74,8 +76,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _error(message: str) -> Exception:
-    from wheelintent.cli import CliError
-
     return CliError(message)
 
 

@@ -23,6 +23,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from wheelintent.errors import CliError
+
 log = logging.getLogger("wheelintent.runtime")
 
 #: Signals that end the run with a STOP; SIGUSR1 asks for a recentre.
@@ -263,8 +265,6 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     from dataclasses import replace
-
-    from wheelintent.cli import CliError
 
     for option in ("out", "annotate"):
         value = getattr(args, option)

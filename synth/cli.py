@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from wheelintent.errors import CliError
+
 SMALL = {"frames_per_pose": 2, "sequences_per_class": 1, "clips": 1, "clip_seconds": 2.0}
 
 
@@ -70,7 +72,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _synth(args: argparse.Namespace) -> int:
     """Handler of ``wheelintent synth``."""
-    from wheelintent.cli import CliError
     from wheelintent.synth.generate import generate_dataset
 
     opts: dict = dict(frames_per_pose=20, sequences_per_class=10, clips=2, clip_seconds=8.0)
@@ -99,7 +100,6 @@ def _synth(args: argparse.Namespace) -> int:
 
 def _contact_sheet(args: argparse.Namespace) -> int:
     """Handler of ``wheelintent contact-sheet``."""
-    from wheelintent.cli import CliError
     from wheelintent.dataset import DatasetError
     from wheelintent.synth.contact_sheet import write_contact_sheet
 

@@ -7,6 +7,8 @@ import importlib
 import json
 import sys
 
+from wheelintent.errors import CliError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the training subcommands; each further module adds its own with one line here."""
@@ -83,7 +85,6 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.dataset import DatasetError, ImageReadError, load_datasets
     from wheelintent.training.head_recogniser import HeadRecogniser, HeadTrainingError
 
@@ -129,7 +130,6 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _train_hand(args: argparse.Namespace, datasets: list) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.dataset import ImageReadError
     from wheelintent.training.curve_classifier import CurveClassifierError
     from wheelintent.training.hand_recogniser import HandRecogniser, HandTrainingError
@@ -156,7 +156,6 @@ def _train_hand(args: argparse.Namespace, datasets: list) -> int:
 
 def _train_landmarks(args: argparse.Namespace, datasets: list) -> int:
     """``--method landmarks``: learn the angle rules of the landmark stage on the training subjects."""
-    from wheelintent.cli import CliError
     from wheelintent.dataset import ImageReadError
     from wheelintent.training.landmark_recogniser import LandmarkRecogniser, LandmarkTrainingError
 

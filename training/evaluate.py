@@ -33,6 +33,7 @@ from wheelintent.dataset import (
     load_datasets,
 )
 from wheelintent.dataset.format import LABELS
+from wheelintent.errors import CliError
 from wheelintent.progress import open_bar
 from wheelintent.training import (
     bundle_eval,
@@ -674,8 +675,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
-
     root = Path(args.bundle)
     try:
         if not root.is_dir():

@@ -36,6 +36,7 @@ from wheelintent.core.decision import ANGLE_FAMILIES
 from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.dataset import Dataset, DatasetError, load_datasets
 from wheelintent.dataset.truth import TruthError, read_truth_angles, read_truth_visible
+from wheelintent.errors import CliError
 from wheelintent.runtime.bundle import Bundle, BundleError, load_bundle
 from wheelintent.runtime.capture import CaptureError, open_video
 from wheelintent.runtime.cli import default_bundle
@@ -450,10 +451,6 @@ def register(sub: Any) -> None:
 
 
 def _evaluate_clips(args: Any) -> int:
-    from wheelintent.cli import (
-        CliError,  # upward import, lazy: wheelintent.cli dispatches to this module
-    )
-
     root = args.bundle or default_bundle()
     if root is None:
         raise CliError("no --bundle given and the shipped models/head-default is not installed")

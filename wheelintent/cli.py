@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from wheelintent import __version__
+from wheelintent.errors import CliError
 
 #: Modules whose ``register`` adds subcommands, in the order ``--help`` lists them.
 COMMAND_MODULES = (
@@ -65,14 +66,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"wheelintent {args.command}: error: {exc}", file=sys.stderr)
         return exc.status
-
-
-class CliError(Exception):
-    """An error a command reports to the user as one line, with an exit status."""
-
-    def __init__(self, message: str, status: int = 1) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from wheelintent.errors import CliError
+
 #: Subject index far from those the default bundle was trained and evaluated on.
 DEMO_SUBJECT_OFFSET = 900
 
@@ -31,7 +33,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.cli import main as cli_main
     from wheelintent.runtime.cli import default_bundle
     from wheelintent.synth import generate_dataset
