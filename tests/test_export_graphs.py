@@ -8,6 +8,8 @@ import pytest
 onnx = pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
+from onnx_graphs import sklearn_graph, template_match_graph  # noqa: E402
+
 from wheelintent.core.eigenspace import reconstruction_distance  # noqa: E402
 from wheelintent.core.features import HeadFeatureModel, head_frame_features, symmetry_curve  # noqa: E402
 from wheelintent.core.ncc import best_match  # noqa: E402
@@ -82,7 +84,7 @@ def test_template_match_graph_matches_core_ncc() -> None:
     rng = np.random.default_rng(5)
     crop = _crops(1, 32, seed=5)[0]
     templates = [crop[4:16, 6:20].copy(), rng.normal(size=(12, 14)).astype(np.float32)]
-    (got,) = _run(graphs.template_match_graph(templates, 32), crop=crop)
+    (got,) = _run(template_match_graph(templates, 32), crop=crop)
     ref = [best_match(crop, t)[0] for t in templates]
     np.testing.assert_allclose(got, ref, atol=1e-4)
     assert got[0] == pytest.approx(1.0, abs=1e-4)  # the template cut from the crop matches itself
@@ -90,9 +92,9 @@ def test_template_match_graph_matches_core_ncc() -> None:
 
 def test_template_match_refuses_bad_templates() -> None:
     with pytest.raises(ValueError, match="flat"):
-        graphs.template_match_graph([np.ones((4, 4), np.float32)], 16)
+        template_match_graph([np.ones((4, 4), np.float32)], 16)
     with pytest.raises(ValueError, match="larger"):
-        graphs.template_match_graph([np.eye(20, dtype=np.float32)], 16)
+        template_match_graph([np.eye(20, dtype=np.float32)], 16)
 
 
 def _points(seed: int = 0):
@@ -117,7 +119,7 @@ def test_sklearn_graphs_match_sklearn(kind: str) -> None:
         est = SVC(kernel="poly", degree=1, coef0=1.0, gamma=1.0, decision_function_shape="ovo").fit(x, y)
     else:
         est = KMeans(n_clusters=3, n_init=4, random_state=0).fit(x)
-    model = graphs.sklearn_graph(est, 2, name=kind)
+    model = sklearn_graph(est, 2, name=kind)
     data = model.SerializeToString()
     assert opset_imports(data)[""] == ONNX_OPSET
     assert [o.name for o in model.graph.output] == ["label", "scores"]
