@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from onnx_graphs import learned_graph_probabilities
 from test_curve_classifier import NAMES, rotation_curves
 
 from wheelintent.training.curve_classifier import CurveClassifier, curve_descriptors
@@ -47,11 +48,7 @@ def test_numpy_probabilities_equal_sklearn_and_survive_the_state(keep: tuple[str
     back = CurveClassifier.from_state(json.loads(json.dumps(clf.to_state())))
     np.testing.assert_array_equal(back.predict_proba(x), probs)
     assert back.predict(list(x)) == clf.predict(list(x))
-    import onnxruntime as ort
-
-    sess = ort.InferenceSession(back.to_onnx().SerializeToString(), providers=["CPUExecutionProvider"])
-    outs = sess.run(None, {"descriptor": curve_descriptors(x, back.feature_idx).astype(np.float32)})
-    np.testing.assert_allclose(next(o for o in outs if o.ndim == 2), probs, atol=1e-4)
+    np.testing.assert_allclose(learned_graph_probabilities(back.to_state(), x), probs, atol=1e-4)
 
 
 def test_a_saved_classifier_predicts_without_scikit_learn(tmp_path) -> None:  # noqa: ANN001

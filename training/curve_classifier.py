@@ -333,36 +333,6 @@ class CurveClassifier:
             )
         return self
 
-    def to_onnx(self) -> Any:
-        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the
-        descriptor, float32).
-
-        A second builder of the graph that export/graphs.learned_curve_graph builds (the exporter
-        uses that one); only the tests call this. To hand skl2onnx a model it rebuilds a
-        scikit-learn pipeline by setting its fitted attributes, the one place that still does.
-        """
-        from skl2onnx import convert_sklearn
-        from skl2onnx.common.data_types import FloatTensorType
-        from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import make_pipeline
-        from sklearn.preprocessing import StandardScaler
-
-        n = self.scaler_mean_.shape[0]
-        scaler = StandardScaler()
-        scaler.mean_, scaler.scale_ = self.scaler_mean_, self.scaler_scale_
-        scaler.var_, scaler.n_features_in_ = self.scaler_scale_ ** 2, n
-        lr = LogisticRegression()
-        coef, intercept = self.coef_, self.intercept_
-        if (
-            len(self.classes_) == 2
-        ):  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
-            coef, intercept = (coef[1] - coef[0])[None], intercept[1:] - intercept[:1]
-        lr.coef_, lr.intercept_ = coef, intercept
-        lr.classes_, lr.n_features_in_ = np.arange(len(self.classes_)), n
-        model = make_pipeline(scaler, lr)
-        return convert_sklearn(model, initial_types=[("descriptor", FloatTensorType([None, n]))],
-                               options={id(lr): {"zipmap": False}}, target_opset=17)
-
 
 class LearnedCurveMethod:
     """A Method: the head recogniser's per-frame features, then the learned curve classifier.
