@@ -284,37 +284,65 @@ def sign_and_move(tmp: Path, out_dir: Path, sign_key: str | Path | None) -> None
     tmp.rename(out_dir)
 
 
-def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
-                      evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                      extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
-                      selftest_data: str | Path | None = None) -> Path:
-    """Write a head bundle from plain state; verify it, run its self-test, check parity; sign it with ``sign_key``.
+def new_bundle_dir(out_dir: Path) -> Path:
+    """A fresh temporary directory beside ``out_dir`` (which must be absent, empty or a bundle) to write a bundle in."""
+    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
+        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700: a bundle is read by other users too
+    return tmp
 
-    The self-test is ``state.selftest``, else built from the labelled sequences of ``selftest_data``
-    (export/selftest.py ``sequence_selftest``), else from rendered synthetic frames.
-    """
+
+def provenance_block(provenance: dict[str, Any] | None, evaluation: dict[str, Any] | None,
+                     **known: Any) -> dict[str, Any]:
+    """bundle.json ``provenance``: creation time, package version, what the exporter ``known``s, then the caller's."""
+    prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                            "package_version": _package_version(), "training_data": [], "evaluation": None,
+                            **known}
+    prov.update(_json_safe(provenance or {}))
+    if evaluation is not None:
+        prov["evaluation"] = _json_safe(evaluation)
+    return prov
+
+
+def frames_block(frame_rate: float, window: int, image_size: tuple[int, int], min_face_px: int,
+                 frame_size: tuple[tuple[int, int], tuple[int, int]]) -> dict[str, Any]:
+    """bundle.json ``frames``: the frame rate, window, training image size, smallest face, accepted frame sizes."""
+    return {"nominal_frame_rate": float(frame_rate), "window": int(window),
+            "image_size": [int(image_size[0]), int(image_size[1])], "min_face_px": int(min_face_px),
+            "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}}
+
+
+def _check_head_state(state: HeadState) -> None:
+    """Refuse a head state whose parts disagree (rules, crop sizes, the eigenface check)."""
     _check_rules(_json_safe(state.rules))
-    frame_size = state.frame_size or default_frame_size(state.image_size)
-    min_face = state.min_face_px if state.min_face_px is not None else default_min_face_px(state.params.crop_size)
-    if state.selftest is not None:
-        selftest = state.selftest
-    elif selftest_data is not None:
-        try:
-            selftest = sequence_selftest(state, selftest_data, vertical=bool(state.rules.get("vertical")))
-        except SelfTestError as exc:
-            raise ExportError(f"selftest: {exc}") from None
-    else:
-        try:
-            crops = rendered_crops(numpy_observer(state), state.image_size)
-        except SelfTestError as exc:
-            raise ExportError(f"selftest: {exc}") from None
-        selftest = selftest_block(crops, SELFTEST_WINDOWS, "wheelintent.synth rendered frames, cut by the "
-                                  "state's numpy stage (export/selftest.py)", vertical=bool(state.rules.get("vertical")))
     if state.features.crop_size != state.params.crop_size:
         raise ExportError(f"features.crop_size {state.features.crop_size} differs from "
                           f"params.crop_size {state.params.crop_size}")
     if state.params.face_threshold is not None and state.features.face is None:
         raise ExportError("params.face_threshold is set but the state has no face eigenspace")
+
+
+def _head_selftest(state: HeadState, selftest_data: str | Path | None) -> dict[str, Any]:
+    """The self-test block: ``state.selftest``, else from labelled sequences, else from rendered frames."""
+    vertical = bool(state.rules.get("vertical"))
+    if state.selftest is not None:
+        return state.selftest
+    try:
+        if selftest_data is not None:
+            return sequence_selftest(state, selftest_data, vertical=vertical)
+        crops = rendered_crops(numpy_observer(state), state.image_size)
+    except SelfTestError as exc:
+        raise ExportError(f"selftest: {exc}") from None
+    return selftest_block(crops, SELFTEST_WINDOWS, "wheelintent.synth rendered frames, cut by the "
+                          "state's numpy stage (export/selftest.py)", vertical=vertical)
+
+
+def _head_graphs(state: HeadState, extra_graphs: Sequence[ExtraGraph]) -> list[tuple[str, str, onnx.ModelProto, str]]:
+    """(name, role, model, description) of every graph of a head bundle; names unique."""
     vkind = getattr(state.features, "vertical_distance", "in_space")
     built: list[tuple[str, str, onnx.ModelProto, str]] = [
         ("head_features", "frame_features", graphs.head_features_graph(state.features),
@@ -336,49 +364,63 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
     names = [b[0] for b in built]
     if len(set(names)) != len(names):
         raise ExportError(f"graph names must be unique, got {names}")
+    return built
 
+
+def _write_graphs(tmp: Path, built: list[tuple[str, str, onnx.ModelProto, str]]) -> list[dict[str, Any]]:
+    """Write each graph as ``tmp/NAME.onnx`` (deterministic bytes); return their bundle.json entries."""
+    entries = []
+    for name, role, model, desc in built:
+        data = model.SerializeToString(deterministic=True)
+        (tmp / f"{name}.onnx").write_bytes(data)
+        entries.append(graph_entry(name, role, model, data, desc))
+    return entries
+
+
+def _head_meta(state: HeadState, entries: list[dict[str, Any]], selftest: dict[str, Any],
+               prov: dict[str, Any], policy: dict[str, Any] | None) -> dict[str, Any]:
+    """bundle.json of a head bundle (docs/BUNDLE.md)."""
+    frame_size = state.frame_size or default_frame_size(state.image_size)
+    min_face = state.min_face_px if state.min_face_px is not None else default_min_face_px(state.params.crop_size)
+    return {
+        "schema": SCHEMA_VERSION,
+        "indicator": "head",
+        "onnx_opset": ONNX_OPSET,
+        "frames": frames_block(state.frame_rate, state.window, state.image_size, min_face, frame_size),
+        "stage": {"name": "observe_head",
+                  "params": {"head": state.params.to_dict(),
+                             "skin": state.skin.to_dict() if state.skin is not None else None},
+                  "face_distance_graph": "face_distance" if state.features.face is not None else None},
+        "graphs": entries,
+        "features": {"graph": "head_features", "pose_graph": "pose_net" if state.features.pose is not None else None,
+                     "names": list(HEAD_FEATURE_NAMES),
+                     "tolerance": FEATURE_TOLERANCE},
+        "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
+                     "commands": motion_commands()},
+        "policy": {**DEFAULT_POLICY, **(policy or {})},
+        "selftest": selftest,
+        "provenance": prov,
+    }
+
+
+def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
+                      evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
+                      extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
+                      selftest_data: str | Path | None = None) -> Path:
+    """Write a head bundle from plain state; verify it, run its self-test, check parity; sign it with ``sign_key``.
+
+    The self-test is ``state.selftest``, else built from the labelled sequences of ``selftest_data``
+    (export/selftest.py ``sequence_selftest``), else from rendered synthetic frames.
+    """
+    _check_head_state(state)
+    selftest = _head_selftest(state, selftest_data)
+    built = _head_graphs(state, extra_graphs)
     out_dir = Path(out_dir)
-    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
-        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700: a bundle is read by other users too
+    tmp = new_bundle_dir(out_dir)
     try:
-        entries = []
-        for name, role, model, desc in built:
-            data = model.SerializeToString(deterministic=True)
-            (tmp / f"{name}.onnx").write_bytes(data)
-            entries.append(graph_entry(name, role, model, data, desc))
-        prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                "package_version": _package_version(), "training_data": [], "evaluation": evaluation}
-        prov.update(_json_safe(provenance))
-        if evaluation is not None:
-            prov["evaluation"] = _json_safe(evaluation)
-        meta = {
-            "schema": SCHEMA_VERSION,
-            "indicator": "head",
-            "onnx_opset": ONNX_OPSET,
-            "frames": {"nominal_frame_rate": float(state.frame_rate), "window": int(state.window),
-                       "image_size": [int(state.image_size[0]), int(state.image_size[1])],
-                       "min_face_px": int(min_face),
-                       "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}},
-            "stage": {"name": "observe_head",
-                      "params": {"head": state.params.to_dict(),
-                                 "skin": state.skin.to_dict() if state.skin is not None else None},
-                      "face_distance_graph": "face_distance" if state.features.face is not None else None},
-            "graphs": entries,
-            "features": {"graph": "head_features", "pose_graph": "pose_net" if state.features.pose is not None else None,
-                         "names": list(HEAD_FEATURE_NAMES),
-                         "tolerance": FEATURE_TOLERANCE},
-            "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
-                         "commands": motion_commands()},
-            "policy": {**DEFAULT_POLICY, **(policy or {})},
-            "selftest": selftest,
-            "provenance": prov,
-        }
-        write_meta(tmp, meta)
+        entries = _write_graphs(tmp, built)
+        prov = provenance_block(provenance, evaluation)
+        write_meta(tmp, _head_meta(state, entries, selftest, prov, policy))
         parity_check(state, tmp)
         learned_parity_check(state, tmp)
         sign_and_move(tmp, out_dir, sign_key)
