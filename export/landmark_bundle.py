@@ -15,10 +15,7 @@ through the runtime's verifier (which runs the self-test) before it is left in p
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +26,10 @@ from wheelintent.export.bundle_writer import (
     ExportError,
     _check_rules,
     _json_safe,
-    _package_version,
+    frames_block,
     motion_commands,
+    new_bundle_dir,
+    provenance_block,
     sign_and_move,
     write_meta,
 )
@@ -137,13 +136,7 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
     det_dir = Path(detector_dir or DEFAULT_DIR)
     min_face = int(min_face_px if min_face_px is not None else rec.min_face_px)
     out_dir = Path(out_dir)
-    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
-        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)
+    tmp = new_bundle_dir(out_dir)
     try:
         entries, det_prov = _graph_entries(det_dir, tmp)
         from wheelintent.core.driver import DriverParams
@@ -161,21 +154,15 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
             selftest = _selftest_block(stage, rules, image_size)
         except ValueError as exc:
             raise ExportError(f"selftest: {exc}") from None
-        prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                "package_version": _package_version(), "training_data": [], "evaluation": None,
-                "training_subjects": list(rec.summary_["training_subjects"]),
-                "training_image_sizes": rec.image_sizes_, "training_summary": rec.summary_.get("chosen"),
-                "face_detector": det_prov}
-        prov.update(_json_safe(provenance or {}))
-        if evaluation is not None:
-            prov["evaluation"] = _json_safe(evaluation)
+        prov = provenance_block(provenance, evaluation,
+                                training_subjects=list(rec.summary_["training_subjects"]),
+                                training_image_sizes=rec.image_sizes_,
+                                training_summary=rec.summary_.get("chosen"), face_detector=det_prov)
         meta = {
             "schema": SCHEMA_VERSION,
             "indicator": "head",
             "onnx_opset": ONNX_OPSET,
-            "frames": {"nominal_frame_rate": float(frame_rate), "window": int(rec.window),
-                       "image_size": [int(image_size[0]), int(image_size[1])], "min_face_px": min_face,
-                       "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}},
+            "frames": frames_block(frame_rate, rec.window, image_size, min_face, frame_size),
             "stage": {"name": STAGE_NAME, "params": rec.stage_params(), "face_distance_graph": None},
             "graphs": entries,
             "features": {"names": list(LANDMARK_FEATURE_NAMES)},
