@@ -272,6 +272,57 @@ def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: l
     return results
 
 
+def _empty_predictions(with_cnn: bool) -> dict[str, list[str | None]]:
+    """One (empty) prediction list per scored row: the rotation methods, the up rules, learned, CNN."""
+    pred: dict[str, list[str | None]] = {m: [] for m in ROTATION_METHODS}
+    pred.update({r: [] for r in UP_RULES})
+    pred[LEARNED] = []
+    if with_cnn:
+        pred[CNN] = []
+    return pred
+
+
+def _fold_models(
+    samples: Sequence[PoseSample],
+    held: str,
+    crop_size: int,
+    k: int | str | None,
+    feats_k: dict[int, np.ndarray] | None,
+) -> tuple[Any, dict[str, Any], int | str | None, dict[str, int] | None]:
+    """The recogniser(s) of one fold: (recogniser, recogniser per method, k used, k chosen per method).
+
+    With ``feats_k`` (``k == "inner"``) each method gets the k that an inner LOSO on the training
+    subjects chose; otherwise one recogniser with ``k`` serves every method.
+    """
+    train = [s for s in samples if s.subject != held]
+    if feats_k is None:
+        rec = _whole_image_recogniser(crop_size, k).fit_samples(train, [])
+        return rec, dict.fromkeys(ROTATION_METHODS, rec), rec.feature_model_.k, None
+    tr_idx = [j for j, s in enumerate(samples) if s.subject != held]
+    tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
+    chosen = {
+        m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
+        for m in ROTATION_METHODS
+    }
+    rec, rec_of = _fold_recognisers(train, crop_size, chosen)
+    return rec, rec_of, "inner", chosen
+
+
+def _fold_cnn(
+    pose_fitter: Callable[[], PoseFitter],
+    train: Sequence[PoseSample],
+    test: Sequence[PoseSample],
+    held: str,
+) -> tuple[list[str | None], list[str], Any]:
+    """A fresh learned classifier fitted on the training subjects only: (test predictions, fitted subjects, config)."""
+    learner = pose_fitter()
+    learner.fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
+    fitted = sorted({s.subject for s in train})
+    if held in fitted:  # pragma: no cover - the split makes this impossible
+        raise EvaluationError(f"fold {held}: the learned classifier was given the held-out subject")
+    return list(learner.predict([s.image for s in test])), fitted, getattr(learner, "config", None)
+
+
 def loso(
     samples: Sequence[PoseSample],
     crop_size: int = 32,
@@ -286,7 +337,6 @@ def loso(
     inner LOSO on the training subjects). ``pose_fitter`` makes a fresh learned classifier per fold
     (None: no learned_cnn row); it is fitted on the training subjects' images only.
     """
-
     subjects = sorted({s.subject for s in samples})
     if len(subjects) < 2:
         raise EvaluationError(
@@ -294,60 +344,35 @@ def loso(
         )
     if isinstance(k, str) and k != "inner":
         raise EvaluationError(f"k = {k!r}: must be an integer, None or 'inner'")
-    inner = k == "inner"
-    if inner:
+    feats_k = None
+    if k == "inner":
         crops_all = whole_image_crops(samples, crop_size)
         feats_k = {kk: rotation_features(crops_all, crop_size, kk) for kk in K_CANDIDATES}
+    require_classes((s.pose for s in samples if s.pose in ROTATION_POSES), "rotation poses")
     chosen_k: dict[str, dict[str, int]] = {}
     fitted_subjects: dict[str, list[str]] = {}
     cnn_config: Any = None
-    require_classes((s.pose for s in samples if s.pose in ROTATION_POSES), "rotation poses")
     truth: list[str] = []
     subj_of: list[str] = []
-    pred: dict[str, list[str | None]] = {m: [] for m in ROTATION_METHODS}
-    pred.update({r: [] for r in UP_RULES})
-    pred[LEARNED] = []
-    if pose_fitter is not None:
-        pred[CNN] = []
+    pred = _empty_predictions(pose_fitter is not None)
     used_k: int | str | None = None
     for i, held in enumerate(subjects):
         if progress:
             print(f"fold {i + 1}/{len(subjects)}: {held}", file=sys.stderr)
         train = [s for s in samples if s.subject != held]
         test = [s for s in samples if s.subject == held]
-        if inner:
-            tr_idx = [j for j, s in enumerate(samples) if s.subject != held]
-            tr_feats = {kk: f[tr_idx] for kk, f in feats_k.items()}
-            chosen_k[held] = {
-                m: choose_k_inner(tr_feats, [s.pose for s in train], [s.subject for s in train], m)
-                for m in ROTATION_METHODS
-            }
-            rec, rec_of = _fold_recognisers(train, crop_size, chosen_k[held])
-            used_k = "inner"
-        else:
-            rec = _whole_image_recogniser(crop_size, k).fit_samples(train, [])
-            rec_of = dict.fromkeys(ROTATION_METHODS, rec)
-            used_k = rec.feature_model_.k
+        rec, rec_of, used_k, chosen = _fold_models(samples, held, crop_size, k, feats_k)
+        if chosen is not None:
+            chosen_k[held] = chosen
         _predict_fold(rec, rec_of, train, test, components, pred)
         truth += [s.pose for s in test]
         subj_of += [s.subject for s in test]
         if pose_fitter is not None:
-            learner = pose_fitter()
-            learner.fit(
-                [s.image for s in train], [s.pose for s in train], [s.subject for s in train]
-            )
-            fitted_subjects[held] = sorted({s.subject for s in train})
-            if (
-                held in fitted_subjects[held]
-            ):  # pragma: no cover - the split above makes this impossible
-                raise EvaluationError(
-                    f"fold {held}: the learned classifier was given the held-out subject"
-                )
-            pred[CNN].extend(learner.predict([s.image for s in test]))
-            cnn_config = getattr(learner, "config", None)
+            cnn_pred, fitted_subjects[held], cnn_config = _fold_cnn(pose_fitter, train, test, held)
+            pred[CNN].extend(cnn_pred)
     results = _score_folds(truth, pred, subj_of, with_cnn=pose_fitter is not None)
     extra: dict[str, Any] = {}
-    if inner:
+    if feats_k is not None:
         extra["k_inner"] = {"candidates": list(K_CANDIDATES), "chosen_per_fold": chosen_k}
     if pose_fitter is not None:
         extra["learned_cnn"] = {"fitted_subjects_per_fold": fitted_subjects,
