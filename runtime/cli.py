@@ -263,9 +263,8 @@ def _run(args: argparse.Namespace) -> int:
         signals.close()
 
 
-def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
-    from dataclasses import replace
-
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse ``--out`` / ``--annotate`` paths that would overwrite the source or each other, before anything starts."""
     for option in ("out", "annotate"):
         value = getattr(args, option)
         if value is not None:
@@ -275,21 +274,16 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
             except ValueError as exc:
                 raise CliError(str(exc)) from None
 
-    from wheelintent.runtime.bundle import BundleError, load_bundle
-    from wheelintent.runtime.capture import CaptureError, open_source
-    from wheelintent.runtime.loop import Runtime, run
-    from wheelintent.runtime.recogniser import OnnxRecogniser
-    from wheelintent.runtime.safety import Policy
-    from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, open_link
 
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(name)s: %(message)s")
+def _load_recogniser(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The trusted, verified and self-tested bundle of ``--bundle`` (or the default) and its recogniser."""
+    from wheelintent.runtime.bundle import BundleError, load_bundle
+    from wheelintent.runtime.recogniser import OnnxRecogniser
+    from wheelintent.runtime.trust import Trust, TrustError
+
     bundle_dir = Path(args.bundle) if args.bundle else default_bundle()
     if bundle_dir is None:
         raise CliError("no --bundle given and no default bundle is installed (models/head-default)")
-    from wheelintent.runtime.recogniser import FrameSizeNotice
-    from wheelintent.runtime.trust import Trust, TrustError, WarningSink
-
     try:
         trust = Trust.from_files(args.trusted_key, args.trust_config, allow_unsigned=args.allow_unsigned)
         bundle = load_bundle(bundle_dir, threads=args.threads, trust=trust)
@@ -301,13 +295,51 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     if bundle.warning:
         detail = bundle.trust.detail if bundle.trust is not None else "no trust verdict"
         print(f"wheelintent run: WARNING: {bundle.warning}: {detail}", file=sys.stderr)
+    return bundle, recogniser
+
+
+def _policy_of(bundle: Any, args: argparse.Namespace) -> Any:
+    """The bundle's policy with the command line's overrides (``--confirm``, ``--min-confidence``, ``--neutral-seconds``)."""
+    from dataclasses import replace
+
+    from wheelintent.runtime.safety import Policy
+
     try:
         policy = Policy.from_dict(bundle.policy)
         overrides = {k: v for k, v in (("confirm_windows", args.confirm), ("min_confidence", args.min_confidence),
                                        ("neutral_seconds", args.neutral_seconds)) if v is not None}
-        policy = replace(policy, **overrides)
+        return replace(policy, **overrides)
     except ValueError as exc:
         raise CliError(str(exc)) from None
+
+
+def _report_end(args: argparse.Namespace, bundle: Any, summary: Any, out: Any) -> None:
+    """After the run: the ``--summary`` line, why the run ended, and any records the output dropped."""
+    if args.summary:
+        extra = {"warning": bundle.warning} if bundle.warning else {}
+        print(json.dumps({"summary": {**summary.as_dict(), "records_dropped": out.dropped,
+                                      "write_errors": out.write_errors}, **extra}), file=sys.stderr)
+    if summary.end_reason:
+        print(f"wheelintent run: warning: {summary.end_reason}", file=sys.stderr)
+    if out.dropped or out.error:
+        where = f"--out {args.out}" if args.out else "stdout"
+        why = f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"
+        print(f"wheelintent run: {where}: {out.dropped} record(s) dropped, {out.write_errors} write error(s){why}",
+              file=sys.stderr)
+
+
+def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
+    _check_outputs(args)
+    from wheelintent.runtime.capture import CaptureError, open_source
+    from wheelintent.runtime.loop import Runtime, run
+    from wheelintent.runtime.recogniser import FrameSizeNotice
+    from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, open_link
+    from wheelintent.runtime.trust import WarningSink
+
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
+                        format="%(name)s: %(message)s")
+    bundle, recogniser = _load_recogniser(args)
+    policy = _policy_of(bundle, args)
     if signals.received:
         return 128 + signals.received
     link_sink = None
@@ -350,17 +382,7 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
         summary = run(runtime, source, max_frames=args.max_frames)
     finally:
         failed = _shutdown(closers)
-    if args.summary:
-        extra = {"warning": bundle.warning} if bundle.warning else {}
-        print(json.dumps({"summary": {**summary.as_dict(), "records_dropped": out.dropped,
-                                      "write_errors": out.write_errors}, **extra}), file=sys.stderr)
-    if summary.end_reason:
-        print(f"wheelintent run: warning: {summary.end_reason}", file=sys.stderr)
-    if out.dropped or out.error:
-        where = f"--out {args.out}" if args.out else "stdout"
-        why = f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"
-        print(f"wheelintent run: {where}: {out.dropped} record(s) dropped, {out.write_errors} write error(s){why}",
-              file=sys.stderr)
+    _report_end(args, bundle, summary, out)
     if signals.received:
         return 128 + signals.received
     if failed or out.error:
