@@ -7,7 +7,7 @@ directory its ``save`` wrote) and writes:
 - ``face_distance.onnx`` (role ``face_distance``): the eigenface check of ``observe_head``,
 - ``learned_<task>.onnx`` (role ``curve_classifier``) for each learned curve classifier of
   the state directory (``training.curve_classifier``), used when a family's rule is "learned",
-- any extra graphs given (template matching, scikit-learn classifiers through skl2onnx),
+- any extra graphs given (``ExtraGraph``: name, role, ONNX model, description),
 - ``bundle.json``: the frame sizes and the smallest face the bundle supports, the stage and
   its parameters (localisation, skin model), the graphs with their SHA-256, inputs, outputs
   and roles, the feature names and the parity tolerance, the decision rules, order and
