@@ -20,23 +20,17 @@ WI=.venv/bin/wheelintent
 WORK=${WORK:-out/lmk}
 OUT=${OUT:-models/head-default}
 mkdir -p "$WORK"
-waitall() {  # wait for every background render; fail if any failed
-  local rc=0 p
-  for p in $(jobs -p); do wait "$p" || rc=$?; done
-  return "$rc"
-}
-render() {  # NAME SYNTH-ARGS...: render $WORK/NAME unless it exists
-  local name=$1; shift
-  [ -f "$WORK/$name/dataset.json" ] || $WI synth --indicator head --frames-per-pose 2 --out "$WORK/$name" "$@"
-}
-render tr576 --subjects 4 --seed 1101 --subject-offset 1100 --scene mixed --fps 25 --size 576x768 --sequences-per-class 3 --clips 1 &
-render tr1280 --subjects 4 --seed 1301 --subject-offset 1300 --scene mixed --fps 30 --size 1280x720 --sequences-per-class 3 --clips 1 &
+RENDER_ARGS="--frames-per-pose 2"
+# shellcheck source=scripts/render_sets.sh
+source scripts/render_sets.sh
+render tr576 --subjects 4 --seed 1101 --subject-offset 1100 --scene mixed --fps 25 --size 576x768 --sequences-per-class 3 --clips 1
+render tr1280 --subjects 4 --seed 1301 --subject-offset 1300 --scene mixed --fps 30 --size 1280x720 --sequences-per-class 3 --clips 1
 waitall
-render tr360 --subjects 4 --seed 1201 --subject-offset 1200 --scene hard --fps 30 --size 360x640 --sequences-per-class 3 --clips 1 &
-render te360 --subjects 2 --seed 1601 --subject-offset 1600 --scene hard --fps 30 --size 360x640 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
+render tr360 --subjects 4 --seed 1201 --subject-offset 1200 --scene hard --fps 30 --size 360x640 --sequences-per-class 3 --clips 1
+render te360 --subjects 2 --seed 1601 --subject-offset 1600 --scene hard --fps 30 --size 360x640 --sequences-per-class 4 --clips 4 --clip-seconds 6
 waitall
-render te576 --subjects 2 --seed 1501 --subject-offset 1500 --scene hard --fps 25 --size 576x768 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
-render te1280 --subjects 2 --seed 1701 --subject-offset 1700 --scene hard --fps 30 --size 1280x720 --sequences-per-class 4 --clips 4 --clip-seconds 6 &
+render te576 --subjects 2 --seed 1501 --subject-offset 1500 --scene hard --fps 25 --size 576x768 --sequences-per-class 4 --clips 4 --clip-seconds 6
+render te1280 --subjects 2 --seed 1701 --subject-offset 1700 --scene hard --fps 30 --size 1280x720 --sequences-per-class 4 --clips 4 --clip-seconds 6
 waitall
 TRAIN=(--data "$WORK/tr576" --data "$WORK/tr360" --data "$WORK/tr1280")
 for d in tr576 tr360 tr1280 te576 te360 te1280; do $WI data check "$WORK/$d" > /dev/null; done

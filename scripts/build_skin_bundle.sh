@@ -19,24 +19,17 @@ WI=.venv/bin/wheelintent
 WORK=${WORK:-out/skin-bundle}
 OUT=${OUT:-models/head-skin}
 mkdir -p "$WORK"
-waitall() {  # wait for every background render; fail if any failed
-  local rc=0 p
-  for p in $(jobs -p); do wait "$p" || rc=$?; done
-  return "$rc"
-}
-render() {  # NAME SYNTH-ARGS...: render $WORK/NAME unless it exists
-  local name=$1; shift
-  [ -f "$WORK/$name/dataset.json" ] || $WI synth --indicator head --out "$WORK/$name" "$@"
-}
-render train --subjects 10 --seed 101 --subject-offset 0 --frames-per-pose 12 --sequences-per-class 8 --clips 2 --clip-seconds 8 &
+# shellcheck source=scripts/render_sets.sh
+source scripts/render_sets.sh
+render train --subjects 10 --seed 101 --subject-offset 0 --frames-per-pose 12 --sequences-per-class 8 --clips 2 --clip-seconds 8
 render train-small --subjects 14 --seed 103 --subject-offset 20 --frames-per-pose 10 --sequences-per-class 6 --clips 1 \
-  --clip-seconds 8 --size 288x384 &
+  --clip-seconds 8 --size 288x384
 waitall
-render test --subjects 4 --seed 202 --subject-offset 200 --frames-per-pose 12 --sequences-per-class 8 --clips 3 --clip-seconds 8 &
-render pose-576 --subjects 40 --seed 404 --subject-offset 400 --frames-per-pose 12 --sequences-per-class 2 --clips 0 &
+render test --subjects 4 --seed 202 --subject-offset 200 --frames-per-pose 12 --sequences-per-class 8 --clips 3 --clip-seconds 8
+render pose-576 --subjects 40 --seed 404 --subject-offset 400 --frames-per-pose 12 --sequences-per-class 2 --clips 0
 waitall
-render pose-288a --subjects 40 --seed 505 --subject-offset 500 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384 &
-render pose-288b --subjects 60 --seed 606 --subject-offset 600 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384 &
+render pose-288a --subjects 40 --seed 505 --subject-offset 500 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384
+render pose-288b --subjects 60 --seed 606 --subject-offset 600 --frames-per-pose 12 --sequences-per-class 2 --clips 0 --size 288x384
 waitall
 TRAIN=(--data "$WORK/train" --data "$WORK/train-small" --data "$WORK/pose-576" --data "$WORK/pose-288a" --data "$WORK/pose-288b")
 for d in train train-small pose-576 pose-288a pose-288b test; do $WI data check "$WORK/$d" > /dev/null; done
