@@ -11,6 +11,8 @@ from collections.abc import Iterable, Sequence
 
 ROTATION_CLASSES = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
 VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
+#: frames in one window at the nominal rate: a motion class is judged over this many (thesis 3.3.5)
+WINDOW = 10
 
 #: rotation motion class -> direction intent
 DIRECTION = {

@@ -10,18 +10,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from wheelintent.core.intents import ROTATION_CLASSES, VERTICAL_CLASSES, WINDOW  # noqa: F401 - WINDOW re-exported
 from wheelintent.runtime.jsoncheck import StrictJSONError, loads_strict
 
 FORMAT_ID = "wheelintent.dataset/1"
 INDICATORS = ("head", "hand")
 POSES = ("centre", "left", "right", "up", "down")
 FAMILIES = ("rotation", "vertical")
-LABELS: dict[str, tuple[str, ...]] = {
-    "rotation": ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"),
-    "vertical": ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre"),
-}
+LABELS: dict[str, tuple[str, ...]] = {"rotation": ROTATION_CLASSES, "vertical": VERTICAL_CLASSES}
 CLIP_CONTENTS = ("stationary", "rotation", "vertical", "mixed")
-WINDOW = 10
 
 FRAMES_COLUMNS = ("path", "subject", "indicator", "pose")
 FRAMES_OPTIONAL = ("yaw_deg", "pitch_deg", "crop", "mask")

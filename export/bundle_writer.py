@@ -23,6 +23,7 @@ bundle.json (``runtime/trust.py``). No pickles: graphs and JSON only.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -50,22 +51,14 @@ from wheelintent.export.selftest import (
     selftest_block,
     sequence_selftest,
 )
+from wheelintent.runtime.safety import Policy
 from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 
 #: max |ONNX - numpy| per feature allowed, relative to max(1, |numpy|) (float32 sums in another order)
 FEATURE_TOLERANCE = 1e-4
 
 #: the safety policy a bundle gets unless the caller gives another (docs/BUNDLE.md)
-DEFAULT_POLICY: dict[str, Any] = {
-    "on_no_observation": "stop",
-    "on_low_confidence": "hold",
-    "min_confidence": 0.1,
-    "confirm_windows": 2,
-    "frame_timeout_s": 0.5,
-    "neutral_seconds": 2.0,
-    "refractory_windows": 9,
-    "max_box_drift": 0.3,
-}
+DEFAULT_POLICY: dict[str, Any] = dataclasses.asdict(Policy())
 
 _ONNX_DTYPES = {1: "float32", 11: "float64", 7: "int64", 6: "int32", 2: "uint8", 9: "bool", 8: "string"}
 

@@ -35,6 +35,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from wheelintent.core.intents import WINDOW
+
 log = logging.getLogger("wheelintent.runtime")
 
 ACTIONS = ("drive", "none", "hold", "stop")
@@ -42,15 +44,19 @@ ACTIONS = ("drive", "none", "hold", "stop")
 
 @dataclass(frozen=True)
 class Policy:
-    """The stop/hold policy and the confirmation count (bundle.json ``policy``)."""
+    """The stop/hold policy and the confirmation count (bundle.json ``policy``).
+
+    Its defaults are the one home of the policy an exported bundle gets unless told otherwise
+    (``export.bundle_writer.DEFAULT_POLICY``).
+    """
 
     on_no_observation: str = "stop"
     on_low_confidence: str = "hold"
-    min_confidence: float = 0.0
+    min_confidence: float = 0.1
     confirm_windows: int = 2
     frame_timeout_s: float = 0.5
     neutral_seconds: float = 2.0
-    refractory_windows: int = 9
+    refractory_windows: int = WINDOW - 1
     max_box_drift: float = 0.3
 
     def __post_init__(self) -> None:

@@ -18,6 +18,8 @@ NaN and infinities when it parses the file, before this schema is consulted.
 
 from __future__ import annotations
 
+from wheelintent.core.intents import ROTATION_CLASSES, VERTICAL_CLASSES
+
 #: The schema version this package writes and the only one its runtime accepts.
 SCHEMA_VERSION = "wheelintent.bundle/2"
 
@@ -110,8 +112,8 @@ _COMMAND = {
 }
 
 #: the motion classes of core.intents (commands and learned classes name them)
-ROTATION_MOTIONS = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
-VERTICAL_MOTIONS = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
+ROTATION_MOTIONS = ROTATION_CLASSES
+VERTICAL_MOTIONS = VERTICAL_CLASSES
 MOTION_CLASSES = tuple(dict.fromkeys(ROTATION_MOTIONS + VERTICAL_MOTIONS))
 
 # ---------------------------------------------------------------- stage parameters

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-WINDOW = 10
+from wheelintent.core.intents import WINDOW
+
 #: The motion classes of each family (docs/DATASET.md), with the pose at each end.
 CLASSES: dict[str, dict[str, tuple[str, str]]] = {
     "rotation": {"centre": ("centre", "centre"), "centre_to_right": ("centre", "right"),

@@ -35,14 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from wheelintent.core.intents import learned_choice
+from wheelintent.core.intents import WINDOW, learned_choice
 from wheelintent.dataset import load_dataset, read_window
 from wheelintent.dataset.format import LABELS
 from wheelintent.training import clip_eval
 from wheelintent.training.methods import TASK_FAMILY, Method, PoseSample, WindowSample
 from wheelintent.training.scoring import EvaluationError, require_held_out
 
-WINDOW = 10
 TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("cog", "intercept", "slope"),
     "head_vertical": ("d_centre", "d_up", "d_down"),

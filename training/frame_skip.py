@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-WINDOW = 10
+from wheelintent.core.intents import WINDOW
 
 
 def kept_indices(n: int, length: int = WINDOW) -> list[int]:

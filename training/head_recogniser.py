@@ -76,14 +76,6 @@ from wheelintent.training.skin_fit import (
 STATE_FORMAT = "wheelintent.head_state/1"
 ROTATION_FEATURES = ("cog", "intercept")
 ROTATION_POSES = ("centre", "left", "right")
-ROTATION_CLASSES = (
-    "centre",
-    "centre_to_right",
-    "centre_to_left",
-    "right_to_centre",
-    "left_to_centre",
-)
-VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
 #: pose at the start and end of each motion class
 _ENDS = {
     "centre": ("centre", "centre"),
