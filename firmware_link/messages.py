@@ -128,22 +128,24 @@ CONFIG_FIELDS: tuple[tuple[str, str, int, int, int], ...] = (
     ("steer_hold_ms", "H", 50, 10000, 1000),
     ("min_frame_rate_cfps", "H", 0, 12000, 500),
 )
+#: each CONFIG field's default (the fifth column): the one place the Python side states them
+_CONFIG_DEFAULT = {name: default for name, _code, _lo, _hi, default in CONFIG_FIELDS}
 
 
 @dataclass(slots=True)
 class Config:
     TYPE: ClassVar[MsgType] = MsgType.CONFIG
-    max_level: int = 5
-    max_speed_pm: int = 1000
-    max_steer_pm: int = 500
-    accel_pm_s: int = 400
-    decel_pm_s: int = 600
-    stop_decel_pm_s: int = 2000
-    steer_rate_pm_s: int = 2000
-    watchdog_ms: int = 300
-    intent_max_age_ms: int = 500
-    steer_hold_ms: int = 1000
-    min_frame_rate_cfps: int = 500
+    max_level: int = _CONFIG_DEFAULT["max_level"]
+    max_speed_pm: int = _CONFIG_DEFAULT["max_speed_pm"]
+    max_steer_pm: int = _CONFIG_DEFAULT["max_steer_pm"]
+    accel_pm_s: int = _CONFIG_DEFAULT["accel_pm_s"]
+    decel_pm_s: int = _CONFIG_DEFAULT["decel_pm_s"]
+    stop_decel_pm_s: int = _CONFIG_DEFAULT["stop_decel_pm_s"]
+    steer_rate_pm_s: int = _CONFIG_DEFAULT["steer_rate_pm_s"]
+    watchdog_ms: int = _CONFIG_DEFAULT["watchdog_ms"]
+    intent_max_age_ms: int = _CONFIG_DEFAULT["intent_max_age_ms"]
+    steer_hold_ms: int = _CONFIG_DEFAULT["steer_hold_ms"]
+    min_frame_rate_cfps: int = _CONFIG_DEFAULT["min_frame_rate_cfps"]
 
     def problems(self) -> list[str]:
         """Every field out of its PROTOCOL.md range, as 'field: problem' strings (empty if valid)."""
