@@ -17,11 +17,12 @@ import shutil
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 pytest.importorskip("onnx")
+
+from testkit import head_frame  # noqa: E402
 
 from wheelintent.core.face import HeadParams  # noqa: E402
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
@@ -36,21 +37,12 @@ SKIP = ("provenance",)
 VALUES = [float("nan"), float("inf"), float("-inf"), -1, 1e300, "STR", True, False, None]
 
 
-def _frame(dx: int = 0, turn: int = 0) -> np.ndarray:
-    img = np.full((240, 320, 3), (70, 80, 60), np.uint8)
-    cv2.ellipse(img, (160 + dx, 110), (40, 55), 0, 0, 360, (110, 140, 195), -1)
-    cv2.circle(img, (145 + dx + turn, 95), 5, (40, 40, 40), -1)
-    cv2.circle(img, (175 + dx + turn, 95), 5, (40, 40, 40), -1)
-    cv2.line(img, (160 + dx + turn, 100), (160 + dx + turn, 125), (60, 80, 130), 3)
-    return img
-
-
 #: fixed windows of drawn frames: still, turning each way, moving across
-WINDOWS = [[_frame() for _ in range(10)],
-           [_frame(turn=min(i, 5) * 2) for i in range(10)],
-           [_frame(turn=-min(i, 5) * 2) for i in range(10)],
-           [_frame(dx=i * 3) for i in range(10)],
-           [_frame(turn=(i % 3) - 1) for i in range(10)]]
+WINDOWS = [[head_frame() for _ in range(10)],
+           [head_frame(turn=min(i, 5) * 2) for i in range(10)],
+           [head_frame(turn=-min(i, 5) * 2) for i in range(10)],
+           [head_frame(dx=i * 3) for i in range(10)],
+           [head_frame(turn=(i % 3) - 1) for i in range(10)]]
 
 
 def _behaviour(root: Path) -> object:

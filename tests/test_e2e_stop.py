@@ -32,7 +32,7 @@ import pytest
 pytest.importorskip("onnx")
 
 from signing import sign_for_test, trust_args  # noqa: E402
-from test_runtime_loop import head_frame  # noqa: E402
+from testkit import head_frame  # noqa: E402
 
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402

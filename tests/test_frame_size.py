@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("onnx")
 
+from testkit import video_frames  # noqa: E402
+
 from wheelintent.export.bundle_writer import HeadState, write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
 from wheelintent.runtime.bundle import load_bundle  # noqa: E402
@@ -88,14 +90,7 @@ def still_clip(tmp_path_factory) -> list[np.ndarray]:
     root = tmp_path_factory.mktemp("still")
     data = synth.generate_dataset(root / "d", "head", subjects=1, seed=9, subject_offset=90, clips=1,
                                   clip_seconds=8.0, frames_per_pose=0, sequences_per_class=0, size=(576, 768))
-    cap = cv2.VideoCapture(str(next((data / "clips").glob("*.mp4"))))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f)
-    return frames
+    return video_frames(next((data / "clips").glob("*.mp4")))
 
 
 @pytest.mark.slow

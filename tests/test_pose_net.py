@@ -13,6 +13,8 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
+from testkit import video_frames  # noqa: E402
+
 from wheelintent.core.pose import PoseNetWeights, pose_forward  # noqa: E402
 from wheelintent.export import graphs  # noqa: E402
 from wheelintent.training.pose_net import PoseNet  # noqa: E402
@@ -179,17 +181,8 @@ def test_held_out_stationary_clip_fires_nothing(held_out) -> None:
     rec, _, _, ds = held_out
     clips = [c for c in ds.clips if c.content == "stationary"]
     assert clips
-    import cv2
-
     for clip in clips:
-        cap = cv2.VideoCapture(str(clip.path))
-        frames = []
-        while True:
-            good, f = cap.read()
-            if not good:
-                break
-            frames.append(f)
-        cap.release()
+        frames = video_frames(clip.path)
         assert len(frames) >= 20
         got = [rec.decide(frames[i:i + 10]).motion_class for i in range(0, len(frames) - 9, 2)]
         fired = [c for c in got if c not in (None, "centre")]

@@ -14,6 +14,8 @@ import pytest
 
 pytest.importorskip("onnx")
 
+from testkit import BrokenSink, head_frame  # noqa: E402
+
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
 from wheelintent.runtime.bundle import load_bundle  # noqa: E402
@@ -25,16 +27,6 @@ from wheelintent.runtime.trust import Trust  # noqa: E402
 
 #: bundles this module writes itself are unsigned: load them under the development flag
 DEV = Trust(allow_unsigned=True)
-
-
-def head_frame(dx: int = 0, turn: int = 0) -> np.ndarray:
-    """A skin-coloured ellipse with eyes; ``turn`` moves the eyes and nose off the axis (a turned head)."""
-    img = np.full((240, 320, 3), (70, 80, 60), np.uint8)
-    cv2.ellipse(img, (160 + dx, 110), (40, 55), 0, 0, 360, (110, 140, 195), -1)
-    cv2.circle(img, (145 + dx + turn, 95), 5, (40, 40, 40), -1)
-    cv2.circle(img, (175 + dx + turn, 95), 5, (40, 40, 40), -1)
-    cv2.line(img, (160 + dx + turn, 100), (160 + dx + turn, 125), (60, 80, 130), 3)
-    return img
 
 
 BLANK = np.full((240, 320, 3), (70, 80, 60), np.uint8)
@@ -192,20 +184,10 @@ def test_recentre_stops_even_with_a_hold_policy_and_a_failing_sink_does_not_bloc
 
     from wheelintent.runtime.safety import Policy
 
-    class Broken:
-        def window(self, *a):
-            raise OSError("disk full")
-
-        def stop(self, reason):
-            raise OSError("disk full")
-
-        def close(self):
-            pass
-
     link = LoggingLink()
     rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
     policy = replace(Policy.from_dict(rec.bundle.policy), on_no_observation="hold")
-    rt = Runtime(rec, [Broken(), LinkSink(link, 25.0)], policy=policy, source_rate=25.0)
+    rt = Runtime(rec, [BrokenSink(), LinkSink(link, 25.0)], policy=policy, source_rate=25.0)
     for i in range(20):
         rt.process(Frame(i, i / 25.0, head_frame()))
     rt.recentre()

@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("onnx")
 
 from signing import sign_for_test, trust_args, trust_of  # noqa: E402
-from test_runtime_loop import head_frame  # noqa: E402
+from testkit import BrokenSink, head_frame  # noqa: E402
 
 from wheelintent.cli import main  # noqa: E402
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
@@ -80,19 +80,6 @@ def folder(tmp_path: Path) -> Path:
     for i in range(12):
         cv2.imwrite(str(d / f"{i:03d}.png"), img)
     return d
-
-
-class Broken:
-    """A sink whose every call fails (a disk that filled up)."""
-
-    def window(self, *a):
-        raise OSError("disk full")
-
-    def stop(self, reason):
-        raise OSError("disk full")
-
-    def close(self):
-        raise OSError("disk full")
 
 
 # ---------------------------------------------------------------------- item 2 (CLI part)
@@ -191,7 +178,7 @@ def test_item6_shutdown_stops_the_link_first_whatever_fails_after() -> None:
     link = LoggingLink()
     sink = LinkSink(link, 25.0)
     failed = _shutdown([("the link", lambda: (sink.close(), order.append("link"))),
-                        ("the source", lambda: Broken().close()),
+                        ("the source", lambda: BrokenSink().close()),
                         ("the output", lambda: order.append("out"))])
     assert order == ["link", "out"] and failed == ["the source"]
     assert link.sent[0] == ("stop", "shutdown")
@@ -302,7 +289,7 @@ def test_item7_host_link_writes_no_intent_retry_after_a_stop() -> None:
 def test_item7_a_failing_sink_never_keeps_the_watchdog_stop_from_the_link(recogniser) -> None:
     """Old code: the watchdog called each sink.stop unguarded; the first failure killed its thread."""
     link = LoggingLink()
-    rt = Runtime(recogniser, [Broken(), LinkSink(link, 25.0)], source_rate=25.0)
+    rt = Runtime(recogniser, [BrokenSink(), LinkSink(link, 25.0)], source_rate=25.0)
     frames = iter(range(3))
 
     class Source:

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from testkit import video_frames
 
 from wheelintent.dataset import LABELS, load_dataset, read_image, scan_dataset
 from wheelintent.synth import SceneConfig, generate_dataset, make_subject, render_head
@@ -187,14 +188,7 @@ def test_clip_video_reads_back_with_its_frame_count(small_set: Path) -> None:
     truth = _truth(small_set)
     for clip in ds.clips:
         rel = clip.path.relative_to(small_set).as_posix()
-        cap = cv2.VideoCapture(str(clip.path))
-        frames = []
-        while True:
-            ok, f = cap.read()
-            if not ok:
-                break
-            frames.append(f)
-        cap.release()
+        frames = video_frames(clip.path)
         assert len(frames) == 30                      # 1.2 s at 25 fps
         assert frames[0].shape == (*SIZE, 3)
         assert sum(k.startswith(rel + "#") for k in truth) == 30

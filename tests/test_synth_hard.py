@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from testkit import video_frames
 
 from wheelintent.core.skin import CHAI_NGAN, classify_pixels
 from wheelintent.dataset import load_dataset, read_image, scan_dataset
@@ -303,13 +304,8 @@ def test_portrait_and_30_fps_clips(tmp_path: Path) -> None:
     assert ds.frame_rate == 30.0
     cap = cv2.VideoCapture(str(ds.clips[0].path))
     assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(30.0)
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f)
     cap.release()
+    frames = video_frames(ds.clips[0].path)
     assert len(frames) == 15 and frames[0].shape == (1280, 720, 3)
 
 
