@@ -292,6 +292,19 @@ class HostLink:
             self._caps = None
             self._cond.notify_all()
 
+    def _accepted(self, reply: Ack | Nack | None, what: str) -> bool:
+        """Whether a command's reply is an ACK: no reply fails the link, a NACK is counted
+        (NOT_READY: the MCU lost its session, so the link goes down to reconnect)."""
+        if reply is None:
+            self._fail(what)
+            return False
+        if isinstance(reply, Nack):
+            self.stats[f"nack_{reply.reason.name.lower()}"] += 1
+            if reply.reason == NackReason.NOT_READY:
+                self._mark_down("the MCU has no session (it reset?): reconnecting")
+            return False
+        return True
+
     def _fail(self, what: str) -> None:
         """Retries exhausted: STOP (best effort, no wait) and report the link down."""
         self._mark_down(f"no ACK for {what} after {self.retries + 1} attempt(s) of {self.ack_timeout * 1000:g} ms")
@@ -365,13 +378,7 @@ class HostLink:
         except _Cancelled:
             self.stats["intent_cancelled_by_stop"] += 1
             return False
-        if reply is None:
-            self._fail("INTENT")
-            return False
-        if isinstance(reply, Nack):
-            self.stats[f"nack_{reply.reason.name.lower()}"] += 1
-            if reply.reason == NackReason.NOT_READY:
-                self._mark_down("the MCU has no session (it reset?): reconnecting")
+        if not self._accepted(reply, "INTENT"):
             return False
         self.stats["intent_acked"] += 1
         return True
@@ -456,13 +463,7 @@ class HostLink:
             self.stats["config_unsupported"] += 1
             return False
         reply = self._command(cfg)
-        if reply is None:
-            self._fail("CONFIG")
-            return False
-        if isinstance(reply, Nack):
-            self.stats[f"nack_{reply.reason.name.lower()}"] += 1
-            if reply.reason == NackReason.NOT_READY:
-                self._mark_down("the MCU has no session (it reset?): reconnecting")
+        if not self._accepted(reply, "CONFIG"):
             return False
         self._config = cfg
         return True
