@@ -285,8 +285,8 @@ SEQ_RULES = {
 
 def acc_sequences(root: Path, det: FaceDetector) -> dict:
     """3-intent accuracy per family on sequences.csv through the stage (undecided = wrong), fixed rules."""
-    from wheelintent.core.intents import ROTATION_GROUPS, VERTICAL_GROUPS
-    groups = {"rotation": ROTATION_GROUPS, "vertical": VERTICAL_GROUPS}
+    from wheelintent.core.intents import DIRECTION, SPEED
+    intent_of = {"rotation": DIRECTION, "vertical": SPEED}  # motion class -> its command, per family
     stage = LandmarkStage.from_parts(det)
     neutral = {}
     for r in csv.DictReader(open(root / "frames.csv")):
@@ -304,12 +304,12 @@ def acc_sequences(root: Path, det: FaceDetector) -> dict:
             ok, _, _, f = stage.observe(cv2.imread(str(root / path)))
             feats.append(f if ok else np.full(len(stage.names), np.nan, np.float32))
         fam = r["family"]
-        want = next(g for g, classes in groups[fam].items() if r["label"] in classes)
+        want = intent_of[fam][r["label"]]
         d = stage.decide(np.array(feats), SEQ_RULES, neutral.get(r["subject"]))
         got = None
         if d.motion_class is not None:
             fam_d = d.family or fam
-            got = next((g for g, classes in groups[fam_d].items() if d.motion_class in classes), None)
+            got = intent_of[fam_d].get(d.motion_class)
             if d.family not in (None, fam):
                 got = "other_family"
         n[fam] += 1
