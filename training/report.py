@@ -174,9 +174,35 @@ def skip_table(rep: dict[str, Any]) -> list[str]:
     return lines
 
 
-def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
-    """The whole report.md."""
-    out = [
+#: report.md's caption of each figure file
+FIGURE_CAPTIONS = {
+    "curves_head_rotation.png": (
+        "Intention curves per motion "
+        "class (test data), as figure 3-10."
+    ),
+    "curves_head_vertical.png": (
+        "Intention curves (eigenspace distances) per "
+        "motion class (test data), as figure 3-13."
+    ),
+    "curves_hand_rotation.png": (
+        "Intention curves per motion class (test data): symmetry means (figure 4-7) "
+        "and finger-template matches (figure 4-9)."
+    ),
+    "curves_hand_vertical.png": (
+        "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
+        "finger-template matches (figure 4-11), HOG components (figure 4-16)."
+    ),
+    "frame_skipping.png": (
+        "Intent accuracy against the skip "
+        "step n (section 5.4, figures 5-7/5-8)."
+    ),
+    "accuracy.png": "Accuracy of every method at pose and intent level.",
+}
+
+
+def _header_md(rep: dict[str, Any]) -> list[str]:
+    """The title, what was evaluated on which subjects, and the summary table."""
+    return [
         "# Evaluation report",
         "",
         f"Bundle: `{rep.get('bundle', '?')}`  ",
@@ -197,81 +223,85 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
         *summary_rows(rep),
         "",
     ]
-    for task in REPORT_TASKS:
-        for level in ("pose", "intent"):
-            out += thesis_table(rep, task, level)
-            if level == "intent":
-                out += thesis_table(rep, task, level, by="class")
-    conf = [r for r in rep["results"]]
-    if conf:
+
+
+def _confusions_md(rep: dict[str, Any]) -> list[str]:
+    """One confusion matrix per result."""
+    out: list[str] = []
+    if rep["results"]:
         out += ["## Confusion matrices", ""]
-        for r in conf:
+        for r in rep["results"]:
             out += [
                 f"**{r['method']}** — {r['task']}, {r['level']} (n = {r['n']})",
                 "",
                 *confusion_md(r),
                 "",
             ]
-    if rep.get("frame_skipping"):
-        out += [
-            "## Frame skipping (section 5.4)",
-            "",
-            "Every n-th frame of each window kept (frames "
-            "n, 2n, ...), the curve refilled to 10 points "
-            f"by random interpolation (seed {rep.get('seed', 0)}). Cells: intent accuracy (three "
-            "intents) / motion-class accuracy (five classes). "
-            "`refill`: `curve` = the intention curve "
-            "is thinned and refilled as in the thesis; "
-            "`frame_blend` = the method exposes no curve, "
-            "so refilled frames are blends of the kept frames.",
-            "",
-            *skip_table(rep),
-            "",
-        ]
-    if rep.get("stationary"):
-        out += [
-            "## Stationary clips",
-            "",
-            "Windows slid (stride 10 frames) over the "
-            "stationary clips (a still hand: sway, no intended "
-            "motion), through each method's own window rule: `fired` should be 0.",
-            "",
-            "| Method | Task | Windows | Fired a motion | Undecided (hold) |",
-            "| --- | --- | --- | --- | --- |",
-            *[
-                f"| {r['method']} | {r['task']} | {r['windows']} "
-                f"| {r['fired']} | {r['undecided']} |"
-                for r in rep["stationary"]
-            ],
-            "",
-        ]
-    if figures:
-        out += ["## Figures", ""]
-        captions = {
-            "curves_head_rotation.png": (
-                "Intention curves per motion "
-                "class (test data), as figure 3-10."
-            ),
-            "curves_head_vertical.png": (
-                "Intention curves (eigenspace distances) per "
-                "motion class (test data), as figure 3-13."
-            ),
-            "curves_hand_rotation.png": (
-                "Intention curves per motion class (test data): symmetry means (figure 4-7) "
-                "and finger-template matches (figure 4-9)."
-            ),
-            "curves_hand_vertical.png": (
-                "Intention curves per motion class (test data): ellipse angle (figure 4-14), "
-                "finger-template matches (figure 4-11), HOG components (figure 4-16)."
-            ),
-            "frame_skipping.png": (
-                "Intent accuracy against the skip "
-                "step n (section 5.4, figures 5-7/5-8)."
-            ),
-            "accuracy.png": "Accuracy of every method at pose and intent level.",
-        }
-        for f in figures:
-            out += [f"![{f}]({f})", "", captions.get(f, ""), ""]
+    return out
+
+
+def _frame_skipping_md(rep: dict[str, Any]) -> list[str]:
+    """Section 5.4: accuracy with every n-th frame kept."""
+    if not rep.get("frame_skipping"):
+        return []
+    return [
+        "## Frame skipping (section 5.4)",
+        "",
+        "Every n-th frame of each window kept (frames "
+        "n, 2n, ...), the curve refilled to 10 points "
+        f"by random interpolation (seed {rep.get('seed', 0)}). Cells: intent accuracy (three "
+        "intents) / motion-class accuracy (five classes). "
+        "`refill`: `curve` = the intention curve "
+        "is thinned and refilled as in the thesis; "
+        "`frame_blend` = the method exposes no curve, "
+        "so refilled frames are blends of the kept frames.",
+        "",
+        *skip_table(rep),
+        "",
+    ]
+
+
+def _stationary_md(rep: dict[str, Any]) -> list[str]:
+    """Windows slid over the stationary clips: what fired."""
+    if not rep.get("stationary"):
+        return []
+    return [
+        "## Stationary clips",
+        "",
+        "Windows slid (stride 10 frames) over the "
+        "stationary clips (a still hand: sway, no intended "
+        "motion), through each method's own window rule: `fired` should be 0.",
+        "",
+        "| Method | Task | Windows | Fired a motion | Undecided (hold) |",
+        "| --- | --- | --- | --- | --- |",
+        *[
+            f"| {r['method']} | {r['task']} | {r['windows']} "
+            f"| {r['fired']} | {r['undecided']} |"
+            for r in rep["stationary"]
+        ],
+        "",
+    ]
+
+
+def _figures_md(figures: list[str]) -> list[str]:
+    """Each figure with its caption."""
+    if not figures:
+        return []
+    out = ["## Figures", ""]
+    for f in figures:
+        out += [f"![{f}]({f})", "", FIGURE_CAPTIONS.get(f, ""), ""]
+    return out
+
+
+def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
+    """The whole report.md."""
+    out = _header_md(rep)
+    for task in REPORT_TASKS:
+        for level in ("pose", "intent"):
+            out += thesis_table(rep, task, level)
+            if level == "intent":
+                out += thesis_table(rep, task, level, by="class")
+    out += _confusions_md(rep) + _frame_skipping_md(rep) + _stationary_md(rep) + _figures_md(figures)
     return "\n".join(out) + "\n"
 
 
