@@ -21,6 +21,7 @@ import csv
 import json
 import shutil
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -248,6 +249,30 @@ def _scene_row(ref: str, kind: str, sid: str, style: Style, ev: Events | None) -
     return {"ref": ref, "kind": kind, "subject": sid, **style.tags(), **tags}
 
 
+@dataclass
+class _Job:
+    """What every recording of one subject shares: where it goes, who it is, how it is drawn."""
+
+    out: Path
+    writer: DatasetWriter
+    truth: list[dict]
+    scenes: list[dict]
+    render: Renderer
+    s: Subject
+    indicator: str
+    seed: int
+    k: int
+    code: int
+    frame_rate: float
+    mode: str
+    sessions: list[SceneConfig]
+    styles: list[Style]
+
+    @property
+    def hard(self) -> bool:
+        return self.mode != "plain"
+
+
 def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[dict], render: Renderer,
              indicator: str, k: int, seed: int, frames_per_pose: int, sequences_per_class: int, clips: int,
              clip_seconds: float, frame_rate: float, size: tuple[int, int], mode: str = "plain") -> Iterator[int]:
@@ -257,7 +282,6 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[d
     the hard-scene style and events come from streams of their own (``[seed, k, code, 5, ...]``).
     """
     s = make_subject(k, seed, indicator)
-    sid = s.subject_id
     code = 1 if indicator == "head" else 2
     rng = np.random.default_rng([seed, k, code, 1])
     sessions = [auto_exposure(SceneConfig.random(rng, size, indicator), s) for _ in range(2)]
@@ -267,61 +291,77 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[d
         st = draw_style(sr, mode)
         styles.append(st)
         sessions[i] = styled_scene(sessions[i], st, sr, s)
-    hard = mode != "plain"
-    # single-frame poses
+    job = _Job(out, writer, truth, scenes, render, s, indicator, seed, k, code, frame_rate, mode, sessions, styles)
+    yield from _pose_frames(job, frames_per_pose)
+    yield from _windows(job, sequences_per_class)
+    yield from _clips(job, clips, clip_seconds, size)
+
+
+def _pose_frames(job: _Job, frames_per_pose: int) -> Iterator[int]:
+    """The single-frame poses of frames.csv, alternating between the two sessions."""
+    s, sid, seed, k, code, mode = job.s, job.s.subject_id, job.seed, job.k, job.code, job.mode
     for pose in POSES:
         for j in range(frames_per_pose):
             r = np.random.default_rng([seed, k, code, 2, POSES.index(pose), j])
-            scene = sessions[j % 2]
+            scene = job.sessions[j % 2]
             yaw, pitch = pose_angles(pose, r)
-            tr = window_track("rotation", "centre", frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob)
+            tr = window_track("rotation", "centre", job.frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob)
             fi = int(r.integers(10))
             ev = draw_events(np.random.default_rng([seed, k, code, 5, 1, POSES.index(pose), j]), mode,
-                             tr.t[fi:fi + 1], scene, 0, still=True) if hard else None
-            img, t, bg = _frame(render, s, yaw, pitch, scene, r, _expr(tr, fi, styles[j % 2], ev, None, 0)
-                                if hard else _expr(tr, fi), ev, 0)
+                             tr.t[fi:fi + 1], scene, 0, still=True) if job.hard else None
+            img, t, bg = _frame(job.render, s, yaw, pitch, scene, r, _expr(tr, fi, job.styles[j % 2], ev, None, 0)
+                                if job.hard else _expr(tr, fi), ev, 0)
             rel = f"poses/{sid}/{pose}_{j:03d}.jpg"
-            _write_jpeg(out / rel, img, scene.jpeg_quality)
-            writer.add_frame(rel, sid, indicator, pose, yaw_deg=t.yaw_deg, pitch_deg=t.pitch_deg)
-            truth.append(_truth_row(rel, sid, indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0))
-            scenes.append(_scene_row(rel, "frame", sid, styles[j % 2], ev))
+            _write_jpeg(job.out / rel, img, scene.jpeg_quality)
+            job.writer.add_frame(rel, sid, job.indicator, pose, yaw_deg=t.yaw_deg, pitch_deg=t.pitch_deg)
+            job.truth.append(_truth_row(rel, sid, job.indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0))
+            job.scenes.append(_scene_row(rel, "frame", sid, job.styles[j % 2], ev))
         yield frames_per_pose
-    # labelled 10-frame windows
+
+
+def _windows(job: _Job, sequences_per_class: int) -> Iterator[int]:
+    """The labelled 10-frame windows of sequences.csv, every motion class of both families."""
+    s, sid, seed, k, code, mode = job.s, job.s.subject_id, job.seed, job.k, job.code, job.mode
     for fi, (family, labels) in enumerate(CLASSES.items()):
         for li, label in enumerate(labels):
             for j in range(sequences_per_class):
                 r = np.random.default_rng([seed, k, code, 3, fi, li, j])
                 si = int(r.integers(2))
-                scene = sessions[si]
-                tr = window_track(family, label, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
+                scene = job.sessions[si]
+                tr = window_track(family, label, job.frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
                 seq_id = f"{sid}-{family}-{label}-{j:03d}"
                 ev, streak = None, None
-                if hard:
+                if job.hard:
                     ev = draw_events(np.random.default_rng([seed, k, code, 5, 2, fi, li, j]), mode, tr.t, scene, 0)
-                    streak = streaks(tr, scene, styles[si].exposure_s, frame_rate)
+                    streak = streaks(tr, scene, job.styles[si].exposure_s, job.frame_rate)
                 paths = []
                 for i in range(len(tr.t)):
-                    ex = _expr(tr, i, styles[si], ev, streak) if hard else _expr(tr, i)
-                    img, t, bg = _frame(render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
+                    ex = _expr(tr, i, job.styles[si], ev, streak) if job.hard else _expr(tr, i)
+                    img, t, bg = _frame(job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
                     rel = f"frames/{seq_id}/{i:02d}.jpg"
-                    _write_jpeg(out / rel, img, scene.jpeg_quality)
+                    _write_jpeg(job.out / rel, img, scene.jpeg_quality)
                     paths.append(rel)
-                    truth.append(_truth_row(rel, sid, indicator, t, bg, bool(tr.intended[i]), ex.gain,
-                                            float(np.hypot(*ex.streak_px))))
-                writer.add_sequence(seq_id, sid, indicator, family, label, paths)
-                scenes.append(_scene_row(seq_id, "sequence", sid, styles[si], ev))
+                    job.truth.append(_truth_row(rel, sid, job.indicator, t, bg, bool(tr.intended[i]), ex.gain,
+                                                float(np.hypot(*ex.streak_px))))
+                job.writer.add_sequence(seq_id, sid, job.indicator, family, label, paths)
+                job.scenes.append(_scene_row(seq_id, "sequence", sid, job.styles[si], ev))
                 yield len(tr.t)
-    # long clips
+
+
+def _clips(job: _Job, clips: int, clip_seconds: float, size: tuple[int, int]) -> Iterator[int]:
+    """The long clips of clips.csv, each in a scene and style of its own."""
+    s, sid, seed, k, code, mode = job.s, job.s.subject_id, job.seed, job.k, job.code, job.mode
+    out, frame_rate = job.out, job.frame_rate
     for c in range(clips):
         r = np.random.default_rng([seed, k, code, 4, c])
         kind = CLIP_KINDS[(k * max(clips, 1) + c) % len(CLIP_KINDS)]
-        scene = auto_exposure(SceneConfig.random(r, size, indicator), s)
+        scene = auto_exposure(SceneConfig.random(r, size, job.indicator), s)
         tr = clip_track(kind, clip_seconds, frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
         sr = np.random.default_rng([seed, k, code, 5, 3, c])
         style = draw_style(sr, mode)
         scene = styled_scene(scene, style, sr, s)
         ev, streak = None, None
-        if hard:
+        if job.hard:
             ev = draw_events(sr, mode, tr.t, scene, 0)
             streak = streaks(tr, scene, style.exposure_s, frame_rate)
         rel = f"clips/{sid}-{c:02d}-{kind}{VIDEO_EXT}"
@@ -332,13 +372,13 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[d
             raise RuntimeError(f"{out / rel}: OpenCV cannot write {VIDEO_FOURCC} video here")
         try:
             for i in range(len(tr.t)):
-                ex = _expr(tr, i, style, ev, streak) if hard else _expr(tr, i)
-                img, t, bg = _frame(render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
+                ex = _expr(tr, i, style, ev, streak) if job.hard else _expr(tr, i)
+                img, t, bg = _frame(job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
                 vw.write(img)
-                truth.append(_truth_row(f"{rel}#{i}", sid, indicator, t, bg, bool(tr.intended[i]), ex.gain,
-                                        float(np.hypot(*ex.streak_px))))
+                job.truth.append(_truth_row(f"{rel}#{i}", sid, job.indicator, t, bg, bool(tr.intended[i]), ex.gain,
+                                            float(np.hypot(*ex.streak_px))))
         finally:
             vw.release()
-        writer.add_clip(rel, sid, indicator, CLIP_CONTENT[kind])
-        scenes.append(_scene_row(rel, "clip", sid, style, ev))
+        job.writer.add_clip(rel, sid, job.indicator, CLIP_CONTENT[kind])
+        job.scenes.append(_scene_row(rel, "clip", sid, style, ev))
         yield len(tr.t)
