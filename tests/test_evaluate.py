@@ -319,6 +319,12 @@ def test_clip_windows_resample_other_rates(tmp_path: Path) -> None:
     # 100 frames at 50 fps = 50 frames at 25 fps -> windows start at 0, 5, ..., 40
     assert len(wins) == 9 and wins[1][0] == pytest.approx(0.2)
     assert all(len(w) == 10 for _, w in wins)
+    # the first windows of a clip (at the clip's own rate), as the still-clip 'centre' examples take them
+    first = clip_eval.first_windows(p, None, 25.0, 5, 4)
+    assert len(first) == 4 and all(np.array_equal(a, b) for f, (_, w) in zip(first, wins, strict=False)
+                                   for a, b in zip(f, w, strict=True))
+    assert len(clip_eval.first_windows(p, None, 25.0, 5, 100)) == 9
+    assert clip_eval.first_windows(p, None, 25.0, 5, 0) == []
 
 
 def cmu_like(root: Path, subjects: int = 4, per_pose: int = 6) -> Path:

@@ -9,6 +9,7 @@ resamples features the way the chair does.
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from collections.abc import Iterator
 from pathlib import Path
@@ -67,6 +68,16 @@ def clip_windows(
                 yield (k - WINDOW) / nominal_rate, list(buf)
     finally:
         cap.release()
+
+
+def first_windows(path: Path, dataset_rate: float | None, nominal_rate: float, stride: int,
+                  limit: int) -> list[list[np.ndarray]]:
+    """The first ``limit`` windows of :func:`clip_windows` over one clip, read at the clip's own rate."""
+    windows = clip_windows(path, clip_rate(path, dataset_rate), nominal_rate, stride)
+    try:
+        return [w for _, w in itertools.islice(windows, max(limit, 0))]
+    finally:
+        windows.close()  # the video is released now, not when the generator is collected
 
 
 def count_frames(path: Path) -> int:

@@ -462,12 +462,9 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
     for clip in ds.clips:
         if clip.indicator != indicator or clip.content != "stationary":
             continue
-        rate = clip_eval.clip_rate(clip.path, ds.frame_rate)
-        for k, (_, w) in enumerate(clip_eval.clip_windows(clip.path, rate, nominal_rate, stride)):
-            if k >= per_clip:
-                break
-            wins.append(w)
-            subjects.append(clip.subject)
+        got = clip_eval.first_windows(clip.path, ds.frame_rate, nominal_rate, stride, per_clip)
+        wins += got
+        subjects += [clip.subject] * len(got)
     return wins, subjects
 
 

@@ -158,11 +158,7 @@ def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], 
     for ds, clip in clips:
         if clip.content != "stationary":
             continue
-        rate = clip_eval.clip_rate(clip.path, ds.frame_rate)
-        for k, (_, w) in enumerate(clip_eval.clip_windows(clip.path, rate, nominal_rate, stride)):
-            if k >= per_clip:
-                break
-            wins.append(w)
+        wins += clip_eval.first_windows(clip.path, ds.frame_rate, nominal_rate, stride, per_clip)
     if not wins:
         return []
     rows = []
