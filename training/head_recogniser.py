@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -100,32 +100,28 @@ def _is_grey(img: np.ndarray) -> bool:
     )
 
 
-class _LazyPoses(Sequence):
-    """frames.csv rows read on access as PoseSample (so a large dataset is never all in memory)."""
+class _LazyRows(Sequence):
+    """Dataset rows turned into samples on access by ``make`` (so a large dataset is never all in memory)."""
 
-    def __init__(self, records: list) -> None:
+    def __init__(self, records: list, make: Callable[[Any], Any]) -> None:
         self.records = records
+        self.make = make
 
     def __len__(self) -> int:
         return len(self.records)
 
     def __getitem__(self, i):  # type: ignore[override]
-        r = self.records[i]
-        return PoseSample(read_image(r.path), r.subject, r.pose)
+        return self.make(self.records[i])
 
 
-class _LazyWindows(Sequence):
-    """sequences.csv rows read on access as WindowSample."""
+def _pose_sample(r: Any) -> PoseSample:
+    """A frames.csv row as a PoseSample."""
+    return PoseSample(read_image(r.path), r.subject, r.pose)
 
-    def __init__(self, records: list) -> None:
-        self.records = records
 
-    def __len__(self) -> int:
-        return len(self.records)
-
-    def __getitem__(self, i):  # type: ignore[override]
-        r = self.records[i]
-        return WindowSample(read_window(r.frames), r.subject, r.family, r.label)
+def _window_sample(r: Any) -> WindowSample:
+    """A sequences.csv row as a WindowSample."""
+    return WindowSample(read_window(r.frames), r.subject, r.family, r.label)
 
 
 def _as_datasets(data: Dataset | str | Path | Sequence[Dataset | str | Path]) -> list[Dataset]:
@@ -339,7 +335,7 @@ class HeadRecogniser:
             window_angles.append(
                 None if any(g is None for g in got) else np.asarray(got, np.float32)
             )
-        return self.fit_samples(_LazyPoses(frames), _LazyWindows(seqs), skin_pixels=skin_pixels,
+        return self.fit_samples(_LazyRows(frames, _pose_sample), _LazyRows(seqs, _window_sample), skin_pixels=skin_pixels,
                                 pose_angles=pose_angles, window_angles=window_angles)
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:

@@ -305,11 +305,26 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the file-only Agg backend (imported lazily: a training extra)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(plt: Any, fig: Any, path: Path) -> bool:
+    """Lay out, write and close one figure; True (it was written)."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
+def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
+    plt = _pyplot()
 
     names = fig_data["feature_names"]
     wanted = [i for i, n in enumerate(names) if n in PLOT_FEATURES[task]] or list(
@@ -344,17 +359,11 @@ def _plot_curves(task: str, fig_data: dict[str, Any], path: Path) -> bool:
     fig.suptitle(
         f"{task.replace('_', ' ')}: intention curves per motion class (test data)", fontsize=10
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
 
 
 def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     rows = rep.get("frame_skipping") or []
     if not rows:
@@ -382,17 +391,11 @@ def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
 
 
 def _plot_accuracy(rep: dict[str, Any], path: Path) -> bool:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     res = [r for r in rep["results"] if r["accuracy"] is not None]
     if not res:
@@ -408,10 +411,7 @@ def _plot_accuracy(rep: dict[str, Any], path: Path) -> bool:
     ax.set_ylabel("accuracy (%) (intent: 3 intents)")
     ax.set_ylim(0, 100)
     ax.set_title("held-out subjects: blue = rotation, orange = vertical")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
 
 
 def write_report(rep: dict[str, Any], out_dir: str | Path) -> Path:
