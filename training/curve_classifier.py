@@ -35,14 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from wheelintent.core.intents import learned_choice
+from wheelintent.core.intents import WINDOW, learned_choice
 from wheelintent.dataset import load_dataset, read_window
 from wheelintent.dataset.format import LABELS
 from wheelintent.training import clip_eval
 from wheelintent.training.methods import TASK_FAMILY, Method, PoseSample, WindowSample
 from wheelintent.training.scoring import EvaluationError, require_held_out
 
-WINDOW = 10
 TASK_FEATURES: dict[str, tuple[str, ...]] = {
     "head_rotation": ("cog", "intercept", "slope"),
     "head_vertical": ("d_centre", "d_up", "d_down"),
@@ -333,36 +332,6 @@ class CurveClassifier:
             )
         return self
 
-    def to_onnx(self) -> Any:
-        """The scaler + logistic regression as an ONNX model through skl2onnx (input: the
-        descriptor, float32).
-
-        A second builder of the graph that export/graphs.learned_curve_graph builds (the exporter
-        uses that one); only the tests call this. To hand skl2onnx a model it rebuilds a
-        scikit-learn pipeline by setting its fitted attributes, the one place that still does.
-        """
-        from skl2onnx import convert_sklearn
-        from skl2onnx.common.data_types import FloatTensorType
-        from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import make_pipeline
-        from sklearn.preprocessing import StandardScaler
-
-        n = self.scaler_mean_.shape[0]
-        scaler = StandardScaler()
-        scaler.mean_, scaler.scale_ = self.scaler_mean_, self.scaler_scale_
-        scaler.var_, scaler.n_features_in_ = self.scaler_scale_ ** 2, n
-        lr = LogisticRegression()
-        coef, intercept = self.coef_, self.intercept_
-        if (
-            len(self.classes_) == 2
-        ):  # scikit-learn's binary form: one row, sigmoid(b - a) = softmax([a, b])[1]
-            coef, intercept = (coef[1] - coef[0])[None], intercept[1:] - intercept[:1]
-        lr.coef_, lr.intercept_ = coef, intercept
-        lr.classes_, lr.n_features_in_ = np.arange(len(self.classes_)), n
-        model = make_pipeline(scaler, lr)
-        return convert_sklearn(model, initial_types=[("descriptor", FloatTensorType([None, n]))],
-                               options={id(lr): {"zipmap": False}}, target_opset=17)
-
 
 class LearnedCurveMethod:
     """A Method: the head recogniser's per-frame features, then the learned curve classifier.
@@ -493,12 +462,9 @@ def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: 
     for clip in ds.clips:
         if clip.indicator != indicator or clip.content != "stationary":
             continue
-        rate = clip_eval.clip_rate(clip.path, ds.frame_rate)
-        for k, (_, w) in enumerate(clip_eval.clip_windows(clip.path, rate, nominal_rate, stride)):
-            if k >= per_clip:
-                break
-            wins.append(w)
-            subjects.append(clip.subject)
+        got = clip_eval.first_windows(clip.path, ds.frame_rate, nominal_rate, stride, per_clip)
+        wins += got
+        subjects += [clip.subject] * len(got)
     return wins, subjects
 
 

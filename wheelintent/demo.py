@@ -15,6 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from wheelintent.errors import CliError
+
 #: Subject index far from those the default bundle was trained and evaluated on.
 DEMO_SUBJECT_OFFSET = 900
 
@@ -47,7 +49,6 @@ def _hand_bundle(arg: str | None) -> Path | None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from wheelintent.cli import CliError
     from wheelintent.runtime.cli import default_bundle
     from wheelintent.synth import generate_dataset
 
