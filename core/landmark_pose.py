@@ -31,7 +31,9 @@ Nods pivot about the neck, behind and below the eyes, so the eye line rises as t
 and sinks as it tips down, by about half an eye distance for 20 degrees; the 5 landmarks on
 O-Net's 48-pixel crop measure the pitch itself coarsely (about half the true change for the eyes
 model). :func:`lifted_pitch` adds that rise to a window's pitch curve, with a gain the trainer
-learns (``training/landmark_recogniser.py``, docs/FACE_DETECTOR.md).
+learns (``training/landmark_recogniser.py``, docs/FACE_DETECTOR.md). A turn pivots about the
+neck too, so the eyes travel sideways with it; :func:`turn_travels` refuses a yaw change whose
+eyes did not travel (a hand over the face moves the nose and mouth landmarks, not the eyes).
 
 Every function is pure; a degenerate set of points (coincident eyes, mouth above the eyes,
 non-finite values) gives NaN angles, which the window marks undecidable (hold).
@@ -143,12 +145,36 @@ def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float
     return yaw, pitch, roll
 
 
-def eye_line(landmarks: np.ndarray) -> tuple[float, float]:
-    """(y of the eyes' midpoint, inter-ocular distance) of 5 landmarks, pixels (NaN if not finite)."""
+def eye_line(landmarks: np.ndarray) -> tuple[float, float, float]:
+    """(x, y of the eyes' midpoint, inter-ocular distance) of 5 landmarks, pixels (NaN if not finite)."""
     p = np.asarray(landmarks, np.float64).reshape(5, 2)
     if not np.all(np.isfinite(p[:2])):
-        return math.nan, math.nan
-    return float(0.5 * (p[0, 1] + p[1, 1])), float(np.hypot(*(p[1] - p[0])))
+        return math.nan, math.nan, math.nan
+    m = 0.5 * (p[0] + p[1])
+    return float(m[0]), float(m[1]), float(np.hypot(*(p[1] - p[0])))
+
+
+def eye_travel(eye_pos: np.ndarray, eye_d: np.ndarray) -> np.ndarray:
+    """How far the eye line moved from its window mean towards smaller image coordinates (up, or to the image's
+    left), in eye distances read as radians, as degrees (module docstring); NaN if it cannot be measured."""
+    q, d = np.asarray(eye_pos, np.float64), np.asarray(eye_d, np.float64)
+    if q.shape != d.shape:
+        raise ValueError(f"eye_travel: eye positions {q.shape} and eye distances {d.shape} must match")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(d))) or q.size == 0 or float(np.median(d)) <= 0:
+        return np.full(q.shape, math.nan)
+    return np.degrees(-(q - q.mean()) / float(np.median(d)))
+
+
+def turn_travels(yaw: np.ndarray, eye_x: np.ndarray, eye_d: np.ndarray, ratio: float) -> bool:
+    """Whether a window's yaw change is a head turn, not landmarks moved by something over the face: a turn
+    pivots about the neck, so the eyes travel sideways with it, by at least ``ratio`` x the yaw change."""
+    from wheelintent.core.decision import angle_change
+
+    dy = angle_change(np.asarray(yaw, np.float64))
+    ds = angle_change(eye_travel(eye_x, eye_d))
+    if not (math.isfinite(dy) and math.isfinite(ds)):
+        return False
+    return ds * math.copysign(1.0, dy) >= ratio * abs(dy)
 
 
 def lifted_pitch(pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: float) -> np.ndarray:
@@ -157,13 +183,14 @@ def lifted_pitch(pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: 
     p = np.asarray(pitch, np.float64)
     if gain == 0:
         return p
-    y, d = np.asarray(eye_y, np.float64), np.asarray(eye_d, np.float64)
-    if y.shape != p.shape or d.shape != p.shape:
-        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d {d.shape} must match")
-    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(d))) or float(np.median(d)) <= 0:
-        return np.full_like(p, math.nan)
-    rise = -(y - y.mean()) / float(np.median(d))
-    return p + gain * np.degrees(rise)
+    y = np.asarray(eye_y, np.float64)
+    if y.shape != p.shape:
+        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match")
+    try:
+        rise = eye_travel(y, eye_d)
+    except ValueError as exc:
+        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match") from exc
+    return p + gain * rise
 
 
 def landmark_pose(landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio") -> tuple[float, float, float]:

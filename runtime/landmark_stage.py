@@ -11,8 +11,10 @@ every ``redetect_every`` frames, O-Net alone on the last box otherwise; the cali
 driver only, never another face), then ``core.landmark_pose`` on the driver's landmarks.
 Features (:data:`LANDMARK_FEATURE_NAMES`): yaw, pitch, roll in degrees; the face's size and
 centre as fractions of the frame's width / height; O-Net's face probability; the eye line's
-height and the eye distance, both as fractions of the frame's height (for the nod's lift,
-``core.landmark_pose.lifted_pitch``, with ``stage.params.lift_gain``; 0 = pitch alone).
+height, its midpoint's x and the eye distance, all as fractions of the frame's height (for the
+nod's lift, ``core.landmark_pose.lifted_pitch``, with ``stage.params.lift_gain``, 0 = pitch
+alone; and the turn's sideways travel, ``core.landmark_pose.turn_travels``, with
+``stage.params.turn_travel_ratio``, 0 = no check: a turn whose eyes did not travel is unsure).
 
 Per window: ``core.decision.decide`` with the bundle's angle rules (kind ``"angle"`` on yaw
 and pitch) and the user's neutral vector, exactly as for the pose-net bundles: the window is
@@ -22,7 +24,7 @@ stage does not compute NaN (no angle rule reads them).
 The bundle carries (integration note in docs/FACE_DETECTOR.md): three graphs with roles
 ``face_pnet``, ``face_rnet``, ``face_onet`` (models/face-detector), ``stage.name =
 "observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
-"pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+"pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0, "turn_travel_ratio": >= 0}``, ``features.names = LANDMARK_FEATURE_NAMES``.
 
 Self-test (runtime/selftest.py): the bundle's samples are small BGR frames
 (:data:`SELFTEST_SHAPE`, uint8) of one rendered face each; :meth:`LandmarkStage.selftest_features`
@@ -40,14 +42,23 @@ from wheelintent.core.decision import Decision, decide
 from wheelintent.core.driver import DriverParams, DriverTracker, TrackOutcome
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
-from wheelintent.core.landmark_pose import METHODS, eye_line, landmark_pose, lifted_pitch
+from wheelintent.core.landmark_pose import (
+    METHODS,
+    eye_line,
+    landmark_pose,
+    lifted_pitch,
+    turn_travels,
+)
 from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
 from wheelintent.runtime.face_detector import FaceDetector
 
 #: what the stage computes per frame, in this order
 LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", "face_x", "face_y", "face_score",
-                                            "eye_y", "eye_d")
-_PITCH, _EYE_Y, _EYE_D = (LANDMARK_FEATURE_NAMES.index(n) for n in ("pitch", "eye_y", "eye_d"))
+                                            "eye_x", "eye_y", "eye_d")
+_YAW, _PITCH, _EYE_X, _EYE_Y, _EYE_D = (LANDMARK_FEATURE_NAMES.index(n)
+                                        for n in ("yaw", "pitch", "eye_x", "eye_y", "eye_d"))
+#: the decision's reason when a turn's eyes did not travel with it
+UNTRAVELLED = "turn_without_travel"
 #: the bundle graph role of each detector net
 GRAPH_ROLES: dict[str, str] = {"pnet": "face_pnet", "rnet": "face_rnet", "onet": "face_onet"}
 STAGE_NAME = "observe_landmarks"
@@ -68,7 +79,7 @@ class LandmarkStage:
     def __init__(self, bundle: Any) -> None:
         stage = bundle.meta["stage"]
         params = stage.get("params") or {}
-        unknown = sorted(set(params) - {"detector", "driver", "pose_method", "lift_gain"})
+        unknown = sorted(set(params) - {"detector", "driver", "pose_method", "lift_gain", "turn_travel_ratio"})
         if unknown:
             raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
                                            "(a newer bundle than this runtime)")
@@ -91,25 +102,31 @@ class LandmarkStage:
             if isinstance(rule, dict) and rule.get("kind") not in RULE_KINDS:
                 raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
                                                f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})")
-        gain = params.get("lift_gain", 0.0)
-        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not 0.0 <= gain <= 5.0:
-            raise BundleError(BUNDLE_JSON, f"stage.params.lift_gain {gain!r} must be a number in 0..5")
-        self._setup(FaceDetector(sessions, detect), driver, method, float(gain))
+        gains = {}
+        for key in ("lift_gain", "turn_travel_ratio"):
+            v = params.get(key, 0.0)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 5.0:
+                raise BundleError(BUNDLE_JSON, f"stage.params.{key} {v!r} must be a number in 0..5")
+            gains[key] = float(v)
+        self._setup(FaceDetector(sessions, detect), driver, method, gains["lift_gain"], gains["turn_travel_ratio"])
 
     @classmethod
     def from_parts(cls, detector: FaceDetector, driver: DriverParams | None = None,
-                   pose_method: str = "ratio", lift_gain: float = 0.0) -> LandmarkStage:
+                   pose_method: str = "ratio", lift_gain: float = 0.0,
+                   turn_travel_ratio: float = 0.0) -> LandmarkStage:
         """A stage from a loaded detector (tests, benchmarks), without a bundle."""
         if pose_method not in METHODS:
             raise ValueError(f"pose_method {pose_method!r} is not one of {', '.join(METHODS)}")
         self = cls.__new__(cls)
-        self._setup(detector, driver or DriverParams(), pose_method, float(lift_gain))
+        self._setup(detector, driver or DriverParams(), pose_method, float(lift_gain), float(turn_travel_ratio))
         return self
 
-    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str, lift_gain: float) -> None:
+    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str, lift_gain: float,
+               turn_travel_ratio: float = 0.0) -> None:
         self.detector = detector
         self.pose_method = method
         self.lift_gain = lift_gain
+        self.turn_travel_ratio = turn_travel_ratio
         self.tracker = DriverTracker(detector.detect, detector.refine, driver)
         #: the last frame's tracking outcome (acquired or tracked, other faces seen)
         self.last: TrackOutcome | None = None
@@ -154,8 +171,9 @@ class LandmarkStage:
             return None
         H, W = shape[:2]
         cx, cy = face.centre
-        ey, ed = eye_line(face.landmarks)
-        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score, ey / H, ed / H], np.float32)
+        ex, ey, ed = eye_line(face.landmarks)
+        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score, ex / H, ey / H, ed / H],
+                        np.float32)
 
     def selftest_features(self, sample: np.ndarray) -> np.ndarray:
         """Features of one self-test frame by a fresh acquisition (full detector, then O-Net on the box); the track is untouched."""
@@ -183,4 +201,8 @@ class LandmarkStage:
                 full[:, FEATURE_INDEX[name]] = w[:, i]
                 if full_neutral is not None:
                     full_neutral[FEATURE_INDEX[name]] = float(np.asarray(neutral)[i])
-        return decide(full, rules, full_neutral)
+        d = decide(full, rules, full_neutral)
+        if (d.family == "rotation" and d.motion_class not in (None, "centre") and self.turn_travel_ratio > 0
+                and not turn_travels(w[:, _YAW], w[:, _EYE_X], w[:, _EYE_D], self.turn_travel_ratio)):
+            return Decision(None, "rotation", 0.0, None, None, UNTRAVELLED)
+        return d

@@ -170,6 +170,8 @@ LANDMARK_PARAMS = {
         "pose_method": {"enum": ["ratio", "eyes", "pnp"]},
         # optional (a bundle without it: pitch alone): the eye line's lift added to the pitch curve
         "lift_gain": _num(0, 5),
+        # optional (without it: no check): a turn whose eyes travel less than this x its yaw change is unsure
+        "turn_travel_ratio": _num(0, 5),
     },
 }
 

@@ -158,6 +158,27 @@ def test_the_stage_decides_on_the_lifted_pitch(bundle_dir: Path) -> None:
     assert rec.stage.decide(w, rules, None).motion_class == "centre"
 
 
+def test_the_stage_holds_a_turn_whose_eyes_did_not_travel(bundle_dir: Path) -> None:
+    """A yaw change of 12 degrees with the eyes still (a hand over the face moves the nose landmark) is unsure
+    under the turn-travel check; with the eyes travelling 0.3 eye distances it is a turn."""
+    from wheelintent.runtime.landmark_stage import LANDMARK_FEATURE_NAMES, UNTRAVELLED
+
+    rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
+    idx = {n: i for i, n in enumerate(LANDMARK_FEATURE_NAMES)}
+    w = np.zeros((10, len(LANDMARK_FEATURE_NAMES)))
+    w[:, idx["eye_d"]], w[:, idx["eye_y"]], w[:, idx["eye_x"]] = 0.1, 0.5, 0.5
+    w[:, idx["yaw"]] = np.linspace(0.0, 12.0, 10)
+    rules = rec.bundle.meta["decision"]["rules"]
+    rec.stage.turn_travel_ratio = 0.5
+    d = rec.stage.decide(w, rules, None)
+    assert d.motion_class is None and d.reason == UNTRAVELLED
+    w[:, idx["eye_x"]] = 0.5 - np.linspace(0.0, 0.03, 10)
+    assert rec.stage.decide(w, rules, None).direction == "right"
+    rec.stage.turn_travel_ratio = 0.0
+    w[:, idx["eye_x"]] = 0.5
+    assert rec.stage.decide(w, rules, None).direction == "right"
+
+
 def test_recentre_forgets_the_driver(bundle_dir: Path) -> None:
     rec = OnnxRecogniser(load_bundle(bundle_dir, trust=DEV))
     rec.stage.tracker.reference = object()  # a calibrated driver

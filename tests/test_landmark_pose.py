@@ -133,4 +133,19 @@ def test_lifted_pitch_refuses_what_it_cannot_measure() -> None:
     with pytest.raises(ValueError, match="must match"):
         lifted_pitch(np.zeros(4), y[:3], d, 1.0)
     lm = np.array([[10, 20], [30, 22], [20, 30], [12, 40], [28, 40]], np.float64)
-    assert eye_line(lm) == pytest.approx((21.0, np.hypot(20, 2)))
+    assert eye_line(lm) == pytest.approx((20.0, 21.0, np.hypot(20, 2)))
+
+
+def test_a_turn_travels_a_hand_over_the_face_does_not() -> None:
+    """A head turn pivots about the neck: the eyes travel with the yaw. Before: a hand over the face that moved
+    the nose and mouth landmarks (yaw 6 degrees, the eyes still) fired turns on held-out still clips."""
+    from wheelintent.core.landmark_pose import eye_travel, turn_travels
+
+    yaw = np.linspace(0.0, 12.0, 10)
+    d = np.full(10, 60.0)
+    eyes_with = 300.0 - np.linspace(0.0, 0.3 * 60.0, 10)  # 0.3 eye distances = 17 degrees of travel, leftwards
+    assert turn_travels(yaw, eyes_with, d, 0.5)
+    assert not turn_travels(yaw, np.full(10, 300.0), d, 0.5)  # landmarks moved, the eyes did not
+    assert not turn_travels(yaw, 300.0 + np.linspace(0.0, 18.0, 10), d, 0.5)  # eyes travel the other way
+    assert not turn_travels(yaw, np.full(10, np.nan), d, 0.5)
+    assert eye_travel(eyes_with, d)[-1] - eye_travel(eyes_with, d)[0] == pytest.approx(np.degrees(0.3))

@@ -8,6 +8,10 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
 - ``lift_gain_``: the gain of the eye line's rise added to the pitch curve
   (``core.landmark_pose.lifted_pitch``: a nod pivots about the neck, so the eyes rise and sink with
   it), from ``LIFT_GRID`` by training accuracy (ties: the smaller gain);
+- ``turn_travel_ratio_``: a turn pivots about the neck, so the eyes travel sideways with it
+  (``core.landmark_pose.turn_travels``); ``TRAVEL_MARGIN`` x the smallest travel / yaw-change ratio
+  over the training turns. A yaw change whose eyes travel less (a hand over the face moving the nose
+  and mouth landmarks) is unsure: the runtime holds;
 - ``pose_method_``: ``"ratio"`` (pitch from the nose between the eye and mouth lines) or
   ``"eyes"`` (pitch from the nose below the eyes: the mouth, which moves when the user talks,
   unused), whichever gives the better training accuracy (3 intents, both families, still
@@ -48,7 +52,7 @@ from wheelintent.core.driver import DriverParams
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.intents import intent_of
-from wheelintent.core.landmark_pose import eye_line, landmark_pose, lifted_pitch
+from wheelintent.core.landmark_pose import eye_line, landmark_pose, lifted_pitch, turn_travels
 from wheelintent.dataset import Dataset, load_dataset, read_window
 
 STATE_FORMAT = "wheelintent.landmark_state/1"
@@ -61,6 +65,8 @@ QUANTILE_GRID = (0.9, 0.95, 0.99, 1.0)
 N_END_GRID = (2, 3, 4)
 #: gains of the eye line's lift added to the pitch curve (``core.landmark_pose.lifted_pitch``), when "auto"
 LIFT_GRID = (0.0, 0.5, 0.75, 1.0, 1.25)
+#: the turn-travel check's ratio is this share of the smallest eyes-travel / yaw-change ratio of the training turns
+TRAVEL_MARGIN = 0.8
 
 
 class LandmarkTrainingError(ValueError):
@@ -109,8 +115,9 @@ class LandmarkRecogniser:
                  frame_rate: float = 25.0, window: int = 10, clip_stride_s: float = 0.2,
                  detector: dict[str, Any] | None = None, driver: dict[str, Any] | None = None,
                  min_face_px: int = 20, lift_gain: float | str = "auto", min_confidence: float = 0.6,
-                 progress: bool = False) -> None:
+                 turn_travel: float | str = "auto", progress: bool = False) -> None:
         self.pose_method = pose_method
+        self.turn_travel = turn_travel
         self.min_confidence = min_confidence
         self.lift_gain = lift_gain
         self.tau_quantile = tau_quantile
@@ -129,7 +136,7 @@ class LandmarkRecogniser:
     def get_params(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in ("pose_method", "tau_quantile", "tau_margin", "tau_floor", "dominance",
                                               "n_end", "frame_rate", "window", "clip_stride_s", "detector", "driver",
-                                              "min_face_px", "lift_gain", "min_confidence")}
+                                              "min_face_px", "lift_gain", "min_confidence", "turn_travel")}
 
     # ------------------------------------------------------------------ measuring
     def _stage(self):
@@ -185,8 +192,9 @@ class LandmarkRecogniser:
     # ------------------------------------------------------------------ learning
     @staticmethod
     def _angles(items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0) -> list[np.ndarray | None]:
-        """(N, 2) yaw / pitch (with the eye line's lift) of each window by ``method``, as the runtime's stage
-        decides on them; None where a frame has no face (the runtime would not decide)."""
+        """(N, 4) yaw, pitch (with the eye line's lift), the eyes' x and their distance (pixels) of each window by
+        ``method``, as the runtime's stage decides on them; None where a frame has no face (the runtime would
+        not decide)."""
         out = []
         for it in items:
             if any(lm is None for lm in it["landmarks"]):
@@ -194,7 +202,8 @@ class LandmarkRecogniser:
                 continue
             a = np.array([landmark_pose(lm, it["shape"], method)[:2] for lm in it["landmarks"]])
             eyes = np.array([eye_line(lm) for lm in it["landmarks"]])
-            a[:, 1] = lifted_pitch(a[:, 1], eyes[:, 0], eyes[:, 1], lift_gain)
+            a[:, 1] = lifted_pitch(a[:, 1], eyes[:, 1], eyes[:, 2], lift_gain)
+            a = np.column_stack([a, eyes[:, 0], eyes[:, 2]])
             out.append(a if np.all(np.isfinite(a)) else None)
         return out
 
@@ -218,6 +227,24 @@ class LandmarkRecogniser:
             rules[fam] = rule
         rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
         return rules
+
+    def _turn_travel_ratio(self, items: Sequence[dict[str, Any]]) -> float:
+        """The turn-travel check's ratio (module docstring): 0 without training turns, or with ``turn_travel=0``."""
+        if self.turn_travel != "auto":
+            return float(self.turn_travel)
+        from wheelintent.core.decision import angle_change
+        from wheelintent.core.landmark_pose import eye_travel
+
+        ratios = []
+        for it, a in zip(items, self._angles(items, "eyes"), strict=True):
+            if a is None or it["family"] != "rotation" or it["label"] == "centre":
+                continue
+            dy, ds = angle_change(a[:, 0]), angle_change(eye_travel(a[:, 2], a[:, 3]))
+            if abs(dy) > 1e-6 and np.isfinite(ds):
+                ratios.append(ds * np.sign(dy) / abs(dy))
+        if not ratios:
+            return 0.0
+        return float(np.clip(TRAVEL_MARGIN * min(ratios), 0.0, 1.0))
 
     def _per_family_quantiles(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
                               neutrals: dict[str, np.ndarray], top: dict[str, Any],
@@ -245,7 +272,7 @@ class LandmarkRecogniser:
         for it, a in zip(items, angles, strict=True):
             if a is not None and it["label"] == "centre":
                 per.setdefault(it["subject"], []).append(a)
-        return {s: np.median(np.concatenate(v), axis=0) for s, v in per.items()}
+        return {s: np.median(np.concatenate(v)[:, :2], axis=0) for s, v in per.items()}
 
     def _score(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None], rules: dict[str, Any],
                neutrals: dict[str, np.ndarray]) -> dict[str, float]:
@@ -268,6 +295,9 @@ class LandmarkRecogniser:
             d = decide(w, rules, neu)
             # a decision under the runtime's min_confidence is held by its safety gate: undecided
             got = intent_of(d.motion_class) if d.motion_class and d.confidence >= self.min_confidence else None
+            if (got is not None and d.family == "rotation" and d.motion_class != "centre" and getattr(self, "_travel", 0.0) > 0
+                    and not turn_travels(a[:, 0], a[:, 2], a[:, 3], self._travel)):
+                got = None  # the runtime's stage holds a turn whose eyes did not travel
             want = intent_of(it["label"])
             # a still window is right when it moves nothing (centre, or held by the gate)
             hits[key].append(int(got == want or (key == "still" and got is None)))
@@ -293,6 +323,7 @@ class LandmarkRecogniser:
         n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
         quants = QUANTILE_GRID if self.tau_quantile == "auto" else (float(self.tau_quantile),)
         gains = LIFT_GRID if self.lift_gain == "auto" else (float(self.lift_gain),)
+        self._travel = self._turn_travel_ratio(items)
         report: dict[str, Any] = {}
         best: tuple | None = None
         for m, gain in ((m, g) for m in methods for g in gains):
@@ -331,6 +362,7 @@ class LandmarkRecogniser:
         ang = self._angles(items, method, gain)
         self.pose_method_ = method
         self.lift_gain_ = gain
+        self.turn_travel_ratio_ = self._travel
         self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])
         self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
@@ -343,7 +375,7 @@ class LandmarkRecogniser:
             "windows_with_face": sum(1 for a in ang if a is not None),
             "image_sizes": self.image_sizes_,
             "methods": report,
-            "chosen": {"pose_method": method, "lift_gain": gain, "tau_quantile": top["quantile"], "dominance": top["dominance"],
+            "chosen": {"pose_method": method, "lift_gain": gain, "turn_travel_ratio": self._travel, "tau_quantile": top["quantile"], "dominance": top["dominance"],
                        "n_end": top["n_end"],
                        "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")}},
         }
@@ -353,7 +385,7 @@ class LandmarkRecogniser:
     def stage_params(self) -> dict[str, Any]:
         """bundle.json ``stage.params`` of the fitted recogniser."""
         return {"detector": self.detector_, "driver": self.driver_, "pose_method": self.pose_method_,
-                "lift_gain": self.lift_gain_}
+                "lift_gain": self.lift_gain_, "turn_travel_ratio": self.turn_travel_ratio_}
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``out_dir/state.json`` (plain JSON)."""
@@ -362,7 +394,8 @@ class LandmarkRecogniser:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         state = {"format": STATE_FORMAT, "method": "landmarks", "params": self.get_params(),
-                 "pose_method": self.pose_method_, "lift_gain": self.lift_gain_, "rules": self.rules_, "detector": self.detector_,
+                 "pose_method": self.pose_method_, "lift_gain": self.lift_gain_,
+                 "turn_travel_ratio": self.turn_travel_ratio_, "rules": self.rules_, "detector": self.detector_,
                  "driver": self.driver_, "image_sizes": self.image_sizes_, "summary": self.summary_}
         (out / STATE_FILE).write_text(json.dumps(state, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         return out
@@ -380,6 +413,7 @@ class LandmarkRecogniser:
         self = cls(**{k: v for k, v in state["params"].items() if k != "progress"})
         self.pose_method_ = state["pose_method"]
         self.lift_gain_ = float(state.get("lift_gain", 0.0))
+        self.turn_travel_ratio_ = float(state.get("turn_travel_ratio", 0.0))
         self.rules_ = state["rules"]
         self.detector_ = state["detector"]
         self.driver_ = state["driver"]
