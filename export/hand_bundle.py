@@ -9,7 +9,8 @@
   [-pi/6, pi/6], ties: their mean) and ``core.hand_features.hand_height`` (the 2nd to 98th
   percentile of the rows, numpy's linear interpolation), in float64 inside the graph;
 - ``bundle.json``: the stage (``core.hand.HandParams``, the fixed skin model used without
-  calibration, the calibration box and adaptation ``core.skin_calibration.CalibrationParams``),
+  calibration, the calibration box and adaptation ``core.skin_calibration.CalibrationParams``, the
+  size-jump limit ``stability.max_size_step`` of runtime/hand_stage.py),
   the methods chosen by measurement on held-out synthetic subjects (docs/HAND_METHODS.md:
   rotation ``height``, vertical ``ellipse_robust``), the decision order vertical first (4.1),
   the commands, the safety policy, a behavioural self-test of rendered hands (skin masks at the
@@ -53,6 +54,7 @@ from wheelintent.export.bundle_writer import (
     write_meta,
 )
 from wheelintent.export.graphs import _Builder
+from wheelintent.runtime.hand_stage import DEFAULT_STABILITY
 from wheelintent.runtime.schema import ONNX_OPSET, SCHEMA_VERSION
 
 #: the methods shipped by default (docs/HAND_METHODS.md: the best on held-out synthetic subjects)
@@ -252,7 +254,8 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
                        "min_face_px": int(min_hand_px),
                        "frame_size": {"min": list(frame_size[0]), "max": list(frame_size[1])}},
             "stage": {"name": "observe_hand",
-                      "params": {"hand": params.to_dict(), "skin": None, "calibration": calib.to_dict()},
+                      "params": {"hand": params.to_dict(), "skin": None, "calibration": calib.to_dict(),
+                                 "stability": dict(DEFAULT_STABILITY)},
                       "face_distance_graph": None},
             "graphs": entries,
             "features": {"graph": "hand_geometry", "names": ["phi", "hand_height"], "tolerance": FEATURE_TOLERANCE},

@@ -17,6 +17,17 @@ Per frame:
    4-1..4-6, tracking): ``no_skin`` / ``lost`` (no hand, or it left the view), ``two_regions``
    (a second hand or a skin-coloured object as large), ``at_edge`` (the fingertips at the
    border), ``flat_crop`` are reasons: the window is not valid, the policy stops the chair.
+   **The hand in view, whole and steady** (beyond the thesis, :func:`view_problem`): a hand box
+   against the frame's *left* border and shorter than the hand (under ``FULL_HAND`` x Hp cos theta,
+   theta the arm's inclination of eq 4-4) is ``at_edge`` too: the hand is partly out of view there
+   (core.hand checks the right, top and bottom borders, where the fingertips leave; a hand leaving
+   to the left keeps its fingertips in view while its cut region shrinks; a whole hand whose wrist
+   is at the border is read), and a hand whose box
+   width, height or pixel count changes by more than ``stability.max_size_step`` (relative to the
+   smaller) from the last observed frame is ``hand_unstable``: a region that merges with a
+   skin-coloured armrest or splits from it, a hand entering or leaving, jumps in size between two
+   frames; a hand that turns or tilts changes smoothly (under 0.17 per frame on every training
+   window). Every window holding such a frame is not valid.
 3. While tracked, every ``adapt_every`` frames the model adapts to the tracked hand's own skin
    pixels (bounded: core/skin_calibration.py).
 4. The hand's pixels relative to their centroid in units of Hp (``HandObservation.points``,
@@ -78,6 +89,11 @@ POINTS_SHAPE = ("points", 2)
 CALIBRATING = "skin_calibrating"
 CALIBRATION_FAILED = "skin_calibration_failed"
 HAND_TOO_SMALL = "hand_too_small"
+HAND_UNSTABLE = "hand_unstable"
+#: a hand box at the left border narrower than this share of Hp cos(theta) is partly out of view
+FULL_HAND = 0.95
+#: stage.params.stability of a bundle that has none (older bundles): the check is on
+DEFAULT_STABILITY: dict[str, float] = {"max_size_step": 0.25}
 
 
 def _check_rules(rules: dict[str, Any]) -> None:
@@ -88,6 +104,25 @@ def _check_rules(rules: dict[str, Any]) -> None:
     if ver is not None and not (isinstance(ver, dict) and ver.get("kind") == "ellipse"):
         raise BundleError(BUNDLE_JSON, f"decision.rules.vertical: stage {STAGE_NAME!r} decides vertical motion by "
                                        "the ellipse rule (kind 'ellipse')")
+
+
+def size_step(prev: tuple[float, ...], cur: tuple[float, ...]) -> float:
+    """The largest relative change |a - b| / min(a, b) between two frames' (box w, box h, pixel count)."""
+    a, b = np.asarray(prev, np.float64), np.asarray(cur, np.float64)
+    return float(np.max(np.abs(a - b) / np.maximum(np.minimum(a, b), 1.0)))
+
+
+def view_problem(box: tuple[int, int, int, int], frame_width: int, edge_margin: float, hand_px: float,
+                 theta: float, size: tuple[float, ...], prev: tuple[float, ...] | None,
+                 max_size_step: float) -> str | None:
+    """Why an observed hand cannot be read (module docstring, step 2), or None: ``at_edge``, ``hand_unstable``.
+
+    ``hand_px``: Hp in pixels (eq 4-5); ``theta``: the arm's inclination (eq 4-4, radians)."""
+    if box[0] <= edge_margin * frame_width and box[2] < FULL_HAND * hand_px * abs(math.cos(theta)):
+        return "at_edge"
+    if prev is not None and size_step(prev, size) > max_size_step:
+        return HAND_UNSTABLE
+    return None
 
 
 def _finite(x: Any) -> float | None:
@@ -105,7 +140,7 @@ class HandStage:
 
     def __init__(self, bundle: Any) -> None:
         params = bundle.meta["stage"]["params"]
-        unknown = sorted(set(params) - {"hand", "skin", "calibration"})
+        unknown = sorted(set(params) - {"hand", "skin", "calibration", "stability"})
         if unknown:
             raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
                                            "(a newer bundle than this runtime)")
@@ -118,6 +153,10 @@ class HandStage:
             self.skin = SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
         except (SkinModelError, TypeError, KeyError, ValueError) as exc:
             raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
+        stability = {**DEFAULT_STABILITY, **(params.get("stability") or {})}
+        if set(stability) != set(DEFAULT_STABILITY) or not float(stability["max_size_step"]) > 0:
+            raise BundleError(BUNDLE_JSON, f"stage.params.stability: {stability} (max_size_step > 0 only)")
+        self.max_size_step = float(stability["max_size_step"])
         _check_rules(bundle.meta["decision"]["rules"])
         self.calibration_frames = max(1, int(math.ceil(self.calibration.seconds * bundle.frame_rate)))
         shape = bundle.meta["selftest"]["crops"]["shape"]
@@ -137,7 +176,7 @@ class HandStage:
 
     def forget_driver(self) -> None:
         """Forget the user's skin colour and the track (recentre: calibrate again from the next frames)."""
-        self.track = HandTrack()
+        self.reset()
         self.user_skin: SkinModel | None = None
         self.hists: SkinHistograms | None = None
         self._fg: np.ndarray | None = None
@@ -204,6 +243,8 @@ class HandStage:
     def reset(self) -> None:
         """Forget the track (stall, unreadable frame); the user's skin colour is kept."""
         self.track = HandTrack()
+        #: (box w, box h, pixel count) of the last observed hand; None after a frame without one
+        self._last_size: tuple[float, ...] | None = None
 
     def observe(self, image: np.ndarray) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
         """(ok, reason, hand box (x, y, w, h), hand points (N, 2)) of one BGR frame."""
@@ -215,7 +256,17 @@ class HandStage:
             return self._calibrate(image)
         obs, self.track = observe_hand(image, self.params, self.track, self.model)
         if not obs.ok or obs.points is None or obs.box is None:
+            self._last_size = None
             return False, obs.reason, obs.box, None
+        size = (float(obs.box[2]), float(obs.box[3]), float(len(obs.points)))
+        problem = view_problem(obs.box, image.shape[1], self.params.edge_margin,
+                               self.params.hand_length_frac * image.shape[1], float(obs.theta or 0.0), size,
+                               self._last_size, self.max_size_step)
+        self._last_size = size if problem != "at_edge" else None
+        if problem is not None:
+            if problem == "at_edge":
+                self.track = HandTrack()  # as core.hand does for the other borders
+            return False, problem, obs.box, None
         if self.calibration.enabled:
             self._adapt(image, obs.box)
         return True, "ok", obs.box, np.ascontiguousarray(obs.points, dtype=np.float32)

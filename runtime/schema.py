@@ -203,6 +203,11 @@ CALIBRATION_PARAMS = {
 }
 
 
+#: stage observe_hand: runtime/hand_stage.py's size-jump limit (absent in older bundles: its default)
+STABILITY_PARAMS = {"type": "object", "additionalProperties": False, "required": ["max_size_step"],
+                    "properties": {"max_size_step": _num(0, 10, lo_open=True)}}
+
+
 def _when(key: str, value: str, then: dict) -> dict:
     """``if`` the object's ``key`` is ``value`` ``then`` it follows ``then``."""
     return {"if": {"type": "object", "required": [key], "properties": {key: {"const": value}}}, "then": then}
@@ -375,7 +380,8 @@ BUNDLE_SCHEMA: dict = {
                 _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
                                                                                         "skin": _SKIN})}}),
                 _when("name", "observe_hand", {"properties": {"params": _obj(["hand", "calibration"], {
-                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS})}}),
+                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS,
+                    "stability": STABILITY_PARAMS})}}),
                 _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
             ],
         },

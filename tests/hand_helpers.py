@@ -57,3 +57,17 @@ def render_hands(poses: list[tuple[float, float]], *, size: tuple[int, int] = SI
     subj = make_subject(subject, seed)
     rng = np.random.default_rng(seed)
     return [render_hand(subj, y, p, scene, rng)[0] for y, p in poses]
+
+
+def render_sliding(shifts_cm: list[float], *, size: tuple[int, int] = SIZE, subject: int = 977,
+                   seed: int = 7, jitter_deg: float = 0.5) -> list[np.ndarray]:
+    """BGR frames of a still hand (a little sway) moved sideways by each shift (cm; < 0 to the left)."""
+    from wheelintent.synth import SceneConfig, make_subject
+    from wheelintent.synth.hand_render import render_hand
+    from wheelintent.synth.head_render import Expression
+
+    scene = SceneConfig(size=size, seed=seed)
+    subj = make_subject(subject, seed)
+    rng = np.random.default_rng(seed)
+    return [render_hand(subj, float(rng.normal(0, jitter_deg)), float(rng.normal(0, jitter_deg)), scene, rng,
+                        Expression(shift_cm=(float(dx), 0.0, 0.0)))[0] for dx in shifts_cm]

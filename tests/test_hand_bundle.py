@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hand_helpers import SIZE, handmade_hand_recogniser, render_hands
+from hand_helpers import SIZE, handmade_hand_recogniser, render_hands, render_sliding
 from signing import sign_for_test, trust_of
 
 from wheelintent.runtime.bundle import BundleError, load_bundle
@@ -162,6 +162,50 @@ def test_a_hand_that_leaves_the_view_stops_the_chair(bundle_dir: Path, still_fra
     assert all(r["command"]["action"] == "stop" for r in gone)
     assert {r["observation"]["reason"] for r in gone} <= {"lost", "no_skin"}
     assert gone[0]["reason"] in ("lost", "no_skin") and rt.summary.fired == 0
+
+
+@pytest.mark.parametrize("side_cm, move_frames", [(-25.0, 30), (-25.0, 80), (25.0, 30)])
+def test_a_hand_leaving_and_coming_back_fires_nothing(bundle_dir: Path, side_cm: float, move_frames: int) -> None:
+    """Issue 10: the hand slides out of the view and back (synth-rendered), fast and slow, left and right.
+
+    Leaving to the left the fingertips stay in view while the cut hand shrinks against the left border:
+    before the fix those frames were "ok" and the shrinking hand read as tilts (2 and 4 intents fired)."""
+    shifts = ([0.0] * 50 + list(np.linspace(0.0, side_cm, move_frames)) + [side_cm] * 8
+              + list(np.linspace(side_cm, 0.0, move_frames)) + [0.0] * 20)
+    rt, sink = _runtime(bundle_dir)
+    _feed(rt, render_sliding(shifts))
+    assert rt.summary.fired == 0, [(r["frame"], r["raw"], r["reason"]) for r in sink.records if r["fired"]]
+    hp = rt.recogniser.stage.params.hand_length_frac * SIZE[1]
+    part = [r for r in sink.records  # at the left border and clearly shorter than a hand: partly out of view
+            if r["observation"]["box"] and r["observation"]["box"][0] == 0 and r["observation"]["box"][2] < 0.8 * hp]
+    if side_cm < 0:
+        assert part, "the hand must be partly out of view on the left in this scene"
+    assert all(r["observation"]["reason"] == "at_edge" for r in part)
+    assert sink.records[-1]["reason"] == "no_intent"  # back in view and still: read again
+
+
+def test_a_hand_region_that_jumps_in_size_fires_nothing(bundle_dir: Path, still_frames) -> None:
+    """Issue 10: a still hand whose region takes in a skin-coloured armrest under it on some frames and not on
+    others (the hard scenes' false intents); before the fix the size jumps read as turns and tilts (7 fired)."""
+    rt, sink = _runtime(bundle_dir)
+    _feed(rt, [still_frames[i % len(still_frames)] for i in range(60)])
+    assert sink.records[-1]["reason"] == "no_intent"
+    x, y, w, h = sink.records[-1]["observation"]["box"]
+
+    def merged(im: np.ndarray) -> np.ndarray:
+        out = im.copy()
+        band = out[y + h // 3:y + h // 3 + 8, x + w // 4:x + 3 * w // 4]  # the hand's own skin: any model takes it
+        out[y + h - 4:y + h + 56, x + w // 4:x + 3 * w // 4] = np.tile(band, (8, 1, 1))[:60]
+        return out
+
+    pattern = "000111"
+    frames = [merged(f) if pattern[i % len(pattern)] == "1" else f
+              for i, f in enumerate(still_frames[i % len(still_frames)] for i in range(100))]
+    _feed(rt, frames, start=60)
+    later = sink.records[60:]
+    assert rt.summary.fired == 0, [(r["frame"], r["raw"], r["reason"]) for r in later if r["fired"]]
+    assert "hand_unstable" in {r["observation"]["reason"] for r in later}
+    assert all(r["command"]["action"] in ("stop", "none", "hold") for r in later)
 
 
 def test_a_second_hand_stops_the_chair_with_its_reason(bundle_dir: Path, still_frames) -> None:

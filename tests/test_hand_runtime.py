@@ -164,3 +164,27 @@ def test_the_hand_stage_schema_requires_every_field_and_refuses_foreign_rule_kin
     assert check({"rotation": {k: v for k, v in ROT.items() if k != "sign"}}, rules)  # sign required
     assert check({"rotation": ROT, "vertical": {**VER, "lambda2": 0}}, rules)   # a zero dead band fires on jitter
     assert check({"rotation": {**ROT, "feature": "yaw", "sign": 1}}, rules)     # the head's angle rule has no sign
+
+
+def test_a_hand_at_the_left_border_or_jumping_in_size_cannot_be_read() -> None:
+    """Issue 10: the stage's view check (runtime/hand_stage.py view_problem) on boxes and sizes."""
+    from wheelintent.runtime.hand_stage import HAND_UNSTABLE, size_step, view_problem
+
+    still, hp, tilt = (218.0, 104.0, 3800.0), 216.0, np.radians(12.0)
+
+    def problem(box, size, prev, theta=0.0):  # noqa: ANN001, ANN202
+        return view_problem(box, 384, 0.005, hp, theta, size, prev, 0.25)
+
+    assert problem((80, 90, 218, 104), still, still) is None
+    # the hand slides out to the left: its cut region shrinks against the border
+    assert problem((0, 90, 150, 104), (150.0, 104.0, 2600.0), None) == "at_edge"
+    # a whole hand (Hp cos theta wide) whose wrist is at the border is read
+    assert problem((0, 108, 212, 100), (212.0, 100.0, 3700.0), None, theta=tilt) is None
+    # a turn changes the hand's height smoothly: under 0.17 per frame on every training window
+    assert problem((80, 90, 218, 112), (218.0, 112.0, 3900.0), still) is None
+    # the region takes in a skin-coloured armrest under the hand: its height jumps 104 -> 180 px
+    jumped = (218.0, 180.0, 6000.0)
+    assert size_step(still, jumped) == pytest.approx(76 / 104)
+    assert problem((80, 90, 218, 180), jumped, still) == HAND_UNSTABLE
+    assert problem((80, 90, 218, 104), still, jumped) == HAND_UNSTABLE  # and back
+    assert problem((80, 90, 218, 180), jumped, None) is None  # nothing to compare with
