@@ -32,6 +32,15 @@ Full statement, with the rebuilt lost rules, in docs/HAND_METHODS.md.
   reaches ``dominance`` x the signed hand-height change in units of the height rule's tau;
   otherwise the vertical step is centre and the rotation rule decides (``dominance`` learned on
   the training windows of both families; 0 = no guard).
+- Confidence (beyond the thesis; :func:`calibrated_confidence`): each rule's confidence is its margin
+  from its own boundary in units of that boundary (the angle rule's (|change| - tau) / tau, the
+  ellipse rule's (|delta| - lambda2) / lambda2, capped at 1; a still window's 1 - |change| / tau),
+  which is not a probability: a still window at half its band is as sure as a turn at 1.5 tau, and
+  the two scales differ. With a ``confidence`` table (decision.rules.confidence, fitted on the
+  training windows by export/hand_confidence.py) the window's confidence becomes the logistic
+  estimate sigmoid(a + b x margin) of the share of the training windows so decided whose intent
+  was right, per kind of decision (``still``, a ``rotation`` or a ``vertical`` motion): the gate's
+  ``min_confidence`` then reads as "at least this share right".
 """
 
 from __future__ import annotations
@@ -165,6 +174,28 @@ def ellipse_intent(theta: np.ndarray, rule: dict[str, Any], neutral: float | Non
 FamilyRule = Callable[[], "tuple[str | None, float]"]
 
 
+#: the kinds of decision a confidence table calibrates: a still window, a motion of each family
+CONFIDENCE_KINDS = ("still", "rotation", "vertical")
+
+
+def calibrated_confidence(margin: float, coef: Sequence[float]) -> float:
+    """The logistic estimate sigmoid(a + b x margin) of a decision's chance to be right (module docstring)."""
+    a, b = float(coef[0]), float(coef[1])
+    z = a + b * float(margin)
+    return float(1.0 / (1.0 + math.exp(-z))) if z >= 0 else float(math.exp(z) / (1.0 + math.exp(z)))
+
+
+def calibrate_decision(d: Decision, table: dict[str, Any] | None) -> Decision:
+    """The decision with its confidence replaced by the table's estimate for its kind (no table, undecided: as is)."""
+    if not table or d.motion_class is None:
+        return d
+    kind = "still" if d.motion_class == "centre" else d.family
+    if kind not in table:
+        return d
+    return Decision(d.motion_class, d.family, calibrated_confidence(d.confidence, table[kind]), d.direction,
+                    d.speed, d.reason)
+
+
 def decide_hand(vertical: FamilyRule, rotation: FamilyRule) -> Decision:
     """The decision order of 4.1: vertical motion first; rotation only if there is none; None = hold."""
     ver, vconf = vertical()
@@ -193,9 +224,10 @@ def change_ratios(phi: np.ndarray, signed_height: np.ndarray, vertical_rule: dic
 
 def hand_window_decision(phi: np.ndarray, height: np.ndarray, rotation_rule: dict[str, Any],
                          vertical_rule: dict[str, Any] | None, neutral_phi: float | None = None,
-                         neutral_height: float | None = None) -> Decision:
+                         neutral_height: float | None = None, confidence: dict[str, Any] | None = None) -> Decision:
     """One hand window: the ellipse rule (rebuilt 4-35) first, the signed hand-height angle rule after (4.1),
-    with the cross-talk guard of the module docstring; the user's neutral phi / height replace the centre levels."""
+    with the cross-talk guard of the module docstring; the user's neutral phi / height replace the centre levels;
+    ``confidence``: the bundle's calibration table (None: each rule's own margin)."""
     sign = float(rotation_rule["sign"])
     p = np.asarray(phi, np.float64)
     h = sign * np.asarray(height, np.float64)
@@ -216,4 +248,4 @@ def hand_window_decision(phi: np.ndarray, height: np.ndarray, rotation_rule: dic
     def rotation() -> tuple[str | None, float]:
         return classify_angle_intent(h, rotation_rule, nh)
 
-    return decide_hand(vertical, rotation)
+    return calibrate_decision(decide_hand(vertical, rotation), confidence)

@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-skin-calibration", action="store_true",
                    help="hand bundles: no calibration box at start-up, the fixed skin model throughout "
                         "(default: the user's skin colour from the box, then adapted while tracking)")
+    p.add_argument("--confidence-table", default=None, metavar="FILE.json",
+                   help="hand bundles: the window confidence table fitted on the training windows "
+                        "(python -m wheelintent.export.hand_confidence writes one; default: each rule's margin)")
     p.add_argument("--sign-key", default=None, metavar="KEY.pem",
                    help="sign the bundle with this Ed25519 private key (as `wheelintent sign` does)")
     p.set_defaults(func=_export)
@@ -141,7 +144,8 @@ def _export(args: argparse.Namespace) -> int:
                 out = write_hand_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
                                         rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
                                         frame_rate=args.frame_rate, sign_key=args.sign_key,
-                                        calibration=CalibrationParams(enabled=not args.no_skin_calibration))
+                                        calibration=CalibrationParams(enabled=not args.no_skin_calibration),
+                                        confidence=_confidence_table(args.confidence_table))
             except (ExportError, KeyError, ValueError) as exc:
                 raise CliError(str(exc)) from None
             return _report(out, args)
@@ -181,6 +185,21 @@ def _report(out: Path, args: argparse.Namespace) -> int:
     return 0
 
 
+def _confidence_table(path: str | None) -> dict | None:
+    """The --confidence-table JSON object (None without the option); a clear error if unreadable."""
+    from wheelintent.cli import CliError
+
+    if path is None:
+        return None
+    try:
+        table = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CliError(f"--confidence-table {path}: {exc}") from None
+    if not isinstance(table, dict):
+        raise CliError(f"--confidence-table {path}: must be a JSON object")
+    return table
+
+
 def _command_line(args: argparse.Namespace) -> str:
     """The export command that reproduces this bundle (for its provenance)."""
     parts = ["wheelintent", "export", "--handmade" if args.handmade else f"--state {args.state}",
@@ -195,4 +214,6 @@ def _command_line(args: argparse.Namespace) -> str:
         parts.append(f"--frame-rate {args.frame_rate}")
     if getattr(args, "no_skin_calibration", False):
         parts.append("--no-skin-calibration")
+    if getattr(args, "confidence_table", None):
+        parts.append(f"--confidence-table {args.confidence_table}")
     return " ".join(parts)

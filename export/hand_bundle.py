@@ -201,7 +201,7 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
                       rotation_rule: str | None = None, vertical_rule: str | None = None,
                       frame_rate: float = 25.0, image_size: tuple[int, int] | None = None,
                       calibration: CalibrationParams | None = None, min_hand_px: int = DEFAULT_MIN_HAND_PX,
-                      sign_key: str | Path | None = None) -> Path:
+                      confidence: dict[str, Any] | None = None, sign_key: str | Path | None = None) -> Path:
     """Write, verify (self-test and parity included) and optionally sign a hand bundle (module docstring)."""
     from wheelintent.training.hand_recogniser import HandRecogniser
 
@@ -216,6 +216,8 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
             raise ExportError(f"the hand recogniser has no {attr!r}: it is not fitted")
     rules = chosen_rules(rec, rotation_rule or DEFAULT_ROTATION,
                          DEFAULT_VERTICAL if vertical_rule is None else (None if vertical_rule == "none" else vertical_rule))
+    if confidence is not None:  # export/hand_confidence.py: fitted on the training windows
+        rules["confidence"] = _json_safe(confidence)
     _check_rules(rules)
     sizes = rec.summary_.get("image_sizes") or []
     size = tuple(image_size or (sizes[0] if sizes else (288, 384)))

@@ -304,7 +304,8 @@ class HandStage:
         if neutral is not None:
             n = np.asarray(neutral, np.float64).reshape(-1)
             n_phi, n_h = _finite(n[0]), _finite(n[1])
-        return hand_window_decision(w[:, 0], w[:, 1], rules["rotation"], rules.get("vertical"), n_phi, n_h)
+        return hand_window_decision(w[:, 0], w[:, 1], rules["rotation"], rules.get("vertical"), n_phi, n_h,
+                                    rules.get("confidence"))
 
 
 def annotate_box(image: np.ndarray, stage: HandStage) -> np.ndarray:

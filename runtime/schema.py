@@ -317,9 +317,15 @@ VERTICAL_RULE = {
         _when("kind", "ellipse", _ELLIPSE_RULE),
     ],
 }
+#: the hand's confidence table (core.hand_decision.calibrated_confidence): logistic (a, b >= 0) per kind
+_COEF = _nums(_num(-100, 100), 2, 2)
+CONFIDENCE_TABLE = {"type": "object", "additionalProperties": False, "required": ["still", "rotation"],
+                    "properties": {"still": _COEF, "rotation": _COEF, "vertical": _COEF,
+                                   "fitted_on": {"type": "string"}}}
 _RULES = _obj(["rotation"], {
     "rotation": ROTATION_RULE,
     "vertical": VERTICAL_RULE,
+    "confidence": CONFIDENCE_TABLE,
     "chosen": {"type": "object", "additionalProperties": False,
                "properties": {"rotation": {"type": ["string", "null"]}, "vertical": {"type": ["string", "null"]}}},
 })

@@ -43,7 +43,7 @@ PINNED_BUNDLE_SHA256: dict[str, str] = {
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
     # the hand bundle: stage observe_hand, rules height / ellipse_robust (scripts/build_hand_bundle.sh)
-    "hand-default": "7099d9e54414ef6264b142464496ade78e9dbe4d39571ac884b8e42510b8e651",
+    "hand-default": "1697e77b3e69b665111b40b806c2146a14288b07b64a8b0f7c59d1183f5ca1f3",
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.

@@ -23,10 +23,18 @@ mkdir -p "$WORK"
   --frames-per-pose 20 --sequences-per-class 8 --clips 2 --clip-seconds 8 --size 288x384 --out "$WORK/test"
 for d in train test; do $WI data check "$WORK/$d" > /dev/null; done
 [ -f "$WORK/state/state.json" ] || $WI train --indicator hand --data "$WORK/train" --out "$WORK/state" --quiet
-rm -rf "$OUT"
-# the policy of the head bundles: an intent confirmed by 3 windows, a window under confidence 0.6 holds
+# the window confidence (docs/HAND_METHODS.md "Confidence"): the bundle with each rule's own margin, scored on
+# the TRAINING windows through the runtime, gives the logistic share-right table per kind of decision
+rm -rf "$WORK/raw"
 $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
-  --confirm 3 --min-confidence 0.6 --out "$OUT"
+  --confirm 3 --out "$WORK/raw" > /dev/null
+.venv/bin/python -m wheelintent.export.hand_confidence --bundle "$WORK/raw" --data "$WORK/train" \
+  --out "$WORK/confidence.json"
+rm -rf "$OUT"
+# an intent confirmed by 3 windows; a window whose estimated share right is under 0.9 holds (chosen on the
+# training windows and clips: docs/HAND_METHODS.md "Confidence")
+$WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
+  --confirm 3 --min-confidence ${MIN_CONFIDENCE:-0.9} --confidence-table "$WORK/confidence.json" --out "$OUT"
 echo "wrote $OUT"
 echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"hand-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
 echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"

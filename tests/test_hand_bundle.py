@@ -113,6 +113,28 @@ def test_a_rule_the_hand_stage_cannot_feed_is_refused_by_name(bundle_dir: Path, 
         OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
 
 
+def test_a_confidence_table_is_shipped_used_and_checked(bundle_dir: Path, tmp_path: Path, still_frames) -> None:
+    """Issue 10 part 2: decision.rules.confidence (export/hand_confidence.py) is what the runtime's confidence is."""
+    from wheelintent.core.hand import observe_hand
+    from wheelintent.core.hand_decision import calibrated_confidence
+
+    table = {"still": [-1.4, 7.7], "rotation": [5.1, 0.0], "vertical": [-0.9, 4.4], "fitted_on": "test"}
+    plain = OnnxRecogniser(load_bundle(bundle_dir, trust=trust_of(bundle_dir)))
+    out = _tampered(bundle_dir, tmp_path, lambda meta, _: meta["decision"]["rules"].update(confidence=table))
+    rec = OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
+    pts = [observe_hand(f, plain.stage.params)[0].points for f in still_frames]
+    feats = np.stack([plain.features_of_crop(p) for p in (pts + pts)[:10]])  # a still hand's window
+    raw, cal = plain.decide(feats), rec.decide(feats)
+    assert raw.motion_class == cal.motion_class == "centre"
+    assert cal.confidence == pytest.approx(calibrated_confidence(raw.confidence, table["still"]))
+
+    def broken(meta, _):  # noqa: ANN001 - a table without the still entry
+        meta["decision"]["rules"]["confidence"] = {"rotation": [5.1, 0.0]}
+    out2 = _tampered(bundle_dir, tmp_path / "b", broken)
+    with pytest.raises(BundleError, match="confidence"):
+        load_bundle(out2, trust=trust_of(out2))
+
+
 def test_a_swapped_graph_is_refused(bundle_dir: Path, tmp_path: Path) -> None:
     import hashlib
 

@@ -188,3 +188,41 @@ def test_a_hand_at_the_left_border_or_jumping_in_size_cannot_be_read() -> None:
     assert problem((80, 90, 218, 180), jumped, still) == HAND_UNSTABLE
     assert problem((80, 90, 218, 104), still, jumped) == HAND_UNSTABLE  # and back
     assert problem((80, 90, 218, 180), jumped, None) is None  # nothing to compare with
+
+
+def test_the_confidence_table_turns_each_margin_into_the_training_share_right() -> None:
+    """Issue 10 part 2: the window confidence as the logistic share right per kind (core.hand_decision)."""
+    from wheelintent.core.decision import Decision
+    from wheelintent.core.hand_decision import calibrate_decision, calibrated_confidence
+    from wheelintent.export.hand_confidence import fit_logistic, fit_table
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, 4000)
+    y = rng.uniform(0, 1, 4000) < 1 / (1 + np.exp(-(-1.0 + 6.0 * x)))
+    a, b = fit_logistic(x, y)
+    assert a == pytest.approx(-1.0, abs=0.3) and b == pytest.approx(6.0, abs=0.8)
+    # a larger margin is never less sure: a falling fit becomes the share right of all
+    a, b = fit_logistic([0.1, 0.2, 0.8, 0.9], [True, True, False, True])
+    assert b == 0.0 and calibrated_confidence(0.5, (a, b)) == pytest.approx(0.75, abs=0.01)
+    table = {"still": [-1.4, 7.7], "rotation": [5.1, 0.0], "vertical": [-0.9, 4.4]}
+    still = Decision("centre", None, 0.45, "straight", "keep", "still")
+    got = calibrate_decision(still, table)
+    assert got.motion_class == "centre" and got.confidence == pytest.approx(1 / (1 + np.exp(1.4 - 7.7 * 0.45)))
+    assert got.confidence > 0.85  # half-way in its still band: the training still windows there were right
+    tilt = Decision("centre_to_up", "vertical", 0.05, "straight", "slower", "vertical")
+    assert calibrate_decision(tilt, table).confidence < 0.5  # a tilt just over lambda2: a coin toss
+    assert calibrate_decision(Decision(None, None, 0.0, None, None, "x"), table).motion_class is None
+    assert calibrate_decision(still, None) == still
+    commands = {"centre_to_right": {"direction": "right", "speed": "keep"},
+                "left_to_centre": {"direction": "right", "speed": "keep"},
+                "centre_to_up": {"direction": "straight", "speed": "slower"}}
+    rows = ([{"decided": "centre", "label": "centre", "window": "ok", "confidence": 0.8}] * 5
+            + [{"decided": "centre", "label": "centre_to_up", "window": "ok", "confidence": 0.1}] * 5
+            + [{"decided": "left_to_centre", "label": "centre_to_right", "window": "ok", "confidence": 1.0}] * 4
+            + [{"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.1}]
+            + [{"decided": None, "label": "centre", "window": "ok", "confidence": 0.0}])
+    t = fit_table(rows, commands, "test")
+    assert set(t) == {"still", "rotation", "fitted_on"}  # no vertical decision: no vertical entry
+    assert calibrated_confidence(0.8, t["still"]) > 0.9 > 0.1 > calibrated_confidence(0.1, t["still"])
+    # the same intent (right) counts as right: left->centre commands what centre->right does
+    assert calibrated_confidence(1.0, t["rotation"]) > 0.7 > calibrated_confidence(0.1, t["rotation"])
