@@ -207,6 +207,11 @@ CALIBRATION_PARAMS = {
 }
 
 
+#: stage observe_hand: runtime/hand_stage.py's size-jump limit (absent in older bundles: its default)
+STABILITY_PARAMS = {"type": "object", "additionalProperties": False, "required": ["max_size_step"],
+                    "properties": {"max_size_step": _num(0, 10, lo_open=True)}}
+
+
 def _when(key: str, value: str, then: dict) -> dict:
     """``if`` the object's ``key`` is ``value`` ``then`` it follows ``then``."""
     return {"if": {"type": "object", "required": [key], "properties": {key: {"const": value}}}, "then": then}
@@ -316,9 +321,15 @@ VERTICAL_RULE = {
         _when("kind", "ellipse", _ELLIPSE_RULE),
     ],
 }
+#: the hand's confidence table (core.hand_decision.calibrated_confidence): logistic (a, b >= 0) per kind
+_COEF = _nums(_num(-100, 100), 2, 2)
+CONFIDENCE_TABLE = {"type": "object", "additionalProperties": False, "required": ["still", "rotation"],
+                    "properties": {"still": _COEF, "rotation": _COEF, "vertical": _COEF,
+                                   "fitted_on": {"type": "string"}}}
 _RULES = _obj(["rotation"], {
     "rotation": ROTATION_RULE,
     "vertical": VERTICAL_RULE,
+    "confidence": CONFIDENCE_TABLE,
     "chosen": {"type": "object", "additionalProperties": False,
                "properties": {"rotation": {"type": ["string", "null"]}, "vertical": {"type": ["string", "null"]}}},
 })
@@ -379,7 +390,8 @@ BUNDLE_SCHEMA: dict = {
                 _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
                                                                                         "skin": _SKIN})}}),
                 _when("name", "observe_hand", {"properties": {"params": _obj(["hand", "calibration"], {
-                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS})}}),
+                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS,
+                    "stability": STABILITY_PARAMS})}}),
                 _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
             ],
         },
