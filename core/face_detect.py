@@ -62,6 +62,10 @@ class DetectParams:
     track_crops: int = 1
     #: shift / scale of those views, fraction of the box's side
     track_jitter: float = 0.04
+    #: when the pyramid finds no face, search once more on the frame with its lightness equalised
+    #: (:func:`equalise`): dark, low-contrast faces (a dark skin against a bright wall) that MTCNN misses
+    #: (docs/FACE_DETECTOR.md). Only on a miss, so a frame where a face is found is searched as before.
+    equalise_retry: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.factor < 1.0:
@@ -74,11 +78,14 @@ class DetectParams:
             raise ValueError(f"DetectParams.track_threshold = {self.track_threshold}: a probability")
         if not 1 <= self.track_crops <= 7:
             raise ValueError(f"DetectParams.track_crops = {self.track_crops}: must be 1..7")
+        if not isinstance(self.equalise_retry, bool):
+            raise ValueError(f"DetectParams.equalise_retry = {self.equalise_retry!r}: must be true or false")
 
     def to_dict(self) -> dict:
         return {"min_face_frac": self.min_face_frac, "min_face_px": self.min_face_px, "factor": self.factor,
                 "thresholds": list(self.thresholds), "track_threshold": self.track_threshold,
-                "track_crops": self.track_crops, "track_jitter": self.track_jitter}
+                "track_crops": self.track_crops, "track_jitter": self.track_jitter,
+                "equalise_retry": self.equalise_retry}
 
     @classmethod
     def from_dict(cls, d: dict) -> DetectParams:
@@ -291,14 +298,29 @@ def output_stage(image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: 
     return [Face(_box4(boxes[i]), float(score[ok][i]), pts[i].astype(np.float32)) for i in keep]
 
 
-def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
-                 params: DetectParams | None = None) -> list[Face]:
-    """Full MTCNN on one BGR (or grey) uint8 image: every face found, most probable first."""
-    p = params or DetectParams()
-    img = as_colour(image)
+def equalise(image_bgr: np.ndarray) -> np.ndarray:
+    """The BGR image with its lightness (CIELAB L) locally equalised: OpenCV's CLAHE, clip 2, 8 x 8 tiles."""
+    lab = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB)
+    lab[:, :, 0] = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(np.ascontiguousarray(lab[:, :, 0]))
+    return cv2.cvtColor(lab, cv2.COLOR_LAB2BGR)
+
+
+def _mtcnn(img: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn, p: DetectParams) -> list[Face]:
     cands = propose(img, pnet, p)
     cands = refine(img, cands, rnet, p.thresholds[1])
     return output_stage(img, cands, onet, p.thresholds[2])
+
+
+def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
+                 params: DetectParams | None = None) -> list[Face]:
+    """Full MTCNN on one BGR (or grey) uint8 image: every face found, most probable first (on a miss, once
+    more on the equalised image if ``params.equalise_retry``)."""
+    p = params or DetectParams()
+    img = as_colour(image)
+    faces = _mtcnn(img, pnet, rnet, onet, p)
+    if not faces and p.equalise_retry:
+        faces = _mtcnn(equalise(img), pnet, rnet, onet, p)
+    return faces
 
 
 def jitter_boxes(box: np.ndarray, n: int, shift: float) -> np.ndarray:
