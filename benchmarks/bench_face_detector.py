@@ -93,7 +93,9 @@ def bench_speed(args) -> dict:
     stage = LandmarkStage.from_parts(det)
     acq, trk = [], []
     cur, shape = None, None
-    for c, _i, im, _t in clip_frames(Path(args.synth), args.frames):  # streamed: memory is the stage's
+    for c, _i, im, _t in clip_frames(
+        Path(args.synth), args.frames
+    ):  # streamed: memory is the stage's
         if c["path"] != cur:
             cur = c["path"]
             stage.forget_driver()
@@ -110,16 +112,22 @@ def bench_speed(args) -> dict:
         det.detect(f)
         full.append(time.perf_counter() - t)
     res = {
-        "cpu": cpu, "frames": len(acq) + len(trk), "frame_shape": list(shape),
-        "acquisition_frame_ms": 1000 * float(np.median(acq)), "acquisition_frames": len(acq),
-        "tracked_frame_ms": 1000 * float(np.median(trk)), "tracked_frames": len(trk),
+        "cpu": cpu,
+        "frames": len(acq) + len(trk),
+        "frame_shape": list(shape),
+        "acquisition_frame_ms": 1000 * float(np.median(acq)),
+        "acquisition_frames": len(acq),
+        "tracked_frame_ms": 1000 * float(np.median(trk)),
+        "tracked_frames": len(trk),
         "detect_only_ms": 1000 * float(np.median(full)),
         "mean_frame_ms": 1000 * float(np.mean(acq + trk)),
         "peak_rss_mb_streaming": peak,
-        "track_crops": det.params.track_crops, "redetect_every": stage.tracker.params.redetect_every,
+        "track_crops": det.params.track_crops,
+        "redetect_every": stage.tracker.params.redetect_every,
     }
     if args.mediapipe_python:
         from bench_head_frame import bench_mediapipe  # the one FaceMesh sidecar of the benchmarks
+
         res["mediapipe"] = bench_mediapipe(frames, 1, args.mediapipe_python, cpu)
     return res
 
@@ -148,24 +156,50 @@ def acc_aws(root: Path, det: FaceDetector, deg: float) -> dict:
     est = np.array(est)
     centre = [i for i, r in enumerate(rows) if r["pose"] == "centre"]
     neutral = np.nanmedian(est[centre], axis=0)
-    out = {"photos": len(rows), "found": int(np.isfinite(est[:, 0]).sum()), "neutral": neutral.round(1).tolist()}
+    out = {
+        "photos": len(rows),
+        "found": int(np.isfinite(est[:, 0]).sum()),
+        "neutral": neutral.round(1).tolist(),
+    }
     per = []
     c3 = n3 = c5 = 0
     for r, e in zip(rows, est, strict=True):
         d = e - neutral
         pred = _rule(d[0], d[1], deg) if np.all(np.isfinite(d)) else None
-        per.append((Path(r["path"]).name, r["pose"], float(r["yaw_deg"]), float(r["pitch_deg"]),
-                    round(float(d[0]), 1), round(float(d[1]), 1), pred))
+        per.append(
+            (
+                Path(r["path"]).name,
+                r["pose"],
+                float(r["yaw_deg"]),
+                float(r["pitch_deg"]),
+                round(float(d[0]), 1),
+                round(float(d[1]), 1),
+                pred,
+            )
+        )
         c5 += pred == r["pose"]
         if r["pose"] in ("centre", "left", "right"):
             n3 += 1
-            c3 += (pred if pred in ("centre", "left", "right") else "centre") == r["pose"] if pred else 0
-    out.update({"pose3_correct": c3, "pose3_n": n3, "pose5_correct": c5, "pose5_n": len(rows), "per_photo": per})
+            c3 += (
+                (pred if pred in ("centre", "left", "right") else "centre") == r["pose"]
+                if pred
+                else 0
+            )
+    out.update(
+        {
+            "pose3_correct": c3,
+            "pose3_n": n3,
+            "pose5_correct": c5,
+            "pose5_n": len(rows),
+            "per_photo": per,
+        }
+    )
     return out
 
 
 def acc_cmu(root: Path, det_params_upscale: int, deg: float) -> dict:
     from wheelintent.core.face_detect import DetectParams
+
     det = FaceDetector.from_dir(params=DetectParams(min_face_frac=0.2))
     rows = list(csv.DictReader(open(root / "frames.csv")))
     up = det_params_upscale
@@ -215,12 +249,21 @@ def acc_cmu(root: Path, det_params_upscale: int, deg: float) -> dict:
         neutral = np.median(cen, axis=0)
         for p, yp in items:
             n += 1
-            pred = _rule(yp[0] - neutral[0], yp[1] - neutral[1], deg) if np.isfinite(yp[0]) else None
+            pred = (
+                _rule(yp[0] - neutral[0], yp[1] - neutral[1], deg) if np.isfinite(yp[0]) else None
+            )
             right += pred == p
             conf[(p, pred)] += 1
-    return {"upscale": up, "found": dict(found), "total": dict(total),
-            "tracked_from_straight": dict(tracked), "tracked_n": dict(ttotal),
-            "pose4_correct": right, "pose4_n": n, "confusion": {f"{a}->{b}": v for (a, b), v in sorted(conf.items(), key=str)}}
+    return {
+        "upscale": up,
+        "found": dict(found),
+        "total": dict(total),
+        "tracked_from_straight": dict(tracked),
+        "tracked_n": dict(ttotal),
+        "pose4_correct": right,
+        "pose4_n": n,
+        "confusion": {f"{a}->{b}": v for (a, b), v in sorted(conf.items(), key=str)},
+    }
 
 
 def acc_synth(root: Path, det: FaceDetector) -> dict:
@@ -243,8 +286,12 @@ def acc_synth(root: Path, det: FaceDetector) -> dict:
         cen = [i for i in idx if subj[i][1] == "centre"]
         rel[idx] -= np.median(est[cen], axis=0)
         trel[idx] -= np.median(truth[cen], axis=0)
-    out = {"poses": len(rows), "found": len(est),
-           "pose_mae_yaw": float(np.abs(rel - trel)[:, 0].mean()), "pose_mae_pitch": float(np.abs(rel - trel)[:, 1].mean())}
+    out = {
+        "poses": len(rows),
+        "found": len(est),
+        "pose_mae_yaw": float(np.abs(rel - trel)[:, 0].mean()),
+        "pose_mae_pitch": float(np.abs(rel - trel)[:, 1].mean()),
+    }
     stage = LandmarkStage.from_parts(det)
     seen = n = 0
     reasons = collections.Counter()
@@ -269,24 +316,53 @@ def acc_synth(root: Path, det: FaceDetector) -> dict:
             base = np.median(np.array(first), axis=0)
             errs.append(np.abs((y[:2] - base[:2]) - (y[2:] - base[2:])))
     e = np.array(errs)
-    out.update({"clip_frames_in_view": n, "clip_observed": seen, "clip_reasons": dict(reasons),
-                "clip_mae_yaw": float(e[:, 0].mean()), "clip_mae_pitch": float(e[:, 1].mean())})
+    out.update(
+        {
+            "clip_frames_in_view": n,
+            "clip_observed": seen,
+            "clip_reasons": dict(reasons),
+            "clip_mae_yaw": float(e[:, 0].mean()),
+            "clip_mae_pitch": float(e[:, 1].mean()),
+        }
+    )
     return out
 
 
 #: the fixed angle rules of the sequence check (not learned: tau 6 degrees, floor 4, cross-talk guard 1x)
 SEQ_RULES = {
-    "rotation": {"kind": "angle", "family": "rotation", "feature": "yaw", "tau": 6.0, "tau_floor": 4.0,
-                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0, "other_feature": "pitch", "dominance": 1.0},
-    "vertical": {"kind": "angle", "family": "vertical", "feature": "pitch", "tau": 6.0, "tau_floor": 4.0,
-                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0},
+    "rotation": {
+        "kind": "angle",
+        "family": "rotation",
+        "feature": "yaw",
+        "tau": 6.0,
+        "tau_floor": 4.0,
+        "n_end": 3,
+        "centre_level": 0.0,
+        "pose_threshold": 10.0,
+        "other_feature": "pitch",
+        "dominance": 1.0,
+    },
+    "vertical": {
+        "kind": "angle",
+        "family": "vertical",
+        "feature": "pitch",
+        "tau": 6.0,
+        "tau_floor": 4.0,
+        "n_end": 3,
+        "centre_level": 0.0,
+        "pose_threshold": 10.0,
+    },
 }
 
 
 def acc_sequences(root: Path, det: FaceDetector) -> dict:
     """3-intent accuracy per family on sequences.csv through the stage (undecided = wrong), fixed rules."""
     from wheelintent.core.intents import DIRECTION, SPEED
-    intent_of = {"rotation": DIRECTION, "vertical": SPEED}  # motion class -> its command, per family
+
+    intent_of = {
+        "rotation": DIRECTION,
+        "vertical": SPEED,
+    }  # motion class -> its command, per family
     stage = LandmarkStage.from_parts(det)
     neutral = {}
     for r in csv.DictReader(open(root / "frames.csv")):
@@ -341,7 +417,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("speed")
-    s.add_argument("--synth", required=True, help="a rendered set (wheelintent synth) whose clips are timed")
+    s.add_argument(
+        "--synth", required=True, help="a rendered set (wheelintent synth) whose clips are timed"
+    )
     s.add_argument("--frames", type=int, default=100, help="frames per clip")
     s.add_argument("--mediapipe-python", default=None)
     s.add_argument("--json", default=None)
@@ -351,7 +429,9 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--cmu-upscale", type=int, default=4)
     a.add_argument("--synth", default=None)
     a.add_argument("--pose-deg", type=float, default=15.0)
-    a.add_argument("--haar", action="store_true", help="also OpenCV's Haar cascade on the same images")
+    a.add_argument(
+        "--haar", action="store_true", help="also OpenCV's Haar cascade on the same images"
+    )
     a.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     if args.cmd == "speed":
@@ -368,8 +448,13 @@ def main(argv: list[str] | None = None) -> int:
             if (Path(args.synth) / "sequences.csv").exists():
                 res["synth"]["sequences"] = acc_sequences(Path(args.synth), det)
         if args.haar:
-            res["haar"] = acc_haar({k: Path(v) for k, v in (("aws", args.aws), ("cmu", args.cmu),
-                                                             ("synth", args.synth)) if v})
+            res["haar"] = acc_haar(
+                {
+                    k: Path(v)
+                    for k, v in (("aws", args.aws), ("cmu", args.cmu), ("synth", args.synth))
+                    if v
+                }
+            )
     text = json.dumps(res, indent=1, default=float)
     print(text)
     if args.json:

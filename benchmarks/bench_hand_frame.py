@@ -59,8 +59,12 @@ def load_revision(rev: str, tmp: Path) -> tuple[ModuleType, ModuleType]:
     """core/hand.py and core/hand_features.py of git revision ``rev``, imported as private modules."""
     mods = []
     for name in ("hand", "hand_features"):
-        src = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:core/{name}.py"], check=True,
-                             capture_output=True, text=True).stdout
+        src = subprocess.run(
+            ["git", "-C", str(REPO), "show", f"{rev}:core/{name}.py"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
         path = tmp / f"_rev_{name}.py"
         path.write_text(src)
         spec = importlib.util.spec_from_file_location(f"_rev_{name}", path)
@@ -88,15 +92,19 @@ class Clock:
         self.wall, self.cpu = w, c
 
 
-def old_observe_staged(h: ModuleType, frame: np.ndarray, params: Any, track: Any, lap: Clock) -> Any:
+def old_observe_staged(
+    h: ModuleType, frame: np.ndarray, params: Any, track: Any, lap: Clock
+) -> Any:
     """The old observe_hand (of module ``h``) step by step with laps; returns its observation (ok frames only)."""
     from wheelintent.core.skin import default_skin_model, skin_mask
 
     H, W = frame.shape[:2]
-    wx, wy, ww, wh = h._search_window(track.box, params.track_margin, frame.shape) if track.box else (0, 0, W, H)
+    wx, wy, ww, wh = (
+        h._search_window(track.box, params.track_margin, frame.shape) if track.box else (0, 0, W, H)
+    )
     scale = W / params.seg_width
     sw, sh = max(1, int(round(ww / scale))), max(1, int(round(wh / scale)))
-    small = cv2.resize(frame[wy:wy + wh, wx:wx + ww], (sw, sh), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(frame[wy : wy + wh, wx : wx + ww], (sw, sh), interpolation=cv2.INTER_AREA)
     m = skin_mask(small, default_skin_model())
     lap("skin")
     d = h.dilation_size(params)
@@ -113,14 +121,20 @@ def old_observe_staged(h: ModuleType, frame: np.ndarray, params: Any, track: Any
     cut = h.arm_cut(region, hp_seg)
     lap("arm_cut")
     bx, by, bw, bh = cut.box
-    box = (int(round(bx * scale)) + wx, int(round(by * scale)) + wy,
-           max(1, int(round(bw * scale))), max(1, int(round(bh * scale))))
+    box = (
+        int(round(bx * scale)) + wx,
+        int(round(by * scale)) + wy,
+        max(1, int(round(bw * scale))),
+        max(1, int(round(bh * scale))),
+    )
     crop = h.hand_crop(frame, box, params.hand_length_frac * W, params)
     pts = h.hand_points(region, cut, hp_seg)
     hand = region.copy()
-    hand[:, :cut.x_cut] = 0
+    hand[:, : cut.x_cut] = 0
     rx, ry, rw, rh = h.crop_rect(box, params.hand_length_frac * W, params)
-    mask = h.region_crop(hand, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale), params.crop_size)
+    mask = h.region_crop(
+        hand, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale), params.crop_size
+    )
     lap("crop")
     return h.HandObservation(True, "ok", box, crop, pts, cut.theta, mask)
 
@@ -153,11 +167,17 @@ def timed(fn: Callable[[], Any], into: list[tuple[float, float]]) -> Any:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--state", required=True, help="a hand state directory of `wheelintent train --indicator hand`")
+    ap.add_argument(
+        "--state",
+        required=True,
+        help="a hand state directory of `wheelintent train --indicator hand`",
+    )
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--size", default="576x768", help="HEIGHTxWIDTH of the rendered frames")
-    ap.add_argument("--baseline", default="da00dc0", help="git revision of the old code ('' = new code only)")
+    ap.add_argument(
+        "--baseline", default="da00dc0", help="git revision of the old code ('' = new code only)"
+    )
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -177,8 +197,12 @@ def main() -> None:
     rng = np.random.default_rng(0)
     s = make_subject(900, 0, "hand")
     scene = SceneConfig.random(rng, (h, w), "hand")
-    frames = [render_hand(s, float(y), float(p), scene, rng)[0]
-              for y, p in zip(np.linspace(-20, 20, args.frames), np.linspace(-15, 15, args.frames), strict=True)]
+    frames = [
+        render_hand(s, float(y), float(p), scene, rng)[0]
+        for y, p in zip(
+            np.linspace(-20, 20, args.frames), np.linspace(-15, 15, args.frames), strict=True
+        )
+    ]
     versions: dict[str, tuple[ModuleType, ModuleType]] = {"new": (new_h, new_f)}
     if old is not None:
         versions = {"old": old, "new": (new_h, new_f)}
@@ -196,7 +220,9 @@ def main() -> None:
                     obs = old_observe_staged(hm, im, params, tracks[v], clock)
                     ref, _ = hm.observe_hand(im, params, tracks[v])
                     if obs is not None and ref.ok and tuple(obs.box) != tuple(ref.box):
-                        raise SystemExit("the staged replica of the old observe_hand disagrees with it")
+                        raise SystemExit(
+                            "the staged replica of the old observe_hand disagrees with it"
+                        )
                     obs = obs if ref.ok else None
                 else:
                     o, _ = hm.observe_hand(im, params, tracks[v], lap=clock)
@@ -204,8 +230,10 @@ def main() -> None:
                 if obs is None:
                     continue
                 found[v] += 1
-                timed(lambda: fmod.hand_frame_features(obs.crop, obs.points, obs.theta, fm, obs.mask),  # noqa: B023
-                      into.setdefault("features", []))
+                timed(
+                    lambda: fmod.hand_frame_features(obs.crop, obs.points, obs.theta, fm, obs.mask),  # noqa: B023
+                    into.setdefault("features", []),
+                )
                 time_parts(fmod, obs, fm, clock)
 
                 def total() -> Any:
@@ -213,6 +241,7 @@ def main() -> None:
                     if o2.ok:
                         fmod.hand_frame_features(o2.crop, o2.points, o2.theta, fm, o2.mask)  # noqa: B023
                     return nxt
+
                 tracks[v] = timed(total, into.setdefault("total", []))
                 # from scratch (no track): the detection frame's skin stage and total
                 det: dict[str, list[tuple[float, float]]] = {}
@@ -226,18 +255,31 @@ def main() -> None:
                     o4, _ = hm.observe_hand(im, params)  # noqa: B023
                     if o4.ok:
                         fmod.hand_frame_features(o4.crop, o4.points, o4.theta, fm, o4.mask)  # noqa: B023
+
                 timed(detect, into.setdefault("detect_total", []))
                 if v == "new":
+
                     def subset() -> None:
                         o3, _ = hm.observe_hand(im, params, tracks[v])  # noqa: B023
                         if o3.ok:
-                            fmod.hand_frame_features(o3.crop, o3.points, o3.theta, fm, o3.mask,  # noqa: B023
-                                                     names=SUBSET)
+                            fmod.hand_frame_features(  # noqa: B023
+                                o3.crop,
+                                o3.points,
+                                o3.theta,
+                                fm,
+                                o3.mask,  # noqa: B023
+                                names=SUBSET,
+                            )
+
                     timed(subset, into.setdefault("total_subset", []))
     n = args.frames * args.repeats
-    print(f"hand pipeline, {h}x{w} (HxW) frames, one core, {args.frames} frames x {args.repeats} repeats, tracking; "
-          f"hand found: " + ", ".join(f"{v} {found[v]}/{n}" for v in versions))
-    print(f"medians in ms; wall = perf_counter, cpu = this thread's CPU time; load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"hand pipeline, {h}x{w} (HxW) frames, one core, {args.frames} frames x {args.repeats} repeats, tracking; "
+        f"hand found: " + ", ".join(f"{v} {found[v]}/{n}" for v in versions)
+    )
+    print(
+        f"medians in ms; wall = perf_counter, cpu = this thread's CPU time; load average {os.getloadavg()[0]:.1f}"
+    )
     head = "".join(f" {v + ' wall':>9} {v + ' cpu':>8}" for v in versions)
     print(f"  {'stage':<13}{head}")
     for k in (*STAGES, *PARTS, "total", "total_subset", "detect_skin", "detect_total"):

@@ -30,8 +30,14 @@ from __future__ import annotations
 
 import os
 
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-           "VECLIB_MAXIMUM_THREADS", "BLIS_NUM_THREADS"):
+for _v in (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "BLIS_NUM_THREADS",
+):
     os.environ[_v] = "1"
 
 import argparse  # noqa: E402
@@ -59,7 +65,7 @@ from wheelintent.core.skin import default_skin_model, skin_mask  # noqa: E402
 GOAL_MS = 1.8
 FRAME_SHAPE = (576, 768)
 
-MEDIAPIPE_SIDECAR = r'''
+MEDIAPIPE_SIDECAR = r"""
 import json, os, sys, time
 for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "TF_NUM_INTRAOP_THREADS",
           "TF_NUM_INTEROP_THREADS"):
@@ -86,7 +92,7 @@ for mode, static in (("tracking", False), ("static", True)):
     times.sort()
     out[mode] = {"median_ms": 1000 * times[len(times) // 2], "found": found, "n": len(times)}
 print(json.dumps(out))
-'''
+"""
 
 
 def pin_one_core() -> int:
@@ -146,11 +152,19 @@ def synth_frames(n: int) -> tuple[list[np.ndarray], str]:
     try:
         from wheelintent.synth import generate_dataset
     except ImportError as e:
-        return drawn_frames(n), f"drawn frames (wheelintent.synth.generate_dataset unavailable: {e})"
+        return drawn_frames(
+            n
+        ), f"drawn frames (wheelintent.synth.generate_dataset unavailable: {e})"
     tmp = tempfile.mkdtemp(prefix="bench_synth_")
     per_pose = max(1, -(-n // 5))
-    generate_dataset(Path(tmp), subjects=2, seed=0, frames_per_pose=max(1, -(-per_pose // 2)),
-                     sequences_per_class=0, clips=0)
+    generate_dataset(
+        Path(tmp),
+        subjects=2,
+        seed=0,
+        frames_per_pose=max(1, -(-per_pose // 2)),
+        sequences_per_class=0,
+        clips=0,
+    )
     return dataset_frames(tmp, n), f"wheelintent.synth.generate_dataset, 2 subjects ({tmp})"
 
 
@@ -159,14 +173,22 @@ def fit_spaces(crops: list[np.ndarray], size: int) -> tuple[Eigenspace, tuple[Ei
     rng = np.random.default_rng(1)
     x = np.stack([c.reshape(-1) for c in crops]).astype(np.float32)
     if len(x) < 16:  # pad with jittered copies so there are enough components
-        x = np.concatenate([x, x[rng.integers(0, len(x), 16 - len(x) + 8)] + rng.normal(0, 0.1, (16 - len(x) + 8, x.shape[1])).astype(np.float32)])
+        x = np.concatenate(
+            [
+                x,
+                x[rng.integers(0, len(x), 16 - len(x) + 8)]
+                + rng.normal(0, 0.1, (16 - len(x) + 8, x.shape[1])).astype(np.float32),
+            ]
+        )
 
     def space(rows: np.ndarray, k: int) -> Eigenspace:
         mean = rows.mean(axis=0)
         _, _, vt = np.linalg.svd(rows - mean, full_matrices=False)
         return Eigenspace(mean.astype(np.float32), np.ascontiguousarray(vt[:k], dtype=np.float32))
 
-    return space(x, 15), tuple(space(x + rng.normal(0, 0.05, x.shape).astype(np.float32), 10) for _ in range(3))
+    return space(x, 15), tuple(
+        space(x + rng.normal(0, 0.05, x.shape).astype(np.float32), 10) for _ in range(3)
+    )
 
 
 def median_ms(fn, items: list, repeats: int) -> tuple[float, list]:
@@ -251,9 +273,16 @@ def bench_core(frames: list[np.ndarray], repeats: int) -> dict:
         return obs.ok
 
     t_tracked, _ = median_ms(total_tracked, tracked_items, repeats)
-    return {"skin_ms": t_skin, "localisation_ms": t_loc, "features_ms": t_feat,
-            "stages_sum_ms": t_skin + t_loc + t_feat, "total_full_search_ms": t_total,
-            "total_tracked_ms": t_tracked, "faces_found": int(sum(oks)), "frames": len(frames)}
+    return {
+        "skin_ms": t_skin,
+        "localisation_ms": t_loc,
+        "features_ms": t_feat,
+        "stages_sum_ms": t_skin + t_loc + t_feat,
+        "total_full_search_ms": t_total,
+        "total_tracked_ms": t_tracked,
+        "faces_found": int(sum(oks)),
+        "frames": len(frames),
+    }
 
 
 def bench_jia_hu(frames: list[np.ndarray], repeats: int) -> dict:
@@ -276,9 +305,13 @@ def bench_jia_hu(frames: list[np.ndarray], repeats: int) -> dict:
             t = time.perf_counter()
             n_ok += tr.step(f).ok
             times.append(time.perf_counter() - t)
-    return {"detect_full_frame_ms": t_detect, "faces_found": int(sum(found)),
-            "tracked_step_ms": 1000.0 * float(np.median(times)) if times else float("nan"),
-            "tracked_ok": n_ok, "tracked_n": len(times)}
+    return {
+        "detect_full_frame_ms": t_detect,
+        "faces_found": int(sum(found)),
+        "tracked_step_ms": 1000.0 * float(np.median(times)) if times else float("nan"),
+        "tracked_ok": n_ok,
+        "tracked_n": len(times),
+    }
 
 
 def bench_mediapipe(frames: list[np.ndarray], repeats: int, python: str | None, cpu: int) -> dict:
@@ -289,15 +322,21 @@ def bench_mediapipe(frames: list[np.ndarray], repeats: int, python: str | None, 
 
             python = sys.executable
         except ImportError:
-            return {"skipped": "mediapipe is not importable here and no --mediapipe-python was given"}
+            return {
+                "skipped": "mediapipe is not importable here and no --mediapipe-python was given"
+            }
     if not Path(python).exists():
         return {"skipped": f"--mediapipe-python {python} does not exist"}
     with tempfile.TemporaryDirectory(prefix="bench_mp_") as d:
         for i, f in enumerate(frames):
             cv2.imwrite(os.path.join(d, f"{i:04d}.png"), f)
         try:
-            r = subprocess.run([python, "-c", MEDIAPIPE_SIDECAR, d, str(repeats), str(cpu)],
-                               capture_output=True, text=True, timeout=600)
+            r = subprocess.run(
+                [python, "-c", MEDIAPIPE_SIDECAR, d, str(repeats), str(cpu)],
+                capture_output=True,
+                text=True,
+                timeout=600,
+            )
         except (OSError, subprocess.TimeoutExpired) as e:
             return {"skipped": f"sidecar failed: {e}"}
     if r.returncode != 0:
@@ -310,16 +349,26 @@ def bench_mediapipe(frames: list[np.ndarray], repeats: int, python: str | None, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--data", help="a dataset (docs/DATASET.md) whose frames.csv images are timed")
-    src.add_argument("--synth", action="store_true", help="generate a small synthetic set (default when no --data)")
+    src.add_argument(
+        "--synth",
+        action="store_true",
+        help="generate a small synthetic set (default when no --data)",
+    )
     src.add_argument("--drawn", action="store_true", help="use simple drawn frames (no synth)")
     ap.add_argument("--frames", type=int, default=40, help="number of frames (default 40)")
-    ap.add_argument("--repeats", type=int, default=5, help="passes over the frames per stage (default 5)")
-    ap.add_argument("--mediapipe-python", default=None,
-                    help="a Python with mediapipe installed (e.g. /work/mpvenv/bin/python) to time FaceMesh")
+    ap.add_argument(
+        "--repeats", type=int, default=5, help="passes over the frames per stage (default 5)"
+    )
+    ap.add_argument(
+        "--mediapipe-python",
+        default=None,
+        help="a Python with mediapipe installed (e.g. /work/mpvenv/bin/python) to time FaceMesh",
+    )
     ap.add_argument("--no-jia-hu", action="store_true", help="skip timing the Jia and Hu pipeline")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = ap.parse_args(argv)
@@ -332,31 +381,53 @@ def main(argv: list[str] | None = None) -> int:
         frames, source = drawn_frames(args.frames), "drawn frames"
     else:
         frames, source = synth_frames(args.frames)
-    print(f"{len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]} from {source}; "
-          f"pinned to CPU {cpu}, cv2 threads {cv2.getNumThreads()}, {args.repeats} repeats; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (other work inflates every time)",
-          flush=True)
-    res = {"source": source, "cpu": cpu, "load_average": os.getloadavg()[0], "core": bench_core(frames, args.repeats)}
+    print(
+        f"{len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]} from {source}; "
+        f"pinned to CPU {cpu}, cv2 threads {cv2.getNumThreads()}, {args.repeats} repeats; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (other work inflates every time)",
+        flush=True,
+    )
+    res = {
+        "source": source,
+        "cpu": cpu,
+        "load_average": os.getloadavg()[0],
+        "core": bench_core(frames, args.repeats),
+    }
     c = res["core"]
     print("core head pipeline, median ms per frame:")
-    for k in ("skin_ms", "localisation_ms", "features_ms", "stages_sum_ms", "total_full_search_ms", "total_tracked_ms"):
+    for k in (
+        "skin_ms",
+        "localisation_ms",
+        "features_ms",
+        "stages_sum_ms",
+        "total_full_search_ms",
+        "total_tracked_ms",
+    ):
         print(f"  {k:22s} {c[k]:7.3f}")
-    print(f"  faces found {c['faces_found']}/{c['frames']}; goal <= {GOAL_MS} ms: "
-          f"{'met' if c['total_full_search_ms'] <= GOAL_MS else 'NOT met'} (full search), "
-          f"{'met' if c['total_tracked_ms'] <= GOAL_MS else 'NOT met'} (tracking)")
+    print(
+        f"  faces found {c['faces_found']}/{c['frames']}; goal <= {GOAL_MS} ms: "
+        f"{'met' if c['total_full_search_ms'] <= GOAL_MS else 'NOT met'} (full search), "
+        f"{'met' if c['total_tracked_ms'] <= GOAL_MS else 'NOT met'} (tracking)"
+    )
     if not args.no_jia_hu:
         j = res["jia_hu"] = bench_jia_hu(frames, max(1, args.repeats // 2))
-        print(f"Jia and Hu: full-frame detection {j['detect_full_frame_ms']:.2f} ms "
-              f"(face in {j['faces_found']}/{len(frames)}), tracked step {j['tracked_step_ms']:.2f} ms "
-              f"(ok {j['tracked_ok']}/{j['tracked_n']})")
+        print(
+            f"Jia and Hu: full-frame detection {j['detect_full_frame_ms']:.2f} ms "
+            f"(face in {j['faces_found']}/{len(frames)}), tracked step {j['tracked_step_ms']:.2f} ms "
+            f"(ok {j['tracked_ok']}/{j['tracked_n']})"
+        )
     m = res["mediapipe"] = bench_mediapipe(frames, args.repeats, args.mediapipe_python, cpu)
     if "skipped" in m:
         print(f"MediaPipe FaceMesh: skipped ({m['skipped']})")
     else:
-        print(f"MediaPipe FaceMesh {m['version']}: tracking {m['tracking']['median_ms']:.2f} ms "
-              f"(face in {m['tracking']['found']}/{m['tracking']['n']}), static {m['static']['median_ms']:.2f} ms "
-              f"(face in {m['static']['found']}/{m['static']['n']})")
-        print(f"  core pipeline / FaceMesh tracking = {c['total_tracked_ms'] / m['tracking']['median_ms']:.2f}")
+        print(
+            f"MediaPipe FaceMesh {m['version']}: tracking {m['tracking']['median_ms']:.2f} ms "
+            f"(face in {m['tracking']['found']}/{m['tracking']['n']}), static {m['static']['median_ms']:.2f} ms "
+            f"(face in {m['static']['found']}/{m['static']['n']})"
+        )
+        print(
+            f"  core pipeline / FaceMesh tracking = {c['total_tracked_ms'] / m['tracking']['median_ms']:.2f}"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2))
     return 0

@@ -55,9 +55,14 @@ def bench_rtt(rounds: int) -> dict[str, float]:
                     times.append(dt)
                     nacked += not ok
             times.sort()
-            return {"median_ms": statistics.median(times), "p90_ms": times[int(0.9 * len(times))],
-                    "max_ms": times[-1], "rounds": len(times), "not_acked": nacked,
-                    "retries": link.stats["retries"]}
+            return {
+                "median_ms": statistics.median(times),
+                "p90_ms": times[int(0.9 * len(times))],
+                "max_ms": times[-1],
+                "rounds": len(times),
+                "not_acked": nacked,
+                "retries": link.stats["retries"],
+            }
     finally:
         sim.close()
         pty.close()
@@ -86,32 +91,50 @@ def bench_codec(n: int) -> dict[str, float]:
     dec = FrameDecoder()
     got = 0
     for i in range(0, len(stream), chunk):
-        got += len(dec.feed(stream[i:i + chunk]))
+        got += len(dec.feed(stream[i : i + chunk]))
     t_stream = time.perf_counter() - t0
     assert got == n
-    return {"encode_fps": n / t_enc, "decode_fps": n / t_dec, "stream_decode_fps": n / t_stream,
-            "frames": n, "mean_frame_bytes": len(stream) / n}
+    return {
+        "encode_fps": n / t_enc,
+        "decode_fps": n / t_dec,
+        "stream_decode_fps": n / t_stream,
+        "frames": n,
+        "mean_frame_bytes": len(stream) / n,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rounds", type=int, default=500, help="INTENT round trips to time (default 500)")
-    ap.add_argument("--frames", type=int, default=200_000, help="frames for the codec figures (default 200000)")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--rounds", type=int, default=500, help="INTENT round trips to time (default 500)"
+    )
+    ap.add_argument(
+        "--frames", type=int, default=200_000, help="frames for the codec figures (default 200000)"
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     codec = bench_codec(args.frames)
     rtt = bench_rtt(args.rounds)
-    ok = (rtt["median_ms"] <= RTT_GOAL_MS and codec["encode_fps"] >= FPS_GOAL
-          and min(codec["decode_fps"], codec["stream_decode_fps"]) >= FPS_GOAL)
+    ok = (
+        rtt["median_ms"] <= RTT_GOAL_MS
+        and codec["encode_fps"] >= FPS_GOAL
+        and min(codec["decode_fps"], codec["stream_decode_fps"]) >= FPS_GOAL
+    )
     if args.json:
         print(json.dumps({"rtt": rtt, "codec": codec, "goals_met": ok}))
     else:
-        print(f"INTENT -> ACK over a pty: median {rtt['median_ms']:.3f} ms, p90 {rtt['p90_ms']:.3f} ms, "
-              f"max {rtt['max_ms']:.3f} ms over {rtt['rounds']} rounds ({rtt['not_acked']} not ACKed, "
-              f"{rtt['retries']} retries); goal median <= {RTT_GOAL_MS} ms")
-        print(f"codec: encode {codec['encode_fps']:,.0f} frames/s, decode {codec['decode_fps']:,.0f} frames/s, "
-              f"stream decode {codec['stream_decode_fps']:,.0f} frames/s "
-              f"({codec['mean_frame_bytes']:.1f} bytes/frame); goal >= {FPS_GOAL:,} each way")
+        print(
+            f"INTENT -> ACK over a pty: median {rtt['median_ms']:.3f} ms, p90 {rtt['p90_ms']:.3f} ms, "
+            f"max {rtt['max_ms']:.3f} ms over {rtt['rounds']} rounds ({rtt['not_acked']} not ACKed, "
+            f"{rtt['retries']} retries); goal median <= {RTT_GOAL_MS} ms"
+        )
+        print(
+            f"codec: encode {codec['encode_fps']:,.0f} frames/s, decode {codec['decode_fps']:,.0f} frames/s, "
+            f"stream decode {codec['stream_decode_fps']:,.0f} frames/s "
+            f"({codec['mean_frame_bytes']:.1f} bytes/frame); goal >= {FPS_GOAL:,} each way"
+        )
         print("goals " + ("met" if ok else "NOT met"))
     return 0 if ok else 1
 

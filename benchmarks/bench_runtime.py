@@ -6,7 +6,8 @@ Usage::
 
 Frames are 576x768 (the thesis's size): a stationary synthetic head clip of a new subject
 rendered by ``wheelintent.synth`` (``--drawn``: simple drawn head-like frames instead), or
-``--source CLIP``, written to a temporary MJPG clip and read back by the runtime's own capture. The measurement runs in a child process that imports
+``--source CLIP``, written to a temporary MJPG clip and read back by the runtime's own capture.
+The measurement runs in a child process that imports
 only the runtime (no torch, scikit-learn, skl2onnx or onnx: checked), pinned to one CPU,
 with ``cv2.setNumThreads(1)``, one onnxruntime intra-op thread and one BLAS thread.
 Printed figures:
@@ -73,7 +74,9 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
     from wheelintent.runtime.sinks import JsonLinesSink
     from wheelintent.runtime.trust import Trust
 
-    rec = OnnxRecogniser(load_bundle(bundle, threads=1, trust=Trust(allow_unsigned=True)))  # its own hand-made bundle, or one given
+    rec = OnnxRecogniser(
+        load_bundle(bundle, threads=1, trust=Trust(allow_unsigned=True))
+    )  # its own hand-made bundle, or one given
     t_loaded = time.time()
     fd_times: list[float] = []
     stage = rec.stage
@@ -104,7 +107,9 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
 
     policy = replace(Policy.from_dict(rec.bundle.policy), neutral_seconds=0.0)
     rt = Runtime(rec, [sink], policy=policy, source_rate=src.frame_rate)
-    rows: dict[str, list[float]] = {k: [] for k in ("read", "observe", "features", "decide", "sink", "frame", "loop")}
+    rows: dict[str, list[float]] = {
+        k: [] for k in ("read", "observe", "features", "decide", "sink", "frame", "loop")
+    }
     first_decision = None
     window_frames_s = 0.0
     n = 0
@@ -119,7 +124,7 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
         t2 = time.perf_counter()
         tm = rec_["timing"]
         if first_decision is None:
-            window_frames_s += (t2 - t0)
+            window_frames_s += t2 - t0
             if rec_["raw"] is not None:
                 first_decision = time.time()
         rows["read"].append((t1 - t0) * 1e3)
@@ -131,12 +136,15 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
         rows["loop"].append((t2 - t0) * 1e3)
         n += 1
     wall = time.perf_counter() - t_start
-    banned = sorted({m.split(".")[0] for m in sys.modules} & {"torch", "sklearn", "skl2onnx", "onnx"})
+    banned = sorted(
+        {m.split(".")[0] for m in sys.modules} & {"torch", "sklearn", "skl2onnx", "onnx"}
+    )
     med = {k: float(np.median(v)) for k, v in rows.items() if v}
     p95 = {k: float(np.percentile(v, 95)) for k, v in rows.items() if v}
     out = {
         "frames": n,
-        "median_ms": med, "p95_ms": p95,
+        "median_ms": med,
+        "p95_ms": p95,
         "face_distance_median_ms": float(np.median(fd_times) * 1e3) if fd_times else None,
         "face_distance_calls_per_frame": len(fd_times) / max(1, n),
         "fps": n / wall,
@@ -161,8 +169,17 @@ def _synth_frames(n: int) -> tuple[list, str] | None:
         return None
     tmp = Path(tempfile.mkdtemp(prefix="bench_rt_synth_"))
     print("rendering a synthetic clip (about half a minute) ...", file=sys.stderr)
-    generate_dataset(tmp, "head", subjects=1, seed=5, frames_per_pose=1, sequences_per_class=1, clips=1,
-                     clip_seconds=max(2.0, n / 25.0), subject_offset=80)
+    generate_dataset(
+        tmp,
+        "head",
+        subjects=1,
+        seed=5,
+        frames_per_pose=1,
+        sequences_per_class=1,
+        clips=1,
+        clip_seconds=max(2.0, n / 25.0),
+        subject_offset=80,
+    )
     ds = load_dataset(tmp)
     cap = cv2.VideoCapture(str(ds.clips[0].path))
     frames = []
@@ -198,12 +215,22 @@ def _drawn_frames(n: int) -> tuple[list, str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--bundle", default=None, help="bundle directory (default: models/head-default or a hand-made one)")
-    ap.add_argument("--source", default=None, help="a video clip to use instead of generated frames")
+    ap.add_argument(
+        "--bundle",
+        default=None,
+        help="bundle directory (default: models/head-default or a hand-made one)",
+    )
+    ap.add_argument(
+        "--source", default=None, help="a video clip to use instead of generated frames"
+    )
     ap.add_argument("--frames", type=int, default=200)
-    ap.add_argument("--drawn", action="store_true", help="drawn head-like frames instead of a synthetic clip")
+    ap.add_argument(
+        "--drawn", action="store_true", help="drawn head-like frames instead of a synthetic clip"
+    )
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
-    ap.add_argument("--child", nargs=3, metavar=("BUNDLE", "CLIP", "T_LAUNCH"), help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--child", nargs=3, metavar=("BUNDLE", "CLIP", "T_LAUNCH"), help=argparse.SUPPRESS
+    )
     args = ap.parse_args()
     if args.child:
         child(args.child[0], args.child[1], float(args.child[2]), args.frames)
@@ -217,8 +244,13 @@ def main() -> int:
         from wheelintent.export.bundle_writer import write_head_bundle
         from wheelintent.export.handmade import handmade_head_state
 
-        bundle = str(write_head_bundle(handmade_head_state(crop_size=64, n_face=15, n_vertical=10),
-                                       tmp / "bundle", provenance={"training_data": []}))
+        bundle = str(
+            write_head_bundle(
+                handmade_head_state(crop_size=64, n_face=15, n_vertical=10),
+                tmp / "bundle",
+                provenance={"training_data": []},
+            )
+        )
         what = "hand-made bundle (64x64 crop, 15 eigenfaces, 3 x 10 per pose)"
     if args.source:
         clip, source = args.source, args.source
@@ -233,32 +265,54 @@ def main() -> int:
             vw.write(f)
         vw.release()
     t_launch = time.time()
-    proc = subprocess.run([sys.executable, __file__, "--frames", str(args.frames), "--child", bundle, clip,
-                           repr(t_launch)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--frames",
+            str(args.frames),
+            "--child",
+            bundle,
+            clip,
+            repr(t_launch),
+        ],
+        capture_output=True,
+        text=True,
+    )
     if proc.returncode != 0:
         print(proc.stderr, file=sys.stderr)
         return 1
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     med, p95 = res["median_ms"], res["p95_ms"]
     print(f"bundle: {what}")
-    print(f"frames: {res['frames']} x 576x768 from {source}; one core, 1 onnxruntime thread, cv2 1 thread")
+    print(
+        f"frames: {res['frames']} x 576x768 from {source}; one core, 1 onnxruntime thread, cv2 1 thread"
+    )
     print(f"face found in {100 * res['observed']:.0f}% of frames; actions {res['actions']}")
     print("per-stage medians (p95), ms:")
     for k in ("read", "observe", "features", "decide", "sink", "frame", "loop"):
         print(f"  {k:9s} {med[k]:8.3f}  ({p95[k]:.3f})")
     if res["face_distance_median_ms"] is not None:
-        print(f"  of observe: face_distance ONNX {res['face_distance_median_ms']:.3f} ms x "
-              f"{res['face_distance_calls_per_frame']:.2f} calls/frame")
+        print(
+            f"  of observe: face_distance ONNX {res['face_distance_median_ms']:.3f} ms x "
+            f"{res['face_distance_calls_per_frame']:.2f} calls/frame"
+        )
     print(f"whole loop: {res['fps']:.1f} frames/s")
     ok = "ok" if med["decide"] <= GOALS["decide_ms"] else "MISSED"
-    print(f"latency, window's last frame features -> decision: {med['decide']:.3f} ms (goal <= 1 ms: {ok})")
+    print(
+        f"latency, window's last frame features -> decision: {med['decide']:.3f} ms (goal <= 1 ms: {ok})"
+    )
     print(f"latency, window's last frame in hand -> decision: {med['frame']:.3f} ms")
     ok = "ok" if res["peak_mb"] <= GOALS["peak_mb"] else "MISSED"
-    print(f"peak memory (VmHWM, runtime-only process): {res['peak_mb']:.1f} MB (goal <= 150 MB: {ok})")
+    print(
+        f"peak memory (VmHWM, runtime-only process): {res['peak_mb']:.1f} MB (goal <= 150 MB: {ok})"
+    )
     if res["startup_s"] is not None:
         ok = "ok" if res["startup_s"] <= GOALS["startup_s"] else "MISSED"
-        print(f"process start -> first decision, excluding the window's 10 frames: {res['startup_s']:.3f} s "
-              f"(goal <= 0.5 s: {ok}); of which imports + bundle load {res['load_s']:.3f} s")
+        print(
+            f"process start -> first decision, excluding the window's 10 frames: {res['startup_s']:.3f} s "
+            f"(goal <= 0.5 s: {ok}); of which imports + bundle load {res['load_s']:.3f} s"
+        )
     else:
         print("no decision was made (no valid window): start-up not measured")
     print(f"heavy modules in the runtime process: {res['heavy_modules_loaded'] or 'none'}")

@@ -22,8 +22,10 @@ import numpy as np
 
 def skin_like_armrest(rng: np.random.Generator) -> tuple[float, float, float]:
     """A BGR colour of wood or skin-coloured plastic."""
-    hsv = np.array([[[rng.uniform(8, 32) / 2, rng.uniform(0.3, 0.65) * 255, rng.uniform(0.45, 0.9) * 255]]],
-                   np.float32).astype(np.uint8)
+    hsv = np.array(
+        [[[rng.uniform(8, 32) / 2, rng.uniform(0.3, 0.65) * 255, rng.uniform(0.45, 0.9) * 255]]],
+        np.float32,
+    ).astype(np.uint8)
     b, g, r = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)[0, 0]
     return float(b), float(g), float(r)
 
@@ -41,7 +43,14 @@ def patch_armrest() -> None:
         colour = skin_like_armrest(np.random.default_rng([scene.seed, 77]))
         rng.uniform(0, 1)  # the same draws as the plain pad for its geometry
         y = int(h * rng.uniform(0.55, 0.7))
-        cv2.rectangle(bg, (-10, y), (int(w * rng.uniform(0.35, 0.55)), y + int(h * 0.35)), colour, -1, cv2.LINE_AA)
+        cv2.rectangle(
+            bg,
+            (-10, y),
+            (int(w * rng.uniform(0.35, 0.55)), y + int(h * 0.35)),
+            colour,
+            -1,
+            cv2.LINE_AA,
+        )
         return cv2.GaussianBlur(bg, (0, 0), 1.5)
 
     hand_render._hand_base = hard_base
@@ -64,9 +73,19 @@ def main(argv: list[str] | None = None) -> int:
     h, w = (int(v) for v in a.size.split("x"))
     from pathlib import Path
 
-    generate_dataset(Path(a.out), indicator="hand", subjects=a.subjects, seed=a.seed, subject_offset=a.subject_offset,
-                     frames_per_pose=a.frames_per_pose, sequences_per_class=a.sequences_per_class, clips=a.clips,
-                     clip_seconds=8.0, size=(h, w), progress=True)
+    generate_dataset(
+        Path(a.out),
+        indicator="hand",
+        subjects=a.subjects,
+        seed=a.seed,
+        subject_offset=a.subject_offset,
+        frames_per_pose=a.frames_per_pose,
+        sequences_per_class=a.sequences_per_class,
+        clips=a.clips,
+        clip_seconds=8.0,
+        size=(h, w),
+        progress=True,
+    )
     return 0
 
 

@@ -47,7 +47,9 @@ class Scene:
     visible: float
 
 
-def render(indices: range, frames: int, size: tuple[int, int], seed: int, hard: bool = False) -> list[Scene]:
+def render(
+    indices: range, frames: int, size: tuple[int, int], seed: int, hard: bool = False
+) -> list[Scene]:
     """``frames`` random hand frames of each subject index, with their skin truth (``hard``: HandHard.random)."""
     from wheelintent.synth.hand_hard import HandHard
     from wheelintent.synth.hand_render import render_hand_skin
@@ -60,9 +62,12 @@ def render(indices: range, frames: int, size: tuple[int, int], seed: int, hard: 
         s = make_subject(i, seed, "hand")
         for _ in range(frames):
             scene = SceneConfig.random(rng, size, "hand")
-            style = HandHard.random(np.random.default_rng([seed, i, 99, len(out)])) if hard else None
-            frame, truth, skin = render_hand_skin(s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng,
-                                              hard=style)
+            style = (
+                HandHard.random(np.random.default_rng([seed, i, 99, len(out)])) if hard else None
+            )
+            frame, truth, skin = render_hand_skin(
+                s, float(rng.uniform(-20, 20)), float(rng.uniform(-15, 15)), scene, rng, hard=style
+            )
             out.append(Scene(i, s.monk_tone, frame, skin, truth.box, truth.visible))
     return out
 
@@ -80,7 +85,13 @@ def seg_level(sc: Scene, seg_width: int) -> tuple[np.ndarray, np.ndarray]:
 
 def counts(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """(true positives, false positives, false negatives)."""
-    return np.array([np.count_nonzero(pred & truth), np.count_nonzero(pred & ~truth), np.count_nonzero(~pred & truth)])
+    return np.array(
+        [
+            np.count_nonzero(pred & truth),
+            np.count_nonzero(pred & ~truth),
+            np.count_nonzero(~pred & truth),
+        ]
+    )
 
 
 def iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
@@ -93,7 +104,9 @@ def iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
 
 def pr(c: np.ndarray) -> tuple[float, float]:
     tp, fp, fn = (float(v) for v in c)
-    return (tp / (tp + fp) if tp + fp else float("nan")), (tp / (tp + fn) if tp + fn else float("nan"))
+    return (tp / (tp + fp) if tp + fp else float("nan")), (
+        tp / (tp + fn) if tp + fn else float("nan")
+    )
 
 
 def main() -> None:
@@ -104,11 +117,19 @@ def main() -> None:
     ap.add_argument("--size", default="288x384", help="HEIGHTxWIDTH")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--seg-width", type=int, default=192)
-    ap.add_argument("--hand-length", type=float, default=0.5625,
-                    help="Hp as a fraction of the frame width for the pipeline table (the trained states' value)")
-    ap.add_argument("--scene", choices=("plain", "hard"), default="plain",
-                    help="hard: synth.hand_hard.HandHard.random scenes (skin-like armrests and sleeves, laps, floors, "
-                         "window light, the other hand), for fitting and testing alike")
+    ap.add_argument(
+        "--hand-length",
+        type=float,
+        default=0.5625,
+        help="Hp as a fraction of the frame width for the pipeline table (the trained states' value)",
+    )
+    ap.add_argument(
+        "--scene",
+        choices=("plain", "hard"),
+        default="plain",
+        help="hard: synth.hand_hard.HandHard.random scenes (skin-like armrests and sleeves, laps, floors, "
+        "window light, the other hand), for fitting and testing alike",
+    )
     args = ap.parse_args()
     cv2.setNumThreads(1)
     from wheelintent.core.skin import default_skin_model, skin_mask
@@ -118,7 +139,9 @@ def main() -> None:
     hard = args.scene == "hard"
     train = render(range(args.train_subjects), args.frames, size, args.seed, hard)  # type: ignore[arg-type]
     test = render(range(100, 100 + args.test_subjects), args.frames, size, args.seed, hard)  # type: ignore[arg-type]
-    skin_px, bg_px = sample_pixels([s.frame for s in train], [s.skin.astype(np.uint8) for s in train], seed=args.seed)
+    skin_px, bg_px = sample_pixels(
+        [s.frame for s in train], [s.skin.astype(np.uint8) for s in train], seed=args.seed
+    )
     models = {
         "ycrcb_rule": default_skin_model(),
         "hsv_hist": fit_hsv_hist(skin_px, bg_px),
@@ -127,10 +150,13 @@ def main() -> None:
     }
     n_truth = sum(int(s.skin.sum()) for s in test)
     n_px = sum(s.skin.size for s in test)
-    print(f"skin models on {args.scene} synthetic hand scenes, {size[0]}x{size[1]}: fitted on {args.train_subjects} subjects x "
-          f"{args.frames} frames ({len(skin_px)} skin / {len(bg_px)} background pixels), tested on "
-          f"{args.test_subjects} other subjects x {args.frames} frames ({n_truth} of {n_px} pixels skin, "
-          f"{100 * n_truth / n_px:.1f}%)")
+    print(
+        f"skin models on {args.scene} synthetic hand scenes, {size[0]}x{size[1]}: "
+        f"fitted on {args.train_subjects} subjects x "
+        f"{args.frames} frames ({len(skin_px)} skin / {len(bg_px)} background pixels), tested on "
+        f"{args.test_subjects} other subjects x {args.frames} frames ({n_truth} of {n_px} pixels skin, "
+        f"{100 * n_truth / n_px:.1f}%)"
+    )
     print("| model | level | precision | recall | F1 | min precision (tone) | min recall (tone) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, model in models.items():
@@ -139,7 +165,9 @@ def main() -> None:
             per: dict[int, np.ndarray] = {}
             tone: dict[int, int] = {}
             for sc in test:
-                img, truth = (sc.frame, sc.skin) if level == "frame" else seg_level(sc, args.seg_width)
+                img, truth = (
+                    (sc.frame, sc.skin) if level == "frame" else seg_level(sc, args.seg_width)
+                )
                 c = counts(skin_mask(img, model) > 0, truth)
                 total += c
                 per[sc.subject] = per.get(sc.subject, np.zeros(3, np.int64)) + c
@@ -149,13 +177,17 @@ def main() -> None:
             subj = {k: pr(v) for k, v in per.items()}
             wp = min(subj, key=lambda k: subj[k][0] if np.isfinite(subj[k][0]) else -1.0)
             wr = min(subj, key=lambda k: subj[k][1])
-            print(f"| {name} | {level} | {100 * p:.1f}% | {100 * r:.1f}% | {100 * f1:.1f}% | "
-                  f"{100 * subj[wp][0]:.1f}% ({tone[wp]}) | {100 * subj[wr][1]:.1f}% ({tone[wr]}) |")
+            print(
+                f"| {name} | {level} | {100 * p:.1f}% | {100 * r:.1f}% | {100 * f1:.1f}% | "
+                f"{100 * subj[wp][0]:.1f}% ({tone[wp]}) | {100 * subj[wr][1]:.1f}% ({tone[wr]}) |"
+            )
     in_view = [sc for sc in test if sc.box is not None and sc.visible >= 0.999]
     print()
-    print(f"the hand pipeline (core.hand.observe_hand, hand_length_frac {args.hand_length}) with each model, on the "
-          f"{len(in_view)} test frames whose hand is wholly in view: found = 'ok' and its box overlaps the true "
-          "hand box (IoU >= 0.5)")
+    print(
+        f"the hand pipeline (core.hand.observe_hand, hand_length_frac {args.hand_length}) with each model, on the "
+        f"{len(in_view)} test frames whose hand is wholly in view: found = 'ok' and its box overlaps the true "
+        "hand box (IoU >= 0.5)"
+    )
     print("| model | found | ok, wrong box | two_regions | no_skin | at_edge | other |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     from wheelintent.core.hand import HandParams, observe_hand

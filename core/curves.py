@@ -19,7 +19,9 @@ TENDENCIES = ("printed", "robust")
 def intention_curve(window_features: np.ndarray, feature: str) -> np.ndarray:
     """Eq 3-25/3-26/3-36: the column ``feature`` of an (N, F) window of per-frame features."""
     if feature not in FEATURE_INDEX:
-        raise ValueError(f"intention_curve: unknown feature {feature!r} (known: {', '.join(FEATURE_INDEX)})")
+        raise ValueError(
+            f"intention_curve: unknown feature {feature!r} (known: {', '.join(FEATURE_INDEX)})"
+        )
     w = np.asarray(window_features, dtype=np.float64)
     if w.ndim != 2 or w.shape[0] < 2:
         raise ValueError(f"intention_curve: window must be (N >= 2, F), got shape {w.shape}")

@@ -64,12 +64,18 @@ from wheelintent.core.intents import VERTICAL_CLASSES, command_for
 VERTICAL_KINDS = ("towards", "mean", "angle")
 #: per family: the angle feature, the side of a positive change, and the away / back classes of each side
 ANGLE_FAMILIES: dict[str, dict[str, Any]] = {
-    "rotation": {"feature": "yaw", "sides": ("right", "left"),
-                 "away": {"right": "centre_to_right", "left": "centre_to_left"},
-                 "back": {"right": "left_to_centre", "left": "right_to_centre"}},
-    "vertical": {"feature": "pitch", "sides": ("up", "down"),
-                 "away": {"up": "centre_to_up", "down": "centre_to_down"},
-                 "back": {"up": "down_to_centre", "down": "up_to_centre"}},
+    "rotation": {
+        "feature": "yaw",
+        "sides": ("right", "left"),
+        "away": {"right": "centre_to_right", "left": "centre_to_left"},
+        "back": {"right": "left_to_centre", "left": "right_to_centre"},
+    },
+    "vertical": {
+        "feature": "pitch",
+        "sides": ("up", "down"),
+        "away": {"up": "centre_to_up", "down": "centre_to_down"},
+        "back": {"up": "down_to_centre", "down": "up_to_centre"},
+    },
 }
 #: the four vertical motions scored by rule 3-38 (every vertical class but centre)
 VERTICAL_MOTIONS = tuple(c for c in VERTICAL_CLASSES if c != "centre")
@@ -116,7 +122,9 @@ def classify_rotation_pose(value: float, rule: dict[str, Any]) -> tuple[str | No
     return str(rule["classes"][i]), conf
 
 
-def classify_rotation_intent(curve: np.ndarray, rule: dict[str, Any], centre_level: float | None = None) -> tuple[str | None, float]:
+def classify_rotation_intent(
+    curve: np.ndarray, rule: dict[str, Any], centre_level: float | None = None
+) -> tuple[str | None, float]:
     """Rotation motion class of a COG or intercept intention curve (eq 3-27..3-31 or dead band)."""
     v = np.asarray(curve, dtype=np.float64)
     if not np.all(np.isfinite(v)):
@@ -145,8 +153,12 @@ def angle_change(v: np.ndarray) -> float:
     return -tendency(v, "robust")
 
 
-def classify_angle_intent(curve: np.ndarray, rule: dict[str, Any], neutral: float | None = None,
-                          other: np.ndarray | None = None) -> tuple[str | None, float]:
+def classify_angle_intent(
+    curve: np.ndarray,
+    rule: dict[str, Any],
+    neutral: float | None = None,
+    other: np.ndarray | None = None,
+) -> tuple[str | None, float]:
     """Angle rule (module docstring): still within tau -> centre, else side by sign, away/back by start/end vs neutral.
 
     ``other`` is the curve of the rule's ``other_feature`` for the cross-talk guard (None = no guard).
@@ -167,18 +179,28 @@ def classify_angle_intent(curve: np.ndarray, rule: dict[str, Any], neutral: floa
         if abs(change) < dom * abs(angle_change(o)):
             return "centre", 0.0
     side = fam["sides"][0] if change > 0 else fam["sides"][1]
-    c = float(rule["centre_level"]) if neutral is None or not math.isfinite(float(neutral)) else float(neutral)
+    c = (
+        float(rule["centre_level"])
+        if neutral is None or not math.isfinite(float(neutral))
+        else float(neutral)
+    )
     start, end = end_levels(v, int(rule.get("n_end", 3)))
     label = fam["away"][side] if abs(end - c) >= abs(start - c) else fam["back"][side]
     return label, float(min(1.0, (abs(change) - tau) / tau)) if tau > 0 else 1.0
 
 
-def classify_angle_pose(angle: float, rule: dict[str, Any], neutral: float | None = None) -> tuple[str | None, float]:
+def classify_angle_pose(
+    angle: float, rule: dict[str, Any], neutral: float | None = None
+) -> tuple[str | None, float]:
     """Single-frame pose from an estimated angle: within pose_threshold of the neutral is centre, else its side."""
     if not math.isfinite(angle):
         return None, 0.0
     fam = ANGLE_FAMILIES[rule["family"]]
-    c = float(rule["centre_level"]) if neutral is None or not math.isfinite(float(neutral)) else float(neutral)
+    c = (
+        float(rule["centre_level"])
+        if neutral is None or not math.isfinite(float(neutral))
+        else float(neutral)
+    )
     d = float(angle) - c
     thr = float(rule["pose_threshold"])
     conf = float(min(1.0, abs(abs(d) - thr) / thr)) if thr > 0 else 1.0
@@ -225,20 +247,28 @@ def classify_vertical_intent(dcurves: np.ndarray, rule: dict[str, Any]) -> tuple
         order = np.argsort(dist)
         conf = float((dist[order[1]] - dist[order[0]]) / (dist[order[1]] + dist[order[0]] + 1e-12))
         return str(rule["classes"][int(order[0])]), conf
-    raise ValueError(f"vertical rule kind {rule['kind']!r} is not one of {', '.join(VERTICAL_KINDS)}")
+    raise ValueError(
+        f"vertical rule kind {rule['kind']!r} is not one of {', '.join(VERTICAL_KINDS)}"
+    )
 
 
-def rotation_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral: np.ndarray | None = None) -> tuple[str | None, float]:
+def rotation_intent_of_window(
+    window: np.ndarray, rule: dict[str, Any], neutral: np.ndarray | None = None
+) -> tuple[str | None, float]:
     """Rotation class of an (N, F) window of per-frame features with the rule's feature (cog/intercept)."""
     feature = rule["feature"]
     centre = None if neutral is None else float(np.asarray(neutral)[FEATURE_INDEX[feature]])
     if rule["kind"] == "angle":
-        other = intention_curve(window, rule["other_feature"]) if rule.get("other_feature") else None
+        other = (
+            intention_curve(window, rule["other_feature"]) if rule.get("other_feature") else None
+        )
         return classify_angle_intent(intention_curve(window, feature), rule, centre, other)
     return classify_rotation_intent(intention_curve(window, feature), rule, centre)
 
 
-def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral: np.ndarray | None = None) -> tuple[str | None, float]:
+def vertical_intent_of_window(
+    window: np.ndarray, rule: dict[str, Any], neutral: np.ndarray | None = None
+) -> tuple[str | None, float]:
     """Vertical class of an (N, F) window from its d_centre, d_up, d_down columns (or its pitch: angle rule)."""
     w = np.asarray(window, dtype=np.float64)
     if rule["kind"] == "angle":
@@ -254,8 +284,12 @@ def vertical_intent_of_window(window: np.ndarray, rule: dict[str, Any], neutral:
 FamilyClassifier = Callable[[np.ndarray], "tuple[str | None, float]"]
 
 
-def decide(window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None = None,
-           classifiers: Mapping[str, FamilyClassifier] | None = None) -> Decision:
+def decide(
+    window: np.ndarray,
+    rules: dict[str, Any],
+    neutral: np.ndarray | None = None,
+    classifiers: Mapping[str, FamilyClassifier] | None = None,
+) -> Decision:
     """The decision order of 3.1 on an (N, F) window: rotation first, vertical only if no rotation.
 
     ``rules`` holds ``"rotation"`` (a rotation intent rule with ``"feature"``) and

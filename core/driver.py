@@ -122,7 +122,9 @@ def step_plausible(last: Face, new: Face, params: DriverParams) -> bool:
     r = new.size / max(last.size, 1e-6)
     (lx, ly), (nx, ny) = last.centre, new.centre
     shift = float(np.hypot(nx - lx, ny - ly)) / max(last.size, 1e-6)
-    return 1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
+    return (
+        1.0 / params.max_step_ratio <= r <= params.max_step_ratio and shift <= params.max_step_shift
+    )
 
 
 #: the part of the face the pose reads, around its landmarks: above the eyes and below the mouth in
@@ -138,19 +140,23 @@ FACE_BESIDE = 0.2
 
 
 def face_extent(face: Face) -> tuple[float, float, float, float]:
-    """(x1, y1, x2, y2) of the part of the face the pose reads, from its 5 landmarks (the box if they are degenerate)."""
+    """(x1, y1, x2, y2) of the part of the face the pose reads, from its 5 landmarks (else the box)."""
     lm = np.asarray(face.landmarks, np.float64).reshape(5, 2)
     eyes, mouth = 0.5 * (lm[0] + lm[1]), 0.5 * (lm[3] + lm[4])
     h = float(np.hypot(*(mouth - eyes)))
     d = float(np.hypot(*(lm[1] - lm[0])))
     if not (np.all(np.isfinite(lm)) and h > 1e-6 and d > 1e-6):
         return face.box
-    return (float(lm[:, 0].min()) - FACE_BESIDE * d, float(eyes[1]) - FACE_ABOVE_EYES * h,
-            float(lm[:, 0].max()) + FACE_BESIDE * d, float(mouth[1]) + FACE_BELOW_MOUTH * h)
+    return (
+        float(lm[:, 0].min()) - FACE_BESIDE * d,
+        float(eyes[1]) - FACE_ABOVE_EYES * h,
+        float(lm[:, 0].max()) + FACE_BESIDE * d,
+        float(mouth[1]) + FACE_BELOW_MOUTH * h,
+    )
 
 
 def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
-    """Whether the face's features (:func:`face_extent`, not MTCNN's box, which overshoots the brows) reach the frame's border."""
+    """Whether the face's features (:func:`face_extent`, not MTCNN's box) reach the frame's border."""
     H, W = shape[:2]
     x1, y1, x2, y2 = face_extent(face)
     return x1 <= margin * W or y1 <= margin * H or x2 >= W * (1 - margin) or y2 >= H * (1 - margin)
@@ -159,7 +165,9 @@ def at_edge(face: Face, shape: tuple[int, ...], margin: float) -> bool:
 class DriverTracker:
     """Per-frame driver face from a detector and an O-Net refiner (module docstring)."""
 
-    def __init__(self, detect: DetectFn, refine: RefineFn, params: DriverParams | None = None) -> None:
+    def __init__(
+        self, detect: DetectFn, refine: RefineFn, params: DriverParams | None = None
+    ) -> None:
         self.detect = detect
         self.refine = refine
         self.params = params or DriverParams()
@@ -213,7 +221,9 @@ class DriverTracker:
             (tracked,) = self.refine(frame, [self._last.box])
             if tracked is not None and not step_plausible(self._last, tracked, p):
                 tracked = None
-        acquire = tracked is None or (p.redetect_every > 0 and self._since_detect + 1 >= p.redetect_every)
+        acquire = tracked is None or (
+            p.redetect_every > 0 and self._since_detect + 1 >= p.redetect_every
+        )
         others = 0
         face: Face | None
         if acquire:

@@ -22,7 +22,9 @@ class Eigenspace:
 
     def __post_init__(self) -> None:
         if self.mean.ndim != 1 or self.basis.ndim != 2 or self.basis.shape[1] != self.mean.shape[0]:
-            raise ValueError(f"eigenspace: mean {self.mean.shape} and basis {self.basis.shape} do not match")
+            raise ValueError(
+                f"eigenspace: mean {self.mean.shape} and basis {self.basis.shape} do not match"
+            )
 
     @property
     def dim(self) -> int:

@@ -64,7 +64,9 @@ class HeadParams:
 
     def __post_init__(self) -> None:
         if self.illumination not in ILLUMINATIONS:
-            raise ValueError(f"HeadParams.illumination = {self.illumination!r}: must be one of {', '.join(ILLUMINATIONS)}")
+            raise ValueError(
+                f"HeadParams.illumination = {self.illumination!r}: must be one of {', '.join(ILLUMINATIONS)}"
+            )
         if self.crop_size < 8:
             raise ValueError(f"HeadParams.crop_size = {self.crop_size}: must be at least 8")
         if self.seg_width < 16:
@@ -109,8 +111,12 @@ def kernel_sizes(params: HeadParams, seg_width: int) -> tuple[int, int]:
 ILLUMINATIONS = ("none", "log_highpass")
 
 
-def normalise_crop(grey: np.ndarray, size: int | tuple[int, int], illumination: str = "none") -> np.ndarray | None:
-    """Area-resize a grey patch to size x size (or (width, height)), float32, zero mean and unit variance (None if flat).
+def normalise_crop(
+    grey: np.ndarray, size: int | tuple[int, int], illumination: str = "none"
+) -> np.ndarray | None:
+    """Area-resize a grey patch to size x size (or (width, height)), float32, zero mean, unit variance.
+
+    None if flat.
 
     ``illumination="log_highpass"`` first removes smooth shading: log(1 + I) minus its
     Gaussian blur (sigma = size / 8), a Retinex-style normalisation, so that a face lit
@@ -138,7 +144,9 @@ def _grey(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
 
 
-def cut_crop(frame_bgr: np.ndarray, box: Box, size: int, illumination: str = "none") -> np.ndarray | None:
+def cut_crop(
+    frame_bgr: np.ndarray, box: Box, size: int, illumination: str = "none"
+) -> np.ndarray | None:
     """The normalised crop of ``box`` (clipped to the frame) from a BGR or grey frame."""
     x, y, w, h = box
     H, W = frame_bgr.shape[:2]
@@ -190,7 +198,7 @@ def head_rows(widths: np.ndarray, neck: float = 0.8, min_height: float = 0.6) ->
     if not necks.size:
         return len(w)
     n = int(necks[0])
-    wider = np.flatnonzero(w[n + 1:] > above[n])
+    wider = np.flatnonzero(w[n + 1 :] > above[n])
     return n + 1 + int(wider[0]) if wider.size else len(w)
 
 
@@ -198,10 +206,17 @@ def face_box_from_region(region: Box, scale: float, aspect: float) -> Box:
     """Full-resolution face box from a segmentation-scale region: height capped at aspect * width."""
     x, y, w, h = region
     h = min(h, int(np.ceil(aspect * w)))
-    return (int(round(x * scale)), int(round(y * scale)), max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+    return (
+        int(round(x * scale)),
+        int(round(y * scale)),
+        max(1, int(round(w * scale))),
+        max(1, int(round(h * scale))),
+    )
 
 
-def _at_edge(box: Box, region: Box, scale: float, wx: int, wy: int, shape: tuple[int, ...], margin: float) -> bool:
+def _at_edge(
+    box: Box, region: Box, scale: float, wx: int, wy: int, shape: tuple[int, ...], margin: float
+) -> bool:
     """Whether the face box or its skin region's top/sides touch the frame's border (within margin)."""
     H, W = shape[:2]
     mx, my = margin * W, margin * H
@@ -221,7 +236,12 @@ def smooth_box(last: Box, new: Box, keep: float) -> Box:
     h = keep * lh + (1 - keep) * nh
     cx = keep * (lx + lw / 2) + (1 - keep) * (nx + nw / 2)
     cy = keep * (ly + lh / 2) + (1 - keep) * (ny + nh / 2)
-    return int(round(cx - w / 2)), int(round(cy - h / 2)), max(1, int(round(w))), max(1, int(round(h)))
+    return (
+        int(round(cx - w / 2)),
+        int(round(cy - h / 2)),
+        max(1, int(round(w))),
+        max(1, int(round(h))),
+    )
 
 
 def box_drift(boxes: Sequence[Box]) -> float:
@@ -308,7 +328,9 @@ def observe_head(
     box = (fx + wx, fy + wy, fw, fh)
     if state.box is not None and params.box_smoothing > 0:
         box = smooth_box(state.box, box, params.box_smoothing)
-    if params.edge_margin >= 0 and _at_edge(box, found[0], scale, wx, wy, frame_bgr.shape, params.edge_margin):
+    if params.edge_margin >= 0 and _at_edge(
+        box, found[0], scale, wx, wy, frame_bgr.shape, params.edge_margin
+    ):
         # a face cut by the frame's edge gives a crop that changes as it enters or leaves: unsure
         return HeadObservation(False, "at_edge", box), TrackState(None, state.misses + 1)
     crop = cut_crop(frame_bgr, box, params.crop_size, params.illumination)
@@ -328,6 +350,7 @@ def observe_head(
                     best = (dc, cand, c)
             dist, box, crop = best
             if dist >= params.face_threshold:
-                return HeadObservation(False, "not_a_face", box, None, dist), TrackState(None, state.misses + 1)
+                return HeadObservation(False, "not_a_face", box, None, dist), TrackState(
+                    None, state.misses + 1
+                )
     return HeadObservation(True, "ok", box, crop, dist), TrackState(box, 0)
-

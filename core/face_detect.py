@@ -71,21 +71,33 @@ class DetectParams:
         if not 0.0 < self.factor < 1.0:
             raise ValueError(f"DetectParams.factor = {self.factor}: must be in (0, 1)")
         if self.min_face_px < 12:
-            raise ValueError(f"DetectParams.min_face_px = {self.min_face_px}: P-Net cannot see faces under 12 px")
+            raise ValueError(
+                f"DetectParams.min_face_px = {self.min_face_px}: P-Net cannot see faces under 12 px"
+            )
         if len(self.thresholds) != 3 or not all(0.0 <= t <= 1.0 for t in self.thresholds):
             raise ValueError(f"DetectParams.thresholds = {self.thresholds}: three probabilities")
         if not 0.0 <= self.track_threshold <= 1.0:
-            raise ValueError(f"DetectParams.track_threshold = {self.track_threshold}: a probability")
+            raise ValueError(
+                f"DetectParams.track_threshold = {self.track_threshold}: a probability"
+            )
         if not 1 <= self.track_crops <= 7:
             raise ValueError(f"DetectParams.track_crops = {self.track_crops}: must be 1..7")
         if not isinstance(self.equalise_retry, bool):
-            raise ValueError(f"DetectParams.equalise_retry = {self.equalise_retry!r}: must be true or false")
+            raise ValueError(
+                f"DetectParams.equalise_retry = {self.equalise_retry!r}: must be true or false"
+            )
 
     def to_dict(self) -> dict:
-        return {"min_face_frac": self.min_face_frac, "min_face_px": self.min_face_px, "factor": self.factor,
-                "thresholds": list(self.thresholds), "track_threshold": self.track_threshold,
-                "track_crops": self.track_crops, "track_jitter": self.track_jitter,
-                "equalise_retry": self.equalise_retry}
+        return {
+            "min_face_frac": self.min_face_frac,
+            "min_face_px": self.min_face_px,
+            "factor": self.factor,
+            "thresholds": list(self.thresholds),
+            "track_threshold": self.track_threshold,
+            "track_crops": self.track_crops,
+            "track_jitter": self.track_jitter,
+            "equalise_retry": self.equalise_retry,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> DetectParams:
@@ -126,7 +138,12 @@ class Face:
     def xywh(self) -> tuple[int, int, int, int]:
         """The box as integer (x, y, w, h), the runtime's box convention."""
         x1, y1, x2, y2 = self.box
-        return int(round(x1)), int(round(y1)), max(1, int(round(x2 - x1))), max(1, int(round(y2 - y1)))
+        return (
+            int(round(x1)),
+            int(round(y1)),
+            max(1, int(round(x2 - x1))),
+            max(1, int(round(y2 - y1))),
+        )
 
 
 def pyramid_scales(height: int, width: int, min_face: float, factor: float) -> list[float]:
@@ -146,7 +163,9 @@ def pyramid_scales(height: int, width: int, min_face: float, factor: float) -> l
 
 def normalise(patch_bgr: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 BGR -> (3, H, W) float32 RGB (pixel - 127.5) / 128, MTCNN's input."""
-    return ((patch_bgr.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)[::-1]
+    return ((patch_bgr.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)[
+        ::-1
+    ]
 
 
 def resample(patch: np.ndarray, size: int) -> np.ndarray:
@@ -207,7 +226,9 @@ def square(boxes: np.ndarray) -> np.ndarray:
     w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
     side = np.maximum(w, h)
     cx, cy = b[:, 0] + w / 2, b[:, 1] + h / 2
-    return np.column_stack([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2]).astype(np.float32)
+    return np.column_stack([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2]).astype(
+        np.float32
+    )
 
 
 def crop_patches(image: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
@@ -223,7 +244,7 @@ def crop_patches(image: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
             tmp = np.zeros((iy2 - iy1, ix2 - ix1, 3), np.uint8)
             sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
             if sx2 > sx1 and sy2 > sy1:
-                tmp[sy1 - iy1: sy2 - iy1, sx1 - ix1: sx2 - ix1] = image[sy1:sy2, sx1:sx2]
+                tmp[sy1 - iy1 : sy2 - iy1, sx1 - ix1 : sx2 - ix1] = image[sy1:sy2, sx1:sx2]
         out[k] = normalise(resample(tmp, size))
     return out
 
@@ -236,12 +257,15 @@ def as_colour(image: np.ndarray) -> np.ndarray:
     if img.ndim == 2:
         return np.repeat(img[:, :, None], 3, axis=2)
     if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"face detection needs an (H, W) or (H, W, 3) image, got shape {img.shape}")
+        raise ValueError(
+            f"face detection needs an (H, W) or (H, W, 3) image, got shape {img.shape}"
+        )
     return img
 
 
-def propose(image: np.ndarray, pnet: PNetFn, params: DetectParams,
-            scales: Sequence[float] | None = None) -> np.ndarray:
+def propose(
+    image: np.ndarray, pnet: PNetFn, params: DetectParams, scales: Sequence[float] | None = None
+) -> np.ndarray:
     """Stage 1: P-Net over the pyramid -> squared candidate boxes (n, 5: x1, y1, x2, y2, score)."""
     H, W = image.shape[:2]
     if scales is None:
@@ -280,8 +304,9 @@ def refine(image: np.ndarray, cands: np.ndarray, rnet: RNetFn, threshold: float)
     return np.column_stack([boxes, s[keep]]).astype(np.float32)
 
 
-def output_stage(image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: float,
-                 final_nms: bool = True) -> list[Face]:
+def output_stage(
+    image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: float, final_nms: bool = True
+) -> list[Face]:
     """Stage 3: O-Net on 48x48 crops -> faces with landmarks (landmarks are fractions of the input box)."""
     if len(cands) == 0:
         return []
@@ -301,18 +326,23 @@ def output_stage(image: np.ndarray, cands: np.ndarray, onet: ONetFn, threshold: 
 def equalise(image_bgr: np.ndarray) -> np.ndarray:
     """The BGR image with its lightness (CIELAB L) locally equalised: OpenCV's CLAHE, clip 2, 8 x 8 tiles."""
     lab = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB)
-    lab[:, :, 0] = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(np.ascontiguousarray(lab[:, :, 0]))
+    lab[:, :, 0] = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(
+        np.ascontiguousarray(lab[:, :, 0])
+    )
     return cv2.cvtColor(lab, cv2.COLOR_LAB2BGR)
 
 
-def _mtcnn(img: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn, p: DetectParams) -> list[Face]:
+def _mtcnn(
+    img: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn, p: DetectParams
+) -> list[Face]:
     cands = propose(img, pnet, p)
     cands = refine(img, cands, rnet, p.thresholds[1])
     return output_stage(img, cands, onet, p.thresholds[2])
 
 
-def detect_faces(image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn,
-                 params: DetectParams | None = None) -> list[Face]:
+def detect_faces(
+    image: np.ndarray, pnet: PNetFn, rnet: RNetFn, onet: ONetFn, params: DetectParams | None = None
+) -> list[Face]:
     """Full MTCNN on one BGR (or grey) uint8 image: every face found, most probable first (on a miss, once
     more on the equalised image if ``params.equalise_retry``)."""
     p = params or DetectParams()
@@ -328,8 +358,15 @@ def jitter_boxes(box: np.ndarray, n: int, shift: float) -> np.ndarray:
     x1, y1, x2, y2 = (float(v) for v in box)
     side = x2 - x1
     d = shift * side
-    moves = [(0.0, 0.0, 1.0), (-d, 0.0, 1.0), (d, 0.0, 1.0), (0.0, -d, 1.0), (0.0, d, 1.0),
-             (0.0, 0.0, 1.0 - shift), (0.0, 0.0, 1.0 + shift)]
+    moves = [
+        (0.0, 0.0, 1.0),
+        (-d, 0.0, 1.0),
+        (d, 0.0, 1.0),
+        (0.0, -d, 1.0),
+        (0.0, d, 1.0),
+        (0.0, 0.0, 1.0 - shift),
+        (0.0, 0.0, 1.0 + shift),
+    ]
     if not 1 <= n <= len(moves):
         raise ValueError(f"jitter_boxes: n = {n} must be 1..{len(moves)}")
     cx, cy = x1 + side / 2, y1 + side / 2
@@ -340,8 +377,12 @@ def jitter_boxes(box: np.ndarray, n: int, shift: float) -> np.ndarray:
     return np.asarray(out, np.float32)
 
 
-def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONetFn,
-                 params: DetectParams | None = None) -> list[Face | None]:
+def refine_faces(
+    image: np.ndarray,
+    boxes: Sequence[Sequence[float]],
+    onet: ONetFn,
+    params: DetectParams | None = None,
+) -> list[Face | None]:
     """Tracking: O-Net alone on the square box around each last box; None where the face is lost.
 
     With ``params.track_crops`` k > 1, O-Net also sees k - 1 slightly shifted and scaled copies
@@ -368,6 +409,5 @@ def refine_faces(image: np.ndarray, boxes: Sequence[Sequence[float]], onet: ONet
         if s <= p.track_threshold:
             out.append(None)
             continue
-        out.append(Face(_box4(nb[sl].mean(axis=0)), s,
-                        pts[sl].mean(axis=0).astype(np.float32)))
+        out.append(Face(_box4(nb[sl].mean(axis=0)), s, pts[sl].mean(axis=0).astype(np.float32)))
     return out

@@ -24,7 +24,15 @@ from wheelintent.core.eigenspace import Eigenspace, class_distance, reconstructi
 from wheelintent.core.pose import POSE_OUTPUTS, PoseNetWeights, pose_forward
 
 #: the thesis's per-frame features (the ``frame_features`` graph of a bundle), in this order
-THESIS_FEATURE_NAMES: tuple[str, ...] = ("cog", "intercept", "slope", "d_centre", "d_up", "d_down", "face_dist")
+THESIS_FEATURE_NAMES: tuple[str, ...] = (
+    "cog",
+    "intercept",
+    "slope",
+    "d_centre",
+    "d_up",
+    "d_down",
+    "face_dist",
+)
 #: the learned pose estimator's per-frame angles in degrees (the ``pose_net`` graph; NaN without one)
 POSE_FEATURE_NAMES: tuple[str, ...] = POSE_OUTPUTS
 #: the per-frame feature vector, in this order
@@ -48,7 +56,9 @@ def symmetry_curve(crop: np.ndarray, k: int) -> np.ndarray:
         raise ValueError(f"symmetry_curve needs a 2-D grey crop, got shape {img.shape}")
     width = img.shape[1]
     if k < 1 or width < 2 * k + 1:
-        raise ValueError(f"symmetry_curve: k = {k} needs a crop at least {2 * k + 1} wide, got {width}")
+        raise ValueError(
+            f"symmetry_curve: k = {k} needs a crop at least {2 * k + 1} wide, got {width}"
+        )
     n = width - 2 * k
     acc = np.zeros(n, dtype=np.float32)
     for w in range(1, k + 1):
@@ -108,16 +118,23 @@ class HeadFeatureModel:
 
     def __post_init__(self) -> None:
         if self.vertical_distance not in VERTICAL_DISTANCES:
-            raise ValueError(f"HeadFeatureModel.vertical_distance = {self.vertical_distance!r}: must be one of {', '.join(VERTICAL_DISTANCES)}")
+            raise ValueError(
+                f"HeadFeatureModel.vertical_distance = {self.vertical_distance!r}: "
+                f"must be one of {', '.join(VERTICAL_DISTANCES)}"
+            )
         if self.pose is not None and self.pose.crop_size != self.crop_size:
-            raise ValueError(f"HeadFeatureModel: the pose net takes {self.pose.crop_size}px crops, the model cuts {self.crop_size}px")
+            raise ValueError(
+                f"HeadFeatureModel: the pose net takes {self.pose.crop_size}px crops, the model cuts {self.crop_size}px"
+            )
 
 
 def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray:
-    """The per-frame vector HEAD_FEATURE_NAMES of one normalised crop (eq 3-17..3-20, 3-16, 3-35; yaw/pitch: core.pose)."""
+    """The per-frame HEAD_FEATURE_NAMES of one normalised crop (eq 3-17..3-20, 3-16, 3-35; yaw/pitch: core.pose)."""
     img = np.asarray(crop, dtype=np.float32)
     if img.shape != (model.crop_size, model.crop_size):
-        raise ValueError(f"head_frame_features: crop is {img.shape}, the model expects {model.crop_size}x{model.crop_size}")
+        raise ValueError(
+            f"head_frame_features: crop is {img.shape}, the model expects {model.crop_size}x{model.crop_size}"
+        )
     curve = symmetry_curve(img, model.k)
     u = curve_positions(img.shape[1], model.k)
     intercept, slope = curve_line(curve, u)
@@ -132,5 +149,5 @@ def head_frame_features(crop: np.ndarray, model: HeadFeatureModel) -> np.ndarray
     if model.face is not None:
         out[6] = reconstruction_distance(img, model.face)
     if model.pose is not None:
-        out[len(THESIS_FEATURE_NAMES):] = pose_forward(img, model.pose)
+        out[len(THESIS_FEATURE_NAMES) :] = pose_forward(img, model.pose)
     return out

@@ -71,9 +71,13 @@ class HandParams:
         if self.seg_width < 32:
             raise ValueError(f"HandParams.seg_width = {self.seg_width}: must be at least 32")
         if not 0.02 <= self.hand_length_frac <= 1.0:
-            raise ValueError(f"HandParams.hand_length_frac = {self.hand_length_frac}: must be in [0.02, 1]")
+            raise ValueError(
+                f"HandParams.hand_length_frac = {self.hand_length_frac}: must be in [0.02, 1]"
+            )
         if len(self.crop_size) != 2 or min(self.crop_size) < 16:
-            raise ValueError(f"HandParams.crop_size = {self.crop_size}: must be (width, height), each at least 16")
+            raise ValueError(
+                f"HandParams.crop_size = {self.crop_size}: must be (width, height), each at least 16"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -126,7 +130,9 @@ def dilation_size(params: HandParams) -> int:
     return max(3, int(math.ceil(params.dilate_ref * params.seg_width / params.ref_width)))
 
 
-def arm_cut(region: np.ndarray, hand_length: float, origin: tuple[int, int] = (0, 0)) -> ArmCut | None:
+def arm_cut(
+    region: np.ndarray, hand_length: float, origin: tuple[int, int] = (0, 0)
+) -> ArmCut | None:
     """Eq 4-1..4-6: cut the hand from the arm at hand_length * cos(theta) left of the region's right limit.
 
     ``region`` is a binary image of one skin region; ``hand_length`` is Hp in its pixels;
@@ -139,15 +145,20 @@ def arm_cut(region: np.ndarray, hand_length: float, origin: tuple[int, int] = (0
         return None
     ox, oy = origin
     c_min, c_max = int(cols[0]), int(cols[-1])
-    x_max, x_min = c_max + ox, c_min + ox                              # eq 4-1
-    y1 = int(np.flatnonzero(r[:, c_max])[-1]) + oy                     # eq 4-2
-    y2 = int(np.flatnonzero(r[:, c_min])[0]) + oy                      # eq 4-3
+    x_max, x_min = c_max + ox, c_min + ox  # eq 4-1
+    y1 = int(np.flatnonzero(r[:, c_max])[-1]) + oy  # eq 4-2
+    y2 = int(np.flatnonzero(r[:, c_min])[0]) + oy  # eq 4-3
     theta = math.atan((y1 - y2) / (x_max - x_min)) if x_max > x_min else 0.0  # eq 4-4
     x_cut = max(x_min, int(math.floor(x_max - hand_length * math.cos(theta))))  # eq 4-5
-    part = r[:, x_cut - ox:]
+    part = r[:, x_cut - ox :]
     rows = np.flatnonzero(part.any(axis=1))
-    y_min, y_max = int(rows[0]) + oy, int(rows[-1]) + oy                # eq 4-6 (over the hand part)
-    return ArmCut(theta, x_cut, (x_cut, y_min, x_max - x_cut + 1, y_max - y_min + 1), int(np.count_nonzero(part)))
+    y_min, y_max = int(rows[0]) + oy, int(rows[-1]) + oy  # eq 4-6 (over the hand part)
+    return ArmCut(
+        theta,
+        x_cut,
+        (x_cut, y_min, x_max - x_cut + 1, y_max - y_min + 1),
+        int(np.count_nonzero(part)),
+    )
 
 
 def skin_regions(mask: np.ndarray, dilate: int) -> tuple[np.ndarray, np.ndarray]:
@@ -188,14 +199,16 @@ def area_downscale(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     wide: np.ndarray = image.astype(np.uint16)
     wide <<= 2 * (k.bit_length() - 1)
     while wide.shape[1] > sw:
-        wide = cv2.resize(wide, (wide.shape[1] // 2, wide.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        wide = cv2.resize(
+            wide, (wide.shape[1] // 2, wide.shape[0] // 2), interpolation=cv2.INTER_AREA
+        )
     return cv2.convertScaleAbs(wide, alpha=1.0 / (k * k))
 
 
 def hand_points(region: np.ndarray, cut: ArmCut, hand_length: float) -> np.ndarray:
     """The cut region's pixels (x right, y down) relative to their centroid, in units of Hp (4.4.2)."""
     x, y, w, h = cut.box
-    return _centred_points(np.asarray(region)[y:y + h, x:x + w] > 0, hand_length)
+    return _centred_points(np.asarray(region)[y : y + h, x : x + w] > 0, hand_length)
 
 
 def _centred_points(hand: np.ndarray, hand_length: float) -> np.ndarray:
@@ -218,8 +231,10 @@ def crop_rect(box: Box, hand_length_px: float, params: HandParams) -> Box:
     return x0, y0, int(round(cx + cw / 2)) - x0, int(round(cy + ch / 2)) - y0
 
 
-def region_crop(region: np.ndarray, rect: tuple[float, float, float, float], size: tuple[int, int]) -> np.ndarray:
-    """A binary region over a rectangle (x, y, w, h in region pixels, zero outside), area-resized to ``size``, float32."""
+def region_crop(
+    region: np.ndarray, rect: tuple[float, float, float, float], size: tuple[int, int]
+) -> np.ndarray:
+    """A binary region over a rectangle (x, y, w, h in region pixels, 0 outside), area-resized to ``size``."""
     x, y, w, h = rect
     m = np.asarray(region, dtype=np.float32)
     # the affine map from the output pixels to the rectangle, with zero (non-skin) outside the region
@@ -227,17 +242,35 @@ def region_crop(region: np.ndarray, rect: tuple[float, float, float, float], siz
     if sx > 1 or sy > 1:  # shrinking: area-average at the region's resolution first
         x0, y0 = int(np.floor(x)), int(np.floor(y))
         x1, y1 = int(np.ceil(x + w)), int(np.ceil(y + h))
-        pad = cv2.copyMakeBorder(m, max(0, -y0), max(0, y1 - m.shape[0]), max(0, -x0), max(0, x1 - m.shape[1]),
-                                 cv2.BORDER_CONSTANT, value=0)
-        sub = pad[y0 + max(0, -y0):y1 + max(0, -y0), x0 + max(0, -x0):x1 + max(0, -x0)]
+        pad = cv2.copyMakeBorder(
+            m,
+            max(0, -y0),
+            max(0, y1 - m.shape[0]),
+            max(0, -x0),
+            max(0, x1 - m.shape[1]),
+            cv2.BORDER_CONSTANT,
+            value=0,
+        )
+        sub = pad[y0 + max(0, -y0) : y1 + max(0, -y0), x0 + max(0, -x0) : x1 + max(0, -x0)]
         return cv2.resize(sub, size, interpolation=cv2.INTER_AREA)
     a = np.array([[sx, 0.0, x + 0.5 * sx - 0.5], [0.0, sy, y + 0.5 * sy - 0.5]], np.float32)
-    return cv2.warpAffine(m, a, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.warpAffine(
+        m,
+        a,
+        size,
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
 
 
-def _hand_mask(labels: np.ndarray, label: int, x_cut: int, rect: tuple[float, float, float, float],
-               size: tuple[int, int]) -> np.ndarray:
+def _hand_mask(
+    labels: np.ndarray,
+    label: int,
+    x_cut: int,
+    rect: tuple[float, float, float, float],
+    size: tuple[int, int],
+) -> np.ndarray:
     """region_crop of the component ``label`` right of ``x_cut`` (the detected hand), built only over ``rect``."""
     x, y, w, h = rect
     if not (w / size[0] > 1 or h / size[1] > 1):  # enlarging (a small seg_width): the general path
@@ -250,12 +283,14 @@ def _hand_mask(labels: np.ndarray, label: int, x_cut: int, rect: tuple[float, fl
     ix0, iy0 = max(x0, x_cut, 0), max(y0, 0)
     ix1, iy1 = min(x1, labels.shape[1]), min(y1, labels.shape[0])
     if ix1 > ix0 and iy1 > iy0:
-        sub[iy0 - y0:iy1 - y0, ix0 - x0:ix1 - x0] = labels[iy0:iy1, ix0:ix1] == label
+        sub[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = labels[iy0:iy1, ix0:ix1] == label
     return cv2.resize(sub, size, interpolation=cv2.INTER_AREA)
 
 
-def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams) -> np.ndarray | None:
-    """A patch of crop_width_frac x crop_height_frac Hp centred on the hand box, normalised (None if flat or outside)."""
+def hand_crop(
+    frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: HandParams
+) -> np.ndarray | None:
+    """A patch of crop_width_frac x crop_height_frac Hp around the hand box, normalised (None if flat/outside)."""
     H, W = frame_bgr.shape[:2]
     x0, y0, cw, ch = crop_rect(box, hand_length_px, params)
     x1, y1 = x0 + cw, y0 + ch
@@ -263,7 +298,7 @@ def hand_crop(frame_bgr: np.ndarray, box: Box, hand_length_px: float, params: Ha
         return None
     # pad with edge pixels where the patch leaves the frame (the hand itself is inside: at_edge checked)
     px0, py0, px1, py1 = max(0, -x0), max(0, -y0), max(0, x1 - W), max(0, y1 - H)
-    patch = frame_bgr[max(0, y0):min(H, y1), max(0, x0):min(W, x1)]
+    patch = frame_bgr[max(0, y0) : min(H, y1), max(0, x0) : min(W, x1)]
     if patch.size == 0:
         return None
     if px0 or py0 or px1 or py1:
@@ -279,9 +314,14 @@ def _search_window(box: Box, margin: float, shape: tuple[int, ...]) -> Box:
     return 0, y0, x1, y1 - y0  # to the left edge: the arm enters there and the cut needs its end
 
 
-def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | None = None,
-                 skin: SkinModel | None = None, *,
-                 lap: Callable[[str], None] | None = None) -> tuple[HandObservation, HandTrack]:
+def observe_hand(
+    frame_bgr: np.ndarray,
+    params: HandParams,
+    track: HandTrack | None = None,
+    skin: SkinModel | None = None,
+    *,
+    lap: Callable[[str], None] | None = None,
+) -> tuple[HandObservation, HandTrack]:
     """Find (or track) the hand in one frame, cut it from the arm and measure it (thesis 4.2).
 
     ``lap`` (for benchmarks) is called with each stage's name as it ends: ``skin``, ``dilate``,
@@ -297,10 +337,14 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     tick = lap if lap is not None else _no_lap
     H, W = frame_bgr.shape[:2]
     model = skin if skin is not None else default_skin_model()
-    wx, wy, ww, wh = _search_window(state.box, params.track_margin, frame_bgr.shape) if state.box else (0, 0, W, H)
+    wx, wy, ww, wh = (
+        _search_window(state.box, params.track_margin, frame_bgr.shape)
+        if state.box
+        else (0, 0, W, H)
+    )
     scale = W / params.seg_width
     sw, sh = max(1, int(round(ww / scale))), max(1, int(round(wh / scale)))
-    small = area_downscale(frame_bgr[wy:wy + wh, wx:wx + ww], (sw, sh))
+    small = area_downscale(frame_bgr[wy : wy + wh, wx : wx + ww], (sw, sh))
     skin_px = skin_mask(small, model)
     tick("skin")
     grown = _dilate(skin_px, dilation_size(params))
@@ -320,25 +364,36 @@ def observe_hand(frame_bgr: np.ndarray, params: HandParams, track: HandTrack | N
     if len(order) > 1 and areas[int(order[1])] >= params.second_frac * areas[best]:
         return HandObservation(False, "two_regions"), lost
     left, top, rw_, rh_ = (int(v) for v in stats[best, :4])
-    region = labels[top:top + rh_, left:left + rw_] == best  # the component within its bounding box
+    region = (
+        labels[top : top + rh_, left : left + rw_] == best
+    )  # the component within its bounding box
     hp_seg = params.hand_length_frac * params.seg_width
     cut = arm_cut(region, hp_seg, origin=(left, top))
     tick("arm_cut")
     if cut is None:  # pragma: no cover - a labelled component is never empty
         return HandObservation(False, fail), lost
     bx, by, bw, bh = cut.box
-    box = (int(round(bx * scale)) + wx, int(round(by * scale)) + wy,
-           max(1, int(round(bw * scale))), max(1, int(round(bh * scale))))
+    box = (
+        int(round(bx * scale)) + wx,
+        int(round(by * scale)) + wy,
+        max(1, int(round(bw * scale))),
+        max(1, int(round(bh * scale))),
+    )
     mx, my = params.edge_margin * W, params.edge_margin * H
     if box[0] + box[2] >= W - mx or box[1] <= my or box[1] + box[3] >= H - my:
         return HandObservation(False, "at_edge", box, theta=cut.theta), lost
     crop = hand_crop(frame_bgr, box, params.hand_length_frac * W, params)
     if crop is None:
         return HandObservation(False, "flat_crop", box, theta=cut.theta), lost
-    pts = _centred_points(region[by - top:by - top + bh, bx - left:bx - left + bw], hp_seg)
+    pts = _centred_points(region[by - top : by - top + bh, bx - left : bx - left + bw], hp_seg)
     rx, ry, rw, rh = crop_rect(box, params.hand_length_frac * W, params)
-    mask = _hand_mask(labels, best, cut.x_cut, ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale),
-                      params.crop_size)
+    mask = _hand_mask(
+        labels,
+        best,
+        cut.x_cut,
+        ((rx - wx) / scale, (ry - wy) / scale, rw / scale, rh / scale),
+        params.crop_size,
+    )
     tick("crop")
     return HandObservation(True, "ok", box, crop, pts, cut.theta, mask), HandTrack(box, 0)
 

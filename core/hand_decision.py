@@ -64,8 +64,10 @@ from wheelintent.core.intents import ROTATION_CLASSES, VERTICAL_CLASSES, command
 #: single-frame poses of each hand family, in the thesis's order (centre, omega_2, omega_3)
 HAND_POSES = {"rotation": ("centre", "right", "left"), "vertical": ("centre", "up", "down")}
 #: the family's motions in the order of core.decision.VERTICAL_MOTIONS (centre->A, centre->B, A->centre, B->centre)
-_MOTIONS = {"vertical": VERTICAL_MOTIONS,
-            "rotation": ("centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")}
+_MOTIONS = {
+    "vertical": VERTICAL_MOTIONS,
+    "rotation": ("centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"),
+}
 FAMILY_CLASSES = {"rotation": ROTATION_CLASSES, "vertical": VERTICAL_CLASSES}
 
 
@@ -83,7 +85,9 @@ def _gauss_ll(x: float, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return -0.5 * ((x - mu) / s) ** 2 - np.log(s)
 
 
-def two_curve_rotation(v1: np.ndarray, v2: Sequence[str | None], rule: dict[str, Any]) -> tuple[str | None, float]:
+def two_curve_rotation(
+    v1: np.ndarray, v2: Sequence[str | None], rule: dict[str, Any]
+) -> tuple[str | None, float]:
     """Rules 4-30 (kind "mean") / 4-31 (kind "gauss") on V1 (symmetry means) and V2 (frame classes)."""
     v = np.asarray(v1, dtype=np.float64)
     if v.ndim != 1 or len(v) < 2 or not np.all(np.isfinite(v)) or len(v2) != len(v):
@@ -101,7 +105,11 @@ def two_curve_rotation(v1: np.ndarray, v2: Sequence[str | None], rule: dict[str,
         return None, 0.0
     # V1 cannot tell the sides apart (4.3.5): the nearest-mean / Gaussian check of the row is among the
     # classes the vote allows (centre, centre->n', n'->centre); with n' = centre among all five
-    allowed = [c for c in rule["classes"] if n == "centre" or c in ("centre", f"centre_to_{n}", f"{n}_to_centre")]
+    allowed = [
+        c
+        for c in rule["classes"]
+        if n == "centre" or c in ("centre", f"centre_to_{n}", f"{n}_to_centre")
+    ]
     if cand not in allowed:
         return None, 0.0
     sel = [list(rule["classes"]).index(c) for c in allowed]
@@ -119,7 +127,9 @@ def two_curve_rotation(v1: np.ndarray, v2: Sequence[str | None], rule: dict[str,
     return (cand, conf) if best == cand else (None, 0.0)
 
 
-def score_curve_intent(scores: np.ndarray, family: str, rule: dict[str, Any]) -> tuple[str | None, float]:
+def score_curve_intent(
+    scores: np.ndarray, family: str, rule: dict[str, Any]
+) -> tuple[str | None, float]:
     """Rules 3-50 / 4-39 rebuilt: the motion class of three (N, 3) score curves (centre, A, B), higher = closer."""
     s = np.asarray(scores, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != 3:
@@ -151,7 +161,9 @@ def ellipse_pose(phi: float, rule: dict[str, Any], neutral: float | None = None)
     return "up" if d > 0 else "down"
 
 
-def ellipse_intent(theta: np.ndarray, rule: dict[str, Any], neutral: float | None = None) -> tuple[str | None, float]:
+def ellipse_intent(
+    theta: np.ndarray, rule: dict[str, Any], neutral: float | None = None
+) -> tuple[str | None, float]:
     """Rebuilt rule 4-35 on the ellipse angle curve theta(i) (module docstring)."""
     t = np.asarray(theta, dtype=np.float64)
     if t.ndim != 1 or len(t) < 2 or not np.all(np.isfinite(t)):
@@ -192,8 +204,14 @@ def calibrate_decision(d: Decision, table: dict[str, Any] | None) -> Decision:
     kind = "still" if d.motion_class == "centre" else d.family
     if kind not in table:
         return d
-    return Decision(d.motion_class, d.family, calibrated_confidence(d.confidence, table[kind]), d.direction,
-                    d.speed, d.reason)
+    return Decision(
+        d.motion_class,
+        d.family,
+        calibrated_confidence(d.confidence, table[kind]),
+        d.direction,
+        d.speed,
+        d.reason,
+    )
 
 
 def decide_hand(vertical: FamilyRule, rotation: FamilyRule) -> Decision:
@@ -213,25 +231,40 @@ def decide_hand(vertical: FamilyRule, rotation: FamilyRule) -> Decision:
     return Decision("centre", None, min(vconf, rconf), "straight", "keep", "still")
 
 
-def change_ratios(phi: np.ndarray, signed_height: np.ndarray, vertical_rule: dict[str, Any],
-                  rotation_rule: dict[str, Any]) -> tuple[float, float]:
+def change_ratios(
+    phi: np.ndarray,
+    signed_height: np.ndarray,
+    vertical_rule: dict[str, Any],
+    rotation_rule: dict[str, Any],
+) -> tuple[float, float]:
     """(|tendency of phi| / lambda2, |change of the signed height| / tau): each family's change in its rule's units."""
-    rv = abs(tendency(np.asarray(phi, np.float64), vertical_rule["tendency"])) / max(float(vertical_rule["lambda2"]),
-                                                                                    1e-12)
+    rv = abs(tendency(np.asarray(phi, np.float64), vertical_rule["tendency"])) / max(
+        float(vertical_rule["lambda2"]), 1e-12
+    )
     tau = max(float(rotation_rule["tau"]), float(rotation_rule.get("tau_floor", 0.0)), 1e-12)
     return rv, abs(angle_change(np.asarray(signed_height, np.float64))) / tau
 
 
-def hand_window_decision(phi: np.ndarray, height: np.ndarray, rotation_rule: dict[str, Any],
-                         vertical_rule: dict[str, Any] | None, neutral_phi: float | None = None,
-                         neutral_height: float | None = None, confidence: dict[str, Any] | None = None) -> Decision:
+def hand_window_decision(
+    phi: np.ndarray,
+    height: np.ndarray,
+    rotation_rule: dict[str, Any],
+    vertical_rule: dict[str, Any] | None,
+    neutral_phi: float | None = None,
+    neutral_height: float | None = None,
+    confidence: dict[str, Any] | None = None,
+) -> Decision:
     """One hand window: the ellipse rule (rebuilt 4-35) first, the signed hand-height angle rule after (4.1),
     with the cross-talk guard of the module docstring; the user's neutral phi / height replace the centre levels;
     ``confidence``: the bundle's calibration table (None: each rule's own margin)."""
     sign = float(rotation_rule["sign"])
     p = np.asarray(phi, np.float64)
     h = sign * np.asarray(height, np.float64)
-    nh = sign * float(neutral_height) if neutral_height is not None and math.isfinite(neutral_height) else None
+    nh = (
+        sign * float(neutral_height)
+        if neutral_height is not None and math.isfinite(neutral_height)
+        else None
+    )
     nphi = float(neutral_phi) if neutral_phi is not None and math.isfinite(neutral_phi) else None
 
     def vertical() -> tuple[str | None, float]:

@@ -80,10 +80,12 @@ def finger_region(crop: np.ndarray, start: float = FINGER_FROM) -> np.ndarray:
         raise ValueError(f"finger_region needs a 2-D crop, got shape {img.shape}")
     if not 0.0 <= start < 1.0:
         raise ValueError(f"finger_region: start {start} must be in [0, 1)")
-    return img[:, int(round(start * img.shape[1])):]
+    return img[:, int(round(start * img.shape[1])) :]
 
 
-def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, minor: float = 0.45) -> np.ndarray:
+def ellipse_counts(
+    points: np.ndarray, angles: np.ndarray, major: float = 1.0, minor: float = 0.45
+) -> np.ndarray:
     """Phi(theta) of eq 4-32: skin points inside the ellipse (axes major, minor) turned by each angle.
 
     ``points`` (N, 2) are (x right, y down) relative to the ellipse's centre; an angle > 0
@@ -102,7 +104,9 @@ def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, m
         return np.zeros(len(a), dtype=np.int64)
     xs, ys = p[:, 0], p[:, 1]
     dy = np.diff(ys)
-    if not np.all((dy > 0) | ((dy == 0) & (np.diff(xs) >= 0))):  # observe_hand's points come sorted by row, then x
+    if not np.all(
+        (dy > 0) | ((dy == 0) & (np.diff(xs) >= 0))
+    ):  # observe_hand's points come sorted by row, then x
         order = np.lexsort((xs, ys))
         xs, ys = xs[order], ys[order]
         dy = np.diff(ys)
@@ -122,14 +126,20 @@ def ellipse_counts(points: np.ndarray, angles: np.ndarray, major: float = 1.0, m
     span = float(xs.max() - xs.min()) + float(np.abs(hi).max() + np.abs(lo).max()) + 1.0
     shift = np.arange(len(rows), dtype=np.float64) * span
     key = xs + np.repeat(shift, per_row)
-    n = (np.searchsorted(key, (hi + shift[:, None]).ravel(), "right")
-         - np.searchsorted(key, (lo + shift[:, None]).ravel(), "left"))
+    n = np.searchsorted(key, (hi + shift[:, None]).ravel(), "right") - np.searchsorted(
+        key, (lo + shift[:, None]).ravel(), "left"
+    )
     n = np.where(disc.ravel() >= 0.0, n, 0).reshape(len(rows), len(a))
     return n.sum(axis=0)
 
 
-def ellipse_angle(points: np.ndarray, minor: float = 0.45, steps: int = ELLIPSE_STEPS,
-                  limit: float = math.pi / 6, coarse: int | None = None) -> float:
+def ellipse_angle(
+    points: np.ndarray,
+    minor: float = 0.45,
+    steps: int = ELLIPSE_STEPS,
+    limit: float = math.pi / 6,
+    coarse: int | None = None,
+) -> float:
     """Eq 4-32: phi = argmax over theta in [-limit, limit] of Phi(theta) (ties: the mean of the best angles).
 
     The angles are the ``steps`` of a regular grid; the default searches all of them (eq 4-32
@@ -146,7 +156,7 @@ def ellipse_angle(points: np.ndarray, minor: float = 0.45, steps: int = ELLIPSE_
     c0 = ellipse_counts(points, angles[idx], 1.0, minor)
     top = idx[c0 == c0.max()]
     lo, hi = max(0, int(top.min()) - coarse), min(steps - 1, int(top.max()) + coarse)
-    fine = angles[lo:hi + 1]
+    fine = angles[lo : hi + 1]
     counts = ellipse_counts(points, fine, 1.0, minor)
     return float(fine[counts == counts.max()].mean())
 
@@ -164,8 +174,9 @@ def _hog_cell_index(ny: int, nx: int, cell: int) -> np.ndarray:
     return out
 
 
-def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
-                   canny: tuple[int, int] = (50, 150)) -> np.ndarray:
+def hog_components(
+    crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL, canny: tuple[int, int] = (50, 150)
+) -> np.ndarray:
     """Eq 4-36/4-37 and 4.5: the five HOG components (percent) of a grey crop (module docstring)."""
     img = np.asarray(crop)
     if img.ndim != 2:
@@ -173,7 +184,11 @@ def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
     if img.dtype != np.uint8:
         f = img.astype(np.float32)
         lo, hi = float(f.min()), float(f.max())
-        img = np.zeros(f.shape, np.uint8) if hi - lo < 1e-6 else ((f - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+        img = (
+            np.zeros(f.shape, np.uint8)
+            if hi - lo < 1e-6
+            else ((f - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+        )
     edges = cv2.Canny(img, canny[0], canny[1]).astype(np.float32) / 255.0
     smooth = cv2.GaussianBlur(edges, (0, 0), sigma)  # R = G_rect (x) I_E (eq 4-37)
     gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
@@ -182,25 +197,33 @@ def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
     h, w = img.shape
     ny, nx = h // cell, w // cell
     if ny == 0 or nx == 0:
-        raise ValueError(f"hog_components: image {img.shape} is smaller than one {cell}x{cell} cell")
+        raise ValueError(
+            f"hog_components: image {img.shape} is smaller than one {cell}x{cell} cell"
+        )
     peak = float(mag.max())
     # the edge orientation (perpendicular to the gradient, y up, mod 180) binned to the nearest of
     # 0 / 45 / 90 / 135 degrees is the gradient's, 90 degrees on: a gradient within 22.5 degrees of
     # the horizontal is a vertical edge, within 22.5 of the vertical a horizontal edge, otherwise
     # "/" (diagonal1) when gx and the upward gradient -gy differ in sign and "\\" when they agree
     ax, ay = np.abs(gx), np.abs(gy)
-    bins = np.where(ay * _TAN_22_5 > ax, 0, np.where(ax * _TAN_22_5 > ay, 1, np.where((gx * gy) > 0, 2, 3)))
+    bins = np.where(
+        ay * _TAN_22_5 > ax, 0, np.where(ax * _TAN_22_5 > ay, 1, np.where((gx * gy) > 0, 2, 3))
+    )
     weight = mag
     if peak > 0:
         flat = mag <= HOG_FLAT * peak
-        weight = np.where(flat, np.float32(peak), mag)  # a flat pixel counts as one full-weight vote
+        weight = np.where(
+            flat, np.float32(peak), mag
+        )  # a flat pixel counts as one full-weight vote
     else:
         flat = np.ones(mag.shape, bool)
         weight = np.ones(mag.shape, np.float32)
     bins = np.where(flat, 4, bins)
     sl = (slice(0, ny * cell), slice(0, nx * cell))
     idx = _hog_cell_index(ny, nx, cell) + bins[sl]
-    cells = np.bincount(idx.ravel(), weights=weight[sl].ravel(), minlength=ny * nx * 5).reshape(ny * nx, 5)
+    cells = np.bincount(idx.ravel(), weights=weight[sl].ravel(), minlength=ny * nx * 5).reshape(
+        ny * nx, 5
+    )
     tot = cells.sum(axis=1, keepdims=True)
     cells = cells / np.maximum(tot, 1e-12)
     return 100.0 * cells.mean(axis=0)
@@ -208,13 +231,22 @@ def hog_components(crop: np.ndarray, sigma: float = 1.0, cell: int = HOG_CELL,
 
 #: the per-frame hand feature vector, in this order (NaN where a part of the model is missing)
 HAND_FEATURE_NAMES: tuple[str, ...] = (
-    "sym_mean", "sym_std",                      # 4.3.1, eq 4-8/4-9
-    "phi",                                      # 4.4.2, eq 4-32 (radians, > 0 = fingertips up)
-    "hog_h", "hog_v", "hog_d1", "hog_d2", "hog_none",  # 4.5, percent
-    "mr_centre", "mr_right", "mr_left",         # 4.3.6: NCC with the rotation finger templates
-    "mv_centre", "mv_up", "mv_down",            # 4.4.1: NCC with the vertical finger templates
-    "arm_theta",                                # eq 4-4: the skin region's inclination (radians, image y down)
-    "hand_height",                              # beyond the thesis: the hand's extent across its axis / Hp
+    "sym_mean",
+    "sym_std",  # 4.3.1, eq 4-8/4-9
+    "phi",  # 4.4.2, eq 4-32 (radians, > 0 = fingertips up)
+    "hog_h",
+    "hog_v",
+    "hog_d1",
+    "hog_d2",
+    "hog_none",  # 4.5, percent
+    "mr_centre",
+    "mr_right",
+    "mr_left",  # 4.3.6: NCC with the rotation finger templates
+    "mv_centre",
+    "mv_up",
+    "mv_down",  # 4.4.1: NCC with the vertical finger templates
+    "arm_theta",  # eq 4-4: the skin region's inclination (radians, image y down)
+    "hand_height",  # beyond the thesis: the hand's extent across its axis / Hp
 )
 HAND_FEATURE_INDEX = {n: i for i, n in enumerate(HAND_FEATURE_NAMES)}
 
@@ -225,7 +257,8 @@ class HandFeatureModel:
 
     k: int
     minor_ratio: float = 0.45
-    #: the image of the vertical symmetry curve: "mask" = the detected hand's binary region (4.2), "grey" = the grey crop
+    #: the image of the vertical symmetry curve: "mask" = the detected hand's binary region (4.2),
+    #: "grey" = the grey crop
     symmetry_image: str = "mask"
     finger_from: float = FINGER_FROM
     #: the finger templates of the poses centre, right, left (4.3.6) and centre, up, down (4.4.1); () = none
@@ -250,8 +283,14 @@ def template_scores(finger: np.ndarray, templates: tuple[np.ndarray, ...]) -> np
     return np.array([best_match(finger, t)[0] for t in templates], dtype=np.float64)
 
 
-def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, model: HandFeatureModel,
-                        mask: np.ndarray | None = None, names: Collection[str] | None = None) -> np.ndarray:
+def hand_frame_features(
+    crop: np.ndarray,
+    points: np.ndarray,
+    theta: float,
+    model: HandFeatureModel,
+    mask: np.ndarray | None = None,
+    names: Collection[str] | None = None,
+) -> np.ndarray:
     """The vector HAND_FEATURE_NAMES of one observed hand (crop, points, theta and mask of core.hand.observe_hand).
 
     ``names`` (default: all) computes only the parts of the model those features need (e.g. a
@@ -263,12 +302,16 @@ def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, mode
     if "sym" in want:
         if model.symmetry_image == "mask":
             if mask is None:
-                raise ValueError("hand_frame_features: the model's symmetry curve is on the hand mask, but no mask was given")
+                raise ValueError(
+                    "hand_frame_features: the model's symmetry curve is on the hand mask, but no mask was given"
+                )
             out[0:2] = curve_stats(vertical_symmetry_curve(np.asarray(mask, np.float32), model.k))
         elif model.symmetry_image == "grey":
             out[0:2] = curve_stats(vertical_symmetry_curve(img, model.k))
         else:
-            raise ValueError(f"HandFeatureModel.symmetry_image = {model.symmetry_image!r}: must be 'mask' or 'grey'")
+            raise ValueError(
+                f"HandFeatureModel.symmetry_image = {model.symmetry_image!r}: must be 'mask' or 'grey'"
+            )
     if "phi" in want:
         out[2] = ellipse_angle(points, model.minor_ratio)
     if "hog" in want:
@@ -287,10 +330,22 @@ def hand_frame_features(crop: np.ndarray, points: np.ndarray, theta: float, mode
 
 #: the part of the per-frame work each feature needs (hand_frame_features' ``names``)
 _FEATURE_GROUP = {
-    "sym_mean": "sym", "sym_std": "sym", "phi": "phi",
-    "hog_h": "hog", "hog_v": "hog", "hog_d1": "hog", "hog_d2": "hog", "hog_none": "hog",
-    "mr_centre": "mr", "mr_right": "mr", "mr_left": "mr", "mv_centre": "mv", "mv_up": "mv", "mv_down": "mv",
-    "arm_theta": "theta", "hand_height": "height",
+    "sym_mean": "sym",
+    "sym_std": "sym",
+    "phi": "phi",
+    "hog_h": "hog",
+    "hog_v": "hog",
+    "hog_d1": "hog",
+    "hog_d2": "hog",
+    "hog_none": "hog",
+    "mr_centre": "mr",
+    "mr_right": "mr",
+    "mr_left": "mr",
+    "mv_centre": "mv",
+    "mv_up": "mv",
+    "mv_down": "mv",
+    "arm_theta": "theta",
+    "hand_height": "height",
 }
 
 
@@ -298,9 +353,13 @@ def _feature_groups(names: Collection[str] | None) -> frozenset[str]:
     if names is None:
         return frozenset(_FEATURE_GROUP.values())
     if isinstance(names, str):
-        raise ValueError(f"hand_frame_features: names must be a collection of feature names, not the string {names!r}")
+        raise ValueError(
+            f"hand_frame_features: names must be a collection of feature names, not the string {names!r}"
+        )
     unknown = sorted(set(names) - set(_FEATURE_GROUP))
     if unknown:
-        raise ValueError(f"hand_frame_features: unknown feature name(s) {', '.join(map(repr, unknown))}; "
-                         f"known: {', '.join(HAND_FEATURE_NAMES)}")
+        raise ValueError(
+            f"hand_frame_features: unknown feature name(s) {', '.join(map(repr, unknown))}; "
+            f"known: {', '.join(HAND_FEATURE_NAMES)}"
+        )
     return frozenset(_FEATURE_GROUP[n] for n in names)

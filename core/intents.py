@@ -9,7 +9,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 
-ROTATION_CLASSES = ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre")
+ROTATION_CLASSES = (
+    "centre",
+    "centre_to_right",
+    "centre_to_left",
+    "right_to_centre",
+    "left_to_centre",
+)
 VERTICAL_CLASSES = ("centre", "centre_to_up", "centre_to_down", "up_to_centre", "down_to_centre")
 #: frames in one window at the nominal rate: a motion class is judged over this many (thesis 3.3.5)
 WINDOW = 10
@@ -32,7 +38,9 @@ SPEED = {
 }
 #: rotation intent group -> the motion classes that give it (derived from DIRECTION)
 ROTATION_GROUPS: dict[str, tuple[str, ...]] = {
-    g: tuple(c for c in ROTATION_CLASSES if DIRECTION[c] == g) for g in ("straight", "right", "left")}
+    g: tuple(c for c in ROTATION_CLASSES if DIRECTION[c] == g)
+    for g in ("straight", "right", "left")
+}
 
 
 def command_for(family: str | None, motion_class: str | None) -> tuple[str | None, str | None]:
@@ -41,11 +49,15 @@ def command_for(family: str | None, motion_class: str | None) -> tuple[str | Non
         return None, None
     if family == "rotation":
         if motion_class not in DIRECTION:
-            raise ValueError(f"{motion_class!r} is not a rotation class ({', '.join(ROTATION_CLASSES)})")
+            raise ValueError(
+                f"{motion_class!r} is not a rotation class ({', '.join(ROTATION_CLASSES)})"
+            )
         return DIRECTION[motion_class], "keep"
     if family == "vertical":
         if motion_class not in SPEED:
-            raise ValueError(f"{motion_class!r} is not a vertical class ({', '.join(VERTICAL_CLASSES)})")
+            raise ValueError(
+                f"{motion_class!r} is not a vertical class ({', '.join(VERTICAL_CLASSES)})"
+            )
         return "straight", SPEED[motion_class]
     if motion_class == "centre":
         return "straight", "keep"
@@ -55,12 +67,17 @@ def command_for(family: str | None, motion_class: str | None) -> tuple[str | Non
 def intent_of(motion_class: str) -> tuple[str | None, str | None]:
     """The command a motion class gives, as its intent group's key: centre->right and left->centre are one intent."""
     if motion_class not in DIRECTION and motion_class not in SPEED:
-        raise ValueError(f"{motion_class!r} is not a motion class ({', '.join(ROTATION_CLASSES + VERTICAL_CLASSES[1:])})")
+        raise ValueError(
+            f"{motion_class!r} is not a motion class ({', '.join(ROTATION_CLASSES + VERTICAL_CLASSES[1:])})"
+        )
     return DIRECTION.get(motion_class), SPEED.get(motion_class)
 
 
-def learned_choice(proba: Iterable[float], classes: Sequence[str], min_confidence: float) -> tuple[str | None, float]:
-    """A learned curve classifier's decision: the arg-max class, if its intent's summed probability reaches min_confidence.
+def learned_choice(
+    proba: Iterable[float], classes: Sequence[str], min_confidence: float
+) -> tuple[str | None, float]:
+    """A learned curve classifier's decision: the arg-max class, if its intent's summed probability
+    reaches min_confidence.
 
     The confidence is the probability of the *command* (the arg-max class plus the classes giving
     the same command); (None, 0.0) when it is under ``min_confidence`` or any probability is not

@@ -58,8 +58,15 @@ EYES_NOSE_HEIGHT = 0.55
 #: eyes model: the nose tip's generic height below the eye line, in eye distances
 EYES_W0 = 0.62
 #: generic 3-D face for "pnp" (mm; x to the image's right, y up, z towards the camera)
-FACE_3D = np.array([[-32.0, 35.0, -30.0], [32.0, 35.0, -30.0], [0.0, 0.0, 0.0],
-                    [-25.0, -30.0, -28.0], [25.0, -30.0, -28.0]])
+FACE_3D = np.array(
+    [
+        [-32.0, 35.0, -30.0],
+        [32.0, 35.0, -30.0],
+        [0.0, 0.0, 0.0],
+        [-25.0, -30.0, -28.0],
+        [25.0, -30.0, -28.0],
+    ]
+)
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -91,8 +98,12 @@ def face_frame(landmarks: np.ndarray) -> tuple[float, float, float, float, float
     return float((nose[0] - mid_x) / d), float(t), math.degrees(roll), d, h
 
 
-def ratio_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_height: float = NOSE_HEIGHT,
-               v0: float = V0) -> tuple[float, float, float]:
+def ratio_pose(
+    landmarks: np.ndarray,
+    nose_depth: float = NOSE_DEPTH,
+    nose_height: float = NOSE_HEIGHT,
+    v0: float = V0,
+) -> tuple[float, float, float]:
     """(yaw, pitch, roll) degrees of the geometric ratio model (module docstring); NaN if degenerate."""
     g = face_frame(landmarks)
     if g is None:
@@ -103,9 +114,13 @@ def ratio_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_heigh
     return yaw, pitch, roll
 
 
-def eyes_pose(landmarks: np.ndarray, nose_depth: float = NOSE_DEPTH, nose_height: float = EYES_NOSE_HEIGHT,
-              w0: float = EYES_W0) -> tuple[float, float, float]:
-    """(yaw, pitch, roll) degrees with pitch from the nose vs the eyes only (the mouth, which moves when talking, unused).
+def eyes_pose(
+    landmarks: np.ndarray,
+    nose_depth: float = NOSE_DEPTH,
+    nose_height: float = EYES_NOSE_HEIGHT,
+    w0: float = EYES_W0,
+) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) degrees, pitch from the nose vs the eyes only (the mouth, which moves when talking, unused).
 
     Yaw as in :func:`ratio_pose`. Pitch: w = the nose's height below the eye line over the eye
     distance, the eye distance first undone for its cos(yaw) foreshortening; w = w0 - nose_height
@@ -129,11 +144,15 @@ def pnp_pose(landmarks: np.ndarray, image_shape: tuple[int, ...]) -> tuple[float
     H, W = image_shape[:2]
     f = float(max(H, W))
     K = np.array([[f, 0.0, W / 2.0], [0.0, f, H / 2.0], [0.0, 0.0, 1.0]])
-    obj = (FACE_3D * np.array([1.0, -1.0, -1.0])).reshape(5, 1, 3)  # camera axes: x right, y down, z away
+    obj = (FACE_3D * np.array([1.0, -1.0, -1.0])).reshape(
+        5, 1, 3
+    )  # camera axes: x right, y down, z away
     ok, rv, tv = cv2.solvePnP(obj, p, K, None, flags=cv2.SOLVEPNP_EPNP)
     if not ok:
         return _NAN3
-    ok, rv, tv = cv2.solvePnP(obj, p, K, None, rv, tv, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    ok, rv, tv = cv2.solvePnP(
+        obj, p, K, None, rv, tv, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE
+    )
     if not ok or float(tv[2, 0]) <= 0:
         return _NAN3
     R, _ = cv2.Rodrigues(rv)
@@ -159,8 +178,14 @@ def eye_travel(eye_pos: np.ndarray, eye_d: np.ndarray) -> np.ndarray:
     left), in eye distances read as radians, as degrees (module docstring); NaN if it cannot be measured."""
     q, d = np.asarray(eye_pos, np.float64), np.asarray(eye_d, np.float64)
     if q.shape != d.shape:
-        raise ValueError(f"eye_travel: eye positions {q.shape} and eye distances {d.shape} must match")
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(d))) or q.size == 0 or float(np.median(d)) <= 0:
+        raise ValueError(
+            f"eye_travel: eye positions {q.shape} and eye distances {d.shape} must match"
+        )
+    if (
+        not (np.all(np.isfinite(q)) and np.all(np.isfinite(d)))
+        or q.size == 0
+        or float(np.median(d)) <= 0
+    ):
         return np.full(q.shape, math.nan)
     return np.degrees(-(q - q.mean()) / float(np.median(d)))
 
@@ -177,7 +202,9 @@ def turn_travels(yaw: np.ndarray, eye_x: np.ndarray, eye_d: np.ndarray, ratio: f
     return ds * math.copysign(1.0, dy) >= ratio * abs(dy)
 
 
-def lifted_pitch(pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: float) -> np.ndarray:
+def lifted_pitch(
+    pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: float
+) -> np.ndarray:
     """A window's pitch curve plus ``gain`` x the eye line's rise from its window mean, in eye distances read as
     radians (module docstring); eye_y (image y, down) and eye_d in one unit. NaN where an input is."""
     p = np.asarray(pitch, np.float64)
@@ -189,11 +216,15 @@ def lifted_pitch(pitch: np.ndarray, eye_y: np.ndarray, eye_d: np.ndarray, gain: 
     try:
         rise = eye_travel(y, eye_d)
     except ValueError as exc:
-        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match") from exc
+        raise ValueError(
+            f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match"
+        ) from exc
     return p + gain * rise
 
 
-def landmark_pose(landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio") -> tuple[float, float, float]:
+def landmark_pose(
+    landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio"
+) -> tuple[float, float, float]:
     """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio", "eyes" or "pnp")."""
     if method == "ratio":
         return ratio_pose(landmarks)

@@ -31,14 +31,18 @@ def _check(image: np.ndarray, template: np.ndarray) -> tuple[np.ndarray, np.ndar
     image = np.asarray(image)
     template = np.asarray(template)
     if image.ndim != 2 or template.ndim != 2:
-        raise ValueError(f"NCC needs 2-D grey arrays, got image {image.shape} and template {template.shape}")
+        raise ValueError(
+            f"NCC needs 2-D grey arrays, got image {image.shape} and template {template.shape}"
+        )
     if image.size == 0 or template.size == 0:
         raise ValueError(f"NCC got an empty array: image {image.shape}, template {template.shape}")
     if template.shape[0] > image.shape[0] or template.shape[1] > image.shape[1]:
         raise ValueError(f"template {template.shape} is larger than the image {image.shape}")
     template = template.astype(np.float32)
     if float(template.std()) < 1e-6:
-        raise ValueError("template is flat (zero variance): its correlation coefficient is undefined")
+        raise ValueError(
+            "template is flat (zero variance): its correlation coefficient is undefined"
+        )
     return image.astype(np.float32), template
 
 
@@ -71,7 +75,9 @@ def best_match(image: np.ndarray, template: np.ndarray) -> tuple[float, tuple[in
     return float(max_val), (int(max_loc[0]), int(max_loc[1]))
 
 
-def classify_by_templates(image: np.ndarray, templates: list[np.ndarray], threshold: float) -> tuple[int | None, np.ndarray]:
+def classify_by_templates(
+    image: np.ndarray, templates: list[np.ndarray], threshold: float
+) -> tuple[int | None, np.ndarray]:
     """Eq 3-46/3-47: best match M_i per template, class argmax_i M_i if max M_i >= threshold, else None."""
     if not templates:
         raise ValueError("classify_by_templates needs at least one template")

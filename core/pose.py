@@ -34,24 +34,35 @@ class PoseNetWeights:
 
     def __post_init__(self) -> None:
         if not self.convs or not self.fcs:
-            raise ValueError("PoseNetWeights needs at least one convolution and one fully connected layer")
+            raise ValueError(
+                "PoseNetWeights needs at least one convolution and one fully connected layer"
+            )
         c = 1
         for i, (w, b) in enumerate(self.convs):
             if w.ndim != 4 or w.shape[1] != c or w.shape[2:] != (3, 3) or b.shape != (w.shape[0],):
-                raise ValueError(f"PoseNetWeights: conv {i} has weight {w.shape} / bias {b.shape}, expected (O, {c}, 3, 3) / (O,)")
+                raise ValueError(
+                    f"PoseNetWeights: conv {i} has weight {w.shape} / bias {b.shape}, expected (O, {c}, 3, 3) / (O,)"
+                )
             c = w.shape[0]
         if self.input_pool < 1 or self.crop_size // self.input_pool < 2 ** len(self.convs):
-            raise ValueError(f"PoseNetWeights: crop {self.crop_size} / input_pool {self.input_pool} is too small for {len(self.convs)} pooling blocks")
+            raise ValueError(
+                f"PoseNetWeights: crop {self.crop_size} / input_pool {self.input_pool} is too small "
+                f"for {len(self.convs)} pooling blocks"
+            )
         side = self.crop_size // self.input_pool
         for _ in self.convs:
             side //= 2
         n = c * side * side
         for i, (w, b) in enumerate(self.fcs):
             if w.ndim != 2 or w.shape[1] != n or b.shape != (w.shape[0],):
-                raise ValueError(f"PoseNetWeights: fc {i} has weight {w.shape} / bias {b.shape}, expected (O, {n}) / (O,)")
+                raise ValueError(
+                    f"PoseNetWeights: fc {i} has weight {w.shape} / bias {b.shape}, expected (O, {n}) / (O,)"
+                )
             n = w.shape[0]
         if n != len(POSE_OUTPUTS):
-            raise ValueError(f"PoseNetWeights: the last layer has {n} outputs, expected {len(POSE_OUTPUTS)} (yaw, pitch)")
+            raise ValueError(
+                f"PoseNetWeights: the last layer has {n} outputs, expected {len(POSE_OUTPUTS)} (yaw, pitch)"
+            )
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Name -> float32 array (conv0_w, conv0_b, ..., fc0_w, fc0_b, ...) for .npy files."""
@@ -63,15 +74,24 @@ class PoseNetWeights:
         return out
 
     @classmethod
-    def from_arrays(cls, crop_size: int, arrays: dict[str, np.ndarray], input_pool: int = 1) -> PoseNetWeights:
+    def from_arrays(
+        cls, crop_size: int, arrays: dict[str, np.ndarray], input_pool: int = 1
+    ) -> PoseNetWeights:
         """Inverse of :meth:`arrays`."""
+
         def layers(kind: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
             out = []
             i = 0
             while f"{kind}{i}_w" in arrays:
-                out.append((np.asarray(arrays[f"{kind}{i}_w"], np.float32), np.asarray(arrays[f"{kind}{i}_b"], np.float32)))
+                out.append(
+                    (
+                        np.asarray(arrays[f"{kind}{i}_w"], np.float32),
+                        np.asarray(arrays[f"{kind}{i}_b"], np.float32),
+                    )
+                )
                 i += 1
             return tuple(out)
+
         return cls(int(crop_size), layers("conv"), layers("fc"), int(input_pool))
 
     @property
@@ -88,14 +108,21 @@ def conv3x3_relu_pool(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray
     y = cols @ w.reshape(w.shape[0], -1).T + b  # (H*W, O)
     y = np.maximum(y, 0.0).T.reshape(w.shape[0], h, wd)
     h2, w2 = h // 2, wd // 2
-    return y[:, : 2 * h2, : 2 * w2].reshape(w.shape[0], h2, 2, w2, 2).max(axis=(2, 4)).astype(np.float32)
+    return (
+        y[:, : 2 * h2, : 2 * w2]
+        .reshape(w.shape[0], h2, 2, w2, 2)
+        .max(axis=(2, 4))
+        .astype(np.float32)
+    )
 
 
 def pose_forward(crop: np.ndarray, weights: PoseNetWeights) -> np.ndarray:
     """(yaw_deg, pitch_deg) of one normalised crop by the pose CNN (numpy reference of the ONNX graph)."""
     x = np.asarray(crop, dtype=np.float32)
     if x.shape != (weights.crop_size, weights.crop_size):
-        raise ValueError(f"pose_forward: crop is {x.shape}, the pose net expects {weights.crop_size}x{weights.crop_size}")
+        raise ValueError(
+            f"pose_forward: crop is {x.shape}, the pose net expects {weights.crop_size}x{weights.crop_size}"
+        )
     p = weights.input_pool
     if p > 1:
         h = x.shape[0] // p

@@ -52,12 +52,16 @@ def lut_colours() -> np.ndarray:
 
 def _ycrcb(bgr: np.ndarray) -> np.ndarray:
     """OpenCV YCrCb of an (N, 3) uint8 BGR array, as float32 (N, 3) [Y, Cr, Cb]."""
-    return cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float32)
+    return (
+        cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2YCrCb).reshape(-1, 3).astype(np.float32)
+    )
 
 
 def hsv_bins(bgr: np.ndarray, bins: int = 100) -> tuple[np.ndarray, np.ndarray]:
     """H and S bin indices (eq 3-1) of an (N, 3) uint8 BGR array: H, S scaled to [0, 1)."""
-    hsv = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2HSV_FULL).reshape(-1, 3).astype(np.int32)
+    hsv = (
+        cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2HSV_FULL).reshape(-1, 3).astype(np.int32)
+    )
     h_bin = np.minimum(hsv[:, 0] * bins // 256, bins - 1)
     s_bin = np.minimum(hsv[:, 1] * bins // 256, bins - 1)
     return h_bin, s_bin
@@ -69,7 +73,12 @@ def classify_pixels(bgr: np.ndarray, kind: str, params: dict[str, Any]) -> np.nd
     if kind == "ycrcb_rule":
         ycc = _ycrcb(bgr)
         cr, cb = ycc[:, 1], ycc[:, 2]
-        return (cr >= params["cr_min"]) & (cr <= params["cr_max"]) & (cb >= params["cb_min"]) & (cb <= params["cb_max"])
+        return (
+            (cr >= params["cr_min"])
+            & (cr <= params["cr_max"])
+            & (cb >= params["cb_min"])
+            & (cb <= params["cb_max"])
+        )
     if kind == "hsv_hist":
         bins = int(params["bins"])
         h_bin, s_bin = hsv_bins(bgr, bins)
@@ -98,7 +107,11 @@ def classify_pixels(bgr: np.ndarray, kind: str, params: dict[str, Any]) -> np.nd
 
 def build_lut(kind: str, params: dict[str, Any]) -> np.ndarray:
     """The (LEVELS, LEVELS, LEVELS) uint8 table of a model: the decision at each cell's centre colour."""
-    return classify_pixels(lut_colours(), kind, params).astype(np.uint8).reshape(LUT_LEVELS, LUT_LEVELS, LUT_LEVELS)
+    return (
+        classify_pixels(lut_colours(), kind, params)
+        .astype(np.uint8)
+        .reshape(LUT_LEVELS, LUT_LEVELS, LUT_LEVELS)
+    )
 
 
 def _check_params(kind: str, params: dict[str, Any]) -> None:
@@ -116,14 +129,18 @@ def _check_params(kind: str, params: dict[str, Any]) -> None:
         bins = int(params["bins"])
         for name in ("h_freq", "s_freq"):
             if len(params[name]) != bins:
-                raise SkinModelError(f"skin model 'hsv_hist': {name} has {len(params[name])} values, expected bins = {bins}")
+                raise SkinModelError(
+                    f"skin model 'hsv_hist': {name} has {len(params[name])} values, expected bins = {bins}"
+                )
     if kind == "adaboost":
         for i, it in enumerate(params["intervals"]):
             for key in ("y_min", "y_max", "discs", "alpha"):
                 if key not in it:
                     raise SkinModelError(f"skin model 'adaboost': interval {i} lacks {key!r}")
             if len(it["discs"]) != len(it["alpha"]):
-                raise SkinModelError(f"skin model 'adaboost': interval {i} has {len(it['discs'])} discs but {len(it['alpha'])} alphas")
+                raise SkinModelError(
+                    f"skin model 'adaboost': interval {i} has {len(it['discs'])} discs but {len(it['alpha'])} alphas"
+                )
 
 
 @dataclass(frozen=True)
@@ -173,5 +190,7 @@ def lut_index(frame_bgr: np.ndarray) -> np.ndarray:
 def skin_mask(frame_bgr: np.ndarray, model: SkinModel) -> np.ndarray:
     """Binary skin mask (uint8, 1 = skin) of a BGR uint8 frame through the model's table (3.2.1/3.2.2)."""
     if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3 or frame_bgr.dtype != np.uint8:
-        raise ValueError(f"skin_mask needs an HxWx3 uint8 BGR image, got shape {frame_bgr.shape} dtype {frame_bgr.dtype}")
+        raise ValueError(
+            f"skin_mask needs an HxWx3 uint8 BGR image, got shape {frame_bgr.shape} dtype {frame_bgr.dtype}"
+        )
     return model.lut.reshape(-1)[lut_index(frame_bgr)]

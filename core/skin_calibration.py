@@ -65,7 +65,9 @@ class CalibrationParams:
     def __post_init__(self) -> None:
         x0, y0, x1, y1 = self.box
         if not (0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1):
-            raise ValueError(f"CalibrationParams.box = {self.box}: must be x0 < x1, y0 < y1 in [0, 1]")
+            raise ValueError(
+                f"CalibrationParams.box = {self.box}: must be x0 < x1, y0 < y1 in [0, 1]"
+            )
         if not (8 <= self.bins <= 256):
             raise ValueError(f"CalibrationParams.bins = {self.bins}: must be in [8, 256]")
         if not (self.ratio > 0 and self.seconds > 0):
@@ -104,14 +106,23 @@ class SkinHistograms:
         return (1.0 - self.weight) * self.fg + self.weight * self.fg_adapted
 
 
-def box_pixels(shape: tuple[int, ...], box: tuple[float, float, float, float]) -> tuple[int, int, int, int]:
+def box_pixels(
+    shape: tuple[int, ...], box: tuple[float, float, float, float]
+) -> tuple[int, int, int, int]:
     """The calibration box in pixels (x0, y0, x1, y1) of a frame of this shape."""
     h, w = int(shape[0]), int(shape[1])
     x0, y0, x1, y1 = box
-    return int(math.floor(x0 * w)), int(math.floor(y0 * h)), int(math.ceil(x1 * w)), int(math.ceil(y1 * h))
+    return (
+        int(math.floor(x0 * w)),
+        int(math.floor(y0 * h)),
+        int(math.ceil(x1 * w)),
+        int(math.ceil(y1 * h)),
+    )
 
 
-def chroma_bins(bgr: np.ndarray, bins: int, y_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+def chroma_bins(
+    bgr: np.ndarray, bins: int, y_range: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """Flat CrCb bin index of every pixel of a BGR uint8 image, and whether its Y is in ``y_range``."""
     img = np.ascontiguousarray(bgr, dtype=np.uint8).reshape(-1, 1, 3)
     ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb).reshape(-1, 3)
@@ -121,16 +132,23 @@ def chroma_bins(bgr: np.ndarray, bins: int, y_range: tuple[float, float]) -> tup
     return cr * bins + cb, (y >= y_range[0]) & (y <= y_range[1])
 
 
-def histogram(bgr: np.ndarray, params: CalibrationParams, keep: np.ndarray | None = None) -> np.ndarray:
+def histogram(
+    bgr: np.ndarray, params: CalibrationParams, keep: np.ndarray | None = None
+) -> np.ndarray:
     """Unnormalised (bins, bins) CrCb counts of the pixels of ``bgr`` (where ``keep``, a flat bool mask, is True)."""
     idx, ok = chroma_bins(bgr, params.bins, params.y_range)
     if keep is not None:
         ok &= np.asarray(keep, bool).reshape(-1)
-    return np.bincount(idx[ok], minlength=params.bins * params.bins).astype(np.float64).reshape(params.bins,
-                                                                                                params.bins)
+    return (
+        np.bincount(idx[ok], minlength=params.bins * params.bins)
+        .astype(np.float64)
+        .reshape(params.bins, params.bins)
+    )
 
 
-def box_histograms(frame_bgr: np.ndarray, params: CalibrationParams) -> tuple[np.ndarray, np.ndarray]:
+def box_histograms(
+    frame_bgr: np.ndarray, params: CalibrationParams
+) -> tuple[np.ndarray, np.ndarray]:
     """(inside, outside) unnormalised CrCb counts of one frame around the calibration box."""
     x0, y0, x1, y1 = box_pixels(frame_bgr.shape, params.box)
     inside = np.zeros(frame_bgr.shape[:2], bool)
@@ -146,9 +164,13 @@ def _normalise(h: np.ndarray, smooth: float) -> np.ndarray:
     return h / s if s > 0 else h
 
 
-def calibrate(fg_counts: np.ndarray, bg_counts: np.ndarray, params: CalibrationParams) -> SkinHistograms:
+def calibrate(
+    fg_counts: np.ndarray, bg_counts: np.ndarray, params: CalibrationParams
+) -> SkinHistograms:
     """The calibration's histograms from the summed box / outside counts of the calibration frames."""
-    return SkinHistograms(_normalise(fg_counts, params.smooth), _normalise(bg_counts, params.smooth))
+    return SkinHistograms(
+        _normalise(fg_counts, params.smooth), _normalise(bg_counts, params.smooth)
+    )
 
 
 def skin_table(hists: SkinHistograms, params: CalibrationParams) -> np.ndarray:
@@ -176,7 +198,9 @@ def skin_model(hists: SkinHistograms, params: CalibrationParams) -> SkinModel:
     return SkinModel(KIND, {"bins": params.bins, "ratio": params.ratio}, lut)
 
 
-def skin_share(frame_bgr: np.ndarray, model: SkinModel, params: CalibrationParams) -> tuple[float, float]:
+def skin_share(
+    frame_bgr: np.ndarray, model: SkinModel, params: CalibrationParams
+) -> tuple[float, float]:
     """(share of the box's pixels, share of the outside pixels) the model calls skin in one frame."""
     from wheelintent.core.skin import skin_mask
 
@@ -194,12 +218,16 @@ def calibration_problem(shares: tuple[float, float], params: CalibrationParams) 
     if inside < params.min_box_share:
         return f"skin in {inside:.0%} of the calibration box (at least {params.min_box_share:.0%}): no hand in it"
     if outside > params.max_outside_share:
-        return (f"skin in {outside:.0%} of the view outside the box (at most {params.max_outside_share:.0%}): "
-                "the hand's colour cannot be told from the scene's")
+        return (
+            f"skin in {outside:.0%} of the view outside the box (at most {params.max_outside_share:.0%}): "
+            "the hand's colour cannot be told from the scene's"
+        )
     return None
 
 
-def adapt(hists: SkinHistograms, hand_counts: np.ndarray, params: CalibrationParams) -> SkinHistograms:
+def adapt(
+    hists: SkinHistograms, hand_counts: np.ndarray, params: CalibrationParams
+) -> SkinHistograms:
     """One adaptation step from the tracked hand's skin pixels (counts); the weight grows to ``max_adapt``."""
     h = _normalise(hand_counts, params.smooth)
     if float(np.sum(h)) <= 0 or params.max_adapt <= 0 or params.adapt_rate <= 0:

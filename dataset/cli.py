@@ -7,7 +7,11 @@ import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("data", help="inspect labelled datasets", description="Inspect labelled datasets (docs/DATASET.md).")
+    p = sub.add_parser(
+        "data",
+        help="inspect labelled datasets",
+        description="Inspect labelled datasets (docs/DATASET.md).",
+    )
     dsub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
     c = dsub.add_parser(
         "check",
@@ -16,7 +20,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "'file:line: what is wrong' and exits 1; exits 0 with counts per subject and label when clean.",
     )
     c.add_argument("dir", help="dataset root (the folder holding dataset.json)")
-    c.add_argument("--no-files", action="store_true", help="check the CSVs only, not that every named file exists")
+    c.add_argument(
+        "--no-files",
+        action="store_true",
+        help="check the CSVs only, not that every named file exists",
+    )
     c.set_defaults(func=_check)
 
 
@@ -30,8 +38,10 @@ def _check(args: argparse.Namespace) -> int:
         print(f"{len(problems)} problem(s) in {args.dir}", file=sys.stderr)
         return 1
     assert ds is not None
-    print(f"{ds.name}: ok; {len(ds.subjects)} subject(s), {len(ds.frames)} frame(s), "
-          f"{len(ds.sequences)} sequence(s), {len(ds.clips)} clip(s); frame_rate {ds.frame_rate}")
+    print(
+        f"{ds.name}: ok; {len(ds.subjects)} subject(s), {len(ds.frames)} frame(s), "
+        f"{len(ds.sequences)} sequence(s), {len(ds.clips)} clip(s); frame_rate {ds.frame_rate}"
+    )
     for table, per in ds.summary().items():
         print(f"{table}:")
         for subject in sorted(per):

@@ -35,7 +35,11 @@ class Problem:
     message: str
 
     def __str__(self) -> str:
-        return f"{self.file}:{self.line}: {self.message}" if self.line else f"{self.file}: {self.message}"
+        return (
+            f"{self.file}:{self.line}: {self.message}"
+            if self.line
+            else f"{self.file}: {self.message}"
+        )
 
 
 class DatasetError(ValueError):
@@ -135,10 +139,14 @@ class Dataset:
         return out
 
 
-def _read_csv(path: Path, required: tuple[str, ...], problems: list[Problem]) -> list[tuple[int, dict]]:
+def _read_csv(
+    path: Path, required: tuple[str, ...], problems: list[Problem]
+) -> list[tuple[int, dict]]:
     name = path.name
     try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:  # a byte-order mark (spreadsheet export) is not a column name
+        with path.open(
+            newline="", encoding="utf-8-sig"
+        ) as fh:  # a byte-order mark (spreadsheet export) is not a column name
             reader = csv.DictReader(fh)
             header = reader.fieldnames or []
             missing = [c for c in required if c not in header]
@@ -160,7 +168,9 @@ def _read_csv(path: Path, required: tuple[str, ...], problems: list[Problem]) ->
     return []
 
 
-def _optional_float(value: str, column: str, file: str, line: int, problems: list[Problem]) -> float | None:
+def _optional_float(
+    value: str, column: str, file: str, line: int, problems: list[Problem]
+) -> float | None:
     if value == "":
         return None
     try:
@@ -189,22 +199,46 @@ def _check_common(row: dict, file: str, line: int, problems: list[Problem]) -> b
         problems.append(Problem(file, line, f"subject {row['subject']!r} is not lower case"))
         ok = False
     if row["indicator"] not in INDICATORS:
-        problems.append(Problem(file, line, f"indicator {row['indicator']!r} is not one of {', '.join(INDICATORS)}"))
+        problems.append(
+            Problem(
+                file, line, f"indicator {row['indicator']!r} is not one of {', '.join(INDICATORS)}"
+            )
+        )
         ok = False
     return ok
 
 
-def _check_path(root: Path, rel: str, what: str, file: str, line: int, problems: list[Problem], check_files: bool) -> Path | None:
+def _check_path(
+    root: Path,
+    rel: str,
+    what: str,
+    file: str,
+    line: int,
+    problems: list[Problem],
+    check_files: bool,
+) -> Path | None:
     if not rel:
         problems.append(Problem(file, line, f"{what} is empty"))
         return None
     if "\\" in rel or rel.startswith("/") or ".." in Path(rel).parts:
-        problems.append(Problem(file, line, f"{what} {rel!r} must be relative, with '/' separators, inside the dataset"))
+        problems.append(
+            Problem(
+                file,
+                line,
+                f"{what} {rel!r} must be relative, with '/' separators, inside the dataset",
+            )
+        )
         return None
     path = root / rel
     if not _inside(root, path):
-        problems.append(Problem(file, line, f"{what} {rel!r} leads out of the dataset (a symbolic link to "
-                                            f"{path.resolve()}): every file must be inside it"))
+        problems.append(
+            Problem(
+                file,
+                line,
+                f"{what} {rel!r} leads out of the dataset (a symbolic link to "
+                f"{path.resolve()}): every file must be inside it",
+            )
+        )
         return None
     if check_files and not path.is_file():
         problems.append(Problem(file, line, f"{what} {rel!r} does not exist"))
@@ -220,19 +254,25 @@ def _inside(root: Path, path: Path) -> bool:
         return False
 
 
-def _parse_frames(root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool) -> list[FrameRecord]:
+def _parse_frames(
+    root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool
+) -> list[FrameRecord]:
     out = []
     seen: dict[str, int] = {}
     for line, row in rows:
         f = "frames.csv"
         ok = _check_common(row, f, line, problems)
         if row["pose"] not in POSES:
-            problems.append(Problem(f, line, f"pose {row['pose']!r} is not one of {', '.join(POSES)}"))
+            problems.append(
+                Problem(f, line, f"pose {row['pose']!r} is not one of {', '.join(POSES)}")
+            )
             ok = False
         path = _check_path(root, row["path"], "path", f, line, problems, check_files)
         ok = ok and path is not None
         if row["path"] in seen:
-            problems.append(Problem(f, line, f"path {row['path']!r} already listed on line {seen[row['path']]}"))
+            problems.append(
+                Problem(f, line, f"path {row['path']!r} already listed on line {seen[row['path']]}")
+            )
             ok = False
         seen.setdefault(row["path"], line)
         yaw = _optional_float(row.get("yaw_deg", ""), "yaw_deg", f, line, problems)
@@ -244,7 +284,9 @@ def _parse_frames(root: Path, rows: list[tuple[int, dict]], problems: list[Probl
                 if len(crop) != 4 or crop[0] < 0 or crop[1] < 0 or crop[2] <= 0 or crop[3] <= 0:
                     raise ValueError
             except ValueError:
-                problems.append(Problem(f, line, f"crop {row['crop']!r} is not x,y,w,h with w,h > 0"))
+                problems.append(
+                    Problem(f, line, f"crop {row['crop']!r} is not x,y,w,h with w,h > 0")
+                )
                 ok = False
                 crop = None
         mask = None
@@ -252,11 +294,25 @@ def _parse_frames(root: Path, rows: list[tuple[int, dict]], problems: list[Probl
             mask = _check_path(root, row["mask"], "mask", f, line, problems, check_files)
             ok = ok and mask is not None
         if ok:
-            out.append(FrameRecord(path, row["subject"], row["indicator"], row["pose"], yaw, pitch, crop, mask, line))  # type: ignore[arg-type]
+            out.append(
+                FrameRecord(
+                    path,
+                    row["subject"],
+                    row["indicator"],
+                    row["pose"],
+                    yaw,
+                    pitch,
+                    crop,
+                    mask,
+                    line,
+                )
+            )  # type: ignore[arg-type]
     return out
 
 
-def _parse_sequences(root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool) -> list[SequenceRecord]:
+def _parse_sequences(
+    root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool
+) -> list[SequenceRecord]:
     out = []
     seen: dict[str, int] = {}
     for line, row in rows:
@@ -267,15 +323,25 @@ def _parse_sequences(root: Path, rows: list[tuple[int, dict]], problems: list[Pr
             problems.append(Problem(f, line, "sequence_id is empty"))
             ok = False
         elif sid in seen:
-            problems.append(Problem(f, line, f"sequence_id {sid!r} already used on line {seen[sid]}"))
+            problems.append(
+                Problem(f, line, f"sequence_id {sid!r} already used on line {seen[sid]}")
+            )
             ok = False
         seen.setdefault(sid, line)
         family = row["family"]
         if family not in FAMILIES:
-            problems.append(Problem(f, line, f"family {family!r} is not one of {', '.join(FAMILIES)}"))
+            problems.append(
+                Problem(f, line, f"family {family!r} is not one of {', '.join(FAMILIES)}")
+            )
             ok = False
         elif row["label"] not in LABELS[family]:
-            problems.append(Problem(f, line, f"label {row['label']!r} is not a {family} class ({', '.join(LABELS[family])})"))
+            problems.append(
+                Problem(
+                    f,
+                    line,
+                    f"label {row['label']!r} is not a {family} class ({', '.join(LABELS[family])})",
+                )
+            )
             ok = False
         frames: list[FrameRef] = []
         spec = row["frames"].split()
@@ -287,14 +353,26 @@ def _parse_sequences(root: Path, rows: list[tuple[int, dict]], problems: list[Pr
                 if n < 0:
                     raise ValueError
             except ValueError:
-                problems.append(Problem(f, line, f"frames {row['frames']!r}: start frame {start!r} is not a non-negative integer"))
+                problems.append(
+                    Problem(
+                        f,
+                        line,
+                        f"frames {row['frames']!r}: start frame {start!r} is not a non-negative integer",
+                    )
+                )
                 vpath = None
             if vpath is None:
                 ok = False
             else:
                 frames = [FrameRef(vpath, n + i) for i in range(WINDOW)]
         elif len(spec) != WINDOW:
-            problems.append(Problem(f, line, f"frames holds {len(spec)} paths, expected exactly {WINDOW} or one VIDEO#N"))
+            problems.append(
+                Problem(
+                    f,
+                    line,
+                    f"frames holds {len(spec)} paths, expected exactly {WINDOW} or one VIDEO#N",
+                )
+            )
             ok = False
         else:
             for rel in spec:
@@ -304,17 +382,27 @@ def _parse_sequences(root: Path, rows: list[tuple[int, dict]], problems: list[Pr
                 else:
                     frames.append(FrameRef(p))
         if ok:
-            out.append(SequenceRecord(sid, row["subject"], row["indicator"], family, row["label"], tuple(frames), line))
+            out.append(
+                SequenceRecord(
+                    sid, row["subject"], row["indicator"], family, row["label"], tuple(frames), line
+                )
+            )
     return out
 
 
-def _parse_clips(root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool) -> list[ClipRecord]:
+def _parse_clips(
+    root: Path, rows: list[tuple[int, dict]], problems: list[Problem], check_files: bool
+) -> list[ClipRecord]:
     out = []
     for line, row in rows:
         f = "clips.csv"
         ok = _check_common(row, f, line, problems)
         if row["content"] not in CLIP_CONTENTS:
-            problems.append(Problem(f, line, f"content {row['content']!r} is not one of {', '.join(CLIP_CONTENTS)}"))
+            problems.append(
+                Problem(
+                    f, line, f"content {row['content']!r} is not one of {', '.join(CLIP_CONTENTS)}"
+                )
+            )
             ok = False
         path = _check_path(root, row["path"], "path", f, line, problems, check_files)
         if ok and path is not None:
@@ -322,7 +410,9 @@ def _parse_clips(root: Path, rows: list[tuple[int, dict]], problems: list[Proble
     return out
 
 
-def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | None, list[Problem]]:
+def scan_dataset(
+    root: str | Path, check_files: bool = True
+) -> tuple[Dataset | None, list[Problem]]:
     """Read a dataset and collect every problem instead of stopping at the first."""
     root = Path(root)
     problems: list[Problem] = []
@@ -347,11 +437,23 @@ def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | 
             meta = {}
         else:
             if meta.get("format") != FORMAT_ID:
-                problems.append(Problem("dataset.json", 0, f"format is {meta.get('format')!r}, expected {FORMAT_ID!r}"))
+                problems.append(
+                    Problem(
+                        "dataset.json",
+                        0,
+                        f"format is {meta.get('format')!r}, expected {FORMAT_ID!r}",
+                    )
+                )
             rate = meta.get("frame_rate")
-            if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)
-                                     or not math.isfinite(rate) or rate <= 0):
-                problems.append(Problem("dataset.json", 0, f"frame_rate {rate!r} is not a positive number"))
+            if rate is not None and (
+                not isinstance(rate, (int, float))
+                or isinstance(rate, bool)
+                or not math.isfinite(rate)
+                or rate <= 0
+            ):
+                problems.append(
+                    Problem("dataset.json", 0, f"frame_rate {rate!r} is not a positive number")
+                )
     ds = Dataset(root=root, meta=meta)
     present = False
     for name, cols, parse, attr in (
@@ -363,7 +465,9 @@ def scan_dataset(root: str | Path, check_files: bool = True) -> tuple[Dataset | 
         if path.is_file():
             present = True
             if not _inside(root, path):
-                problems.append(Problem(name, 0, f"is a symbolic link out of the dataset ({path.resolve()})"))
+                problems.append(
+                    Problem(name, 0, f"is a symbolic link out of the dataset ({path.resolve()})")
+                )
                 continue
             rows = _read_csv(path, cols, problems)
             problems += _spelling_collisions(name, rows)
@@ -381,9 +485,15 @@ def _spelling_collisions(file: str, rows: list[tuple[int, dict]]) -> list[Proble
         raw = row.get("subject", "")
         key = subject_id(raw)
         if key in first and first[key][0] != raw:
-            out.append(Problem(file, line, f"subject {raw!r} is spelled differently (Unicode NFC/NFD) from line "
-                                           f"{first[key][1]} {first[key][0]!r}: they are one subject {key!r}; "
-                                           "write one spelling"))
+            out.append(
+                Problem(
+                    file,
+                    line,
+                    f"subject {raw!r} is spelled differently (Unicode NFC/NFD) from line "
+                    f"{first[key][1]} {first[key][0]!r}: they are one subject {key!r}; "
+                    "write one spelling",
+                )
+            )
         first.setdefault(key, (raw, line))
     return out
 

@@ -29,7 +29,9 @@ def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
     return img
 
 
-def read_video_frames(path: str | Path, indices: Sequence[int], grey: bool = False) -> list[np.ndarray]:
+def read_video_frames(
+    path: str | Path, indices: Sequence[int], grey: bool = False
+) -> list[np.ndarray]:
     """Read the given 0-based frame indices of a video, in order of the indices."""
     path = Path(path)
     if not path.is_file():
@@ -53,7 +55,9 @@ def read_video_frames(path: str | Path, indices: Sequence[int], grey: bool = Fal
         while pos <= last:
             ok, frame = cap.read()
             if not ok or frame is None:
-                raise ImageReadError(f"{path}: frame {pos} cannot be read (the video has fewer frames or is corrupt)")
+                raise ImageReadError(
+                    f"{path}: frame {pos} cannot be read (the video has fewer frames or is corrupt)"
+                )
             if pos in wanted:
                 got[pos] = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if grey else frame
             pos += 1

@@ -21,7 +21,9 @@ class TruthError(ValueError):
     """A truth.csv that cannot be read: a missing column or a value that is not a finite number."""
 
 
-def read_truth(root: str | Path, columns: Sequence[str], *, required: bool = True) -> dict[TruthKey, tuple[float, ...]]:
+def read_truth(
+    root: str | Path, columns: Sequence[str], *, required: bool = True
+) -> dict[TruthKey, tuple[float, ...]]:
     """(resolved path, frame index or None) -> the ``columns`` of each truth.csv row ({} without the file).
 
     A missing column raises :class:`TruthError` when ``required``, else gives {} (an older set).
@@ -48,12 +50,16 @@ def read_truth(root: str | Path, columns: Sequence[str], *, required: bool = Tru
                 try:
                     idx = int(n)
                 except ValueError:
-                    raise TruthError(f"{path}:{line}: ref frame index {n!r} is not an integer") from None
+                    raise TruthError(
+                        f"{path}:{line}: ref frame index {n!r} is not an integer"
+                    ) from None
             try:
                 values = tuple(float(v) for v in raw)
             except ValueError:
-                raise TruthError(f"{path}:{line}: {' / '.join(columns)} {' / '.join(map(repr, raw))} "
-                                 "are not numbers") from None
+                raise TruthError(
+                    f"{path}:{line}: {' / '.join(columns)} {' / '.join(map(repr, raw))} "
+                    "are not numbers"
+                ) from None
             if not all(math.isfinite(v) for v in values):
                 raise TruthError(f"{path}:{line}: {' / '.join(columns)} must be finite numbers")
             out[(str((Path(root) / ref).resolve()), idx)] = values

@@ -60,7 +60,15 @@ FEATURE_TOLERANCE = 1e-4
 #: the safety policy a bundle gets unless the caller gives another (docs/BUNDLE.md)
 DEFAULT_POLICY: dict[str, Any] = dataclasses.asdict(Policy())
 
-_ONNX_DTYPES = {1: "float32", 11: "float64", 7: "int64", 6: "int32", 2: "uint8", 9: "bool", 8: "string"}
+_ONNX_DTYPES = {
+    1: "float32",
+    11: "float64",
+    7: "int64",
+    6: "int32",
+    2: "uint8",
+    9: "bool",
+    8: "string",
+}
 
 
 class ExportError(ValueError):
@@ -122,15 +130,27 @@ def _tensors(values) -> list[dict[str, Any]]:
         dims = []
         for d in t.shape.dim:
             dims.append(int(d.dim_value) if d.HasField("dim_value") else (d.dim_param or None))
-        out.append({"name": v.name, "dtype": _ONNX_DTYPES.get(t.elem_type, str(t.elem_type)), "shape": dims})
+        out.append(
+            {
+                "name": v.name,
+                "dtype": _ONNX_DTYPES.get(t.elem_type, str(t.elem_type)),
+                "shape": dims,
+            }
+        )
     return out
 
 
-def graph_entry(name: str, role: str, model: onnx.ModelProto, data: bytes, description: str = "") -> dict[str, Any]:
+def graph_entry(
+    name: str, role: str, model: onnx.ModelProto, data: bytes, description: str = ""
+) -> dict[str, Any]:
     """The bundle.json entry of one graph file: file, SHA-256 of its bytes, role, inputs, outputs."""
     entry = {
-        "name": name, "file": f"{name}.onnx", "sha256": hashlib.sha256(data).hexdigest(), "role": role,
-        "inputs": _tensors(model.graph.input), "outputs": _tensors(model.graph.output),
+        "name": name,
+        "file": f"{name}.onnx",
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "role": role,
+        "inputs": _tensors(model.graph.input),
+        "outputs": _tensors(model.graph.output),
         "producer": f"{model.producer_name} {model.producer_version}".strip(),
     }
     if description:
@@ -163,7 +183,9 @@ def _check_rules(rules: dict[str, Any]) -> None:
         json.dumps(rules, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ExportError(f"rules: not JSON-able: {exc}") from None
-    errors = check(rules, BUNDLE_SCHEMA["properties"]["decision"]["properties"]["rules"], "decision.rules")
+    errors = check(
+        rules, BUNDLE_SCHEMA["properties"]["decision"]["properties"]["rules"], "decision.rules"
+    )
     if errors:
         raise ExportError("rules do not follow the schema: " + "; ".join(errors[:5]))
     problem = rules_problem(rules)
@@ -210,7 +232,9 @@ def parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: int = 0) 
         err = np.abs(got[ok] - ref[ok]) / np.maximum(1.0, np.abs(ref[ok]))
         worst = max(worst, float(err.max()) if err.size else 0.0)
     if worst > FEATURE_TOLERANCE:
-        raise ExportError(f"parity: ONNX features differ from numpy by {worst:.3g} > {FEATURE_TOLERANCE}")
+        raise ExportError(
+            f"parity: ONNX features differ from numpy by {worst:.3g} > {FEATURE_TOLERANCE}"
+        )
     return worst
 
 
@@ -242,14 +266,18 @@ def learned_parity_check(state: HeadState, bundle_dir: Path, n: int = 8, seed: i
             got = sess.run(None, {"window": w})[0]
             worst = max(worst, float(np.abs(got - learned_probabilities(lstate, w)).max()))
     if worst > FEATURE_TOLERANCE:
-        raise ExportError(f"parity: learned classifier probabilities differ by {worst:.3g} > {FEATURE_TOLERANCE}")
+        raise ExportError(
+            f"parity: learned classifier probabilities differ by {worst:.3g} > {FEATURE_TOLERANCE}"
+        )
     return worst
 
 
 def motion_commands() -> dict[str, dict[str, str]]:
     """decision.commands of a head bundle: every motion class -> its (direction, speed) (core.intents)."""
-    return {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
-            **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}
+    return {
+        **{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+        **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()},
+    }
 
 
 def write_meta(tmp: Path, meta: dict[str, Any]) -> None:
@@ -264,7 +292,7 @@ def write_meta(tmp: Path, meta: dict[str, Any]) -> None:
 
 
 def sign_and_move(tmp: Path, out_dir: Path, sign_key: str | Path | None) -> None:
-    """The last step of every exporter: sign the verified bundle in ``tmp`` (if a key is given), then move it to ``out_dir``."""
+    """The last step of every exporter: sign the verified bundle in ``tmp`` (given a key), move it to ``out_dir``."""
     if sign_key is not None:
         from wheelintent.runtime.trust import TrustError, sign_bundle
 
@@ -280,7 +308,9 @@ def sign_and_move(tmp: Path, out_dir: Path, sign_key: str | Path | None) -> None
 def new_bundle_dir(out_dir: Path) -> Path:
     """A fresh temporary directory beside ``out_dir`` (which must be absent, empty or a bundle) to write a bundle in."""
     if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
-        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
+        raise ExportError(
+            f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite"
+        )
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     umask = os.umask(0)
@@ -289,32 +319,51 @@ def new_bundle_dir(out_dir: Path) -> Path:
     return tmp
 
 
-def provenance_block(provenance: dict[str, Any] | None, evaluation: dict[str, Any] | None,
-                     **known: Any) -> dict[str, Any]:
+def provenance_block(
+    provenance: dict[str, Any] | None, evaluation: dict[str, Any] | None, **known: Any
+) -> dict[str, Any]:
     """bundle.json ``provenance``: creation time, package version, what the exporter ``known``s, then the caller's."""
-    prov: dict[str, Any] = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                            "package_version": _package_version(), "training_data": [], "evaluation": None,
-                            **known}
+    prov: dict[str, Any] = {
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "package_version": _package_version(),
+        "training_data": [],
+        "evaluation": None,
+        **known,
+    }
     prov.update(_json_safe(provenance or {}))
     if evaluation is not None:
         prov["evaluation"] = _json_safe(evaluation)
     return prov
 
 
-def frames_block(frame_rate: float, window: int, image_size: tuple[int, int], min_face_px: int,
-                 frame_size: tuple[tuple[int, int], tuple[int, int]]) -> dict[str, Any]:
+def frames_block(
+    frame_rate: float,
+    window: int,
+    image_size: tuple[int, int],
+    min_face_px: int,
+    frame_size: tuple[tuple[int, int], tuple[int, int]],
+) -> dict[str, Any]:
     """bundle.json ``frames``: the frame rate, window, training image size, smallest face, accepted frame sizes."""
-    return {"nominal_frame_rate": float(frame_rate), "window": int(window),
-            "image_size": [int(image_size[0]), int(image_size[1])], "min_face_px": int(min_face_px),
-            "frame_size": {"min": [int(v) for v in frame_size[0]], "max": [int(v) for v in frame_size[1]]}}
+    return {
+        "nominal_frame_rate": float(frame_rate),
+        "window": int(window),
+        "image_size": [int(image_size[0]), int(image_size[1])],
+        "min_face_px": int(min_face_px),
+        "frame_size": {
+            "min": [int(v) for v in frame_size[0]],
+            "max": [int(v) for v in frame_size[1]],
+        },
+    }
 
 
 def _check_head_state(state: HeadState) -> None:
     """Refuse a head state whose parts disagree (rules, crop sizes, the eigenface check)."""
     _check_rules(_json_safe(state.rules))
     if state.features.crop_size != state.params.crop_size:
-        raise ExportError(f"features.crop_size {state.features.crop_size} differs from "
-                          f"params.crop_size {state.params.crop_size}")
+        raise ExportError(
+            f"features.crop_size {state.features.crop_size} differs from "
+            f"params.crop_size {state.params.crop_size}"
+        )
     if state.params.face_threshold is not None and state.features.face is None:
         raise ExportError("params.face_threshold is set but the state has no face eigenspace")
 
@@ -330,28 +379,54 @@ def _head_selftest(state: HeadState, selftest_data: str | Path | None) -> dict[s
         crops = rendered_crops(numpy_observer(state), state.image_size)
     except SelfTestError as exc:
         raise ExportError(f"selftest: {exc}") from None
-    return selftest_block(crops, SELFTEST_WINDOWS, "wheelintent.synth rendered frames, cut by the "
-                          "state's numpy stage (export/selftest.py)", vertical=vertical)
+    return selftest_block(
+        crops,
+        SELFTEST_WINDOWS,
+        "wheelintent.synth rendered frames, cut by the state's numpy stage (export/selftest.py)",
+        vertical=vertical,
+    )
 
 
-def _head_graphs(state: HeadState, extra_graphs: Sequence[ExtraGraph]) -> list[tuple[str, str, onnx.ModelProto, str]]:
+def _head_graphs(
+    state: HeadState, extra_graphs: Sequence[ExtraGraph]
+) -> list[tuple[str, str, onnx.ModelProto, str]]:
     """(name, role, model, description) of every graph of a head bundle; names unique."""
     vkind = getattr(state.features, "vertical_distance", "in_space")
     built: list[tuple[str, str, onnx.ModelProto, str]] = [
-        ("head_features", "frame_features", graphs.head_features_graph(state.features),
-         f"core.features.head_frame_features (vertical_distance={vkind})"),
+        (
+            "head_features",
+            "frame_features",
+            graphs.head_features_graph(state.features),
+            f"core.features.head_frame_features (vertical_distance={vkind})",
+        ),
     ]
     if state.features.pose is not None:
-        built.append(("pose_net", "pose_net", graphs.pose_net_graph(state.features.pose),
-                      f"core.pose.pose_forward: learned yaw/pitch CNN ({state.features.pose.n_params} parameters)"))
+        built.append(
+            (
+                "pose_net",
+                "pose_net",
+                graphs.pose_net_graph(state.features.pose),
+                f"core.pose.pose_forward: learned yaw/pitch CNN ({state.features.pose.n_params} parameters)",
+            )
+        )
     if state.features.face is not None:
-        built.append(("face_distance", "face_distance",
-                      graphs.face_distance_graph(state.features.face, state.params.crop_size),
-                      "core.eigenspace.reconstruction_distance (eigenface check)"))
+        built.append(
+            (
+                "face_distance",
+                "face_distance",
+                graphs.face_distance_graph(state.features.face, state.params.crop_size),
+                "core.eigenspace.reconstruction_distance (eigenface check)",
+            )
+        )
     for task, lstate in sorted((state.learned or {}).items()):
-        built.append((f"learned_{task}", "curve_classifier",
-                      graphs.learned_curve_graph(lstate, len(HEAD_FEATURE_NAMES)),
-                      f"training.curve_classifier {task}: {', '.join(lstate['classes'])}"))
+        built.append(
+            (
+                f"learned_{task}",
+                "curve_classifier",
+                graphs.learned_curve_graph(lstate, len(HEAD_FEATURE_NAMES)),
+                f"training.curve_classifier {task}: {', '.join(lstate['classes'])}",
+            )
+        )
     for g in extra_graphs:
         built.append((g.name, g.role, g.model, g.description))
     names = [b[0] for b in built]
@@ -360,7 +435,9 @@ def _head_graphs(state: HeadState, extra_graphs: Sequence[ExtraGraph]) -> list[t
     return built
 
 
-def _write_graphs(tmp: Path, built: list[tuple[str, str, onnx.ModelProto, str]]) -> list[dict[str, Any]]:
+def _write_graphs(
+    tmp: Path, built: list[tuple[str, str, onnx.ModelProto, str]]
+) -> list[dict[str, Any]]:
     """Write each graph as ``tmp/NAME.onnx`` (deterministic bytes); return their bundle.json entries."""
     entries = []
     for name, role, model, desc in built:
@@ -370,36 +447,64 @@ def _write_graphs(tmp: Path, built: list[tuple[str, str, onnx.ModelProto, str]])
     return entries
 
 
-def _head_meta(state: HeadState, entries: list[dict[str, Any]], selftest: dict[str, Any],
-               prov: dict[str, Any], policy: dict[str, Any] | None) -> dict[str, Any]:
+def _head_meta(
+    state: HeadState,
+    entries: list[dict[str, Any]],
+    selftest: dict[str, Any],
+    prov: dict[str, Any],
+    policy: dict[str, Any] | None,
+) -> dict[str, Any]:
     """bundle.json of a head bundle (docs/BUNDLE.md)."""
     frame_size = state.frame_size or default_frame_size(state.image_size)
-    min_face = state.min_face_px if state.min_face_px is not None else default_min_face_px(state.params.crop_size)
+    min_face = (
+        state.min_face_px
+        if state.min_face_px is not None
+        else default_min_face_px(state.params.crop_size)
+    )
     return {
         "schema": SCHEMA_VERSION,
         "indicator": "head",
         "onnx_opset": ONNX_OPSET,
-        "frames": frames_block(state.frame_rate, state.window, state.image_size, min_face, frame_size),
-        "stage": {"name": "observe_head",
-                  "params": {"head": state.params.to_dict(),
-                             "skin": state.skin.to_dict() if state.skin is not None else None},
-                  "face_distance_graph": "face_distance" if state.features.face is not None else None},
+        "frames": frames_block(
+            state.frame_rate, state.window, state.image_size, min_face, frame_size
+        ),
+        "stage": {
+            "name": "observe_head",
+            "params": {
+                "head": state.params.to_dict(),
+                "skin": state.skin.to_dict() if state.skin is not None else None,
+            },
+            "face_distance_graph": "face_distance" if state.features.face is not None else None,
+        },
         "graphs": entries,
-        "features": {"graph": "head_features", "pose_graph": "pose_net" if state.features.pose is not None else None,
-                     "names": list(HEAD_FEATURE_NAMES),
-                     "tolerance": FEATURE_TOLERANCE},
-        "decision": {"order": ["rotation", "vertical"], "rules": _json_safe(state.rules),
-                     "commands": motion_commands()},
+        "features": {
+            "graph": "head_features",
+            "pose_graph": "pose_net" if state.features.pose is not None else None,
+            "names": list(HEAD_FEATURE_NAMES),
+            "tolerance": FEATURE_TOLERANCE,
+        },
+        "decision": {
+            "order": ["rotation", "vertical"],
+            "rules": _json_safe(state.rules),
+            "commands": motion_commands(),
+        },
         "policy": {**DEFAULT_POLICY, **(policy or {})},
         "selftest": selftest,
         "provenance": prov,
     }
 
 
-def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict[str, Any],
-                      evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                      extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
-                      selftest_data: str | Path | None = None) -> Path:
+def write_head_bundle(
+    state: HeadState,
+    out_dir: str | Path,
+    *,
+    provenance: dict[str, Any],
+    evaluation: dict[str, Any] | None = None,
+    policy: dict[str, Any] | None = None,
+    extra_graphs: Sequence[ExtraGraph] = (),
+    sign_key: str | Path | None = None,
+    selftest_data: str | Path | None = None,
+) -> Path:
     """Write a head bundle from plain state; verify it, run its self-test, check parity; sign it with ``sign_key``.
 
     The self-test is ``state.selftest``, else built from the labelled sequences of ``selftest_data``
@@ -423,9 +528,15 @@ def write_head_bundle(state: HeadState, out_dir: str | Path, *, provenance: dict
     return out_dir
 
 
-def head_state_of(recogniser: Any, *, rotation_rule: str | None = None, vertical_rule: str | None = None,
-                  frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
-                  learned: dict[str, dict[str, Any]] | None = None) -> HeadState:
+def head_state_of(
+    recogniser: Any,
+    *,
+    rotation_rule: str | None = None,
+    vertical_rule: str | None = None,
+    frame_rate: float = 25.0,
+    image_size: tuple[int, int] = (576, 768),
+    learned: dict[str, dict[str, Any]] | None = None,
+) -> HeadState:
     """The :class:`HeadState` of a fitted ``training.head_recogniser.HeadRecogniser``.
 
     The decision rules are the recogniser's ``decision_rules(rotation_rule, vertical_rule)``
@@ -438,8 +549,12 @@ def head_state_of(recogniser: Any, *, rotation_rule: str | None = None, vertical
             raise ExportError(f"the recogniser has no {attr!r}: it is not fitted")
     learned = learned or {}
     picks = {"rotation": rotation_rule, "vertical": vertical_rule}
-    rules = dict(recogniser.decision_rules(None if rotation_rule == "learned" else rotation_rule,
-                                           None if vertical_rule == "learned" else vertical_rule))
+    rules = dict(
+        recogniser.decision_rules(
+            None if rotation_rule == "learned" else rotation_rule,
+            None if vertical_rule == "learned" else vertical_rule,
+        )
+    )
     default = recogniser.rules_.get("default", {})
     chosen = {fam: (picks[fam] or default.get(fam)) if rules.get(fam) else None for fam in picks}
     for fam, task in (("rotation", "head_rotation"), ("vertical", "head_vertical")):
@@ -447,12 +562,23 @@ def head_state_of(recogniser: Any, *, rotation_rule: str | None = None, vertical
             if task not in learned:
                 raise ExportError(f"{fam} rule 'learned': the state has no learned_{task}.json")
             ls = learned[task]
-            rules[fam] = {"kind": "learned", "graph": f"learned_{task}", "classes": list(ls["classes"]),
-                          "min_confidence": float(ls["min_confidence"])}
+            rules[fam] = {
+                "kind": "learned",
+                "graph": f"learned_{task}",
+                "classes": list(ls["classes"]),
+                "min_confidence": float(ls["min_confidence"]),
+            }
             chosen[fam] = "learned"
     rules["chosen"] = chosen
-    return HeadState(params=recogniser.head_params_, skin=recogniser.skin_, features=recogniser.feature_model_,
-                     rules=rules, frame_rate=frame_rate, image_size=image_size, learned=learned or None)
+    return HeadState(
+        params=recogniser.head_params_,
+        skin=recogniser.skin_,
+        features=recogniser.feature_model_,
+        rules=rules,
+        frame_rate=frame_rate,
+        image_size=image_size,
+        learned=learned or None,
+    )
 
 
 def read_learned(state_dir: str | Path) -> dict[str, dict[str, Any]]:
@@ -460,7 +586,7 @@ def read_learned(state_dir: str | Path) -> dict[str, dict[str, Any]]:
     out = {}
     for p in sorted(Path(state_dir).glob("learned_*.json")):
         try:
-            out[p.stem[len("learned_"):]] = json.loads(p.read_text(encoding="utf-8"))
+            out[p.stem[len("learned_") :]] = json.loads(p.read_text(encoding="utf-8"))
         except ValueError as exc:
             raise ExportError(f"{p}: not valid JSON: {exc}") from None
     return out
@@ -471,12 +597,21 @@ def state_sha256(state_dir: str | Path) -> str:
     return dataset_sha256(state_dir)
 
 
-def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] | None = None,
-                 evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                 rotation_rule: str | None = None, vertical_rule: str | None = None,
-                 frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
-                 extra_graphs: Sequence[ExtraGraph] = (), sign_key: str | Path | None = None,
-                 selftest_data: str | Path | None = None) -> Path:
+def write_bundle(
+    state: Any,
+    out_dir: str | Path,
+    *,
+    provenance: dict[str, Any] | None = None,
+    evaluation: dict[str, Any] | None = None,
+    policy: dict[str, Any] | None = None,
+    rotation_rule: str | None = None,
+    vertical_rule: str | None = None,
+    frame_rate: float = 25.0,
+    image_size: tuple[int, int] = (576, 768),
+    extra_graphs: Sequence[ExtraGraph] = (),
+    sign_key: str | Path | None = None,
+    selftest_data: str | Path | None = None,
+) -> Path:
     """Write a bundle from a ``HeadRecogniser``, its saved state directory, or a :class:`HeadState`.
 
     ``provenance`` may give ``training_data`` (a list of ``{"name", "sha256"}``; see
@@ -491,8 +626,22 @@ def write_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] 
         learned = read_learned(state)
         state = HeadRecogniser.load(state)
     if not isinstance(state, HeadState):
-        state = head_state_of(state, rotation_rule=rotation_rule, vertical_rule=vertical_rule,
-                              frame_rate=frame_rate, image_size=image_size, learned=learned)
+        state = head_state_of(
+            state,
+            rotation_rule=rotation_rule,
+            vertical_rule=vertical_rule,
+            frame_rate=frame_rate,
+            image_size=image_size,
+            learned=learned,
+        )
     prov.setdefault("training_data", [])
-    return write_head_bundle(state, out_dir, provenance=prov, evaluation=evaluation, policy=policy,
-                             extra_graphs=extra_graphs, sign_key=sign_key, selftest_data=selftest_data)
+    return write_head_bundle(
+        state,
+        out_dir,
+        provenance=prov,
+        evaluation=evaluation,
+        policy=policy,
+        extra_graphs=extra_graphs,
+        sign_key=sign_key,
+        selftest_data=selftest_data,
+    )

@@ -12,63 +12,154 @@ from wheelintent.errors import CliError
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "export", help="turn a trained state directory into a bundle (ONNX graphs + bundle.json)",
+        "export",
+        help="turn a trained state directory into a bundle (ONNX graphs + bundle.json)",
         description=(
             "Write BUNDLE_DIR: one ONNX graph (opset 17) per computation on pixels or features "
             "and one bundle.json (schema wheelintent.bundle/2) with the localisation parameters, "
             "the skin model, the decision rules, the command mapping, the safety policy and the "
             "provenance (training data hashes, date, package version, evaluation figures). The "
             "bundle is verified and its ONNX features checked against the numpy reference before "
-            "the command returns. `wheelintent run --bundle BUNDLE_DIR` runs it."),
+            "the command returns. `wheelintent run --bundle BUNDLE_DIR` runs it."
+        ),
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--state", metavar="STATE_DIR", help="state directory written by `wheelintent train`")
-    src.add_argument("--handmade", action="store_true",
-                     help="a hand-made untrained state with random eigenspaces (tests and benchmarks only)")
+    src.add_argument(
+        "--state", metavar="STATE_DIR", help="state directory written by `wheelintent train`"
+    )
+    src.add_argument(
+        "--handmade",
+        action="store_true",
+        help="a hand-made untrained state with random eigenspaces (tests and benchmarks only)",
+    )
     p.add_argument("--out", required=True, metavar="BUNDLE_DIR", help="bundle directory to write")
-    p.add_argument("--data", action="append", default=[], metavar="DIR",
-                   help="training dataset(s) the state was fitted on: their SHA-256 goes into the provenance")
-    p.add_argument("--evaluation", metavar="FILE.json", help="evaluation figures (JSON object) to record")
-    p.add_argument("--rotation-rule", default=None, help="rotation window rule name, or 'learned' for the state's learned curve classifier "
-                        "(default: the state's default)")
-    p.add_argument("--vertical-rule", default=None, help="vertical window rule name, or 'learned' (default: the state's default)")
-    p.add_argument("--frame-rate", type=float, default=25.0, help="nominal frame rate of the training windows (default 25)")
-    p.add_argument("--confirm", type=int, default=None, help="policy.confirm_windows: windows that must agree before an intent is sent (default 2)")
-    p.add_argument("--on-no-observation", choices=["stop", "hold"], default=None, help="policy.on_no_observation: no face / lost / unreadable frame (default stop)")
-    p.add_argument("--on-low-confidence", choices=["stop", "hold"], default=None, help="policy.on_low_confidence: undecided or unsure window (default hold)")
-    p.add_argument("--min-confidence", type=float, default=None, help="policy.min_confidence in [0, 1] (default 0.1)")
-    p.add_argument("--neutral-seconds", type=float, default=None, help="policy.neutral_seconds: neutral pose learned at start (default 2)")
-    p.add_argument("--max-box-drift", type=float, default=None,
-                   help="policy.max_box_drift: a window over which the face box moves more than this many face sizes "
-                        "(the body leaning or leaving, not a head motion) fires nothing (default 0.3)")
-    p.add_argument("--frame-timeout", type=float, default=None, help="policy.frame_timeout_s: no frame this long stops the chair (default 0.5)")
-    p.add_argument("--selftest-data", default=None, metavar="DIR",
-                   help="build the bundle's behavioural self-test from this labelled dataset's sequences "
-                        "(default: rendered synthetic frames)")
-    p.add_argument("--no-skin-calibration", action="store_true",
-                   help="hand bundles: no calibration box at start-up, the fixed skin model throughout "
-                        "(default: the user's skin colour from the box, then adapted while tracking)")
-    p.add_argument("--confidence-table", default=None, metavar="FILE.json",
-                   help="hand bundles: the window confidence table fitted on the training windows "
-                        "(python -m wheelintent.export.hand_confidence writes one; default: each rule's margin)")
-    p.add_argument("--sign-key", default=None, metavar="KEY.pem",
-                   help="sign the bundle with this Ed25519 private key (as `wheelintent sign` does)")
+    p.add_argument(
+        "--data",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="training dataset(s) the state was fitted on: their SHA-256 goes into the provenance",
+    )
+    p.add_argument(
+        "--evaluation", metavar="FILE.json", help="evaluation figures (JSON object) to record"
+    )
+    p.add_argument(
+        "--rotation-rule",
+        default=None,
+        help="rotation window rule name, or 'learned' for the state's learned curve classifier "
+        "(default: the state's default)",
+    )
+    p.add_argument(
+        "--vertical-rule",
+        default=None,
+        help="vertical window rule name, or 'learned' (default: the state's default)",
+    )
+    p.add_argument(
+        "--frame-rate",
+        type=float,
+        default=25.0,
+        help="nominal frame rate of the training windows (default 25)",
+    )
+    p.add_argument(
+        "--confirm",
+        type=int,
+        default=None,
+        help="policy.confirm_windows: windows that must agree before an intent is sent (default 2)",
+    )
+    p.add_argument(
+        "--on-no-observation",
+        choices=["stop", "hold"],
+        default=None,
+        help="policy.on_no_observation: no face / lost / unreadable frame (default stop)",
+    )
+    p.add_argument(
+        "--on-low-confidence",
+        choices=["stop", "hold"],
+        default=None,
+        help="policy.on_low_confidence: undecided or unsure window (default hold)",
+    )
+    p.add_argument(
+        "--min-confidence",
+        type=float,
+        default=None,
+        help="policy.min_confidence in [0, 1] (default 0.1)",
+    )
+    p.add_argument(
+        "--neutral-seconds",
+        type=float,
+        default=None,
+        help="policy.neutral_seconds: neutral pose learned at start (default 2)",
+    )
+    p.add_argument(
+        "--max-box-drift",
+        type=float,
+        default=None,
+        help="policy.max_box_drift: a window over which the face box moves more than this many face sizes "
+        "(the body leaning or leaving, not a head motion) fires nothing (default 0.3)",
+    )
+    p.add_argument(
+        "--frame-timeout",
+        type=float,
+        default=None,
+        help="policy.frame_timeout_s: no frame this long stops the chair (default 0.5)",
+    )
+    p.add_argument(
+        "--selftest-data",
+        default=None,
+        metavar="DIR",
+        help="build the bundle's behavioural self-test from this labelled dataset's sequences "
+        "(default: rendered synthetic frames)",
+    )
+    p.add_argument(
+        "--no-skin-calibration",
+        action="store_true",
+        help="hand bundles: no calibration box at start-up, the fixed skin model throughout "
+        "(default: the user's skin colour from the box, then adapted while tracking)",
+    )
+    p.add_argument(
+        "--confidence-table",
+        default=None,
+        metavar="FILE.json",
+        help="hand bundles: the window confidence table fitted on the training windows "
+        "(python -m wheelintent.export.hand_confidence writes one; default: each rule's margin)",
+    )
+    p.add_argument(
+        "--sign-key",
+        default=None,
+        metavar="KEY.pem",
+        help="sign the bundle with this Ed25519 private key (as `wheelintent sign` does)",
+    )
     p.set_defaults(func=_export)
 
     s = sub.add_parser(
-        "sign", help="sign a bundle's bundle.json with an Ed25519 private key (writes BUNDLE_DIR/bundle.sig)",
-        description=("Sign the exact bytes of BUNDLE_DIR/bundle.json (which holds every graph's SHA-256) with an "
-                     "Ed25519 private key (pyca/cryptography) and write the detached signature BUNDLE_DIR/bundle.sig. "
-                     "The chair runs it only if it trusts the public key: `wheelintent run --trusted-key PUB.pem`."))
+        "sign",
+        help="sign a bundle's bundle.json with an Ed25519 private key (writes BUNDLE_DIR/bundle.sig)",
+        description=(
+            "Sign the exact bytes of BUNDLE_DIR/bundle.json (which holds every graph's SHA-256) with an "
+            "Ed25519 private key (pyca/cryptography) and write the detached signature BUNDLE_DIR/bundle.sig. "
+            "The chair runs it only if it trusts the public key: `wheelintent run --trusted-key PUB.pem`."
+        ),
+    )
     s.add_argument("--bundle", required=True, metavar="BUNDLE_DIR")
-    s.add_argument("--key", required=True, metavar="KEY.pem", help="the private key (`wheelintent keygen` writes one)")
+    s.add_argument(
+        "--key",
+        required=True,
+        metavar="KEY.pem",
+        help="the private key (`wheelintent keygen` writes one)",
+    )
     s.set_defaults(func=_sign)
     k = sub.add_parser(
-        "keygen", help="make an Ed25519 key pair for signing bundles",
-        description=("Write DIR/NAME.key.pem (the private key, mode 0600: keep it on the model builder's machine, "
-                     "never in a repository) and DIR/NAME.pub.pem (the public key the chair is given)."))
+        "keygen",
+        help="make an Ed25519 key pair for signing bundles",
+        description=(
+            "Write DIR/NAME.key.pem (the private key, mode 0600: keep it on the model builder's machine, "
+            "never in a repository) and DIR/NAME.pub.pem (the public key the chair is given)."
+        ),
+    )
     k.add_argument("--out", required=True, metavar="DIR")
-    k.add_argument("--name", default="bundle-signing", help="file name stem (default bundle-signing)")
+    k.add_argument(
+        "--name", default="bundle-signing", help="file name stem (default bundle-signing)"
+    )
     k.set_defaults(func=_keygen)
 
 
@@ -101,14 +192,24 @@ def _export(args: argparse.Namespace) -> int:
     try:
         import onnx  # noqa: F401
     except ImportError:
-        raise CliError("wheelintent export needs the training extras (onnx): pip install '.[train]'") from None
+        raise CliError(
+            "wheelintent export needs the training extras (onnx): pip install '.[train]'"
+        ) from None
     from wheelintent.export.bundle_writer import ExportError, dataset_sha256, write_bundle
 
-    policy = {k: v for k, v in (
-        ("confirm_windows", args.confirm), ("on_no_observation", args.on_no_observation),
-        ("on_low_confidence", args.on_low_confidence), ("min_confidence", args.min_confidence),
-        ("neutral_seconds", args.neutral_seconds), ("frame_timeout_s", args.frame_timeout),
-        ("max_box_drift", args.max_box_drift)) if v is not None}
+    policy = {
+        k: v
+        for k, v in (
+            ("confirm_windows", args.confirm),
+            ("on_no_observation", args.on_no_observation),
+            ("on_low_confidence", args.on_low_confidence),
+            ("min_confidence", args.min_confidence),
+            ("neutral_seconds", args.neutral_seconds),
+            ("frame_timeout_s", args.frame_timeout),
+            ("max_box_drift", args.max_box_drift),
+        )
+        if v is not None
+    }
     evaluation = None
     if args.evaluation:
         try:
@@ -130,36 +231,66 @@ def _export(args: argparse.Namespace) -> int:
         state = handmade_head_state(crop_size=32)
     else:
         if not (Path(args.state) / "state.json").is_file():
-            raise CliError(f"--state {args.state}: no state.json (write one with `wheelintent train`)")
+            raise CliError(
+                f"--state {args.state}: no state.json (write one with `wheelintent train`)"
+            )
         state = args.state
         from wheelintent.training.landmark_recogniser import is_landmark_state
 
-        if _is_hand_state(state):  # `wheelintent train --indicator hand`: the hand bundle (stage observe_hand)
+        if _is_hand_state(
+            state
+        ):  # `wheelintent train --indicator hand`: the hand bundle (stage observe_hand)
             from wheelintent.core.skin_calibration import CalibrationParams
             from wheelintent.export.hand_bundle import write_hand_bundle
 
             try:
-                out = write_hand_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
-                                        rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
-                                        frame_rate=args.frame_rate, sign_key=args.sign_key,
-                                        calibration=CalibrationParams(enabled=not args.no_skin_calibration),
-                                        confidence=_confidence_table(args.confidence_table))
+                out = write_hand_bundle(
+                    state,
+                    args.out,
+                    provenance=provenance,
+                    evaluation=evaluation,
+                    policy=policy,
+                    rotation_rule=args.rotation_rule,
+                    vertical_rule=args.vertical_rule,
+                    frame_rate=args.frame_rate,
+                    sign_key=args.sign_key,
+                    calibration=CalibrationParams(enabled=not args.no_skin_calibration),
+                    confidence=_confidence_table(args.confidence_table),
+                )
             except (ExportError, KeyError, ValueError) as exc:
                 raise CliError(str(exc)) from None
             return _report(out, args)
-        if is_landmark_state(state):  # `wheelintent train --method landmarks`: the MTCNN landmark bundle
+        if is_landmark_state(
+            state
+        ):  # `wheelintent train --method landmarks`: the MTCNN landmark bundle
             from wheelintent.export.landmark_bundle import write_landmark_bundle
 
             try:
-                out = write_landmark_bundle(state, args.out, provenance=provenance, evaluation=evaluation,
-                                            policy=policy, frame_rate=args.frame_rate, sign_key=args.sign_key)
+                out = write_landmark_bundle(
+                    state,
+                    args.out,
+                    provenance=provenance,
+                    evaluation=evaluation,
+                    policy=policy,
+                    frame_rate=args.frame_rate,
+                    sign_key=args.sign_key,
+                )
             except (ExportError, KeyError, ValueError) as exc:
                 raise CliError(str(exc)) from None
             return _report(out, args)
     try:
-        out = write_bundle(state, args.out, provenance=provenance, evaluation=evaluation, policy=policy,
-                           rotation_rule=args.rotation_rule, vertical_rule=args.vertical_rule,
-                           frame_rate=args.frame_rate, sign_key=args.sign_key, selftest_data=args.selftest_data)
+        out = write_bundle(
+            state,
+            args.out,
+            provenance=provenance,
+            evaluation=evaluation,
+            policy=policy,
+            rotation_rule=args.rotation_rule,
+            vertical_rule=args.vertical_rule,
+            frame_rate=args.frame_rate,
+            sign_key=args.sign_key,
+            selftest_data=args.selftest_data,
+        )
     except (ExportError, KeyError, ValueError) as exc:
         raise CliError(str(exc)) from None
     return _report(out, args)
@@ -168,7 +299,12 @@ def _export(args: argparse.Namespace) -> int:
 def _is_hand_state(state_dir: str | Path) -> bool:
     """True for a state directory of ``wheelintent train --indicator hand``."""
     try:
-        return json.loads((Path(state_dir) / "state.json").read_text(encoding="utf-8")).get("indicator") == "hand"
+        return (
+            json.loads((Path(state_dir) / "state.json").read_text(encoding="utf-8")).get(
+                "indicator"
+            )
+            == "hand"
+        )
     except (OSError, ValueError, AttributeError):
         return False
 
@@ -176,10 +312,14 @@ def _is_hand_state(state_dir: str | Path) -> bool:
 def _report(out: Path, args: argparse.Namespace) -> int:
     meta = json.loads((out / "bundle.json").read_text(encoding="utf-8"))
     if not args.sign_key:
-        print(f"{out}: unsigned: sign it with `wheelintent sign --bundle {out} --key KEY.pem` before it goes on a chair",
-              file=sys.stderr)
-    print(f"wrote {out}: {', '.join(g['file'] for g in meta['graphs'])} + bundle.json "
-          f"(schema {meta['schema']}, opset {meta['onnx_opset']}, rules {meta['decision']['rules'].get('chosen')})")
+        print(
+            f"{out}: unsigned: sign it with `wheelintent sign --bundle {out} --key KEY.pem` before it goes on a chair",
+            file=sys.stderr,
+        )
+    print(
+        f"wrote {out}: {', '.join(g['file'] for g in meta['graphs'])} + bundle.json "
+        f"(schema {meta['schema']}, opset {meta['onnx_opset']}, rules {meta['decision']['rules'].get('chosen')})"
+    )
     return 0
 
 
@@ -200,11 +340,24 @@ def _confidence_table(path: str | None) -> dict | None:
 
 def _command_line(args: argparse.Namespace) -> str:
     """The export command that reproduces this bundle (for its provenance)."""
-    parts = ["wheelintent", "export", "--handmade" if args.handmade else f"--state {args.state}",
-             f"--out {args.out}"]
+    parts = [
+        "wheelintent",
+        "export",
+        "--handmade" if args.handmade else f"--state {args.state}",
+        f"--out {args.out}",
+    ]
     parts += [f"--data {d}" for d in args.data]
-    for opt in ("evaluation", "rotation_rule", "vertical_rule", "confirm", "on_no_observation",
-                "on_low_confidence", "min_confidence", "neutral_seconds", "frame_timeout"):
+    for opt in (
+        "evaluation",
+        "rotation_rule",
+        "vertical_rule",
+        "confirm",
+        "on_no_observation",
+        "on_low_confidence",
+        "min_confidence",
+        "neutral_seconds",
+        "frame_timeout",
+    ):
         value = getattr(args, opt)
         if value is not None:
             parts.append(f"--{opt.replace('_', '-')} {value}")

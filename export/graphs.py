@@ -57,11 +57,16 @@ class _Builder:
         self.nodes.append(helper.make_node(op_type, list(inputs), [name], **attrs))
         return name
 
-    def model(self, inputs: list[onnx.ValueInfoProto], outputs: list[onnx.ValueInfoProto],
-              doc: str = "") -> onnx.ModelProto:
+    def model(
+        self, inputs: list[onnx.ValueInfoProto], outputs: list[onnx.ValueInfoProto], doc: str = ""
+    ) -> onnx.ModelProto:
         graph = helper.make_graph(self.nodes, self.name, inputs, outputs, initializer=self.inits)
-        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
-                                  producer_name=PRODUCER, doc_string=doc)
+        model = helper.make_model(
+            graph,
+            opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
+            producer_name=PRODUCER,
+            doc_string=doc,
+        )
         model.ir_version = ONNX_IR_VERSION
         onnx.checker.check_model(model, full_check=True)
         return model
@@ -105,7 +110,9 @@ def _reconstruction_distance(b: _Builder, flat: str, space: Eigenspace) -> str:
     """Eq 3-16: sqrt(max(||phi||^2 - ||V phi||^2, 0) / D) as a (1,) tensor (same formula as numpy)."""
     phi = b.op("Sub", flat, b.const(space.mean, "mean"))
     w = b.op("MatMul", b.const(space.basis, "basis"), phi)
-    r2 = b.op("Sub", b.op("ReduceSumSquare", phi, keepdims=1), b.op("ReduceSumSquare", w, keepdims=1))
+    r2 = b.op(
+        "Sub", b.op("ReduceSumSquare", phi, keepdims=1), b.op("ReduceSumSquare", w, keepdims=1)
+    )
     r2 = b.op("Max", r2, b.const([0.0], "zero"))
     return b.op("Sqrt", b.op("Mul", r2, b.const(1.0 / space.dim, "inv_dim")))
 
@@ -137,9 +144,15 @@ def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
     # COG (eq 3-18), with the reference's fallback mean(u) when the curve sums to <= 0
     total = b.op("ReduceSum", curve, keepdims=1)
     weighted = b.op("ReduceSum", b.op("Mul", curve, b.const(u, "u")), keepdims=1)
-    safe = b.op("Where", b.op("Greater", total, b.const([0.0], "zero")), total, b.const([1.0], "one"))
-    cog = b.op("Where", b.op("Greater", total, b.const([0.0], "zero")),
-               b.op("Div", weighted, safe), b.const([um], "u_mean"))
+    safe = b.op(
+        "Where", b.op("Greater", total, b.const([0.0], "zero")), total, b.const([1.0], "one")
+    )
+    cog = b.op(
+        "Where",
+        b.op("Greater", total, b.const([0.0], "zero")),
+        b.op("Div", weighted, safe),
+        b.const([um], "u_mean"),
+    )
     # least-squares line (eq 3-19/3-20): slope = sum(du (f - fm)) / sum(du^2), b1 = fm - slope um
     fm = b.op("ReduceMean", curve, axes=[0], keepdims=1)
     num = b.op("ReduceSum", b.op("Mul", b.const(du, "du"), b.op("Sub", curve, fm)), keepdims=1)
@@ -159,13 +172,19 @@ def head_features_graph(model: HeadFeatureModel) -> onnx.ModelProto:
             raise ValueError(f"head_features_graph: unknown vertical_distance {kind!r}")
     else:
         parts += [b.const(nan, "nan")] * 3
-    parts.append(_reconstruction_distance(b, flat, model.face) if model.face is not None
-                 else b.const(nan, "nan"))
+    parts.append(
+        _reconstruction_distance(b, flat, model.face)
+        if model.face is not None
+        else b.const(nan, "nan")
+    )
     b.op("Concat", *parts, axis=0, out="features")
     kind = getattr(model, "vertical_distance", "in_space")
-    return b.model([_tensor("crop", [s, s])], [_tensor("features", [len(THESIS_FEATURE_NAMES)])],
-                   doc=f"core.features.head_frame_features (vertical_distance={kind}): "
-                       + ", ".join(THESIS_FEATURE_NAMES))
+    return b.model(
+        [_tensor("crop", [s, s])],
+        [_tensor("features", [len(THESIS_FEATURE_NAMES)])],
+        doc=f"core.features.head_frame_features (vertical_distance={kind}): "
+        + ", ".join(THESIS_FEATURE_NAMES),
+    )
 
 
 def pose_net_graph(weights: PoseNetWeights) -> onnx.ModelProto:
@@ -177,7 +196,14 @@ def pose_net_graph(weights: PoseNetWeights) -> onnx.ModelProto:
         p = weights.input_pool
         x = b.op("AveragePool", x, kernel_shape=[p, p], strides=[p, p])
     for w, bias in weights.convs:
-        x = b.op("Conv", x, b.const(w, "conv_w"), b.const(bias, "conv_b"), kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+        x = b.op(
+            "Conv",
+            x,
+            b.const(w, "conv_w"),
+            b.const(bias, "conv_b"),
+            kernel_shape=[3, 3],
+            pads=[1, 1, 1, 1],
+        )
         x = b.op("MaxPool", b.op("Relu", x), kernel_shape=[2, 2], strides=[2, 2])
     v = b.op("Reshape", x, b.const([1, -1], "row", np.int64))
     for i, (w, bias) in enumerate(weights.fcs):
@@ -185,9 +211,12 @@ def pose_net_graph(weights: PoseNetWeights) -> onnx.ModelProto:
         if i < len(weights.fcs) - 1:
             v = b.op("Relu", v)
     b.op("Reshape", v, b.const([-1], "flat", np.int64), out="angles")
-    return b.model([_tensor("crop", [s, s])], [_tensor("angles", [len(POSE_OUTPUTS)])],
-                   doc=f"core.pose.pose_forward: learned pose CNN ({weights.n_params} parameters) -> "
-                       + ", ".join(f"{n}_deg" for n in POSE_OUTPUTS))
+    return b.model(
+        [_tensor("crop", [s, s])],
+        [_tensor("angles", [len(POSE_OUTPUTS)])],
+        doc=f"core.pose.pose_forward: learned pose CNN ({weights.n_params} parameters) -> "
+        + ", ".join(f"{n}_deg" for n in POSE_OUTPUTS),
+    )
 
 
 def face_distance_graph(space: Eigenspace, crop_size: int) -> onnx.ModelProto:
@@ -196,8 +225,11 @@ def face_distance_graph(space: Eigenspace, crop_size: int) -> onnx.ModelProto:
     flat = b.op("Reshape", "crop", b.const([-1], "flat", np.int64))
     d = _reconstruction_distance(b, flat, space)
     b.op("Identity", d, out="distance")
-    return b.model([_tensor("crop", [crop_size, crop_size])], [_tensor("distance", [1])],
-                   doc="core.eigenspace.reconstruction_distance (eq 3-16)")
+    return b.model(
+        [_tensor("crop", [crop_size, crop_size])],
+        [_tensor("distance", [1])],
+        doc="core.eigenspace.reconstruction_distance (eq 3-16)",
+    )
 
 
 def learned_curve_graph(state: dict, n_features: int) -> onnx.ModelProto:
@@ -220,15 +252,22 @@ def learned_curve_graph(state: dict, n_features: int) -> onnx.ModelProto:
         raise ValueError(f"learned curve classifier state: {exc}") from None
     length, d = w.shape
     if mean.shape != (len(idx) * d,) or coef.shape != (len(classes), mean.shape[0]):
-        raise ValueError(f"learned curve classifier state: scaler {mean.shape} / coef {coef.shape} do not "
-                         f"match {len(idx)} features x {d} descriptors")
+        raise ValueError(
+            f"learned curve classifier state: scaler {mean.shape} / coef {coef.shape} do not "
+            f"match {len(idx)} features x {d} descriptors"
+        )
     b = _Builder("learned_curve")
     sel = b.op("Gather", "window", b.const(idx, "feature_idx", np.int64), axis=1)  # (N, k)
     desc = b.op("MatMul", b.const(w.T, "descriptor_weights"), sel)  # (D, k)
     flat = b.op("Reshape", b.op("Transpose", desc, perm=[1, 0]), b.const([1, -1], "row", np.int64))
     x = b.op("Div", b.op("Sub", flat, b.const(mean, "scaler_mean")), b.const(scale, "scaler_scale"))
-    logits = b.op("Add", b.op("MatMul", x, b.const(coef.T, "coef_t")), b.const(intercept, "intercept"))
+    logits = b.op(
+        "Add", b.op("MatMul", x, b.const(coef.T, "coef_t")), b.const(intercept, "intercept")
+    )
     probs = b.op("Softmax", logits, axis=1)
     b.op("Reshape", probs, b.const([-1], "flat", np.int64), out="probabilities")
-    return b.model([_tensor("window", [length, n_features])], [_tensor("probabilities", [len(classes)])],
-                   doc=f"training.curve_classifier {state.get('task')}: classes {', '.join(classes)}")
+    return b.model(
+        [_tensor("window", [length, n_features])],
+        [_tensor("probabilities", [len(classes)])],
+        doc=f"training.curve_classifier {state.get('task')}: classes {', '.join(classes)}",
+    )

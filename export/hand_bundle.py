@@ -63,12 +63,25 @@ DEFAULT_VERTICAL = "ellipse_robust"
 #: the smallest hand box side (pixels) measured; a smaller box is "hand_too_small"
 DEFAULT_MIN_HAND_PX = 24
 #: hand self-test poses: (name, rotation yaw, flexion pitch) in degrees; None = the test's turn / tilt size
-HAND_SELFTEST_POSES = (("still_a", 0.0, 0.0), ("still_b", 1.0, -1.0), ("still_c", -1.0, 1.0), ("still_d", 0.5, 0.5),
-                       ("right", None, 0.0), ("left", None, 0.0), ("down", 0.0, None), ("up", 0.0, None))
+HAND_SELFTEST_POSES = (
+    ("still_a", 0.0, 0.0),
+    ("still_b", 1.0, -1.0),
+    ("still_c", -1.0, 1.0),
+    ("still_d", 0.5, 0.5),
+    ("right", None, 0.0),
+    ("left", None, 0.0),
+    ("down", 0.0, None),
+    ("up", 0.0, None),
+)
 
 
-def hand_geometry_graph(minor_ratio: float, steps: int = ELLIPSE_STEPS, limit: float = math.pi / 6,
-                        lo: float = 2.0, hi: float = 98.0) -> onnx.ModelProto:
+def hand_geometry_graph(
+    minor_ratio: float,
+    steps: int = ELLIPSE_STEPS,
+    limit: float = math.pi / 6,
+    lo: float = 2.0,
+    hi: float = 98.0,
+) -> onnx.ModelProto:
     """points (N, 2) float32 -> features (2,) float32 = (phi, hand_height), as core.hand_features in float64."""
     b = _Builder("hand_geometry")
     pts = b.op("Cast", "points", to=TensorProto.DOUBLE)
@@ -80,12 +93,19 @@ def hand_geometry_graph(minor_ratio: float, steps: int = ELLIPSE_STEPS, limit: f
     u = b.op("Mul", b.op("MatMul", pts, mu), b.const(2.0, "inv_a", np.float64))
     v = b.op("Mul", b.op("MatMul", pts, mv), b.const(2.0 / minor_ratio, "inv_b", np.float64))
     q = b.op("Add", b.op("Mul", u, u), b.op("Mul", v, v))
-    inside = b.op("Cast", b.op("LessOrEqual", q, b.const(1.0, "one", np.float64)), to=TensorProto.DOUBLE)
+    inside = b.op(
+        "Cast", b.op("LessOrEqual", q, b.const(1.0, "one", np.float64)), to=TensorProto.DOUBLE
+    )
     counts = b.op("ReduceSum", inside, b.const([0], "axis0", np.int64), keepdims=0)
-    best = b.op("Cast", b.op("Equal", counts, b.op("ReduceMax", counts, keepdims=1)), to=TensorProto.DOUBLE)
+    best = b.op(
+        "Cast", b.op("Equal", counts, b.op("ReduceMax", counts, keepdims=1)), to=TensorProto.DOUBLE
+    )
     angles = b.const(ang, "angles", np.float64)
-    phi = b.op("Div", b.op("ReduceSum", b.op("Mul", best, angles), keepdims=1),
-               b.op("ReduceSum", best, keepdims=1))
+    phi = b.op(
+        "Div",
+        b.op("ReduceSum", b.op("Mul", best, angles), keepdims=1),
+        b.op("ReduceSum", best, keepdims=1),
+    )
     # hand height: percentiles of the rows, numpy's "linear" method on the ascending sort
     ys = b.op("Gather", pts, b.const(1, "col1", np.int64), axis=1)
     n = b.op("Shape", ys)
@@ -102,15 +122,21 @@ def hand_geometry_graph(minor_ratio: float, steps: int = ELLIPSE_STEPS, limit: f
         i1 = b.op("Min", b.op("Add", i0, b.const([1], "one_j", np.int64)), last)
         a0, a1 = b.op("Gather", srt, i0, axis=0), b.op("Gather", srt, i1, axis=0)
         d = b.op("Sub", a1, a0)
-        low = b.op("Add", a0, b.op("Mul", d, t))  # numpy: a + (b - a) t for t < 0.5, b - (b - a)(1 - t) else
+        low = b.op(
+            "Add", a0, b.op("Mul", d, t)
+        )  # numpy: a + (b - a) t for t < 0.5, b - (b - a)(1 - t) else
         high = b.op("Sub", a1, b.op("Mul", d, b.op("Sub", b.const([1.0], "one2", np.float64), t)))
-        return b.op("Where", b.op("GreaterOrEqual", t, b.const([0.5], "half", np.float64)), high, low)
+        return b.op(
+            "Where", b.op("GreaterOrEqual", t, b.const([0.5], "half", np.float64)), high, low
+        )
 
     height = b.op("Sub", pct(hi), pct(lo))
     b.op("Cast", b.op("Concat", phi, height, axis=0), to=TensorProto.FLOAT, out="features")
-    return b.model([helper.make_tensor_value_info("points", TensorProto.FLOAT, ["points", 2])],
-                   [helper.make_tensor_value_info("features", TensorProto.FLOAT, [2])],
-                   doc="core.hand_features.ellipse_angle (eq 4-32) and hand_height of the hand points")
+    return b.model(
+        [helper.make_tensor_value_info("points", TensorProto.FLOAT, ["points", 2])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT, [2])],
+        doc="core.hand_features.ellipse_angle (eq 4-32) and hand_height of the hand points",
+    )
 
 
 def numpy_geometry(points: np.ndarray, minor_ratio: float) -> np.ndarray:
@@ -122,22 +148,37 @@ def chosen_rules(rec: Any, rotation: str, vertical: str | None) -> dict[str, Any
     """The bundle's decision.rules from a fitted HandRecogniser's named window rules."""
     rot_rules, ver_rules = rec.rules_["rotation_intent"], rec.rules_["vertical_intent"]
     if rotation not in rot_rules or rot_rules[rotation].get("feature") != "hand_height":
-        raise ExportError(f"rotation rule {rotation!r}: the hand stage ships the angle rule on hand_height "
-                          f"('height'); the state has {', '.join(rot_rules)}")
+        raise ExportError(
+            f"rotation rule {rotation!r}: the hand stage ships the angle rule on hand_height "
+            f"('height'); the state has {', '.join(rot_rules)}"
+        )
     rot = {k: v for k, v in rot_rules[rotation].items()}
     rot.setdefault("tendency", "robust")
-    rules: dict[str, Any] = {"rotation": rot, "vertical": None, "chosen": {"rotation": rotation, "vertical": None}}
+    rules: dict[str, Any] = {
+        "rotation": rot,
+        "vertical": None,
+        "chosen": {"rotation": rotation, "vertical": None},
+    }
     if vertical is not None:
         if vertical not in ver_rules or ver_rules[vertical].get("kind") != "ellipse":
-            raise ExportError(f"vertical rule {vertical!r}: the hand stage ships an ellipse rule "
-                              "('ellipse' or 'ellipse_robust')")
+            raise ExportError(
+                f"vertical rule {vertical!r}: the hand stage ships an ellipse rule "
+                "('ellipse' or 'ellipse_robust')"
+            )
         rules["vertical"] = dict(ver_rules[vertical])
         rules["chosen"]["vertical"] = vertical
     return _json_safe(rules)
 
 
-def selftest_masks(params: Any, image_size: tuple[int, int], *, turn_deg: float = 20.0, tilt_deg: float = 20.0,
-                   subject: int = 977, seed: int = 7) -> np.ndarray:
+def selftest_masks(
+    params: Any,
+    image_size: tuple[int, int],
+    *,
+    turn_deg: float = 20.0,
+    tilt_deg: float = 20.0,
+    subject: int = 977,
+    seed: int = 7,
+) -> np.ndarray:
     """(K, h, seg_width) uint8 0/1 skin masks of :data:`HAND_SELFTEST_POSES`, rendered, at the segmentation width."""
     import cv2
 
@@ -161,30 +202,39 @@ def selftest_masks(params: Any, image_size: tuple[int, int], *, turn_deg: float 
     return np.stack(out).astype(np.uint8)
 
 
-def _selftest_block(masks: np.ndarray, vertical: bool, image_size: tuple[int, int]) -> dict[str, Any]:
+def _selftest_block(
+    masks: np.ndarray, vertical: bool, image_size: tuple[int, int]
+) -> dict[str, Any]:
     from wheelintent.export.selftest import SELFTEST_WINDOWS
     from wheelintent.runtime.selftest import encode_crops
 
     return {
         "description": "skin masks of rendered hands at the segmentation width, cut from the arm by the stage, "
-                       "their points through the bundle's own geometry graph, and windows of them with the command "
-                       "each must give; the runtime refuses a bundle that gives another (runtime/selftest.py)",
+        "their points through the bundle's own geometry graph, and windows of them with the command "
+        "each must give; the runtime refuses a bundle that gives another (runtime/selftest.py)",
         "source": f"wheelintent.synth rendered hands at {image_size[1]}x{image_size[0]} (export/hand_bundle.py)",
         "crops": encode_crops(masks, "uint8"),
-        "windows": [{"name": n, "frames": list(idx), "expect": dict(exp)} for n, (idx, exp) in SELFTEST_WINDOWS.items()
-                    if vertical or exp["speed"] == "keep"],
+        "windows": [
+            {"name": n, "frames": list(idx), "expect": dict(exp)}
+            for n, (idx, exp) in SELFTEST_WINDOWS.items()
+            if vertical or exp["speed"] == "keep"
+        ],
     }
 
 
-def geometry_parity(bundle_dir: Path, minor_ratio: float, samples: list[np.ndarray], seed: int = 0) -> float:
+def geometry_parity(
+    bundle_dir: Path, minor_ratio: float, samples: list[np.ndarray], seed: int = 0
+) -> float:
     """Max |ONNX - numpy| of (phi, hand_height) on these point sets and random ones (raises if > tolerance)."""
     from wheelintent.runtime.bundle import load_bundle
     from wheelintent.runtime.trust import BUILDER_CHECK
 
     sess = load_bundle(bundle_dir, trust=BUILDER_CHECK).sessions["hand_geometry"]
     rng = np.random.default_rng(seed)
-    sets = list(samples) + [(rng.normal(size=(int(rng.integers(50, 3000)), 2)) * [0.3, 0.1]).astype(np.float32)
-                            for _ in range(6)]
+    sets = list(samples) + [
+        (rng.normal(size=(int(rng.integers(50, 3000)), 2)) * [0.3, 0.1]).astype(np.float32)
+        for _ in range(6)
+    ]
     worst = 0.0
     for p in sets:
         p = np.ascontiguousarray(p, np.float32)
@@ -192,16 +242,28 @@ def geometry_parity(bundle_dir: Path, minor_ratio: float, samples: list[np.ndarr
         ref = numpy_geometry(p, minor_ratio)
         worst = max(worst, float(np.max(np.abs(got - ref) / np.maximum(1.0, np.abs(ref)))))
     if worst > FEATURE_TOLERANCE:
-        raise ExportError(f"parity: the hand geometry graph differs from numpy by {worst:.3g} > {FEATURE_TOLERANCE}")
+        raise ExportError(
+            f"parity: the hand geometry graph differs from numpy by {worst:.3g} > {FEATURE_TOLERANCE}"
+        )
     return worst
 
 
-def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] | None = None,
-                      evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                      rotation_rule: str | None = None, vertical_rule: str | None = None,
-                      frame_rate: float = 25.0, image_size: tuple[int, int] | None = None,
-                      calibration: CalibrationParams | None = None, min_hand_px: int = DEFAULT_MIN_HAND_PX,
-                      confidence: dict[str, Any] | None = None, sign_key: str | Path | None = None) -> Path:
+def write_hand_bundle(
+    state: Any,
+    out_dir: str | Path,
+    *,
+    provenance: dict[str, Any] | None = None,
+    evaluation: dict[str, Any] | None = None,
+    policy: dict[str, Any] | None = None,
+    rotation_rule: str | None = None,
+    vertical_rule: str | None = None,
+    frame_rate: float = 25.0,
+    image_size: tuple[int, int] | None = None,
+    calibration: CalibrationParams | None = None,
+    min_hand_px: int = DEFAULT_MIN_HAND_PX,
+    confidence: dict[str, Any] | None = None,
+    sign_key: str | Path | None = None,
+) -> Path:
     """Write, verify (self-test and parity included) and optionally sign a hand bundle (module docstring)."""
     from wheelintent.training.hand_recogniser import HandRecogniser
 
@@ -214,8 +276,13 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
     for attr in ("hand_params_", "feature_model_", "rules_", "summary_"):
         if not hasattr(rec, attr):
             raise ExportError(f"the hand recogniser has no {attr!r}: it is not fitted")
-    rules = chosen_rules(rec, rotation_rule or DEFAULT_ROTATION,
-                         DEFAULT_VERTICAL if vertical_rule is None else (None if vertical_rule == "none" else vertical_rule))
+    rules = chosen_rules(
+        rec,
+        rotation_rule or DEFAULT_ROTATION,
+        DEFAULT_VERTICAL
+        if vertical_rule is None
+        else (None if vertical_rule == "none" else vertical_rule),
+    )
     if confidence is not None:  # export/hand_confidence.py: fitted on the training windows
         rules["confidence"] = _json_safe(confidence)
     _check_rules(rules)
@@ -227,7 +294,9 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
     masks = selftest_masks(params, (h, w))
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "bundle.json").is_file():
-        raise ExportError(f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite")
+        raise ExportError(
+            f"{out_dir}: exists, is not empty and is not a bundle: refusing to overwrite"
+        )
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     umask = os.umask(0)
@@ -237,13 +306,25 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
         model = hand_geometry_graph(rec.feature_model_.minor_ratio)
         data = model.SerializeToString(deterministic=True)
         (tmp / "hand_geometry.onnx").write_bytes(data)
-        entries = [graph_entry("hand_geometry", "frame_features", model, data,
-                               "core.hand_features.ellipse_angle (eq 4-32) and hand_height of the hand points")]
+        entries = [
+            graph_entry(
+                "hand_geometry",
+                "frame_features",
+                model,
+                data,
+                "core.hand_features.ellipse_angle (eq 4-32) and hand_height of the hand points",
+            )
+        ]
         prov: dict[str, Any] = {
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "package_version": _package_version(), "training_data": [], "evaluation": None,
+            "package_version": _package_version(),
+            "training_data": [],
+            "evaluation": None,
             "training_subjects": list(rec.summary_["training_subjects"]),
-            "training_summary": {k: rec.summary_[k] for k in ("template_subject",) if k in rec.summary_}}
+            "training_summary": {
+                k: rec.summary_[k] for k in ("template_subject",) if k in rec.summary_
+            },
+        }
         prov.update(_json_safe(prov_extra))
         if evaluation is not None:
             prov["evaluation"] = _json_safe(evaluation)
@@ -252,16 +333,34 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
             "schema": SCHEMA_VERSION,
             "indicator": "hand",
             "onnx_opset": ONNX_OPSET,
-            "frames": {"nominal_frame_rate": float(frame_rate), "window": 10, "image_size": [h, w],
-                       "min_face_px": int(min_hand_px),
-                       "frame_size": {"min": list(frame_size[0]), "max": list(frame_size[1])}},
-            "stage": {"name": "observe_hand",
-                      "params": {"hand": params.to_dict(), "skin": None, "calibration": calib.to_dict(),
-                                 "stability": dict(DEFAULT_STABILITY)},
-                      "face_distance_graph": None},
+            "frames": {
+                "nominal_frame_rate": float(frame_rate),
+                "window": 10,
+                "image_size": [h, w],
+                "min_face_px": int(min_hand_px),
+                "frame_size": {"min": list(frame_size[0]), "max": list(frame_size[1])},
+            },
+            "stage": {
+                "name": "observe_hand",
+                "params": {
+                    "hand": params.to_dict(),
+                    "skin": None,
+                    "calibration": calib.to_dict(),
+                    "stability": dict(DEFAULT_STABILITY),
+                },
+                "face_distance_graph": None,
+            },
             "graphs": entries,
-            "features": {"graph": "hand_geometry", "names": ["phi", "hand_height"], "tolerance": FEATURE_TOLERANCE},
-            "decision": {"order": ["vertical", "rotation"], "rules": rules, "commands": motion_commands()},
+            "features": {
+                "graph": "hand_geometry",
+                "names": ["phi", "hand_height"],
+                "tolerance": FEATURE_TOLERANCE,
+            },
+            "decision": {
+                "order": ["vertical", "rotation"],
+                "rules": rules,
+                "commands": motion_commands(),
+            },
             "policy": {**DEFAULT_POLICY, **(policy or {})},
             "selftest": _selftest_block(masks, rules["vertical"] is not None, (h, w)),
             "provenance": prov,
@@ -274,8 +373,12 @@ def write_hand_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, 
         try:  # the runtime's own verifier and self-test on the written bundle
             recog = OnnxRecogniser(load_bundle(tmp, trust=BUILDER_CHECK))
         except BundleError as exc:
-            raise ExportError(f"the written bundle is refused by the runtime: {exc.problem}") from None
-        geometry_parity(tmp, rec.feature_model_.minor_ratio, [recog.stage.selftest_crop(m) for m in masks])
+            raise ExportError(
+                f"the written bundle is refused by the runtime: {exc.problem}"
+            ) from None
+        geometry_parity(
+            tmp, rec.feature_model_.minor_ratio, [recog.stage.selftest_crop(m) for m in masks]
+        )
         sign_and_move(tmp, out_dir, sign_key)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -27,7 +27,9 @@ import numpy as np
 from wheelintent.core.hand_decision import CONFIDENCE_KINDS
 
 
-def fit_logistic(x: Sequence[float], y: Sequence[bool], ridge: float = 1e-2, steps: int = 100) -> tuple[float, float]:
+def fit_logistic(
+    x: Sequence[float], y: Sequence[bool], ridge: float = 1e-2, steps: int = 100
+) -> tuple[float, float]:
     """(a, b) of the logistic P(y | x) = sigmoid(a + b x) by Newton's method with a small ridge; b >= 0."""
     xs, ys = np.asarray(x, np.float64), np.asarray(y, np.float64)
     if len(xs) == 0:
@@ -58,28 +60,38 @@ def window_intent(motion_class: str | None, commands: dict[str, dict[str, str]])
     return c["direction"], c["speed"]
 
 
-def confidence_samples(rows: Sequence[dict[str, Any]], commands: dict[str, dict[str, str]]
-                       ) -> dict[str, tuple[list[float], list[bool]]]:
+def confidence_samples(
+    rows: Sequence[dict[str, Any]], commands: dict[str, dict[str, str]]
+) -> dict[str, tuple[list[float], list[bool]]]:
     """Per kind of decision: (the raw confidences, whether the intent was right) of the decided, valid windows."""
     out: dict[str, tuple[list[float], list[bool]]] = {k: ([], []) for k in CONFIDENCE_KINDS}
     for r in rows:
         if r["decided"] is None or r["window"] != "ok" or r.get("confidence") is None:
             continue
-        kind = "still" if r["decided"] == "centre" else ("vertical" if commands[r["decided"]]["speed"] != "keep"
-                                                         else "rotation")
+        kind = (
+            "still"
+            if r["decided"] == "centre"
+            else ("vertical" if commands[r["decided"]]["speed"] != "keep" else "rotation")
+        )
         out[kind][0].append(float(r["confidence"]))
-        out[kind][1].append(window_intent(r["decided"], commands) == window_intent(r["label"], commands))
+        out[kind][1].append(
+            window_intent(r["decided"], commands) == window_intent(r["label"], commands)
+        )
     return out
 
 
-def fit_table(rows: Sequence[dict[str, Any]], commands: dict[str, dict[str, str]], source: str) -> dict[str, Any]:
+def fit_table(
+    rows: Sequence[dict[str, Any]], commands: dict[str, dict[str, str]], source: str
+) -> dict[str, Any]:
     """The decision.rules.confidence table of these training window rows (kinds without a window are left out)."""
     table: dict[str, Any] = {}
     for kind, (x, y) in confidence_samples(rows, commands).items():
         if x:
             table[kind] = [round(v, 6) for v in fit_logistic(x, y)]
     if "still" not in table or "rotation" not in table:
-        raise ValueError("the training windows hold no still or no rotation decision to fit the confidence on")
+        raise ValueError(
+            "the training windows hold no still or no rotation decision to fit the confidence on"
+        )
     table["fitted_on"] = source
     return table
 
@@ -88,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bundle", required=True, help="the hand bundle as exported without a table")
     p.add_argument("--data", required=True, help="its TRAINING data set")
-    p.add_argument("--out", required=True, help="the table (JSON) for wheelintent export --confidence-table")
+    p.add_argument(
+        "--out", required=True, help="the table (JSON) for wheelintent export --confidence-table"
+    )
     a = p.parse_args(argv)
     from wheelintent.dataset import load_dataset
     from wheelintent.training.bundle_eval import open_bundle, score_windows, subject_neutrals
@@ -100,11 +114,15 @@ def main(argv: list[str] | None = None) -> int:
     seqs = [(ds, s) for s in ds.sequences if s.indicator == bundle.indicator]
     neutrals = subject_neutrals(rec, [ds], sorted({s.subject for _, s in seqs}), bundle.frame_rate)
     _, rows = score_windows(bundle, rec, seqs, neutrals)
-    table = fit_table(rows, bundle.meta["decision"]["commands"], f"{len(rows)} windows of {Path(a.data).name}")
+    table = fit_table(
+        rows, bundle.meta["decision"]["commands"], f"{len(rows)} windows of {Path(a.data).name}"
+    )
     Path(a.out).write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
     for kind, (x, y) in confidence_samples(rows, bundle.meta["decision"]["commands"]).items():
         if kind in table:
-            print(f"{kind}: {len(x)} windows, {sum(y)} right, sigmoid({table[kind][0]:+.3f} + {table[kind][1]:.3f} m)")
+            print(
+                f"{kind}: {len(x)} windows, {sum(y)} right, sigmoid({table[kind][0]:+.3f} + {table[kind][1]:.3f} m)"
+            )
     return 0
 
 

@@ -59,17 +59,45 @@ def _graph_entries(detector_dir: Path, tmp: Path) -> tuple[list[dict[str, Any]],
         model = onnx.load_from_string(data)
         name = f"face_{net}"
         (tmp / f"{name}.onnx").write_bytes(data)
-        entries.append(graph_entry(name, role, model, data, f"MTCNN {net.upper()[0]}-Net (facenet-pytorch "
-                                                            f"{prov.get('source_version')}, MIT)"))
-    keep = {k: prov[k] for k in ("what", "licence", "licence_text", "source_package", "source_version",
-                                 "source_wheel", "source_wheel_sha256", "built_by") if k in prov}
-    keep["graphs"] = {n: {k: v for k, v in g.items() if k in ("file", "sha256", "source_member", "source_sha256")}
-                      for n, g in prov["graphs"].items()}
+        entries.append(
+            graph_entry(
+                name,
+                role,
+                model,
+                data,
+                f"MTCNN {net.upper()[0]}-Net (facenet-pytorch {prov.get('source_version')}, MIT)",
+            )
+        )
+    keep = {
+        k: prov[k]
+        for k in (
+            "what",
+            "licence",
+            "licence_text",
+            "source_package",
+            "source_version",
+            "source_wheel",
+            "source_wheel_sha256",
+            "built_by",
+        )
+        if k in prov
+    }
+    keep["graphs"] = {
+        n: {k: v for k, v in g.items() if k in ("file", "sha256", "source_member", "source_sha256")}
+        for n, g in prov["graphs"].items()
+    }
     return entries, keep
 
 
-def selftest_frames(stage: Any, image_size: tuple[int, int], *, turn_deg: float = 15.0, nod_deg: float = 12.0,
-                    subject: int = 977, seed: int = 7) -> np.ndarray:
+def selftest_frames(
+    stage: Any,
+    image_size: tuple[int, int],
+    *,
+    turn_deg: float = 15.0,
+    nod_deg: float = 12.0,
+    subject: int = 977,
+    seed: int = 7,
+) -> np.ndarray:
     """(K, 72, 72, 3) uint8 frames of :data:`SELFTEST_POSES`: rendered, the face found by the stage, cut around it."""
     import cv2
 
@@ -96,35 +124,48 @@ def selftest_frames(stage: Any, image_size: tuple[int, int], *, turn_deg: float 
         big = cv2.copyMakeBorder(image, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
         a, b = int(round(cx - half)) + pad, int(round(cy - half)) + pad
         n = int(round(2 * half))
-        patch = cv2.resize(big[b:b + n, a:a + n], (side, side), interpolation=cv2.INTER_AREA)
+        patch = cv2.resize(big[b : b + n, a : a + n], (side, side), interpolation=cv2.INTER_AREA)
         out.append(patch)
     return np.stack(out)
 
 
-def _selftest_block(stage: Any, rules: dict[str, Any], image_size: tuple[int, int]) -> dict[str, Any]:
+def _selftest_block(
+    stage: Any, rules: dict[str, Any], image_size: tuple[int, int]
+) -> dict[str, Any]:
     from wheelintent.runtime.selftest import encode_crops
 
     frames = selftest_frames(stage, image_size)
     vertical = bool(rules.get("vertical"))
     return {
         "description": "small rendered frames, one face each, through the bundle's own detector and pose (a "
-                       "fresh acquisition each), and windows of them with the command each must give; the "
-                       "runtime refuses a bundle that gives another (runtime/selftest.py)",
+        "fresh acquisition each), and windows of them with the command each must give; the "
+        "runtime refuses a bundle that gives another (runtime/selftest.py)",
         "source": f"wheelintent.synth rendered frames at {image_size[1]}x{image_size[0]}, cut around the face "
-                  "found (export/landmark_bundle.py)",
+        "found (export/landmark_bundle.py)",
         "crops": encode_crops(frames, "uint8"),
-        "windows": [{"name": n, "frames": list(idx), "expect": dict(exp)} for n, (idx, exp) in SELFTEST_WINDOWS.items()
-                    if vertical or exp["speed"] == "keep"],
+        "windows": [
+            {"name": n, "frames": list(idx), "expect": dict(exp)}
+            for n, (idx, exp) in SELFTEST_WINDOWS.items()
+            if vertical or exp["speed"] == "keep"
+        ],
     }
 
 
-def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[str, Any] | None = None,
-                          evaluation: dict[str, Any] | None = None, policy: dict[str, Any] | None = None,
-                          frame_rate: float = 25.0, image_size: tuple[int, int] = (576, 768),
-                          frame_size: tuple[tuple[int, int], tuple[int, int]] = DEFAULT_FRAME_SIZE,
-                          min_face_px: int | None = None, detector_dir: str | Path | None = None,
-                          sign_key: str | Path | None = None) -> Path:
-    """Write, verify (self-test included) and optionally sign a landmark bundle from a state dir or a fitted recogniser."""
+def write_landmark_bundle(
+    state: Any,
+    out_dir: str | Path,
+    *,
+    provenance: dict[str, Any] | None = None,
+    evaluation: dict[str, Any] | None = None,
+    policy: dict[str, Any] | None = None,
+    frame_rate: float = 25.0,
+    image_size: tuple[int, int] = (576, 768),
+    frame_size: tuple[tuple[int, int], tuple[int, int]] = DEFAULT_FRAME_SIZE,
+    min_face_px: int | None = None,
+    detector_dir: str | Path | None = None,
+    sign_key: str | Path | None = None,
+) -> Path:
+    """Write, verify (self-test included) and optionally sign a landmark bundle (a state dir or a fitted recogniser)."""
     from wheelintent.runtime.face_detector import DEFAULT_DIR
     from wheelintent.training.landmark_recogniser import LandmarkRecogniser
 
@@ -148,26 +189,40 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
             LandmarkStage,
         )
 
-        stage = LandmarkStage.from_parts(FaceDetector.from_dir(det_dir, DetectParams.from_dict(rec.detector_)),
-                                         DriverParams.from_dict(rec.driver_), rec.pose_method_)
+        stage = LandmarkStage.from_parts(
+            FaceDetector.from_dir(det_dir, DetectParams.from_dict(rec.detector_)),
+            DriverParams.from_dict(rec.driver_),
+            rec.pose_method_,
+        )
         try:
             selftest = _selftest_block(stage, rules, image_size)
         except ValueError as exc:
             raise ExportError(f"selftest: {exc}") from None
-        prov = provenance_block(provenance, evaluation,
-                                training_subjects=list(rec.summary_["training_subjects"]),
-                                training_image_sizes=rec.image_sizes_,
-                                training_summary=rec.summary_.get("chosen"), face_detector=det_prov)
+        prov = provenance_block(
+            provenance,
+            evaluation,
+            training_subjects=list(rec.summary_["training_subjects"]),
+            training_image_sizes=rec.image_sizes_,
+            training_summary=rec.summary_.get("chosen"),
+            face_detector=det_prov,
+        )
         meta = {
             "schema": SCHEMA_VERSION,
             "indicator": "head",
             "onnx_opset": ONNX_OPSET,
             "frames": frames_block(frame_rate, rec.window, image_size, min_face, frame_size),
-            "stage": {"name": STAGE_NAME, "params": rec.stage_params(), "face_distance_graph": None},
+            "stage": {
+                "name": STAGE_NAME,
+                "params": rec.stage_params(),
+                "face_distance_graph": None,
+            },
             "graphs": entries,
             "features": {"names": list(LANDMARK_FEATURE_NAMES)},
-            "decision": {"order": ["rotation", "vertical"], "rules": rules,
-                         "commands": motion_commands()},
+            "decision": {
+                "order": ["rotation", "vertical"],
+                "rules": rules,
+                "commands": motion_commands(),
+            },
             "policy": {**DEFAULT_POLICY, **(policy or {})},
             "selftest": selftest,
             "provenance": prov,
@@ -180,7 +235,9 @@ def write_landmark_bundle(state: Any, out_dir: str | Path, *, provenance: dict[s
         try:  # the runtime's own verifier and self-test on the written bundle
             OnnxRecogniser(load_bundle(tmp, trust=BUILDER_CHECK))
         except BundleError as exc:
-            raise ExportError(f"the written bundle is refused by the runtime: {exc.problem}") from None
+            raise ExportError(
+                f"the written bundle is refused by the runtime: {exc.problem}"
+            ) from None
         sign_and_move(tmp, out_dir, sign_key)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -23,12 +23,21 @@ import numpy as np
 from wheelintent.runtime.selftest import encode_crops
 
 #: (name, yaw_deg, pitch_deg) of the rendered frames, in crop order
-SELFTEST_POSES = (("still_a", 0.0, 0.0), ("still_b", 0.4, -0.3), ("still_c", -0.3, 0.3), ("still_d", 0.2, 0.2),
-                  ("right", None, 0.0), ("left", None, 0.0), ("down", 0.0, None), ("up", 0.0, None))
+SELFTEST_POSES = (
+    ("still_a", 0.0, 0.0),
+    ("still_b", 0.4, -0.3),
+    ("still_c", -0.3, 0.3),
+    ("still_d", 0.2, 0.2),
+    ("right", None, 0.0),
+    ("left", None, 0.0),
+    ("down", 0.0, None),
+    ("up", 0.0, None),
+)
 
 
-def selftest_pose(name: str, yaw: float | None, pitch: float | None, turn_deg: float,
-                  nod_deg: float) -> tuple[float, float]:
+def selftest_pose(
+    name: str, yaw: float | None, pitch: float | None, turn_deg: float, nod_deg: float
+) -> tuple[float, float]:
     """(yaw, pitch) in degrees of one :data:`SELFTEST_POSES` entry: a turn or nod takes the given size."""
     y = turn_deg if name == "right" else -turn_deg if name == "left" else yaw
     p = nod_deg if name == "up" else -nod_deg if name == "down" else pitch
@@ -51,21 +60,35 @@ class SelfTestError(ValueError):
     """The self-test frames could not be made (the stage found no face in one)."""
 
 
-def selftest_block(crops: np.ndarray, windows: dict[str, tuple[list[int], dict[str, str]]],
-                   source: str, vertical: bool = True) -> dict[str, Any]:
+def selftest_block(
+    crops: np.ndarray,
+    windows: dict[str, tuple[list[int], dict[str, str]]],
+    source: str,
+    vertical: bool = True,
+) -> dict[str, Any]:
     """The ``selftest`` block of bundle.json from a (K, s, s) crop stack and named windows."""
     return {
         "description": "windows of these crops and the command each must give; the runtime refuses a bundle "
-                       "that gives another (runtime/selftest.py)",
+        "that gives another (runtime/selftest.py)",
         "source": source,
         "crops": encode_crops(crops),
-        "windows": [{"name": n, "frames": list(idx), "expect": dict(exp)} for n, (idx, exp) in windows.items()
-                    if vertical or exp["speed"] == "keep"],
+        "windows": [
+            {"name": n, "frames": list(idx), "expect": dict(exp)}
+            for n, (idx, exp) in windows.items()
+            if vertical or exp["speed"] == "keep"
+        ],
     }
 
 
-def rendered_crops(observe: Callable[[np.ndarray], np.ndarray | None], image_size: tuple[int, int], *,
-                   turn_deg: float = 15.0, nod_deg: float = 12.0, subject: int = 977, seed: int = 7) -> np.ndarray:
+def rendered_crops(
+    observe: Callable[[np.ndarray], np.ndarray | None],
+    image_size: tuple[int, int],
+    *,
+    turn_deg: float = 15.0,
+    nod_deg: float = 12.0,
+    subject: int = 977,
+    seed: int = 7,
+) -> np.ndarray:
     """Crops of :data:`SELFTEST_POSES` rendered at ``image_size`` and cut by ``observe`` (frame -> crop or None)."""
     from wheelintent.synth import SceneConfig, make_subject, render_head
 
@@ -79,7 +102,9 @@ def rendered_crops(observe: Callable[[np.ndarray], np.ndarray | None], image_siz
         image, _ = render_head(subj, yaw, pitch, scene, rng)
         crop = observe(image)
         if crop is None:
-            raise SelfTestError(f"self-test frame {name!r} (yaw {yaw}, pitch {pitch}, {w}x{h}): the stage found no face")
+            raise SelfTestError(
+                f"self-test frame {name!r} (yaw {yaw}, pitch {pitch}, {w}x{h}): the stage found no face"
+            )
         crops.append(np.asarray(crop, dtype=np.float32))
     return np.stack(crops)
 
@@ -91,7 +116,11 @@ def numpy_observer(state: Any) -> Callable[[np.ndarray], np.ndarray | None]:
     from wheelintent.core.skin import default_skin_model
 
     face = state.features.face
-    dist = (lambda c: reconstruction_distance(c, face)) if face is not None and state.params.face_threshold else None
+    dist = (
+        (lambda c: reconstruction_distance(c, face))
+        if face is not None and state.params.face_threshold
+        else None
+    )
     skin = state.skin if state.skin is not None else default_skin_model()
 
     def observe(image: np.ndarray) -> np.ndarray | None:
@@ -128,13 +157,20 @@ def sequence_selftest(state: Any, data_dir: Any, vertical: bool = True) -> dict[
     for fam in ("rotation", "vertical"):
         rule = state.rules.get(fam)
         if isinstance(rule, dict) and rule.get("kind") == "learned":
-            lstate = (state.learned or {})[rule["graph"][len("learned_"):]]
-            classifiers[fam] = (lambda w, ls=lstate, r=rule: learned_choice(learned_probabilities(ls, w), r["classes"],
-                                                                            float(r["min_confidence"])))
-    needed = [{"direction": "straight", "speed": "keep"}, {"direction": "right", "speed": "keep"},
-              {"direction": "left", "speed": "keep"}]
+            lstate = (state.learned or {})[rule["graph"][len("learned_") :]]
+            classifiers[fam] = lambda w, ls=lstate, r=rule: learned_choice(
+                learned_probabilities(ls, w), r["classes"], float(r["min_confidence"])
+            )
+    needed = [
+        {"direction": "straight", "speed": "keep"},
+        {"direction": "right", "speed": "keep"},
+        {"direction": "left", "speed": "keep"},
+    ]
     if vertical:
-        needed += [{"direction": "straight", "speed": "faster"}, {"direction": "straight", "speed": "slower"}]
+        needed += [
+            {"direction": "straight", "speed": "faster"},
+            {"direction": "straight", "speed": "slower"},
+        ]
     crops: list[np.ndarray] = []
     windows: dict[str, tuple[list[int], dict[str, str]]] = {}
     for seq in load_dataset(data_dir).sequences:
@@ -149,12 +185,19 @@ def sequence_selftest(state: Any, data_dir: Any, vertical: bool = True) -> dict[
         d = decide(feats, state.rules, None, classifiers=classifiers)
         if d.motion_class is None or _expect(d.motion_class) != exp:
             continue
-        windows[f"{seq.label}:{seq.sequence_id}"] = (list(range(len(crops), len(crops) + len(cut))), exp)
+        windows[f"{seq.label}:{seq.sequence_id}"] = (
+            list(range(len(crops), len(crops) + len(cut))),
+            exp,
+        )
         crops += cut
         needed.remove(exp)
         if not needed:
             break
     if needed:
-        raise SelfTestError(f"{data_dir}: no sequence that the state decides correctly gives "
-                            + ", ".join(f"{n['direction']}/{n['speed']}" for n in needed))
-    return selftest_block(np.stack(crops), windows, f"labelled sequences of {data_dir}", vertical=vertical)
+        raise SelfTestError(
+            f"{data_dir}: no sequence that the state decides correctly gives "
+            + ", ".join(f"{n['direction']}/{n['speed']}" for n in needed)
+        )
+    return selftest_block(
+        np.stack(crops), windows, f"labelled sequences of {data_dir}", vertical=vertical
+    )

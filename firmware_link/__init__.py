@@ -34,8 +34,13 @@ from .ports import open_port
 
 #: names imported on first use (PEP 562), so that importing the codec or the host link loads
 #: neither the simulator, the fault injector nor the POSIX-only pty module
-_LAZY = {"McuSim": ".mcu_sim", "FaultModel": ".faults", "Line": ".faults", "new_line": ".faults",
-         "PtyPort": ".ptyport"}
+_LAZY = {
+    "McuSim": ".mcu_sim",
+    "FaultModel": ".faults",
+    "Line": ".faults",
+    "new_line": ".faults",
+    "PtyPort": ".ptyport",
+}
 
 
 def __getattr__(name: str) -> Any:
@@ -43,9 +48,36 @@ def __getattr__(name: str) -> Any:
         return getattr(importlib.import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
+
 __all__ = [
-    "PROTOCOL_VERSION", "Ack", "BadFrame", "Caps", "Config", "Direction", "DropReason", "Fault",
-    "FaultModel", "Frame", "FrameDecoder", "Heartbeat", "Hello", "HostLink", "Intent", "Line",
-    "LinkError", "McuSim", "McuState", "MsgType", "Nack", "NackReason", "PtyPort", "Speed", "Status",
-    "Stop", "decode_frame", "encode_frame", "new_line", "open_port",
+    "PROTOCOL_VERSION",
+    "Ack",
+    "BadFrame",
+    "Caps",
+    "Config",
+    "Direction",
+    "DropReason",
+    "Fault",
+    "FaultModel",
+    "Frame",
+    "FrameDecoder",
+    "Heartbeat",
+    "Hello",
+    "HostLink",
+    "Intent",
+    "Line",
+    "LinkError",
+    "McuSim",
+    "McuState",
+    "MsgType",
+    "Nack",
+    "NackReason",
+    "PtyPort",
+    "Speed",
+    "Status",
+    "Stop",
+    "decode_frame",
+    "encode_frame",
+    "new_line",
+    "open_port",
 ]

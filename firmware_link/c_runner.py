@@ -28,7 +28,14 @@ def build_runner(out_dir: Path, cc: str | None = None) -> Path:
     if cc is None:
         raise RuntimeError("no C compiler (gcc/cc) on PATH")
     exe = Path(out_dir) / "wil_runner"
-    cmd = [cc, *CFLAGS, "-o", str(exe), str(C_DIR / "wil_runner.c"), str(C_DIR / "wheelintent_link.c")]
+    cmd = [
+        cc,
+        *CFLAGS,
+        "-o",
+        str(exe),
+        str(C_DIR / "wil_runner.c"),
+        str(C_DIR / "wheelintent_link.c"),
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
@@ -55,8 +62,15 @@ def field_words(msg: Message) -> list[str]:
 def canonical(result: Frame | BadFrame) -> str:
     """The line the C runner prints for a decode result, as the Python decoder sees it."""
     if isinstance(result, Frame):
-        return " ".join(["OK", str(result.version), str(int(result.msg.TYPE)), str(result.seq),
-                         *field_words(result.msg)])
+        return " ".join(
+            [
+                "OK",
+                str(result.version),
+                str(int(result.msg.TYPE)),
+                str(result.seq),
+                *field_words(result.msg),
+            ]
+        )
     if result.version is not None:
         return f"ERR {result.reason.value} {result.version} {result.type} {result.seq}"
     return f"ERR {result.reason.value}"
@@ -66,8 +80,13 @@ class CRunner:
     """A running wil_runner process, one request per line."""
 
     def __init__(self, exe: Path) -> None:
-        self._proc = subprocess.Popen([str(Path(exe).resolve())], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                      text=True, bufsize=1)
+        self._proc = subprocess.Popen(
+            [str(Path(exe).resolve())],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
 
     def _ask(self, line: str) -> str:
         assert self._proc.stdin is not None and self._proc.stdout is not None
@@ -96,7 +115,9 @@ class CRunner:
 
     def encode(self, msg: Message, seq: int, version: int = 1) -> bytes | None:
         """The C encoder's wire bytes for ``msg``, or None when it refuses a field."""
-        reply = self._ask(" ".join(["E", str(version), str(int(msg.TYPE)), str(seq), *field_words(msg)]))
+        reply = self._ask(
+            " ".join(["E", str(version), str(int(msg.TYPE)), str(seq), *field_words(msg)])
+        )
         if reply.startswith("HEX "):
             return bytes.fromhex(reply[4:])
         return None
@@ -128,8 +149,12 @@ def check_vectors(runner: CRunner, vectors: dict[str, Any]) -> list[str]:
         wire = bytes.fromhex(vec["hex"])
         encoded = runner.encode(msg, vec["seq"], vec["version"])
         if encoded != wire:
-            problems.append(f"{vec['name']}: C encodes {encoded.hex() if encoded else None}, vector {vec['hex']}")
-        want = " ".join(["OK", str(vec["version"]), str(int(msg.TYPE)), str(vec["seq"]), *field_words(msg)])
+            problems.append(
+                f"{vec['name']}: C encodes {encoded.hex() if encoded else None}, vector {vec['hex']}"
+            )
+        want = " ".join(
+            ["OK", str(vec["version"]), str(int(msg.TYPE)), str(vec["seq"]), *field_words(msg)]
+        )
         got = runner.decode(wire)
         if got != [want]:
             problems.append(f"{vec['name']}: C decodes {got}, expected [{want!r}]")

@@ -89,7 +89,9 @@ _U32 = 0xFFFFFFFF
 def _check_motion_class(text: str) -> bytes:
     data = text.encode("ascii", "strict") if text.isascii() else None
     if data is None or len(data) > MAX_MOTION_CLASS or any(b < 0x20 or b > 0x7E for b in data):
-        raise PayloadError(f"motion_class {text!r}: must be 0..{MAX_MOTION_CLASS} printable ASCII characters")
+        raise PayloadError(
+            f"motion_class {text!r}: must be 0..{MAX_MOTION_CLASS} printable ASCII characters"
+        )
     return data
 
 
@@ -103,18 +105,33 @@ def encode_payload(msg: Message) -> bytes:
                 raise PayloadError(f"speed {msg.speed!r}: must be keep/faster/slower")
             if not 0 <= msg.confidence_e4 <= 10000:
                 raise PayloadError(f"confidence_e4 {msg.confidence_e4}: must be 0..10000")
-            return _INTENT.pack(int(msg.direction), int(msg.speed), msg.confidence_e4,
-                                msg.window_timestamp_ms & _U32) + _check_motion_class(msg.motion_class)
+            return _INTENT.pack(
+                int(msg.direction),
+                int(msg.speed),
+                msg.confidence_e4,
+                msg.window_timestamp_ms & _U32,
+            ) + _check_motion_class(msg.motion_class)
         if isinstance(msg, Heartbeat):
-            return _HEARTBEAT.pack(1 if msg.tracking else 0, msg.frame_rate_cfps, msg.host_time_ms & _U32)
+            return _HEARTBEAT.pack(
+                1 if msg.tracking else 0, msg.frame_rate_cfps, msg.host_time_ms & _U32
+            )
         if isinstance(msg, Stop):
             data = msg.reason.encode("utf-8")[:MAX_PAYLOAD]
             return data.decode("utf-8", "ignore").encode("utf-8")  # never cut a character in half
         if isinstance(msg, Status):
-            return _STATUS.pack(int(msg.state), msg.speed_level, msg.max_level, msg.speed_pm,
-                                msg.steering_pm, msg.faults, msg.watchdog_trips & 0xFFFF,
-                                msg.rx_ok & 0xFFFF, msg.rx_dropped & 0xFFFF, msg.last_seq,
-                                msg.uptime_ms & _U32)
+            return _STATUS.pack(
+                int(msg.state),
+                msg.speed_level,
+                msg.max_level,
+                msg.speed_pm,
+                msg.steering_pm,
+                msg.faults,
+                msg.watchdog_trips & 0xFFFF,
+                msg.rx_ok & 0xFFFF,
+                msg.rx_dropped & 0xFFFF,
+                msg.last_seq,
+                msg.uptime_ms & _U32,
+            )
         if isinstance(msg, Ack):
             return _ACK.pack(msg.acked_seq, msg.acked_type)
         if isinstance(msg, Nack):
@@ -127,12 +144,24 @@ def encode_payload(msg: Message) -> bytes:
                 raise PayloadError("; ".join(problems))
             return _CONFIG.pack(*(getattr(msg, name) for name, *_ in CONFIG_FIELDS))
         if isinstance(msg, Hello):
-            return _HELLO.pack(msg.min_version, msg.max_version, msg.capabilities, msg.host_time_ms & _U32)
+            return _HELLO.pack(
+                msg.min_version, msg.max_version, msg.capabilities, msg.host_time_ms & _U32
+            )
         if isinstance(msg, Caps):
-            return _CAPS.pack(msg.hello_seq, msg.version, msg.min_version, msg.max_version,
-                              msg.capabilities, msg.max_level, msg.watchdog_ms, msg.firmware)
+            return _CAPS.pack(
+                msg.hello_seq,
+                msg.version,
+                msg.min_version,
+                msg.max_version,
+                msg.capabilities,
+                msg.max_level,
+                msg.watchdog_ms,
+                msg.firmware,
+            )
     except struct.error as exc:
-        raise PayloadError(f"{type(msg).__name__}: a field does not fit its wire type ({exc})") from exc
+        raise PayloadError(
+            f"{type(msg).__name__}: a field does not fit its wire type ({exc})"
+        ) from exc
     raise PayloadError(f"not a protocol message: {msg!r}")
 
 
@@ -149,7 +178,9 @@ _PRINTABLE = bytes(range(0x20, 0x7F))
 
 def _d_intent(payload: bytes) -> Message:
     if not 8 <= len(payload) <= 8 + MAX_MOTION_CLASS:
-        raise PayloadError(f"INTENT payload is {len(payload)} bytes, must be 8..{8 + MAX_MOTION_CLASS}")
+        raise PayloadError(
+            f"INTENT payload is {len(payload)} bytes, must be 8..{8 + MAX_MOTION_CLASS}"
+        )
     direction, speed, conf, ts = _INTENT.unpack_from(payload)
     if direction > 2:
         raise PayloadError(f"INTENT direction {direction} is not 0..2")
@@ -216,9 +247,15 @@ def _d_caps(payload: bytes) -> Message:
 
 
 _DECODERS = {
-    int(MsgType.INTENT): _d_intent, int(MsgType.HEARTBEAT): _d_heartbeat, int(MsgType.STOP): _d_stop,
-    int(MsgType.STATUS): _d_status, int(MsgType.ACK): _d_ack, int(MsgType.NACK): _d_nack,
-    int(MsgType.CONFIG): _d_config, int(MsgType.HELLO): _d_hello, int(MsgType.CAPS): _d_caps,
+    int(MsgType.INTENT): _d_intent,
+    int(MsgType.HEARTBEAT): _d_heartbeat,
+    int(MsgType.STOP): _d_stop,
+    int(MsgType.STATUS): _d_status,
+    int(MsgType.ACK): _d_ack,
+    int(MsgType.NACK): _d_nack,
+    int(MsgType.CONFIG): _d_config,
+    int(MsgType.HELLO): _d_hello,
+    int(MsgType.CAPS): _d_caps,
 }
 
 
@@ -248,7 +285,9 @@ def decode_frame(
 ) -> Frame | BadFrame:
     """Check and decode one COBS-encoded frame (without its delimiter), in PROTOCOL.md check order."""
     if len(encoded) > MAX_ENCODED:
-        return BadFrame(DropReason.LENGTH, f"{len(encoded)} encoded bytes, at most {MAX_ENCODED}", encoded)
+        return BadFrame(
+            DropReason.LENGTH, f"{len(encoded)} encoded bytes, at most {MAX_ENCODED}", encoded
+        )
     try:
         raw = cobs_decode(encoded)
     except CobsError as exc:
@@ -258,15 +297,26 @@ def decode_frame(
         return BadFrame(DropReason.LENGTH, f"frame of {n} bytes is shorter than {MIN_RAW}", encoded)
     length = raw[3]
     if length > MAX_PAYLOAD or length != n - MIN_RAW:
-        return BadFrame(DropReason.LENGTH, f"len field {length} but {n - MIN_RAW} payload bytes", encoded)
+        return BadFrame(
+            DropReason.LENGTH, f"len field {length} but {n - MIN_RAW} payload bytes", encoded
+        )
     (crc,) = _CRC.unpack_from(raw, n - 2)
     if crc16(raw[: n - 2]) != crc:
         return BadFrame(DropReason.CRC, "CRC mismatch", encoded)
     version, msg_type, seq = raw[0], raw[1], raw[2]
     if version not in versions:
-        return BadFrame(DropReason.VERSION, f"version {version} not supported", encoded, version, msg_type, seq)
+        return BadFrame(
+            DropReason.VERSION, f"version {version} not supported", encoded, version, msg_type, seq
+        )
     if msg_type not in accept:
-        return BadFrame(DropReason.TYPE, f"type 0x{msg_type:02x} not accepted here", encoded, version, msg_type, seq)
+        return BadFrame(
+            DropReason.TYPE,
+            f"type 0x{msg_type:02x} not accepted here",
+            encoded,
+            version,
+            msg_type,
+            seq,
+        )
     try:
         msg = decode_payload(msg_type, raw[4 : n - 2])
     except PayloadError as exc:

@@ -59,7 +59,9 @@ class FaultModel:
         known = {*_RATE_FIELDS, "delay", "jitter", "reorder_delay", "seed"}
         for key, value in options.items():
             if key not in known:
-                raise ValueError(f"unknown fault option {key!r} (known: {', '.join(sorted(known))})")
+                raise ValueError(
+                    f"unknown fault option {key!r} (known: {', '.join(sorted(known))})"
+                )
             kwargs[key] = int(value) if key == "seed" else float(value)
         return cls(**kwargs)
 

@@ -101,7 +101,9 @@ class HostLink:
         self._tx_lock = threading.Lock()
         self._cmd_lock = threading.Lock()
         self._seq = 0
-        self._stop_epoch = 0  # STOP frames written so far: an INTENT decided before one is never written after it
+        self._stop_epoch = (
+            0  # STOP frames written so far: an INTENT decided before one is never written after it
+        )
         self._waiters: dict[int, _Waiter] = {}
         self._up = False
         self._down_reason = "not connected"
@@ -114,22 +116,36 @@ class HostLink:
         self._version = PROTOCOL_VERSION
         self.stats: Counter[str] = Counter()
         self._running = True
-        self._reader = threading.Thread(target=self._read_loop, name=f"HostLink reader {self.name}",
-                                        daemon=True)
+        self._reader = threading.Thread(
+            target=self._read_loop, name=f"HostLink reader {self.name}", daemon=True
+        )
         self._reader.start()
 
     # ------------------------------------------------------------------ opening
 
     @classmethod
-    def open(cls, url: str, *, ack_timeout: float = 0.05, retries: int = 3,
-             handshake_timeout: float = 1.0, **kwargs: Any) -> HostLink:
+    def open(
+        cls,
+        url: str,
+        *,
+        ack_timeout: float = 0.05,
+        retries: int = 3,
+        handshake_timeout: float = 1.0,
+        **kwargs: Any,
+    ) -> HostLink:
         """Open ``url`` with pyserial's serial_for_url and negotiate the protocol version (HELLO/CAPS)."""
         try:
             port = open_port(url)
         except OSError as exc:
             raise LinkError(str(exc)) from exc
-        link = cls(port, ack_timeout=ack_timeout, retries=retries, handshake_timeout=handshake_timeout,
-                   name=url, **kwargs)
+        link = cls(
+            port,
+            ack_timeout=ack_timeout,
+            retries=retries,
+            handshake_timeout=handshake_timeout,
+            name=url,
+            **kwargs,
+        )
         try:
             link.handshake()
         except BaseException:
@@ -153,7 +169,8 @@ class HostLink:
                 raise LinkError(
                     f"no answer to HELLO on {self.name} within {self.handshake_timeout:g} s: is the "
                     "motor microcontroller connected, powered and running wheelintent firmware "
-                    f"(protocol v{PROTOCOL_VERSION})? ({self._rx_summary()})")
+                    f"(protocol v{PROTOCOL_VERSION})? ({self._rx_summary()})"
+                )
         self._accept_caps(caps)
         if not self._up:
             raise LinkError(f"{self.name}: {self._down_reason}")
@@ -167,8 +184,10 @@ class HostLink:
         with self._cond:
             if caps.version == 0:
                 self._up = False
-                self._down_reason = (f"no common protocol version: host speaks {PROTOCOL_VERSION}.."
-                                     f"{PROTOCOL_VERSION}, MCU {caps.min_version}..{caps.max_version}")
+                self._down_reason = (
+                    f"no common protocol version: host speaks {PROTOCOL_VERSION}.."
+                    f"{PROTOCOL_VERSION}, MCU {caps.min_version}..{caps.max_version}"
+                )
                 return
             self._version = caps.version
             self._config = Config()  # a new session restores the MCU's defaults
@@ -180,16 +199,24 @@ class HostLink:
 
     def _send_hello(self) -> int:
         self._last_hello_at = self.clock()
-        seq = self._write(Hello(PROTOCOL_VERSION, PROTOCOL_VERSION, ALL_CAPABILITIES, _ms(self.clock())),
-                          version=PROTOCOL_VERSION)
+        seq = self._write(
+            Hello(PROTOCOL_VERSION, PROTOCOL_VERSION, ALL_CAPABILITIES, _ms(self.clock())),
+            version=PROTOCOL_VERSION,
+        )
         self._last_hello_seq = seq
         self.stats["hello"] += 1
         return seq
 
     # ------------------------------------------------------------------ I/O
 
-    def _write(self, msg: Message, *, seq: int | None = None, version: int | None = None,
-               epoch: int | None = None) -> int:
+    def _write(
+        self,
+        msg: Message,
+        *,
+        seq: int | None = None,
+        version: int | None = None,
+        epoch: int | None = None,
+    ) -> int:
         """Send ``msg`` (with a new seq unless given); returns the seq. OSError on a dead port.
 
         With ``epoch``, the frame is written only if no STOP was written since that epoch
@@ -232,7 +259,11 @@ class HostLink:
                 self._status = msg
             elif isinstance(msg, (Ack, Nack)):
                 waiter = self._waiters.get(msg.acked_seq)
-                if waiter is not None and waiter.msg_type == msg.acked_type and waiter.reply is None:
+                if (
+                    waiter is not None
+                    and waiter.msg_type == msg.acked_type
+                    and waiter.reply is None
+                ):
                     waiter.reply = msg
                 else:
                     self.stats["stray_replies"] += 1
@@ -243,7 +274,9 @@ class HostLink:
                     self.stats["stray_replies"] += 1
             self._cond.notify_all()
 
-    def _command(self, msg: Message, *, exclusive: bool = True, epoch: int | None = None) -> Ack | Nack | None:
+    def _command(
+        self, msg: Message, *, exclusive: bool = True, epoch: int | None = None
+    ) -> Ack | Nack | None:
         """Send an ACKed message with bounded retries of the identical frame; None if never answered.
 
         INTENT and CONFIG are ``exclusive`` (one at a time, in order); STOP is not, so that it
@@ -307,7 +340,9 @@ class HostLink:
 
     def _fail(self, what: str) -> None:
         """Retries exhausted: STOP (best effort, no wait) and report the link down."""
-        self._mark_down(f"no ACK for {what} after {self.retries + 1} attempt(s) of {self.ack_timeout * 1000:g} ms")
+        self._mark_down(
+            f"no ACK for {what} after {self.retries + 1} attempt(s) of {self.ack_timeout * 1000:g} ms"
+        )
         for _ in range(2):
             try:
                 self._write(Stop("link down"))
@@ -343,8 +378,16 @@ class HostLink:
         """How many STOP frames this host has written: pass it to ``send_intent(stop_epoch=)``."""
         return self._stop_epoch
 
-    def send_intent(self, direction: str, speed: str, confidence: float, motion_class: str,
-                    window_timestamp: float, *, stop_epoch: int | None = None) -> bool:
+    def send_intent(
+        self,
+        direction: str,
+        speed: str,
+        confidence: float,
+        motion_class: str,
+        window_timestamp: float,
+        *,
+        stop_epoch: int | None = None,
+    ) -> bool:
         """Send one INTENT; True when the MCU ACKed (applied) it, False otherwise (see PROTOCOL.md 5).
 
         A STOP written while the INTENT waits for its ACK cancels its remaining retries (a retry
@@ -356,23 +399,39 @@ class HostLink:
             raise ValueError(f"direction {direction!r}: must be one of {', '.join(DIRECTIONS)}")
         if speed not in SPEEDS:
             raise ValueError(f"speed {speed!r}: must be one of {', '.join(SPEEDS)}")
-        if not isinstance(confidence, (int, float)) or math.isnan(confidence) or not 0.0 <= confidence <= 1.0:
+        if (
+            not isinstance(confidence, (int, float))
+            or math.isnan(confidence)
+            or not 0.0 <= confidence <= 1.0
+        ):
             raise ValueError(f"confidence {confidence!r}: must be a number in 0..1")
-        if (not motion_class.isascii() or len(motion_class) > MAX_MOTION_CLASS
-                or not all(" " <= ch <= "~" for ch in motion_class)):
-            raise ValueError(f"motion_class {motion_class!r}: must be 0..{MAX_MOTION_CLASS} printable ASCII characters")
+        if (
+            not motion_class.isascii()
+            or len(motion_class) > MAX_MOTION_CLASS
+            or not all(" " <= ch <= "~" for ch in motion_class)
+        ):
+            raise ValueError(
+                f"motion_class {motion_class!r}: must be 0..{MAX_MOTION_CLASS} printable ASCII characters"
+            )
         age = self.clock() - window_timestamp
         if age < -FUTURE_SLACK:
-            raise ValueError(f"window_timestamp {window_timestamp!r} is {-age:.3f} s in the future: "
-                             "time stamps must come from time.monotonic()")
+            raise ValueError(
+                f"window_timestamp {window_timestamp!r} is {-age:.3f} s in the future: "
+                "time stamps must come from time.monotonic()"
+            )
         if not self.is_up:
             self.stats["intent_refused_down"] += 1
             return False
         if age > self.intent_max_age:
             self.stats["intent_refused_stale"] += 1
             return False
-        msg = Intent(DIRECTIONS[direction], SPEEDS[speed], int(round(confidence * 10000)),
-                     _ms(window_timestamp), motion_class)
+        msg = Intent(
+            DIRECTIONS[direction],
+            SPEEDS[speed],
+            int(round(confidence * 10000)),
+            _ms(window_timestamp),
+            motion_class,
+        )
         try:
             reply = self._command(msg, epoch=self._stop_epoch if stop_epoch is None else stop_epoch)
         except _Cancelled:
@@ -395,7 +454,11 @@ class HostLink:
             self._try_reconnect()
             return
         try:
-            self._write(Heartbeat(bool(tracking), min(65535, int(round(frame_rate * 100))), _ms(self.clock())))
+            self._write(
+                Heartbeat(
+                    bool(tracking), min(65535, int(round(frame_rate * 100))), _ms(self.clock())
+                )
+            )
             self.stats["heartbeats"] += 1
         except OSError as exc:
             self._mark_down(f"serial port error: {exc}")
@@ -451,7 +514,9 @@ class HostLink:
         """Change CONFIG fields (names of :class:`Config`); True once ACKed and applied by the MCU."""
         unknown = sorted(set(limits) - set(CONFIG_NAMES))
         if unknown:
-            raise ValueError(f"unknown CONFIG field(s) {', '.join(unknown)}; known: {', '.join(CONFIG_NAMES)}")
+            raise ValueError(
+                f"unknown CONFIG field(s) {', '.join(unknown)}; known: {', '.join(CONFIG_NAMES)}"
+            )
         cfg = replace(self._config, **limits)
         problems = cfg.problems()
         if problems:

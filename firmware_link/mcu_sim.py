@@ -105,7 +105,9 @@ class McuSim:
         clock: Callable[[], float] = time.monotonic,
         defaults: Config | None = None,
     ) -> None:
-        self.port = open_port(port_or_url, timeout=tick) if isinstance(port_or_url, str) else port_or_url
+        self.port = (
+            open_port(port_or_url, timeout=tick) if isinstance(port_or_url, str) else port_or_url
+        )
         if not isinstance(port_or_url, str):
             self.port.timeout = tick
         self.min_version, self.max_version = min_version, max_version
@@ -121,8 +123,12 @@ class McuSim:
         self._thread: threading.Thread | None = None
         self._running = False
         self._boot = clock()
-        self.dropped: Counter[str] = Counter()   # frames failing a receiver check, by DropReason value
-        self.ignored: Counter[str] = Counter()   # valid frames not applied: stale/no_session/duplicate
+        self.dropped: Counter[str] = (
+            Counter()
+        )  # frames failing a receiver check, by DropReason value
+        self.ignored: Counter[str] = (
+            Counter()
+        )  # valid frames not applied: stale/no_session/duplicate
         self.nacks: Counter[str] = Counter()
         self.rx_ok = 0
         self.watchdog_trips = 0
@@ -137,8 +143,8 @@ class McuSim:
         self._tx_cond = threading.Condition()
         self._tx_thread: threading.Thread | None = None
         self.on_frame: Callable[[float, Frame | BadFrame], None] | None = None
-        self.speed = 0.0      # actual speed, per-mille of full speed
-        self.steering = 0.0   # actual steering, -1000 (full left) .. +1000 (full right)
+        self.speed = 0.0  # actual speed, per-mille of full speed
+        self.steering = 0.0  # actual steering, -1000 (full left) .. +1000 (full right)
         self._reset_session(session=False)
         self._last_step: float | None = None
         self._last_status = -1e9
@@ -176,9 +182,16 @@ class McuSim:
     def status(self) -> Status:
         """The STATUS message describing the current state."""
         return Status(
-            self.state, self.level, self.config.max_level, round(self.speed), round(self.steering),
-            int(self.faults), self.watchdog_trips & 0xFFFF, self.rx_ok & 0xFFFF,
-            sum(self.dropped.values()) & 0xFFFF, self.last_seq,
+            self.state,
+            self.level,
+            self.config.max_level,
+            round(self.speed),
+            round(self.steering),
+            int(self.faults),
+            self.watchdog_trips & 0xFFFF,
+            self.rx_ok & 0xFFFF,
+            sum(self.dropped.values()) & 0xFFFF,
+            self.last_seq,
             int((self.clock() - self._boot) * 1000) & 0xFFFFFFFF,
         )
 
@@ -186,12 +199,19 @@ class McuSim:
         """Everything a test or the CLI wants to see, as plain values."""
         with self._lock:
             return {
-                "state": self.state.name, "session": self.session, "level": self.level,
-                "speed_pm": round(self.speed, 1), "steering_pm": round(self.steering, 1),
+                "state": self.state.name,
+                "session": self.session,
+                "level": self.level,
+                "speed_pm": round(self.speed, 1),
+                "steering_pm": round(self.steering, 1),
                 "faults": [f.name for f in Fault if f and f in self.faults],
-                "watchdog_trips": self.watchdog_trips, "rx_ok": self.rx_ok,
-                "dropped": dict(self.dropped), "ignored": dict(self.ignored), "nacks": dict(self.nacks),
-                "applied": self.applied_total, "tx_dropped": self.tx_dropped,
+                "watchdog_trips": self.watchdog_trips,
+                "rx_ok": self.rx_ok,
+                "dropped": dict(self.dropped),
+                "ignored": dict(self.ignored),
+                "nacks": dict(self.nacks),
+                "applied": self.applied_total,
+                "tx_dropped": self.tx_dropped,
             }
 
     # ------------------------------------------------------------------ I/O
@@ -271,7 +291,9 @@ class McuSim:
         if self._tx_thread is not None:
             with self._tx_cond:
                 self._tx_cond.notify_all()
-            self._tx_thread.join(timeout=0.5)  # a write blocked on a dead line is left behind (daemon)
+            self._tx_thread.join(
+                timeout=0.5
+            )  # a write blocked on a dead line is left behind (daemon)
             self._tx_thread = None
         try:
             self.port.close()
@@ -292,7 +314,11 @@ class McuSim:
             self.on_frame(now, result)
         if isinstance(result, BadFrame):
             self.dropped[result.reason.value] += 1
-            if result.reason is DropReason.PAYLOAD and result.type in _ANSWERED and result.seq is not None:
+            if (
+                result.reason is DropReason.PAYLOAD
+                and result.type in _ANSWERED
+                and result.seq is not None
+            ):
                 self.nacks["BAD_VALUE"] += 1
                 self._send(Nack(result.seq, result.type, NackReason.BAD_VALUE))
             return
@@ -342,9 +368,19 @@ class McuSim:
         if ok:
             self.host_ref = (msg.host_time_ms, now)
             self._applied(now, seq, msg)
-        self._send(Caps(seq, common if ok else 0, self.min_version, self.max_version, self.capabilities,
-                        self.config.max_level, self.config.watchdog_ms, self.firmware),
-                   version=PROTOCOL_VERSION)
+        self._send(
+            Caps(
+                seq,
+                common if ok else 0,
+                self.min_version,
+                self.max_version,
+                self.capabilities,
+                self.config.max_level,
+                self.config.watchdog_ms,
+                self.firmware,
+            ),
+            version=PROTOCOL_VERSION,
+        )
 
     def _heartbeat(self, seq: int, msg: Heartbeat, now: float) -> None:
         if not self.session:
@@ -389,7 +425,10 @@ class McuSim:
             age = wrap_diff(host_now, msg.window_timestamp_ms)
             if age > self.config.intent_max_age_ms or age < -FUTURE_SLACK_MS:
                 return self._nack(seq, MsgType.INTENT, NackReason.STALE)
-        if self.last_intent_ms is not None and wrap_diff(msg.window_timestamp_ms, self.last_intent_ms) <= 0:
+        if (
+            self.last_intent_ms is not None
+            and wrap_diff(msg.window_timestamp_ms, self.last_intent_ms) <= 0
+        ):
             return self._nack(seq, MsgType.INTENT, NackReason.STALE)
         cfg = self.config
         self.last_intent_ms = msg.window_timestamp_ms
@@ -400,7 +439,9 @@ class McuSim:
         if msg.direction == Direction.STRAIGHT:
             self.steer_target = 0.0
         else:
-            self.steer_target = float(cfg.max_steer_pm if msg.direction == Direction.RIGHT else -cfg.max_steer_pm)
+            self.steer_target = float(
+                cfg.max_steer_pm if msg.direction == Direction.RIGHT else -cfg.max_steer_pm
+            )
             self.steer_until = now + cfg.steer_hold_ms / 1000
         self.stopping = self.stopping and self.level == 0
         self.faults &= ~Fault.STOPPED
@@ -436,14 +477,21 @@ class McuSim:
             if now - self.last_feed > cfg.watchdog_ms / 1000:
                 self._stop_motion(Fault.WATCHDOG)
                 self.watchdog_trips += 1
-                self.trips.append(WatchdogTrip(self.last_feed, now, None if self.speed > 0 else now, self.speed))
+                self.trips.append(
+                    WatchdogTrip(self.last_feed, now, None if self.speed > 0 else now, self.speed)
+                )
         if self.steer_target and now >= self.steer_until:
             self.steer_target = 0.0
-        target = 0.0 if (self.stopping or self.level == 0 or not self.session) else (
-            self.level / cfg.max_level * cfg.max_speed_pm)
+        target = (
+            0.0
+            if (self.stopping or self.level == 0 or not self.session)
+            else (self.level / cfg.max_level * cfg.max_speed_pm)
+        )
         down = cfg.stop_decel_pm_s if (self.stopping or not self.session) else cfg.decel_pm_s
         self.speed = ramp(self.speed, target, cfg.accel_pm_s, down, dt)
-        self.steering = ramp(self.steering, self.steer_target, cfg.steer_rate_pm_s, cfg.steer_rate_pm_s, dt)
+        self.steering = ramp(
+            self.steering, self.steer_target, cfg.steer_rate_pm_s, cfg.steer_rate_pm_s, dt
+        )
         if self.speed <= 0:
             self.stopping = False
             for trip in reversed(self.trips):

@@ -30,7 +30,9 @@ class MsgType(IntEnum):
     STATUS = 0x84
 
 
-HOST_TYPES = frozenset({MsgType.HELLO, MsgType.HEARTBEAT, MsgType.INTENT, MsgType.STOP, MsgType.CONFIG})
+HOST_TYPES = frozenset(
+    {MsgType.HELLO, MsgType.HEARTBEAT, MsgType.INTENT, MsgType.STOP, MsgType.CONFIG}
+)
 MCU_TYPES = frozenset({MsgType.CAPS, MsgType.ACK, MsgType.NACK, MsgType.STATUS})
 ALL_TYPES = HOST_TYPES | MCU_TYPES
 
@@ -155,7 +157,9 @@ class Config:
             if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
                 out.append(f"{name}: {value!r} is outside {lo}..{hi}")
         if not out and self.stop_decel_pm_s < self.decel_pm_s:
-            out.append(f"stop_decel_pm_s: {self.stop_decel_pm_s} is below decel_pm_s {self.decel_pm_s}")
+            out.append(
+                f"stop_decel_pm_s: {self.stop_decel_pm_s} is below decel_pm_s {self.decel_pm_s}"
+            )
         return out
 
 

@@ -21,6 +21,7 @@ def register_vline_handler() -> None:
     if _HANDLER_PACKAGE not in serial.protocol_handler_packages:
         serial.protocol_handler_packages.append(_HANDLER_PACKAGE)
 
+
 DEFAULT_BAUDRATE = 115200
 
 
@@ -63,7 +64,9 @@ class SocketPort:
             try:
                 sock, _addr = server.accept()
             except TimeoutError as exc:
-                raise OSError(f"no client connected to {host}:{port} within {accept_timeout} s") from exc
+                raise OSError(
+                    f"no client connected to {host}:{port} within {accept_timeout} s"
+                ) from exc
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         return cls(sock)
 

@@ -33,7 +33,10 @@ from .messages import (
 
 VECTORS_PATH = Path(__file__).with_name("vectors.json")
 _ENUM_FIELDS: dict[str, type[Enum]] = {
-    "direction": Direction, "speed": Speed, "reason": NackReason, "state": McuState,
+    "direction": Direction,
+    "speed": Speed,
+    "reason": NackReason,
+    "state": McuState,
 }
 
 
@@ -64,8 +67,14 @@ def message_from_fields(type_name: str, values: dict[str, Any]) -> Message:
     return cls(**kwargs)
 
 
-def _raw_frame(version: int, msg_type: int, seq: int, payload: bytes, length: int | None = None,
-               crc: int | None = None) -> bytes:
+def _raw_frame(
+    version: int,
+    msg_type: int,
+    seq: int,
+    payload: bytes,
+    length: int | None = None,
+    crc: int | None = None,
+) -> bytes:
     raw = bytes([version, msg_type, seq, len(payload) if length is None else length]) + payload
     raw += (crc16(raw) if crc is None else crc).to_bytes(2, "little")
     return cobs_encode(raw) + b"\x00"
@@ -80,8 +89,11 @@ def build_vectors() -> dict[str, Any]:
         ("heartbeat_lost", Heartbeat(False, 0, 0), 2),
         ("intent_left_faster", Intent(Direction.LEFT, Speed.FASTER, 8000, 123400, "turn_left"), 3),
         ("intent_straight_keep_noclass", Intent(Direction.STRAIGHT, Speed.KEEP, 0, 0), 4),
-        ("intent_right_slower_max", Intent(Direction.RIGHT, Speed.SLOWER, 10000, 0xFFFFFFFF,
-                                           "x" * 16), 5),
+        (
+            "intent_right_slower_max",
+            Intent(Direction.RIGHT, Speed.SLOWER, 10000, 0xFFFFFFFF, "x" * 16),
+            5,
+        ),
         ("stop_empty", Stop(""), 6),
         ("stop_reason", Stop("user"), 7),
         ("config_default", Config(), 8),
@@ -91,8 +103,11 @@ def build_vectors() -> dict[str, Any]:
         ("ack", Ack(3, MsgType.INTENT), 2),
         ("nack_stale", Nack(3, MsgType.INTENT, NackReason.STALE), 3),
         ("status_driving", Status(McuState.DRIVING, 2, 5, 400, -500, 0, 1, 1234, 5, 3, 987654), 4),
-        ("status_stopping", Status(McuState.STOPPING, 0, 5, 1000, 1000, 9, 65535, 65535, 65535,
-                                   255, 0xFFFFFFFF), 5),
+        (
+            "status_stopping",
+            Status(McuState.STOPPING, 0, 5, 1000, 1000, 9, 65535, 65535, 65535, 255, 0xFFFFFFFF),
+            5,
+        ),
         ("all_zero_payload_bytes", Heartbeat(False, 0, 0x01000000), 0),
     ]
     good_intent = encode_frame(Intent(Direction.LEFT, Speed.FASTER, 8000, 123400, "turn_left"), 3)
@@ -108,23 +123,41 @@ def build_vectors() -> dict[str, Any]:
         ("len_field_over_max", _raw_frame(1, 0x04, 1, b"a" * 7, length=200), "length"),
         ("too_short", cobs_encode(b"\x01\x02\x03\x00") + b"\x00", "length"),
         ("heartbeat_short_payload", _raw_frame(1, 0x02, 1, hb_payload[:6]), "payload"),
-        ("intent_direction_out_of_range", _raw_frame(1, 0x03, 1, bytes([3, 0, 0, 0, 0, 0, 0, 0])),
-         "payload"),
-        ("intent_confidence_over", _raw_frame(1, 0x03, 1, bytes([0, 0, 0x11, 0x27, 0, 0, 0, 0])),
-         "payload"),
-        ("config_watchdog_over_500", _raw_frame(1, 0x05, 1, bytes.fromhex(
-            "05e803f40190015802d007d007f501f401e803f401")), "payload"),
+        (
+            "intent_direction_out_of_range",
+            _raw_frame(1, 0x03, 1, bytes([3, 0, 0, 0, 0, 0, 0, 0])),
+            "payload",
+        ),
+        (
+            "intent_confidence_over",
+            _raw_frame(1, 0x03, 1, bytes([0, 0, 0x11, 0x27, 0, 0, 0, 0])),
+            "payload",
+        ),
+        (
+            "config_watchdog_over_500",
+            _raw_frame(1, 0x05, 1, bytes.fromhex("05e803f40190015802d007d007f501f401e803f401")),
+            "payload",
+        ),
         ("truncated_cobs", bytes.fromhex("0c0103071101") + b"\x00", "cobs"),
         ("oversize_run", bytes([0xFF] * 60) + b"\x00", "length"),
     ]
     return {
         "protocol_version": PROTOCOL_VERSION,
-        "crc": {"variant": "CRC-16/IBM-3740 (CCITT-FALSE): poly 0x1021, init 0xFFFF, refin false, "
-                           "refout false, xorout 0x0000, sent little-endian",
-                "check_input": "123456789", "check": f"{CHECK:04x}"},
+        "crc": {
+            "variant": "CRC-16/IBM-3740 (CCITT-FALSE): poly 0x1021, init 0xFFFF, refin false, "
+            "refout false, xorout 0x0000, sent little-endian",
+            "check_input": "123456789",
+            "check": f"{CHECK:04x}",
+        },
         "valid": [
-            {"name": name, "type": msg.TYPE.name, "version": PROTOCOL_VERSION, "seq": seq,
-             "fields": message_fields(msg), "hex": encode_frame(msg, seq).hex()}
+            {
+                "name": name,
+                "type": msg.TYPE.name,
+                "version": PROTOCOL_VERSION,
+                "seq": seq,
+                "fields": message_fields(msg),
+                "hex": encode_frame(msg, seq).hex(),
+            }
             for name, msg, seq in valid
         ],
         "invalid": [{"name": name, "hex": data.hex(), "error": err} for name, data, err in invalid],

@@ -32,8 +32,12 @@ BUNDLE_JSON = "bundle.json"
 
 #: onnxruntime's type strings -> the bundle's dtype names.
 _ORT_DTYPES = {
-    "tensor(float)": "float32", "tensor(double)": "float64", "tensor(int64)": "int64",
-    "tensor(int32)": "int32", "tensor(uint8)": "uint8", "tensor(bool)": "bool",
+    "tensor(float)": "float32",
+    "tensor(double)": "float64",
+    "tensor(int64)": "int64",
+    "tensor(int32)": "int32",
+    "tensor(uint8)": "uint8",
+    "tensor(bool)": "bool",
     "tensor(string)": "string",
 }
 
@@ -144,19 +148,28 @@ def _dims_match(stated: tuple, actual: list) -> bool:
 
 
 def _check_io(spec: GraphSpec, session: ort.InferenceSession) -> None:
-    for kind, stated, actual in (("input", spec.inputs, session.get_inputs()),
-                                 ("output", spec.outputs, session.get_outputs())):
+    for kind, stated, actual in (
+        ("input", spec.inputs, session.get_inputs()),
+        ("output", spec.outputs, session.get_outputs()),
+    ):
         stated_names = [t.name for t in stated]
         actual_names = [a.name for a in actual]
         if stated_names != actual_names:
-            raise BundleError(spec.file, f"graph {kind}s are {actual_names}, bundle.json says {stated_names}")
+            raise BundleError(
+                spec.file, f"graph {kind}s are {actual_names}, bundle.json says {stated_names}"
+            )
         for t, a in zip(stated, actual, strict=True):
             dtype = _ORT_DTYPES.get(a.type, a.type)
             if dtype != t.dtype:
-                raise BundleError(spec.file, f"{kind} {t.name!r} has type {dtype}, bundle.json says {t.dtype}")
+                raise BundleError(
+                    spec.file, f"{kind} {t.name!r} has type {dtype}, bundle.json says {t.dtype}"
+                )
             if not _dims_match(t.shape, list(a.shape)):
-                raise BundleError(spec.file, f"{kind} {t.name!r} has shape {list(a.shape)}, "
-                                             f"bundle.json says {list(t.shape)}")
+                raise BundleError(
+                    spec.file,
+                    f"{kind} {t.name!r} has shape {list(a.shape)}, "
+                    f"bundle.json says {list(t.shape)}",
+                )
 
 
 def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
@@ -165,48 +178,76 @@ def _cross_check(meta: dict, graphs: dict[str, GraphSpec]) -> None:
         raise BundleError(BUNDLE_JSON, "graphs: two graphs share a name")
     if len(set(files)) != len(files):
         raise BundleError(BUNDLE_JSON, "graphs: two graphs share a file")
-    if meta["stage"]["name"] in FEATURE_STAGES:  # the stage computes features.names itself: no feature graph
+    if (
+        meta["stage"]["name"] in FEATURE_STAGES
+    ):  # the stage computes features.names itself: no feature graph
         for key in ("graph", "pose_graph"):
             if meta["features"].get(key) is not None:
-                raise BundleError(BUNDLE_JSON, f"features.{key}: stage {meta['stage']['name']!r} computes the "
-                                               "features itself and runs no feature graph")
+                raise BundleError(
+                    BUNDLE_JSON,
+                    f"features.{key}: stage {meta['stage']['name']!r} computes the "
+                    "features itself and runs no feature graph",
+                )
         _common_checks(meta, graphs)
         return
     fname = meta["features"].get("graph")
     if fname is None:
-        raise BundleError(BUNDLE_JSON, f"features.graph: stage {meta['stage']['name']!r} needs a frame_features graph")
+        raise BundleError(
+            BUNDLE_JSON,
+            f"features.graph: stage {meta['stage']['name']!r} needs a frame_features graph",
+        )
     if fname not in graphs:
         raise BundleError(BUNDLE_JSON, f"features.graph {fname!r} is not a graph of the bundle")
     fgraph = graphs[fname]
     if fgraph.role != "frame_features":
-        raise BundleError(BUNDLE_JSON, f"features.graph {fname!r} has role {fgraph.role!r}, "
-                                       "expected 'frame_features'")
+        raise BundleError(
+            BUNDLE_JSON,
+            f"features.graph {fname!r} has role {fgraph.role!r}, expected 'frame_features'",
+        )
     width = fgraph.outputs[0].shape[-1] if fgraph.outputs[0].shape else None
     pname = meta["features"].get("pose_graph")
-    if pname is not None:  # the learned pose estimator's outputs follow the frame features in features.names
+    if (
+        pname is not None
+    ):  # the learned pose estimator's outputs follow the frame features in features.names
         if pname not in graphs:
-            raise BundleError(BUNDLE_JSON, f"features.pose_graph {pname!r} is not a graph of the bundle")
+            raise BundleError(
+                BUNDLE_JSON, f"features.pose_graph {pname!r} is not a graph of the bundle"
+            )
         if graphs[pname].role != "pose_net":
-            raise BundleError(BUNDLE_JSON, f"features.pose_graph {pname!r} has role {graphs[pname].role!r}, "
-                                           "expected 'pose_net'")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"features.pose_graph {pname!r} has role {graphs[pname].role!r}, "
+                "expected 'pose_net'",
+            )
         pwidth = graphs[pname].outputs[0].shape[-1] if graphs[pname].outputs[0].shape else None
         if not isinstance(pwidth, int):
-            raise BundleError(graphs[pname].file, f"output {graphs[pname].outputs[0].name!r} has no fixed width")
+            raise BundleError(
+                graphs[pname].file, f"output {graphs[pname].outputs[0].name!r} has no fixed width"
+            )
         if isinstance(width, int):
             width += pwidth
     names = list(meta["features"]["names"])
     # without a pose graph, the pose estimator's names (yaw, pitch) may follow unfilled (NaN at run time)
     unfilled = names[width:] if isinstance(width, int) and pname is None else []
     if isinstance(width, int) and width != len(names) and unfilled != list(POSE_FEATURE_NAMES):
-        raise BundleError(BUNDLE_JSON, f"features.names has {len(names)} names, graph {fname!r}"
-                                       + (f" and {pname!r}" if pname else "") + f" output {width} features")
+        raise BundleError(
+            BUNDLE_JSON,
+            f"features.names has {len(names)} names, graph {fname!r}"
+            + (f" and {pname!r}" if pname else "")
+            + f" output {width} features",
+        )
     dist = meta["stage"].get("face_distance_graph")
     if dist is not None:
         if dist not in graphs:
-            raise BundleError(BUNDLE_JSON, f"stage.face_distance_graph {dist!r} is not a graph of the bundle")
+            raise BundleError(
+                BUNDLE_JSON, f"stage.face_distance_graph {dist!r} is not a graph of the bundle"
+            )
         if graphs[dist].role != "face_distance":
-            raise BundleError(BUNDLE_JSON, f"stage.face_distance_graph {dist!r} has role "
-                                           f"{graphs[dist].role!r}, expected 'face_distance'")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"stage.face_distance_graph {dist!r} has role "
+                f"{graphs[dist].role!r}, expected 'face_distance'",
+            )
     _common_checks(meta, graphs)
 
 
@@ -214,7 +255,9 @@ def _common_checks(meta: dict, graphs: dict[str, GraphSpec]) -> None:
     """The checks every stage's bundle must pass: window, frame sizes, rule consistency."""
     if meta["frames"]["window"] < 2:
         raise BundleError(BUNDLE_JSON, "frames.window must be at least 2")
-    problem = frames_problem(meta["frames"], meta["stage"]["params"].get("head", {}).get("crop_size"))
+    problem = frames_problem(
+        meta["frames"], meta["stage"]["params"].get("head", {}).get("crop_size")
+    )
     if problem:
         raise BundleError(BUNDLE_JSON, problem)
     problem = rules_problem(meta["decision"]["rules"])
@@ -233,8 +276,10 @@ def frames_problem(frames: dict[str, Any], crop_size: int | None) -> str | None:
     if frames["min_face_px"] > min(lo):
         return f"frames.min_face_px {frames['min_face_px']} is larger than the smallest frame {lo}"
     if crop_size is not None and frames["min_face_px"] < crop_size // 2:
-        return (f"frames.min_face_px {frames['min_face_px']} is under half the crop size {crop_size}: "
-                "the crop would invent detail the face does not have")
+        return (
+            f"frames.min_face_px {frames['min_face_px']} is under half the crop size {crop_size}: "
+            "the crop would invent detail the face does not have"
+        )
     return None
 
 
@@ -252,7 +297,11 @@ def rules_problem(rules: dict[str, Any]) -> str | None:
     if isinstance(ver, dict) and ver["kind"] == "mean" and len(ver["mu"]) != len(ver["classes"]):
         return f"decision.rules.vertical.mu has {len(ver['mu'])} rows for {len(ver['classes'])} classes"
     for fam, rule in (("rotation", rot), ("vertical", ver)):
-        if isinstance(rule, dict) and "classes" in rule and len(set(rule["classes"])) != len(rule["classes"]):
+        if (
+            isinstance(rule, dict)
+            and "classes" in rule
+            and len(set(rule["classes"])) != len(rule["classes"])
+        ):
             return f"decision.rules.{fam}.classes names a class twice"
     return None
 
@@ -283,7 +332,9 @@ def parse_meta(data: bytes, path: str | Path = BUNDLE_JSON) -> dict[str, Any]:
         raise BundleError(path, "top level is not a JSON object")
     version = meta.get("schema")
     if version != SCHEMA_VERSION:
-        raise BundleError(path, f"unknown schema version {version!r}: this runtime reads {SCHEMA_VERSION!r}")
+        raise BundleError(
+            path, f"unknown schema version {version!r}: this runtime reads {SCHEMA_VERSION!r}"
+        )
     errors = check(meta, BUNDLE_SCHEMA)
     if errors:
         more = f" (and {len(errors) - 5} more)" if len(errors) > 5 else ""
@@ -314,9 +365,14 @@ def load_bundle(root: str | Path, *, threads: int = 1, trust: Trust | None = Non
     meta = parse_meta(data, root / BUNDLE_JSON)
     graphs: dict[str, GraphSpec] = {}
     for g in meta["graphs"]:
-        graphs[g["name"]] = GraphSpec(g["name"], g["file"], g["sha256"], g["role"],
-                                      tuple(_tensor(t) for t in g["inputs"]),
-                                      tuple(_tensor(t) for t in g["outputs"]))
+        graphs[g["name"]] = GraphSpec(
+            g["name"],
+            g["file"],
+            g["sha256"],
+            g["role"],
+            tuple(_tensor(t) for t in g["inputs"]),
+            tuple(_tensor(t) for t in g["outputs"]),
+        )
     _cross_check(meta, graphs)
     bundle = Bundle(root=root, meta=meta, graphs=graphs, trust=verdict)
     opts = session_options(threads)
@@ -336,7 +392,9 @@ def load_bundle(root: str | Path, *, threads: int = 1, trust: Trust | None = Non
         if opset != ONNX_OPSET:
             raise BundleError(path, f"uses ONNX opset {opset}, bundle.json states {ONNX_OPSET}")
         try:
-            session = ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
+            session = ort.InferenceSession(
+                data, sess_options=opts, providers=["CPUExecutionProvider"]
+            )
         except Exception as exc:  # onnxruntime raises its own exception types
             raise BundleError(path, f"onnxruntime cannot load it: {exc}") from None
         _check_io(spec, session)

@@ -56,8 +56,14 @@ class FileSource:
 
     live = False
 
-    def __init__(self, frames: Callable[[], tuple[bool, np.ndarray | None, str]], frame_rate: float,
-                 name: str, count: int | None = None, release: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self,
+        frames: Callable[[], tuple[bool, np.ndarray | None, str]],
+        frame_rate: float,
+        name: str,
+        count: int | None = None,
+        release: Callable[[], None] | None = None,
+    ) -> None:
         self._next = frames
         self.frame_rate = float(frame_rate)
         self.name = name
@@ -72,8 +78,10 @@ class FileSource:
         more, image, reason = self._next()
         if not more:
             if not self.end_reason and self.count is not None and self._index < self.count:
-                self.end_reason = (f"{self.name}: ended after {self._index} of the {self.count} frames its "
-                                   "header states (truncated or corrupt file)")
+                self.end_reason = (
+                    f"{self.name}: ended after {self._index} of the {self.count} frames its "
+                    "header states (truncated or corrupt file)"
+                )
             return None
         frame = Frame(self._index, self._index / self.frame_rate, image, reason, time.monotonic())
         self._index += 1
@@ -91,7 +99,9 @@ def _natural_key(path: Path) -> list:
 def open_folder(folder: str | Path, frame_rate: float) -> FileSource:
     """A folder of image files in natural name order (frame2 before frame10)."""
     folder = Path(folder)
-    files = sorted((p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
+    files = sorted(
+        (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key
+    )
     if not files:
         raise CaptureError(f"{folder}: holds no image files ({', '.join(IMAGE_SUFFIXES)})")
     it = iter(files)
@@ -109,9 +119,19 @@ def open_folder(folder: str | Path, frame_rate: float) -> FileSource:
         if size != want:  # a mixed folder: never decide on a frame of another scale
             if "warned" not in first:
                 first["warned"] = size
-                log.warning("%s: %s is %dx%d, the first frame was %dx%d: such frames are treated as "
-                            "unreadable (the chair stops)", folder, path.name, *size, *want)
-            return True, None, f"unreadable: {path.name} is {size[0]}x{size[1]}, the first frame was {want[0]}x{want[1]}"
+                log.warning(
+                    "%s: %s is %dx%d, the first frame was %dx%d: such frames are treated as "
+                    "unreadable (the chair stops)",
+                    folder,
+                    path.name,
+                    *size,
+                    *want,
+                )
+            return (
+                True,
+                None,
+                f"unreadable: {path.name} is {size[0]}x{size[1]}, the first frame was {want[0]}x{want[1]}",
+            )
         return True, image, ""
 
     return FileSource(nxt, frame_rate, str(folder), len(files))
@@ -157,9 +177,15 @@ class LatestFrameGrabber:
 
     live = True
 
-    def __init__(self, grab: Callable[[], tuple[bool, np.ndarray | None]], *, name: str = "camera",
-                 frame_rate: float | None = None, clock: Callable[[], float] = time.monotonic,
-                 release: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self,
+        grab: Callable[[], tuple[bool, np.ndarray | None]],
+        *,
+        name: str = "camera",
+        frame_rate: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        release: Callable[[], None] | None = None,
+    ) -> None:
         self._grab = grab
         self.name = name
         self.frame_rate = frame_rate
@@ -183,7 +209,9 @@ class LatestFrameGrabber:
             if not ok or image is None:
                 fails += 1
                 image = None
-                if fails > 1:  # a dead camera: do not spin; the loop's frame timeout stops the chair
+                if (
+                    fails > 1
+                ):  # a dead camera: do not spin; the loop's frame timeout stops the chair
                     time.sleep(0.01)
                     continue
             else:
@@ -191,8 +219,13 @@ class LatestFrameGrabber:
             with self._cond:
                 if not self._taken:
                     self.dropped += 1
-                self._latest = Frame(self._index, t, image,
-                                     "" if image is not None else "unreadable: camera read failed", time.monotonic())
+                self._latest = Frame(
+                    self._index,
+                    t,
+                    image,
+                    "" if image is not None else "unreadable: camera read failed",
+                    time.monotonic(),
+                )
                 self._index += 1
                 self._taken = False
                 self._cond.notify_all()
@@ -216,7 +249,9 @@ class LatestFrameGrabber:
             self._release()
 
 
-def open_camera(index: int, *, width: int | None = None, height: int | None = None) -> LatestFrameGrabber:
+def open_camera(
+    index: int, *, width: int | None = None, height: int | None = None
+) -> LatestFrameGrabber:
     """A live camera by OpenCV index, read by a background thread (newest frame only)."""
     cap = cv2.VideoCapture(index)
     if not cap.isOpened():
@@ -227,7 +262,9 @@ def open_camera(index: int, *, width: int | None = None, height: int | None = No
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
     cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
     rate = cap.get(cv2.CAP_PROP_FPS) or None
-    return LatestFrameGrabber(cap.read, name=f"camera {index}", frame_rate=rate, release=cap.release)
+    return LatestFrameGrabber(
+        cap.read, name=f"camera {index}", frame_rate=rate, release=cap.release
+    )
 
 
 def open_stream(spec: str, frame_rate: float | None = None) -> LatestFrameGrabber:
@@ -241,8 +278,9 @@ def open_stream(spec: str, frame_rate: float | None = None) -> LatestFrameGrabbe
     return LatestFrameGrabber(cap.read, name=spec, frame_rate=rate, release=cap.release)
 
 
-def open_source(spec: str, *, frame_rate: float | None = None,
-                default_folder_rate: float = 25.0) -> FileSource | LatestFrameGrabber:
+def open_source(
+    spec: str, *, frame_rate: float | None = None, default_folder_rate: float = 25.0
+) -> FileSource | LatestFrameGrabber:
     """A camera index (``"0"``), a video file, a folder of frames, or a live stream (FIFO, URL)."""
     if re.fullmatch(r"\d+", spec) and not Path(spec).exists():
         return open_camera(int(spec))

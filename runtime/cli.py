@@ -28,7 +28,9 @@ from wheelintent.errors import CliError
 log = logging.getLogger("wheelintent.runtime")
 
 #: Signals that end the run with a STOP; SIGUSR1 asks for a recentre.
-END_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, n))
+END_SIGNALS = tuple(
+    getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, n)
+)
 #: Kernel pseudo-filesystems: never an output.
 _PSEUDO_FS = ("/proc", "/sys")
 
@@ -43,14 +45,18 @@ def default_bundle() -> Path | None:
     return path if (path / "bundle.json").is_file() else None
 
 
-def number(kind: type, *, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False) -> Callable[[str], Any]:
+def number(
+    kind: type, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False
+) -> Callable[[str], Any]:
     """An argparse type: a finite ``kind`` (int or float) in [lo, hi] ((lo, hi] with ``lo_open``)."""
+
     def parse(text: str) -> Any:
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if kind is int else 'a number'}"
+            ) from None
         if isinstance(value, float) and not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
         if lo is not None and (value <= lo if lo_open else value < lo):
@@ -65,49 +71,107 @@ def number(kind: type, *, lo: float | None = None, hi: float | None = None,
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "run", help="run a bundle on a camera, a video or a folder of frames; print intents",
+        "run",
+        help="run a bundle on a camera, a video or a folder of frames; print intents",
         description=(
             "Run the edge runtime: every frame is localised and turned into features by the "
             "bundle's ONNX graphs, every new 10-frame window gives a decision, and a safety gate "
             "turns decisions into commands (an intent needs --confirm consecutive windows; no face, "
             "lost tracking or an unreadable frame stops the chair). One JSON line per window on "
             "stdout (or --out). The first seconds learn the user's neutral pose; send SIGUSR1 "
-            "(kill -USR1 PID) to recentre. SIGTERM, SIGINT and SIGHUP stop the chair and end the run."),
+            "(kill -USR1 PID) to recentre. SIGTERM, SIGINT and SIGHUP stop the chair and end the run."
+        ),
     )
-    p.add_argument("--bundle", default=None,
-                   help="bundle directory (bundle.json + ONNX graphs); default: the shipped models/head-default")
-    p.add_argument("--source", required=True,
-                   help="camera index (e.g. 0), a video file, a folder of image frames, or a live stream "
-                        "(a named pipe such as ffmpeg's YUV4MPEG2 output, or a stream URL)")
-    p.add_argument("--port", default=None,
-                   help="serial link URL to the motor controller (e.g. /dev/ttyUSB0, loop://); "
-                        "'log:' uses the logging placeholder link")
-    p.add_argument("--out", default=None, help="write the JSON lines to this file instead of stdout")
-    p.add_argument("--annotate", default=None, metavar="FILE.mp4",
-                   help="also write the video with the box, the intention curve and the decision drawn on it")
-    p.add_argument("--confirm", type=number(int, lo=1, hi=100), default=None,
-                   help="consecutive windows that must agree before an intent is sent (1..100; default: the bundle's)")
-    p.add_argument("--min-confidence", type=number(float, lo=0.0, hi=1.0), default=None,
-                   help="override the bundle's min_confidence (0..1)")
-    p.add_argument("--neutral-seconds", type=number(float, lo=0.0, hi=60.0), default=None,
-                   help="seconds of neutral pose to learn at start (0..60; 0 = use the training centre)")
-    p.add_argument("--fps", type=number(float, lo=0.0, hi=1000.0, lo_open=True), default=None,
-                   help="frame rate of the source (a folder of frames, or a video whose header lies; > 0, <= 1000)")
-    p.add_argument("--max-frames", type=number(int, lo=1), default=None, help="stop after this many frames")
-    p.add_argument("--threads", type=number(int, lo=1, hi=256), default=1,
-                   help="onnxruntime intra-op threads (default 1)")
-    p.add_argument("--stdin-commands", action="store_true",
-                   help="read control lines from stdin: 'recentre' relearns the neutral pose, 'quit' ends the run "
-                        "(for an accessibility switch or a helper app piping into the runtime)")
-    p.add_argument("--summary", action="store_true", help="print a JSON summary of the run to stderr at the end")
+    p.add_argument(
+        "--bundle",
+        default=None,
+        help="bundle directory (bundle.json + ONNX graphs); default: the shipped models/head-default",
+    )
+    p.add_argument(
+        "--source",
+        required=True,
+        help="camera index (e.g. 0), a video file, a folder of image frames, or a live stream "
+        "(a named pipe such as ffmpeg's YUV4MPEG2 output, or a stream URL)",
+    )
+    p.add_argument(
+        "--port",
+        default=None,
+        help="serial link URL to the motor controller (e.g. /dev/ttyUSB0, loop://); "
+        "'log:' uses the logging placeholder link",
+    )
+    p.add_argument(
+        "--out", default=None, help="write the JSON lines to this file instead of stdout"
+    )
+    p.add_argument(
+        "--annotate",
+        default=None,
+        metavar="FILE.mp4",
+        help="also write the video with the box, the intention curve and the decision drawn on it",
+    )
+    p.add_argument(
+        "--confirm",
+        type=number(int, lo=1, hi=100),
+        default=None,
+        help="consecutive windows that must agree before an intent is sent (1..100; default: the bundle's)",
+    )
+    p.add_argument(
+        "--min-confidence",
+        type=number(float, lo=0.0, hi=1.0),
+        default=None,
+        help="override the bundle's min_confidence (0..1)",
+    )
+    p.add_argument(
+        "--neutral-seconds",
+        type=number(float, lo=0.0, hi=60.0),
+        default=None,
+        help="seconds of neutral pose to learn at start (0..60; 0 = use the training centre)",
+    )
+    p.add_argument(
+        "--fps",
+        type=number(float, lo=0.0, hi=1000.0, lo_open=True),
+        default=None,
+        help="frame rate of the source (a folder of frames, or a video whose header lies; > 0, <= 1000)",
+    )
+    p.add_argument(
+        "--max-frames", type=number(int, lo=1), default=None, help="stop after this many frames"
+    )
+    p.add_argument(
+        "--threads",
+        type=number(int, lo=1, hi=256),
+        default=1,
+        help="onnxruntime intra-op threads (default 1)",
+    )
+    p.add_argument(
+        "--stdin-commands",
+        action="store_true",
+        help="read control lines from stdin: 'recentre' relearns the neutral pose, 'quit' ends the run "
+        "(for an accessibility switch or a helper app piping into the runtime)",
+    )
+    p.add_argument(
+        "--summary",
+        action="store_true",
+        help="print a JSON summary of the run to stderr at the end",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="log link traffic to stderr")
-    p.add_argument("--trusted-key", action="append", default=[], metavar="PUB.pem",
-                   help="an Ed25519 public key whose signature (bundle.sig) the chair trusts (repeatable); "
-                        "the shipped default bundle is trusted by its pinned SHA-256")
-    p.add_argument("--trust-config", default=None, metavar="FILE.json",
-                   help='trusted keys from a configuration file: {"trusted_keys": ["PUB.pem", ...]}')
-    p.add_argument("--allow-unsigned", action="store_true",
-                   help="DEVELOPMENT ONLY: run a bundle no trusted key signed; every output record then carries a warning")
+    p.add_argument(
+        "--trusted-key",
+        action="append",
+        default=[],
+        metavar="PUB.pem",
+        help="an Ed25519 public key whose signature (bundle.sig) the chair trusts (repeatable); "
+        "the shipped default bundle is trusted by its pinned SHA-256",
+    )
+    p.add_argument(
+        "--trust-config",
+        default=None,
+        metavar="FILE.json",
+        help='trusted keys from a configuration file: {"trusted_keys": ["PUB.pem", ...]}',
+    )
+    p.add_argument(
+        "--allow-unsigned",
+        action="store_true",
+        help="DEVELOPMENT ONLY: run a bundle no trusted key signed; every output record then carries a warning",
+    )
     p.set_defaults(func=_run)
 
 
@@ -128,18 +192,25 @@ def check_output(option: str, value: str, source: str, others: dict[str, str]) -
     src = Path(source)
     if src.exists() and not source.isdigit():
         if _same_file(path, src) if path.exists() else real == src.resolve():
-            raise ValueError(f"{option} {value}: is the --source itself; it would overwrite the input")
+            raise ValueError(
+                f"{option} {value}: is the --source itself; it would overwrite the input"
+            )
         if src.is_dir() and src.resolve() in real.parents:
             raise ValueError(f"{option} {value}: is inside the --source folder of frames")
     for name, other in others.items():
-        if other is not None and (_same_file(path, Path(other)) if path.exists() and Path(other).exists()
-                                  else real == Path(other).resolve()):
+        if other is not None and (
+            _same_file(path, Path(other))
+            if path.exists() and Path(other).exists()
+            else real == Path(other).resolve()
+        ):
             raise ValueError(f"{option} {value}: is also {name}")
     try:
         mode = path.stat().st_mode
     except OSError:
         mode = 0
-    device = stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)  # /dev/null, /dev/stdout, a pipe: a stream, not a file
+    device = stat.S_ISCHR(mode) or stat.S_ISFIFO(
+        mode
+    )  # /dev/null, /dev/stdout, a pipe: a stream, not a file
     if not device and any(real == Path(fs) or Path(fs) in real.parents for fs in _PSEUDO_FS):
         raise ValueError(f"{option} {value}: is on a kernel pseudo-filesystem ({real}), not a file")
     if path.is_dir():
@@ -222,11 +293,17 @@ class StopSignals:
             self._exit(signum)
         if self.runtime is not None:
             self.runtime.request_quit()
-        timer = threading.Timer(self.grace_s if self.runtime is not None else 0.0, self._exit, (signum,))
+        timer = threading.Timer(
+            self.grace_s if self.runtime is not None else 0.0, self._exit, (signum,)
+        )
         timer.daemon = True  # a run that ends in time exits without waiting for it
         timer.start()
         try:  # last: a blocked stderr must not hold up the above
-            print(f"wheelintent run: {name}: chair stopped, ending the run", file=sys.stderr, flush=True)
+            print(
+                f"wheelintent run: {name}: chair stopped, ending the run",
+                file=sys.stderr,
+                flush=True,
+            )
         except (OSError, ValueError):
             pass
 
@@ -285,7 +362,9 @@ def _load_recogniser(args: argparse.Namespace) -> tuple[Any, Any]:
     if bundle_dir is None:
         raise CliError("no --bundle given and no default bundle is installed (models/head-default)")
     try:
-        trust = Trust.from_files(args.trusted_key, args.trust_config, allow_unsigned=args.allow_unsigned)
+        trust = Trust.from_files(
+            args.trusted_key, args.trust_config, allow_unsigned=args.allow_unsigned
+        )
         bundle = load_bundle(bundle_dir, threads=args.threads, trust=trust)
         recogniser = OnnxRecogniser(bundle)
     except TrustError as exc:
@@ -299,15 +378,22 @@ def _load_recogniser(args: argparse.Namespace) -> tuple[Any, Any]:
 
 
 def _policy_of(bundle: Any, args: argparse.Namespace) -> Any:
-    """The bundle's policy with the command line's overrides (``--confirm``, ``--min-confidence``, ``--neutral-seconds``)."""
+    """The bundle's policy with the command line's overrides (--confirm, --min-confidence, --neutral-seconds)."""
     from dataclasses import replace
 
     from wheelintent.runtime.safety import Policy
 
     try:
         policy = Policy.from_dict(bundle.policy)
-        overrides = {k: v for k, v in (("confirm_windows", args.confirm), ("min_confidence", args.min_confidence),
-                                       ("neutral_seconds", args.neutral_seconds)) if v is not None}
+        overrides = {
+            k: v
+            for k, v in (
+                ("confirm_windows", args.confirm),
+                ("min_confidence", args.min_confidence),
+                ("neutral_seconds", args.neutral_seconds),
+            )
+            if v is not None
+        }
         return replace(policy, **overrides)
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -317,15 +403,30 @@ def _report_end(args: argparse.Namespace, bundle: Any, summary: Any, out: Any) -
     """After the run: the ``--summary`` line, why the run ended, and any records the output dropped."""
     if args.summary:
         extra = {"warning": bundle.warning} if bundle.warning else {}
-        print(json.dumps({"summary": {**summary.as_dict(), "records_dropped": out.dropped,
-                                      "write_errors": out.write_errors}, **extra}), file=sys.stderr)
+        print(
+            json.dumps(
+                {
+                    "summary": {
+                        **summary.as_dict(),
+                        "records_dropped": out.dropped,
+                        "write_errors": out.write_errors,
+                    },
+                    **extra,
+                }
+            ),
+            file=sys.stderr,
+        )
     if summary.end_reason:
         print(f"wheelintent run: warning: {summary.end_reason}", file=sys.stderr)
     if out.dropped or out.error:
         where = f"--out {args.out}" if args.out else "stdout"
-        why = f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"
-        print(f"wheelintent run: {where}: {out.dropped} record(s) dropped, {out.write_errors} write error(s){why}",
-              file=sys.stderr)
+        why = (
+            f": {out.error.strerror or out.error}" if out.error else " (the reader did not keep up)"
+        )
+        print(
+            f"wheelintent run: {where}: {out.dropped} record(s) dropped, {out.write_errors} write error(s){why}",
+            file=sys.stderr,
+        )
 
 
 def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
@@ -336,8 +437,11 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
     from wheelintent.runtime.sinks import JsonLinesSink, LinkSink, open_link
     from wheelintent.runtime.trust import WarningSink
 
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        stream=sys.stderr,
+        format="%(name)s: %(message)s",
+    )
     bundle, recogniser = _load_recogniser(args)
     policy = _policy_of(bundle, args)
     if signals.received:
@@ -354,7 +458,9 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
         closers.append(("the link", link_sink.close))
     try:
         try:
-            source = open_source(args.source, frame_rate=args.fps, default_folder_rate=bundle.frame_rate)
+            source = open_source(
+                args.source, frame_rate=args.fps, default_folder_rate=bundle.frame_rate
+            )
         except CaptureError as exc:
             raise CliError(str(exc)) from None
         closers.append(("the source", source.close))
@@ -369,11 +475,17 @@ def _run_caught(args: argparse.Namespace, signals: StopSignals) -> int:
         if args.annotate:
             from wheelintent.runtime.annotate import Annotator
 
-            annotator = Annotator(args.annotate, source.frame_rate or bundle.frame_rate, bundle.feature_names,
-                                  str(bundle.meta["decision"]["rules"].get("rotation", {}).get("feature", "cog")))
+            annotator = Annotator(
+                args.annotate,
+                source.frame_rate or bundle.frame_rate,
+                bundle.feature_names,
+                str(bundle.meta["decision"]["rules"].get("rotation", {}).get("feature", "cog")),
+            )
             observers.append(annotator)
             closers.append(("--annotate", annotator.close))
-        runtime = Runtime(recogniser, sinks, policy=policy, source_rate=source.frame_rate, observers=observers)
+        runtime = Runtime(
+            recogniser, sinks, policy=policy, source_rate=source.frame_rate, observers=observers
+        )
         signals.runtime = runtime
         if signals.received:
             runtime.request_quit()
@@ -398,7 +510,10 @@ def _shutdown(closers: list[tuple[str, Callable[[], None]]]) -> list[str]:
             close()
         except Exception as exc:  # noqa: BLE001 - one failing close never keeps the next from running
             failed.append(name)
-            print(f"wheelintent run: closing {name} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            print(
+                f"wheelintent run: closing {name} failed: {type(exc).__name__}: {exc}",
+                file=sys.stderr,
+            )
     return failed
 
 
@@ -443,7 +558,10 @@ def start_stdin_commands(runtime: Any, stream: Any = None) -> threading.Thread:
                 runtime.request_quit()
                 return
             elif cmd:
-                print(f"wheelintent run: unknown stdin command {cmd!r} (recentre, quit)", file=sys.stderr)
+                print(
+                    f"wheelintent run: unknown stdin command {cmd!r} (recentre, quit)",
+                    file=sys.stderr,
+                )
 
     thread = threading.Thread(target=reader, name="stdin-commands", daemon=True)
     thread.start()

@@ -49,13 +49,17 @@ class _Net:
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         self.calls += 1
-        return tuple(self.session.run(self.outputs, {self.input: np.ascontiguousarray(x, np.float32)}))
+        return tuple(
+            self.session.run(self.outputs, {self.input: np.ascontiguousarray(x, np.float32)})
+        )
 
 
 class FaceDetector:
     """MTCNN acquisition (``detect``) and O-Net tracking (``refine``) on BGR frames."""
 
-    def __init__(self, sessions: dict[str, ort.InferenceSession], params: DetectParams | None = None) -> None:
+    def __init__(
+        self, sessions: dict[str, ort.InferenceSession], params: DetectParams | None = None
+    ) -> None:
         missing = sorted(set(GRAPHS) - set(sessions))
         if missing:
             raise FaceDetectorError(f"face detector: missing graph(s) {', '.join(missing)}")
@@ -63,8 +67,9 @@ class FaceDetector:
         self.params = params or DetectParams()
 
     @classmethod
-    def from_dir(cls, path: str | Path = DEFAULT_DIR, params: DetectParams | None = None,
-                 threads: int = 1) -> FaceDetector:
+    def from_dir(
+        cls, path: str | Path = DEFAULT_DIR, params: DetectParams | None = None, threads: int = 1
+    ) -> FaceDetector:
         """Load the three graphs of a detector folder, each checked against its provenance SHA-256."""
         root = Path(path)
         prov_path = root / PROVENANCE
@@ -85,13 +90,19 @@ class FaceDetector:
                 raise FaceDetectorError(f"{f}: {exc.strerror or exc}") from None
             digest = hashlib.sha256(data).hexdigest()
             if digest != entry["sha256"]:
-                raise FaceDetectorError(f"{f}: SHA-256 {digest} differs from {PROVENANCE}'s {entry['sha256']}")
-            sessions[name] = ort.InferenceSession(data, session_options(threads), providers=["CPUExecutionProvider"])
+                raise FaceDetectorError(
+                    f"{f}: SHA-256 {digest} differs from {PROVENANCE}'s {entry['sha256']}"
+                )
+            sessions[name] = ort.InferenceSession(
+                data, session_options(threads), providers=["CPUExecutionProvider"]
+            )
         return cls(sessions, params)
 
     def detect(self, frame: np.ndarray) -> list[Face]:
         """Every face in a BGR (or grey) uint8 frame, most probable first (the full pyramid)."""
-        return detect_faces(frame, self.nets["pnet"], self.nets["rnet"], self.nets["onet"], self.params)
+        return detect_faces(
+            frame, self.nets["pnet"], self.nets["rnet"], self.nets["onet"], self.params
+        )
 
     def refine(self, frame: np.ndarray, boxes: Sequence[Sequence[float]]) -> list[Face | None]:
         """O-Net alone on the last boxes (tracking); None where the face is lost."""

@@ -98,12 +98,20 @@ DEFAULT_STABILITY: dict[str, float] = {"max_size_step": 0.25}
 
 def _check_rules(rules: dict[str, Any]) -> None:
     rot, ver = rules.get("rotation"), rules.get("vertical")
-    if not (isinstance(rot, dict) and rot.get("kind") == "angle" and rot.get("feature") == "hand_height"):
-        raise BundleError(BUNDLE_JSON, f"decision.rules.rotation: stage {STAGE_NAME!r} decides rotation by the angle "
-                                       "rule on hand_height (kind 'angle', feature 'hand_height')")
+    if not (
+        isinstance(rot, dict) and rot.get("kind") == "angle" and rot.get("feature") == "hand_height"
+    ):
+        raise BundleError(
+            BUNDLE_JSON,
+            f"decision.rules.rotation: stage {STAGE_NAME!r} decides rotation by the angle "
+            "rule on hand_height (kind 'angle', feature 'hand_height')",
+        )
     if ver is not None and not (isinstance(ver, dict) and ver.get("kind") == "ellipse"):
-        raise BundleError(BUNDLE_JSON, f"decision.rules.vertical: stage {STAGE_NAME!r} decides vertical motion by "
-                                       "the ellipse rule (kind 'ellipse')")
+        raise BundleError(
+            BUNDLE_JSON,
+            f"decision.rules.vertical: stage {STAGE_NAME!r} decides vertical motion by "
+            "the ellipse rule (kind 'ellipse')",
+        )
 
 
 def size_step(prev: tuple[float, ...], cur: tuple[float, ...]) -> float:
@@ -112,9 +120,16 @@ def size_step(prev: tuple[float, ...], cur: tuple[float, ...]) -> float:
     return float(np.max(np.abs(a - b) / np.maximum(np.minimum(a, b), 1.0)))
 
 
-def view_problem(box: tuple[int, int, int, int], frame_width: int, edge_margin: float, hand_px: float,
-                 theta: float, size: tuple[float, ...], prev: tuple[float, ...] | None,
-                 max_size_step: float) -> str | None:
+def view_problem(
+    box: tuple[int, int, int, int],
+    frame_width: int,
+    edge_margin: float,
+    hand_px: float,
+    theta: float,
+    size: tuple[float, ...],
+    prev: tuple[float, ...] | None,
+    max_size_step: float,
+) -> str | None:
     """Why an observed hand cannot be read (module docstring, step 2), or None: ``at_edge``, ``hand_unstable``.
 
     ``hand_px``: Hp in pixels (eq 4-5); ``theta``: the arm's inclination (eq 4-4, radians)."""
@@ -142,23 +157,32 @@ class HandStage:
         params = bundle.meta["stage"]["params"]
         unknown = sorted(set(params) - {"hand", "skin", "calibration", "stability"})
         if unknown:
-            raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
-                                           "(a newer bundle than this runtime)")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"stage.params: unknown parameter(s) {', '.join(unknown)} "
+                "(a newer bundle than this runtime)",
+            )
         try:
             self.params = HandParams.from_dict(params["hand"])
             self.calibration = CalibrationParams.from_dict(params["calibration"])
         except (TypeError, ValueError, KeyError) as exc:
             raise BundleError(BUNDLE_JSON, f"stage.params: {exc}") from None
         try:
-            self.skin = SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+            self.skin = (
+                SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+            )
         except (SkinModelError, TypeError, KeyError, ValueError) as exc:
             raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
         stability = {**DEFAULT_STABILITY, **(params.get("stability") or {})}
         if set(stability) != set(DEFAULT_STABILITY) or not float(stability["max_size_step"]) > 0:
-            raise BundleError(BUNDLE_JSON, f"stage.params.stability: {stability} (max_size_step > 0 only)")
+            raise BundleError(
+                BUNDLE_JSON, f"stage.params.stability: {stability} (max_size_step > 0 only)"
+            )
         self.max_size_step = float(stability["max_size_step"])
         _check_rules(bundle.meta["decision"]["rules"])
-        self.calibration_frames = max(1, int(math.ceil(self.calibration.seconds * bundle.frame_rate)))
+        self.calibration_frames = max(
+            1, int(math.ceil(self.calibration.seconds * bundle.frame_rate))
+        )
         shape = bundle.meta["selftest"]["crops"]["shape"]
         self.selftest_shape = tuple(int(v) for v in shape[1:])
         self.track = HandTrack()
@@ -192,7 +216,9 @@ class HandStage:
         self.user_skin = skin_model(hists, self.calibration)
         self._since_adapt = 0
 
-    def calibrate_images(self, images: list[np.ndarray]) -> tuple[SkinHistograms | None, str | None]:
+    def calibrate_images(
+        self, images: list[np.ndarray]
+    ) -> tuple[SkinHistograms | None, str | None]:
         """The calibration of these frames (the hand in the box) as the runtime would learn it, and any refusal."""
         fg = bg = None
         for im in images:
@@ -201,8 +227,10 @@ class HandStage:
         if fg is None or bg is None:
             return None, "no frames"
         hists = calibrate(fg, bg, self.calibration)
-        problem = calibration_problem(skin_share(images[-1], skin_model(hists, self.calibration),
-                                                 self.calibration), self.calibration)
+        problem = calibration_problem(
+            skin_share(images[-1], skin_model(hists, self.calibration), self.calibration),
+            self.calibration,
+        )
         return (None, problem) if problem else (hists, None)
 
     def _calibrate(self, image: np.ndarray) -> tuple[bool, str, Any, None]:
@@ -215,8 +243,10 @@ class HandStage:
         if self._calib_n < self.calibration_frames:
             return False, CALIBRATING, box, None
         hists = calibrate(fg, bg, self.calibration)
-        problem = calibration_problem(skin_share(image, skin_model(hists, self.calibration), self.calibration),
-                                      self.calibration)
+        problem = calibration_problem(
+            skin_share(image, skin_model(hists, self.calibration), self.calibration),
+            self.calibration,
+        )
         self._fg = self._bg = None
         self._calib_n = 0
         if problem:
@@ -228,14 +258,20 @@ class HandStage:
 
     def _adapt(self, image: np.ndarray, box: tuple[int, int, int, int]) -> None:
         self._since_adapt += 1
-        if self.hists is None or self._since_adapt < self.calibration.adapt_every or self.calibration.max_adapt <= 0:
+        if (
+            self.hists is None
+            or self._since_adapt < self.calibration.adapt_every
+            or self.calibration.max_adapt <= 0
+        ):
             return
         self._since_adapt = 0
         x, y, w, h = box
-        patch = np.ascontiguousarray(image[max(0, y):y + h, max(0, x):x + w])
+        patch = np.ascontiguousarray(image[max(0, y) : y + h, max(0, x) : x + w])
         if patch.size == 0:
             return
-        keep = skin_mask(patch, self.model).astype(bool)  # only colours the model already calls skin
+        keep = skin_mask(patch, self.model).astype(
+            bool
+        )  # only colours the model already calls skin
         self.hists = adapt(self.hists, histogram(patch, self.calibration, keep), self.calibration)
         self.user_skin = skin_model(self.hists, self.calibration)
 
@@ -246,7 +282,9 @@ class HandStage:
         #: (box w, box h, pixel count) of the last observed hand; None after a frame without one
         self._last_size: tuple[float, ...] | None = None
 
-    def observe(self, image: np.ndarray) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
+    def observe(
+        self, image: np.ndarray
+    ) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
         """(ok, reason, hand box (x, y, w, h), hand points (N, 2)) of one BGR frame."""
         if image is None or image.size == 0:
             raise ValueError("observe_hand: empty frame")
@@ -259,9 +297,16 @@ class HandStage:
             self._last_size = None
             return False, obs.reason, obs.box, None
         size = (float(obs.box[2]), float(obs.box[3]), float(len(obs.points)))
-        problem = view_problem(obs.box, image.shape[1], self.params.edge_margin,
-                               self.params.hand_length_frac * image.shape[1], float(obs.theta or 0.0), size,
-                               self._last_size, self.max_size_step)
+        problem = view_problem(
+            obs.box,
+            image.shape[1],
+            self.params.edge_margin,
+            self.params.hand_length_frac * image.shape[1],
+            float(obs.theta or 0.0),
+            size,
+            self._last_size,
+            self.max_size_step,
+        )
         self._last_size = size if problem != "at_edge" else None
         if problem is not None:
             if problem == "at_edge":
@@ -276,7 +321,9 @@ class HandStage:
         """The hand points of one self-test sample (a 0/1 skin mask at the segmentation width)."""
         mask = np.asarray(sample, np.uint8)
         if mask.ndim != 2 or mask.shape[1] != self.params.seg_width:
-            raise ValueError(f"a self-test sample must be a mask {self.params.seg_width} wide, got {list(mask.shape)}")
+            raise ValueError(
+                f"a self-test sample must be a mask {self.params.seg_width} wide, got {list(mask.shape)}"
+            )
         labels, areas = skin_regions(mask, dilation_size(self.params))
         if len(areas) <= 1:
             raise ValueError("no skin region in it")
@@ -295,17 +342,28 @@ class HandStage:
         return np.stack([xs[inside], ys[inside]], axis=1).astype(np.float32)
 
     # ------------------------------------------------------------------ per window
-    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+    def decide(
+        self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
+    ) -> Decision:
         """Decision order of 4.1 on an (N, 2) window of (phi, hand_height): vertical first, then rotation."""
         w = np.asarray(window, np.float64)
         if w.ndim != 2 or w.shape[1] != len(self.names):
-            raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
+            raise ValueError(
+                f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}"
+            )
         n_phi = n_h = None
         if neutral is not None:
             n = np.asarray(neutral, np.float64).reshape(-1)
             n_phi, n_h = _finite(n[0]), _finite(n[1])
-        return hand_window_decision(w[:, 0], w[:, 1], rules["rotation"], rules.get("vertical"), n_phi, n_h,
-                                    rules.get("confidence"))
+        return hand_window_decision(
+            w[:, 0],
+            w[:, 1],
+            rules["rotation"],
+            rules.get("vertical"),
+            n_phi,
+            n_h,
+            rules.get("confidence"),
+        )
 
 
 def annotate_box(image: np.ndarray, stage: HandStage) -> np.ndarray:

@@ -14,18 +14,41 @@ import re
 from typing import Any
 
 #: Keywords this validator implements; anything else in a schema is an error.
-SUPPORTED = frozenset({
-    "$schema", "$id", "title", "description", "type", "required", "properties",
-    "additionalProperties", "enum", "const", "items", "minItems", "maxItems", "minimum",
-    "maximum", "exclusiveMinimum", "exclusiveMaximum", "pattern", "minLength", "allOf", "if", "then",
-})
+SUPPORTED = frozenset(
+    {
+        "$schema",
+        "$id",
+        "title",
+        "description",
+        "type",
+        "required",
+        "properties",
+        "additionalProperties",
+        "enum",
+        "const",
+        "items",
+        "minItems",
+        "maxItems",
+        "minimum",
+        "maximum",
+        "exclusiveMinimum",
+        "exclusiveMaximum",
+        "pattern",
+        "minLength",
+        "allOf",
+        "if",
+        "then",
+    }
+)
 
 _TYPES = {
     "object": lambda v: isinstance(v, dict),
     "array": lambda v: isinstance(v, list),
     "string": lambda v: isinstance(v, str),
     "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "number": lambda v: isinstance(v, int) and not isinstance(v, bool) or isinstance(v, float) and math.isfinite(v),
+    "number": lambda v: (
+        isinstance(v, int) and not isinstance(v, bool) or isinstance(v, float) and math.isfinite(v)
+    ),
     "boolean": lambda v: isinstance(v, bool),
     "null": lambda v: v is None,
 }
@@ -66,7 +89,9 @@ def check(value: Any, schema: dict, path: str = "") -> list[str]:
         types = schema["type"] if isinstance(schema["type"], list) else [schema["type"]]
         if not any(_TYPES[t](value) for t in types):
             if isinstance(value, float) and not math.isfinite(value):
-                return [f"{where}: {value!r} is not a finite number (NaN and infinities are refused)"]
+                return [
+                    f"{where}: {value!r} is not a finite number (NaN and infinities are refused)"
+                ]
             return [f"{where}: {value!r:.60} is not of type {' or '.join(types)}"]
     if "const" in schema and value != schema["const"]:
         errors.append(f"{where}: {value!r:.60} is not {schema['const']!r}")
@@ -90,7 +115,9 @@ def check(value: Any, schema: dict, path: str = "") -> list[str]:
         if "minItems" in schema and len(value) < schema["minItems"]:
             errors.append(f"{where}: has {len(value)} item(s), needs at least {schema['minItems']}")
         if "maxItems" in schema and len(value) > schema["maxItems"]:
-            errors.append(f"{where}: has {len(value)} item(s), at most {schema['maxItems']} allowed")
+            errors.append(
+                f"{where}: has {len(value)} item(s), at most {schema['maxItems']} allowed"
+            )
         if "items" in schema:
             for i, item in enumerate(value):
                 errors += check(item, schema["items"], f"{path}[{i}]")

@@ -24,7 +24,8 @@ stage does not compute NaN (no angle rule reads them).
 The bundle carries (integration note in docs/FACE_DETECTOR.md): three graphs with roles
 ``face_pnet``, ``face_rnet``, ``face_onet`` (models/face-detector), ``stage.name =
 "observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
-"pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0, "turn_travel_ratio": >= 0}``, ``features.names = LANDMARK_FEATURE_NAMES``.
+"pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0, "turn_travel_ratio": >= 0}``,
+``features.names = LANDMARK_FEATURE_NAMES``.
 
 Self-test (runtime/selftest.py): the bundle's samples are small BGR frames
 (:data:`SELFTEST_SHAPE`, uint8) of one rendered face each; :meth:`LandmarkStage.selftest_features`
@@ -53,10 +54,21 @@ from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
 from wheelintent.runtime.face_detector import FaceDetector
 
 #: what the stage computes per frame, in this order
-LANDMARK_FEATURE_NAMES: tuple[str, ...] = ("yaw", "pitch", "roll", "face_size", "face_x", "face_y", "face_score",
-                                            "eye_x", "eye_y", "eye_d")
-_YAW, _PITCH, _EYE_X, _EYE_Y, _EYE_D = (LANDMARK_FEATURE_NAMES.index(n)
-                                        for n in ("yaw", "pitch", "eye_x", "eye_y", "eye_d"))
+LANDMARK_FEATURE_NAMES: tuple[str, ...] = (
+    "yaw",
+    "pitch",
+    "roll",
+    "face_size",
+    "face_x",
+    "face_y",
+    "face_score",
+    "eye_x",
+    "eye_y",
+    "eye_d",
+)
+_YAW, _PITCH, _EYE_X, _EYE_Y, _EYE_D = (
+    LANDMARK_FEATURE_NAMES.index(n) for n in ("yaw", "pitch", "eye_x", "eye_y", "eye_d")
+)
 #: the decision's reason when a turn's eyes did not travel with it
 UNTRAVELLED = "turn_without_travel"
 #: the bundle graph role of each detector net
@@ -79,15 +91,22 @@ class LandmarkStage:
     def __init__(self, bundle: Any) -> None:
         stage = bundle.meta["stage"]
         params = stage.get("params") or {}
-        unknown = sorted(set(params) - {"detector", "driver", "pose_method", "lift_gain", "turn_travel_ratio"})
+        unknown = sorted(
+            set(params) - {"detector", "driver", "pose_method", "lift_gain", "turn_travel_ratio"}
+        )
         if unknown:
-            raise BundleError(BUNDLE_JSON, f"stage.params: unknown parameter(s) {', '.join(unknown)} "
-                                           "(a newer bundle than this runtime)")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"stage.params: unknown parameter(s) {', '.join(unknown)} "
+                "(a newer bundle than this runtime)",
+            )
         sessions = {}
         for net, role in GRAPH_ROLES.items():
             spec = bundle.graph_for_role(role)
             if spec is None:
-                raise BundleError(BUNDLE_JSON, f"stage {STAGE_NAME!r} needs a graph with role {role!r}")
+                raise BundleError(
+                    BUNDLE_JSON, f"stage {STAGE_NAME!r} needs a graph with role {role!r}"
+                )
             sessions[net] = bundle.sessions[spec.name]
         try:
             detect = DetectParams.from_dict(params.get("detector") or {})
@@ -96,33 +115,62 @@ class LandmarkStage:
             raise BundleError(BUNDLE_JSON, f"stage.params: {exc}") from None
         method = params.get("pose_method", "ratio")
         if method not in METHODS:
-            raise BundleError(BUNDLE_JSON, f"stage.params.pose_method {method!r} is not one of {', '.join(METHODS)}")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"stage.params.pose_method {method!r} is not one of {', '.join(METHODS)}",
+            )
         for fam in ("rotation", "vertical"):
             rule = (bundle.meta["decision"]["rules"] or {}).get(fam)
             if isinstance(rule, dict) and rule.get("kind") not in RULE_KINDS:
-                raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
-                                               f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})")
+                raise BundleError(
+                    BUNDLE_JSON,
+                    f"decision.rules.{fam}: kind {rule.get('kind')!r}: stage "
+                    f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})",
+                )
         gains = {}
         for key in ("lift_gain", "turn_travel_ratio"):
             v = params.get(key, 0.0)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 5.0:
                 raise BundleError(BUNDLE_JSON, f"stage.params.{key} {v!r} must be a number in 0..5")
             gains[key] = float(v)
-        self._setup(FaceDetector(sessions, detect), driver, method, gains["lift_gain"], gains["turn_travel_ratio"])
+        self._setup(
+            FaceDetector(sessions, detect),
+            driver,
+            method,
+            gains["lift_gain"],
+            gains["turn_travel_ratio"],
+        )
 
     @classmethod
-    def from_parts(cls, detector: FaceDetector, driver: DriverParams | None = None,
-                   pose_method: str = "ratio", lift_gain: float = 0.0,
-                   turn_travel_ratio: float = 0.0) -> LandmarkStage:
+    def from_parts(
+        cls,
+        detector: FaceDetector,
+        driver: DriverParams | None = None,
+        pose_method: str = "ratio",
+        lift_gain: float = 0.0,
+        turn_travel_ratio: float = 0.0,
+    ) -> LandmarkStage:
         """A stage from a loaded detector (tests, benchmarks), without a bundle."""
         if pose_method not in METHODS:
             raise ValueError(f"pose_method {pose_method!r} is not one of {', '.join(METHODS)}")
         self = cls.__new__(cls)
-        self._setup(detector, driver or DriverParams(), pose_method, float(lift_gain), float(turn_travel_ratio))
+        self._setup(
+            detector,
+            driver or DriverParams(),
+            pose_method,
+            float(lift_gain),
+            float(turn_travel_ratio),
+        )
         return self
 
-    def _setup(self, detector: FaceDetector, driver: DriverParams, method: str, lift_gain: float,
-               turn_travel_ratio: float = 0.0) -> None:
+    def _setup(
+        self,
+        detector: FaceDetector,
+        driver: DriverParams,
+        method: str,
+        lift_gain: float,
+        turn_travel_ratio: float = 0.0,
+    ) -> None:
         self.detector = detector
         self.pose_method = method
         self.lift_gain = lift_gain
@@ -146,7 +194,9 @@ class LandmarkStage:
         self.tracker.forget_driver()
         self.last = None
 
-    def observe(self, image: np.ndarray) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
+    def observe(
+        self, image: np.ndarray
+    ) -> tuple[bool, str, tuple[int, int, int, int] | None, np.ndarray | None]:
         """(ok, reason, box (x, y, w, h), feature vector) of one BGR or grey frame."""
         if image is None or image.size == 0:
             raise ValueError("observe_landmarks: empty frame")
@@ -172,11 +222,16 @@ class LandmarkStage:
         H, W = shape[:2]
         cx, cy = face.centre
         ex, ey, ed = eye_line(face.landmarks)
-        return np.array([yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score, ex / H, ey / H, ed / H],
-                        np.float32)
+        return np.array(
+            [yaw, pitch, roll, face.size / W, cx / W, cy / H, face.score, ex / H, ey / H, ed / H],
+            np.float32,
+        )
 
     def selftest_features(self, sample: np.ndarray) -> np.ndarray:
-        """Features of one self-test frame by a fresh acquisition (full detector, then O-Net on the box); the track is untouched."""
+        """Features of one self-test frame by a fresh acquisition (full detector, then O-Net on the box).
+
+        The track is untouched.
+        """
         img = np.ascontiguousarray(sample, dtype=np.uint8)
         faces = self.detector.detect(img)
         if not faces:
@@ -187,12 +242,16 @@ class LandmarkStage:
             raise ValueError("degenerate landmarks")
         return feats
 
-    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+    def decide(
+        self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
+    ) -> Decision:
         """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch with the eye
         line's lift; rest NaN)."""
         w = np.array(window, np.float64)
         if w.ndim != 2 or w.shape[1] != len(self.names):
-            raise ValueError(f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}")
+            raise ValueError(
+                f"{STAGE_NAME}: window must be (N, {len(self.names)}), got shape {w.shape}"
+            )
         w[:, _PITCH] = lifted_pitch(w[:, _PITCH], w[:, _EYE_Y], w[:, _EYE_D], self.lift_gain)
         full = np.full((w.shape[0], len(HEAD_FEATURE_NAMES)), np.nan)
         full_neutral = None if neutral is None else np.full(len(HEAD_FEATURE_NAMES), np.nan)
@@ -202,7 +261,11 @@ class LandmarkStage:
                 if full_neutral is not None:
                     full_neutral[FEATURE_INDEX[name]] = float(np.asarray(neutral)[i])
         d = decide(full, rules, full_neutral)
-        if (d.family == "rotation" and d.motion_class not in (None, "centre") and self.turn_travel_ratio > 0
-                and not turn_travels(w[:, _YAW], w[:, _EYE_X], w[:, _EYE_D], self.turn_travel_ratio)):
+        if (
+            d.family == "rotation"
+            and d.motion_class not in (None, "centre")
+            and self.turn_travel_ratio > 0
+            and not turn_travels(w[:, _YAW], w[:, _EYE_X], w[:, _EYE_D], self.turn_travel_ratio)
+        ):
             return Decision(None, "rotation", 0.0, None, None, UNTRAVELLED)
         return d

@@ -67,9 +67,15 @@ class RunSummary:
 class Runtime:
     """Per-frame processing with the bundle's policy; thread-safe ``recentre()``."""
 
-    def __init__(self, recogniser: OnnxRecogniser, sinks: Iterable[Sink], *,
-                 policy: Policy | None = None, source_rate: float | None = None,
-                 observers: Iterable[Callable[[Frame, FrameResult, Window, dict], None]] = ()) -> None:
+    def __init__(
+        self,
+        recogniser: OnnxRecogniser,
+        sinks: Iterable[Sink],
+        *,
+        policy: Policy | None = None,
+        source_rate: float | None = None,
+        observers: Iterable[Callable[[Frame, FrameResult, Window, dict], None]] = (),
+    ) -> None:
         bundle = recogniser.bundle
         self.recogniser = recogniser
         self.policy = policy or Policy.from_dict(bundle.policy)
@@ -77,7 +83,9 @@ class Runtime:
         self.observers = list(observers)
         self.window = FeatureWindow(bundle.window, bundle.frame_rate, source_rate)
         self.neutral = NeutralPose(self.policy.neutral_seconds, source_rate or bundle.frame_rate)
-        self.gate = SafetyGate(self.policy, recogniser.commands, getattr(bundle, "indicator", "head"))
+        self.gate = SafetyGate(
+            self.policy, recogniser.commands, getattr(bundle, "indicator", "head")
+        )
         self.summary = RunSummary()
         self._recentre = threading.Event()
         self.quit = threading.Event()
@@ -103,7 +111,9 @@ class Runtime:
         t_in = time.perf_counter()
         self._apply_recentre()
         if self._last_t is not None and frame.t <= self._last_t:
-            frame = Frame(frame.index, self._last_t + 1e-6, frame.image, frame.reason, frame.received)
+            frame = Frame(
+                frame.index, self._last_t + 1e-6, frame.image, frame.reason, frame.received
+            )
         self._last_t = frame.t
         try:
             result = self.recogniser.frame(frame.image, frame.reason)
@@ -115,7 +125,11 @@ class Runtime:
         calibrating = not self.neutral.ready
         if calibrating:
             self.neutral.update(result.features if result.ok else None, frame.t)
-        win = self.window.push(FrameFeatures(frame.index, frame.t, result.ok, result.reason, result.features, result.box))
+        win = self.window.push(
+            FrameFeatures(
+                frame.index, frame.t, result.ok, result.reason, result.features, result.box
+            )
+        )
         raw = None
         if calibrating:  # always stop while learning the neutral pose, whatever the hold policy
             self.gate.reset()
@@ -126,16 +140,36 @@ class Runtime:
             try:
                 decision = self.recogniser.decide(win.features, self.neutral.value)
             except Exception as exc:  # noqa: BLE001 - a rule that fails is "cannot decide": stop
-                log.warning("frame %d: decision failed: %s: %s", frame.index, type(exc).__name__, exc)
+                log.warning(
+                    "frame %d: decision failed: %s: %s", frame.index, type(exc).__name__, exc
+                )
                 decision = Decision(None, None, 0.0, None, None, f"error: {type(exc).__name__}")
-            raw = {"motion_class": decision.motion_class, "family": decision.family,
-                   "confidence": round(float(decision.confidence), 4), "direction": decision.direction,
-                   "speed": decision.speed, "reason": decision.reason}
-            command = self.gate.step(True, decision.reason, decision.motion_class, float(decision.confidence), win.drift)
+            raw = {
+                "motion_class": decision.motion_class,
+                "family": decision.family,
+                "confidence": round(float(decision.confidence), 4),
+                "direction": decision.direction,
+                "speed": decision.speed,
+                "reason": decision.reason,
+            }
+            command = self.gate.step(
+                True, decision.reason, decision.motion_class, float(decision.confidence), win.drift
+            )
         t_dec = time.perf_counter()
-        record = self._record(frame, result, win, raw, command, dropped,
-                              {"observe_ms": _ms(result.observe_s), "features_ms": _ms(result.features_s),
-                               "decide_ms": _ms(t_dec - t_feat), "frame_ms": _ms(t_dec - t_in)})
+        record = self._record(
+            frame,
+            result,
+            win,
+            raw,
+            command,
+            dropped,
+            {
+                "observe_ms": _ms(result.observe_s),
+                "features_ms": _ms(result.features_s),
+                "decide_ms": _ms(t_dec - t_feat),
+                "frame_ms": _ms(t_dec - t_in),
+            },
+        )
         for sink in self.sinks:  # one failing sink must not keep the command from the others
             try:
                 sink.window(record, command, frame.received)
@@ -154,18 +188,38 @@ class Runtime:
         if self.summary.sink_errors <= 3:
             log.error("%s failed: %s: %s", type(sink).__name__, type(exc).__name__, exc)
 
-    def _record(self, frame: Frame, result: FrameResult, win: Window, raw: dict | None,
-                command: Command, dropped: int, timing: dict[str, float]) -> dict[str, Any]:
+    def _record(
+        self,
+        frame: Frame,
+        result: FrameResult,
+        win: Window,
+        raw: dict | None,
+        command: Command,
+        dropped: int,
+        timing: dict[str, float],
+    ) -> dict[str, Any]:
         done, need = self.neutral.progress
         return {
             "frame": frame.index,
             "t": round(float(frame.t), 4),
-            "observation": {"ok": result.ok, "reason": result.reason,
-                            "box": list(result.box) if result.box else None},
-            "window": {"valid": win.ok, "reason": win.reason, "resampled": win.resampled, "drift": round(win.drift, 3)},
+            "observation": {
+                "ok": result.ok,
+                "reason": result.reason,
+                "box": list(result.box) if result.box else None,
+            },
+            "window": {
+                "valid": win.ok,
+                "reason": win.reason,
+                "resampled": win.resampled,
+                "drift": round(win.drift, 3),
+            },
             "raw": raw,
-            "command": {"action": command.action, "motion_class": command.motion_class if command.fired else None,
-                        "direction": command.direction, "speed": command.speed},
+            "command": {
+                "action": command.action,
+                "motion_class": command.motion_class if command.fired else None,
+                "direction": command.direction,
+                "speed": command.speed,
+            },
             "reason": command.reason,
             "fired": command.fired,
             "neutral": "ready" if self.neutral.ready else f"calibrating {done:.2f}/{need:.2f} s",
@@ -209,9 +263,15 @@ class Runtime:
         self.summary.timeouts += 1
 
 
-def run(runtime: Runtime, source: Any, *, max_frames: int | None = None,
-        watchdog: bool = True, handle_signals: bool = False,
-        watchdog_clock: Callable[[], float] = time.monotonic) -> RunSummary:
+def run(
+    runtime: Runtime,
+    source: Any,
+    *,
+    max_frames: int | None = None,
+    watchdog: bool = True,
+    handle_signals: bool = False,
+    watchdog_clock: Callable[[], float] = time.monotonic,
+) -> RunSummary:
     """Read ``source`` to its end (or ``max_frames``, or :meth:`Runtime.request_quit`), one record
     per frame; return the counts.
 
@@ -225,11 +285,17 @@ def run(runtime: Runtime, source: Any, *, max_frames: int | None = None,
     timeout = runtime.policy.frame_timeout_s
     dog = Watchdog(timeout, runtime.stop_all, clock=watchdog_clock) if watchdog else None
     old = None
-    if handle_signals and hasattr(signal, "SIGUSR1") and threading.current_thread() is threading.main_thread():
+    if (
+        handle_signals
+        and hasattr(signal, "SIGUSR1")
+        and threading.current_thread() is threading.main_thread()
+    ):
         old = signal.signal(signal.SIGUSR1, lambda *_: runtime.recentre())
     t0 = time.perf_counter()
     try:
-        while (max_frames is None or runtime.summary.frames < max_frames) and not runtime.quit.is_set():
+        while (
+            max_frames is None or runtime.summary.frames < max_frames
+        ) and not runtime.quit.is_set():
             try:
                 frame = source.read(timeout=timeout)
             except FrameTimeout:

@@ -26,7 +26,9 @@ import numpy as np
 class NeutralPose:
     """Collects good frames over ``seconds`` of source time, then holds their per-feature median."""
 
-    def __init__(self, seconds: float, rate: float, *, max_step_s: float = 0.25, min_samples: int = 3) -> None:
+    def __init__(
+        self, seconds: float, rate: float, *, max_step_s: float = 0.25, min_samples: int = 3
+    ) -> None:
         if not math.isfinite(seconds) or seconds < 0:
             raise ValueError(f"neutral seconds {seconds} must be a finite number >= 0")
         if not math.isfinite(rate) or rate <= 0:
@@ -68,7 +70,11 @@ class NeutralPose:
         """Add one frame at source time ``t`` (None = no face: not counted); True when the neutral is ready."""
         if self.ready:
             return True
-        step = self.period if self._last_t is None else min(max(0.0, t - self._last_t), self.max_step_s)
+        step = (
+            self.period
+            if self._last_t is None
+            else min(max(0.0, t - self._last_t), self.max_step_s)
+        )
         self._last_t = t
         if features is None:
             return False

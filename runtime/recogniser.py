@@ -5,7 +5,8 @@ bundle's localisation parameters and skin model, its eigenface check through the
 ``face_distance`` graph) gives a crop; the ``frame_features`` graph turns it into the
 feature vector ``features.names``. ``observe_landmarks`` (runtime/landmark_stage.py: MTCNN
 through the bundle's ``face_pnet`` / ``face_rnet`` / ``face_onet`` graphs, the driver kept,
-yaw / pitch from the landmarks) computes that vector itself: no feature graph runs. Per window: the decision function of the stage's
+yaw / pitch from the landmarks) computes that vector itself: no feature graph runs. Per window: the
+decision function of the stage's
 indicator (``core.decision.decide`` for the head, rotation first then vertical: the order
 the bundle states) with the bundle's rules and the user's neutral vector.
 
@@ -47,14 +48,16 @@ FACE_TOO_SMALL = "face_too_small"
 
 
 def frame_size_problem(bundle: Bundle, shape: tuple[int, ...]) -> str | None:
-    """Why a frame of this array shape is outside what the bundle supports, or None (the CLI calls it on the first frame)."""
+    """Why a frame of this shape is outside what the bundle supports, or None (the CLI asks on the first frame)."""
     (hmin, wmin), (hmax, wmax) = bundle.frame_size_range
     if len(shape) != 3 or shape[2] != 3:
         return f"a frame of shape {list(shape)} is not a colour image (height, width, 3)"
     h, w = int(shape[0]), int(shape[1])
     if not (hmin <= h <= hmax and wmin <= w <= wmax):
-        return (f"the source's frames are {w}x{h} (width x height); this bundle supports {wmin}x{hmin} to "
-                f"{wmax}x{hmax} (frames.frame_size): its graphs never saw faces at this resolution")
+        return (
+            f"the source's frames are {w}x{h} (width x height); this bundle supports {wmin}x{hmin} to "
+            f"{wmax}x{hmax} (frames.frame_size): its graphs never saw faces at this resolution"
+        )
     return None
 
 
@@ -72,7 +75,11 @@ class FrameSizeNotice:
         self.done = True
         problem = frame_size_problem(self.bundle, np.shape(frame.image))
         if problem:
-            print(f"wheelintent run: frames refused, the chair stays stopped: {problem}", file=self.stream, flush=True)
+            print(
+                f"wheelintent run: frames refused, the chair stays stopped: {problem}",
+                file=self.stream,
+                flush=True,
+            )
 
 
 @dataclass(frozen=True)
@@ -110,14 +117,19 @@ class HeadStage:
         params = bundle.meta["stage"]["params"]
         unknown = sorted(set(params.get("head") or {}) - set(HeadParams.__dataclass_fields__))
         if unknown:  # a newer bundle: silently dropping a parameter would change what the crop is
-            raise BundleError(BUNDLE_JSON, f"stage.params.head: unknown parameter(s) {', '.join(unknown)} "
-                                           "(a newer bundle than this runtime)")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"stage.params.head: unknown parameter(s) {', '.join(unknown)} "
+                "(a newer bundle than this runtime)",
+            )
         try:
             self.params = HeadParams.from_dict(params.get("head", {}))
         except (TypeError, ValueError) as exc:
             raise BundleError(BUNDLE_JSON, f"stage.params.head: {exc}") from None
         try:
-            self.skin = SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+            self.skin = (
+                SkinModel.from_dict(params["skin"]) if params.get("skin") else default_skin_model()
+            )
         except (SkinModelError, TypeError, KeyError, ValueError) as exc:
             raise BundleError(BUNDLE_JSON, f"stage.params.skin: {exc}") from None
         dist = bundle.meta["stage"].get("face_distance_graph")
@@ -127,8 +139,11 @@ class HeadStage:
             graph = self._dist_graph
             self.face_distance = lambda crop: float(graph(crop)[0])
         if self.params.face_threshold is not None and self.face_distance is None:
-            raise BundleError(BUNDLE_JSON, "stage.params.head.face_threshold is set but the bundle "
-                                           "has no stage.face_distance_graph")
+            raise BundleError(
+                BUNDLE_JSON,
+                "stage.params.head.face_threshold is set but the bundle "
+                "has no stage.face_distance_graph",
+            )
         self.track = TrackState()
         self._learned: dict[str, _Graph] = {}
         rules = bundle.meta["decision"]["rules"]
@@ -137,13 +152,21 @@ class HeadStage:
             if isinstance(rule, dict) and rule.get("kind") == "learned":
                 g = rule.get("graph")
                 if g not in bundle.graphs or bundle.graphs[g].role != "curve_classifier":
-                    raise BundleError(BUNDLE_JSON, f"decision.rules.{fam}: graph {g!r} is not a "
-                                                   "curve_classifier graph of the bundle")
+                    raise BundleError(
+                        BUNDLE_JSON,
+                        f"decision.rules.{fam}: graph {g!r} is not a "
+                        "curve_classifier graph of the bundle",
+                    )
                 spec = bundle.graphs[g]
-                if spec.outputs[0].shape and spec.outputs[0].shape[-1] != len(rule.get("classes", [])):
-                    raise BundleError(spec.file, f"output {spec.outputs[0].name!r} has "
-                                                 f"{spec.outputs[0].shape[-1]} classes, decision.rules.{fam} "
-                                                 f"names {len(rule.get('classes', []))}")
+                if spec.outputs[0].shape and spec.outputs[0].shape[-1] != len(
+                    rule.get("classes", [])
+                ):
+                    raise BundleError(
+                        spec.file,
+                        f"output {spec.outputs[0].name!r} has "
+                        f"{spec.outputs[0].shape[-1]} classes, decision.rules.{fam} "
+                        f"names {len(rule.get('classes', []))}",
+                    )
                 self._learned[fam] = _Graph(bundle, g)
 
     @property
@@ -154,16 +177,25 @@ class HeadStage:
         self.track = TrackState()
 
     def observe(self, image: np.ndarray) -> tuple[bool, str, Any, np.ndarray | None]:
-        obs, self.track = observe_head(image, self.params, self.track, self.face_distance, self.skin)
+        obs, self.track = observe_head(
+            image, self.params, self.track, self.face_distance, self.skin
+        )
         return obs.ok, obs.reason, obs.box, obs.crop
 
-    def decide(self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None) -> Decision:
+    def decide(
+        self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
+    ) -> Decision:
         """``core.decision.decide``; a family with a learned rule is decided by its ONNX graph."""
-        classifiers = {fam: functools.partial(self._learned_class, fam, rule=rules[fam]) for fam in self._learned}
+        classifiers = {
+            fam: functools.partial(self._learned_class, fam, rule=rules[fam])
+            for fam in self._learned
+        }
         return decide(window, rules, neutral, classifiers=classifiers)
 
-    def _learned_class(self, fam: str, window: np.ndarray, rule: dict[str, Any]) -> tuple[str | None, float]:
-        """Learned curve classifier: ``core.intents.learned_choice`` (the arg-max class if its intent is sure enough)."""
+    def _learned_class(
+        self, fam: str, window: np.ndarray, rule: dict[str, Any]
+    ) -> tuple[str | None, float]:
+        """Learned curve classifier: ``core.intents.learned_choice`` (the arg-max class if its intent is sure)."""
         p = np.asarray(self._learned[fam](window.astype(np.float32)), dtype=np.float64).reshape(-1)
         return learned_choice(p, rule["classes"], float(rule["min_confidence"]))
 
@@ -171,7 +203,11 @@ class HeadStage:
 #: per-frame stage name -> its run-time implementation. A stage with ``computes_features = True``
 #: (observe_landmarks) returns the feature vector itself and runs no frame_features graph.
 #: observe_hand (runtime/hand_stage.py) feeds the hand points to its frame_features graph.
-STAGES: dict[str, type] = {"observe_head": HeadStage, "observe_landmarks": LandmarkStage, "observe_hand": HandStage}
+STAGES: dict[str, type] = {
+    "observe_head": HeadStage,
+    "observe_landmarks": LandmarkStage,
+    "observe_hand": HandStage,
+}
 
 
 class OnnxRecogniser:
@@ -181,17 +217,24 @@ class OnnxRecogniser:
         self.bundle = bundle
         stage_name = bundle.stage
         if stage_name not in STAGES:
-            raise BundleError(BUNDLE_JSON, f"stage {stage_name!r}: this runtime implements "
-                                           f"{', '.join(STAGES)}")
+            raise BundleError(
+                BUNDLE_JSON, f"stage {stage_name!r}: this runtime implements {', '.join(STAGES)}"
+            )
         self.stage = STAGES[stage_name](bundle)
         names = tuple(bundle.feature_names)
         if names != tuple(self.stage.names):
-            raise BundleError(BUNDLE_JSON, f"features.names {list(names)} differ from what stage "
-                                           f"{stage_name!r} computes {list(self.stage.names)}")
+            raise BundleError(
+                BUNDLE_JSON,
+                f"features.names {list(names)} differ from what stage "
+                f"{stage_name!r} computes {list(self.stage.names)}",
+            )
         order = tuple(bundle.meta["decision"]["order"])
-        if order != tuple(self.stage.order)[:len(order)] or not order:
-            raise BundleError(BUNDLE_JSON, f"decision.order {list(order)}: stage {stage_name!r} "
-                                           f"decides in the order {list(self.stage.order)}")
+        if order != tuple(self.stage.order)[: len(order)] or not order:
+            raise BundleError(
+                BUNDLE_JSON,
+                f"decision.order {list(order)}: stage {stage_name!r} "
+                f"decides in the order {list(self.stage.order)}",
+            )
         #: the stage returns the feature vector itself (no frame_features graph runs)
         self.computes_features = bool(getattr(self.stage, "computes_features", False))
         self._features: _Graph | None = None
@@ -201,30 +244,40 @@ class OnnxRecogniser:
             fspec = bundle.graphs[bundle.meta["features"]["graph"]]
             crop_shape = tuple(fspec.inputs[0].shape)
             if crop_shape != self.stage.crop_shape:
-                raise BundleError(fspec.file, f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
-                                              f"the stage cuts {list(self.stage.crop_shape)} crops")
+                raise BundleError(
+                    fspec.file,
+                    f"input {fspec.inputs[0].name!r} has shape {list(crop_shape)}, "
+                    f"the stage cuts {list(self.stage.crop_shape)} crops",
+                )
             self._features = _Graph(bundle, fspec.name)
             pname = bundle.meta["features"].get("pose_graph")
             self._pose = _Graph(bundle, pname) if pname else None
             n_frame = fspec.outputs[0].shape[-1] if fspec.outputs[0].shape else None
             n_pose = bundle.graphs[pname].outputs[0].shape[-1] if pname else 0
             #: NaN for the names no graph fills (a bundle without the learned pose estimator)
-            self._pad = len(names) - (n_frame if isinstance(n_frame, int) else len(names)) - (
-                n_pose if isinstance(n_pose, int) else 0)
+            self._pad = (
+                len(names)
+                - (n_frame if isinstance(n_frame, int) else len(names))
+                - (n_pose if isinstance(n_pose, int) else 0)
+            )
         self.rules: dict[str, Any] = bundle.meta["decision"]["rules"]
         self.commands: dict[str, dict[str, str]] = bundle.meta["decision"]["commands"]
         self._check_rules()
         problems = selftest_problems(self)
         if problems:
             more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
-            raise BundleError(BUNDLE_JSON, "fails its behavioural self-test: " + "; ".join(problems[:3]) + more)
+            raise BundleError(
+                BUNDLE_JSON, "fails its behavioural self-test: " + "; ".join(problems[:3]) + more
+            )
         self.min_face_px = bundle.min_face_px
 
     def _check_rules(self) -> None:
         """Run the rules once on a still window of the right shape: a malformed rule is refused at load."""
         if self.computes_features:  # the stage's own vector: a still head at the neutral pose
             feats = np.zeros(self.stage.crop_shape, np.float32)
-        elif hasattr(self.stage, "rule_check_sample"):  # a stage whose graph input is not a fixed-size crop
+        elif hasattr(
+            self.stage, "rule_check_sample"
+        ):  # a stage whose graph input is not a fixed-size crop
             feats = self.features_of_crop(self.stage.rule_check_sample())
         else:
             crop = np.zeros(self.stage.crop_shape, np.float32)
@@ -234,10 +287,14 @@ class OnnxRecogniser:
         try:
             d = self.decide(window, None)
         except (KeyError, ValueError, TypeError, IndexError) as exc:
-            raise BundleError(BUNDLE_JSON, f"decision.rules cannot be applied: {type(exc).__name__}: {exc}") from None
+            raise BundleError(
+                BUNDLE_JSON, f"decision.rules cannot be applied: {type(exc).__name__}: {exc}"
+            ) from None
         for cls in (d.motion_class,) if d.motion_class else ():
             if cls not in self.commands:
-                raise BundleError(BUNDLE_JSON, f"decision.commands has no command for motion class {cls!r}")
+                raise BundleError(
+                    BUNDLE_JSON, f"decision.commands has no command for motion class {cls!r}"
+                )
 
     def reset(self) -> None:
         """Forget tracking (after a stall)."""
@@ -261,7 +318,9 @@ class OnnxRecogniser:
         own = getattr(self.stage, "selftest_features", None)
         if own is not None:
             return own(sample)
-        prep = getattr(self.stage, "selftest_crop", None)  # a sample the stage turns into its graph's input
+        prep = getattr(
+            self.stage, "selftest_crop", None
+        )  # a sample the stage turns into its graph's input
         return self.features_of_crop(prep(sample) if prep is not None else sample)
 
     def frame(self, image: np.ndarray | None, reason: str = "unreadable") -> FrameResult:
@@ -278,7 +337,14 @@ class OnnxRecogniser:
         if not ok or crop is None:
             return FrameResult(False, why, box, None, t1 - t0, 0.0)
         if box is None or min(box[2], box[3]) < self.min_face_px:
-            return FrameResult(False, getattr(self.stage, "too_small_reason", FACE_TOO_SMALL), box, None, t1 - t0, 0.0)
+            return FrameResult(
+                False,
+                getattr(self.stage, "too_small_reason", FACE_TOO_SMALL),
+                box,
+                None,
+                t1 - t0,
+                0.0,
+            )
         feats = self.features_of_crop(crop)
         t2 = time.perf_counter()
         return FrameResult(True, "ok", box, feats, t1 - t0, t2 - t1)

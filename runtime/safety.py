@@ -63,7 +63,9 @@ class Policy:
     def __post_init__(self) -> None:
         for name in ("on_no_observation", "on_low_confidence"):
             if getattr(self, name) not in ("stop", "hold"):
-                raise ValueError(f"policy.{name} = {getattr(self, name)!r}: must be 'stop' or 'hold'")
+                raise ValueError(
+                    f"policy.{name} = {getattr(self, name)!r}: must be 'stop' or 'hold'"
+                )
         if self.refractory_windows < 0:
             raise ValueError(f"policy.refractory_windows = {self.refractory_windows}: must be >= 0")
         if self.confirm_windows < 1:
@@ -100,7 +102,9 @@ class Command:
 class SafetyGate:
     """Turns each window's (validity, raw decision) into a :class:`Command` under a :class:`Policy`."""
 
-    def __init__(self, policy: Policy, commands: dict[str, dict[str, str]], indicator: str = "head") -> None:
+    def __init__(
+        self, policy: Policy, commands: dict[str, dict[str, str]], indicator: str = "head"
+    ) -> None:
         self.policy = policy
         self.commands = commands
         #: the drift reason names what travelled: "head_translating" or "hand_translating"
@@ -115,8 +119,14 @@ class SafetyGate:
         self._class = None
         self._streak = 0
 
-    def step(self, valid: bool, reason: str, motion_class: str | None = None,
-             confidence: float = 0.0, drift: float = 0.0) -> Command:
+    def step(
+        self,
+        valid: bool,
+        reason: str,
+        motion_class: str | None = None,
+        confidence: float = 0.0,
+        drift: float = 0.0,
+    ) -> Command:
         """The command for one window: ``valid``, ``reason`` and ``drift`` from the window, the raw decision after."""
         p = self.policy
         if self._since_fire is not None:
@@ -132,39 +142,70 @@ class SafetyGate:
         if motion_class is None:
             self.reset()
             return Command(p.on_low_confidence, reason or "unsure", confidence=confidence)
-        if motion_class == "centre":  # the head is at rest (whatever the confidence): the same intent may fire again
+        if (
+            motion_class == "centre"
+        ):  # the head is at rest (whatever the confidence): the same intent may fire again
             self._last_fired = None
         if confidence < p.min_confidence:
             self.reset()
-            return Command(p.on_low_confidence, "low_confidence", motion_class, confidence=confidence)
+            return Command(
+                p.on_low_confidence, "low_confidence", motion_class, confidence=confidence
+            )
         if motion_class == "centre":
             self.reset()
             return Command("none", "no_intent", "centre", confidence=confidence)
         if motion_class not in self.commands:
             self.reset()
-            return Command("stop", f"no command for motion class {motion_class!r}", motion_class,
-                           confidence=confidence)
+            return Command(
+                "stop",
+                f"no command for motion class {motion_class!r}",
+                motion_class,
+                confidence=confidence,
+            )
         if self._since_fire is not None:
             self.reset()
-            return Command("none", f"refractory {self._since_fire}/{p.refractory_windows}", motion_class,
-                           confidence=confidence)
+            return Command(
+                "none",
+                f"refractory {self._since_fire}/{p.refractory_windows}",
+                motion_class,
+                confidence=confidence,
+            )
         self._streak = self._streak + 1 if motion_class == self._class else 1
         self._class = motion_class
         n = p.confirm_windows
         if self._streak < n:
-            return Command("none", f"confirming {self._streak}/{n}", motion_class,
-                           confidence=confidence, streak=self._streak)
+            return Command(
+                "none",
+                f"confirming {self._streak}/{n}",
+                motion_class,
+                confidence=confidence,
+                streak=self._streak,
+            )
         if self._streak > n:
-            return Command("none", "already_fired", motion_class, confidence=confidence,
-                           streak=self._streak)
+            return Command(
+                "none", "already_fired", motion_class, confidence=confidence, streak=self._streak
+            )
         cmd = self.commands[motion_class]
         key = (cmd["direction"], cmd["speed"])
         if key == self._last_fired:
-            return Command("none", "same_intent_until_still", motion_class, confidence=confidence, streak=self._streak)
+            return Command(
+                "none",
+                "same_intent_until_still",
+                motion_class,
+                confidence=confidence,
+                streak=self._streak,
+            )
         self._last_fired = key
         self._since_fire = 0
-        return Command("drive", "confirmed", motion_class, cmd["direction"], cmd["speed"],
-                       confidence, self._streak)
+        return Command(
+            "drive",
+            "confirmed",
+            motion_class,
+            cmd["direction"],
+            cmd["speed"],
+            confidence,
+            self._streak,
+        )
 
 
 class Watchdog:
@@ -174,8 +215,14 @@ class Watchdog:
     within ``timeout_s`` + ``period_s``. After a stall it re-arms at the next ``kick``.
     """
 
-    def __init__(self, timeout_s: float, on_stall: Callable[[str], None], *,
-                 period_s: float | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        timeout_s: float,
+        on_stall: Callable[[str], None],
+        *,
+        period_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.timeout_s = timeout_s
         self.period_s = period_s if period_s is not None else min(0.05, timeout_s / 4)
         self._on_stall = on_stall

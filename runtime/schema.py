@@ -30,15 +30,15 @@ ONNX_IR_VERSION = 8
 
 #: Graph roles the runtime knows. A role says what a graph is *for*; its name is free.
 GRAPH_ROLES = (
-    "face_distance",   # crop -> scalar distance from face space (eigenface verification, 3.2.3)
+    "face_distance",  # crop -> scalar distance from face space (eigenface verification, 3.2.3)
     "frame_features",  # crop -> the per-frame feature vector (features.names, in order)
-    "pose_net",        # crop -> (yaw_deg, pitch_deg), the learned pose estimator (features.pose_graph)
+    "pose_net",  # crop -> (yaw_deg, pitch_deg), the learned pose estimator (features.pose_graph)
     "pose_classifier",  # feature vector -> class label / scores (MLP, SVM, k-means: 4.3)
     "curve_classifier",  # intention curve -> class scores (a learned curve classifier)
     "template_match",  # crop -> NCC scores against stored templates (3.5, 4.3.6)
-    "face_pnet",       # MTCNN P-Net: image pyramid level -> face box proposals (stage observe_landmarks)
-    "face_rnet",       # MTCNN R-Net: 24x24 candidates -> kept boxes
-    "face_onet",       # MTCNN O-Net: 48x48 candidates -> boxes, 5 landmarks, face probability
+    "face_pnet",  # MTCNN P-Net: image pyramid level -> face box proposals (stage observe_landmarks)
+    "face_rnet",  # MTCNN R-Net: 24x24 candidates -> kept boxes
+    "face_onet",  # MTCNN O-Net: 48x48 candidates -> boxes, 5 landmarks, face probability
 )
 
 #: Per-frame stages the runtime knows (each a function of wheelintent.core).
@@ -52,10 +52,21 @@ MAX_SIDE = 16384
 _SHA256 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
 _NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_.:-]*$"}
 _DIM = {"type": ["integer", "string", "null"], "minimum": 0}  # a size, a symbolic name, or unknown
-_SIZE = {"type": "array", "minItems": 2, "maxItems": 2, "items": {"type": "integer", "minimum": 1, "maximum": MAX_SIDE}}
+_SIZE = {
+    "type": "array",
+    "minItems": 2,
+    "maxItems": 2,
+    "items": {"type": "integer", "minimum": 1, "maximum": MAX_SIDE},
+}
 
 
-def _num(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False) -> dict:
+def _num(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> dict:
     """A finite number schema within [lo, hi] (open ends where asked)."""
     s: dict = {"type": "number"}
     if lo is not None:
@@ -121,9 +132,22 @@ _HEAD_PARAMS = {
     "type": "object",
     "additionalProperties": False,
     # every field: a missing one would silently become core.face.HeadParams's default and change the crops
-    "required": ["crop_size", "seg_width", "erode_ref", "dilate_ref", "ref_width", "min_area_frac", "box_aspect",
-                 "face_threshold", "scan_shift", "track_margin", "localise", "illumination", "box_smoothing",
-                 "edge_margin"],
+    "required": [
+        "crop_size",
+        "seg_width",
+        "erode_ref",
+        "dilate_ref",
+        "ref_width",
+        "min_area_frac",
+        "box_aspect",
+        "face_threshold",
+        "scan_shift",
+        "track_margin",
+        "localise",
+        "illumination",
+        "box_smoothing",
+        "edge_margin",
+    ],
     "properties": {  # core.face.HeadParams
         "crop_size": _int(8, 512),
         "seg_width": _int(16, MAX_SIDE),
@@ -152,22 +176,58 @@ LANDMARK_PARAMS = {
     "required": ["detector", "driver", "pose_method"],
     # every field: a missing one would silently become the dataclass default
     "properties": {
-        "detector": {"type": "object", "additionalProperties": False,
-                     "required": ["min_face_frac", "min_face_px", "factor", "thresholds", "track_threshold",
-                                  "track_crops", "track_jitter", "equalise_retry"],
-                     "properties": {"min_face_frac": _num(0, 1, lo_open=True), "min_face_px": _num(12, MAX_SIDE),
-                                    "factor": _num(0, 1, lo_open=True, hi_open=True),
-                                    "thresholds": _nums(_PROB, 3, 3), "track_threshold": _PROB,
-                                    "track_crops": _int(1, 7), "track_jitter": _num(0, 0.5),
-                                    "equalise_retry": {"type": "boolean"}}},
-        "driver": {"type": "object", "additionalProperties": False,
-                   "required": ["redetect_every", "calib_frames", "max_shift", "max_size_ratio", "max_step_ratio",
-                                "max_step_shift", "dominance", "edge_margin", "reanchor_iou", "min_driver_frac"],
-                   "properties": {"redetect_every": _int(0, 100000), "calib_frames": _int(1, 1000),
-                                  "max_shift": _num(0, 100, lo_open=True), "max_size_ratio": _num(1, 100),
-                                  "max_step_ratio": _num(1, 100), "max_step_shift": _num(0, 100, lo_open=True),
-                                  "dominance": _num(1, 100), "edge_margin": _num(-1, 0.5), "reanchor_iou": _PROB,
-                                  "min_driver_frac": _num(0, 1)}},
+        "detector": {
+            "type": "object",
+            "additionalProperties": False,
+            "required": [
+                "min_face_frac",
+                "min_face_px",
+                "factor",
+                "thresholds",
+                "track_threshold",
+                "track_crops",
+                "track_jitter",
+                "equalise_retry",
+            ],
+            "properties": {
+                "min_face_frac": _num(0, 1, lo_open=True),
+                "min_face_px": _num(12, MAX_SIDE),
+                "factor": _num(0, 1, lo_open=True, hi_open=True),
+                "thresholds": _nums(_PROB, 3, 3),
+                "track_threshold": _PROB,
+                "track_crops": _int(1, 7),
+                "track_jitter": _num(0, 0.5),
+                "equalise_retry": {"type": "boolean"},
+            },
+        },
+        "driver": {
+            "type": "object",
+            "additionalProperties": False,
+            "required": [
+                "redetect_every",
+                "calib_frames",
+                "max_shift",
+                "max_size_ratio",
+                "max_step_ratio",
+                "max_step_shift",
+                "dominance",
+                "edge_margin",
+                "reanchor_iou",
+                "min_driver_frac",
+            ],
+            "properties": {
+                "redetect_every": _int(0, 100000),
+                "calib_frames": _int(1, 1000),
+                "max_shift": _num(0, 100, lo_open=True),
+                "max_size_ratio": _num(1, 100),
+                "max_step_ratio": _num(1, 100),
+                "max_step_shift": _num(0, 100, lo_open=True),
+                "dominance": _num(1, 100),
+                "edge_margin": _num(-1, 0.5),
+                "reanchor_iou": _PROB,
+                "min_driver_frac": _num(0, 1),
+            },
+        },
         "pose_method": {"enum": ["ratio", "eyes", "pnp"]},
         # optional (a bundle without it: pitch alone): the eye line's lift added to the pitch curve
         "lift_gain": _num(0, 5),
@@ -181,65 +241,158 @@ LANDMARK_PARAMS = {
 HAND_PARAMS = {
     "type": "object",
     "additionalProperties": False,
-    "required": ["seg_width", "dilate_ref", "ref_width", "hand_length_frac", "min_area_frac", "second_frac",
-                 "crop_width_frac", "crop_height_frac", "crop_size", "track_margin", "edge_margin"],
+    "required": [
+        "seg_width",
+        "dilate_ref",
+        "ref_width",
+        "hand_length_frac",
+        "min_area_frac",
+        "second_frac",
+        "crop_width_frac",
+        "crop_height_frac",
+        "crop_size",
+        "track_margin",
+        "edge_margin",
+    ],
     "properties": {
-        "seg_width": _int(32, MAX_SIDE), "dilate_ref": _int(0, 256), "ref_width": _int(16, MAX_SIDE),
-        "hand_length_frac": _num(0.02, 1), "min_area_frac": _num(0, 1, lo_open=True, hi_open=True),
-        "second_frac": _num(0, 1, lo_open=True), "crop_width_frac": _num(0, 10, lo_open=True),
-        "crop_height_frac": _num(0, 10, lo_open=True), "crop_size": _nums(_int(16, 512), 2, 2),
-        "track_margin": _num(0, 10), "edge_margin": _num(0, 0.5, hi_open=True),
+        "seg_width": _int(32, MAX_SIDE),
+        "dilate_ref": _int(0, 256),
+        "ref_width": _int(16, MAX_SIDE),
+        "hand_length_frac": _num(0.02, 1),
+        "min_area_frac": _num(0, 1, lo_open=True, hi_open=True),
+        "second_frac": _num(0, 1, lo_open=True),
+        "crop_width_frac": _num(0, 10, lo_open=True),
+        "crop_height_frac": _num(0, 10, lo_open=True),
+        "crop_size": _nums(_int(16, 512), 2, 2),
+        "track_margin": _num(0, 10),
+        "edge_margin": _num(0, 0.5, hi_open=True),
     },
 }
 #: stage observe_hand: core.skin_calibration.CalibrationParams (the user's skin colour from a box at start-up)
 CALIBRATION_PARAMS = {
     "type": "object",
     "additionalProperties": False,
-    "required": ["enabled", "box", "seconds", "bins", "ratio", "smooth", "y_range", "min_box_share",
-                 "max_outside_share", "adapt_rate", "adapt_every", "max_adapt"],
+    "required": [
+        "enabled",
+        "box",
+        "seconds",
+        "bins",
+        "ratio",
+        "smooth",
+        "y_range",
+        "min_box_share",
+        "max_outside_share",
+        "adapt_rate",
+        "adapt_every",
+        "max_adapt",
+    ],
     "properties": {
         "enabled": {"type": "boolean"},
         "box": _nums(_num(0, 1), 4, 4),
-        "seconds": _num(0, 60, lo_open=True), "bins": _int(8, 256), "ratio": _num(0, 1000, lo_open=True),
-        "smooth": _num(0, 16), "y_range": _nums(_num(0, 255), 2, 2), "min_box_share": _num(0, 1),
-        "max_outside_share": _num(0, 1), "adapt_rate": _num(0, 1), "adapt_every": _int(1, 100000),
+        "seconds": _num(0, 60, lo_open=True),
+        "bins": _int(8, 256),
+        "ratio": _num(0, 1000, lo_open=True),
+        "smooth": _num(0, 16),
+        "y_range": _nums(_num(0, 255), 2, 2),
+        "min_box_share": _num(0, 1),
+        "max_outside_share": _num(0, 1),
+        "adapt_rate": _num(0, 1),
+        "adapt_every": _int(1, 100000),
         "max_adapt": _num(0, 1),
     },
 }
 
 
 #: stage observe_hand: runtime/hand_stage.py's size-jump limit (absent in older bundles: its default)
-STABILITY_PARAMS = {"type": "object", "additionalProperties": False, "required": ["max_size_step"],
-                    "properties": {"max_size_step": _num(0, 10, lo_open=True)}}
+STABILITY_PARAMS = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["max_size_step"],
+    "properties": {"max_size_step": _num(0, 10, lo_open=True)},
+}
 
 
 def _when(key: str, value: str, then: dict) -> dict:
     """``if`` the object's ``key`` is ``value`` ``then`` it follows ``then``."""
-    return {"if": {"type": "object", "required": [key], "properties": {key: {"const": value}}}, "then": then}
+    return {
+        "if": {"type": "object", "required": [key], "properties": {key: {"const": value}}},
+        "then": then,
+    }
 
 
 def _obj(required: list[str], props: dict) -> dict:
-    return {"type": "object", "required": required, "additionalProperties": False, "properties": props}
+    return {
+        "type": "object",
+        "required": required,
+        "additionalProperties": False,
+        "properties": props,
+    }
 
 
 _SKIN = {
     "type": ["object", "null"],
     "required": ["kind", "params"],
     "additionalProperties": False,
-    "properties": {"kind": {"enum": ["ycrcb_rule", "hsv_hist", "adaboost"]}, "params": {"type": "object"}},
+    "properties": {
+        "kind": {"enum": ["ycrcb_rule", "hsv_hist", "adaboost"]},
+        "params": {"type": "object"},
+    },
     "allOf": [
-        _when("kind", "ycrcb_rule", {"properties": {"params": _obj(
-            ["cr_min", "cr_max", "cb_min", "cb_max"],
-            {"cr_min": _LEVEL, "cr_max": _LEVEL, "cb_min": _LEVEL, "cb_max": _LEVEL})}}),
-        _when("kind", "hsv_hist", {"properties": {"params": _obj(
-            ["bins", "h_freq", "s_freq", "threshold"],
-            {"bins": _int(1, 256), "h_freq": _nums(_num(0), 1, 256), "s_freq": _nums(_num(0), 1, 256),
-             "threshold": _num(0)})}}),
-        _when("kind", "adaboost", {"properties": {"params": _obj(["intervals"], {"intervals": _nums(_obj(
-            ["y_min", "y_max", "discs", "alpha"],
-            {"y_min": _num(0, 256), "y_max": _num(0, 256),
-             "discs": _nums(_nums(_num(-1e6, 1e6), 3, 3), 0, 4096), "alpha": _nums(_num(-1e6, 1e6), 0, 4096)}),
-            0, 256)})}}),
+        _when(
+            "kind",
+            "ycrcb_rule",
+            {
+                "properties": {
+                    "params": _obj(
+                        ["cr_min", "cr_max", "cb_min", "cb_max"],
+                        {"cr_min": _LEVEL, "cr_max": _LEVEL, "cb_min": _LEVEL, "cb_max": _LEVEL},
+                    )
+                }
+            },
+        ),
+        _when(
+            "kind",
+            "hsv_hist",
+            {
+                "properties": {
+                    "params": _obj(
+                        ["bins", "h_freq", "s_freq", "threshold"],
+                        {
+                            "bins": _int(1, 256),
+                            "h_freq": _nums(_num(0), 1, 256),
+                            "s_freq": _nums(_num(0), 1, 256),
+                            "threshold": _num(0),
+                        },
+                    )
+                }
+            },
+        ),
+        _when(
+            "kind",
+            "adaboost",
+            {
+                "properties": {
+                    "params": _obj(
+                        ["intervals"],
+                        {
+                            "intervals": _nums(
+                                _obj(
+                                    ["y_min", "y_max", "discs", "alpha"],
+                                    {
+                                        "y_min": _num(0, 256),
+                                        "y_max": _num(0, 256),
+                                        "discs": _nums(_nums(_num(-1e6, 1e6), 3, 3), 0, 4096),
+                                        "alpha": _nums(_num(-1e6, 1e6), 0, 4096),
+                                    },
+                                ),
+                                0,
+                                256,
+                            )
+                        },
+                    )
+                }
+            },
+        ),
     ],
 }
 
@@ -252,9 +405,18 @@ _TAU = _num(0, 90, lo_open=True)  # degrees; 0 would make every jitter a motion
 
 
 def _angle_rule(family: str, feature: str, other: str | None) -> dict:
-    props = {"kind": {"const": "angle"}, "family": {"const": family}, "feature": {"const": feature},
-             "tendency": {"const": "robust"}, "tau": _TAU, "tau_learned": _num(0, 90), "tau_floor": _num(0, 90),
-             "centre_level": _DEG, "n_end": _N_END, "pose_threshold": _num(0, 90, lo_open=True)}
+    props = {
+        "kind": {"const": "angle"},
+        "family": {"const": family},
+        "feature": {"const": feature},
+        "tendency": {"const": "robust"},
+        "tau": _TAU,
+        "tau_learned": _num(0, 90),
+        "tau_floor": _num(0, 90),
+        "centre_level": _DEG,
+        "n_end": _N_END,
+        "pose_threshold": _num(0, 90, lo_open=True),
+    }
     if other:
         props.update(other_feature={"enum": [other, None]}, dominance=_num(0, 10))
     return _obj(["kind", "family", "feature", "tau", "tau_floor", "centre_level", "n_end"], props)
@@ -262,47 +424,117 @@ def _angle_rule(family: str, feature: str, other: str | None) -> dict:
 
 #: the hand's rotation rule (stage observe_hand): the angle rule on the hand-height curve, times its learned sign
 #: (core.hand_decision, docs/HAND_METHODS.md "height"); tau and levels in units of Hp, not degrees
-_HAND_HEIGHT_RULE = _obj(["kind", "family", "feature", "sign", "tau", "tau_floor", "centre_level", "n_end"], {
-    "kind": {"const": "angle"}, "family": {"const": "rotation"}, "feature": {"const": "hand_height"},
-    "sign": {"type": "number", "enum": [1, -1]}, "tendency": {"const": "robust"},
-    "tau": _num(0, 10, lo_open=True), "tau_floor": _num(0, 10), "centre_level": _num(-10, 10),
-    "n_end": _N_END, "pose_threshold": _num(0, 10, lo_open=True)})
+_HAND_HEIGHT_RULE = _obj(
+    ["kind", "family", "feature", "sign", "tau", "tau_floor", "centre_level", "n_end"],
+    {
+        "kind": {"const": "angle"},
+        "family": {"const": "rotation"},
+        "feature": {"const": "hand_height"},
+        "sign": {"type": "number", "enum": [1, -1]},
+        "tendency": {"const": "robust"},
+        "tau": _num(0, 10, lo_open=True),
+        "tau_floor": _num(0, 10),
+        "centre_level": _num(-10, 10),
+        "n_end": _N_END,
+        "pose_threshold": _num(0, 10, lo_open=True),
+    },
+)
 #: the hand's vertical rule: the ellipse mask (eq 4-33) and the rebuilt rule 4-35 on phi (radians)
-_ELLIPSE_RULE = _obj(["kind", "centre_level", "lambda1", "lambda2", "tendency"], {
-    "kind": {"const": "ellipse"}, "centre_level": _num(-1.6, 1.6), "lambda1": _num(0, 1.6),
-    "lambda2": _num(0, 1.6, lo_open=True), "tendency": _TENDENCY, "dominance": _num(0, 100)})
+_ELLIPSE_RULE = _obj(
+    ["kind", "centre_level", "lambda1", "lambda2", "tendency"],
+    {
+        "kind": {"const": "ellipse"},
+        "centre_level": _num(-1.6, 1.6),
+        "lambda1": _num(0, 1.6),
+        "lambda2": _num(0, 1.6, lo_open=True),
+        "tendency": _TENDENCY,
+        "dominance": _num(0, 100),
+    },
+)
 
 
 def _learned_rule(classes: tuple[str, ...]) -> dict:
-    return _obj(["kind", "graph", "classes", "min_confidence"],
-                {"kind": {"const": "learned"}, "graph": _NAME,
-                 "classes": {"type": "array", "minItems": 2, "maxItems": len(classes), "items": {"enum": list(classes)}},
-                 "min_confidence": _num(0, 1)})
+    return _obj(
+        ["kind", "graph", "classes", "min_confidence"],
+        {
+            "kind": {"const": "learned"},
+            "graph": _NAME,
+            "classes": {
+                "type": "array",
+                "minItems": 2,
+                "maxItems": len(classes),
+                "items": {"enum": list(classes)},
+            },
+            "min_confidence": _num(0, 1),
+        },
+    )
 
 
-_ROT_COMMON = {"feature": {"enum": ["cog", "intercept"]}, "tendency": _TENDENCY, "centre_level": _FEATURE_LEVEL,
-               "n_end": _N_END}
+_ROT_COMMON = {
+    "feature": {"enum": ["cog", "intercept"]},
+    "tendency": _TENDENCY,
+    "centre_level": _FEATURE_LEVEL,
+    "n_end": _N_END,
+}
 ROTATION_RULE = {
     "type": "object",
     "required": ["kind"],
     "properties": {"kind": {"enum": ["mean", "gauss", "deadband", "angle", "learned"]}},
     "allOf": [
-        _when("kind", "mean", _obj(["kind", "feature", "tendency", "groups", "mu", "centre_level", "n_end"], {
-            **_ROT_COMMON, "kind": {"const": "mean"},
-            "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
-            "sigma": _nums(_num(0, 1e6), 2, 3)})),
-        _when("kind", "gauss", _obj(["kind", "feature", "tendency", "groups", "mu", "sigma", "centre_level", "n_end"], {
-            **_ROT_COMMON, "kind": {"const": "gauss"},
-            "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3), "mu": _nums(_FEATURE_LEVEL, 2, 3),
-            "sigma": _nums(_num(0, 1e6, lo_open=True), 2, 3)})),
-        _when("kind", "deadband", _obj(["kind", "feature", "tendency", "deadband", "right_sign", "centre_level",
-                                        "n_end"], {
-            **_ROT_COMMON, "kind": {"const": "deadband"}, "deadband": _num(0, 1e6, lo_open=True),
-            "right_sign": {"type": "number", "enum": [1, -1]}})),
-        _when("kind", "angle", {"type": "object", "required": ["feature"],
-                                "properties": {"feature": {"enum": ["yaw", "hand_height"]}},
-                                "allOf": [_when("feature", "yaw", _angle_rule("rotation", "yaw", "pitch")),
-                                          _when("feature", "hand_height", _HAND_HEIGHT_RULE)]}),
+        _when(
+            "kind",
+            "mean",
+            _obj(
+                ["kind", "feature", "tendency", "groups", "mu", "centre_level", "n_end"],
+                {
+                    **_ROT_COMMON,
+                    "kind": {"const": "mean"},
+                    "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3),
+                    "mu": _nums(_FEATURE_LEVEL, 2, 3),
+                    "sigma": _nums(_num(0, 1e6), 2, 3),
+                },
+            ),
+        ),
+        _when(
+            "kind",
+            "gauss",
+            _obj(
+                ["kind", "feature", "tendency", "groups", "mu", "sigma", "centre_level", "n_end"],
+                {
+                    **_ROT_COMMON,
+                    "kind": {"const": "gauss"},
+                    "groups": _nums({"enum": ["straight", "right", "left"]}, 2, 3),
+                    "mu": _nums(_FEATURE_LEVEL, 2, 3),
+                    "sigma": _nums(_num(0, 1e6, lo_open=True), 2, 3),
+                },
+            ),
+        ),
+        _when(
+            "kind",
+            "deadband",
+            _obj(
+                ["kind", "feature", "tendency", "deadband", "right_sign", "centre_level", "n_end"],
+                {
+                    **_ROT_COMMON,
+                    "kind": {"const": "deadband"},
+                    "deadband": _num(0, 1e6, lo_open=True),
+                    "right_sign": {"type": "number", "enum": [1, -1]},
+                },
+            ),
+        ),
+        _when(
+            "kind",
+            "angle",
+            {
+                "type": "object",
+                "required": ["feature"],
+                "properties": {"feature": {"enum": ["yaw", "hand_height"]}},
+                "allOf": [
+                    _when("feature", "yaw", _angle_rule("rotation", "yaw", "pitch")),
+                    _when("feature", "hand_height", _HAND_HEIGHT_RULE),
+                ],
+            },
+        ),
         _when("kind", "learned", _learned_rule(ROTATION_MOTIONS)),
     ],
 }
@@ -311,12 +543,32 @@ VERTICAL_RULE = {
     "required": ["kind"],
     "properties": {"kind": {"enum": ["towards", "mean", "angle", "learned", "ellipse"]}},
     "allOf": [
-        _when("kind", "towards", _obj(["kind", "tendency", "lambda"], {
-            "kind": {"const": "towards"}, "tendency": _TENDENCY, "lambda": _num(0, 1e6, lo_open=True)})),
-        _when("kind", "mean", _obj(["kind", "tendency", "classes", "mu", "scale"], {
-            "kind": {"const": "mean"}, "tendency": _TENDENCY,
-            "classes": _nums({"enum": list(VERTICAL_MOTIONS)}, 2, 5),
-            "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5), "scale": _nums(_num(0, 1e6), 3, 3)})),
+        _when(
+            "kind",
+            "towards",
+            _obj(
+                ["kind", "tendency", "lambda"],
+                {
+                    "kind": {"const": "towards"},
+                    "tendency": _TENDENCY,
+                    "lambda": _num(0, 1e6, lo_open=True),
+                },
+            ),
+        ),
+        _when(
+            "kind",
+            "mean",
+            _obj(
+                ["kind", "tendency", "classes", "mu", "scale"],
+                {
+                    "kind": {"const": "mean"},
+                    "tendency": _TENDENCY,
+                    "classes": _nums({"enum": list(VERTICAL_MOTIONS)}, 2, 5),
+                    "mu": _nums(_nums(_FEATURE_LEVEL, 3, 3), 2, 5),
+                    "scale": _nums(_num(0, 1e6), 3, 3),
+                },
+            ),
+        ),
         _when("kind", "angle", _angle_rule("vertical", "pitch", "yaw")),
         _when("kind", "learned", _learned_rule(VERTICAL_MOTIONS)),
         _when("kind", "ellipse", _ELLIPSE_RULE),
@@ -324,32 +576,63 @@ VERTICAL_RULE = {
 }
 #: the hand's confidence table (core.hand_decision.calibrated_confidence): logistic (a, b >= 0) per kind
 _COEF = _nums(_num(-100, 100), 2, 2)
-CONFIDENCE_TABLE = {"type": "object", "additionalProperties": False, "required": ["still", "rotation"],
-                    "properties": {"still": _COEF, "rotation": _COEF, "vertical": _COEF,
-                                   "fitted_on": {"type": "string"}}}
-_RULES = _obj(["rotation"], {
-    "rotation": ROTATION_RULE,
-    "vertical": VERTICAL_RULE,
-    "confidence": CONFIDENCE_TABLE,
-    "chosen": {"type": "object", "additionalProperties": False,
-               "properties": {"rotation": {"type": ["string", "null"]}, "vertical": {"type": ["string", "null"]}}},
-})
+CONFIDENCE_TABLE = {
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["still", "rotation"],
+    "properties": {
+        "still": _COEF,
+        "rotation": _COEF,
+        "vertical": _COEF,
+        "fitted_on": {"type": "string"},
+    },
+}
+_RULES = _obj(
+    ["rotation"],
+    {
+        "rotation": ROTATION_RULE,
+        "vertical": VERTICAL_RULE,
+        "confidence": CONFIDENCE_TABLE,
+        "chosen": {
+            "type": "object",
+            "additionalProperties": False,
+            "properties": {
+                "rotation": {"type": ["string", "null"]},
+                "vertical": {"type": ["string", "null"]},
+            },
+        },
+    },
+)
 
 # ---------------------------------------------------------------- behavioural self-test
-SELFTEST_SCHEMA = _obj(["crops", "windows"], {
-    "description": {"type": "string"},
-    "source": {"type": "string"},
-    "crops": _obj(["dtype", "shape", "data"], {
-        "dtype": {"enum": ["float16", "uint8"]},
-        "shape": _nums(_int(1, 512), 3, 4),
-        "data": {"type": "string", "pattern": "^[A-Za-z0-9+/]*={0,2}$"},
-    }),
-    "windows": {"type": "array", "minItems": 3, "maxItems": 32, "items": _obj(["name", "frames", "expect"], {
-        "name": {"type": "string", "minLength": 1},
-        "frames": _nums(_int(0, 1023), 2, 1000),
-        "expect": _COMMAND,
-    })},
-})
+SELFTEST_SCHEMA = _obj(
+    ["crops", "windows"],
+    {
+        "description": {"type": "string"},
+        "source": {"type": "string"},
+        "crops": _obj(
+            ["dtype", "shape", "data"],
+            {
+                "dtype": {"enum": ["float16", "uint8"]},
+                "shape": _nums(_int(1, 512), 3, 4),
+                "data": {"type": "string", "pattern": "^[A-Za-z0-9+/]*={0,2}$"},
+            },
+        ),
+        "windows": {
+            "type": "array",
+            "minItems": 3,
+            "maxItems": 32,
+            "items": _obj(
+                ["name", "frames", "expect"],
+                {
+                    "name": {"type": "string", "minLength": 1},
+                    "frames": _nums(_int(0, 1023), 2, 1000),
+                    "expect": _COMMAND,
+                },
+            ),
+        },
+    },
+)
 
 BUNDLE_SCHEMA: dict = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -357,8 +640,17 @@ BUNDLE_SCHEMA: dict = {
     "title": "wheelintent bundle.json",
     "type": "object",
     "required": [
-        "schema", "indicator", "onnx_opset", "frames", "stage", "graphs", "features",
-        "decision", "policy", "selftest", "provenance",
+        "schema",
+        "indicator",
+        "onnx_opset",
+        "frames",
+        "stage",
+        "graphs",
+        "features",
+        "decision",
+        "policy",
+        "selftest",
+        "provenance",
     ],
     "additionalProperties": False,
     "properties": {
@@ -373,8 +665,10 @@ BUNDLE_SCHEMA: dict = {
                 "nominal_frame_rate": _num(0, 1000, lo_open=True),
                 "window": _int(2, 1000),
                 "image_size": {**_SIZE, "description": "[height, width] of the training frames"},
-                "min_face_px": {**_int(1, MAX_SIDE),
-                                "description": "the smallest face box side (pixels) the bundle measures"},
+                "min_face_px": {
+                    **_int(1, MAX_SIDE),
+                    "description": "the smallest face box side (pixels) the bundle measures",
+                },
                 "frame_size": _obj(["min", "max"], {"min": _SIZE, "max": _SIZE}),
             },
         },
@@ -388,11 +682,32 @@ BUNDLE_SCHEMA: dict = {
                 "face_distance_graph": {"type": ["string", "null"]},
             },
             "allOf": [
-                _when("name", "observe_head", {"properties": {"params": _obj(["head"], {"head": _HEAD_PARAMS,
-                                                                                        "skin": _SKIN})}}),
-                _when("name", "observe_hand", {"properties": {"params": _obj(["hand", "calibration"], {
-                    "hand": HAND_PARAMS, "skin": _SKIN, "calibration": CALIBRATION_PARAMS,
-                    "stability": STABILITY_PARAMS})}}),
+                _when(
+                    "name",
+                    "observe_head",
+                    {
+                        "properties": {
+                            "params": _obj(["head"], {"head": _HEAD_PARAMS, "skin": _SKIN})
+                        }
+                    },
+                ),
+                _when(
+                    "name",
+                    "observe_hand",
+                    {
+                        "properties": {
+                            "params": _obj(
+                                ["hand", "calibration"],
+                                {
+                                    "hand": HAND_PARAMS,
+                                    "skin": _SKIN,
+                                    "calibration": CALIBRATION_PARAMS,
+                                    "stability": STABILITY_PARAMS,
+                                },
+                            )
+                        }
+                    },
+                ),
                 _when("name", "observe_landmarks", {"properties": {"params": LANDMARK_PARAMS}}),
             ],
         },
@@ -402,12 +717,22 @@ BUNDLE_SCHEMA: dict = {
             "required": ["names"],
             "additionalProperties": False,
             "properties": {
-                "graph": {**_NAME, "description": "the frame_features graph; absent for a stage that computes "
-                                                  "the features itself (FEATURE_STAGES)"},
-                "pose_graph": {"type": ["string", "null"], "pattern": _NAME["pattern"],
-                               "description": "a pose_net graph whose outputs follow the frame_features graph's "
-                                              "in features.names; null = those names are NaN"},
-                "names": {"type": "array", "minItems": 1, "items": {"type": "string", "minLength": 1}},
+                "graph": {
+                    **_NAME,
+                    "description": "the frame_features graph; absent for a stage that computes "
+                    "the features itself (FEATURE_STAGES)",
+                },
+                "pose_graph": {
+                    "type": ["string", "null"],
+                    "pattern": _NAME["pattern"],
+                    "description": "a pose_net graph whose outputs follow the frame_features graph's "
+                    "in features.names; null = those names are NaN",
+                },
+                "names": {
+                    "type": "array",
+                    "minItems": 1,
+                    "items": {"type": "string", "minLength": 1},
+                },
                 "tolerance": _num(0, 1),
             },
         },
@@ -416,16 +741,26 @@ BUNDLE_SCHEMA: dict = {
             "required": ["order", "rules", "commands"],
             "additionalProperties": False,
             "properties": {
-                "order": {"type": "array", "minItems": 1, "maxItems": 2,
-                          "items": {"enum": ["rotation", "vertical"]}},
+                "order": {
+                    "type": "array",
+                    "minItems": 1,
+                    "maxItems": 2,
+                    "items": {"enum": ["rotation", "vertical"]},
+                },
                 "rules": _RULES,
                 "commands": _obj(list(MOTION_CLASSES), {c: _COMMAND for c in MOTION_CLASSES}),
             },
         },
         "policy": {
             "type": "object",
-            "required": ["on_no_observation", "on_low_confidence", "min_confidence",
-                         "confirm_windows", "frame_timeout_s", "neutral_seconds"],
+            "required": [
+                "on_no_observation",
+                "on_low_confidence",
+                "min_confidence",
+                "confirm_windows",
+                "frame_timeout_s",
+                "neutral_seconds",
+            ],
             "additionalProperties": False,
             "properties": {
                 "on_no_observation": {"enum": ["stop", "hold"]},

@@ -18,9 +18,15 @@ from typing import Any
 import numpy as np
 
 #: the windows every bundle's self-test must hold (by expected command); the vertical ones only with a vertical rule
-REQUIRED_ROTATION = ({"direction": "straight", "speed": "keep"}, {"direction": "right", "speed": "keep"},
-                     {"direction": "left", "speed": "keep"})
-REQUIRED_VERTICAL = ({"direction": "straight", "speed": "faster"}, {"direction": "straight", "speed": "slower"})
+REQUIRED_ROTATION = (
+    {"direction": "straight", "speed": "keep"},
+    {"direction": "right", "speed": "keep"},
+    {"direction": "left", "speed": "keep"},
+)
+REQUIRED_VERTICAL = (
+    {"direction": "straight", "speed": "faster"},
+    {"direction": "straight", "speed": "slower"},
+)
 
 
 #: self-test sample encodings: crops of normalised grey levels (float16), or small BGR frames (uint8)
@@ -33,19 +39,26 @@ def encode_crops(crops: np.ndarray, dtype: str = "float16") -> dict[str, Any]:
         raise ValueError(f"self-test dtype {dtype!r} is not one of {', '.join(_DTYPES)}")
     arr = np.ascontiguousarray(np.asarray(crops, dtype=_DTYPES[dtype]))
     if arr.ndim not in (3, 4) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"self-test crops must be a finite (K, s, s) or (K, h, w, c) stack, got shape {arr.shape}")
-    return {"dtype": dtype, "shape": [int(x) for x in arr.shape],
-            "data": base64.b64encode(arr.tobytes()).decode("ascii")}
+        raise ValueError(
+            f"self-test crops must be a finite (K, s, s) or (K, h, w, c) stack, got shape {arr.shape}"
+        )
+    return {
+        "dtype": dtype,
+        "shape": [int(x) for x in arr.shape],
+        "data": base64.b64encode(arr.tobytes()).decode("ascii"),
+    }
 
 
 def decode_crops(block: dict[str, Any]) -> np.ndarray:
-    """The samples of a ``selftest.crops`` block (float16 -> float32, uint8 kept); ValueError if the data does not fit."""
+    """The samples of a ``selftest.crops`` block (float16 -> float32, uint8 kept); ValueError if they do not fit."""
     shape = tuple(int(x) for x in block["shape"])
     dtype = np.dtype(_DTYPES.get(block.get("dtype", "float16"), "<f2"))
     raw = base64.b64decode(block["data"], validate=True)
     need = dtype.itemsize * int(np.prod(shape))
     if len(raw) != need:
-        raise ValueError(f"selftest.crops.data holds {len(raw)} bytes, shape {list(shape)} needs {need}")
+        raise ValueError(
+            f"selftest.crops.data holds {len(raw)} bytes, shape {list(shape)} needs {need}"
+        )
     arr = np.frombuffer(raw, dtype=dtype).reshape(shape)
     if dtype.kind == "u":
         return arr.copy()
@@ -65,7 +78,9 @@ def selftest_problems(recogniser: Any) -> list[str]:
         return [str(exc)]
     want = tuple(recogniser.selftest_shape)
     if crops.shape[1:] != want:
-        return [f"selftest.crops are {list(crops.shape[1:])}, the stage's self-test samples are {list(want)}"]
+        return [
+            f"selftest.crops are {list(crops.shape[1:])}, the stage's self-test samples are {list(want)}"
+        ]
     problems: list[str] = []
     have = [w["expect"] for w in st["windows"]]
     required = list(REQUIRED_ROTATION)
@@ -73,7 +88,9 @@ def selftest_problems(recogniser: Any) -> list[str]:
         required += list(REQUIRED_VERTICAL)
     for need in required:
         if need not in have:
-            problems.append(f"selftest has no window that must give {need['direction']}/{need['speed']}")
+            problems.append(
+                f"selftest has no window that must give {need['direction']}/{need['speed']}"
+            )
     dist = getattr(recogniser.stage, "face_distance", None)
     threshold = getattr(getattr(recogniser.stage, "params", None), "face_threshold", None)
     feats = []
@@ -81,8 +98,10 @@ def selftest_problems(recogniser: Any) -> list[str]:
         if dist is not None and threshold is not None:
             d = float(dist(crop))
             if not d < threshold:
-                problems.append(f"selftest crop {k}: the face_distance graph gives {d:.4g}, not under the "
-                                f"face_threshold {threshold:.4g} (it does not see the face)")
+                problems.append(
+                    f"selftest crop {k}: the face_distance graph gives {d:.4g}, not under the "
+                    f"face_threshold {threshold:.4g} (it does not see the face)"
+                )
         try:
             feats.append(np.asarray(recogniser.selftest_features(crop), np.float32))
         except ValueError as exc:  # e.g. the detector finds no face in a self-test frame
@@ -93,15 +112,25 @@ def selftest_problems(recogniser: Any) -> list[str]:
     for w in st["windows"]:
         idx = list(w["frames"])
         if len(idx) != bundle.window:
-            problems.append(f"selftest window {w['name']!r} has {len(idx)} frames, the bundle's window is {bundle.window}")
+            problems.append(
+                f"selftest window {w['name']!r} has {len(idx)} frames, the bundle's window is {bundle.window}"
+            )
             continue
         if max(idx) >= len(crops):
-            problems.append(f"selftest window {w['name']!r} names crop {max(idx)}, there are {len(crops)}")
+            problems.append(
+                f"selftest window {w['name']!r} names crop {max(idx)}, there are {len(crops)}"
+            )
             continue
         d = recogniser.decide(feats_arr[idx], None)
         got = recogniser.commands.get(d.motion_class) if d.motion_class else None
         if got != w["expect"]:
-            said = f"{d.motion_class} -> {got['direction']}/{got['speed']}" if got else f"no decision ({d.reason})"
-            problems.append(f"selftest window {w['name']!r} must give {w['expect']['direction']}/"
-                            f"{w['expect']['speed']}, the bundle gives {said}")
+            said = (
+                f"{d.motion_class} -> {got['direction']}/{got['speed']}"
+                if got
+                else f"no decision ({d.reason})"
+            )
+            problems.append(
+                f"selftest window {w['name']!r} must give {w['expect']['direction']}/"
+                f"{w['expect']['speed']}, the bundle gives {said}"
+            )
     return problems

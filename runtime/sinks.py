@@ -82,8 +82,14 @@ class JsonLinesSink:
     queue to drain and never raises (``error`` holds the first write error).
     """
 
-    def __init__(self, stream: IO[str] | None = None, path: str | None = None, *,
-                 queue_size: int = 256, close_timeout: float = 1.0) -> None:
+    def __init__(
+        self,
+        stream: IO[str] | None = None,
+        path: str | None = None,
+        *,
+        queue_size: int = 256,
+        close_timeout: float = 1.0,
+    ) -> None:
         self._own = path is not None
         self._file: Any = open(path, "wb", buffering=0) if path else None  # noqa: SIM115
         self._stream = None if path else (stream or sys.stdout)
@@ -106,7 +112,9 @@ class JsonLinesSink:
         self.error: OSError | None = None
         self._thread: threading.Thread | None = None
         if self._fd is not None:
-            self._thread = threading.Thread(target=self._writer, name="json-lines writer", daemon=True)
+            self._thread = threading.Thread(
+                target=self._writer, name="json-lines writer", daemon=True
+            )
             self._thread.start()
 
     # ------------------------------------------------------------------ writing
@@ -145,15 +153,19 @@ class JsonLinesSink:
                 self._reported = self.dropped
             try:
                 if gap:
-                    self._write_raw(_dumps({"event": "records_dropped", "count": gap,
-                                            "total": self._reported}) + "\n")
+                    self._write_raw(
+                        _dumps({"event": "records_dropped", "count": gap, "total": self._reported})
+                        + "\n"
+                    )
                 self._write_raw(text)
                 self.lines += 1
             except OSError as exc:  # disk full, reader gone: count it, keep the loop going
                 self.write_errors += 1
                 if self.error is None:
                     self.error = exc
-                    log.error("output: %s (records are lost; the chair's commands are not affected)", exc)
+                    log.error(
+                        "output: %s (records are lost; the chair's commands are not affected)", exc
+                    )
             finally:
                 with self._cond:
                     self._busy = False
@@ -172,8 +184,10 @@ class JsonLinesSink:
         if self._thread is None:
             return True
         with self._cond:
-            return self._cond.wait_for(lambda: not self._queue and not self._busy,
-                                       self.close_timeout if timeout is None else timeout)
+            return self._cond.wait_for(
+                lambda: not self._queue and not self._busy,
+                self.close_timeout if timeout is None else timeout,
+            )
 
     def close(self) -> None:
         """Write what is queued (at most ``close_timeout`` s), then close a file this sink opened."""
@@ -182,8 +196,11 @@ class JsonLinesSink:
                 with self._cond:
                     self.dropped += len(self._queue)
                     self._queue.clear()
-                log.error("output: still blocked after %.1f s at close; %d record(s) dropped in all",
-                          self.close_timeout, self.dropped)
+                log.error(
+                    "output: still blocked after %.1f s at close; %d record(s) dropped in all",
+                    self.close_timeout,
+                    self.dropped,
+                )
             with self._cond:
                 self._closing = True
                 self._cond.notify_all()
@@ -204,11 +221,26 @@ class LoggingLink:
         self.sent: list[tuple] = []
         self.is_up = True
 
-    def send_intent(self, direction: str, speed: str, confidence: float, motion_class: str,
-                    window_timestamp: float) -> bool:
-        self.sent.append(("intent", direction, speed, round(confidence, 3), motion_class, window_timestamp))
-        log.info("link %s: intent %s/%s (%s, %.2f) t=%.3f", self.url, direction, speed, motion_class,
-                 confidence, window_timestamp)
+    def send_intent(
+        self,
+        direction: str,
+        speed: str,
+        confidence: float,
+        motion_class: str,
+        window_timestamp: float,
+    ) -> bool:
+        self.sent.append(
+            ("intent", direction, speed, round(confidence, 3), motion_class, window_timestamp)
+        )
+        log.info(
+            "link %s: intent %s/%s (%s, %.2f) t=%.3f",
+            self.url,
+            direction,
+            speed,
+            motion_class,
+            confidence,
+            window_timestamp,
+        )
         return True
 
     def heartbeat(self, tracking: bool, frame_rate: float) -> None:
@@ -243,18 +275,27 @@ class LinkSink:
 
     is_link = True
 
-    def __init__(self, link: Any, frame_rate: float | None = None, stop_repeat_s: float = 0.5, *,
-                 rate_window_s: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        link: Any,
+        frame_rate: float | None = None,
+        stop_repeat_s: float = 0.5,
+        *,
+        rate_window_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.link = link
         self.nominal_rate = frame_rate
         self.stop_repeat_s = stop_repeat_s
         self.rate_window_s = rate_window_s
         self.clock = clock
-        self._cond = threading.Condition()  # guards the small state below; never held across link I/O
+        self._cond = (
+            threading.Condition()
+        )  # guards the small state below; never held across link I/O
         self._last_stop: float | None = None
         self._times: deque[float] = deque()
         self._pending: tuple | None = None  # the newest intent not yet handed to the link
-        self._confirm: str | None = None    # a STOP whose ACK the sender thread is to wait for
+        self._confirm: str | None = None  # a STOP whose ACK the sender thread is to wait for
         self._running = True
         self._direct_stop = not callable(getattr(link, "stop_now", None))
         self.failures = 0
@@ -318,7 +359,13 @@ class LinkSink:
 
     def _send_intent(self, job: tuple) -> None:
         command, received, epoch = job
-        args = (command.direction, command.speed, float(command.confidence), command.motion_class, float(received))
+        args = (
+            command.direction,
+            command.speed,
+            float(command.confidence),
+            command.motion_class,
+            float(received),
+        )
         if epoch is None:
             ok = self.link.send_intent(*args)
         else:

@@ -47,8 +47,10 @@ PINNED_BUNDLE_SHA256: dict[str, str] = {
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.
-UNSIGNED_WARNING = ("UNTRUSTED BUNDLE: not signed by a trusted key and not a pinned shipped bundle; "
-                    "running only because of --allow-unsigned (development, never on a user's chair)")
+UNSIGNED_WARNING = (
+    "UNTRUSTED BUNDLE: not signed by a trusted key and not a pinned shipped bundle; "
+    "running only because of --allow-unsigned (development, never on a user's chair)"
+)
 
 
 class TrustError(ValueError):
@@ -103,21 +105,30 @@ def keygen(out_dir: str | Path, name: str = "bundle-signing") -> tuple[Path, Pat
         if p.exists():
             raise TrustError(p, "exists: refusing to overwrite a key")
     key = Ed25519PrivateKey.generate()
-    pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                            serialization.NoEncryption())
+    pem = key.private_bytes(
+        serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
+    )
     fd = os.open(priv_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "wb") as fh:
         fh.write(pem)
-    pub_path.write_bytes(key.public_key().public_bytes(serialization.Encoding.PEM,
-                                                       serialization.PublicFormat.SubjectPublicKeyInfo))
+    pub_path.write_bytes(
+        key.public_key().public_bytes(
+            serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo
+        )
+    )
     return priv_path, pub_path
 
 
 def sign_bytes(data: bytes, key: Ed25519PrivateKey) -> dict[str, str]:
     """The detached signature record of ``data`` (the exact bytes of a bundle.json)."""
-    return {"format": SIGNATURE_FORMAT, "algorithm": "ed25519", "key_id": key_id(key.public_key()),
-            "signed_file": "bundle.json", "bundle_json_sha256": hashlib.sha256(data).hexdigest(),
-            "signature": base64.b64encode(key.sign(data)).decode("ascii")}
+    return {
+        "format": SIGNATURE_FORMAT,
+        "algorithm": "ed25519",
+        "key_id": key_id(key.public_key()),
+        "signed_file": "bundle.json",
+        "bundle_json_sha256": hashlib.sha256(data).hexdigest(),
+        "signature": base64.b64encode(key.sign(data)).decode("ascii"),
+    }
 
 
 def sign_bundle(bundle_dir: str | Path, key_path: str | Path) -> Path:
@@ -153,8 +164,12 @@ class Trust:
     allow_unsigned: bool = False
 
     @classmethod
-    def from_files(cls, key_files: Iterable[str | Path] = (), config: str | Path | None = None,
-                   allow_unsigned: bool = False) -> Trust:
+    def from_files(
+        cls,
+        key_files: Iterable[str | Path] = (),
+        config: str | Path | None = None,
+        allow_unsigned: bool = False,
+    ) -> Trust:
         """Trust the keys of ``key_files`` and of a ``config`` JSON file ``{"trusted_keys": [paths]}``."""
         paths = [Path(p) for p in key_files]
         if config is not None:
@@ -166,16 +181,21 @@ class Trust:
         root = Path(root)
         digest = hashlib.sha256(meta_bytes).hexdigest()
         if digest in self.pinned:
-            return Verdict("pinned", f"bundle.json SHA-256 {digest[:16]}... is pinned in the package")
+            return Verdict(
+                "pinned", f"bundle.json SHA-256 {digest[:16]}... is pinned in the package"
+            )
         sig_path = root / SIGNATURE_FILE
         problem, signer = self._check_signature(sig_path, meta_bytes)
         if problem is None:
             return Verdict("signed", f"signed by trusted key {signer}")
         if self.allow_unsigned:
             return Verdict("unsigned", problem, UNSIGNED_WARNING)
-        raise TrustError(sig_path, f"{problem}: the bundle is not trusted (sign it with `wheelintent sign` and "
-                                   "give the chair the public key with --trusted-key; --allow-unsigned is for "
-                                   "development only)")
+        raise TrustError(
+            sig_path,
+            f"{problem}: the bundle is not trusted (sign it with `wheelintent sign` and "
+            "give the chair the public key with --trusted-key; --allow-unsigned is for "
+            "development only)",
+        )
 
     def _check_signature(self, sig_path: Path, meta_bytes: bytes) -> tuple[str | None, str | None]:
         """(None, signer's key id) if a trusted key signed these bytes, else (what is wrong, None)."""
@@ -196,9 +216,11 @@ class Trust:
             except InvalidSignature:
                 continue
             return None, key_id(key)
-        return (f"the signature (key {record.get('key_id')!r}) does not verify with any trusted key "
-                f"({', '.join(key_id(k) for k in self.keys)}): bundle.json was changed after signing, "
-                "or another key signed it"), None
+        return (
+            f"the signature (key {record.get('key_id')!r}) does not verify with any trusted key "
+            f"({', '.join(key_id(k) for k in self.keys)}): bundle.json was changed after signing, "
+            "or another key signed it"
+        ), None
 
 
 def trust_config_keys(config: str | Path) -> list[Path]:
@@ -207,12 +229,16 @@ def trust_config_keys(config: str | Path) -> list[Path]:
     try:
         data: Any = json.loads(config.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise TrustError(config, f"cannot read the trust configuration: {exc.strerror or exc}") from None
+        raise TrustError(
+            config, f"cannot read the trust configuration: {exc.strerror or exc}"
+        ) from None
     except ValueError as exc:
         raise TrustError(config, f"not valid JSON: {exc}") from None
     keys = data.get("trusted_keys") if isinstance(data, dict) else None
     if not isinstance(keys, list) or not keys or not all(isinstance(k, str) and k for k in keys):
-        raise TrustError(config, 'expected {"trusted_keys": ["PUB.pem", ...]} with at least one path')
+        raise TrustError(
+            config, 'expected {"trusted_keys": ["PUB.pem", ...]} with at least one path'
+        )
     return [(config.parent / k) if not Path(k).is_absolute() else Path(k) for k in keys]
 
 
@@ -232,8 +258,16 @@ class WarningSink:
         self.inner.window({"warning": self.warning, **record}, command, received)
 
     def stop(self, reason: str) -> None:
-        self.inner.window({"warning": self.warning, "event": "stop", "reason": reason,
-                           "command": {"action": "stop"}}, None, 0.0)
+        self.inner.window(
+            {
+                "warning": self.warning,
+                "event": "stop",
+                "reason": reason,
+                "command": {"action": "stop"},
+            },
+            None,
+            0.0,
+        )
 
     def close(self) -> None:
         self.inner.close()

@@ -58,8 +58,15 @@ def resample_times(t_last: float, size: int, rate: float) -> np.ndarray:
 class FeatureWindow:
     """A sliding window over per-frame features at ``nominal_rate``; push each frame, get its window."""
 
-    def __init__(self, size: int, nominal_rate: float, source_rate: float | None = None, *,
-                 rate_tolerance: float = 0.05, max_gap_frames: float = 2.5) -> None:
+    def __init__(
+        self,
+        size: int,
+        nominal_rate: float,
+        source_rate: float | None = None,
+        *,
+        rate_tolerance: float = 0.05,
+        max_gap_frames: float = 2.5,
+    ) -> None:
         if size < 2:
             raise ValueError(f"window size {size} must be at least 2")
         if nominal_rate <= 0:
@@ -67,8 +74,10 @@ class FeatureWindow:
         self.size = size
         self.nominal_rate = float(nominal_rate)
         self.source_rate = source_rate
-        self.same_rate = (source_rate is not None
-                          and abs(source_rate - nominal_rate) <= rate_tolerance * nominal_rate)
+        self.same_rate = (
+            source_rate is not None
+            and abs(source_rate - nominal_rate) <= rate_tolerance * nominal_rate
+        )
         self.max_gap_s = max_gap_frames / nominal_rate
         span = (size - 1) / nominal_rate
         keep = size + 2
@@ -83,11 +92,13 @@ class FeatureWindow:
     def push(self, frame: FrameFeatures) -> Window:
         """Add a frame and return the window that ends at it."""
         if self._frames and frame.t <= self._frames[-1].t:
-            raise ValueError(f"frame {frame.index}: time {frame.t} is not after the previous frame's")
+            raise ValueError(
+                f"frame {frame.index}: time {frame.t} is not after the previous frame's"
+            )
         self._frames.append(frame)
         frames = list(self._frames)
         if self.same_rate and len(frames) >= self.size:
-            last = frames[-self.size:]
+            last = frames[-self.size :]
             if all(b.index - a.index == 1 for a, b in zip(last, last[1:], strict=False)):
                 return self._direct(frame, last)
         return self._resampled(frame, frames)

@@ -32,13 +32,19 @@ from wheelintent.runtime.recogniser import HeadStage, OnnxRecogniser
 from wheelintent.runtime.schema import SCHEMA_VERSION
 from wheelintent.runtime.trust import BUILDER_CHECK
 
-_PLACEHOLDER = {"crops": {"dtype": "float16", "shape": [1, 1, 1], "data": "AAA="},
-                "windows": [{"name": f"w{i}", "frames": [0, 0], "expect": {"direction": "straight", "speed": "keep"}}
-                            for i in range(3)]}
+_PLACEHOLDER = {
+    "crops": {"dtype": "float16", "shape": [1, 1, 1], "data": "AAA="},
+    "windows": [
+        {"name": f"w{i}", "frames": [0, 0], "expect": {"direction": "straight", "speed": "keep"}}
+        for i in range(3)
+    ],
+}
 
 
 def _write(dir_: Path, meta: dict) -> None:
-    (dir_ / "bundle.json").write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    (dir_ / "bundle.json").write_text(
+        json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
 
 
 def upgrade(root: Path) -> str:
@@ -58,7 +64,9 @@ def upgrade(root: Path) -> str:
         shutil.copytree(root, tmp)
         (tmp / "bundle.sig").unlink(missing_ok=True)
         _write(tmp, {**meta, "selftest": _PLACEHOLDER})
-        stage = HeadStage(load_bundle(tmp, trust=BUILDER_CHECK))  # the bundle's own stage, no self-test yet
+        stage = HeadStage(
+            load_bundle(tmp, trust=BUILDER_CHECK)
+        )  # the bundle's own stage, no self-test yet
 
         def observe(image):
             stage.reset()
@@ -66,21 +74,36 @@ def upgrade(root: Path) -> str:
             return crop_ if ok else None
 
         crops = rendered_crops(observe, image_size)
-        block = selftest_block(crops, SELFTEST_WINDOWS, "wheelintent.synth rendered frames, cut by the bundle's own "
-                               "stage (scripts/upgrade_default_bundle.py)",
-                               vertical=meta["decision"]["rules"].get("vertical") is not None)
-        meta = {k: v for k, v in meta.items() if k != "provenance"} | {"selftest": block, "provenance": meta["provenance"]}
-        meta["provenance"]["upgraded"] = ("scripts/upgrade_default_bundle.py: wheelintent.bundle/1 -> "
-                                          f"{SCHEMA_VERSION} without retraining (graphs unchanged; frame sizes, "
-                                          "smallest face and self-test added)")
+        block = selftest_block(
+            crops,
+            SELFTEST_WINDOWS,
+            "wheelintent.synth rendered frames, cut by the bundle's own "
+            "stage (scripts/upgrade_default_bundle.py)",
+            vertical=meta["decision"]["rules"].get("vertical") is not None,
+        )
+        meta = {k: v for k, v in meta.items() if k != "provenance"} | {
+            "selftest": block,
+            "provenance": meta["provenance"],
+        }
+        meta["provenance"]["upgraded"] = (
+            "scripts/upgrade_default_bundle.py: wheelintent.bundle/1 -> "
+            f"{SCHEMA_VERSION} without retraining (graphs unchanged; frame sizes, "
+            "smallest face and self-test added)"
+        )
         _write(tmp, meta)
-        OnnxRecogniser(load_bundle(tmp, trust=BUILDER_CHECK))  # raises BundleError if the self-test fails
+        OnnxRecogniser(
+            load_bundle(tmp, trust=BUILDER_CHECK)
+        )  # raises BundleError if the self-test fails
     _write(root, meta)
     return hashlib.sha256((root / "bundle.json").read_bytes()).hexdigest()
 
 
 if __name__ == "__main__":
-    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "models" / "head-default"
+    target = (
+        Path(sys.argv[1])
+        if len(sys.argv) > 1
+        else Path(__file__).resolve().parents[1] / "models" / "head-default"
+    )
     digest = upgrade(target)
     print(f"{target / 'bundle.json'}: {SCHEMA_VERSION}, self-test passed; SHA-256 {digest}")
     print("pin it: runtime/trust.py PINNED_BUNDLE_SHA256")

@@ -6,5 +6,13 @@ from wheelintent.synth.head_render import Expression, Truth, render_head
 from wheelintent.synth.scene import SceneConfig
 from wheelintent.synth.subjects import Subject, make_subject
 
-__all__ = ["Expression", "SceneConfig", "Subject", "Truth", "generate_dataset", "make_subject", "render_hand",
-           "render_head"]
+__all__ = [
+    "Expression",
+    "SceneConfig",
+    "Subject",
+    "Truth",
+    "generate_dataset",
+    "make_subject",
+    "render_hand",
+    "render_head",
+]

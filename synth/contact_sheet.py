@@ -26,7 +26,9 @@ def _truth_boxes(root: Path) -> dict[str, tuple[int, int, int, int]]:
     return out
 
 
-def _window_crop(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int], aspect: float) -> tuple[int, int, int, int]:
+def _window_crop(
+    boxes: list[tuple[int, int, int, int]], shape: tuple[int, int], aspect: float
+) -> tuple[int, int, int, int]:
     """One crop (x, y, w, h) around the union of a window's boxes, padded, with the given w/h aspect."""
     h, w = shape
     x0 = min(b[0] for b in boxes)
@@ -42,8 +44,14 @@ def _window_crop(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int],
     return x, y, int(bw), int(bh)
 
 
-def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None = None, width: int = 1600,
-                        mix_subjects: bool = False, full_frame: bool = False) -> Path:
+def write_contact_sheet(
+    data: str | Path,
+    out: str | Path,
+    subject: str | None = None,
+    width: int = 1600,
+    mix_subjects: bool = False,
+    full_frame: bool = False,
+) -> Path:
     """Draw one row per motion class (rotation, then vertical) with the 10 frames of one of its windows.
 
     Frames are zoomed on the head or hand (from truth.csv) unless ``full_frame``, which shows
@@ -65,7 +73,11 @@ def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None =
         for label in labels:
             if mix_subjects:  # a different person on each row, to show the variety
                 subj = subjects[len(rows) % len(subjects)]
-            seqs = [s for s in ds.sequences if s.subject == subj and s.family == family and s.label == label]
+            seqs = [
+                s
+                for s in ds.sequences
+                if s.subject == subj and s.family == family and s.label == label
+            ]
             if not seqs:
                 seqs = [s for s in ds.sequences if s.family == family and s.label == label]
             if not seqs:
@@ -73,32 +85,76 @@ def write_contact_sheet(data: str | Path, out: str | Path, subject: str | None =
             seq = seqs[0]
             frames = read_window(seq.frames)
             h0, w0 = frames[0].shape[:2]
-            refs = [f.path.relative_to(ds.root).as_posix() + ("" if f.index is None else f"#{f.index}")
-                    for f in seq.frames]
+            refs = [
+                f.path.relative_to(ds.root).as_posix() + ("" if f.index is None else f"#{f.index}")
+                for f in seq.frames
+            ]
             boxes = [truth[r] for r in refs if r in truth]
             if boxes:  # zoom in on the head or hand: one crop for the whole window, so motion shows
                 cx, cy, cw, ch = _window_crop(boxes, (h0, w0), 4 / 3)
-                frames = [f[cy:cy + ch, cx:cx + cw] for f in frames]
+                frames = [f[cy : cy + ch, cx : cx + cw] for f in frames]
                 h0, w0 = frames[0].shape[:2]
             tile_h = int(round(tile_w * h0 / w0))
-            tiles = [cv2.resize(f if f.ndim == 3 else cv2.cvtColor(f, cv2.COLOR_GRAY2BGR), (tile_w, tile_h),
-                                interpolation=cv2.INTER_AREA) for f in frames]
+            tiles = [
+                cv2.resize(
+                    f if f.ndim == 3 else cv2.cvtColor(f, cv2.COLOR_GRAY2BGR),
+                    (tile_w, tile_h),
+                    interpolation=cv2.INTER_AREA,
+                )
+                for f in frames
+            ]
             for i, t in enumerate(tiles):
-                cv2.putText(t, str(i), (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+                cv2.putText(
+                    t,
+                    str(i),
+                    (4, 16),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.45,
+                    (255, 255, 255),
+                    1,
+                    cv2.LINE_AA,
+                )
             lab = np.full((tile_h, label_w, 3), 255, np.uint8)
-            cv2.putText(lab, family, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (90, 90, 90), 1, cv2.LINE_AA)
-            cv2.putText(lab, label, (8, 52), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 2, cv2.LINE_AA)
-            cv2.putText(lab, seq.subject, (8, 78), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (90, 90, 90), 1, cv2.LINE_AA)
+            cv2.putText(
+                lab, family, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (90, 90, 90), 1, cv2.LINE_AA
+            )
+            cv2.putText(
+                lab, label, (8, 52), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 2, cv2.LINE_AA
+            )
+            cv2.putText(
+                lab,
+                seq.subject,
+                (8, 78),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.45,
+                (90, 90, 90),
+                1,
+                cv2.LINE_AA,
+            )
             if rows and rows[0].shape[0] != tile_h:
-                tiles = [cv2.resize(t, (tile_w, rows[0].shape[0]), interpolation=cv2.INTER_AREA) for t in tiles]
+                tiles = [
+                    cv2.resize(t, (tile_w, rows[0].shape[0]), interpolation=cv2.INTER_AREA)
+                    for t in tiles
+                ]
                 tile_h = rows[0].shape[0]
             lab = lab if lab.shape[0] == tile_h else cv2.resize(lab, (label_w, tile_h))
             rows.append(np.hstack([lab] + tiles))
     head = np.full((40, rows[0].shape[1], 3), 255, np.uint8)
-    what = ("own right turn: nose to the image's left" if ds.sequences[0].indicator == "head" else
-            "right: back of the hand turns to the subject's right; up: it tilts up")
-    cv2.putText(head, f"{ds.name}: one window per class; subject's own left/right ({what})",
-                (8, 26), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    what = (
+        "own right turn: nose to the image's left"
+        if ds.sequences[0].indicator == "head"
+        else "right: back of the hand turns to the subject's right; up: it tilts up"
+    )
+    cv2.putText(
+        head,
+        f"{ds.name}: one window per class; subject's own left/right ({what})",
+        (8, 26),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.5,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     sheet = np.vstack([head] + rows)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -53,19 +53,63 @@ from wheelintent.synth.subjects import Subject, make_subject
 
 GENERATOR = "wheelintent.synth"
 POSES = ("centre", "left", "right", "up", "down")
-TRUTH_COLUMNS = ("ref", "subject", "indicator", "yaw_deg", "pitch_deg", "box_x", "box_y", "box_w", "box_h",
-                 "point_x", "point_y", "visible", "face_x", "face_y", "face_w", "face_h", "in_view", "hand_cover",
-                 "bg_box_x", "bg_box_y", "bg_box_w", "bg_box_h", "intended", "gain", "streak_px")
+TRUTH_COLUMNS = (
+    "ref",
+    "subject",
+    "indicator",
+    "yaw_deg",
+    "pitch_deg",
+    "box_x",
+    "box_y",
+    "box_w",
+    "box_h",
+    "point_x",
+    "point_y",
+    "visible",
+    "face_x",
+    "face_y",
+    "face_w",
+    "face_h",
+    "in_view",
+    "hand_cover",
+    "bg_box_x",
+    "bg_box_y",
+    "bg_box_w",
+    "bg_box_h",
+    "intended",
+    "gain",
+    "streak_px",
+)
 #: scenes.csv: one row per recording (a pose frame, a window, a clip) with what its scene holds.
-SCENE_COLUMNS = ("ref", "kind", "subject", "scene", "backdrop", "shirt", "framing", "placement", "exposure_ms",
-                 "jaw", "background_person", "hand_on_face", "exposure_steps")
+SCENE_COLUMNS = (
+    "ref",
+    "kind",
+    "subject",
+    "scene",
+    "backdrop",
+    "shirt",
+    "framing",
+    "placement",
+    "exposure_ms",
+    "jaw",
+    "background_person",
+    "hand_on_face",
+    "exposure_steps",
+)
 VIDEO_FOURCC = "mp4v"
 VIDEO_EXT = ".mp4"
 #: Clip contents as tagged in clips.csv; a clip where the subject leaves the frame is stationary.
-CLIP_CONTENT = {"stationary": "stationary", "rotation": "rotation", "vertical": "vertical",
-                "mixed": "mixed", "leaves": "stationary"}
+CLIP_CONTENT = {
+    "stationary": "stationary",
+    "rotation": "rotation",
+    "vertical": "vertical",
+    "mixed": "mixed",
+    "leaves": "stationary",
+}
 
-Renderer = Callable[[Subject, float, float, SceneConfig, np.random.Generator, Expression], tuple[np.ndarray, Truth]]
+Renderer = Callable[
+    [Subject, float, float, SceneConfig, np.random.Generator, Expression], tuple[np.ndarray, Truth]
+]
 
 
 def auto_exposure(scene: SceneConfig, s: Subject) -> SceneConfig:
@@ -84,6 +128,7 @@ def _renderer(indicator: str) -> Renderer:
         return lambda s, y, p, sc, rng, ex: render_head(s, y, p, sc, rng, ex)
     if indicator == "hand":
         from wheelintent.synth.hand_render import render_hand
+
         return lambda s, y, p, sc, rng, ex: render_hand(s, y, p, sc, rng, ex)
     raise ValueError(f"indicator must be 'head' or 'hand', not {indicator!r}")
 
@@ -101,33 +146,76 @@ def _prepare(out: Path) -> None:
             except ValueError:
                 ours = False
         if not ours:
-            raise ValueError(f"{out}: directory is not empty and is not a synthetic set; refusing to overwrite")
+            raise ValueError(
+                f"{out}: directory is not empty and is not a synthetic set; refusing to overwrite"
+            )
         for name in ("poses", "frames", "clips"):
             if (out / name).is_dir():
                 shutil.rmtree(out / name)
-        for name in ("frames.csv", "sequences.csv", "clips.csv", "truth.csv", "scenes.csv", "dataset.json"):
+        for name in (
+            "frames.csv",
+            "sequences.csv",
+            "clips.csv",
+            "truth.csv",
+            "scenes.csv",
+            "dataset.json",
+        ):
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
 
 
-def _truth_row(ref: str, subject: str, indicator: str, tr: Truth, bg: Truth | None = None,
-               intended: bool = False, gain: float = 1.0, streak: float = 0.0) -> dict:
+def _truth_row(
+    ref: str,
+    subject: str,
+    indicator: str,
+    tr: Truth,
+    bg: Truth | None = None,
+    intended: bool = False,
+    gain: float = 1.0,
+    streak: float = 0.0,
+) -> dict:
     """One row of truth.csv."""
     box = tr.box or ("", "", "", "")
     pt = tr.point or ("", "")
     face = ("", "", "", "") if tr.face_box is None else tuple(f"{v:.1f}" for v in tr.face_box)
     bgb = (bg.box if bg is not None else None) or ("", "", "", "")
-    return {"ref": ref, "subject": subject, "indicator": indicator, "yaw_deg": f"{tr.yaw_deg:.3f}",
-            "pitch_deg": f"{tr.pitch_deg:.3f}", "box_x": box[0], "box_y": box[1], "box_w": box[2], "box_h": box[3],
-            "point_x": "" if pt[0] == "" else f"{pt[0]:.2f}", "point_y": "" if pt[1] == "" else f"{pt[1]:.2f}",
-            "visible": f"{tr.visible:.3f}", "face_x": face[0], "face_y": face[1], "face_w": face[2],
-            "face_h": face[3], "in_view": f"{tr.in_view:.3f}" if tr.face_box is not None else "",
-            "hand_cover": f"{tr.hand_cover:.3f}", "bg_box_x": bgb[0], "bg_box_y": bgb[1], "bg_box_w": bgb[2],
-            "bg_box_h": bgb[3], "intended": int(bool(intended)), "gain": f"{gain:.3f}", "streak_px": f"{streak:.2f}"}
+    return {
+        "ref": ref,
+        "subject": subject,
+        "indicator": indicator,
+        "yaw_deg": f"{tr.yaw_deg:.3f}",
+        "pitch_deg": f"{tr.pitch_deg:.3f}",
+        "box_x": box[0],
+        "box_y": box[1],
+        "box_w": box[2],
+        "box_h": box[3],
+        "point_x": "" if pt[0] == "" else f"{pt[0]:.2f}",
+        "point_y": "" if pt[1] == "" else f"{pt[1]:.2f}",
+        "visible": f"{tr.visible:.3f}",
+        "face_x": face[0],
+        "face_y": face[1],
+        "face_w": face[2],
+        "face_h": face[3],
+        "in_view": f"{tr.in_view:.3f}" if tr.face_box is not None else "",
+        "hand_cover": f"{tr.hand_cover:.3f}",
+        "bg_box_x": bgb[0],
+        "bg_box_y": bgb[1],
+        "bg_box_w": bgb[2],
+        "bg_box_h": bgb[3],
+        "intended": int(bool(intended)),
+        "gain": f"{gain:.3f}",
+        "streak_px": f"{streak:.2f}",
+    }
 
 
-def _expr(track: Track, i: int, style: Style | None = None, ev: Events | None = None,
-          streak: np.ndarray | None = None, ev_i: int | None = None) -> Expression:
+def _expr(
+    track: Track,
+    i: int,
+    style: Style | None = None,
+    ev: Events | None = None,
+    streak: np.ndarray | None = None,
+    ev_i: int | None = None,
+) -> Expression:
     """The face/hand motion of frame ``i`` of a track, with the recording's hard-scene events (at ``ev_i``)."""
     e = i if ev_i is None else ev_i
     extra: dict = {}
@@ -137,22 +225,44 @@ def _expr(track: Track, i: int, style: Style | None = None, ev: Events | None = 
         extra.update(hand=float(ev.hand[e]), hand_spot=ev.hand_spot, gain=float(ev.gain[e]))
     if streak is not None:
         extra["streak_px"] = (float(streak[i, 0]), float(streak[i, 1]))
-    return Expression(blink=float(track.blink[i]), mouth=float(track.mouth[i]), roll_deg=float(track.roll[i]),
-                      shift_cm=tuple(float(v) for v in track.shift[i]), **extra)  # type: ignore[arg-type]
+    return Expression(
+        blink=float(track.blink[i]),
+        mouth=float(track.mouth[i]),
+        roll_deg=float(track.roll[i]),
+        shift_cm=tuple(float(v) for v in track.shift[i]),
+        **extra,
+    )  # type: ignore[arg-type]
 
 
-def _frame(render: Renderer, s: Subject, yaw: float, pitch: float, scene: SceneConfig, rng: np.random.Generator,
-           ex: Expression, ev: Events | None, i: int) -> tuple[np.ndarray, Truth, Truth | None]:
+def _frame(
+    render: Renderer,
+    s: Subject,
+    yaw: float,
+    pitch: float,
+    scene: SceneConfig,
+    rng: np.random.Generator,
+    ex: Expression,
+    ev: Events | None,
+    i: int,
+) -> tuple[np.ndarray, Truth, Truth | None]:
     """Render one frame: a person further back first (when the recording has one), then the subject."""
     if ev is None or ev.person == "none" or ev.person_subject is None or ev.person_scene is None:
         img, t = render(s, yaw, pitch, scene, rng, ex)
         return img, t, None
     room = background(scene, headrest=False)
     far_ex = Expression(shift_cm=(float(ev.person_x_cm[i]), 0.0, 0.0))
-    far, far_t = render_head(ev.person_subject, float(ev.person_yaw[i]), float(ev.person_pitch[i]),
-                             ev.person_scene, rng, far_ex, noise=False, behind=room)
+    far, far_t = render_head(
+        ev.person_subject,
+        float(ev.person_yaw[i]),
+        float(ev.person_pitch[i]),
+        ev.person_scene,
+        rng,
+        far_ex,
+        noise=False,
+        behind=room,
+    )
     with_rest, rest = headrest_layer(scene)
-    if rest.any():   # the headrest is in front of the person behind
+    if rest.any():  # the headrest is in front of the person behind
         far = cv2.blendLinear(far, with_rest, 1.0 - rest, rest)
     img, t = render_head(s, yaw, pitch, scene, rng, ex, behind=far)
     return img, t, far_t
@@ -164,18 +274,39 @@ def _write_jpeg(path: Path, img: np.ndarray, quality: int) -> None:
     path.write_bytes(encode_jpeg(img, quality))
 
 
-def plan_counts(subjects: int, frames_per_pose: int, sequences_per_class: int, clips: int,
-                clip_seconds: float, frame_rate: float) -> int:
+def plan_counts(
+    subjects: int,
+    frames_per_pose: int,
+    sequences_per_class: int,
+    clips: int,
+    clip_seconds: float,
+    frame_rate: float,
+) -> int:
     """Number of frames a call will render (for progress bars)."""
-    per = (len(POSES) * frames_per_pose + sum(len(v) for v in CLASSES.values()) * sequences_per_class * 10
-           + clips * max(1, int(round(clip_seconds * frame_rate))))
+    per = (
+        len(POSES) * frames_per_pose
+        + sum(len(v) for v in CLASSES.values()) * sequences_per_class * 10
+        + clips * max(1, int(round(clip_seconds * frame_rate)))
+    )
     return subjects * per
 
 
-def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed: int = 0, *,
-                     frames_per_pose: int = 20, sequences_per_class: int = 10, clips: int = 2,
-                     clip_seconds: float = 8.0, frame_rate: float = 25.0, size: tuple[int, int] = (576, 768),
-                     subject_offset: int = 0, progress: bool = False, scene: str = "plain") -> Path:
+def generate_dataset(
+    out: Path,
+    indicator: str = "head",
+    subjects: int = 4,
+    seed: int = 0,
+    *,
+    frames_per_pose: int = 20,
+    sequences_per_class: int = 10,
+    clips: int = 2,
+    clip_seconds: float = 8.0,
+    frame_rate: float = 25.0,
+    size: tuple[int, int] = (576, 768),
+    subject_offset: int = 0,
+    progress: bool = False,
+    scene: str = "plain",
+) -> Path:
     """Render a synthetic labelled dataset into ``out`` and return ``out``.
 
     Subjects are numbered ``subject_offset .. subject_offset + subjects - 1`` (ids
@@ -187,8 +318,13 @@ def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed
     out = Path(out)
     if indicator not in ("head", "hand"):
         raise ValueError(f"indicator must be 'head' or 'hand', not {indicator!r}")
-    for name, v in (("subjects", subjects), ("frames_per_pose", frames_per_pose),
-                    ("sequences_per_class", sequences_per_class), ("clips", clips), ("subject_offset", subject_offset)):
+    for name, v in (
+        ("subjects", subjects),
+        ("frames_per_pose", frames_per_pose),
+        ("sequences_per_class", sequences_per_class),
+        ("clips", clips),
+        ("subject_offset", subject_offset),
+    ):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 0:
             raise ValueError(f"{name} must be a non-negative integer, not {v!r}")
     if subjects < 1:
@@ -201,39 +337,72 @@ def generate_dataset(out: Path, indicator: str = "head", subjects: int = 4, seed
     if h < 96 or w < 128:
         raise ValueError(f"size {size!r} is too small (at least 96x128)")
     if h % 2 or w % 2:
-        raise ValueError(f"size {size!r}: height and width must be even (the clips' video codec needs it)")
+        raise ValueError(
+            f"size {size!r}: height and width must be even (the clips' video codec needs it)"
+        )
     if scene not in SCENE_MODES:
         raise ValueError(f"scene must be one of {', '.join(SCENE_MODES)}, not {scene!r}")
     if scene != "plain" and indicator != "head":
         raise ValueError(f"scene {scene!r} is for heads; hand scenes are plain")
     if frames_per_pose == 0 and sequences_per_class == 0 and clips == 0:
-        raise ValueError("nothing to write: frames_per_pose, sequences_per_class and clips are all 0")
+        raise ValueError(
+            "nothing to write: frames_per_pose, sequences_per_class and clips are all 0"
+        )
     render = _renderer(indicator)
     _prepare(out)
     writer = DatasetWriter(
-        out, name=f"synth-{indicator}-seed{seed}", source=f"{GENERATOR}: rendered 3-D {indicator} scenes",
-        license="CC0-1.0 (synthetic, generated by the project)", frame_rate=float(frame_rate),
-        generator=GENERATOR, seed=int(seed), indicator=indicator, size=[h, w],
+        out,
+        name=f"synth-{indicator}-seed{seed}",
+        source=f"{GENERATOR}: rendered 3-D {indicator} scenes",
+        license="CC0-1.0 (synthetic, generated by the project)",
+        frame_rate=float(frame_rate),
+        generator=GENERATOR,
+        seed=int(seed),
+        indicator=indicator,
+        size=[h, w],
         angle_convention="yaw_deg > 0: turned to the subject's own right (nose to the image's left); "
-                         "pitch_deg > 0: facing up",
-        scene=scene, scene_rates=RATES[scene],
-        notes=["truth.csv: per-frame yaw/pitch, box of the visible head or hand, nose tip or middle "
-               "fingertip position, visible fraction; face box (may leave the frame) and in_view (the "
-               "fraction of it inside the frame), hand_cover, the background person's box, intended "
-               "(1 while a turn or nod is under way), exposure gain and motion-blur streak",
-               "scenes.csv: per pose frame, window and clip, what its scene holds (docs/SYNTH.md)",
-               "clips whose name holds 'leaves': the subject leaves the frame and comes back, no intended motion"],
+        "pitch_deg > 0: facing up",
+        scene=scene,
+        scene_rates=RATES[scene],
+        notes=[
+            "truth.csv: per-frame yaw/pitch, box of the visible head or hand, nose tip or middle "
+            "fingertip position, visible fraction; face box (may leave the frame) and in_view (the "
+            "fraction of it inside the frame), hand_cover, the background person's box, intended "
+            "(1 while a turn or nod is under way), exposure gain and motion-blur streak",
+            "scenes.csv: per pose frame, window and clip, what its scene holds (docs/SYNTH.md)",
+            "clips whose name holds 'leaves': the subject leaves the frame and comes back, no intended motion",
+        ],
     )
     truth: list[dict] = []
     scenes: list[dict] = []
-    total = plan_counts(subjects, frames_per_pose, sequences_per_class, clips, clip_seconds, frame_rate)
+    total = plan_counts(
+        subjects, frames_per_pose, sequences_per_class, clips, clip_seconds, frame_rate
+    )
     with progress_bar(total, f"synth {indicator}", enabled=progress) as bar:
         for k in range(subject_offset, subject_offset + subjects):
-            for n in _subject(out, writer, truth, scenes, render, indicator, k, seed, frames_per_pose,
-                              sequences_per_class, clips, clip_seconds, frame_rate, (h, w), scene):
+            for n in _subject(
+                out,
+                writer,
+                truth,
+                scenes,
+                render,
+                indicator,
+                k,
+                seed,
+                frames_per_pose,
+                sequences_per_class,
+                clips,
+                clip_seconds,
+                frame_rate,
+                (h, w),
+                scene,
+            ):
                 bar.update(n)
     writer.close()
-    for name, rows, cols in (("truth.csv", truth, TRUTH_COLUMNS), ("scenes.csv", scenes, SCENE_COLUMNS)):
+    for name, rows, cols in (
+        ("truth.csv", truth, TRUTH_COLUMNS),
+        ("scenes.csv", scenes, SCENE_COLUMNS),
+    ):
         with (out / name).open("w", newline="", encoding="utf-8") as fh:
             wr = csv.DictWriter(fh, fieldnames=list(cols), lineterminator="\n")
             wr.writeheader()
@@ -273,9 +442,23 @@ class _Job:
         return self.mode != "plain"
 
 
-def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[dict], render: Renderer,
-             indicator: str, k: int, seed: int, frames_per_pose: int, sequences_per_class: int, clips: int,
-             clip_seconds: float, frame_rate: float, size: tuple[int, int], mode: str = "plain") -> Iterator[int]:
+def _subject(
+    out: Path,
+    writer: DatasetWriter,
+    truth: list[dict],
+    scenes: list[dict],
+    render: Renderer,
+    indicator: str,
+    k: int,
+    seed: int,
+    frames_per_pose: int,
+    sequences_per_class: int,
+    clips: int,
+    clip_seconds: float,
+    frame_rate: float,
+    size: tuple[int, int],
+    mode: str = "plain",
+) -> Iterator[int]:
     """Render everything of subject ``k``; yields the number of frames rendered as it goes.
 
     The plain scene of every recording is drawn from the same random streams in every mode;
@@ -291,7 +474,22 @@ def _subject(out: Path, writer: DatasetWriter, truth: list[dict], scenes: list[d
         st = draw_style(sr, mode)
         styles.append(st)
         sessions[i] = styled_scene(sessions[i], st, sr, s)
-    job = _Job(out, writer, truth, scenes, render, s, indicator, seed, k, code, frame_rate, mode, sessions, styles)
+    job = _Job(
+        out,
+        writer,
+        truth,
+        scenes,
+        render,
+        s,
+        indicator,
+        seed,
+        k,
+        code,
+        frame_rate,
+        mode,
+        sessions,
+        styles,
+    )
     yield from _pose_frames(job, frames_per_pose)
     yield from _windows(job, sequences_per_class)
     yield from _clips(job, clips, clip_seconds, size)
@@ -305,16 +503,41 @@ def _pose_frames(job: _Job, frames_per_pose: int) -> Iterator[int]:
             r = np.random.default_rng([seed, k, code, 2, POSES.index(pose), j])
             scene = job.sessions[j % 2]
             yaw, pitch = pose_angles(pose, r)
-            tr = window_track("rotation", "centre", job.frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob)
+            tr = window_track(
+                "rotation", "centre", job.frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob
+            )
             fi = int(r.integers(10))
-            ev = draw_events(np.random.default_rng([seed, k, code, 5, 1, POSES.index(pose), j]), mode,
-                             tr.t[fi:fi + 1], scene, 0, still=True) if job.hard else None
-            img, t, bg = _frame(job.render, s, yaw, pitch, scene, r, _expr(tr, fi, job.styles[j % 2], ev, None, 0)
-                                if job.hard else _expr(tr, fi), ev, 0)
+            ev = (
+                draw_events(
+                    np.random.default_rng([seed, k, code, 5, 1, POSES.index(pose), j]),
+                    mode,
+                    tr.t[fi : fi + 1],
+                    scene,
+                    0,
+                    still=True,
+                )
+                if job.hard
+                else None
+            )
+            img, t, bg = _frame(
+                job.render,
+                s,
+                yaw,
+                pitch,
+                scene,
+                r,
+                _expr(tr, fi, job.styles[j % 2], ev, None, 0) if job.hard else _expr(tr, fi),
+                ev,
+                0,
+            )
             rel = f"poses/{sid}/{pose}_{j:03d}.jpg"
             _write_jpeg(job.out / rel, img, scene.jpeg_quality)
-            job.writer.add_frame(rel, sid, job.indicator, pose, yaw_deg=t.yaw_deg, pitch_deg=t.pitch_deg)
-            job.truth.append(_truth_row(rel, sid, job.indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0))
+            job.writer.add_frame(
+                rel, sid, job.indicator, pose, yaw_deg=t.yaw_deg, pitch_deg=t.pitch_deg
+            )
+            job.truth.append(
+                _truth_row(rel, sid, job.indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0)
+            )
             job.scenes.append(_scene_row(rel, "frame", sid, job.styles[j % 2], ev))
         yield frames_per_pose
 
@@ -328,21 +551,41 @@ def _windows(job: _Job, sequences_per_class: int) -> Iterator[int]:
                 r = np.random.default_rng([seed, k, code, 3, fi, li, j])
                 si = int(r.integers(2))
                 scene = job.sessions[si]
-                tr = window_track(family, label, job.frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob)
+                tr = window_track(
+                    family, label, job.frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob
+                )
                 seq_id = f"{sid}-{family}-{label}-{j:03d}"
                 ev, streak = None, None
                 if job.hard:
-                    ev = draw_events(np.random.default_rng([seed, k, code, 5, 2, fi, li, j]), mode, tr.t, scene, 0)
+                    ev = draw_events(
+                        np.random.default_rng([seed, k, code, 5, 2, fi, li, j]),
+                        mode,
+                        tr.t,
+                        scene,
+                        0,
+                    )
                     streak = streaks(tr, scene, job.styles[si].exposure_s, job.frame_rate)
                 paths = []
                 for i in range(len(tr.t)):
                     ex = _expr(tr, i, job.styles[si], ev, streak) if job.hard else _expr(tr, i)
-                    img, t, bg = _frame(job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
+                    img, t, bg = _frame(
+                        job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i
+                    )
                     rel = f"frames/{seq_id}/{i:02d}.jpg"
                     _write_jpeg(job.out / rel, img, scene.jpeg_quality)
                     paths.append(rel)
-                    job.truth.append(_truth_row(rel, sid, job.indicator, t, bg, bool(tr.intended[i]), ex.gain,
-                                                float(np.hypot(*ex.streak_px))))
+                    job.truth.append(
+                        _truth_row(
+                            rel,
+                            sid,
+                            job.indicator,
+                            t,
+                            bg,
+                            bool(tr.intended[i]),
+                            ex.gain,
+                            float(np.hypot(*ex.streak_px)),
+                        )
+                    )
                 job.writer.add_sequence(seq_id, sid, job.indicator, family, label, paths)
                 job.scenes.append(_scene_row(seq_id, "sequence", sid, job.styles[si], ev))
                 yield len(tr.t)
@@ -366,17 +609,33 @@ def _clips(job: _Job, clips: int, clip_seconds: float, size: tuple[int, int]) ->
             streak = streaks(tr, scene, style.exposure_s, frame_rate)
         rel = f"clips/{sid}-{c:02d}-{kind}{VIDEO_EXT}"
         (out / "clips").mkdir(parents=True, exist_ok=True)
-        vw = cv2.VideoWriter(str(out / rel), cv2.VideoWriter_fourcc(*VIDEO_FOURCC), float(frame_rate),
-                             (size[1], size[0]))
+        vw = cv2.VideoWriter(
+            str(out / rel),
+            cv2.VideoWriter_fourcc(*VIDEO_FOURCC),
+            float(frame_rate),
+            (size[1], size[0]),
+        )
         if not vw.isOpened():
             raise RuntimeError(f"{out / rel}: OpenCV cannot write {VIDEO_FOURCC} video here")
         try:
             for i in range(len(tr.t)):
                 ex = _expr(tr, i, style, ev, streak) if job.hard else _expr(tr, i)
-                img, t, bg = _frame(job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i)
+                img, t, bg = _frame(
+                    job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i
+                )
                 vw.write(img)
-                job.truth.append(_truth_row(f"{rel}#{i}", sid, job.indicator, t, bg, bool(tr.intended[i]), ex.gain,
-                                            float(np.hypot(*ex.streak_px))))
+                job.truth.append(
+                    _truth_row(
+                        f"{rel}#{i}",
+                        sid,
+                        job.indicator,
+                        t,
+                        bg,
+                        bool(tr.intended[i]),
+                        ex.gain,
+                        float(np.hypot(*ex.streak_px)),
+                    )
+                )
         finally:
             vw.release()
         job.writer.add_clip(rel, sid, job.indicator, CLIP_CONTENT[kind])

@@ -30,7 +30,8 @@ from wheelintent.synth.subjects import MONK_SCALE
 BEHIND = ("room", "lap", "floor")
 #: skin-like surface colours (sRGB): the skin backdrops of the head scenes and the Monk swatches
 SKIN_LIKE: tuple[tuple[int, int, int], ...] = tuple(SKIN_BACKDROPS.values()) + tuple(
-    (int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)) for h in MONK_SCALE)
+    (int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)) for h in MONK_SCALE
+)
 
 
 @dataclass(frozen=True)
@@ -41,39 +42,63 @@ class HandHard:
     sleeve_srgb: tuple[int, int, int] | None = None
     behind: str = "room"
     behind_srgb: tuple[int, int, int] = (90, 90, 90)
-    window: float = 0.0          # 0 no window .. 1 strong daylight
-    window_side: int = 1         # +1 the window is at the image's right, -1 at its left
-    other_hand: float = 0.0      # 0 out of view .. 1 well inside the view
-    sleeve_from_cm: float = -6.0  # the sleeve's cuff, cm up the forearm from the wrist (with sleeve_srgb)
-    seed: int = 0                # the texture of the lap / floor and the sun patch
+    window: float = 0.0  # 0 no window .. 1 strong daylight
+    window_side: int = 1  # +1 the window is at the image's right, -1 at its left
+    other_hand: float = 0.0  # 0 out of view .. 1 well inside the view
+    sleeve_from_cm: float = (
+        -6.0
+    )  # the sleeve's cuff, cm up the forearm from the wrist (with sleeve_srgb)
+    seed: int = 0  # the texture of the lap / floor and the sun patch
 
     def __post_init__(self) -> None:
         if self.behind not in BEHIND:
-            raise ValueError(f"HandHard.behind = {self.behind!r}: must be one of {', '.join(BEHIND)}")
+            raise ValueError(
+                f"HandHard.behind = {self.behind!r}: must be one of {', '.join(BEHIND)}"
+            )
         if not 0.0 <= self.window <= 1.0 or not 0.0 <= self.other_hand <= 1.0:
-            raise ValueError(f"HandHard.window = {self.window}, other_hand = {self.other_hand}: must be in [0, 1]")
+            raise ValueError(
+                f"HandHard.window = {self.window}, other_hand = {self.other_hand}: must be in [0, 1]"
+            )
         if not -30.0 <= self.sleeve_from_cm <= -2.0:
-            raise ValueError(f"HandHard.sleeve_from_cm = {self.sleeve_from_cm}: must be in [-30, -2]")
+            raise ValueError(
+                f"HandHard.sleeve_from_cm = {self.sleeve_from_cm}: must be in [-30, -2]"
+            )
         if self.window_side not in (-1, 1):
             raise ValueError(f"HandHard.window_side = {self.window_side}: must be -1 or 1")
 
     @classmethod
-    def random(cls, rng: np.random.Generator, skin_like: float = 0.5, other_hand: float = 0.25) -> HandHard:
+    def random(
+        cls, rng: np.random.Generator, skin_like: float = 0.5, other_hand: float = 0.25
+    ) -> HandHard:
         """A random style: each surface skin-like with probability ``skin_like``; the other hand in
         view (a random depth) with probability ``other_hand``."""
+
         def colour() -> tuple[int, int, int]:
             if rng.random() < skin_like:
                 base = np.asarray(SKIN_LIKE[int(rng.integers(len(SKIN_LIKE)))], float)
                 c = base * rng.uniform(0.85, 1.1)
             else:
-                c = np.asarray(colorsys.hsv_to_rgb(rng.random(), rng.uniform(0, 0.9), rng.uniform(0.08, 0.95))) * 255
+                c = (
+                    np.asarray(
+                        colorsys.hsv_to_rgb(
+                            rng.random(), rng.uniform(0, 0.9), rng.uniform(0.08, 0.95)
+                        )
+                    )
+                    * 255
+                )
             return tuple(int(v) for v in np.clip(c, 0, 255))  # type: ignore[return-value]
 
-        return cls(armrest_srgb=colour(), sleeve_srgb=colour(), behind=str(rng.choice(BEHIND)),
-                   behind_srgb=colour(), window=float(rng.uniform(0.3, 1.0)) if rng.random() < 0.5 else 0.0,
-                   window_side=int(rng.choice([-1, 1])),
-                   other_hand=float(rng.uniform(0.3, 1.0)) if rng.random() < other_hand else 0.0,
-                   sleeve_from_cm=float(rng.uniform(-9.0, -3.5)), seed=int(rng.integers(2**31)))
+        return cls(
+            armrest_srgb=colour(),
+            sleeve_srgb=colour(),
+            behind=str(rng.choice(BEHIND)),
+            behind_srgb=colour(),
+            window=float(rng.uniform(0.3, 1.0)) if rng.random() < 0.5 else 0.0,
+            window_side=int(rng.choice([-1, 1])),
+            other_hand=float(rng.uniform(0.3, 1.0)) if rng.random() < other_hand else 0.0,
+            sleeve_from_cm=float(rng.uniform(-9.0, -3.5)),
+            seed=int(rng.integers(2**31)),
+        )
 
     def with_other_hand(self, amount: float) -> HandHard:
         """The same style with the other hand ``amount`` (0..1) into the view."""

@@ -29,8 +29,14 @@ def _orient(tris: np.ndarray, v: np.ndarray, n: np.ndarray) -> np.ndarray:
     return tris[:, ::-1].copy() if np.mean(s > 0) > 0.5 else tris
 
 
-def tube(centres: np.ndarray, rw: np.ndarray, rt: np.ndarray, lateral: tuple[float, float, float] = (0.0, 1.0, 0.0),
-         caps: tuple[bool, bool] = (True, True), segs: int = SEGS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def tube(
+    centres: np.ndarray,
+    rw: np.ndarray,
+    rt: np.ndarray,
+    lateral: tuple[float, float, float] = (0.0, 1.0, 0.0),
+    caps: tuple[bool, bool] = (True, True),
+    segs: int = SEGS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A closed tube along a polyline with elliptic sections (half-width ``rw``, half-thickness ``rt``).
 
     Returns vertices (R,C,3), outward normals (R,C,3), the arc-length parameter per ring (R,)
@@ -77,7 +83,11 @@ def tube(centres: np.ndarray, rw: np.ndarray, rt: np.ndarray, lateral: tuple[flo
     U = np.concatenate(frames_u)
     a = np.linspace(-np.pi, np.pi, segs + 1)
     ca, sa = np.cos(a)[None, :, None], np.sin(a)[None, :, None]
-    v = C[:, None, :] + RW[:, None, None] * ca * Wv[:, None, :] + RT[:, None, None] * sa * U[:, None, :]
+    v = (
+        C[:, None, :]
+        + RW[:, None, None] * ca * Wv[:, None, :]
+        + RT[:, None, None] * sa * U[:, None, :]
+    )
     # normal of an ellipse section: gradient of (w/RW)^2 + (u/RT)^2, plus the cap slope along t
     n = ca * Wv[:, None, :] / RW[:, None, None] + sa * U[:, None, :] / RT[:, None, None]
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
@@ -96,21 +106,27 @@ def tube(centres: np.ndarray, rw: np.ndarray, rt: np.ndarray, lateral: tuple[flo
 class HandModel:
     """A subject's hand and forearm, ready to pose: vertices, normals, albedo, gloss, weights."""
 
-    verts: np.ndarray       # (N,3) hand-local
-    normals: np.ndarray     # (N,3)
-    albedo: np.ndarray      # (N,3) linear RGB
-    gloss: np.ndarray       # (N,)
-    follow: np.ndarray      # (N,) 1 = moves with the hand, 0 = stays with the elbow
-    flex: np.ndarray        # (N,) 1 = distal of the wrist (flexes), 0 = forearm
-    ao: np.ndarray          # (N,) ambient occlusion (the grooves between fingers)
-    is_hand: np.ndarray     # (N,) bool, palm/fingers/thumb (not forearm or sleeve)
+    verts: np.ndarray  # (N,3) hand-local
+    normals: np.ndarray  # (N,3)
+    albedo: np.ndarray  # (N,3) linear RGB
+    gloss: np.ndarray  # (N,)
+    follow: np.ndarray  # (N,) 1 = moves with the hand, 0 = stays with the elbow
+    flex: np.ndarray  # (N,) 1 = distal of the wrist (flexes), 0 = forearm
+    ao: np.ndarray  # (N,) ambient occlusion (the grooves between fingers)
+    is_hand: np.ndarray  # (N,) bool, palm/fingers/thumb (not forearm or sleeve)
     tris: np.ndarray
-    fingertip: np.ndarray   # (3,) middle fingertip
-    is_skin: np.ndarray     # (N,) bool, bare skin: the hand and the forearm, not the sleeve
+    fingertip: np.ndarray  # (3,) middle fingertip
+    is_skin: np.ndarray  # (N,) bool, bare skin: the hand and the forearm, not the sleeve
 
 
-def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float, float], width: float,
-            curl_deg: tuple[float, float, float], thick: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _finger(
+    base: np.ndarray,
+    direction: np.ndarray,
+    lengths: tuple[float, float, float],
+    width: float,
+    curl_deg: tuple[float, float, float],
+    thick: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre line, half-widths and half-thicknesses of a finger with three phalanges curling to the palm."""
     pts = [base]
     d = direction / np.linalg.norm(direction)
@@ -129,8 +145,12 @@ def _finger(base: np.ndarray, direction: np.ndarray, lengths: tuple[float, float
     p = np.array(pts)
     n = len(p)
     prof = np.linspace(0, 1, n)
-    knuckle = 1 + 0.03 * np.exp(-((prof - 0.0) / 0.05) ** 2) + 0.06 * np.exp(-((prof - 0.42) / 0.05) ** 2) \
-        + 0.04 * np.exp(-((prof - 0.72) / 0.05) ** 2)
+    knuckle = (
+        1
+        + 0.03 * np.exp(-(((prof - 0.0) / 0.05) ** 2))
+        + 0.06 * np.exp(-(((prof - 0.42) / 0.05) ** 2))
+        + 0.04 * np.exp(-(((prof - 0.72) / 0.05) ** 2))
+    )
     rw = width / 2 * (1 - 0.22 * prof) * knuckle
     rt = thick / 2 * (1 - 0.25 * prof) * knuckle
     return p, rw, rt
@@ -154,9 +174,9 @@ def build_hand(s: Subject, sleeve_from_cm: float | None = None) -> HandModel:
     xs = np.linspace(0.3, 9.6 * L, 24)
     prof = xs / xs[-1]
     ramp = np.clip(prof / 0.55, 0, 1)
-    palm_w = W * (2.75 + 1.3 * ramp * ramp * (3 - 2 * ramp)) * s.forearm_width ** 0.3
+    palm_w = W * (2.75 + 1.3 * ramp * ramp * (3 - 2 * ramp)) * s.forearm_width**0.3
     palm_t = 1.7 * s.forearm_width - (1.7 * s.forearm_width - 1.3) * ramp
-    centres = np.stack([xs, np.full_like(xs, 0.3 * W), 0.15 - 0.25 * prof ** 2], axis=1)
+    centres = np.stack([xs, np.full_like(xs, 0.3 * W), 0.15 - 0.25 * prof**2], axis=1)
     parts.append((*tube(centres, palm_w, palm_t), "palm"))
     # fingers: index (towards the thumb, +y) .. little
     spec = [(+2.55, 1.00, 1.85), (+0.8, 1.08, 1.9), (-0.95, 1.02, 1.82), (-2.6, 0.82, 1.62)]
@@ -179,55 +199,76 @@ def build_hand(s: Subject, sleeve_from_cm: float | None = None) -> HandModel:
     # forearm: from the wrist back past the image's left edge
     fx = np.linspace(0.6, -34.0, 30)
     fprof = np.clip(-fx / 34.0, 0, 1)
-    fw = s.forearm_width * (2.75 + 0.9 * fprof ** 0.8)
-    ftk = s.forearm_width * (1.75 + 1.3 * fprof ** 0.8)
+    fw = s.forearm_width * (2.75 + 0.9 * fprof**0.8)
+    ftk = s.forearm_width * (1.75 + 1.3 * fprof**0.8)
     fc = np.stack([fx, np.full_like(fx, 0.3 * W), -0.3 - 0.6 * fprof], axis=1)
     parts.append((*tube(fc, fw, ftk, caps=(False, True)), "forearm"))
     if s.sleeve:
         cuff = -9.0 - 3.0 * rng.random()
         sx = np.linspace(cuff if sleeve_from_cm is None else float(sleeve_from_cm), -36.0, 16)
         sp = np.clip(-sx / 34.0, 0, 1)
-        sw = s.forearm_width * (2.75 + 0.9 * sp ** 0.8) + 0.5
-        st = s.forearm_width * (1.75 + 1.3 * sp ** 0.8) + 0.5
+        sw = s.forearm_width * (2.75 + 0.9 * sp**0.8) + 0.5
+        st = s.forearm_width * (1.75 + 1.3 * sp**0.8) + 0.5
         sc = np.stack([sx, np.full_like(sx, 0.3 * W), -0.3 - 0.6 * sp], axis=1)
         parts.append((*tube(sc, sw, st, caps=(True, False)), "sleeve"))
-    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos, skin_v = [], [], [], [], [], [], [], [], [], []
+    verts, normals, alb, gloss, follow, flex, is_hand, tris, aos, skin_v = (
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+    )
     off = 0
     for v, n, sp_, tr, kind in parts:
         R, C = v.shape[:2]
         fv = v.reshape(-1, 3)
         fn = n.reshape(-1, 3)
-        a = np.repeat(skin[None, :], len(fv), 0) * (1 + 0.02 * rng.standard_normal((len(fv), 1))).astype(np.float32)
+        a = np.repeat(skin[None, :], len(fv), 0) * (
+            1 + 0.02 * rng.standard_normal((len(fv), 1))
+        ).astype(np.float32)
         g = np.full(len(fv), 0.05, np.float32)
         if kind.startswith("finger") or kind == "thumb":
             prof_r = np.repeat((sp_ - sp_.min()) / max(float(np.ptp(sp_)), 1e-6), C)
             dorsal = fn[:, 2] > 0.35
             # nails on the back of the last phalanx
             nail = dorsal & (prof_r > 0.8) & (prof_r < 0.97)
-            a[nail] = a[nail] * 0.6 + np.array([0.75, 0.55, 0.52], np.float32) * 0.4 * (0.4 + np.mean(skin))
+            a[nail] = a[nail] * 0.6 + np.array([0.75, 0.55, 0.52], np.float32) * 0.4 * (
+                0.4 + np.mean(skin)
+            )
             g[nail] = 0.35
             # knuckle creases and redder knuckles/tips
             for k0 in (0.0, 0.42, 0.72):
-                band = np.exp(-((prof_r - k0) / 0.03) ** 2)[:, None]
+                band = np.exp(-(((prof_r - k0) / 0.03) ** 2))[:, None]
                 a = a * (1 - 0.28 * band * dorsal[:, None])
             tip = np.clip((prof_r - 0.85) / 0.15, 0, 1)[:, None]
             a = a * (1 - 0.15 * tip) + a * np.array([1.0, 0.8, 0.8], np.float32) * 0.15 * tip
         if kind == "palm":
             # metacarpal knuckle ridge: slightly redder, with tendon shading handled by the normals
             xk = fv[:, 0] / (9.6 * L)
-            band = np.exp(-((xk - 0.95) / 0.06) ** 2)[:, None]
+            band = np.exp(-(((xk - 0.95) / 0.06) ** 2))[:, None]
             a = a * (1 - band * 0.12) + a * np.array([1.0, 0.82, 0.82], np.float32) * band * 0.12
         if kind == "sleeve":
             cloth = np.asarray(s.clothes_rgb, np.float32)
-            a = np.repeat(cloth[None, :], len(fv), 0) * (1 + 0.08 * rng.standard_normal((len(fv), 1))).astype(np.float32)
+            a = np.repeat(cloth[None, :], len(fv), 0) * (
+                1 + 0.08 * rng.standard_normal((len(fv), 1))
+            ).astype(np.float32)
             g[:] = 0.01
         hand_part = kind not in ("forearm", "sleeve")
         if hand_part:
             fo = np.ones(len(fv), np.float32)
             fl = np.ones(len(fv), np.float32)
         else:
-            fo = np.clip(1.0 + fv[:, 0] / 30.0, 0.25, 1.0).astype(np.float32)   # pronation twists the forearm
-            fl = np.clip(1.0 + fv[:, 0] / 2.0, 0.0, 1.0).astype(np.float32)     # the wrist bends over ~2 cm
+            fo = np.clip(1.0 + fv[:, 0] / 30.0, 0.25, 1.0).astype(
+                np.float32
+            )  # pronation twists the forearm
+            fl = np.clip(1.0 + fv[:, 0] / 2.0, 0.0, 1.0).astype(
+                np.float32
+            )  # the wrist bends over ~2 cm
         occl = np.ones(len(fv), np.float32)
         if kind.startswith("finger"):
             occl = (1.0 - 0.55 * np.abs(fn[:, 1]) ** 2 * (fn[:, 2] > -0.5)).astype(np.float32)
@@ -243,7 +284,16 @@ def build_hand(s: Subject, sleeve_from_cm: float | None = None) -> HandModel:
         tris.append(tr + off)
         off += len(fv)
     mid_tip = tips[1]
-    return HandModel(np.concatenate(verts).astype(np.float32), np.concatenate(normals).astype(np.float32),
-                     np.concatenate(alb), np.concatenate(gloss), np.concatenate(follow), np.concatenate(flex),
-                     np.concatenate(aos), np.concatenate(is_hand), np.concatenate(tris), mid_tip.astype(np.float32),
-                     np.concatenate(skin_v))
+    return HandModel(
+        np.concatenate(verts).astype(np.float32),
+        np.concatenate(normals).astype(np.float32),
+        np.concatenate(alb),
+        np.concatenate(gloss),
+        np.concatenate(follow),
+        np.concatenate(flex),
+        np.concatenate(aos),
+        np.concatenate(is_hand),
+        np.concatenate(tris),
+        mid_tip.astype(np.float32),
+        np.concatenate(skin_v),
+    )

@@ -50,7 +50,9 @@ def _rot(axis: str, deg: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
 
 
-def hand_rotations(yaw_deg: float, pitch_deg: float, dev_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def hand_rotations(
+    yaw_deg: float, pitch_deg: float, dev_deg: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(roll about the forearm axis, wrist bend) in hand-local coordinates.
 
     Roll > 0 turns the back of the hand towards -y (the subject's right, the camera side);
@@ -65,7 +67,7 @@ def hand_rotations(yaw_deg: float, pitch_deg: float, dev_deg: float = 0.0) -> tu
 def _camera_basis() -> np.ndarray:
     """Rows: the camera's x, y (up) and z (backwards) axes in world (hand rest) coordinates."""
     e = np.radians(VIEW_ELEVATION_DEG)
-    d = np.array([0.0, np.cos(e), -np.sin(e)])       # view direction: towards +y and down
+    d = np.array([0.0, np.cos(e), -np.sin(e)])  # view direction: towards +y and down
     up = np.array([0.0, np.sin(e), np.cos(e)])
     return np.stack([np.array([1.0, 0.0, 0.0]), up, -d]).astype(np.float32)
 
@@ -79,13 +81,22 @@ def _hand_base(scene: SceneConfig) -> np.ndarray:
     col = non_skin_colour(rng, tint=scene.tint, sat=(0.0, 0.15), val=(0.04, 0.2))
     bgr = tuple(float(c) for c in srgb_encode(col * scene.tint)[::-1])
     y = int(h * rng.uniform(0.55, 0.7))
-    cv2.rectangle(bg, (-10, y), (int(w * rng.uniform(0.35, 0.55)), y + int(h * 0.35)), bgr, -1, cv2.LINE_AA)
+    cv2.rectangle(
+        bg, (-10, y), (int(w * rng.uniform(0.35, 0.55)), y + int(h * 0.35)), bgr, -1, cv2.LINE_AA
+    )
     return cv2.GaussianBlur(bg, (0, 0), 1.5)
 
 
-def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
-                rng: np.random.Generator, expr: Expression | None = None,
-                noise: bool = True, hard: HandHard | None = None) -> tuple[np.ndarray, Truth]:
+def render_hand(
+    subject: Subject,
+    yaw_deg: float,
+    pitch_deg: float,
+    scene: SceneConfig,
+    rng: np.random.Generator,
+    expr: Expression | None = None,
+    noise: bool = True,
+    hard: HandHard | None = None,
+) -> tuple[np.ndarray, Truth]:
     """Render the subject's right hand at (rotation, flexion) in the scene: BGR frame and truth.
 
     ``hard`` (synth.hand_hard) gives the recording's hard-scene style; None is the plain scene.
@@ -94,9 +105,16 @@ def render_hand(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
     return frame, truth
 
 
-def render_hand_skin(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
-                     rng: np.random.Generator, expr: Expression | None = None,
-                     noise: bool = True, hard: HandHard | None = None) -> tuple[np.ndarray, Truth, np.ndarray]:
+def render_hand_skin(
+    subject: Subject,
+    yaw_deg: float,
+    pitch_deg: float,
+    scene: SceneConfig,
+    rng: np.random.Generator,
+    expr: Expression | None = None,
+    noise: bool = True,
+    hard: HandHard | None = None,
+) -> tuple[np.ndarray, Truth, np.ndarray]:
     """render_hand, and the frame's skin truth: a bool mask of the pixels whose visible surface is bare skin.
 
     Skin is the hand (nails included, as a hand-drawn mask would have them) and the forearm,
@@ -109,13 +127,22 @@ def render_hand_skin(subject: Subject, yaw_deg: float, pitch_deg: float, scene: 
     h, w = scene.size
     if hard is not None and hard.sleeve_srgb is not None:
         level = 0.9 * scene.light_level + 0.6 * scene.ambient_level
-        subject = replace(subject, sleeve=True,
-                          clothes_rgb=tuple(float(c) for c in recorded_linear(hard.sleeve_srgb, scene, level)))
-    m = build_hand(subject) if hard is None or hard.sleeve_srgb is None else build_hand(subject, hard.sleeve_from_cm)
+        subject = replace(
+            subject,
+            sleeve=True,
+            clothes_rgb=tuple(float(c) for c in recorded_linear(hard.sleeve_srgb, scene, level)),
+        )
+    m = (
+        build_hand(subject)
+        if hard is None or hard.sleeve_srgb is None
+        else build_hand(subject, hard.sleeve_from_cm)
+    )
     roll, bend = hand_rotations(yaw_deg, pitch_deg, expr.roll_deg)
     # wrist placed on the optical axis offset to the left, at the scene's distance
     k = scene.distance_cm * 0.58
-    wrist = np.array([-8.5 + scene.head_offset_cm[0] * 0.5, -1.5 + scene.head_offset_cm[1] * 0.4, -k], np.float32)
+    wrist = np.array(
+        [-8.5 + scene.head_offset_cm[0] * 0.5, -1.5 + scene.head_offset_cm[1] * 0.4, -k], np.float32
+    )
     shift = np.asarray(expr.shift_cm, np.float32)
     basis = _camera_basis()
     tip_c = ((m.fingertip @ bend.T) @ roll.T) @ basis.T + wrist + shift
@@ -131,8 +158,10 @@ def render_hand_skin(subject: Subject, yaw_deg: float, pitch_deg: float, scene: 
         if hard.other_hand > 0:
             # the left hand: the subject's hand mirrored, entering from the right edge, a little further back
             o_roll, o_bend = hand_rotations(-5.0, 0.0, 0.0)
-            o_wrist = np.array([8.5 + 14.0 * (1.0 - hard.other_hand) + 7.0, wrist[1] - 2.5, wrist[2] - 6.0],
-                               np.float32)
+            o_wrist = np.array(
+                [8.5 + 14.0 * (1.0 - hard.other_hand) + 7.0, wrist[1] - 2.5, wrist[2] - 6.0],
+                np.float32,
+            )
             _draw_hand(frame, skin, m, o_roll, o_bend, o_wrist, scene, mirror=True)
     box, visible = _draw_hand(frame, skin, m, roll, bend, wrist, scene, shift=shift)
     if hard is not None and hard.window > 0:
@@ -142,9 +171,17 @@ def render_hand_skin(subject: Subject, yaw_deg: float, pitch_deg: float, scene: 
     return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible), skin
 
 
-def _draw_hand(frame: np.ndarray, skin: np.ndarray, m: HandModel, roll: np.ndarray, bend: np.ndarray,
-               wrist: np.ndarray, scene: SceneConfig, mirror: bool = False,
-               shift: np.ndarray | None = None) -> tuple[tuple[int, int, int, int] | None, float]:
+def _draw_hand(
+    frame: np.ndarray,
+    skin: np.ndarray,
+    m: HandModel,
+    roll: np.ndarray,
+    bend: np.ndarray,
+    wrist: np.ndarray,
+    scene: SceneConfig,
+    mirror: bool = False,
+    shift: np.ndarray | None = None,
+) -> tuple[tuple[int, int, int, int] | None, float]:
     """Pose, shade and lay a hand over ``frame`` (in place), marking its skin in ``skin``; (hand box, visible)."""
     h, w = scene.size
     v, nrm0, tris = m.verts, m.normals, m.tris
@@ -173,8 +210,17 @@ def _draw_hand(frame: np.ndarray, skin: np.ndarray, m: HandModel, roll: np.ndarr
         return None, 0.0
     fr = rasterize(xy, depth, tris, (x0, y0, x1 - x0, y1 - y0))
     mask = fr.mask
-    attr = np.concatenate([nc, m.albedo, m.gloss[:, None], m.is_hand[:, None].astype(np.float32),
-                           m.ao[:, None], m.is_skin[:, None].astype(np.float32)], axis=1)
+    attr = np.concatenate(
+        [
+            nc,
+            m.albedo,
+            m.gloss[:, None],
+            m.is_hand[:, None].astype(np.float32),
+            m.ao[:, None],
+            m.is_skin[:, None].astype(np.float32),
+        ],
+        axis=1,
+    )
     a = fr.interpolate(tris, attr)
     nrm = a[:, 0:3] / np.maximum(np.linalg.norm(a[:, 0:3], axis=1, keepdims=True), 1e-6)
     alb = a[:, 3:6]
@@ -182,8 +228,17 @@ def _draw_hand(frame: np.ndarray, skin: np.ndarray, m: HandModel, roll: np.ndarr
     view = view / np.linalg.norm(view)
     # soft self-shadowing: surfaces facing away from the camera and down are a little darker
     ao = np.clip((0.8 + 0.2 * nrm[:, 1] + 0.15 * nrm[:, 2]) * a[:, 8], 0.3, 1.0)
-    col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
-                ao, a[:, 6], shininess=18.0)
+    col = shade(
+        alb,
+        nrm,
+        view[None, :],
+        scene.light_vector,
+        scene.light_rgb,
+        scene.ambient_rgb,
+        ao,
+        a[:, 6],
+        shininess=18.0,
+    )
     rgb = srgb_encode(col)
     region = frame[y0:y1, x0:x1].astype(np.float32)
     region, _cov = composite(region, mask, rgb, scene.blur_sigma)
@@ -213,13 +268,18 @@ def _hard_base(scene: SceneConfig, hard: HandHard) -> np.ndarray:
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     if hard.behind != "room":
         col = _recorded_bgr(hard.behind_srgb, scene)
-        tex = cv2.resize(rng.random((h // 16 + 2, w // 16 + 2)).astype(np.float32), (w, h),
-                         interpolation=cv2.INTER_CUBIC)
-        if hard.behind == "lap":   # cloth: the lower ~60% of the view, soft folds
-            top = h * rng.uniform(0.3, 0.5) + 0.08 * h * np.sin(xx[0] / w * rng.uniform(2, 5) + rng.uniform(0, 6))
+        tex = cv2.resize(
+            rng.random((h // 16 + 2, w // 16 + 2)).astype(np.float32),
+            (w, h),
+            interpolation=cv2.INTER_CUBIC,
+        )
+        if hard.behind == "lap":  # cloth: the lower ~60% of the view, soft folds
+            top = h * rng.uniform(0.3, 0.5) + 0.08 * h * np.sin(
+                xx[0] / w * rng.uniform(2, 5) + rng.uniform(0, 6)
+            )
             cover = (yy >= top[None, :]).astype(np.float32)
             shade_ = 0.85 + 0.3 * tex
-        else:                      # floor: boards or tiles, the whole view below the armrest line
+        else:  # floor: boards or tiles, the whole view below the armrest line
             top = np.full(w, h * rng.uniform(0.1, 0.3), np.float32)
             cover = (yy >= top[None, :]).astype(np.float32)
             pitch = rng.uniform(0.06, 0.14) * w
@@ -231,7 +291,14 @@ def _hard_base(scene: SceneConfig, hard: HandHard) -> np.ndarray:
         col = _recorded_bgr(hard.armrest_srgb, scene)
         y = int(h * rng.uniform(0.55, 0.7))
         pad = np.zeros((h, w), np.float32)
-        cv2.rectangle(pad, (-10, y), (int(w * rng.uniform(0.35, 0.6)), y + int(h * 0.35)), 1.0, -1, cv2.LINE_AA)
+        cv2.rectangle(
+            pad,
+            (-10, y),
+            (int(w * rng.uniform(0.35, 0.6)), y + int(h * 0.35)),
+            1.0,
+            -1,
+            cv2.LINE_AA,
+        )
         grain = 0.9 + 0.2 * cv2.resize(rng.random((4, w // 6 + 2)).astype(np.float32), (w, h))
         bg = bg * (1 - pad[..., None]) + (col[None, None, :] * grain[..., None]) * pad[..., None]
     out = np.clip(bg + 0.5, 0, 255).astype(np.uint8)
@@ -244,11 +311,22 @@ def _window_light(frame: np.ndarray, hard: HandHard, scene: SceneConfig) -> np.n
     rng = np.random.default_rng([hard.seed, 31])
     xx = np.arange(w, dtype=np.float32) / w
     ramp = xx if hard.window_side > 0 else 1.0 - xx
-    gain = 1.0 + hard.window * (0.9 * ramp ** 2)[None, :] * np.ones((h, 1), np.float32)
-    cx, cy = (0.75 if hard.window_side > 0 else 0.25) * w + rng.uniform(-0.1, 0.1) * w, rng.uniform(0.2, 0.8) * h
+    gain = 1.0 + hard.window * (0.9 * ramp**2)[None, :] * np.ones((h, 1), np.float32)
+    cx, cy = (
+        (0.75 if hard.window_side > 0 else 0.25) * w + rng.uniform(-0.1, 0.1) * w,
+        rng.uniform(0.2, 0.8) * h,
+    )
     patch = np.zeros((h, w), np.float32)
-    cv2.ellipse(patch, (int(cx), int(cy)), (int(w * rng.uniform(0.1, 0.2)), int(h * rng.uniform(0.15, 0.3))),
-                float(rng.uniform(0, 180)), 0, 360, 1.0, -1)
+    cv2.ellipse(
+        patch,
+        (int(cx), int(cy)),
+        (int(w * rng.uniform(0.1, 0.2)), int(h * rng.uniform(0.15, 0.3))),
+        float(rng.uniform(0, 180)),
+        0,
+        360,
+        1.0,
+        -1,
+    )
     gain = gain + hard.window * 1.2 * cv2.GaussianBlur(patch, (0, 0), 6.0)
     daylight = np.array([1.08, 1.0, 0.93], np.float32)  # BGR: bluer than indoor light
     lit = frame.astype(np.float32) * gain[..., None] * (1 + (daylight - 1) * hard.window)

@@ -26,15 +26,19 @@ _FOREARM_W = 6.2
 #: Most pixels the hand is drawn at; a bigger one (near the camera) is drawn smaller and resized up.
 MAX_HAND_PIXELS = 30_000
 #: Where the hand goes, per spot: palm centre (fraction of the face box) and finger direction (deg from up).
-_SPOTS = {0: ((0.62, 1.02), -28.0, False), 1: ((0.10, 0.80), 16.0, False), 2: ((0.90, 0.80), -16.0, True),
-          3: ((0.45, 0.80), 72.0, False)}
+_SPOTS = {
+    0: ((0.62, 1.02), -28.0, False),
+    1: ((0.10, 0.80), 16.0, False),
+    2: ((0.90, 0.80), -16.0, True),
+    3: ((0.45, 0.80), 72.0, False),
+}
 
 
 def _strokes(k: float, centre: tuple[float, float], theta_deg: float, mirror: bool):
     """The hand's strokes in image coordinates: (kind, points, thickness px) with a cm -> px map."""
     t = np.radians(theta_deg)
-    d = np.array([np.sin(t), -np.cos(t)])        # towards the fingertips
-    e = np.array([np.cos(t), np.sin(t)])         # towards the thumb
+    d = np.array([np.sin(t), -np.cos(t)])  # towards the fingertips
+    e = np.array([np.cos(t), np.sin(t)])  # towards the thumb
     sgn = -1.0 if mirror else 1.0
     c = np.asarray(centre, np.float64)
 
@@ -47,19 +51,27 @@ def _strokes(k: float, centre: tuple[float, float], theta_deg: float, mirror: bo
     out.append(("line", (img(tx, ty), img(tx + tl * np.sin(a), ty + tl * np.cos(a))), tw * k))
     for fx, fl, fa in _FINGERS:
         a = np.radians(fa)
-        out.append(("line", (img(fx, 8.6), img(fx + fl * np.sin(a), 8.6 + fl * np.cos(a))), _FINGER_W * k))
+        out.append(
+            ("line", (img(fx, 8.6), img(fx + fl * np.sin(a), 8.6 + fl * np.cos(a))), _FINGER_W * k)
+        )
     return out, img
 
 
-def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_box: tuple[float, float, float, float],
-                      amount: float, spot: int) -> float:
+def draw_hand_on_face(
+    frame: np.ndarray,
+    s: Subject,
+    scene: SceneConfig,
+    face_box: tuple[float, float, float, float],
+    amount: float,
+    spot: int,
+) -> float:
     """Draw the subject's hand at ``spot`` of the face (in place); returns the fraction of the face box it covers.
 
     ``amount`` 1 touches the face; below 1 the hand is lower, on its way up from below the frame.
     """
     h, w = frame.shape[:2]
     fx, fy, fw, fh = face_box
-    k = fw / 15.0                                   # px per cm at the face (the box spans about 15 cm)
+    k = fw / 15.0  # px per cm at the face (the box spans about 15 cm)
     (u, v), theta, mirror = _SPOTS[int(spot) % len(_SPOTS)]
     drop = (1.0 - float(np.clip(amount, 0, 1))) * (h - fy + 6 * fh)
     centre = (fx + u * fw, fy + v * fh + drop)
@@ -85,14 +97,26 @@ def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_bo
     for _, (p0, p1), thick in strokes:
         cv2.line(mask, q(p0), q(p1), 255, max(1, int(round(thick * f))), cv2.LINE_8, shift=3)
     pc = img(*_PALM[0])
-    cv2.ellipse(mask, q(pc), (int(_PALM[1][0] * k * f * 8), int(_PALM[1][1] * k * f * 8)), float(theta),
-                0, 360, 255, -1, cv2.LINE_8, shift=3)
-    k = k * f                                        # px per cm in the drawing
+    cv2.ellipse(
+        mask,
+        q(pc),
+        (int(_PALM[1][0] * k * f * 8), int(_PALM[1][1] * k * f * 8)),
+        float(theta),
+        0,
+        360,
+        255,
+        -1,
+        cv2.LINE_8,
+        shift=3,
+    )
+    k = k * f  # px per cm in the drawing
     # the rounded bulge of the fingers and palm, brighter on the light's side; creases between fingers
     dist = cv2.distanceTransform((mask > 0).astype(np.uint8), cv2.DIST_L2, 3)
     bulge = np.sqrt(np.clip(dist / max(1.1 * k, 1.0), 0, 1))
     xx = np.arange(sw, dtype=np.float32)[None, :]
-    side = 1.0 + 0.25 * float(scene.light_vector[0]) * np.clip((xx - (pc[0] - x0) * f) / (6 * k), -1, 1)
+    side = 1.0 + 0.25 * float(scene.light_vector[0]) * np.clip(
+        (xx - (pc[0] - x0) * f) / (6 * k), -1, 1
+    )
     shade = (0.45 + 0.55 * bulge) * side
     crease = np.ones_like(shade)
     for (fa_x, _, fa), (fb_x, fl_b, fb) in zip(_FINGERS[:-1], _FINGERS[1:], strict=True):
@@ -101,15 +125,25 @@ def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_bo
         p0, p1 = img(mid, 8.9), img(mid + 0.7 * fl_b * np.sin(a), 8.9 + 0.7 * fl_b * np.cos(a))
         cv2.line(crease, q(p0), q(p1), 0.55, max(1, int(round(0.18 * k))), cv2.LINE_AA, shift=3)
     skin = np.asarray(s.skin, np.float32)
-    lin = skin[None, None, :] * ((shade * crease)[..., None] * scene.light_rgb * 0.9 + scene.ambient_rgb * 0.7)
-    for fx_, fl, fa in _FINGERS:                      # nails near the fingertips
+    lin = skin[None, None, :] * (
+        (shade * crease)[..., None] * scene.light_rgb * 0.9 + scene.ambient_rgb * 0.7
+    )
+    for fx_, fl, fa in _FINGERS:  # nails near the fingertips
         a = np.radians(fa)
         tip = img(fx_ + (fl - 0.9) * np.sin(a), 8.6 + (fl - 0.9) * np.cos(a))
-        cv2.circle(lin, q(tip), max(1, int(round(0.55 * k * 8))),
-                   tuple(float(c) for c in np.clip(skin * 1.35 + 0.04, 0, 1) * scene.light_rgb * 0.8), -1,
-                   cv2.LINE_AA, shift=3)
+        cv2.circle(
+            lin,
+            q(tip),
+            max(1, int(round(0.55 * k * 8))),
+            tuple(float(c) for c in np.clip(skin * 1.35 + 0.04, 0, 1) * scene.light_rgb * 0.8),
+            -1,
+            cv2.LINE_AA,
+            shift=3,
+        )
     bgr = np.ascontiguousarray(srgb_encode(lin)[..., ::-1])
-    alpha = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), max(0.5, scene.blur_sigma * f))
+    alpha = cv2.GaussianBlur(
+        mask.astype(np.float32) / 255.0, (0, 0), max(0.5, scene.blur_sigma * f)
+    )
     if f < 1:
         bgr = cv2.resize(bgr, (rw, rh), interpolation=cv2.INTER_LINEAR)
         alpha = cv2.resize(alpha, (rw, rh), interpolation=cv2.INTER_LINEAR)
@@ -120,5 +154,5 @@ def draw_hand_on_face(frame: np.ndarray, s: Subject, scene: SceneConfig, face_bo
     bx1, by1 = min(int(fx + fw), x1), min(int(fy + fh), y1)
     if bx1 <= bx0 or by1 <= by0:
         return 0.0
-    covered = float((mask[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0] > 127).sum())
+    covered = float((mask[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0] > 127).sum())
     return float(np.clip(covered / max(fw * fh, 1.0), 0, 1))

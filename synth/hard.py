@@ -26,19 +26,52 @@ SCENE_MODES = ("plain", "hard", "mixed")
 
 #: Probability of each hard feature per recording (``placement``: off-centre, partly out).
 RATES: dict[str, dict[str, float]] = {
-    "plain": {"skin_room": 0.0, "sand_shirt": 0.0, "selfie": 0.0, "offcentre": 0.0, "partial": 0.0,
-              "second_person": 0.0, "walks": 0.0, "hand": 0.0, "exposure_steps": 0.0, "jaw": 0.0, "blur": 0.0},
-    "hard": {"skin_room": 0.85, "sand_shirt": 0.5, "selfie": 0.5, "offcentre": 0.35, "partial": 0.3,
-             "second_person": 0.5, "walks": 0.5, "hand": 0.35, "exposure_steps": 0.6, "jaw": 1.0, "blur": 1.0},
-    "mixed": {"skin_room": 0.4, "sand_shirt": 0.2, "selfie": 0.35, "offcentre": 0.25, "partial": 0.12,
-              "second_person": 0.2, "walks": 0.5, "hand": 0.12, "exposure_steps": 0.3, "jaw": 1.0, "blur": 1.0},
+    "plain": {
+        "skin_room": 0.0,
+        "sand_shirt": 0.0,
+        "selfie": 0.0,
+        "offcentre": 0.0,
+        "partial": 0.0,
+        "second_person": 0.0,
+        "walks": 0.0,
+        "hand": 0.0,
+        "exposure_steps": 0.0,
+        "jaw": 0.0,
+        "blur": 0.0,
+    },
+    "hard": {
+        "skin_room": 0.85,
+        "sand_shirt": 0.5,
+        "selfie": 0.5,
+        "offcentre": 0.35,
+        "partial": 0.3,
+        "second_person": 0.5,
+        "walks": 0.5,
+        "hand": 0.35,
+        "exposure_steps": 0.6,
+        "jaw": 1.0,
+        "blur": 1.0,
+    },
+    "mixed": {
+        "skin_room": 0.4,
+        "sand_shirt": 0.2,
+        "selfie": 0.35,
+        "offcentre": 0.25,
+        "partial": 0.12,
+        "second_person": 0.2,
+        "walks": 0.5,
+        "hand": 0.12,
+        "exposure_steps": 0.3,
+        "jaw": 1.0,
+        "blur": 1.0,
+    },
 }
 #: Subject numbers of the people in the background: never one of the subjects; a small cast,
 #: so that each head is built once (about 0.6 s) and cached.
 BACKGROUND_PERSON_BASE = 50_000
 BACKGROUND_PEOPLE = 4
-_NOSE_RADIUS_CM = 9.0          # nose tip to the neck pivot, for the image speed of a turn
-_FACE_CM = 13.9                # width of the face box (cm) of an average head at the face's depth
+_NOSE_RADIUS_CM = 9.0  # nose tip to the neck pivot, for the image speed of a turn
+_FACE_CM = 13.9  # width of the face box (cm) of an average head at the face's depth
 
 
 @dataclass(frozen=True)
@@ -46,18 +79,26 @@ class Style:
     """What stays fixed over one recording besides the subject and the plain scene."""
 
     mode: str = "plain"
-    backdrop: str = "room"       # "room" or one of SKIN_BACKDROPS
+    backdrop: str = "room"  # "room" or one of SKIN_BACKDROPS
     sand_shirt: bool = False
-    framing: str = "chair"       # "chair" or "selfie"
-    placement: str = "centre"    # "centre", "offcentre" or "partial" (the face partly out of the frame)
-    exposure_s: float = 0.0      # exposure time (motion blur); 0 = none
-    jaw: bool = False            # the jaw drops when the person talks
+    framing: str = "chair"  # "chair" or "selfie"
+    placement: str = (
+        "centre"  # "centre", "offcentre" or "partial" (the face partly out of the frame)
+    )
+    exposure_s: float = 0.0  # exposure time (motion blur); 0 = none
+    jaw: bool = False  # the jaw drops when the person talks
 
     def tags(self) -> dict[str, str]:
         """The style as scenes.csv columns."""
-        return {"scene": self.mode, "backdrop": self.backdrop, "shirt": "sand" if self.sand_shirt else "own",
-                "framing": self.framing, "placement": self.placement,
-                "exposure_ms": f"{self.exposure_s * 1000:.1f}", "jaw": str(int(self.jaw))}
+        return {
+            "scene": self.mode,
+            "backdrop": self.backdrop,
+            "shirt": "sand" if self.sand_shirt else "own",
+            "framing": self.framing,
+            "placement": self.placement,
+            "exposure_ms": f"{self.exposure_s * 1000:.1f}",
+            "jaw": str(int(self.jaw)),
+        }
 
 
 def draw_style(rng: np.random.Generator, mode: str) -> Style:
@@ -69,13 +110,26 @@ def draw_style(rng: np.random.Generator, mode: str) -> Style:
     p = RATES[mode]
     u = rng.random(8)
     backdrop = str(rng.choice(list(SKIN_BACKDROPS))) if u[0] < p["skin_room"] else "room"
-    placement = "partial" if u[3] < p["partial"] else ("offcentre" if u[4] < p["offcentre"] else "centre")
-    exposure = float(np.exp(rng.uniform(np.log(1 / 250), np.log(1 / 30)))) if u[5] < p["blur"] else 0.0
-    return Style(mode, backdrop, bool(u[1] < p["sand_shirt"]), "selfie" if u[2] < p["selfie"] else "chair",
-                 placement, exposure, bool(u[6] < p["jaw"]))
+    placement = (
+        "partial" if u[3] < p["partial"] else ("offcentre" if u[4] < p["offcentre"] else "centre")
+    )
+    exposure = (
+        float(np.exp(rng.uniform(np.log(1 / 250), np.log(1 / 30)))) if u[5] < p["blur"] else 0.0
+    )
+    return Style(
+        mode,
+        backdrop,
+        bool(u[1] < p["sand_shirt"]),
+        "selfie" if u[2] < p["selfie"] else "chair",
+        placement,
+        exposure,
+        bool(u[6] < p["jaw"]),
+    )
 
 
-def styled_scene(base: SceneConfig, style: Style, rng: np.random.Generator, s: Subject) -> SceneConfig:
+def styled_scene(
+    base: SceneConfig, style: Style, rng: np.random.Generator, s: Subject
+) -> SceneConfig:
     """The plain scene ``base`` with the style's room, shirt, framing and placement."""
     if style.mode == "plain":
         return base
@@ -92,38 +146,43 @@ def styled_scene(base: SceneConfig, style: Style, rng: np.random.Generator, s: S
         frac = rng.uniform(0.4, 0.6)
         dist = focal * face_cm / (frac * w) + 6.0
         chin_row = h * rng.uniform(0.82, 0.97)
-        chin_y, chin_z = geometry(s).chin_y - 0.6, 5.5       # the face box's lower edge, head-local cm
+        chin_y, chin_z = geometry(s).chin_y - 0.6, 5.5  # the face box's lower edge, head-local cm
         oy = float((h / 2 - chin_row) * (dist - chin_z) / focal - chin_y)
         ox = float(rng.uniform(-0.1, 0.1) * w / focal * dist)
     half_w_cm = w / 2 / focal * dist
     if style.placement == "offcentre":
         ox = float((1 if rng.random() < 0.5 else -1) * rng.uniform(0.35, 0.6) * half_w_cm)
-    elif style.placement == "partial":   # 15-45% of the face box outside the left or right edge
+    elif style.placement == "partial":  # 15-45% of the face box outside the left or right edge
         out = rng.uniform(0.15, 0.45)
         hw = face_cm / 2 * focal / (dist - 6.0)
         centre_px = w - hw + 2 * out * hw
         ox = float((1 if rng.random() < 0.5 else -1) * (centre_px - w / 2) / focal * dist)
-    return sc.with_(focal_px=float(focal * 576.0 / h), distance_cm=float(dist), head_offset_cm=(ox, float(oy)))
+    return sc.with_(
+        focal_px=float(focal * 576.0 / h), distance_cm=float(dist), head_offset_cm=(ox, float(oy))
+    )
 
 
 @dataclass
 class Events:
     """Per-frame happenings of a recording besides the subject's own motion."""
 
-    gain: np.ndarray                 # auto-exposure gain per frame
-    hand: np.ndarray                 # 0 no hand .. 1 the hand touches the face
+    gain: np.ndarray  # auto-exposure gain per frame
+    hand: np.ndarray  # 0 no hand .. 1 the hand touches the face
     hand_spot: int
-    person: str                      # background person: "none", "still" or "walks"
+    person: str  # background person: "none", "still" or "walks"
     person_subject: Subject | None
     person_scene: SceneConfig | None
-    person_x_cm: np.ndarray          # their sideways shift per frame (walking)
+    person_x_cm: np.ndarray  # their sideways shift per frame (walking)
     person_yaw: np.ndarray
     person_pitch: np.ndarray
 
     def tags(self) -> dict[str, str]:
         """The events as scenes.csv columns."""
-        return {"background_person": self.person, "hand_on_face": str(int(self.hand.max(initial=0) > 0.5)),
-                "exposure_steps": str(int(np.ptp(self.gain) > 0.05 if self.gain.size else 0))}
+        return {
+            "background_person": self.person,
+            "hand_on_face": str(int(self.hand.max(initial=0) > 0.5)),
+            "exposure_steps": str(int(np.ptp(self.gain) > 0.05 if self.gain.size else 0)),
+        }
 
 
 def _ramp(t: np.ndarray, t0: float, rise: float, hold: float, fall: float) -> np.ndarray:
@@ -132,8 +191,14 @@ def _ramp(t: np.ndarray, t0: float, rise: float, hold: float, fall: float) -> np
     return np.clip(up, 0, 1)
 
 
-def draw_events(rng: np.random.Generator, mode: str, t: np.ndarray, scene: SceneConfig, unit: int,
-                still: bool = False) -> Events:
+def draw_events(
+    rng: np.random.Generator,
+    mode: str,
+    t: np.ndarray,
+    scene: SceneConfig,
+    unit: int,
+    still: bool = False,
+) -> Events:
     """What happens over frame times ``t`` of a recording (``still``: one frame, nothing moves)."""
     n = t.size
     p = RATES[mode]
@@ -166,22 +231,33 @@ def draw_events(rng: np.random.Generator, mode: str, t: np.ndarray, scene: Scene
         ps = make_subject(BACKGROUND_PERSON_BASE + int(rng.integers(BACKGROUND_PEOPLE)), 0)
         d2 = scene.distance_cm + rng.uniform(90, 220)
         half = scene.size[1] / 2 / scene.camera.focal * d2
-        psc = scene.with_(distance_cm=float(d2), head_offset_cm=(0.0, float(rng.uniform(-5, 30))),
-                          blur_sigma=float(rng.uniform(1.0, 2.2)), clothes_rgb=None)
+        psc = scene.with_(
+            distance_cm=float(d2),
+            head_offset_cm=(0.0, float(rng.uniform(-5, 30))),
+            blur_sigma=float(rng.uniform(1.0, 2.2)),
+            clothes_rgb=None,
+        )
         if person == "walks":
             side = 1 if rng.random() < 0.5 else -1
             speed = rng.uniform(50, 120)
             start = rng.uniform(t[0] - 0.3 * span, t[0] + 0.3 * span) if span else t[0]
             x_start = -side * (half + 25)
             px = x_start + side * speed * (t - start)
-            if span < 1.5:    # a short window: they are in view while it lasts
+            if span < 1.5:  # a short window: they are in view while it lasts
                 px = side * rng.uniform(-0.6, 0.6) * half + side * speed * (t - t[0])
             pyaw = np.full(n, -side * rng.uniform(55, 85))
             ppitch = np.full(n, rng.uniform(-5, 5))
         else:
             px = np.full(n, (1 if rng.random() < 0.5 else -1) * rng.uniform(0.25, 0.8) * half)
-            turns = [Move(float(rng.uniform(t[0], t[0] + max(span, 1e-3))), float(rng.uniform(0.4, 1.0)), 0.0,
-                          float(rng.uniform(-35, 35))) for _ in range(int(rng.integers(0, 3)) if span else 0)]
+            turns = [
+                Move(
+                    float(rng.uniform(t[0], t[0] + max(span, 1e-3))),
+                    float(rng.uniform(0.4, 1.0)),
+                    0.0,
+                    float(rng.uniform(-35, 35)),
+                )
+                for _ in range(int(rng.integers(0, 3)) if span else 0)
+            ]
             turns.sort(key=lambda m: m.t0)
             prev = float(rng.uniform(-30, 30))
             moves = []

@@ -45,31 +45,40 @@ class Truth:
 
     yaw_deg: float
     pitch_deg: float
-    box: tuple[int, int, int, int] | None      # x, y, w, h of the visible head (or hand); None if out of view
-    point: tuple[float, float] | None          # nose tip (or middle fingertip) image position
-    visible: float                              # fraction of the object inside the frame
-    face_box: tuple[float, float, float, float] | None = None   # whole face (brows-chin, cheeks), may leave the frame
-    in_view: float = 1.0                        # fraction of the face box inside the frame
-    hand_cover: float = 0.0                     # fraction of the face box covered by a hand
+    box: (
+        tuple[int, int, int, int] | None
+    )  # x, y, w, h of the visible head (or hand); None if out of view
+    point: tuple[float, float] | None  # nose tip (or middle fingertip) image position
+    visible: float  # fraction of the object inside the frame
+    face_box: tuple[float, float, float, float] | None = (
+        None  # whole face (brows-chin, cheeks), may leave the frame
+    )
+    in_view: float = 1.0  # fraction of the face box inside the frame
+    hand_cover: float = 0.0  # fraction of the face box covered by a hand
 
 
 @dataclass(frozen=True)
 class Expression:
     """Small involuntary/face motions of a frame, and what the camera does to it."""
 
-    blink: float = 0.0            # 0 open .. 1 closed
-    mouth: float = 0.0            # 0 closed .. 1 open (talking)
+    blink: float = 0.0  # 0 open .. 1 closed
+    mouth: float = 0.0  # 0 closed .. 1 open (talking)
     roll_deg: float = 0.0
     shift_cm: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    jaw: float = 0.0              # the jaw drops with the mouth (0 still .. 1 about 9 degrees)
-    hand: float = 0.0             # a hand raised to the face: 0 out of view .. 1 touching
-    hand_spot: int = 0            # where it touches: 0 chin, 1 own right cheek, 2 own left cheek, 3 mouth
-    streak_px: tuple[float, float] = (0.0, 0.0)   # motion blur: image motion of the face during the exposure
-    gain: float = 1.0             # auto-exposure gain on the whole frame (linear light)
+    jaw: float = 0.0  # the jaw drops with the mouth (0 still .. 1 about 9 degrees)
+    hand: float = 0.0  # a hand raised to the face: 0 out of view .. 1 touching
+    hand_spot: int = 0  # where it touches: 0 chin, 1 own right cheek, 2 own left cheek, 3 mouth
+    streak_px: tuple[float, float] = (
+        0.0,
+        0.0,
+    )  # motion blur: image motion of the face during the exposure
+    gain: float = 1.0  # auto-exposure gain on the whole frame (linear light)
 
 
 @lru_cache(maxsize=8)
-def _base(scene: SceneConfig, clothes_rgb: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _base(
+    scene: SceneConfig, clothes_rgb: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(background with clothing, bare background, clothing, clothing alpha), cached per scene."""
     bg = background(scene)
     cloth, alpha = clothing(scene, clothes_rgb)
@@ -93,8 +102,12 @@ def _face_vertices(s: Subject) -> np.ndarray:
     m = build_head(s)
     g = m.geom
     v = m.verts
-    sel = (np.abs(v[:, 0]) < 6.2 * s.head_width) & (v[:, 1] > g.chin_y - 0.6) & (v[:, 1] < g.brow_y + 1.6) \
+    sel = (
+        (np.abs(v[:, 0]) < 6.2 * s.head_width)
+        & (v[:, 1] > g.chin_y - 0.6)
+        & (v[:, 1] < g.brow_y + 1.6)
         & (v[:, 2] > 2.0)
+    )
     return np.flatnonzero(sel)
 
 
@@ -147,20 +160,31 @@ def _texture_lookup(m, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.nda
     mx[:n] = u
     my[:n] = v
     mx, my = mx.reshape(rows, cols), my.reshape(rows, cols)
-    alb = cv2.remap(m.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, 3)[:n]
-    gloss = cv2.remap(m.gloss, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1)[:n]
+    alb = cv2.remap(m.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(
+        -1, 3
+    )[:n]
+    gloss = cv2.remap(m.gloss, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(
+        -1
+    )[:n]
     return alb, gloss
 
 
 def exposure_lut(gain: float) -> np.ndarray:
     """The 8-bit table of an exposure ``gain`` applied in linear light (gamma 2.2)."""
     v = np.arange(256, dtype=np.float64) / 255.0
-    return np.clip((v ** 2.2 * gain) ** (1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    return np.clip((v**2.2 * gain) ** (1 / 2.2) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
-def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: SceneConfig,
-                rng: np.random.Generator, expr: Expression | None = None,
-                noise: bool = True, behind: np.ndarray | None = None) -> tuple[np.ndarray, Truth]:
+def render_head(
+    subject: Subject,
+    yaw_deg: float,
+    pitch_deg: float,
+    scene: SceneConfig,
+    rng: np.random.Generator,
+    expr: Expression | None = None,
+    noise: bool = True,
+    behind: np.ndarray | None = None,
+) -> tuple[np.ndarray, Truth]:
     """Render the subject's head at (yaw, pitch) in the scene: a BGR uint8 frame and its truth.
 
     ``behind`` replaces the scene's room behind the subject (a frame that already holds a
@@ -224,15 +248,21 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         scale = render_scale(scene)
         rw, rh = max(2, int(np.ceil(bw * scale))), max(2, int(np.ceil(bh * scale)))
         sxy = np.array([rw / bw, rh / bh], np.float32)
-        rxy = (xy - np.array([x0, y0], np.float32) + 0.5) * sxy - 0.5 if scale < 1 else xy - np.array([x0, y0], np.float32)
-        step_px = scene.px_per_cm() * np.radians(GRID_STEP_DEG) * 9.0 * scale   # the grid's spacing on screen
+        rxy = (
+            (xy - np.array([x0, y0], np.float32) + 0.5) * sxy - 0.5
+            if scale < 1
+            else xy - np.array([x0, y0], np.float32)
+        )
+        step_px = (
+            scene.px_per_cm() * np.radians(GRID_STEP_DEG) * 9.0 * scale
+        )  # the grid's spacing on screen
         if step_px < COARSE_BELOW_PX:
             tris, n_head_tris = _coarse_triangles(subject)
         fr = rasterize(rxy, depth, tris, (0, 0, rw, rh))
         mask = fr.mask
         a = fr.interpolate(tris, attr)
         turn = a[:, 6:7]
-        nrm = (a[:, 0:3] @ R.T) * turn + a[:, 0:3] * (1 - turn)       # the neck's normals bend with it
+        nrm = (a[:, 0:3] @ R.T) * turn + a[:, 0:3] * (1 - turn)  # the neck's normals bend with it
         nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->i", nrm, nrm)), 1e-6)[:, None]
         tri_ids = fr.tri[mask]
         is_neck = tri_ids >= n_head_tris
@@ -250,12 +280,26 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
             world_px = fr.interpolate(tris, verts)
             lit_img = np.ones(mask.shape, np.float32)
             lit_img[mask] = shadow_factor(verts, tris, world_px, scene.light_vector, nrm)
-            lit = 0.45 + 0.55 * cv2.GaussianBlur(lit_img, (0, 0), 1.6 * scale)[mask]    # soft penumbra
-        col = shade(alb, nrm, view[None, :], scene.light_vector, scene.light_rgb, scene.ambient_rgb,
-                    a[:, 5], gloss, shininess=22.0, lit=lit)
+            lit = (
+                0.45 + 0.55 * cv2.GaussianBlur(lit_img, (0, 0), 1.6 * scale)[mask]
+            )  # soft penumbra
+        col = shade(
+            alb,
+            nrm,
+            view[None, :],
+            scene.light_vector,
+            scene.light_rgb,
+            scene.ambient_rgb,
+            a[:, 5],
+            gloss,
+            shininess=22.0,
+            lit=lit,
+        )
         rgb = srgb_encode(col)
         streak = (expr.streak_px[0] * scale, expr.streak_px[1] * scale)
-        sigma = scene.blur_sigma * scale if scale >= 1 else max(scene.blur_sigma * scale, 0.6)  # + antialiasing
+        sigma = (
+            scene.blur_sigma * scale if scale >= 1 else max(scene.blur_sigma * scale, 0.6)
+        )  # + antialiasing
         layer, cov = coverage_layer(mask, rgb, sigma, streak)
         head_px = np.zeros(mask.shape, np.float32)
         head_px[mask] = ~is_neck
@@ -267,22 +311,28 @@ def render_head(subject: Subject, yaw_deg: float, pitch_deg: float, scene: Scene
         if subject.glasses:
             region = _draw_glasses(region, subject, m, R, pos, cam, (x0, y0), scene, yaw_deg)
         ca = calpha[y0:y1, x0:x1]
-        rows = np.flatnonzero(ca.max(axis=1) > 0)           # the shirt covers only the lower rows
+        rows = np.flatnonzero(ca.max(axis=1) > 0)  # the shirt covers only the lower rows
         if rows.size:
             r0, r1 = int(rows[0]), int(rows[-1]) + 1
             a_ = ca[r0:r1, :, None]
-            region[r0:r1] = region[r0:r1] * (1 - a_) + cloth[y0 + r0:y0 + r1, x0:x1].astype(np.float32) * a_
+            region[r0:r1] = (
+                region[r0:r1] * (1 - a_) + cloth[y0 + r0 : y0 + r1, x0:x1].astype(np.float32) * a_
+            )
         frame[y0:y1, x0:x1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
         head = (head_px > 0.5) & (calpha[y0:y1, x0:x1] < 0.5)
         box = pixel_box(head, x0, y0)
-        visible = visible_fraction(xy[:nh], w, h)  # head pixels in the frame vs the projected head's extent
+        visible = visible_fraction(
+            xy[:nh], w, h
+        )  # head pixels in the frame vs the projected head's extent
     if expr.hand > 0.01:
         hand_cover = draw_hand_on_face(frame, subject, scene, face_box, expr.hand, expr.hand_spot)
     if expr.gain != 1.0:
         frame = cv2.LUT(frame, exposure_lut(expr.gain))
     if noise:
         frame = add_sensor_noise(frame, scene, rng)
-    return frame, Truth(float(yaw_deg), float(pitch_deg), box, point, visible, face_box, in_view, hand_cover)
+    return frame, Truth(
+        float(yaw_deg), float(pitch_deg), box, point, visible, face_box, in_view, hand_cover
+    )
 
 
 def _glasses_lines(s: Subject, m) -> list[tuple[np.ndarray, int]]:
@@ -295,25 +345,46 @@ def _glasses_lines(s: Subject, m) -> list[tuple[np.ndarray, int]]:
     zf = ez + g.eye_radius + 1.0
     rw, rh = 1.75 * s.eye_size, 1.25 + 0.25 * s.glasses_round
     a = np.linspace(0, 2 * np.pi, 40)
-    p = 2.0 + 6.0 * (1 - s.glasses_round)            # superellipse exponent: round .. rectangular
+    p = 2.0 + 6.0 * (1 - s.glasses_round)  # superellipse exponent: round .. rectangular
     cx = np.sign(np.cos(a)) * np.abs(np.cos(a)) ** (2 / p)
     cy = np.sign(np.sin(a)) * np.abs(np.sin(a)) ** (2 / p)
     lines = []
     for side in (1, -1):
-        rim = np.stack([side * ex + rw * cx, ey - 0.15 + rh * cy, zf - 0.35 * (cx * side) ** 2], axis=1)
+        rim = np.stack(
+            [side * ex + rw * cx, ey - 0.15 + rh * cy, zf - 0.35 * (cx * side) ** 2], axis=1
+        )
         lines.append((rim, side))
         hinge = np.array([side * (ex + rw), ey + 0.4, zf - 0.4])
         ear = np.array([side * 7.3 * s.head_width, ey + 0.2, -0.5])
         arm = np.stack([hinge + (ear - hinge) * t for t in np.linspace(0, 1, 12)])
         lines.append((arm, side))
-    bridge = np.stack([np.array([ex - rw * 0.95 - t * 2 * (ex - rw * 0.95), ey + 0.35 + 0.25 * np.sin(np.pi * t),
-                                 zf - 0.1]) for t in np.linspace(0, 1, 8)])
+    bridge = np.stack(
+        [
+            np.array(
+                [
+                    ex - rw * 0.95 - t * 2 * (ex - rw * 0.95),
+                    ey + 0.35 + 0.25 * np.sin(np.pi * t),
+                    zf - 0.1,
+                ]
+            )
+            for t in np.linspace(0, 1, 8)
+        ]
+    )
     lines.append((bridge, 0))
     return lines
 
 
-def _draw_glasses(region: np.ndarray, s: Subject, m, R: np.ndarray, pos: np.ndarray, cam, origin: tuple[int, int],
-                  scene: SceneConfig, yaw_deg: float) -> np.ndarray:
+def _draw_glasses(
+    region: np.ndarray,
+    s: Subject,
+    m,
+    R: np.ndarray,
+    pos: np.ndarray,
+    cam,
+    origin: tuple[int, int],
+    scene: SceneConfig,
+    yaw_deg: float,
+) -> np.ndarray:
     """Draw the glasses' frame over the rendered head region; the arm behind the head is hidden."""
     x0, y0 = origin
     k = scene.px_per_cm()
@@ -325,7 +396,9 @@ def _draw_glasses(region: np.ndarray, s: Subject, m, R: np.ndarray, pos: np.ndar
         xy, _ = cam.project(w)
         xy = xy - np.array([x0, y0], np.float32)
         if pts.shape[0] == 12:  # a temple arm: hidden by the head on the side turned away
-            visible = side * yaw_deg > -8 if side else True   # yaw > 0 shows the subject's left (x > 0)
+            visible = (
+                side * yaw_deg > -8 if side else True
+            )  # yaw > 0 shows the subject's left (x > 0)
             if not visible:
                 xy = xy[:3]
         poly = np.round(xy * 8).astype(np.int32).reshape(-1, 1, 2)
@@ -347,12 +420,15 @@ def _assembly(s: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     nh = len(m.verts)
     tris = np.concatenate([m.tris, ntris + nh])
     neck_ao = np.clip(0.4 + (1 - nw) * 0.9, 0.4, 1.0)
-    static = np.concatenate([
-        np.concatenate([m.normals, nn]),
-        np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
-        np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
-        np.concatenate([np.ones(nh, np.float32), nw])[:, None],
-    ], axis=1).astype(np.float32)
+    static = np.concatenate(
+        [
+            np.concatenate([m.normals, nn]),
+            np.concatenate([m.uv, np.zeros((len(nv), 2), np.float32)]),
+            np.concatenate([m.ao, neck_ao.astype(np.float32)])[:, None],
+            np.concatenate([np.ones(nh, np.float32), nw])[:, None],
+        ],
+        axis=1,
+    ).astype(np.float32)
     local = np.concatenate([m.verts, nv]).astype(np.float32)
     return tris, static, local
 
@@ -380,7 +456,9 @@ def verts_mean_dir(v: np.ndarray) -> np.ndarray:
     return (c / np.linalg.norm(c)).astype(np.float32)
 
 
-def _face_motion(alb: np.ndarray, local: np.ndarray, head: np.ndarray, s: Subject, m, expr: Expression) -> None:
+def _face_motion(
+    alb: np.ndarray, local: np.ndarray, head: np.ndarray, s: Subject, m, expr: Expression
+) -> None:
     """Blinks (lids over the eyeballs) and talking (a dark mouth opening), painted per pixel in place."""
     g = m.geom
     skin = np.asarray(s.skin, np.float32)

@@ -19,12 +19,20 @@ from wheelintent.core.intents import WINDOW
 
 #: The motion classes of each family (docs/DATASET.md), with the pose at each end.
 CLASSES: dict[str, dict[str, tuple[str, str]]] = {
-    "rotation": {"centre": ("centre", "centre"), "centre_to_right": ("centre", "right"),
-                 "centre_to_left": ("centre", "left"), "right_to_centre": ("right", "centre"),
-                 "left_to_centre": ("left", "centre")},
-    "vertical": {"centre": ("centre", "centre"), "centre_to_up": ("centre", "up"),
-                 "centre_to_down": ("centre", "down"), "up_to_centre": ("up", "centre"),
-                 "down_to_centre": ("down", "centre")},
+    "rotation": {
+        "centre": ("centre", "centre"),
+        "centre_to_right": ("centre", "right"),
+        "centre_to_left": ("centre", "left"),
+        "right_to_centre": ("right", "centre"),
+        "left_to_centre": ("left", "centre"),
+    },
+    "vertical": {
+        "centre": ("centre", "centre"),
+        "centre_to_up": ("centre", "up"),
+        "centre_to_down": ("centre", "down"),
+        "up_to_centre": ("up", "centre"),
+        "down_to_centre": ("down", "centre"),
+    },
 }
 #: Sign of the angle of each side pose: yaw > 0 = subject's own right, pitch > 0 = up.
 SIDE_SIGN = {"right": 1.0, "left": -1.0, "up": 1.0, "down": -1.0, "centre": 0.0}
@@ -33,7 +41,7 @@ SIDE_SIGN = {"right": 1.0, "left": -1.0, "up": 1.0, "down": -1.0, "centre": 0.0}
 def min_jerk(tau: np.ndarray) -> np.ndarray:
     """Minimum-jerk position profile s(tau) on [0,1] (Flash & Hogan 1985); clipped outside."""
     t = np.clip(tau, 0.0, 1.0)
-    return t ** 3 * (10 - 15 * t + 6 * t * t)
+    return t**3 * (10 - 15 * t + 6 * t * t)
 
 
 @dataclass(frozen=True)
@@ -66,10 +74,10 @@ class Track:
     yaw: np.ndarray
     pitch: np.ndarray
     roll: np.ndarray
-    shift: np.ndarray      # (n,3) cm
+    shift: np.ndarray  # (n,3) cm
     blink: np.ndarray
     mouth: np.ndarray
-    intended: np.ndarray | None = None   # True while an intended motion (a turn or nod) is under way
+    intended: np.ndarray | None = None  # True while an intended motion (a turn or nod) is under way
 
 
 def _during(moves: list[Move], t: np.ndarray) -> np.ndarray:
@@ -86,8 +94,9 @@ def amplitude(rng: np.random.Generator, family: str) -> float:
     return float(rng.uniform(10, 20) if rng.random() < 0.5 else rng.uniform(20, hi))
 
 
-def involuntary(t: np.ndarray, rng: np.random.Generator, sway_deg: float, blink_rate: float,
-                talk_prob: float) -> Track:
+def involuntary(
+    t: np.ndarray, rng: np.random.Generator, sway_deg: float, blink_rate: float, talk_prob: float
+) -> Track:
     """Still-but-alive motion: sway, breathing, blinks and talking over times ``t`` (s)."""
     n = t.size
 
@@ -115,15 +124,28 @@ def involuntary(t: np.ndarray, rng: np.random.Generator, sway_deg: float, blink_
     mouth = np.zeros(n)
     if rng.random() < talk_prob:
         f = rng.uniform(3.0, 6.0)
-        env = np.clip(np.sin(2 * np.pi * rng.uniform(0.2, 0.5) * t + rng.uniform(0, 6.3)) + 0.3, 0, 1)
-        mouth = env * np.clip(np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)), 0, 1) * rng.uniform(0.4, 1.0)
+        env = np.clip(
+            np.sin(2 * np.pi * rng.uniform(0.2, 0.5) * t + rng.uniform(0, 6.3)) + 0.3, 0, 1
+        )
+        mouth = (
+            env
+            * np.clip(np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)), 0, 1)
+            * rng.uniform(0.4, 1.0)
+        )
         yaw = yaw + 0.4 * env * np.sin(2 * np.pi * 1.3 * t)
         pitch = pitch + 0.6 * env * np.sin(2 * np.pi * f / 2 * t)
     return Track(t, yaw, pitch, roll, shift, blink, mouth)
 
 
-def window_track(family: str, label: str, frame_rate: float, rng: np.random.Generator,
-                 sway_deg: float = 1.0, blink_rate: float = 0.3, talk_prob: float = 0.3) -> Track:
+def window_track(
+    family: str,
+    label: str,
+    frame_rate: float,
+    rng: np.random.Generator,
+    sway_deg: float = 1.0,
+    blink_rate: float = 0.3,
+    talk_prob: float = 0.3,
+) -> Track:
     """The 10 frames of one labelled window: the intended motion plus involuntary motion.
 
     Windows may start or end mid-motion: the motion (0.35-1.3 s) is placed so that at
@@ -134,7 +156,7 @@ def window_track(family: str, label: str, frame_rate: float, rng: np.random.Gene
     start_pose, end_pose = CLASSES[family][label]
     t = np.arange(WINDOW) / frame_rate
     span = (WINDOW - 1) / frame_rate
-    rest = rng.uniform(-2.5, 2.5, size=2)               # the person's own "straight ahead"
+    rest = rng.uniform(-2.5, 2.5, size=2)  # the person's own "straight ahead"
     base = involuntary(t, rng, sway_deg, blink_rate, talk_prob)
     main = np.full(WINDOW, rest[0] if family == "rotation" else rest[1])
     if label != "centre":
@@ -178,8 +200,15 @@ def pose_angles(pose: str, rng: np.random.Generator) -> tuple[float, float]:
 CLIP_KINDS = ("stationary", "rotation", "vertical", "mixed", "leaves")
 
 
-def clip_track(kind: str, seconds: float, frame_rate: float, rng: np.random.Generator,
-               sway_deg: float = 1.0, blink_rate: float = 0.3, talk_prob: float = 0.3) -> Track:
+def clip_track(
+    kind: str,
+    seconds: float,
+    frame_rate: float,
+    rng: np.random.Generator,
+    sway_deg: float = 1.0,
+    blink_rate: float = 0.3,
+    talk_prob: float = 0.3,
+) -> Track:
     """A long recording: stationary, turning only, nodding only, mixed, or leaving the frame."""
     if kind not in CLIP_KINDS:
         raise ValueError(f"unknown clip kind {kind!r}")
@@ -194,7 +223,7 @@ def clip_track(kind: str, seconds: float, frame_rate: float, rng: np.random.Gene
         fam = kind if kind != "mixed" else ("rotation" if rng.random() < 0.5 else "vertical")
         axis = "yaw" if fam == "rotation" else "pitch"
         dur = float(rng.uniform(0.4, 1.2))
-        if abs(cur[axis]) > 3:       # go back to centre
+        if abs(cur[axis]) > 3:  # go back to centre
             target = float(rng.uniform(-2, 2))
         else:
             target = amplitude(rng, fam) * (1 if rng.random() < 0.5 else -1)
@@ -211,6 +240,13 @@ def clip_track(kind: str, seconds: float, frame_rate: float, rng: np.random.Gene
         away = Move(t_out, float(rng.uniform(0.8, 1.5)), 0.0, side * float(rng.uniform(45, 60)))
         back = Move(t_back, float(rng.uniform(0.8, 1.5)), away.a1, 0.0)
         shift[:, 0] += piecewise([away, back], t)
-        yaw = yaw + piecewise([Move(away.t0, away.duration, 0, -side * 15.0),
-                               Move(back.t0, back.duration, -side * 15.0, 0)], t)
-    return Track(t, yaw, pitch, base.roll, shift, base.blink, base.mouth, _during(yaw_moves + pitch_moves, t))
+        yaw = yaw + piecewise(
+            [
+                Move(away.t0, away.duration, 0, -side * 15.0),
+                Move(back.t0, back.duration, -side * 15.0, 0),
+            ],
+            t,
+        )
+    return Track(
+        t, yaw, pitch, base.roll, shift, base.blink, base.mouth, _during(yaw_moves + pitch_moves, t)
+    )

@@ -57,7 +57,7 @@ class Fragments:
         return out
 
 
-_EXACT = 4          # boxes up to this many pixels a side are evaluated at their exact size
+_EXACT = 4  # boxes up to this many pixels a side are evaluated at their exact size
 _KEY_MAX = np.iinfo(np.int64).max
 
 
@@ -68,8 +68,13 @@ def _offsets(sx: int, sy: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return ox, oy, ox.astype(np.float32)[None, :], oy.astype(np.float32)[None, :]
 
 
-def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[int, int, int, int],
-              cull_back: bool = True) -> Fragments:
+def rasterize(
+    xy: np.ndarray,
+    depth: np.ndarray,
+    tris: np.ndarray,
+    box: tuple[int, int, int, int],
+    cull_back: bool = True,
+) -> Fragments:
     """Rasterise triangles into the pixel box (x0, y0, w, h) with a z-buffer (nearest wins).
 
     Front-facing triangles have a positive signed area in image coordinates (y down).
@@ -82,17 +87,23 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     i0, i1, i2 = tris[:, 0], tris[:, 1], tris[:, 2]
     ax, ay, bx, by, cx, cy = X[i0], Y[i0], X[i1], Y[i1], X[i2], Y[i2]
     area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-    keep = area > 1e-6 if cull_back else np.abs(area) > 1e-6   # (px^2; float32: no smaller area holds a pixel)
+    keep = (
+        area > 1e-6 if cull_back else np.abs(area) > 1e-6
+    )  # (px^2; float32: no smaller area holds a pixel)
     # only triangles that face the camera and touch the box go on
-    keep &= (np.maximum(np.maximum(ax, bx), cx) >= x0) & (np.minimum(np.minimum(ax, bx), cx) <= x0 + bw - 1)
-    keep &= (np.maximum(np.maximum(ay, by), cy) >= y0) & (np.minimum(np.minimum(ay, by), cy) <= y0 + bh - 1)
+    keep &= (np.maximum(np.maximum(ax, bx), cx) >= x0) & (
+        np.minimum(np.minimum(ax, bx), cx) <= x0 + bw - 1
+    )
+    keep &= (np.maximum(np.maximum(ay, by), cy) >= y0) & (
+        np.minimum(np.minimum(ay, by), cy) <= y0 + bh - 1
+    )
     idx = np.flatnonzero(keep)
     ax, ay, bx, by, cx, cy = ax[idx], ay[idx], bx[idx], by[idx], cx[idx], cy[idx]
     xmin = np.maximum(np.ceil(np.minimum(np.minimum(ax, bx), cx)), x0)
     xmax = np.minimum(np.floor(np.maximum(np.maximum(ax, bx), cx)), x0 + bw - 1)
     ymin = np.maximum(np.ceil(np.minimum(np.minimum(ay, by), cy)), y0)
     ymax = np.minimum(np.floor(np.maximum(np.maximum(ay, by), cy)), y0 + bh - 1)
-    ok_t = (xmax >= xmin) & (ymax >= ymin)          # the box holds a pixel centre
+    ok_t = (xmax >= xmin) & (ymax >= ymin)  # the box holds a pixel centre
     empty = Fragments(x0, y0, np.full((bh, bw), -1, np.int32), np.zeros((bh, bw, 3), np.float32))
     if not ok_t.any():
         return empty
@@ -113,15 +124,30 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     c1 = a1 * fx + b1 * fy
     z0, z1, z2 = depth[tris[idx, 0]], depth[tris[idx, 1]], depth[tris[idx, 2]]
     # per triangle, rows (l0, l1, z) = coefficients . (ox, oy, 1) at pixel offset (ox, oy) from its box corner
-    coef = np.stack([a0, b0, c0, a1, b1, c1,
-                     a0 * (z0 - z2) + a1 * (z1 - z2), b0 * (z0 - z2) + b1 * (z1 - z2),
-                     c0 * (z0 - z2) + c1 * (z1 - z2) + z2], axis=1).astype(np.float32).reshape(-1, 3, 3)
+    coef = (
+        np.stack(
+            [
+                a0,
+                b0,
+                c0,
+                a1,
+                b1,
+                c1,
+                a0 * (z0 - z2) + a1 * (z1 - z2),
+                b0 * (z0 - z2) + b1 * (z1 - z2),
+                c0 * (z0 - z2) + c1 * (z1 - z2) + z2,
+            ],
+            axis=1,
+        )
+        .astype(np.float32)
+        .reshape(-1, 3, 3)
+    )
     wx = xmax - xmin + 1
     wy = ymax - ymin + 1
     # group triangles by the size of their pixel box: exact up to _EXACT px, powers of two beyond
     gx = np.where(wx <= _EXACT, wx, _EXACT + np.ceil(np.log2(np.maximum(wx, 1))).astype(np.int64))
     gy = np.where(wy <= _EXACT, wy, _EXACT + np.ceil(np.log2(np.maximum(wy, 1))).astype(np.int64))
-    key = (gx * 256 + gy).astype(np.int16)           # small keys: numpy's stable sort is a radix sort
+    key = (gx * 256 + gy).astype(np.int16)  # small keys: numpy's stable sort is a radix sort
     order_t = np.argsort(key, kind="stable")
     ks = key[order_t]
     starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
@@ -154,7 +180,7 @@ def rasterize(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, box: tuple[in
     pix = np.concatenate(pix_all)
     z = np.concatenate(z_all)
     t = np.concatenate(tri_all)
-    zq = ((z - z.min()) / max(float(z.max() - z.min()), 1e-9) * (2 ** 24 - 1)).astype(np.int64)
+    zq = ((z - z.min()) / max(float(z.max() - z.min()), 1e-9) * (2**24 - 1)).astype(np.int64)
     # z-buffer: per pixel, the smallest (depth, triangle) key wins
     buf = np.full(bh * bw, _KEY_MAX, np.int64)
     np.minimum.at(buf, pix, (zq << 32) | t)
@@ -217,7 +243,11 @@ _SRGB = _srgb_table()
 
 def srgb_encode(lin: np.ndarray) -> np.ndarray:
     """Linear light in [0,1] to 8-bit sRGB-like values (gamma 1/2.2), through a 16-bit lookup table."""
-    idx = np.clip(np.asarray(lin, np.float32) * np.float32(_SRGB_LUT_SIZE - 1) + np.float32(0.5), 0, _SRGB_LUT_SIZE - 1)
+    idx = np.clip(
+        np.asarray(lin, np.float32) * np.float32(_SRGB_LUT_SIZE - 1) + np.float32(0.5),
+        0,
+        _SRGB_LUT_SIZE - 1,
+    )
     return _SRGB[idx.astype(np.uint16)]
 
 
@@ -226,9 +256,19 @@ def srgb_decode(v: np.ndarray) -> np.ndarray:
     return np.power(np.asarray(v, dtype=np.float32) / 255.0, 2.2)
 
 
-def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: np.ndarray,
-          light_rgb: np.ndarray, ambient_rgb: np.ndarray, ao: np.ndarray, spec: np.ndarray,
-          shininess: float | np.ndarray = 24.0, wrap: float = 0.35, lit: np.ndarray | None = None) -> np.ndarray:
+def shade(
+    albedo: np.ndarray,
+    normal: np.ndarray,
+    view: np.ndarray,
+    light_dir: np.ndarray,
+    light_rgb: np.ndarray,
+    ambient_rgb: np.ndarray,
+    ao: np.ndarray,
+    spec: np.ndarray,
+    shininess: float | np.ndarray = 24.0,
+    wrap: float = 0.35,
+    lit: np.ndarray | None = None,
+) -> np.ndarray:
     """Wrapped-Lambert diffuse + Blinn-Phong specular + ambient with occlusion, linear RGB (K,3).
 
     ``lit`` (K,) in [0,1] scales the direct light: 0 where a pixel is in a cast shadow.
@@ -245,7 +285,10 @@ def shade(albedo: np.ndarray, normal: np.ndarray, view: np.ndarray, light_dir: n
         sp = sp * lit
     a = ao[:, None]
     direct = diff[:, None] * (0.55 + 0.45 * a)
-    return albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * direct) + sp[:, None] * light_rgb[None, :]
+    return (
+        albedo * (ambient_rgb[None, :] * a + light_rgb[None, :] * direct)
+        + sp[:, None] * light_rgb[None, :]
+    )
 
 
 def light_frame(light_dir: np.ndarray) -> np.ndarray:
@@ -259,8 +302,15 @@ def light_frame(light_dir: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z]).astype(np.float32)
 
 
-def shadow_factor(verts: np.ndarray, tris: np.ndarray, points: np.ndarray, light_dir: np.ndarray,
-                  normals: np.ndarray | None = None, texel_cm: float = 0.18, bias_cm: float = 0.25) -> np.ndarray:
+def shadow_factor(
+    verts: np.ndarray,
+    tris: np.ndarray,
+    points: np.ndarray,
+    light_dir: np.ndarray,
+    normals: np.ndarray | None = None,
+    texel_cm: float = 0.18,
+    bias_cm: float = 0.25,
+) -> np.ndarray:
     """Fraction of direct light reaching each point (K,) from a directional light: a shadow map.
 
     The mesh is rasterised orthographically from the light into a depth map; a point
@@ -284,9 +334,11 @@ def shadow_factor(verts: np.ndarray, tris: np.ndarray, points: np.ndarray, light
         return np.ones(len(points), np.float32)
 
     def tex(q: np.ndarray) -> np.ndarray:
-        return np.stack([(q[:, 0] - lo[0]) / texel_cm, (hi[1] - q[:, 1]) / texel_cm], axis=1).astype(np.float32)
+        return np.stack(
+            [(q[:, 0] - lo[0]) / texel_cm, (hi[1] - q[:, 1]) / texel_cm], axis=1
+        ).astype(np.float32)
 
-    dist = -lv[:, 2]                      # distance along the light's rays (smaller = nearer the light)
+    dist = -lv[:, 2]  # distance along the light's rays (smaller = nearer the light)
     frag = rasterize(tex(lv), dist.astype(np.float32), tris, (0, 0, w, h))
     depth = np.full((h, w), np.inf, np.float32)
     depth[frag.mask] = frag.interpolate(tris, dist[:, None])[:, 0]
@@ -314,8 +366,9 @@ def motion_kernel(streak: tuple[float, float]) -> np.ndarray | None:
     return k / max(float(k.sum()), 1e-6)
 
 
-def coverage_layer(mask: np.ndarray, rgb: np.ndarray, blur_sigma: float,
-                   streak: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+def coverage_layer(
+    mask: np.ndarray, rgb: np.ndarray, blur_sigma: float, streak: tuple[float, float] = (0.0, 0.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """Premultiplied BGR layer and coverage (float32) of shaded pixels (``rgb`` at the True cells of ``mask``).
 
     The layer and its coverage are blurred together (lens blur ``blur_sigma``, then the
@@ -334,7 +387,9 @@ def coverage_layer(mask: np.ndarray, rgb: np.ndarray, blur_sigma: float,
     return layer, np.clip(cov, 0, 1)
 
 
-def composite(region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+def composite(
+    region: np.ndarray, mask: np.ndarray, rgb: np.ndarray, blur_sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Lay shaded pixels (``rgb`` for the True cells of ``mask``, RGB order) over a float BGR region.
 
     With ``blur_sigma`` > 0 the layer and its coverage are blurred together (optics), so the
@@ -356,6 +411,7 @@ def pixel_box(px: np.ndarray, x0: int, y0: int) -> tuple[int, int, int, int] | N
 def visible_fraction(xy: np.ndarray, w: int, h: int) -> float:
     """Fraction of the projected points' bounding box (n, 2) that lies inside a w x h frame."""
     full = (xy[:, 0].max() - xy[:, 0].min()) * (xy[:, 1].max() - xy[:, 1].min())
-    inside = (np.clip(xy[:, 0].max(), 0, w) - np.clip(xy[:, 0].min(), 0, w)) * \
-             (np.clip(xy[:, 1].max(), 0, h) - np.clip(xy[:, 1].min(), 0, h))
+    inside = (np.clip(xy[:, 0].max(), 0, w) - np.clip(xy[:, 0].min(), 0, w)) * (
+        np.clip(xy[:, 1].max(), 0, h) - np.clip(xy[:, 1].min(), 0, h)
+    )
     return float(np.clip(inside / max(full, 1e-6), 0, 1))

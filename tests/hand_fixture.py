@@ -22,9 +22,32 @@ from wheelintent.synth.head_render import Expression
 FIXTURE = Path(__file__).parent / "data" / "hand_pipeline_da00dc0.npz"
 #: (subject index, frame size, [(yaw, pitch, shift_cm x), ...]) of each tracked sequence
 SEQUENCES: tuple[tuple[int, tuple[int, int], tuple[tuple[float, float, float], ...]], ...] = (
-    (0, (576, 768), ((0.0, 0.0, 0.0), (-18.0, 0.0, 0.0), (18.0, 0.0, 0.0), (0.0, 15.0, 0.0), (0.0, -15.0, 0.0),
-                     (8.0, -6.0, 0.0), (0.0, 0.0, 9.0), (0.0, 0.0, 16.0), (0.0, 0.0, 0.0))),
-    (1, (576, 768), ((0.0, 0.0, 0.0), (12.0, 10.0, 0.0), (-12.0, -10.0, 0.0), (0.0, 0.0, -40.0), (0.0, 0.0, 0.0))),
+    (
+        0,
+        (576, 768),
+        (
+            (0.0, 0.0, 0.0),
+            (-18.0, 0.0, 0.0),
+            (18.0, 0.0, 0.0),
+            (0.0, 15.0, 0.0),
+            (0.0, -15.0, 0.0),
+            (8.0, -6.0, 0.0),
+            (0.0, 0.0, 9.0),
+            (0.0, 0.0, 16.0),
+            (0.0, 0.0, 0.0),
+        ),
+    ),
+    (
+        1,
+        (576, 768),
+        (
+            (0.0, 0.0, 0.0),
+            (12.0, 10.0, 0.0),
+            (-12.0, -10.0, 0.0),
+            (0.0, 0.0, -40.0),
+            (0.0, 0.0, 0.0),
+        ),
+    ),
     (2, (288, 384), ((0.0, 0.0, 0.0), (-15.0, 8.0, 0.0), (15.0, -8.0, 0.0), (0.0, 0.0, 0.0))),
 )
 TEMPLATE_SHAPE = (52, 35)
@@ -41,7 +64,9 @@ def frames() -> Iterator[tuple[int, int, np.ndarray]]:
         subject = make_subject(910 + subj, 0, "hand")
         scene = SceneConfig.random(rng, size, "hand")
         for fi, (yaw, pitch, dx) in enumerate(poses):
-            frame, _ = render_hand(subject, yaw, pitch, scene, rng, Expression(shift_cm=(dx, 0.0, 0.0)))
+            frame, _ = render_hand(
+                subject, yaw, pitch, scene, rng, Expression(shift_cm=(dx, 0.0, 0.0))
+            )
             yield si, fi, frame
 
 
@@ -55,7 +80,10 @@ def templates(rng_seed: int = 5) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarr
     import cv2
 
     rng = np.random.default_rng(rng_seed)
-    out = [cv2.GaussianBlur(rng.standard_normal(TEMPLATE_SHAPE).astype(np.float32), (0, 0), 3.0) for _ in range(6)]
+    out = [
+        cv2.GaussianBlur(rng.standard_normal(TEMPLATE_SHAPE).astype(np.float32), (0, 0), 3.0)
+        for _ in range(6)
+    ]
     return tuple(out[:3]), tuple(out[3:])
 
 
@@ -66,10 +94,28 @@ def outputs() -> dict[str, np.ndarray]:
 
     params = HandParams(hand_length_frac=0.5625)
     rot, vert = templates()
-    model = HandFeatureModel(k=scaled_hand_k(params.crop_size[1]), rotation_templates=rot, vertical_templates=vert)
+    model = HandFeatureModel(
+        k=scaled_hand_k(params.crop_size[1]), rotation_templates=rot, vertical_templates=vert
+    )
     grey = HandFeatureModel(k=model.k, symmetry_image="grey")
-    rec: dict[str, list] = {k: [] for k in ("seq", "idx", "digest", "tracked", "reason", "box", "theta", "crop", "mask",
-                                            "n_points", "points_sorted", "features", "features_grey")}
+    rec: dict[str, list] = {
+        k: []
+        for k in (
+            "seq",
+            "idx",
+            "digest",
+            "tracked",
+            "reason",
+            "box",
+            "theta",
+            "crop",
+            "mask",
+            "n_points",
+            "points_sorted",
+            "features",
+            "features_grey",
+        )
+    }
     track = HandTrack()
     last = -1
     for si, fi, frame in frames():
@@ -93,8 +139,12 @@ def outputs() -> dict[str, np.ndarray]:
                 rec["n_points"].append(len(pts))
                 # every 7th point in a fixed order: a sample small enough to store
                 rec["points_sorted"].append(pts[order][::7][:600].astype(np.float32))
-                rec["features"].append(hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask))
-                rec["features_grey"].append(hand_frame_features(obs.crop, obs.points, obs.theta, grey, obs.mask))
+                rec["features"].append(
+                    hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask)
+                )
+                rec["features_grey"].append(
+                    hand_frame_features(obs.crop, obs.points, obs.theta, grey, obs.mask)
+                )
             else:
                 rec["n_points"].append(0)
                 rec["points_sorted"].append(np.full((600, 2), np.nan, np.float32))
@@ -107,7 +157,7 @@ def outputs() -> dict[str, np.ndarray]:
         if k == "points_sorted":
             arr = np.full((len(v), 600, 2), np.nan, np.float32)
             for i, p in enumerate(v):
-                arr[i, :len(p)] = p
+                arr[i, : len(p)] = p
             out[k] = arr
         elif k in ("crop", "mask"):
             out[k] = np.stack(v).astype(np.float16)
@@ -120,4 +170,6 @@ if __name__ == "__main__":
     FIXTURE.parent.mkdir(parents=True, exist_ok=True)
     data = outputs()
     np.savez_compressed(FIXTURE, **data)
-    print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size} bytes); reasons: {sorted(set(data['reason'].tolist()))}")
+    print(
+        f"wrote {FIXTURE} ({FIXTURE.stat().st_size} bytes); reasons: {sorted(set(data['reason'].tolist()))}"
+    )

@@ -35,20 +35,40 @@ def handmade_hand_recogniser(size: tuple[int, int] = SIZE) -> Any:
     sign = 1.0 if g[4, 1] > still_h else -1.0
     turn = min(abs(g[4, 1] - still_h), abs(g[5, 1] - still_h))
     tilt = min(abs(g[6, 0] - still_phi), abs(g[7, 0] - still_phi))
-    rot = {"kind": "angle", "family": "rotation", "feature": "hand_height", "sign": sign,
-           "centre_level": sign * still_h, "tau": 0.35 * turn, "tau_floor": 0.0, "pose_threshold": 0.5 * turn,
-           "n_end": 3}
-    ver = {"kind": "ellipse", "centre_level": still_phi, "lambda1": 0.5 * tilt, "lambda2": 0.5 * tilt,
-           "tendency": "robust"}
+    rot = {
+        "kind": "angle",
+        "family": "rotation",
+        "feature": "hand_height",
+        "sign": sign,
+        "centre_level": sign * still_h,
+        "tau": 0.35 * turn,
+        "tau_floor": 0.0,
+        "pose_threshold": 0.5 * turn,
+        "n_end": 3,
+    }
+    ver = {
+        "kind": "ellipse",
+        "centre_level": still_phi,
+        "lambda1": 0.5 * tilt,
+        "lambda2": 0.5 * tilt,
+        "tendency": "robust",
+    }
     return SimpleNamespace(
-        hand_params_=params, feature_model_=HandFeatureModel(k=4), summary_={
-            "training_subjects": ["synth-hand-s000"], "image_sizes": [list(size)]},
+        hand_params_=params,
+        feature_model_=HandFeatureModel(k=4),
+        summary_={"training_subjects": ["synth-hand-s000"], "image_sizes": [list(size)]},
         rules_={"rotation_intent": {"height": rot}, "vertical_intent": {"ellipse_robust": ver}},
-        geometry=g)
+        geometry=g,
+    )
 
 
-def render_hands(poses: list[tuple[float, float]], *, size: tuple[int, int] = SIZE, subject: int = 977,
-                 seed: int = 7) -> list[np.ndarray]:
+def render_hands(
+    poses: list[tuple[float, float]],
+    *,
+    size: tuple[int, int] = SIZE,
+    subject: int = 977,
+    seed: int = 7,
+) -> list[np.ndarray]:
     """BGR frames of the subject's hand at each (rotation, flexion) in degrees."""
     from wheelintent.synth import SceneConfig, make_subject
     from wheelintent.synth.hand_render import render_hand
@@ -59,8 +79,14 @@ def render_hands(poses: list[tuple[float, float]], *, size: tuple[int, int] = SI
     return [render_hand(subj, y, p, scene, rng)[0] for y, p in poses]
 
 
-def render_sliding(shifts_cm: list[float], *, size: tuple[int, int] = SIZE, subject: int = 977,
-                   seed: int = 7, jitter_deg: float = 0.5) -> list[np.ndarray]:
+def render_sliding(
+    shifts_cm: list[float],
+    *,
+    size: tuple[int, int] = SIZE,
+    subject: int = 977,
+    seed: int = 7,
+    jitter_deg: float = 0.5,
+) -> list[np.ndarray]:
     """BGR frames of a still hand (a little sway) moved sideways by each shift (cm; < 0 to the left)."""
     from wheelintent.synth import SceneConfig, make_subject
     from wheelintent.synth.hand_render import render_hand
@@ -69,5 +95,14 @@ def render_sliding(shifts_cm: list[float], *, size: tuple[int, int] = SIZE, subj
     scene = SceneConfig(size=size, seed=seed)
     subj = make_subject(subject, seed)
     rng = np.random.default_rng(seed)
-    return [render_hand(subj, float(rng.normal(0, jitter_deg)), float(rng.normal(0, jitter_deg)), scene, rng,
-                        Expression(shift_cm=(float(dx), 0.0, 0.0)))[0] for dx in shifts_cm]
+    return [
+        render_hand(
+            subj,
+            float(rng.normal(0, jitter_deg)),
+            float(rng.normal(0, jitter_deg)),
+            scene,
+            rng,
+            Expression(shift_cm=(float(dx), 0.0, 0.0)),
+        )[0]
+        for dx in shifts_cm
+    ]

@@ -45,15 +45,28 @@ def template_match_graph(templates: list[np.ndarray], crop_size: int) -> onnx.Mo
     ones = b.const(np.ones((1, 1, h, w), np.float32), "box")
     s1 = b.op("Conv", img, ones)
     s2 = b.op("Conv", b.op("Mul", img, img), ones)
-    var = b.op("Sub", s2, b.op("Mul", b.op("Mul", s1, s1), b.const(1.0 / n, "inv_n")))  # (1, 1, H', W')
+    var = b.op(
+        "Sub", s2, b.op("Mul", b.op("Mul", s1, s1), b.const(1.0 / n, "inv_n"))
+    )  # (1, 1, H', W')
     var = b.op("Max", var, b.const(0.0, "zero"))
-    den = b.op("Sqrt", b.op("Mul", var, b.const(t_energy.reshape(1, -1, 1, 1).astype(np.float32), "t_energy")))
+    den = b.op(
+        "Sqrt",
+        b.op("Mul", var, b.const(t_energy.reshape(1, -1, 1, 1).astype(np.float32), "t_energy")),
+    )
     ok = b.op("Greater", var, b.const(1e-6 * n, "flat_eps"))
-    ncc = b.op("Where", ok, b.op("Div", num, b.op("Max", den, b.const(1e-12, "tiny"))), b.const(0.0, "zero"))
+    ncc = b.op(
+        "Where",
+        ok,
+        b.op("Div", num, b.op("Max", den, b.const(1e-12, "tiny"))),
+        b.const(0.0, "zero"),
+    )
     best = b.op("ReduceMax", ncc, axes=[2, 3], keepdims=0)  # (1, T)
     b.op("Reshape", best, b.const([-1], "flat", np.int64), out="scores")
-    return b.model([_tensor("crop", [crop_size, crop_size])], [_tensor("scores", [len(templates)])],
-                   doc="core.ncc.best_match per template (eq 3-45/3-46)")
+    return b.model(
+        [_tensor("crop", [crop_size, crop_size])],
+        [_tensor("scores", [len(templates)])],
+        doc="core.ncc.best_match per template (eq 3-45/3-46)",
+    )
 
 
 def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.ModelProto:
@@ -70,7 +83,8 @@ def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.
     if hasattr(estimator, "classes_"):
         options = {id(estimator): {"zipmap": False}}
     model = convert_sklearn(
-        estimator, name=name,
+        estimator,
+        name=name,
         initial_types=[("features", FloatTensorType([None, n_features]))],
         target_opset={"": ONNX_OPSET, "ai.onnx.ml": 3},
         options=options,
@@ -79,7 +93,9 @@ def sklearn_graph(estimator, n_features: int, name: str = "classifier") -> onnx.
     # expose the outputs under the bundle's convention (label, scores) through Identity nodes
     outs = [o.name for o in model.graph.output]
     if len(outs) != 2:
-        raise ValueError(f"skl2onnx gave {len(outs)} outputs {outs} for {type(estimator).__name__}, expected 2")
+        raise ValueError(
+            f"skl2onnx gave {len(outs)} outputs {outs} for {type(estimator).__name__}, expected 2"
+        )
     for old, new in zip(outs, ("label", "scores"), strict=True):
         if old == new:
             continue

@@ -13,10 +13,28 @@ from wheelintent.core.decision import (
 )
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 
-ROT = {"kind": "angle", "family": "rotation", "feature": "yaw", "tendency": "robust", "tau": 2.0, "tau_floor": 3.0,
-       "centre_level": 0.0, "n_end": 3, "other_feature": "pitch", "dominance": 0.7}
-VER = {"kind": "angle", "family": "vertical", "feature": "pitch", "tendency": "robust", "tau": 3.5, "tau_floor": 3.0,
-       "centre_level": 0.0, "n_end": 3}
+ROT = {
+    "kind": "angle",
+    "family": "rotation",
+    "feature": "yaw",
+    "tendency": "robust",
+    "tau": 2.0,
+    "tau_floor": 3.0,
+    "centre_level": 0.0,
+    "n_end": 3,
+    "other_feature": "pitch",
+    "dominance": 0.7,
+}
+VER = {
+    "kind": "angle",
+    "family": "vertical",
+    "feature": "pitch",
+    "tendency": "robust",
+    "tau": 3.5,
+    "tau_floor": 3.0,
+    "centre_level": 0.0,
+    "n_end": 3,
+}
 T = np.linspace(0.0, 1.0, 10)
 
 
@@ -28,7 +46,9 @@ def _move(a0: float, a1: float) -> np.ndarray:
 
 def _sway(seed: int, amp: float = 1.0) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return amp * np.sin(2 * np.pi * rng.uniform(0.1, 0.6) * T * 0.4 + rng.uniform(0, 6.3)) + rng.normal(0, 0.3, 10)
+    return amp * np.sin(
+        2 * np.pi * rng.uniform(0.1, 0.6) * T * 0.4 + rng.uniform(0, 6.3)
+    ) + rng.normal(0, 0.3, 10)
 
 
 def _window(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
@@ -44,10 +64,29 @@ def test_angle_change_is_the_degrees_moved_over_a_straight_line() -> None:
     assert angle_change(np.full(10, 4.0)) == pytest.approx(0.0)
 
 
-@pytest.mark.parametrize("rule,cases", [
-    (ROT, {"centre_to_right": (0, 12), "centre_to_left": (0, -12), "right_to_centre": (15, 1), "left_to_centre": (-15, -1)}),
-    (VER, {"centre_to_up": (0, 10), "centre_to_down": (0, -10), "up_to_centre": (14, 0), "down_to_centre": (-14, 0)}),
-])
+@pytest.mark.parametrize(
+    "rule,cases",
+    [
+        (
+            ROT,
+            {
+                "centre_to_right": (0, 12),
+                "centre_to_left": (0, -12),
+                "right_to_centre": (15, 1),
+                "left_to_centre": (-15, -1),
+            },
+        ),
+        (
+            VER,
+            {
+                "centre_to_up": (0, 10),
+                "centre_to_down": (0, -10),
+                "up_to_centre": (14, 0),
+                "down_to_centre": (-14, 0),
+            },
+        ),
+    ],
+)
 def test_each_motion_class_of_a_family(rule: dict, cases: dict) -> None:
     for label, (a0, a1) in cases.items():
         got, conf = classify_angle_intent(_move(a0, a1), rule)
@@ -80,7 +119,9 @@ def test_neutral_decides_away_or_back() -> None:
     v = _move(2.0, 12.0)
     assert classify_angle_intent(v, ROT, neutral=0.0)[0] == "centre_to_right"
     assert classify_angle_intent(v, ROT, neutral=12.0)[0] == "left_to_centre"
-    assert classify_angle_intent(v, ROT, neutral=float("nan"))[0] == "centre_to_right"  # no neutral: training centre
+    assert (
+        classify_angle_intent(v, ROT, neutral=float("nan"))[0] == "centre_to_right"
+    )  # no neutral: training centre
 
 
 def test_lost_frames_are_undecided() -> None:
@@ -98,9 +139,15 @@ def test_decision_order_and_cross_talk_guard() -> None:
     d = decide(_window(_move(0, -14), _move(0, 3.5)), {"rotation": ROT, "vertical": VER})
     assert (d.motion_class, d.family, d.direction) == ("centre_to_left", "rotation", "left")
     # back motions are the opposite intent (THESIS_NOTES "Intents")
-    assert decide(_window(_move(15, 0), still), {"rotation": ROT, "vertical": VER}).direction == "left"
-    assert decide(_window(still, _move(-12, 0)), {"rotation": ROT, "vertical": VER}).speed == "slower"
-    assert decide(_window(still, _move(12, 0)), {"rotation": ROT, "vertical": VER}).speed == "faster"
+    assert (
+        decide(_window(_move(15, 0), still), {"rotation": ROT, "vertical": VER}).direction == "left"
+    )
+    assert (
+        decide(_window(still, _move(-12, 0)), {"rotation": ROT, "vertical": VER}).speed == "slower"
+    )
+    assert (
+        decide(_window(still, _move(12, 0)), {"rotation": ROT, "vertical": VER}).speed == "faster"
+    )
     d = decide(_window(_sway(1), _sway(2)), {"rotation": ROT, "vertical": VER})
     assert (d.motion_class, d.direction, d.speed) == ("centre", "straight", "keep")
 
@@ -113,7 +160,13 @@ def test_decide_uses_the_users_neutral_angles() -> None:
 
 
 def test_single_frame_angle_pose() -> None:
-    rule = {"kind": "angle", "family": "rotation", "feature": "yaw", "centre_level": 1.0, "pose_threshold": 6.0}
+    rule = {
+        "kind": "angle",
+        "family": "rotation",
+        "feature": "yaw",
+        "centre_level": 1.0,
+        "pose_threshold": 6.0,
+    }
     assert classify_angle_pose(3.0, rule)[0] == "centre"
     assert classify_angle_pose(20.0, rule)[0] == "right"
     assert classify_angle_pose(-20.0, rule)[0] == "left"

@@ -32,17 +32,21 @@ from wheelintent.runtime.recogniser import OnnxRecogniser  # noqa: E402
 from wheelintent.runtime.safety import Policy  # noqa: E402
 from wheelintent.runtime.trust import Trust  # noqa: E402
 
-DEV = Trust(allow_unsigned=True)  # mutated bundles are unsigned: the fuzz is about what the checks after trust let in
+DEV = Trust(
+    allow_unsigned=True
+)  # mutated bundles are unsigned: the fuzz is about what the checks after trust let in
 SKIP = ("provenance",)
 VALUES = [float("nan"), float("inf"), float("-inf"), -1, 1e300, "STR", True, False, None]
 
 
 #: fixed windows of drawn frames: still, turning each way, moving across
-WINDOWS = [[head_frame() for _ in range(10)],
-           [head_frame(turn=min(i, 5) * 2) for i in range(10)],
-           [head_frame(turn=-min(i, 5) * 2) for i in range(10)],
-           [head_frame(dx=i * 3) for i in range(10)],
-           [head_frame(turn=(i % 3) - 1) for i in range(10)]]
+WINDOWS = [
+    [head_frame() for _ in range(10)],
+    [head_frame(turn=min(i, 5) * 2) for i in range(10)],
+    [head_frame(turn=-min(i, 5) * 2) for i in range(10)],
+    [head_frame(dx=i * 3) for i in range(10)],
+    [head_frame(turn=(i % 3) - 1) for i in range(10)],
+]
 
 
 def _behaviour(root: Path) -> object:
@@ -131,19 +135,28 @@ def test_schema_requires_every_head_parameter() -> None:
 
     head = HEAD_PARAMS
     assert set(head["required"]) == set(head["properties"]) == set(HeadParams.__dataclass_fields__)
-    for key, cls in (("detector", DetectParams), ("driver", DriverParams)):  # stage observe_landmarks
+    for key, cls in (
+        ("detector", DetectParams),
+        ("driver", DriverParams),
+    ):  # stage observe_landmarks
         sub = LANDMARK_PARAMS["properties"][key]
         assert set(sub["required"]) == set(sub["properties"]) == set(cls.__dataclass_fields__)
 
 
 def test_every_mutation_is_refused_or_changes_nothing(tmp_path: Path) -> None:
-    src = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "pristine", provenance={},
-                            policy={"neutral_seconds": 0.0})
+    src = write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path / "pristine",
+        provenance={},
+        policy={"neutral_seconds": 0.0},
+    )
     meta = json.loads((src / "bundle.json").read_text())
     work = Path(shutil.copytree(src, tmp_path / "work"))
     baseline = _behaviour(work)
     assert baseline != "refused"
-    assert any(cmd not in (None, "unobserved", ("straight", "keep")) for _, cmd in baseline)  # the windows decide
+    assert any(
+        cmd not in (None, "unobserved", ("straight", "keep")) for _, cmd in baseline
+    )  # the windows decide
     t0 = time.perf_counter()
     counts = {"refused": 0, "same": 0}
     bad = []
@@ -160,7 +173,9 @@ def test_every_mutation_is_refused_or_changes_nothing(tmp_path: Path) -> None:
             counts["same"] += 1
         else:
             bad.append(f"{name}: loads and changes the decisions")
-    print(f"fuzz: {sum(counts.values()) + len(bad)} mutations, {counts['refused']} refused, "
-          f"{counts['same']} loaded with the same decisions, {len(bad)} bad, {time.perf_counter() - t0:.1f} s")
+    print(
+        f"fuzz: {sum(counts.values()) + len(bad)} mutations, {counts['refused']} refused, "
+        f"{counts['same']} loaded with the same decisions, {len(bad)} bad, {time.perf_counter() - t0:.1f} s"
+    )
     assert not bad, "\n".join(bad[:20])
     assert counts["refused"] > 500

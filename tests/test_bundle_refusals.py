@@ -24,7 +24,9 @@ DEV = Trust(allow_unsigned=True)
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("bundle") / "b"
-    return write_head_bundle(handmade_head_state(crop_size=24), out, provenance={"training_data": []})
+    return write_head_bundle(
+        handmade_head_state(crop_size=24), out, provenance={"training_data": []}
+    )
 
 
 @pytest.fixture
@@ -89,7 +91,11 @@ def test_input_name_differs(bundle: Path) -> None:
     meta["graphs"][0]["inputs"][0]["name"] = "image"
     _save(bundle, meta)
     err = _refused(bundle)
-    assert err.file.endswith(meta["graphs"][0]["file"]) and "inputs" in err.problem and "image" in err.problem
+    assert (
+        err.file.endswith(meta["graphs"][0]["file"])
+        and "inputs" in err.problem
+        and "image" in err.problem
+    )
 
 
 def test_input_shape_differs(bundle: Path) -> None:
@@ -161,7 +167,9 @@ def test_pristine_bundle_runs(bundle: Path) -> None:
     rec = OnnxRecogniser(load_bundle(bundle, trust=DEV))
     crop = np.random.default_rng(0).normal(size=(24, 24)).astype(np.float32)
     got = rec.features_of_crop(crop)
-    assert got.shape == (9,)  # 7 thesis features + yaw, pitch (NaN: this bundle has no pose_net graph)
+    assert got.shape == (
+        9,
+    )  # 7 thesis features + yaw, pitch (NaN: this bundle has no pose_net graph)
     assert np.isfinite(got[:7]).all() and np.isnan(got[7:]).all()
 
 

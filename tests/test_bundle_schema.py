@@ -18,9 +18,12 @@ from wheelintent.runtime.schema import BUNDLE_SCHEMA, ONNX_OPSET, SCHEMA_VERSION
 
 @pytest.fixture(scope="module")
 def meta(tmp_path_factory) -> dict:
-    out = write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b",
-                            provenance={"training_data": [{"name": "x", "sha256": "0" * 64}]},
-                            evaluation={"rotation_intent_accuracy": 0.9})
+    out = write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path_factory.mktemp("b") / "b",
+        provenance={"training_data": [{"name": "x", "sha256": "0" * 64}]},
+        evaluation={"rotation_intent_accuracy": 0.9},
+    )
     return json.loads((out / "bundle.json").read_text())
 
 
@@ -50,7 +53,10 @@ MUTATIONS = [
     ("file", lambda m: m["graphs"][0].update(file="../evil.onnx")),
     ("no inputs", lambda m: m["graphs"][0].update(inputs=[])),
     ("dtype", lambda m: m["graphs"][0]["inputs"][0].update(dtype="complex")),
-    ("command", lambda m: m["decision"]["commands"].update(centre={"direction": "up", "speed": "keep"})),
+    (
+        "command",
+        lambda m: m["decision"]["commands"].update(centre={"direction": "up", "speed": "keep"}),
+    ),
     ("order", lambda m: m["decision"].update(order=["sideways"])),
     ("confidence", lambda m: m["policy"].update(min_confidence=1.5)),
     ("hold/stop", lambda m: m["policy"].update(on_low_confidence="guess")),

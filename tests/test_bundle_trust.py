@@ -37,8 +37,12 @@ def keys(tmp_path_factory) -> tuple[Path, Path]:
 
 @pytest.fixture(scope="module")
 def unsigned(tmp_path_factory) -> Path:
-    return write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b", provenance={},
-                             policy={"neutral_seconds": 0.0})
+    return write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path_factory.mktemp("b") / "b",
+        provenance={},
+        policy={"neutral_seconds": 0.0},
+    )
 
 
 @pytest.fixture
@@ -80,7 +84,9 @@ def test_any_change_to_bundle_json_after_signing_is_refused(bundle: Path, keys) 
     priv, pub = keys
     sign_bundle(bundle, priv)
     text = (bundle / "bundle.json").read_text()
-    (bundle / "bundle.json").write_text(text.replace('"confirm_windows": 2', '"confirm_windows": 1'))
+    (bundle / "bundle.json").write_text(
+        text.replace('"confirm_windows": 2', '"confirm_windows": 1')
+    )
     with pytest.raises(BundleError, match="does not verify"):
         load_bundle(bundle, trust=Trust.from_files([pub]))
     (bundle / "bundle.json").write_text(text + " ")  # one byte of whitespace
@@ -90,12 +96,17 @@ def test_any_change_to_bundle_json_after_signing_is_refused(bundle: Path, keys) 
 
 def test_the_exporter_signs_with_a_key_file(tmp_path: Path, keys) -> None:
     priv, pub = keys
-    b = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "b", provenance={}, sign_key=priv)
+    b = write_head_bundle(
+        handmade_head_state(crop_size=24), tmp_path / "b", provenance={}, sign_key=priv
+    )
     assert load_bundle(b, trust=Trust.from_files([pub])).trust.how == "signed"
 
 
 def test_shipped_default_bundle_is_trusted_by_its_pinned_hash() -> None:
-    assert hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest() == PINNED_BUNDLE_SHA256["head-skin"]
+    assert (
+        hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest()
+        == PINNED_BUNDLE_SHA256["head-skin"]
+    )
     b = load_bundle(DEFAULT)
     assert b.trust.how == "pinned"
     OnnxRecogniser(b)
@@ -120,21 +131,37 @@ def _still_folder(tmp_path: Path) -> Path:
 
 
 def test_cli_refuses_unsigned_and_warns_in_every_record_under_the_development_flag(
-        bundle: Path, tmp_path: Path, capsys) -> None:
+    bundle: Path, tmp_path: Path, capsys
+) -> None:
     from wheelintent.cli import main
 
     folder = _still_folder(tmp_path)
     assert main(["run", "--bundle", str(bundle), "--source", str(folder)]) == 1
     err = capsys.readouterr().err
     assert "bundle refused" in err and "bundle.sig" in err and "--allow-unsigned" in err
-    assert main(["run", "--bundle", str(bundle), "--source", str(folder), "--allow-unsigned", "--summary"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle),
+                "--source",
+                str(folder),
+                "--allow-unsigned",
+                "--summary",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr()
     recs = [json.loads(x) for x in out.out.splitlines()]
     assert len(recs) == 15 and all(r["warning"] == UNSIGNED_WARNING for r in recs)
     assert "WARNING" in out.err and UNSIGNED_WARNING in out.err
 
 
-def test_cli_sign_and_keygen_then_run_with_the_trusted_key(bundle: Path, tmp_path: Path, capsys) -> None:
+def test_cli_sign_and_keygen_then_run_with_the_trusted_key(
+    bundle: Path, tmp_path: Path, capsys
+) -> None:
     from wheelintent.cli import main
 
     assert main(["keygen", "--out", str(tmp_path / "k")]) == 0
@@ -142,12 +169,36 @@ def test_cli_sign_and_keygen_then_run_with_the_trusted_key(bundle: Path, tmp_pat
     assert main(["sign", "--bundle", str(bundle), "--key", str(priv)]) == 0
     assert (bundle / "bundle.sig").is_file()
     capsys.readouterr()
-    assert main(["run", "--bundle", str(bundle), "--source", str(_still_folder(tmp_path)),
-                 "--trusted-key", str(pub)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle),
+                "--source",
+                str(_still_folder(tmp_path)),
+                "--trusted-key",
+                str(pub),
+            ]
+        )
+        == 0
+    )
     recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert len(recs) == 15 and not any("warning" in r for r in recs)
-    assert main(["run", "--bundle", str(bundle), "--source", str(tmp_path), "--trusted-key",
-                 str(tmp_path / "missing.pem")]) == 1
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle),
+                "--source",
+                str(tmp_path),
+                "--trusted-key",
+                str(tmp_path / "missing.pem"),
+            ]
+        )
+        == 1
+    )
     assert "missing.pem" in capsys.readouterr().err
 
 
@@ -183,24 +234,36 @@ def _negated_pose_net(b: Path, meta: dict) -> None:
 
 
 @pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-skin is not built")
-@pytest.mark.parametrize("name", ["swapped_graph", "tiny_tau", "swapped_commands", "swapped_nod_commands"])
+@pytest.mark.parametrize(
+    "name", ["swapped_graph", "tiny_tau", "swapped_commands", "swapped_nod_commands"]
+)
 def test_self_test_refuses_a_bundle_that_misbehaves(tmp_path: Path, name: str) -> None:
     def edit(b: Path, meta: dict) -> None:
         rules, cmds = meta["decision"]["rules"], meta["decision"]["commands"]
         if name == "swapped_graph":
             _negated_pose_net(b, meta)
-        elif name == "tiny_tau":  # tau 0 is refused by its range; the smallest tau the range allows, no floor
+        elif (
+            name == "tiny_tau"
+        ):  # tau 0 is refused by its range; the smallest tau the range allows, no floor
             rules["rotation"].update(tau=1e-6, tau_floor=0.0)
         elif name == "swapped_commands":
-            for c, d in (("centre_to_right", "left"), ("left_to_centre", "left"),
-                         ("centre_to_left", "right"), ("right_to_centre", "right")):
+            for c, d in (
+                ("centre_to_right", "left"),
+                ("left_to_centre", "left"),
+                ("centre_to_left", "right"),
+                ("right_to_centre", "right"),
+            ):
                 cmds[c]["direction"] = d
         else:
             cmds["centre_to_down"]["speed"], cmds["centre_to_up"]["speed"] = "slower", "faster"
 
     problem = _selftest_refuses(_tamper(DEFAULT, tmp_path, edit))
-    want = {"swapped_graph": "turn_right", "tiny_tau": "'still'", "swapped_commands": "turn_right",
-            "swapped_nod_commands": "nod_down"}[name]
+    want = {
+        "swapped_graph": "turn_right",
+        "tiny_tau": "'still'",
+        "swapped_commands": "turn_right",
+        "swapped_nod_commands": "nod_down",
+    }[name]
     assert want in problem
 
 
@@ -208,11 +271,20 @@ def test_self_test_is_required_and_complete(unsigned: Path, tmp_path: Path) -> N
     b = _tamper(unsigned, tmp_path, lambda b, m: m.pop("selftest"))
     with pytest.raises(BundleError, match="selftest"):
         load_bundle(b, trust=DEV)
-    b = _tamper(unsigned, tmp_path / "2", lambda b, m: m["selftest"].update(
-        windows=[w for w in m["selftest"]["windows"] if w["name"] != "turn_left"]))
+    b = _tamper(
+        unsigned,
+        tmp_path / "2",
+        lambda b, m: m["selftest"].update(
+            windows=[w for w in m["selftest"]["windows"] if w["name"] != "turn_left"]
+        ),
+    )
     assert "left/keep" in _selftest_refuses(b)
     # a hand-made bundle's self-test also catches a swapped dead-band sign
-    b = _tamper(unsigned, tmp_path / "3", lambda b, m: m["decision"]["rules"]["rotation"].update(right_sign=-1.0))
+    b = _tamper(
+        unsigned,
+        tmp_path / "3",
+        lambda b, m: m["decision"]["rules"]["rotation"].update(right_sign=-1.0),
+    )
     assert "turn_right" in _selftest_refuses(b)
 
 

@@ -11,7 +11,9 @@ import pytest
 from wheelintent.cli import build_parser, main
 
 
-def _all_paths(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+def _all_paths(
+    parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()
+) -> list[tuple[str, ...]]:
     out = [prefix]
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
@@ -40,7 +42,9 @@ def test_expected_commands_are_registered() -> None:
 
 
 def test_console_script_runs() -> None:
-    done = subprocess.run([sys.executable, "-m", "wheelintent", "--version"], capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "wheelintent", "--version"], capture_output=True, text=True
+    )
     assert done.returncode == 0 and done.stdout.startswith("wheelintent ")
 
 
@@ -52,8 +56,12 @@ def test_no_command_prints_help_and_fails(capsys: pytest.CaptureFixture[str]) ->
 @pytest.mark.parametrize("entry", ["wheelintent", "wheelintent.cli"])
 def test_a_command_error_is_one_line_under_either_entry_point(entry: str, tmp_path) -> None:  # noqa: ANN001
     """A refused bundle is one `error:` line and exit 1, also when the command runs as ``-m wheelintent.cli``."""
-    done = subprocess.run([sys.executable, "-m", entry, "run", "--bundle", str(tmp_path / "none"), "--source", "0"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", entry, "run", "--bundle", str(tmp_path / "none"), "--source", "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 1
     assert "Traceback" not in done.stderr
     assert done.stderr.strip().splitlines() == [
@@ -68,11 +76,23 @@ def test_no_subpackage_imports_the_console_command() -> None:
 
     root = Path(__file__).resolve().parents[1]
     offenders = []
-    for folder in ("core", "dataset", "synth", "training", "export", "runtime", "firmware_link", "models"):
+    for folder in (
+        "core",
+        "dataset",
+        "synth",
+        "training",
+        "export",
+        "runtime",
+        "firmware_link",
+        "models",
+    ):
         for path in sorted((root / folder).rglob("*.py")):
             for node in ast.walk(ast.parse(path.read_text())):
-                names = [node.module or ""] if isinstance(node, ast.ImportFrom) else (
-                    [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+                names = (
+                    [node.module or ""]
+                    if isinstance(node, ast.ImportFrom)
+                    else ([a.name for a in node.names] if isinstance(node, ast.Import) else [])
+                )
                 if any(n == "wheelintent.cli" or n.startswith("wheelintent.cli.") for n in names):
                     offenders.append(f"{path.relative_to(root)}:{node.lineno}")
     assert offenders == []

@@ -44,8 +44,12 @@ def _face(pose: str, subject: int, rng: np.random.Generator) -> np.ndarray:
 
 def _samples(n_subjects: int = 3, per_pose: int = 4, seed: int = 0) -> list[PoseSample]:
     rng = np.random.default_rng(seed)
-    return [PoseSample(_face(p, s, rng), f"s{s}", p)
-            for s in range(n_subjects) for p in POSES4 for _ in range(per_pose)]
+    return [
+        PoseSample(_face(p, s, rng), f"s{s}", p)
+        for s in range(n_subjects)
+        for p in POSES4
+        for _ in range(per_pose)
+    ]
 
 
 _FAST = CnnConfig(epochs=12, seeds=(0,), max_rotation_deg=5.0)
@@ -53,15 +57,21 @@ _FAST = CnnConfig(epochs=12, seeds=(0,), max_rotation_deg=5.0)
 
 def test_cnn_fits_and_predicts_unseen_subject() -> None:
     train = _samples(3, 6, seed=1)
-    test = [s for s in _samples(4, 3, seed=2) if s.subject == "s3"]  # a brightness level never trained on
-    clf = CnnPoseClassifier(_FAST).fit([s.image for s in train], [s.pose for s in train], [s.subject for s in train])
+    test = [
+        s for s in _samples(4, 3, seed=2) if s.subject == "s3"
+    ]  # a brightness level never trained on
+    clf = CnnPoseClassifier(_FAST).fit(
+        [s.image for s in train], [s.pose for s in train], [s.subject for s in train]
+    )
     assert clf.fit_subjects_ == ("s0", "s1", "s2")
     proba = clf.predict_proba([s.image for s in test])
     assert proba.shape == (len(test), 4)
     np.testing.assert_allclose(proba.sum(1), 1.0, atol=1e-5)
     pred = clf.predict([s.image for s in test])
     acc = np.mean([p == s.pose for p, s in zip(pred, test, strict=True)])
-    assert acc >= 0.75, f"the CNN should separate four well-separated synthetic poses, got {acc:.2f}"
+    assert acc >= 0.75, (
+        f"the CNN should separate four well-separated synthetic poses, got {acc:.2f}"
+    )
     assert clf.predict([s.image for s in test], min_confidence=1.01) == [None] * len(test)
 
 
@@ -99,26 +109,40 @@ def test_cnn_refuses_bad_input() -> None:
 
 
 def test_prepare_resizes_and_standardise_normalises() -> None:
-    x = prepare_images([np.full((60, 64), 255, np.uint8), np.arange(30 * 32, dtype=np.float32).reshape(30, 32) / 960])
+    x = prepare_images(
+        [
+            np.full((60, 64), 255, np.uint8),
+            np.arange(30 * 32, dtype=np.float32).reshape(30, 32) / 960,
+        ]
+    )
     assert x.shape == (2, 30, 32)
     assert x[0].max() == pytest.approx(1.0)
     z = standardise(x)
     assert np.allclose(z[0], 0.0)  # a flat image stays zero, no division by zero
-    assert z[1].mean() == pytest.approx(0.0, abs=1e-5) and z[1].std() == pytest.approx(1.0, rel=1e-4)
+    assert z[1].mean() == pytest.approx(0.0, abs=1e-5) and z[1].std() == pytest.approx(
+        1.0, rel=1e-4
+    )
 
 
 def test_flip_swaps_left_and_right() -> None:
     import torch
 
-    cfg = CnnConfig(max_shift_px=0, max_scale=0, max_rotation_deg=0, max_log_gamma=0, noise_std=0, flip=True)
+    cfg = CnnConfig(
+        max_shift_px=0, max_scale=0, max_rotation_deg=0, max_log_gamma=0, noise_std=0, flip=True
+    )
     rng = np.random.default_rng(0)
     x = torch.from_numpy(rng.uniform(0.1, 1, (64, 1, 30, 32)).astype(np.float32))
     y = torch.tensor([i % 4 for i in range(64)])
     xa, ya = _augment(x, y, cfg, torch.Generator().manual_seed(0))
-    plain, mirrored = torch.from_numpy(standardise(x.numpy())), torch.from_numpy(standardise(x.flip(-1).numpy()))
+    plain, mirrored = (
+        torch.from_numpy(standardise(x.numpy())),
+        torch.from_numpy(standardise(x.flip(-1).numpy())),
+    )
     n_flipped = 0
     for i in range(64):
-        if torch.allclose(xa[i], mirrored[i], atol=1e-4) and not torch.allclose(xa[i], plain[i], atol=1e-4):
+        if torch.allclose(xa[i], mirrored[i], atol=1e-4) and not torch.allclose(
+            xa[i], plain[i], atol=1e-4
+        ):
             n_flipped += 1
             assert POSES4[int(ya[i])] == FLIP_LABEL[POSES4[int(y[i])]]
         else:
@@ -132,7 +156,9 @@ class _Spy:
 
     calls: list[set[str]] = []
 
-    def fit(self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]) -> _Spy:
+    def fit(
+        self, images: Sequence[np.ndarray], labels: Sequence[str], subjects: Sequence[str]
+    ) -> _Spy:
         assert len(images) == len(labels) == len(subjects)
         _Spy.calls.append(set(subjects))
         self.label = max(set(labels), key=list(labels).count)
@@ -150,7 +176,9 @@ def test_loso_never_trains_on_the_held_out_subject() -> None:
     assert len(_Spy.calls) == 3
     for held, seen in zip(sorted(subjects), _Spy.calls, strict=True):
         assert seen == subjects - {held}
-    assert rep["learned_cnn"]["fitted_subjects_per_fold"] == {h: sorted(subjects - {h}) for h in sorted(subjects)}
+    assert rep["learned_cnn"]["fitted_subjects_per_fold"] == {
+        h: sorted(subjects - {h}) for h in sorted(subjects)
+    }
     assert set(rep["k_inner"]["chosen_per_fold"]) == subjects
     for ch in rep["k_inner"]["chosen_per_fold"].values():
         assert set(ch.values()) <= set(cmu_eval.K_CANDIDATES)
@@ -173,11 +201,19 @@ def test_inner_k_uses_only_the_given_subjects() -> None:
     good_off_a = np.where(subjects == "a", junk, sep + noise)
     f = {2: np.stack([good_on_a, good_on_a], 1), 3: np.stack([good_off_a, good_off_a], 1)}
     keep = [j for j, s in enumerate(subjects) if s != "a"]
-    chosen = cmu_eval.choose_k_inner({k: v[keep] for k, v in f.items()}, [poses[j] for j in keep],
-                                     [subjects[j] for j in keep], "cog_mean")
+    chosen = cmu_eval.choose_k_inner(
+        {k: v[keep] for k, v in f.items()},
+        [poses[j] for j in keep],
+        [subjects[j] for j in keep],
+        "cog_mean",
+    )
     assert chosen == 3
-    acc2 = cmu_eval.rotation_rule_accuracy(f[2][keep, 0], [poses[j] for j in keep], list(subjects[keep]), "mean")
-    acc3 = cmu_eval.rotation_rule_accuracy(f[3][keep, 0], [poses[j] for j in keep], list(subjects[keep]), "mean")
+    acc2 = cmu_eval.rotation_rule_accuracy(
+        f[2][keep, 0], [poses[j] for j in keep], list(subjects[keep]), "mean"
+    )
+    acc3 = cmu_eval.rotation_rule_accuracy(
+        f[3][keep, 0], [poses[j] for j in keep], list(subjects[keep]), "mean"
+    )
     assert acc3 > 0.9 > acc2
 
 

@@ -25,9 +25,23 @@ from wheelintent.core.intents import command_for
 
 # a COG rule: centre 0.50, the subject's right pose at 0.45 (COG falls when turning right)
 CENTRE, RIGHT, LEFT = 0.50, 0.45, 0.55
-DEADBAND = {"feature": "cog", "kind": "deadband", "tendency": "robust", "deadband": 0.01, "right_sign": 1.0, "centre_level": CENTRE}
-MEAN = {"feature": "cog", "kind": "mean", "tendency": "printed", "groups": ["straight", "right", "left"],
-        "mu": [0.0, 0.05, -0.05], "sigma": [0.003, 0.01, 0.01], "centre_level": CENTRE}
+DEADBAND = {
+    "feature": "cog",
+    "kind": "deadband",
+    "tendency": "robust",
+    "deadband": 0.01,
+    "right_sign": 1.0,
+    "centre_level": CENTRE,
+}
+MEAN = {
+    "feature": "cog",
+    "kind": "mean",
+    "tendency": "printed",
+    "groups": ["straight", "right", "left"],
+    "mu": [0.0, 0.05, -0.05],
+    "sigma": [0.003, 0.01, 0.01],
+    "centre_level": CENTRE,
+}
 GAUSS = {**MEAN, "kind": "gauss"}
 VERT = {"kind": "towards", "tendency": "robust", "lambda": 0.02}
 
@@ -67,7 +81,11 @@ def test_rotation_rules_five_classes(rule: dict) -> None:
 def test_still_head_with_sway_fires_nothing_under_the_dead_band() -> None:
     rng = np.random.default_rng(1)
     for _ in range(200):
-        sway = CENTRE + 0.002 * np.sin(np.linspace(0, 2, 10) + rng.uniform(0, 6)) + rng.normal(0, 0.001, 10)
+        sway = (
+            CENTRE
+            + 0.002 * np.sin(np.linspace(0, 2, 10) + rng.uniform(0, 6))
+            + rng.normal(0, 0.001, 10)
+        )
         assert classify_rotation_intent(sway, DEADBAND)[0] == "centre"
 
 
@@ -78,7 +96,12 @@ def test_neutral_level_decides_away_or_back() -> None:
 
 
 def test_rotation_pose_rules() -> None:
-    rule = {"kind": "mean", "classes": ["centre", "left", "right"], "mu": [0.5, 0.55, 0.45], "sigma": [0.01, 0.01, 0.01]}
+    rule = {
+        "kind": "mean",
+        "classes": ["centre", "left", "right"],
+        "mu": [0.5, 0.55, 0.45],
+        "sigma": [0.01, 0.01, 0.01],
+    }
     assert classify_rotation_pose(0.548, rule)[0] == "left"
     assert classify_rotation_pose(0.44, {**rule, "kind": "gauss"})[0] == "right"
     assert classify_rotation_pose(float("nan"), rule)[0] is None
@@ -86,14 +109,26 @@ def test_rotation_pose_rules() -> None:
 
 def _dcurves(start: str, end: str) -> np.ndarray:
     """Distance curves d_centre, d_up, d_down for a motion from pose start to pose end."""
-    level = {"centre": {"centre": 0.1, "up": 0.4, "down": 0.4}, "up": {"centre": 0.4, "up": 0.1, "down": 0.6},
-             "down": {"centre": 0.4, "up": 0.6, "down": 0.1}}
-    return np.stack([ramp(level[start][p], level[end][p]) for p in ("centre", "up", "down")], axis=1)
+    level = {
+        "centre": {"centre": 0.1, "up": 0.4, "down": 0.4},
+        "up": {"centre": 0.4, "up": 0.1, "down": 0.6},
+        "down": {"centre": 0.4, "up": 0.6, "down": 0.1},
+    }
+    return np.stack(
+        [ramp(level[start][p], level[end][p]) for p in ("centre", "up", "down")], axis=1
+    )
 
 
-@pytest.mark.parametrize("start,end,label", [
-    ("centre", "centre", "centre"), ("centre", "up", "centre_to_up"), ("centre", "down", "centre_to_down"),
-    ("up", "centre", "up_to_centre"), ("down", "centre", "down_to_centre")])
+@pytest.mark.parametrize(
+    "start,end,label",
+    [
+        ("centre", "centre", "centre"),
+        ("centre", "up", "centre_to_up"),
+        ("centre", "down", "centre_to_down"),
+        ("up", "centre", "up_to_centre"),
+        ("down", "centre", "down_to_centre"),
+    ],
+)
 def test_rebuilt_vertical_rule(start: str, end: str, label: str) -> None:
     assert classify_vertical_intent(_dcurves(start, end), VERT)[0] == label
 
@@ -116,9 +151,19 @@ def test_decision_order_rotation_first() -> None:
     rules = {"rotation": DEADBAND, "vertical": VERT}
     # a turn and (spuriously) a nod at once: the turn wins, vertical is not consulted
     d = decide(_window(ramp(CENTRE, RIGHT), _dcurves("centre", "down")), rules)
-    assert (d.motion_class, d.family, d.direction, d.speed) == ("centre_to_right", "rotation", "right", "keep")
+    assert (d.motion_class, d.family, d.direction, d.speed) == (
+        "centre_to_right",
+        "rotation",
+        "right",
+        "keep",
+    )
     d = decide(_window(np.full(10, CENTRE), _dcurves("centre", "down")), rules)
-    assert (d.motion_class, d.family, d.direction, d.speed) == ("centre_to_down", "vertical", "straight", "faster")
+    assert (d.motion_class, d.family, d.direction, d.speed) == (
+        "centre_to_down",
+        "vertical",
+        "straight",
+        "faster",
+    )
     d = decide(_window(np.full(10, CENTRE), _dcurves("centre", "centre")), rules)
     assert (d.motion_class, d.direction, d.speed) == ("centre", "straight", "keep")
     assert 0.0 <= d.confidence <= 1.0

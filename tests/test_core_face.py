@@ -14,9 +14,16 @@ from wheelintent.core.face import HeadParams, kernel_sizes, normalise_crop, obse
 SKIN_TONES = {"I": (195, 215, 243), "III": (125, 160, 210), "V": (55, 80, 125), "VI": (30, 40, 60)}
 
 
-def draw_head(yaw: float = 0.0, pitch: float = 0.0, skin: tuple[int, int, int] = (125, 160, 210),
-              shape: tuple[int, int] = (576, 768), centre: tuple[int, int] = (384, 270), size: int = 170,
-              bg: tuple[int, int, int] = (120, 95, 70), seed: int = 0) -> np.ndarray:
+def draw_head(
+    yaw: float = 0.0,
+    pitch: float = 0.0,
+    skin: tuple[int, int, int] = (125, 160, 210),
+    shape: tuple[int, int] = (576, 768),
+    centre: tuple[int, int] = (384, 270),
+    size: int = 170,
+    bg: tuple[int, int, int] = (120, 95, 70),
+    seed: int = 0,
+) -> np.ndarray:
     """A cartoon head: a skin ellipse with hair, eyes, nose and mouth shifted by yaw/pitch (degrees).
 
     Yaw > 0 is the subject's own right: the features move towards the image's LEFT edge.
@@ -29,15 +36,43 @@ def draw_head(yaw: float = 0.0, pitch: float = 0.0, skin: tuple[int, int, int] =
     dx = -math.sin(math.radians(yaw)) * a * 0.7
     dy = -math.sin(math.radians(pitch)) * b * 0.6
     sk = np.array(skin, float)
-    cv2.rectangle(img, (cx - a // 2, cy + b // 2), (cx + a // 2, cy + b + 60), tuple(int(v) for v in sk * 0.85), -1)
+    cv2.rectangle(
+        img,
+        (cx - a // 2, cy + b // 2),
+        (cx + a // 2, cy + b + 60),
+        tuple(int(v) for v in sk * 0.85),
+        -1,
+    )
     cv2.ellipse(img, (cx, cy), (a, b), 0, 0, 360, tuple(int(v) for v in sk), -1)
-    cv2.ellipse(img, (cx, cy - b // 2 + int(dy * 0.3)), (a + 4, b // 2), 0, 180, 360, (25, 25, 30), -1)
+    cv2.ellipse(
+        img, (cx, cy - b // 2 + int(dy * 0.3)), (a + 4, b // 2), 0, 180, 360, (25, 25, 30), -1
+    )
     eye = (20, 20, 25)
     for s in (-1, 1):
         ex = int(cx + s * 0.38 * a * math.cos(math.radians(yaw)) + dx)
-        cv2.ellipse(img, (ex, int(cy - 0.12 * b + dy)), (max(3, a // 7), max(2, a // 14)), 0, 0, 360, eye, -1)
-    cv2.ellipse(img, (int(cx + 1.3 * dx), int(cy + 0.15 * b + dy)), (a // 10, b // 7), 0, 0, 360, tuple(int(v) for v in sk * 0.7), -1)
-    cv2.ellipse(img, (int(cx + dx), int(cy + 0.5 * b + dy)), (a // 3, a // 12), 0, 0, 360, (60, 60, 150), -1)
+        cv2.ellipse(
+            img,
+            (ex, int(cy - 0.12 * b + dy)),
+            (max(3, a // 7), max(2, a // 14)),
+            0,
+            0,
+            360,
+            eye,
+            -1,
+        )
+    cv2.ellipse(
+        img,
+        (int(cx + 1.3 * dx), int(cy + 0.15 * b + dy)),
+        (a // 10, b // 7),
+        0,
+        0,
+        360,
+        tuple(int(v) for v in sk * 0.7),
+        -1,
+    )
+    cv2.ellipse(
+        img, (int(cx + dx), int(cy + 0.5 * b + dy)), (a // 3, a // 12), 0, 0, 360, (60, 60, 150), -1
+    )
     img = cv2.GaussianBlur(img, (5, 5), 1.2)
     return _add_noise(img, seed)
 
@@ -110,7 +145,9 @@ def test_sizes_scale_with_the_frame() -> None:
 
 def test_localise_none_uses_whole_image() -> None:
     grey = (np.random.default_rng(0).random((30, 32)) * 255).astype(np.uint8)
-    obs, _ = observe_head(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), HeadParams(localise="none", crop_size=32))
+    obs, _ = observe_head(
+        cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), HeadParams(localise="none", crop_size=32)
+    )
     assert obs.ok and obs.box == (0, 0, 32, 30) and obs.crop.shape == (32, 32)
 
 
@@ -155,19 +192,25 @@ def test_head_rows_cut_the_shoulders_off_not_a_neck() -> None:
 
     head = rows(20, 40, 55, 60, 60, 58, 55, 50)  # the crown to the chin: widest 60
     neck = rows(40, 38, 38, 40)
-    assert head_rows(np.array(head + neck)) == len(head + neck)  # a head over a neck keeps every row
+    assert head_rows(np.array(head + neck)) == len(
+        head + neck
+    )  # a head over a neck keeps every row
     shoulders = [50, 58, 62, 90, 140, 180]
-    assert head_rows(np.array(head + neck + shoulders)) == len(head + neck) + 2  # cut at the first row wider than the head
+    assert (
+        head_rows(np.array(head + neck + shoulders)) == len(head + neck) + 2
+    )  # cut at the first row wider than the head
     assert head_rows(np.array(rows(10, 30, 50, 80, 120))) == 40  # never narrows: nothing to cut
     assert head_rows(np.array([])) == 0
 
 
 def test_face_found_over_a_skin_coloured_shirt() -> None:
-    """A red shirt (or bare shoulders) joins the skin region below the head: the face is still found, not at the edge."""
+    """A red shirt (or bare shoulders) joins the skin region below the head: the face is still found, not at edge."""
     img = draw_head()
     shirt = (60, 60, 130)  # a dull red: inside the Chai & Ngan YCrCb skin range (Cr 163, Cb 116)
     cv2.rectangle(img, (0, 430), (767, 575), shirt, -1)
-    cv2.rectangle(img, (384 - 45, 380), (384 + 45, 440), (105, 140, 190), -1)  # a bare neck joins head and shirt
+    cv2.rectangle(
+        img, (384 - 45, 380), (384 + 45, 440), (105, 140, 190), -1
+    )  # a bare neck joins head and shirt
     from wheelintent.core.skin import default_skin_model, skin_mask
 
     assert skin_mask(np.full((4, 4, 3), shirt, np.uint8), default_skin_model()).all()

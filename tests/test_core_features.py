@@ -48,7 +48,10 @@ def test_symmetry_curve_matches_the_formula() -> None:
     img = np.random.default_rng(2).random((8, 20)).astype(np.float32)
     k = 3
     f = symmetry_curve(img, k)
-    ref = [sum(abs(img[r, x - w] - img[r, x + w]) for r in range(8) for w in range(1, k + 1)) / (8 * k) for x in range(k, 20 - k)]
+    ref = [
+        sum(abs(img[r, x - w] - img[r, x + w]) for r in range(8) for w in range(1, k + 1)) / (8 * k)
+        for x in range(k, 20 - k)
+    ]
     assert np.allclose(f, ref, atol=1e-5)
     with pytest.raises(ValueError):
         symmetry_curve(img, 10)

@@ -24,7 +24,17 @@ from wheelintent.training.skin_fit import (
 )
 
 # sRGB skin tones from Fitzpatrick I (very light) to VI (very dark), as BGR
-TONES_BGR = np.array([(195, 215, 243), (160, 190, 234), (125, 160, 210), (85, 120, 175), (55, 80, 125), (38, 50, 75)], np.uint8)
+TONES_BGR = np.array(
+    [
+        (195, 215, 243),
+        (160, 190, 234),
+        (125, 160, 210),
+        (85, 120, 175),
+        (55, 80, 125),
+        (38, 50, 75),
+    ],
+    np.uint8,
+)
 
 
 def _pixels(seed: int, n: int = 3000) -> tuple[np.ndarray, np.ndarray]:
@@ -36,7 +46,9 @@ def _pixels(seed: int, n: int = 3000) -> tuple[np.ndarray, np.ndarray]:
     grey = rng.uniform(20, 235, (n, 1)) * np.ones((1, 3))
     blue = np.stack([rng.uniform(80, 230, n), rng.uniform(40, 160, n), rng.uniform(10, 90, n)], 1)
     green = np.stack([rng.uniform(20, 120, n), rng.uniform(80, 220, n), rng.uniform(20, 120, n)], 1)
-    bg = np.where(kinds[:, None] == 0, grey, np.where(kinds[:, None] == 1, blue, green)) + rng.normal(0, 4, (n, 3))
+    bg = np.where(
+        kinds[:, None] == 0, grey, np.where(kinds[:, None] == 1, blue, green)
+    ) + rng.normal(0, 4, (n, 3))
     return np.clip(skin, 0, 255).astype(np.uint8), np.clip(bg, 0, 255).astype(np.uint8)
 
 

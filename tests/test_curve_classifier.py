@@ -20,8 +20,13 @@ from wheelintent.training.curve_classifier import (
 
 NAMES = ("cog", "intercept", "slope", "d_centre", "d_up", "d_down", "face_dist")
 ROT_LEVEL = {"centre": 0.5, "right": 0.44, "left": 0.56}
-ROT = {"centre": ("centre", "centre"), "centre_to_right": ("centre", "right"), "centre_to_left": ("centre", "left"),
-       "right_to_centre": ("right", "centre"), "left_to_centre": ("left", "centre")}
+ROT = {
+    "centre": ("centre", "centre"),
+    "centre_to_right": ("centre", "right"),
+    "centre_to_left": ("centre", "left"),
+    "right_to_centre": ("right", "centre"),
+    "left_to_centre": ("left", "centre"),
+}
 
 
 def rotation_curves(n_per_class: int, subjects: list[str], seed: int, noise: float = 0.006):
@@ -33,7 +38,12 @@ def rotation_curves(n_per_class: int, subjects: list[str], seed: int, noise: flo
         for lbl, (a, b) in ROT.items():
             for _ in range(n_per_class):
                 t = np.clip((np.arange(10) - rng.uniform(1, 3)) / rng.uniform(4, 7), 0, 1)
-                cog = off + ROT_LEVEL[a] + (ROT_LEVEL[b] - ROT_LEVEL[a]) * t + rng.normal(0, noise, 10)
+                cog = (
+                    off
+                    + ROT_LEVEL[a]
+                    + (ROT_LEVEL[b] - ROT_LEVEL[a]) * t
+                    + rng.normal(0, noise, 10)
+                )
                 c = np.zeros((10, 7))
                 c[:, 0] = cog
                 c[:, 1] = 2.0 - 3.0 * cog + rng.normal(0, noise, 10)
@@ -53,7 +63,9 @@ def test_descriptor_is_linear_and_matches_the_tendencies() -> None:
     d = curve_descriptors(c, [0, 3]).reshape(4, 2, 6)
     v = c[2, :, 3]
     assert d[2, 1, 0] == pytest.approx(v[:3].mean()) and d[2, 1, 1] == pytest.approx(v[-3:].mean())
-    assert d[2, 1, 4] == pytest.approx(tendency_printed(v)) and d[2, 1, 5] == pytest.approx(tendency_robust(v))
+    assert d[2, 1, 4] == pytest.approx(tendency_printed(v)) and d[2, 1, 5] == pytest.approx(
+        tendency_robust(v)
+    )
     np.testing.assert_allclose(d[:, 0], c[:, :, 0] @ descriptor_weights())
 
 
@@ -94,13 +106,22 @@ def test_refuses_training_without_centre_or_features() -> None:
     x, y, g = rotation_curves(3, ["s1", "s2"], seed=5)
     keep = [i for i, lbl in enumerate(y) if lbl != "centre"]
     with pytest.raises(CurveClassifierError, match="centre"):
-        CurveClassifier("head_rotation", NAMES).fit(x[keep], [y[i] for i in keep], [g[i] for i in keep])
-    assert CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).features == ("cog", "intercept", "slope", "yaw")
+        CurveClassifier("head_rotation", NAMES).fit(
+            x[keep], [y[i] for i in keep], [g[i] for i in keep]
+        )
+    assert CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).features == (
+        "cog",
+        "intercept",
+        "slope",
+        "yaw",
+    )
     assert CurveClassifier("head_vertical", NAMES).features == ("d_centre", "d_up", "d_down")
     # an optional feature that is not measured (NaN) is dropped at fit time
     x9 = np.concatenate([x, np.full((len(x), 10, 2), np.nan)], axis=2)
     clf = CurveClassifier("head_rotation", (*NAMES, "yaw", "pitch")).fit(x9, y, g)
-    assert clf.features == ("cog", "intercept", "slope") and clf.predict(list(x9[:2]))[0] is not None
+    assert (
+        clf.features == ("cog", "intercept", "slope") and clf.predict(list(x9[:2]))[0] is not None
+    )
     with pytest.raises(CurveClassifierError, match="cog"):
         CurveClassifier("head_rotation", ("d_centre", "d_up", "d_down"))
     with pytest.raises(CurveClassifierError, match="not rotation classes"):
@@ -117,7 +138,9 @@ def test_state_round_trip_and_onnx_export() -> None:
         CurveClassifier.from_state({**state, "format": "other"})
 
     # the exporter's one builder of the learned-curve graph computes the same probabilities
-    np.testing.assert_allclose(learned_graph_probabilities(state, x), clf.predict_proba(x), atol=1e-4)
+    np.testing.assert_allclose(
+        learned_graph_probabilities(state, x), clf.predict_proba(x), atol=1e-4
+    )
 
 
 class CurveSource:
@@ -137,8 +160,9 @@ def test_learned_method_save_and_load(tmp_path: Path) -> None:
 
     x, y, g = rotation_curves(8, [f"s{i}" for i in range(4)], seed=7)
     src = CurveSource()
-    m = LearnedCurveMethod(src, "head_rotation").fit([], [WindowSample(list(c), s, "rotation", lbl)
-                                                          for c, s, lbl in zip(x, g, y, strict=True)])
+    m = LearnedCurveMethod(src, "head_rotation").fit(
+        [], [WindowSample(list(c), s, "rotation", lbl) for c, s, lbl in zip(x, g, y, strict=True)]
+    )
     assert m.name == "learned_rotation" and m.curve_source is src and m.levels == ("intent",)
     m.save(tmp_path)
     anyway = m.always_deciding()
@@ -148,6 +172,12 @@ def test_learned_method_save_and_load(tmp_path: Path) -> None:
     (loaded,) = load_learned_methods(tmp_path, [src])
     xt, yt, _ = rotation_curves(6, ["t1"], seed=8)
     assert loaded.predict_intent(list(xt)) == m.predict_intent(list(xt))
-    r = score(loaded.name, "head_rotation", "intent", yt, loaded.predict_intent(list(xt)),
-              ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"))
+    r = score(
+        loaded.name,
+        "head_rotation",
+        "intent",
+        yt,
+        loaded.predict_intent(list(xt)),
+        ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"),
+    )
     assert r["accuracy"] > 0.8

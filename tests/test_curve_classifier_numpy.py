@@ -16,7 +16,9 @@ from wheelintent.training.curve_classifier import CurveClassifier, curve_descrip
 pytest.importorskip("sklearn")
 
 
-def _sklearn_reference(clf: CurveClassifier, x: np.ndarray, y: list[str], g: list[str]) -> np.ndarray:
+def _sklearn_reference(
+    clf: CurveClassifier, x: np.ndarray, y: list[str], g: list[str]
+) -> np.ndarray:
     """predict_proba of scikit-learn's own pipeline, refitted as fit() does (best C, temperature folded in)."""
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
@@ -26,14 +28,20 @@ def _sklearn_reference(clf: CurveClassifier, x: np.ndarray, y: list[str], g: lis
     ok = np.all(np.isfinite(d), axis=1)
     labels = np.asarray(y)[ok]
     target = np.array([clf.classes_.index(v) for v in labels])
-    model = make_pipeline(StandardScaler(), LogisticRegression(C=clf.C_, max_iter=2000)).fit(d[ok], target)
+    model = make_pipeline(StandardScaler(), LogisticRegression(C=clf.C_, max_iter=2000)).fit(
+        d[ok], target
+    )
     model[-1].coef_ = model[-1].coef_ / clf.temperature_
     model[-1].intercept_ = model[-1].intercept_ / clf.temperature_
     return model.predict_proba(d)
 
 
-@pytest.mark.parametrize("keep", [None, ("centre", "centre_to_right")], ids=["five_classes", "two_classes"])
-def test_numpy_probabilities_equal_sklearn_and_survive_the_state(keep: tuple[str, ...] | None) -> None:
+@pytest.mark.parametrize(
+    "keep", [None, ("centre", "centre_to_right")], ids=["five_classes", "two_classes"]
+)
+def test_numpy_probabilities_equal_sklearn_and_survive_the_state(
+    keep: tuple[str, ...] | None,
+) -> None:
     x, y, g = rotation_curves(8, [f"s{i}" for i in range(4)], seed=6)
     if keep is not None:  # a binary model: scikit-learn keeps one coefficient row and a sigmoid
         sel = [i for i, lbl in enumerate(y) if lbl in keep]

@@ -78,30 +78,45 @@ def _rewrite(root: Path, name: str, text: str) -> None:
     (root / name).write_text(text, encoding="utf-8")
 
 
-def test_every_bad_row_is_reported_with_file_and_line(clean: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    _rewrite(clean, "frames.csv",
-             "path,subject,indicator,pose,yaw_deg,pitch_deg,crop,mask\n"
-             "img/a0.png,s1,head,centre,,,,\n"
-             "img/missing.png,s1,head,left,,,,\n"
-             "img/a1.png,s1,foot,left,,,,\n"
-             "img/a2.png,s1,head,sideways,,,,\n"
-             "img/a3.png,s1,head,up,abc,,,\n"
-             "img/a3.png,S1,head,up,,,1,2,3\n"
-             "img/a0.png,s1,head,centre,,,,\n")
-    _rewrite(clean, "sequences.csv",
-             "sequence_id,subject,indicator,family,label,frames\n"
-             "q1,s1,head,rotation,centre_to_up,win/00.png\n"
-             "q1,s1,head,spin,centre,clip.avi#x\n")
+def test_every_bad_row_is_reported_with_file_and_line(
+    clean: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _rewrite(
+        clean,
+        "frames.csv",
+        "path,subject,indicator,pose,yaw_deg,pitch_deg,crop,mask\n"
+        "img/a0.png,s1,head,centre,,,,\n"
+        "img/missing.png,s1,head,left,,,,\n"
+        "img/a1.png,s1,foot,left,,,,\n"
+        "img/a2.png,s1,head,sideways,,,,\n"
+        "img/a3.png,s1,head,up,abc,,,\n"
+        "img/a3.png,S1,head,up,,,1,2,3\n"
+        "img/a0.png,s1,head,centre,,,,\n",
+    )
+    _rewrite(
+        clean,
+        "sequences.csv",
+        "sequence_id,subject,indicator,family,label,frames\n"
+        "q1,s1,head,rotation,centre_to_up,win/00.png\n"
+        "q1,s1,head,spin,centre,clip.avi#x\n",
+    )
     problems = [str(p) for p in scan_dataset(clean)[1]]
     assert "frames.csv:3: path 'img/missing.png' does not exist" in problems
     assert any(p.startswith("frames.csv:4: indicator 'foot'") for p in problems)
     assert any(p.startswith("frames.csv:5: pose 'sideways'") for p in problems)
     assert "frames.csv:6: yaw_deg 'abc' is not a number" in problems
     assert any(p.startswith("frames.csv:7:") and "more fields" in p for p in problems)
-    assert any(p.startswith("frames.csv:8: path 'img/a0.png' already listed on line 2") for p in problems)
-    assert any(p.startswith("sequences.csv:2: label 'centre_to_up' is not a rotation class") for p in problems)
+    assert any(
+        p.startswith("frames.csv:8: path 'img/a0.png' already listed on line 2") for p in problems
+    )
+    assert any(
+        p.startswith("sequences.csv:2: label 'centre_to_up' is not a rotation class")
+        for p in problems
+    )
     assert any(p.startswith("sequences.csv:2: frames holds 1 paths") for p in problems)
-    assert any(p.startswith("sequences.csv:3: sequence_id 'q1' already used on line 2") for p in problems)
+    assert any(
+        p.startswith("sequences.csv:3: sequence_id 'q1' already used on line 2") for p in problems
+    )
     assert any(p.startswith("sequences.csv:3: family 'spin'") for p in problems)
     assert any(p.startswith("sequences.csv:3: frames 'clip.avi#x'") for p in problems)
     with pytest.raises(DatasetError) as err:
@@ -132,7 +147,11 @@ def test_not_json_no_csv_and_not_a_directory(tmp_path: Path) -> None:
 
 
 def test_paths_must_stay_inside_the_dataset(clean: Path) -> None:
-    _rewrite(clean, "clips.csv", "path,subject,indicator,content\n../x.avi,s1,head,stationary\nclip.avi,s1,head,dancing\n")
+    _rewrite(
+        clean,
+        "clips.csv",
+        "path,subject,indicator,content\n../x.avi,s1,head,stationary\nclip.avi,s1,head,dancing\n",
+    )
     problems = [str(p) for p in scan_dataset(clean)[1]]
     assert any(p.startswith("clips.csv:2: path '../x.avi' must be relative") for p in problems)
     assert any(p.startswith("clips.csv:3: content 'dancing'") for p in problems)
@@ -143,14 +162,22 @@ def test_read_image_errors_name_the_file(tmp_path: Path) -> None:
     empty.write_bytes(b"")
     corrupt = tmp_path / "corrupt.jpg"
     corrupt.write_bytes(b"\xff\xd8garbage" * 10)
-    for path, words in ((tmp_path / "nope.png", "no such image"), (empty, "empty file"), (corrupt, "corrupt")):
+    for path, words in (
+        (tmp_path / "nope.png", "no such image"),
+        (empty, "empty file"),
+        (corrupt, "corrupt"),
+    ):
         with pytest.raises(ImageReadError, match=words) as err:
             read_image(path)
         assert str(path) in str(err.value)
 
 
 def test_video_window_past_the_end_is_an_error(clean: Path) -> None:
-    _rewrite(clean, "sequences.csv", "sequence_id,subject,indicator,family,label,frames\nq9,s1,head,rotation,centre,clip.avi#5\n")
+    _rewrite(
+        clean,
+        "sequences.csv",
+        "sequence_id,subject,indicator,family,label,frames\nq9,s1,head,rotation,centre,clip.avi#5\n",
+    )
     ds = load_dataset(clean)
     with pytest.raises(ImageReadError, match="frame 12 cannot be read"):
         read_window(ds.sequences[0].frames)
@@ -162,5 +189,7 @@ def test_load_datasets_reports_the_problems_of_every_root(tmp_path) -> None:
     with pytest.raises(DatasetError) as err:
         load_datasets([tmp_path / "a", tmp_path / "b"])
     text = str(err.value)
-    assert str(tmp_path / "a") in text and str(tmp_path / "b") in text and len(err.value.problems) >= 2
+    assert (
+        str(tmp_path / "a") in text and str(tmp_path / "b") in text and len(err.value.problems) >= 2
+    )
     assert load_datasets([]) == []

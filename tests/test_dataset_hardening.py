@@ -1,4 +1,5 @@
-"""Issue 11 item 17: `data check` refuses links out of the dataset, reads a BOM, one spelling per subject, finite rates."""
+"""Issue 11 item 17: `data check` refuses links out of the dataset, reads a BOM, one spelling per subject,
+finite rates."""
 
 from __future__ import annotations
 
@@ -74,13 +75,17 @@ def test_nfc_and_nfd_spellings_are_one_subject_and_a_mixed_set_is_refused(tmp_pa
     assert nfc != nfd
     a = _dataset(tmp_path / "a", subjects=(nfc,))
     b = _dataset(tmp_path / "b", subjects=(nfd,))
-    assert load_dataset(a).subjects == load_dataset(b).subjects == [nfc]  # one person across two datasets
+    assert (
+        load_dataset(a).subjects == load_dataset(b).subjects == [nfc]
+    )  # one person across two datasets
     mixed = _dataset(tmp_path / "m", subjects=(nfc, nfd))
     msgs = _messages(mixed)
     assert len(msgs) == 1 and "spelled differently" in msgs[0] and "frames.csv:3" in msgs[0]
 
 
-@pytest.mark.parametrize("rate", ["NaN", "Infinity", "-Infinity", "0", "-25", "1e999", '"25"', "true"])
+@pytest.mark.parametrize(
+    "rate", ["NaN", "Infinity", "-Infinity", "0", "-25", "1e999", '"25"', "true"]
+)
 def test_frame_rate_must_be_a_finite_positive_number(tmp_path: Path, rate: str) -> None:
     root = _dataset(tmp_path / "ds")
     meta = json.loads((root / "dataset.json").read_text())
@@ -88,5 +93,7 @@ def test_frame_rate_must_be_a_finite_positive_number(tmp_path: Path, rate: str) 
     assert text != json.dumps(meta)
     (root / "dataset.json").write_text(text)
     msgs = _messages(root)
-    assert any(m.startswith("dataset.json") and ("frame_rate" in m or "NaN" in m or "infinit" in m.lower())
-               for m in msgs), msgs
+    assert any(
+        m.startswith("dataset.json") and ("frame_rate" in m or "NaN" in m or "infinit" in m.lower())
+        for m in msgs
+    ), msgs

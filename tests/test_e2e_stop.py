@@ -40,8 +40,8 @@ from wheelintent.firmware_link import McuSim  # noqa: E402
 from wheelintent.firmware_link.messages import Fault, Heartbeat, Stop  # noqa: E402
 from wheelintent.firmware_link.ptyport import PtyPort  # noqa: E402
 
-STOP_S = 0.15        # a STOP from the runtime reaches the MCU
-WATCHDOG_S = 0.30    # the MCU's watchdog (CONFIG default)
+STOP_S = 0.15  # a STOP from the runtime reaches the MCU
+WATCHDOG_S = 0.30  # the MCU's watchdog (CONFIG default)
 FRAME_TIMEOUT_S = 0.5
 STOP_DECEL = 2000.0  # pm/s, CONFIG default
 SLACK = 0.25
@@ -90,8 +90,12 @@ class Camera:
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e")
-    bundle = write_head_bundle(handmade_head_state(crop_size=24), root / "b",
-                               provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+    bundle = write_head_bundle(
+        handmade_head_state(crop_size=24),
+        root / "b",
+        provenance={"training_data": []},
+        policy={"neutral_seconds": 0.4},
+    )
     sign_for_test(bundle)
     pty = PtyPort()
     sim = McuSim(pty).start()
@@ -101,8 +105,14 @@ def rig(tmp_path_factory):
 
 def tracking_beats(sim: McuSim, since: float) -> int:
     with sim._lock:
-        return sum(1 for t, _s, m in sim.applied if t >= since and isinstance(m, Heartbeat) and m.tracking
-                   and m.frame_rate_cfps >= sim.config.min_frame_rate_cfps)
+        return sum(
+            1
+            for t, _s, m in sim.applied
+            if t >= since
+            and isinstance(m, Heartbeat)
+            and m.tracking
+            and m.frame_rate_cfps >= sim.config.min_frame_rate_cfps
+        )
 
 
 def wait_for(predicate, timeout: float) -> bool:
@@ -118,14 +128,30 @@ def start(rig, name: str, extra: list[str], **popen) -> tuple[subprocess.Popen, 
     root, bundle, pty, sim = rig
     cam = Camera(root / f"cam-{name}.y4m")
     t0 = time.monotonic()
-    cmd = [sys.executable, "-m", "wheelintent.cli", "run", "--bundle", str(bundle), *trust_args(bundle), "--source", str(cam.path),
-           "--port", pty.slave_path, *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "wheelintent.cli",
+        "run",
+        "--bundle",
+        str(bundle),
+        *trust_args(bundle),
+        "--source",
+        str(cam.path),
+        "--port",
+        pty.slave_path,
+        *extra,
+    ]
     popen.setdefault("stdout", subprocess.DEVNULL)
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, env={**os.environ, "OMP_NUM_THREADS": "1"}, **popen)
+    proc = subprocess.Popen(
+        cmd, stderr=subprocess.PIPE, env={**os.environ, "OMP_NUM_THREADS": "1"}, **popen
+    )
     # the runtime is up, has learned the neutral pose and reports tracking at a good rate
     if not wait_for(lambda: tracking_beats(sim, t0) >= 5, 30.0):
         proc.kill()
-        pytest.fail(f"{name}: the runtime never reported tracking: {proc.communicate(timeout=10)[1][-3000:]}")
+        pytest.fail(
+            f"{name}: the runtime never reported tracking: {proc.communicate(timeout=10)[1][-3000:]}"
+        )
     return proc, cam, t0
 
 
@@ -139,20 +165,33 @@ def drive(sim: McuSim) -> float:
     return sim.speed
 
 
-def measure(sim: McuSim, name: str, t_fault: float, deadline: float, *, speed: float | None = None,
-            t_zero: float | None = None) -> tuple[float, str]:
+def measure(
+    sim: McuSim,
+    name: str,
+    t_fault: float,
+    deadline: float,
+    *,
+    speed: float | None = None,
+    t_zero: float | None = None,
+) -> tuple[float, str]:
     speed = sim.speed if speed is None else speed
     if t_zero is None:
-        assert wait_for(lambda: sim.speed == 0.0, 5.0), f"{name}: the chair is still moving 5 s later"
+        assert wait_for(lambda: sim.speed == 0.0, 5.0), (
+            f"{name}: the chair is still moving 5 s later"
+        )
         t_zero = time.monotonic()
     took = t_zero - t_fault
     with sim._lock:
         stops = [(t, m.reason) for t, _s, m in sim.applied if t >= t_fault and isinstance(m, Stop)]
         trips = [tr for tr in sim.trips if tr.tripped >= t_fault]
-    first = min([(t, f"STOP '{r}'") for t, r in stops] + [(tr.tripped, "MCU watchdog") for tr in trips],
-                default=(float("nan"), "?"))
-    print(f"\n{name}: speed {speed:.0f} pm -> 0 in {took * 1000:.0f} ms (deadline {deadline * 1000:.0f} ms); "
-          f"first stop: {first[1]} after {(first[0] - t_fault) * 1000:.0f} ms")
+    first = min(
+        [(t, f"STOP '{r}'") for t, r in stops] + [(tr.tripped, "MCU watchdog") for tr in trips],
+        default=(float("nan"), "?"),
+    )
+    print(
+        f"\n{name}: speed {speed:.0f} pm -> 0 in {took * 1000:.0f} ms (deadline {deadline * 1000:.0f} ms); "
+        f"first stop: {first[1]} after {(first[0] - t_fault) * 1000:.0f} ms"
+    )
     assert took <= deadline, f"{name}: {took:.3f} s > {deadline:.3f} s"
     return took, first[1]
 
@@ -227,10 +266,14 @@ def test_every_stop_path_reaches_the_motors(rig) -> None:
         time.sleep(0.002)
     assert history[-1][1] == 0.0, "the chair kept moving after the run ended"
     t_zero = history[-1][0]
-    with sim._lock:  # the loop ended at its last heartbeat: from there the shutdown STOP must stop the chair
+    with (
+        sim._lock
+    ):  # the loop ended at its last heartbeat: from there the shutdown STOP must stop the chair
         t_end = max(t for t, _s, m in sim.applied if isinstance(m, Heartbeat))
     v = max(sp for tt, sp in history if tt <= t_end + 0.01)
-    _, how = measure(sim, "disk full, run ends", t_end, STOP_S + ramp(v) + SLACK, speed=v, t_zero=t_zero)
+    _, how = measure(
+        sim, "disk full, run ends", t_end, STOP_S + ramp(v) + SLACK, speed=v, t_zero=t_zero
+    )
     assert how == "STOP 'shutdown'" and sim.watchdog_trips == trips
     code, err = finish(proc, cam)
     assert code == 1 and "No space left on device" in err, err[-2000:]
@@ -240,9 +283,16 @@ def test_every_stop_path_reaches_the_motors(rig) -> None:
     v = drive(sim)
     t = time.monotonic()
     cam.freeze.set()
-    _, how = measure(sim, "camera frozen", t, min(WATCHDOG_S, FRAME_TIMEOUT_S) + 0.04 + ramp(v) + SLACK)
-    assert wait_for(lambda: any(isinstance(m, Stop) and m.reason == "frame_timeout" and at >= t
-                                for at, _s, m in list(sim.applied)), 5.0), "the runtime sent no frame_timeout STOP"
+    _, how = measure(
+        sim, "camera frozen", t, min(WATCHDOG_S, FRAME_TIMEOUT_S) + 0.04 + ramp(v) + SLACK
+    )
+    assert wait_for(
+        lambda: any(
+            isinstance(m, Stop) and m.reason == "frame_timeout" and at >= t
+            for at, _s, m in list(sim.applied)
+        ),
+        5.0,
+    ), "the runtime sent no frame_timeout STOP"
     proc.send_signal(signal.SIGTERM)
     code, _err = finish(proc, cam)
     assert code == 143

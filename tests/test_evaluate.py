@@ -27,10 +27,14 @@ H, W = 40, 48
 OFFSETS = {"centre": 0.0, "left": 8.0, "right": -8.0, "up": -6.0, "down": 6.0}
 MOTION_ENDS = {
     "centre": ("centre", "centre"),
-    "centre_to_right": ("centre", "right"), "centre_to_left": ("centre", "left"),
-    "right_to_centre": ("right", "centre"), "left_to_centre": ("left", "centre"),
-    "centre_to_up": ("centre", "up"), "centre_to_down": ("centre", "down"),
-    "up_to_centre": ("up", "centre"), "down_to_centre": ("down", "centre"),
+    "centre_to_right": ("centre", "right"),
+    "centre_to_left": ("centre", "left"),
+    "right_to_centre": ("right", "centre"),
+    "left_to_centre": ("left", "centre"),
+    "centre_to_up": ("centre", "up"),
+    "centre_to_down": ("centre", "down"),
+    "up_to_centre": ("up", "centre"),
+    "down_to_centre": ("down", "centre"),
 }
 
 
@@ -52,10 +56,17 @@ def centroid(img: np.ndarray) -> tuple[float, float]:
     return float(xs.mean() - W / 2), float(ys.mean() - H / 2)
 
 
-def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = ("rotation", "vertical"),
-                 frames_per_pose: int = 3, seqs_per_class: int = 2, clips: Sequence[str] = (),
-                 grey: bool = False) -> Path:
+def make_dataset(
+    root: Path,
+    subjects: Sequence[str],
+    families: Sequence[str] = ("rotation", "vertical"),
+    frames_per_pose: int = 3,
+    seqs_per_class: int = 2,
+    clips: Sequence[str] = (),
+    grey: bool = False,
+) -> Path:
     """A tiny labelled set of blob scenes; grey images make the head recogniser use the whole image."""
+
     def save(rel: str, img: np.ndarray) -> None:
         cv2.imwrite(str(root / rel), img[..., 0] if grey else img)
 
@@ -63,7 +74,9 @@ def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = 
     rng = np.random.default_rng(0)
     (root / "img").mkdir(parents=True, exist_ok=True)
     for s in subjects:
-        poses = ["centre"] + [p for f in families for p in (("left", "right") if f == "rotation" else ("up", "down"))]
+        poses = ["centre"] + [
+            p for f in families for p in (("left", "right") if f == "rotation" else ("up", "down"))
+        ]
         for p in poses:
             for k in range(frames_per_pose):
                 rel = f"img/{s}_{p}_{k}.png"
@@ -72,8 +85,16 @@ def make_dataset(root: Path, subjects: Sequence[str], families: Sequence[str] = 
                 save(rel, blob(dx, dy))
                 w.add_frame(rel, s, "head", p)
         for fam in families:
-            labels = [lbl for lbl, (a, b) in MOTION_ENDS.items()
-                      if lbl == "centre" or (a in OFFSETS and ({a, b} - {"centre"}) <= ({"left", "right"} if fam == "rotation" else {"up", "down"}))]
+            labels = [
+                lbl
+                for lbl, (a, b) in MOTION_ENDS.items()
+                if lbl == "centre"
+                or (
+                    a in OFFSETS
+                    and ({a, b} - {"centre"})
+                    <= ({"left", "right"} if fam == "rotation" else {"up", "down"})
+                )
+            ]
             for lbl in labels:
                 a, b = MOTION_ENDS[lbl]
                 for k in range(seqs_per_class):
@@ -101,7 +122,10 @@ def write_clip(path: Path, content: str, seconds: float = 4.0, fps: float = 25.0
     for i in range(n):
         t = i / fps
         if content == "stationary":
-            dx, dy = 0.6 * np.sin(2 * np.pi * 0.3 * t), 0.4 * np.sin(2 * np.pi * 0.2 * t)  # small sway
+            dx, dy = (
+                0.6 * np.sin(2 * np.pi * 0.3 * t),
+                0.4 * np.sin(2 * np.pi * 0.2 * t),
+            )  # small sway
         elif content == "rotation":
             dx, dy = 8.0 * np.sin(2 * np.pi * 0.25 * t), 0.0
         else:
@@ -148,7 +172,9 @@ class FakeFrameMethod:
         a, b = self._pose(first), self._pose(last)
         if a == b:
             return "centre"
-        return f"centre_to_{b}" if a == "centre" else f"{a}_to_centre" if b == "centre" else "centre"
+        return (
+            f"centre_to_{b}" if a == "centre" else f"{a}_to_centre" if b == "centre" else "centre"
+        )
 
 
 class FakeCurveMethod(FakeFrameMethod):
@@ -166,7 +192,9 @@ class FakeCurveMethod(FakeFrameMethod):
 
 @pytest.fixture(scope="module")
 def test_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return make_dataset(tmp_path_factory.mktemp("eval"), ["s9", "s10"], clips=("stationary", "rotation", "vertical"))
+    return make_dataset(
+        tmp_path_factory.mktemp("eval"), ["s9", "s10"], clips=("stationary", "rotation", "vertical")
+    )
 
 
 def test_fakes_follow_the_protocols() -> None:
@@ -180,8 +208,11 @@ def test_score_counts_confusion_and_undecided() -> None:
     pred = ["centre", "left", None, "left", "right"]
     r = score("m", "head_rotation", "pose", truth, pred, ("centre", "left", "right"))
     assert r["n"] == 5 and r["accuracy"] == pytest.approx(3 / 5) and r["undecided"] == 1
-    assert r["per_class"] == {"centre": {"n": 1, "correct": 1}, "left": {"n": 2, "correct": 1},
-                              "right": {"n": 2, "correct": 1}}
+    assert r["per_class"] == {
+        "centre": {"n": 1, "correct": 1},
+        "left": {"n": 2, "correct": 1},
+        "right": {"n": 2, "correct": 1},
+    }
     conf = r["confusion"]
     assert conf["columns"] == ["centre", "left", "right", "none"]
     assert conf["matrix"][conf["rows"].index("left")] == [0, 1, 0, 1]
@@ -193,8 +224,14 @@ def test_score_counts_confusion_and_undecided() -> None:
 def test_intent_level_also_scores_the_three_intents() -> None:
     truth = ["centre_to_right", "left_to_centre", "centre_to_left", "centre"]
     pred = ["left_to_centre", "left_to_centre", "right_to_centre", "centre"]
-    r = score("m", "head_rotation", "intent", truth, pred,
-              ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"))
+    r = score(
+        "m",
+        "head_rotation",
+        "intent",
+        truth,
+        pred,
+        ("centre", "centre_to_right", "centre_to_left", "right_to_centre", "left_to_centre"),
+    )
     assert r["accuracy"] == pytest.approx(2 / 4)
     # a back motion is the opposite intent: left->centre is "right"
     assert r["intent_accuracy"] == pytest.approx(4 / 4)
@@ -233,8 +270,11 @@ def test_unreadable_image_is_named(tmp_path: Path) -> None:
 
 
 def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
-    methods = [FakeCurveMethod("head_rotation", "curve_rot"), FakeFrameMethod("head_rotation", "frame_rot", undecided_every=4),
-               FakeCurveMethod("head_vertical", "curve_ver")]
+    methods = [
+        FakeCurveMethod("head_rotation", "curve_rot"),
+        FakeFrameMethod("head_rotation", "frame_rot", undecided_every=4),
+        FakeCurveMethod("head_vertical", "curve_ver"),
+    ]
     data = load_eval_data([test_data])
     rep = evaluate(methods, data)
     res = {(r["method"], r["level"]): r for r in rep["results"]}
@@ -245,13 +285,17 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
     assert res[("curve_rot", "intent")]["accuracy"] == 1.0
     assert res[("curve_ver", "pose")]["accuracy"] == 1.0
     fr = res[("frame_rot", "pose")]
-    assert fr["undecided"] == fr["n"] // 4 and fr["accuracy"] == pytest.approx(1 - fr["undecided"] / fr["n"])
+    assert fr["undecided"] == fr["n"] // 4 and fr["accuracy"] == pytest.approx(
+        1 - fr["undecided"] / fr["n"]
+    )
     assert res[("curve_rot", "pose")]["per_class"]["left"]["n"] == 2 * 3
     assert res[("curve_rot", "intent")]["per_class"]["centre_to_left"]["n"] == 2 * 2
     # frame skipping: n = 1..5 for each intent method, curve refill vs frame blending
     skip = [r for r in rep["frame_skipping"] if r["method"] == "curve_rot"]
     assert [r["kept_frames"] for r in skip] == [10, 5, 3, 2, 2]
-    assert {r["refill"] for r in rep["frame_skipping"] if r["method"] == "frame_rot" and r["n"] > 1} == {"frame_blend"}
+    assert {
+        r["refill"] for r in rep["frame_skipping"] if r["method"] == "frame_rot" and r["n"] > 1
+    } == {"frame_blend"}
     # clips are scored only by the runtime's loop on an exported bundle (tests/test_evaluate_bundle.py)
     assert "clips" not in rep
 
@@ -259,9 +303,21 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
     j = json.loads((tmp_path / "rep" / "report.json").read_text())
     assert len(j["results"]) == 6 and "_figures" not in j
     md = out.read_text()
-    for needle in ("Table 5-2", "Table 5-3", "Table 5-4", "Table 5-5", "Frame skipping", "n=5 (2 frames)"):
+    for needle in (
+        "Table 5-2",
+        "Table 5-3",
+        "Table 5-4",
+        "Table 5-5",
+        "Frame skipping",
+        "n=5 (2 frames)",
+    ):
         assert needle in md
-    for fig in ("curves_head_rotation.png", "curves_head_vertical.png", "frame_skipping.png", "accuracy.png"):
+    for fig in (
+        "curves_head_rotation.png",
+        "curves_head_vertical.png",
+        "frame_skipping.png",
+        "accuracy.png",
+    ):
         assert (tmp_path / "rep" / fig).stat().st_size > 1000
         assert fig in j["figures"]
 
@@ -269,13 +325,17 @@ def test_full_evaluation_and_report(test_data: Path, tmp_path: Path) -> None:
 def test_duplicate_method_names_are_refused(test_data: Path) -> None:
     data = load_eval_data([test_data])
     with pytest.raises(EvaluationError, match="share the name"):
-        evaluate([FakeCurveMethod("head_rotation", "m"), FakeCurveMethod("head_vertical", "m")], data)
+        evaluate(
+            [FakeCurveMethod("head_rotation", "m"), FakeCurveMethod("head_vertical", "m")], data
+        )
 
 
 def test_tasks_without_labels_are_left_out(tmp_path: Path) -> None:
     make_dataset(tmp_path, ["s1"], families=("rotation",), seqs_per_class=1)
     data = load_eval_data([tmp_path])
-    rep = evaluate([FakeCurveMethod("head_rotation"), FakeCurveMethod("head_vertical")], data, skips=(1,))
+    rep = evaluate(
+        [FakeCurveMethod("head_rotation"), FakeCurveMethod("head_vertical")], data, skips=(1,)
+    )
     assert {r["task"] for r in rep["results"]} == {"head_rotation"}
 
 
@@ -293,11 +353,18 @@ def test_frame_skip_kept_frames_and_refill() -> None:
         assert np.all(np.diff(a[:, 0]) >= 0) and np.all(np.diff(a[:, 1]) <= 0)
         kept = curve[frame_skip.kept_indices(n)]
         assert np.isin(kept[:, 0], a[:, 0]).all()
-    assert not np.array_equal(frame_skip.skip_curve(curve, 5, np.random.default_rng(1)),
-                              frame_skip.skip_curve(curve, 5, np.random.default_rng(2)))
+    assert not np.array_equal(
+        frame_skip.skip_curve(curve, 5, np.random.default_rng(1)),
+        frame_skip.skip_curve(curve, 5, np.random.default_rng(2)),
+    )
     frames = [np.full((4, 4, 3), 10 * i, np.uint8) for i in range(10)]
     out = frame_skip.skip_frames(frames, 4, np.random.default_rng(0))
-    assert len(out) == 10 and out[0].dtype == np.uint8 and out[0][0, 0, 0] == 30 and out[-1][0, 0, 0] == 70
+    assert (
+        len(out) == 10
+        and out[0].dtype == np.uint8
+        and out[0][0, 0, 0] == 30
+        and out[-1][0, 0, 0] == 70
+    )
 
 
 def test_wrong_family_of_fired_intents() -> None:
@@ -321,8 +388,11 @@ def test_clip_windows_resample_other_rates(tmp_path: Path) -> None:
     assert all(len(w) == 10 for _, w in wins)
     # the first windows of a clip (at the clip's own rate), as the still-clip 'centre' examples take them
     first = clip_eval.first_windows(p, None, 25.0, 5, 4)
-    assert len(first) == 4 and all(np.array_equal(a, b) for f, (_, w) in zip(first, wins, strict=False)
-                                   for a, b in zip(f, w, strict=True))
+    assert len(first) == 4 and all(
+        np.array_equal(a, b)
+        for f, (_, w) in zip(first, wins, strict=False)
+        for a, b in zip(f, w, strict=True)
+    )
     assert len(clip_eval.first_windows(p, None, 25.0, 5, 100)) == 9
     assert clip_eval.first_windows(p, None, 25.0, 5, 0) == []
 

@@ -20,8 +20,10 @@ from wheelintent.training.scoring import MOTION_INTENT, EvaluationError
 _SKIN = Path(__file__).resolve().parents[1] / "models" / "head-skin"
 BUNDLE = _SKIN if (_SKIN / "bundle.json").is_file() else None
 # renders synthetic data: the full suite (CI) runs it, the fast lane skips it
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(BUNDLE is None, reason="the shipped models/head-skin is not installed")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(BUNDLE is None, reason="the shipped models/head-skin is not installed"),
+]
 
 
 @pytest.fixture(scope="module")

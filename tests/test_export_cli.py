@@ -20,13 +20,32 @@ DEV = Trust(allow_unsigned=True)
 
 def test_export_handmade_with_policy_and_evaluation(tmp_path: Path) -> None:
     ev = tmp_path / "eval.json"
-    ev.write_text(json.dumps({"rotation_intent_accuracy": 0.93, "fired_per_minute_stationary": 0.0}))
+    ev.write_text(
+        json.dumps({"rotation_intent_accuracy": 0.93, "fired_per_minute_stationary": 0.0})
+    )
     data = tmp_path / "data"
     data.mkdir()
     (data / "dataset.json").write_text("{}")
     out = tmp_path / "bundle"
-    assert main(["export", "--handmade", "--out", str(out), "--evaluation", str(ev), "--confirm", "3",
-                 "--on-low-confidence", "stop", "--data", str(data)]) == 0
+    assert (
+        main(
+            [
+                "export",
+                "--handmade",
+                "--out",
+                str(out),
+                "--evaluation",
+                str(ev),
+                "--confirm",
+                "3",
+                "--on-low-confidence",
+                "stop",
+                "--data",
+                str(data),
+            ]
+        )
+        == 0
+    )
     meta = load_bundle(out, trust=DEV).meta
     assert meta["policy"]["confirm_windows"] == 3 and meta["policy"]["on_low_confidence"] == "stop"
     assert meta["provenance"]["evaluation"]["rotation_intent_accuracy"] == 0.93
@@ -53,15 +72,28 @@ def test_evaluation_with_nan_is_recorded_as_null(tmp_path: Path) -> None:
     from wheelintent.export.bundle_writer import write_head_bundle
     from wheelintent.export.handmade import handmade_head_state
 
-    out = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "b", provenance={},
-                            evaluation={"fired_per_minute": float("nan"), "acc": np.float32(0.5)})
+    out = write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path / "b",
+        provenance={},
+        evaluation={"fired_per_minute": float("nan"), "acc": np.float32(0.5)},
+    )
     ev = load_bundle(out, trust=DEV).meta["provenance"]["evaluation"]
     assert ev == {"fired_per_minute": None, "acc": 0.5}
 
 
-@pytest.mark.parametrize("opt,value,say", [("--min-confidence", "nan", "finite"), ("--frame-timeout", "inf", "finite"),
-                                           ("--confirm", "-1", "less than"), ("--neutral-seconds", "-1", "less than")])
-def test_export_refuses_bad_numbers_with_a_clear_error(tmp_path: Path, capsys, opt: str, value: str, say: str) -> None:
+@pytest.mark.parametrize(
+    "opt,value,say",
+    [
+        ("--min-confidence", "nan", "finite"),
+        ("--frame-timeout", "inf", "finite"),
+        ("--confirm", "-1", "less than"),
+        ("--neutral-seconds", "-1", "less than"),
+    ],
+)
+def test_export_refuses_bad_numbers_with_a_clear_error(
+    tmp_path: Path, capsys, opt: str, value: str, say: str
+) -> None:
     assert main(["export", "--handmade", "--out", str(tmp_path / "b"), opt, value]) == 1
     err = capsys.readouterr().err
     assert say in err and "Traceback" not in err and not (tmp_path / "b").exists()

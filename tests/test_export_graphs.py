@@ -45,7 +45,9 @@ def test_symmetry_matrix_gives_eq_3_17_exactly() -> None:
     np.testing.assert_allclose(manual, symmetry_curve(crop, k), rtol=1e-6)
 
 
-@pytest.mark.parametrize("size,vertical,face", [(32, True, True), (24, False, True), (40, True, False)])
+@pytest.mark.parametrize(
+    "size,vertical,face", [(32, True, True), (24, False, True), (40, True, False)]
+)
 def test_head_features_graph_matches_numpy(size: int, vertical: bool, face: bool) -> None:
     st = handmade_head_state(crop_size=size, vertical=vertical, face_threshold=None)
     fm = st.features if face else HeadFeatureModel(size, st.features.k, None, st.features.vertical)
@@ -53,7 +55,9 @@ def test_head_features_graph_matches_numpy(size: int, vertical: bool, face: bool
     assert opset_imports(model.SerializeToString()) == {"": ONNX_OPSET}
     for crop in _crops(6, size):
         full = head_frame_features(crop, fm)
-        ref = full[:7]  # the thesis's features; yaw, pitch come from the pose_net graph (NaN without one)
+        ref = full[
+            :7
+        ]  # the thesis's features; yaw, pitch come from the pose_net graph (NaN without one)
         assert np.isnan(full[7:]).all()
         (got,) = _run(model, crop=crop)
         assert got.shape == ref.shape == (7,)
@@ -100,7 +104,9 @@ def test_template_match_refuses_bad_templates() -> None:
 def _points(seed: int = 0):
     rng = np.random.default_rng(seed)
     centres = np.array([[0, 0], [3, 0], [0, 3]], float)
-    x = np.concatenate([c + rng.normal(scale=0.6, size=(40, 2)) for c in centres]).astype(np.float32)
+    x = np.concatenate([c + rng.normal(scale=0.6, size=(40, 2)) for c in centres]).astype(
+        np.float32
+    )
     y = np.repeat(np.array(["centre", "left", "right"]), 40)
     return x, y
 
@@ -114,9 +120,13 @@ def test_sklearn_graphs_match_sklearn(kind: str) -> None:
 
     x, y = _points()
     if kind == "mlp":  # thesis 4.3: 2-10-3 with sigmoid units
-        est = MLPClassifier(hidden_layer_sizes=(10,), activation="logistic", max_iter=2000, random_state=0).fit(x, y)
+        est = MLPClassifier(
+            hidden_layer_sizes=(10,), activation="logistic", max_iter=2000, random_state=0
+        ).fit(x, y)
     elif kind == "svm":  # polynomial kernel (1 + x.y)^d, d = 1, one-against-one
-        est = SVC(kernel="poly", degree=1, coef0=1.0, gamma=1.0, decision_function_shape="ovo").fit(x, y)
+        est = SVC(kernel="poly", degree=1, coef0=1.0, gamma=1.0, decision_function_shape="ovo").fit(
+            x, y
+        )
     else:
         est = KMeans(n_clusters=3, n_init=4, random_state=0).fit(x)
     model = sklearn_graph(est, 2, name=kind)

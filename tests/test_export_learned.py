@@ -29,17 +29,26 @@ def _classifier(seed: int = 0) -> tuple[CurveClassifier, np.ndarray]:
     """A classifier trained on noisy copies of the hand-made state's own self-test windows (still, turns)."""
     rng = np.random.default_rng(seed)
     st = handmade_head_state(crop_size=24)
-    feats = np.stack([head_frame_features(c, st.features) for c in decode_crops(st.selftest["crops"])])
+    feats = np.stack(
+        [head_frame_features(c, st.features) for c in decode_crops(st.selftest["crops"])]
+    )
     windows = {w["name"]: np.nan_to_num(feats[w["frames"]]) for w in st.selftest["windows"]}
-    names = {"still": "centre", "turn_right": "centre_to_right", "turn_left": "centre_to_left",
-             "nod_down": "centre", "nod_up": "centre"}  # a nod is no turn
+    names = {
+        "still": "centre",
+        "turn_right": "centre_to_right",
+        "turn_left": "centre_to_left",
+        "nod_down": "centre",
+        "nod_up": "centre",
+    }  # a nod is no turn
     n = 90
     labels = np.array(list(names.values()) * (n // 5))
     base = np.stack([windows[k] for k in names] * (n // 5))
     curves = base + rng.normal(scale=0.01, size=base.shape) * np.abs(base).mean(axis=(0, 1))
     groups = np.array(["a", "b", "c"])[np.arange(n) % 3]
     # no yaw: the hand-made state has no pose net (its yaw is NaN, and a classifier reading it never decides)
-    clf = CurveClassifier("head_rotation", HEAD_FEATURE_NAMES, features=("cog", "intercept", "slope"))
+    clf = CurveClassifier(
+        "head_rotation", HEAD_FEATURE_NAMES, features=("cog", "intercept", "slope")
+    )
     return clf.fit(curves, list(labels), list(groups)), curves
 
 
@@ -48,7 +57,9 @@ def test_learned_graph_matches_the_classifier() -> None:
 
     clf, curves = _classifier()
     state = clf.to_state()
-    sess = ort.InferenceSession(learned_curve_graph(state, len(HEAD_FEATURE_NAMES)).SerializeToString())
+    sess = ort.InferenceSession(
+        learned_curve_graph(state, len(HEAD_FEATURE_NAMES)).SerializeToString()
+    )
     ref = clf.predict_proba(curves[:20])
     for i in range(20):
         got = sess.run(None, {"window": curves[i].astype(np.float32)})[0]
@@ -61,10 +72,21 @@ def _learned_bundle(tmp_path: Path) -> tuple[Path, CurveClassifier, np.ndarray]:
     st = handmade_head_state(crop_size=24)
     state = clf.to_state()
     rules = dict(st.rules)
-    rules["rotation"] = {"kind": "learned", "graph": "learned_head_rotation", "classes": list(state["classes"]),
-                         "min_confidence": 0.5}
-    hs = HeadState(params=st.params, skin=None, features=st.features, rules=rules,
-                   learned={"head_rotation": state}, selftest=st.selftest, frame_size=st.frame_size)
+    rules["rotation"] = {
+        "kind": "learned",
+        "graph": "learned_head_rotation",
+        "classes": list(state["classes"]),
+        "min_confidence": 0.5,
+    }
+    hs = HeadState(
+        params=st.params,
+        skin=None,
+        features=st.features,
+        rules=rules,
+        learned={"head_rotation": state},
+        selftest=st.selftest,
+        frame_size=st.frame_size,
+    )
     return write_head_bundle(hs, tmp_path / "b", provenance={"training_data": []}), clf, curves
 
 

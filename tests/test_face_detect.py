@@ -79,8 +79,12 @@ def _fake_nets(face_box: tuple[float, float, float, float]):
             cy, cx = int(round(y1 * scale / 2)), int(round(x1 * scale / 2))
             prob[0, :, cy, cx] = (0.05, 0.95)
             cell = 12 / scale
-            reg[0, :, cy, cx] = [(x1 - cx * 2 / scale) / cell, (y1 - cy * 2 / scale) / cell,
-                                 (x2 - cx * 2 / scale - cell) / cell, (y2 - cy * 2 / scale - cell) / cell]
+            reg[0, :, cy, cx] = [
+                (x1 - cx * 2 / scale) / cell,
+                (y1 - cy * 2 / scale) / cell,
+                (x2 - cx * 2 / scale - cell) / cell,
+                (y2 - cy * 2 / scale - cell) / cell,
+            ]
         return reg, prob
 
     def rnet(x):
@@ -91,7 +95,9 @@ def _fake_nets(face_box: tuple[float, float, float, float]):
     def onet(x):
         calls["onet"] += 1
         n = len(x)
-        lm = np.tile([[0.3, 0.7, 0.5, 0.35, 0.65, 0.4, 0.4, 0.6, 0.8, 0.8]], (n, 1)).astype(np.float32)
+        lm = np.tile([[0.3, 0.7, 0.5, 0.35, 0.65, 0.4, 0.4, 0.6, 0.8, 0.8]], (n, 1)).astype(
+            np.float32
+        )
         return np.zeros((n, 4), np.float32), lm, np.tile([[0.2, 0.8]], (n, 1)).astype(np.float32)
 
     return pnet, rnet, onet, calls
@@ -116,7 +122,12 @@ def test_detect_faces_runs_the_cascade_and_maps_landmarks() -> None:
 def test_refine_reports_a_lost_face_as_none() -> None:
     def onet(x):
         n = len(x)
-        return np.zeros((n, 4), np.float32), np.zeros((n, 10), np.float32), np.tile([[0.9, 0.1]], (n, 1))
+        return (
+            np.zeros((n, 4), np.float32),
+            np.zeros((n, 10), np.float32),
+            np.tile([[0.9, 0.1]], (n, 1)),
+        )
+
     assert refine_faces(np.zeros((50, 50), np.uint8), [(0, 0, 20, 20)], onet) == [None]
 
 
@@ -136,10 +147,10 @@ def test_bad_input_is_named() -> None:
 # --- the shipped ONNX detector on rendered faces -------------------------------------------------
 
 
-
 @pytest.fixture(scope="module")
 def detector():
     from wheelintent.runtime.face_detector import FaceDetector
+
     return FaceDetector.from_dir()
 
 
@@ -153,16 +164,22 @@ def _iou(a, b) -> float:
 
 
 @pytest.mark.parametrize("yaw,pitch", [(0, 0), (25, 0), (0, -20)])
-def test_onnx_detector_finds_a_rendered_face_and_tracks_it(detector, yaw: float, pitch: float) -> None:
+def test_onnx_detector_finds_a_rendered_face_and_tracks_it(
+    detector, yaw: float, pitch: float
+) -> None:
     from wheelintent.synth import SceneConfig, make_subject, render_head
-    frame, truth = render_head(make_subject(3, seed=0), yaw, pitch, SceneConfig(size=(240, 320)),
-                               np.random.default_rng(0))
+
+    frame, truth = render_head(
+        make_subject(3, seed=0), yaw, pitch, SceneConfig(size=(240, 320)), np.random.default_rng(0)
+    )
     faces = detector.detect(frame)
     assert len(faces) == 1
     f = faces[0]
     x, y, w, h = truth.box
     # the truth box holds the whole head (hair, ears); the MTCNN box is the face inside it
-    assert x - 5 <= f.box[0] and f.box[2] <= x + w + 5 and y - 5 <= f.box[1] and f.box[3] <= y + h + 5
+    assert (
+        x - 5 <= f.box[0] and f.box[2] <= x + w + 5 and y - 5 <= f.box[1] and f.box[3] <= y + h + 5
+    )
     assert f.size > 0.5 * w
     nose = f.landmarks[2]
     assert abs(nose[0] - truth.point[0]) < 0.15 * w and abs(nose[1] - truth.point[1]) < 0.15 * h
@@ -181,6 +198,7 @@ def test_detector_and_stage_run_without_torch_or_onnx() -> None:
     """The runtime side imports and runs with torch, onnx, sklearn made unimportable."""
     import subprocess
     import sys
+
     code = (
         "import sys\n"
         "for m in ('torch', 'sklearn', 'skl2onnx', 'onnx', 'onnxscript'): sys.modules[m] = None\n"

@@ -36,7 +36,9 @@ class Scene:
             for f in self.faces:
                 w = max(0.0, min(b[2], f.box[2]) - max(b[0], f.box[0]))
                 h = max(0.0, min(b[3], f.box[3]) - max(b[1], f.box[1]))
-                if w * h > 0.3 * (b[2] - b[0]) * (b[3] - b[1]) and (best is None or w * h > best[0]):
+                if w * h > 0.3 * (b[2] - b[0]) * (b[3] - b[1]) and (
+                    best is None or w * h > best[0]
+                ):
                     best = (w * h, f)
             out.append(best[1] if best else None)
         return out
@@ -96,7 +98,9 @@ def test_a_lost_driver_is_reacquired_only_at_the_calibrated_size() -> None:
         t.step(FRAME)
     s.faces = []
     t.step(FRAME)
-    s.faces = [_face(320, 220, 80)]  # someone behind, in line with the driver (over min_driver_frac)
+    s.faces = [
+        _face(320, 220, 80)
+    ]  # someone behind, in line with the driver (over min_driver_frac)
     assert t.step(FRAME).status == "driver_lost"
     t.forget_driver()  # a recentre: now a new face may become the driver
     assert t.step(FRAME).ok

@@ -40,6 +40,7 @@ def test_provenance_names_licence_source_and_hashes() -> None:
 
 def test_build_script_pins_the_hashes_the_provenance_states() -> None:
     import importlib.util
+
     path = DEFAULT_DIR.parents[1] / "scripts" / "build_face_detector.py"
     if not path.exists():
         pytest.skip("scripts/ is not part of this install")
@@ -75,6 +76,7 @@ def _state_from_onnx(model, net) -> dict:
     """
     import torch
     from onnx import numpy_helper
+
     values = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
     for node in model.graph.node:
         if node.op_type == "Constant":
@@ -90,7 +92,9 @@ def _state_from_onnx(model, net) -> dict:
             continue
         layer = node.input[1].rsplit(".", 1)[0]
         w = values[node.input[1]]
-        if node.op_type == "Gemm" and not next((a.i for a in node.attribute if a.name == "transB"), 0):
+        if node.op_type == "Gemm" and not next(
+            (a.i for a in node.attribute if a.name == "transB"), 0
+        ):
             w = w.T
         state[f"{layer}.weight"] = torch.tensor(np.ascontiguousarray(w))
         state[f"{layer}.bias"] = torch.tensor(values[node.input[2]])
@@ -102,6 +106,7 @@ def test_committed_graph_matches_the_torch_module(name: str) -> None:
     torch = pytest.importorskip("torch")
     onnx = pytest.importorskip("onnx")
     from wheelintent.training.mtcnn_nets import NET_INPUT_SIZE, NET_OUTPUTS, NETS
+
     path = DEFAULT_DIR / f"{name}.onnx"
     model = onnx.load(str(path))
     net = NETS[name]()
@@ -110,7 +115,7 @@ def test_committed_graph_matches_the_torch_module(name: str) -> None:
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(1)
     side = NET_INPUT_SIZE[name]
-    for shape in ([(1, 3, 31, 47), (2, 3, 64, 64)] if side is None else [(3, 3, side, side)]):
+    for shape in [(1, 3, 31, 47), (2, 3, 64, 64)] if side is None else [(3, 3, side, side)]:
         x = rng.uniform(-1, 1, shape).astype(np.float32)
         with torch.no_grad():
             ref = [t.numpy() for t in net(torch.from_numpy(x))]
@@ -127,6 +132,7 @@ def test_fresh_export_parity(tmp_path, name: str) -> None:
     torch = pytest.importorskip("torch")
     pytest.importorskip("onnxscript")
     from wheelintent.training.mtcnn_nets import NET_INPUT_SIZE, NET_OUTPUTS, NETS, export_onnx
+
     torch.manual_seed(0)
     net = NETS[name]().eval()
     out = tmp_path / f"{name}.onnx"

@@ -30,7 +30,9 @@ def test_a_miss_is_searched_again_on_the_equalised_frame(monkeypatch: pytest.Mon
     assert seen[1].mean() > img.mean()  # the dark frame was brightened locally
 
 
-def test_a_found_face_or_a_bundle_without_the_retry_searches_once(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_found_face_or_a_bundle_without_the_retry_searches_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     img = np.zeros((64, 64, 3), np.uint8)
     seen = _stub(monkeypatch, [[FACE], [FACE]])
     detect_faces(img, None, None, None, DetectParams())

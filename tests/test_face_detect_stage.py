@@ -13,11 +13,28 @@ from wheelintent.synth import SceneConfig, make_subject, render_head  # noqa: E4
 
 SIZE = (240, 320)
 RULES = {
-    "rotation": {"kind": "angle", "family": "rotation", "feature": "yaw", "tau": 6.0, "tau_floor": 4.0,
-                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0,
-                 "other_feature": "pitch", "dominance": 1.0},
-    "vertical": {"kind": "angle", "family": "vertical", "feature": "pitch", "tau": 6.0, "tau_floor": 4.0,
-                 "n_end": 3, "centre_level": 0.0, "pose_threshold": 10.0},
+    "rotation": {
+        "kind": "angle",
+        "family": "rotation",
+        "feature": "yaw",
+        "tau": 6.0,
+        "tau_floor": 4.0,
+        "n_end": 3,
+        "centre_level": 0.0,
+        "pose_threshold": 10.0,
+        "other_feature": "pitch",
+        "dominance": 1.0,
+    },
+    "vertical": {
+        "kind": "angle",
+        "family": "vertical",
+        "feature": "pitch",
+        "tau": 6.0,
+        "tau_floor": 4.0,
+        "n_end": 3,
+        "centre_level": 0.0,
+        "pose_threshold": 10.0,
+    },
 }
 
 
@@ -56,7 +73,9 @@ def test_still_head_is_centre_and_a_turn_and_a_nod_are_decided(detector, clips) 
     still = _run(stage, clips["still"])
     assert still.shape == (12, len(LANDMARK_FEATURE_NAMES))
     neutral = np.median(still, axis=0)
-    assert np.std(still[:, 0]) < 1.5 and np.std(still[:, 1]) < 1.5  # a still head: yaw and pitch hold
+    assert (
+        np.std(still[:, 0]) < 1.5 and np.std(still[:, 1]) < 1.5
+    )  # a still head: yaw and pitch hold
     assert stage.decide(still[-10:], RULES, neutral).motion_class == "centre"
     turn = _run(stage, clips["turn"])
     assert turn[-1, 0] - turn[0, 0] > 15  # turned to the subject's own right: yaw grows
@@ -87,7 +106,7 @@ def test_a_second_face_walking_by_never_steers(detector, clips) -> None:
     small = other[40:200, 90:230][::2, ::2]  # a smaller face, further behind
     for i, x in enumerate(range(0, SIZE[1] - small.shape[1], 25)):
         frame = clips["still"][i % 12].copy()
-        frame[10:10 + small.shape[0], x:x + small.shape[1]] = small
+        frame[10 : 10 + small.shape[0], x : x + small.shape[1]] = small
         ok, reason, box, feats = stage.observe(frame)
         if ok:  # the walker may hide the driver's face; then the frame holds, but never reads the walker
             assert abs(feats[4] - driver_feats[:, 4].mean()) < 0.05
@@ -112,6 +131,7 @@ def test_black_frame_is_no_face_and_bad_input_is_named(detector, clips) -> None:
 def _bundle(params: dict, rules: dict, roles=("face_pnet", "face_rnet", "face_onet")):
     """A stand-in for runtime.bundle.Bundle: meta, graph_for_role, sessions (the shipped graphs)."""
     from types import SimpleNamespace
+
     det = FaceDetector.from_dir()
     specs = {r: SimpleNamespace(name=r.removeprefix("face_")) for r in roles}
     sessions = {n: det.nets[n].session for n in ("pnet", "rnet", "onet")}
@@ -121,8 +141,13 @@ def _bundle(params: dict, rules: dict, roles=("face_pnet", "face_rnet", "face_on
 
 def test_stage_from_a_bundle_reads_its_params_and_refuses_what_it_cannot_run(clips) -> None:
     from wheelintent.runtime.bundle import BundleError
-    stage = LandmarkStage(_bundle({"detector": {"track_crops": 2}, "driver": {"redetect_every": 7},
-                                   "pose_method": "pnp"}, RULES))
+
+    stage = LandmarkStage(
+        _bundle(
+            {"detector": {"track_crops": 2}, "driver": {"redetect_every": 7}, "pose_method": "pnp"},
+            RULES,
+        )
+    )
     assert stage.detector.params.track_crops == 2 and stage.tracker.params.redetect_every == 7
     assert stage.pose_method == "pnp"
     assert _run(stage, clips["still"][:3]).shape == (3, len(LANDMARK_FEATURE_NAMES))

@@ -67,15 +67,27 @@ def _feed(rt: Runtime, frames: list[np.ndarray], start: int = 0) -> None:
         rt.process(Frame(i, i / 25.0, im, ""))
 
 
-def test_export_round_trip_ships_onnx_and_json_only_and_matches_numpy(bundle_dir: Path, still_frames) -> None:
+def test_export_round_trip_ships_onnx_and_json_only_and_matches_numpy(
+    bundle_dir: Path, still_frames
+) -> None:
     from wheelintent.core.hand import observe_hand
     from wheelintent.export.hand_bundle import numpy_geometry
 
-    assert sorted(p.name for p in bundle_dir.iterdir()) == ["bundle.json", "bundle.sig", "hand_geometry.onnx"]
+    assert sorted(p.name for p in bundle_dir.iterdir()) == [
+        "bundle.json",
+        "bundle.sig",
+        "hand_geometry.onnx",
+    ]
     meta = json.loads((bundle_dir / "bundle.json").read_text())
     assert meta["schema"] == "wheelintent.bundle/2" and meta["indicator"] == "hand"
-    assert meta["stage"]["name"] == "observe_hand" and meta["decision"]["order"] == ["vertical", "rotation"]
-    assert meta["decision"]["rules"]["chosen"] == {"rotation": "height", "vertical": "ellipse_robust"}
+    assert meta["stage"]["name"] == "observe_hand" and meta["decision"]["order"] == [
+        "vertical",
+        "rotation",
+    ]
+    assert meta["decision"]["rules"]["chosen"] == {
+        "rotation": "height",
+        "vertical": "ellipse_robust",
+    }
     rec = OnnxRecogniser(load_bundle(bundle_dir, trust=trust_of(bundle_dir)))
     obs, _ = observe_hand(still_frames[0], rec.stage.params)
     assert obs.ok
@@ -104,23 +116,38 @@ def test_a_tampered_rule_is_refused_by_the_self_test(bundle_dir: Path, tmp_path:
         OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
 
 
-def test_a_rule_the_hand_stage_cannot_feed_is_refused_by_name(bundle_dir: Path, tmp_path: Path) -> None:
+def test_a_rule_the_hand_stage_cannot_feed_is_refused_by_name(
+    bundle_dir: Path, tmp_path: Path
+) -> None:
     def towards(meta, _):  # noqa: ANN001 - a head rule: valid schema, but the hand stage has no d_centre curves
-        meta["decision"]["rules"]["vertical"] = {"kind": "towards", "tendency": "robust", "lambda": 0.1}
+        meta["decision"]["rules"]["vertical"] = {
+            "kind": "towards",
+            "tendency": "robust",
+            "lambda": 0.1,
+        }
 
     out = _tampered(bundle_dir, tmp_path, towards)
     with pytest.raises(BundleError, match="decision.rules.vertical.*ellipse"):
         OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
 
 
-def test_a_confidence_table_is_shipped_used_and_checked(bundle_dir: Path, tmp_path: Path, still_frames) -> None:
+def test_a_confidence_table_is_shipped_used_and_checked(
+    bundle_dir: Path, tmp_path: Path, still_frames
+) -> None:
     """Issue 10 part 2: decision.rules.confidence (export/hand_confidence.py) is what the runtime's confidence is."""
     from wheelintent.core.hand import observe_hand
     from wheelintent.core.hand_decision import calibrated_confidence
 
-    table = {"still": [-1.4, 7.7], "rotation": [5.1, 0.0], "vertical": [-0.9, 4.4], "fitted_on": "test"}
+    table = {
+        "still": [-1.4, 7.7],
+        "rotation": [5.1, 0.0],
+        "vertical": [-0.9, 4.4],
+        "fitted_on": "test",
+    }
     plain = OnnxRecogniser(load_bundle(bundle_dir, trust=trust_of(bundle_dir)))
-    out = _tampered(bundle_dir, tmp_path, lambda meta, _: meta["decision"]["rules"].update(confidence=table))
+    out = _tampered(
+        bundle_dir, tmp_path, lambda meta, _: meta["decision"]["rules"].update(confidence=table)
+    )
     rec = OnnxRecogniser(load_bundle(out, trust=trust_of(out)))
     pts = [observe_hand(f, plain.stage.params)[0].points for f in still_frames]
     feats = np.stack([plain.features_of_crop(p) for p in (pts + pts)[:10]])  # a still hand's window
@@ -130,6 +157,7 @@ def test_a_confidence_table_is_shipped_used_and_checked(bundle_dir: Path, tmp_pa
 
     def broken(meta, _):  # noqa: ANN001 - a table without the still entry
         meta["decision"]["rules"]["confidence"] = {"rotation": [5.1, 0.0]}
+
     out2 = _tampered(bundle_dir, tmp_path / "b", broken)
     with pytest.raises(BundleError, match="confidence"):
         load_bundle(out2, trust=trust_of(out2))
@@ -170,7 +198,7 @@ def test_a_still_hand_fires_nothing_after_calibration(bundle_dir: Path, still_fr
     assert all(r["command"]["action"] == "stop" for r in sink.records[:n_cal])
     assert rt.recogniser.stage.user_skin is not None  # learned from the box
     assert rt.summary.fired == 0
-    after = reasons[n_cal + 20:]
+    after = reasons[n_cal + 20 :]
     assert after and all(r == "no_intent" for r in after), after
 
 
@@ -187,19 +215,33 @@ def test_a_hand_that_leaves_the_view_stops_the_chair(bundle_dir: Path, still_fra
 
 
 @pytest.mark.parametrize("side_cm, move_frames", [(-25.0, 30), (-25.0, 80), (25.0, 30)])
-def test_a_hand_leaving_and_coming_back_fires_nothing(bundle_dir: Path, side_cm: float, move_frames: int) -> None:
+def test_a_hand_leaving_and_coming_back_fires_nothing(
+    bundle_dir: Path, side_cm: float, move_frames: int
+) -> None:
     """Issue 10: the hand slides out of the view and back (synth-rendered), fast and slow, left and right.
 
     Leaving to the left the fingertips stay in view while the cut hand shrinks against the left border:
     before the fix those frames were "ok" and the shrinking hand read as tilts (2 and 4 intents fired)."""
-    shifts = ([0.0] * 50 + list(np.linspace(0.0, side_cm, move_frames)) + [side_cm] * 8
-              + list(np.linspace(side_cm, 0.0, move_frames)) + [0.0] * 20)
+    shifts = (
+        [0.0] * 50
+        + list(np.linspace(0.0, side_cm, move_frames))
+        + [side_cm] * 8
+        + list(np.linspace(side_cm, 0.0, move_frames))
+        + [0.0] * 20
+    )
     rt, sink = _runtime(bundle_dir)
     _feed(rt, render_sliding(shifts))
-    assert rt.summary.fired == 0, [(r["frame"], r["raw"], r["reason"]) for r in sink.records if r["fired"]]
+    assert rt.summary.fired == 0, [
+        (r["frame"], r["raw"], r["reason"]) for r in sink.records if r["fired"]
+    ]
     hp = rt.recogniser.stage.params.hand_length_frac * SIZE[1]
-    part = [r for r in sink.records  # at the left border and clearly shorter than a hand: partly out of view
-            if r["observation"]["box"] and r["observation"]["box"][0] == 0 and r["observation"]["box"][2] < 0.8 * hp]
+    part = [
+        r
+        for r in sink.records  # at the left border and clearly shorter than a hand: partly out of view
+        if r["observation"]["box"]
+        and r["observation"]["box"][0] == 0
+        and r["observation"]["box"][2] < 0.8 * hp
+    ]
     if side_cm < 0:
         assert part, "the hand must be partly out of view on the left in this scene"
     assert all(r["observation"]["reason"] == "at_edge" for r in part)
@@ -216,13 +258,17 @@ def test_a_hand_region_that_jumps_in_size_fires_nothing(bundle_dir: Path, still_
 
     def merged(im: np.ndarray) -> np.ndarray:
         out = im.copy()
-        band = out[y + h // 3:y + h // 3 + 8, x + w // 4:x + 3 * w // 4]  # the hand's own skin: any model takes it
-        out[y + h - 4:y + h + 56, x + w // 4:x + 3 * w // 4] = np.tile(band, (8, 1, 1))[:60]
+        band = out[
+            y + h // 3 : y + h // 3 + 8, x + w // 4 : x + 3 * w // 4
+        ]  # the hand's own skin: any model takes it
+        out[y + h - 4 : y + h + 56, x + w // 4 : x + 3 * w // 4] = np.tile(band, (8, 1, 1))[:60]
         return out
 
     pattern = "000111"
-    frames = [merged(f) if pattern[i % len(pattern)] == "1" else f
-              for i, f in enumerate(still_frames[i % len(still_frames)] for i in range(100))]
+    frames = [
+        merged(f) if pattern[i % len(pattern)] == "1" else f
+        for i, f in enumerate(still_frames[i % len(still_frames)] for i in range(100))
+    ]
     _feed(rt, frames, start=60)
     later = sink.records[60:]
     assert rt.summary.fired == 0, [(r["frame"], r["raw"], r["reason"]) for r in later if r["fired"]]
@@ -235,17 +281,23 @@ def test_a_second_hand_stops_the_chair_with_its_reason(bundle_dir: Path, still_f
     _feed(rt, [still_frames[i % len(still_frames)] for i in range(70)])
     two = still_frames[0].copy()
     x, y, w, h = sink.records[-1]["observation"]["box"]
-    band = two[y + h // 4:y + h // 4 + 60, : x + w].copy()  # a band across the arm and hand: the other arm
+    band = two[
+        y + h // 4 : y + h // 4 + 60, : x + w
+    ].copy()  # a band across the arm and hand: the other arm
     top = min(two.shape[0], y + h + 8)
-    two[top:top + 60, : x + w] = band[: max(0, min(60, two.shape[0] - top))]
+    two[top : top + 60, : x + w] = band[: max(0, min(60, two.shape[0] - top))]
     _feed(rt, [two] * 3, start=70)
     last = sink.records[-3:]
-    assert all(r["command"]["action"] == "stop" for r in last), [(r["observation"], r["reason"]) for r in last]
+    assert all(r["command"]["action"] == "stop" for r in last), [
+        (r["observation"], r["reason"]) for r in last
+    ]
     assert "two_regions" in {r["observation"]["reason"] for r in last}
     assert rt.summary.fired == 0
 
 
-def test_a_calibration_box_without_a_hand_is_refused_and_the_chair_stays_stopped(bundle_dir: Path) -> None:
+def test_a_calibration_box_without_a_hand_is_refused_and_the_chair_stays_stopped(
+    bundle_dir: Path,
+) -> None:
     rt, sink = _runtime(bundle_dir)
     empty = np.full((*SIZE, 3), 110, np.uint8)
     _feed(rt, [empty] * 40)
@@ -255,7 +307,9 @@ def test_a_calibration_box_without_a_hand_is_refused_and_the_chair_stays_stopped
     assert "no hand" in (rt.recogniser.stage.calibration_note or "")
 
 
-def test_wheelintent_run_drives_the_hand_bundle_like_the_head(bundle_dir: Path, still_frames, tmp_path: Path) -> None:
+def test_wheelintent_run_drives_the_hand_bundle_like_the_head(
+    bundle_dir: Path, still_frames, tmp_path: Path
+) -> None:
     import cv2
 
     from wheelintent.cli import main
@@ -266,8 +320,24 @@ def test_wheelintent_run_drives_the_hand_bundle_like_the_head(bundle_dir: Path, 
         cv2.imwrite(str(folder / f"{i:04d}.png"), still_frames[i % len(still_frames)])
     out = tmp_path / "log.jsonl"
     key = bundle_dir.parent / f"{bundle_dir.name}-keys" / "bundle-signing.pub.pem"
-    assert main(["run", "--bundle", str(bundle_dir), "--trusted-key", str(key), "--source", str(folder),
-                 "--fps", "25", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle_dir),
+                "--trusted-key",
+                str(key),
+                "--source",
+                str(folder),
+                "--fps",
+                "25",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = [json.loads(x) for x in out.read_text().splitlines() if x.strip()]
     assert len(rows) == 60 and not any(r["fired"] for r in rows)
     assert rows[0]["observation"]["reason"] == "skin_calibrating"
@@ -276,18 +346,47 @@ def test_wheelintent_run_drives_the_hand_bundle_like_the_head(bundle_dir: Path, 
 _SHIPPED = Path(__file__).resolve().parents[1] / "models" / "hand-default"
 
 
-@pytest.mark.skipif(not (_SHIPPED / "bundle.json").is_file(), reason="models/hand-default is not installed")
+@pytest.mark.skipif(
+    not (_SHIPPED / "bundle.json").is_file(), reason="models/hand-default is not installed"
+)
 def test_evaluate_scores_the_shipped_hand_bundle_as_the_runtime_runs_it(tmp_path: Path) -> None:
     from wheelintent.cli import main
     from wheelintent.synth.generate import generate_dataset
 
-    data = generate_dataset(tmp_path / "d", "hand", subjects=1, seed=31, subject_offset=930, frames_per_pose=2,
-                            sequences_per_class=1, clips=1, clip_seconds=6.0, size=SIZE, progress=False)
+    data = generate_dataset(
+        tmp_path / "d",
+        "hand",
+        subjects=1,
+        seed=31,
+        subject_offset=930,
+        frames_per_pose=2,
+        sequences_per_class=1,
+        clips=1,
+        clip_seconds=6.0,
+        size=SIZE,
+        progress=False,
+    )
     out = tmp_path / "rep"
-    assert main(["evaluate", "--bundle", str(_SHIPPED), "--data", str(data), "--report", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--bundle",
+                str(_SHIPPED),
+                "--data",
+                str(data),
+                "--report",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     rep = json.loads((out / "report.json").read_text())
     assert rep["tasks"] == ["hand_rotation", "hand_vertical"]
-    assert rep["skin_sources"] == {"synth-hand-s930": "skin calibrated on 2 centre frames (frames.csv)"}
+    assert rep["skin_sources"] == {
+        "synth-hand-s930": "skin calibrated on 2 centre frames (frames.csv)"
+    }
     assert {r["family"] for r in rep["window_rows"]} == {"rotation", "vertical"}
     assert rep["poses"]["all"]["observed_share"] == 1.0
     (clip,) = rep["clips"]["clips"]

@@ -27,8 +27,23 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     train = generate_dataset(root / "train", "hand", subjects=2, seed=7, subject_offset=0, **opts)
     test = generate_dataset(root / "test", "hand", subjects=1, seed=8, subject_offset=50, **opts)
     state = root / "state"
-    assert main(["train", "--indicator", "hand", "--data", str(train), "--out", str(state), "--quiet",
-                 "--mlp-epochs", "300"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--indicator",
+                "hand",
+                "--data",
+                str(train),
+                "--out",
+                str(state),
+                "--quiet",
+                "--mlp-epochs",
+                "300",
+            ]
+        )
+        == 0
+    )
     return {"train": train, "test": test, "state": state, "root": root}
 
 
@@ -60,7 +75,15 @@ def test_saved_state_loads_measures_and_holds_on_a_lost_frame(trained: dict[str,
     win = read_window(ds.sequences[0].frames)
     c = methods["ellipse"].intent_curves([win])[0]
     assert c is not None and c.shape == (10, len(methods["ellipse"].feature_names))
-    for name in ("mlp_mean", "svm_gauss", "kmeans_mean", "height", "templates_rotation", "ellipse", "hog"):
+    for name in (
+        "mlp_mean",
+        "svm_gauss",
+        "kmeans_mean",
+        "height",
+        "templates_rotation",
+        "ellipse",
+        "hog",
+    ):
         m = methods[name]
         out = m.predict_curves([c])
         assert len(out) == 1 and (out[0] is None or isinstance(out[0], str))
@@ -71,10 +94,25 @@ def test_saved_state_loads_measures_and_holds_on_a_lost_frame(trained: dict[str,
         assert m.predict_intent([lost]) == [None], m.name
 
 
-def test_evaluate_reports_both_hand_tasks_on_held_out_subjects(trained: dict[str, Path], tmp_path: Path) -> None:
+def test_evaluate_reports_both_hand_tasks_on_held_out_subjects(
+    trained: dict[str, Path], tmp_path: Path
+) -> None:
     out = tmp_path / "report"
-    rc = main(["evaluate", "--bundle", str(trained["state"]), "--data", str(trained["test"]), "--report", str(out),
-               "--quiet", "--skip", "1", "2"])
+    rc = main(
+        [
+            "evaluate",
+            "--bundle",
+            str(trained["state"]),
+            "--data",
+            str(trained["test"]),
+            "--report",
+            str(out),
+            "--quiet",
+            "--skip",
+            "1",
+            "2",
+        ]
+    )
     assert rc == 0
     rep = json.loads((out / "report.json").read_text())
     assert rep["tasks"] == ["hand_rotation", "hand_vertical"]
@@ -93,16 +131,47 @@ def test_evaluate_reports_both_hand_tasks_on_held_out_subjects(trained: dict[str
     assert all(r["windows"] > 0 for r in rep["stationary"])
 
 
-def test_evaluate_refuses_training_subjects(trained: dict[str, Path], tmp_path: Path, capsys) -> None:
-    rc = main(["evaluate", "--bundle", str(trained["state"]), "--data", str(trained["train"]),
-               "--report", str(tmp_path / "r"), "--quiet"])
+def test_evaluate_refuses_training_subjects(
+    trained: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    rc = main(
+        [
+            "evaluate",
+            "--bundle",
+            str(trained["state"]),
+            "--data",
+            str(trained["train"]),
+            "--report",
+            str(tmp_path / "r"),
+            "--quiet",
+        ]
+    )
     assert rc != 0
     assert "held-out" in capsys.readouterr().err
 
 
 def test_train_hand_refuses_data_without_hands(tmp_path: Path, capsys) -> None:
-    head = generate_dataset(tmp_path / "head", "head", subjects=1, seed=1, frames_per_pose=1, sequences_per_class=0,
-                            clips=0, size=SIZE)
-    rc = main(["train", "--indicator", "hand", "--data", str(head), "--out", str(tmp_path / "s"), "--quiet"])
+    head = generate_dataset(
+        tmp_path / "head",
+        "head",
+        subjects=1,
+        seed=1,
+        frames_per_pose=1,
+        sequences_per_class=0,
+        clips=0,
+        size=SIZE,
+    )
+    rc = main(
+        [
+            "train",
+            "--indicator",
+            "hand",
+            "--data",
+            str(head),
+            "--out",
+            str(tmp_path / "s"),
+            "--quiet",
+        ]
+    )
     assert rc != 0
     assert "no hand pose frames" in capsys.readouterr().err

@@ -75,11 +75,17 @@ def test_hand_points_are_centred_and_in_hand_lengths() -> None:
     assert hand_height(pts) == pytest.approx(0.19, abs=0.02)
 
 
-def _scene(h: int = 240, w: int = 320, arm: tuple[int, int, int, int] = (0, 100, 250, 40)) -> np.ndarray:
+def _scene(
+    h: int = 240, w: int = 320, arm: tuple[int, int, int, int] = (0, 100, 250, 40)
+) -> np.ndarray:
     img = np.full((h, w, 3), 90, np.uint8)
     x, y, ww, hh = arm
-    img[y:y + hh, x:x + ww] = SKIN_BGR
-    img[y + 10:y + 14, x + ww - 70:x + ww] = (80, 100, 150)  # some texture so the crop is not flat
+    img[y : y + hh, x : x + ww] = SKIN_BGR
+    img[y + 10 : y + 14, x + ww - 70 : x + ww] = (
+        80,
+        100,
+        150,
+    )  # some texture so the crop is not flat
     return img
 
 
@@ -89,8 +95,8 @@ def test_observe_hand_cuts_the_hand_from_the_arm_at_the_scaled_hand_length() -> 
     assert obs.ok, obs.reason
     x, y, w, h = obs.box
     hp = 0.3 * 320
-    assert abs((x + w) - 250) <= 3          # the right limit: the fingertips
-    assert abs(w - hp) <= 5                 # Hp wide: the arm is cut off
+    assert abs((x + w) - 250) <= 3  # the right limit: the fingertips
+    assert abs(w - hp) <= 5  # Hp wide: the arm is cut off
     assert abs(y - 100) <= 3 and abs(h - 40) <= 5
     assert obs.crop.shape == (params.crop_size[1], params.crop_size[0])
     assert track.box == obs.box
@@ -117,17 +123,21 @@ def test_observe_hand_refuses_no_skin_a_second_hand_an_edge_and_bad_frames() -> 
 
 
 def test_the_hand_mask_covers_the_hand_and_not_the_arm_or_background() -> None:
-    params = HandParams(seg_width=160, hand_length_frac=0.3, crop_width_frac=1.5, crop_height_frac=0.8)
+    params = HandParams(
+        seg_width=160, hand_length_frac=0.3, crop_width_frac=1.5, crop_height_frac=0.8
+    )
     obs, _ = observe_hand(_scene(), params)
     m = obs.mask
     assert m.shape == obs.crop.shape and 0.0 <= m.min() and m.max() <= 1.0
     # crop: 1.5 Hp = 144 px wide centred on the hand box (x 154..250): x 130..274 -> 96 columns, 1.5 px each
     col = lambda x: int((x - 130) / 1.5)  # noqa: E731
-    rows = slice(int(m.shape[0] * 0.4), int(m.shape[0] * 0.6))  # the hand's rows (y 100..139 of 62..178)
-    assert m[rows, col(200)].min() > 0.9          # on the hand
-    assert m[rows, col(140)].max() < 0.1          # left of the arm cut: the arm is not the hand
-    assert m[rows, col(268)].max() < 0.1          # right of the fingertips: background
-    assert m[:3, col(200)].max() < 0.1            # above the hand: background
+    rows = slice(
+        int(m.shape[0] * 0.4), int(m.shape[0] * 0.6)
+    )  # the hand's rows (y 100..139 of 62..178)
+    assert m[rows, col(200)].min() > 0.9  # on the hand
+    assert m[rows, col(140)].max() < 0.1  # left of the arm cut: the arm is not the hand
+    assert m[rows, col(268)].max() < 0.1  # right of the fingertips: background
+    assert m[:3, col(200)].max() < 0.1  # above the hand: background
 
 
 def test_tracking_reports_lost_when_the_hand_disappears() -> None:
@@ -162,7 +172,16 @@ def test_scaled_k_is_35_at_the_reference_height() -> None:
 def _ellipse_points(angle: float, major: float = 1.0, minor: float = 0.4) -> np.ndarray:
     img = np.zeros((400, 400), np.uint8)
     # cv2 angles are clockwise in image coordinates (y down): -angle turns the right end up
-    cv2.ellipse(img, (200, 200), (int(major * 150 / 2), int(minor * 150 / 2)), -math.degrees(angle), 0, 360, 1, -1)
+    cv2.ellipse(
+        img,
+        (200, 200),
+        (int(major * 150 / 2), int(minor * 150 / 2)),
+        -math.degrees(angle),
+        0,
+        360,
+        1,
+        -1,
+    )
     ys, xs = np.nonzero(img)
     pts = np.stack([xs, ys], axis=1).astype(np.float32)
     return (pts - pts.mean(axis=0)) / 150.0
@@ -194,7 +213,9 @@ def _stripes(direction: str, size: int = 64) -> np.ndarray:
     return np.where((phase // 8) % 2 == 0, 200, 40).astype(np.uint8)
 
 
-@pytest.mark.parametrize("direction,index", [("horizontal", 0), ("vertical", 1), ("diagonal1", 2), ("diagonal2", 3)])
+@pytest.mark.parametrize(
+    "direction,index", [("horizontal", 0), ("vertical", 1), ("diagonal1", 2), ("diagonal2", 3)]
+)
 def test_hog_components_name_the_edge_direction(direction: str, index: int) -> None:
     h = hog_components(_stripes(direction))
     assert h.shape == (5,)
@@ -206,7 +227,9 @@ def test_hog_diagonal1_is_the_edge_rising_to_the_right() -> None:
     # "/" edges: in image rows (y down) the stripe x + y = const rises towards the right
     img = np.zeros((64, 64), np.uint8)
     for c in range(0, 128, 16):
-        cv2.line(img, (0, c), (c, 0), 255, 3)  # from (x=0, y=c) up to (x=c, y=0): rising to the right
+        cv2.line(
+            img, (0, c), (c, 0), 255, 3
+        )  # from (x=0, y=c) up to (x=c, y=0): rising to the right
     h = hog_components(img)
     assert h[2] > h[3]
 
@@ -229,14 +252,22 @@ def test_hand_frame_features_fill_every_named_feature() -> None:
     obs, _ = observe_hand(_scene(), params)
     region = finger_region(obs.crop)
     t = (region[4:-4, 4:-4] - region[4:-4, 4:-4].mean()) / region[4:-4, 4:-4].std()
-    model = HandFeatureModel(k=scaled_hand_k(obs.crop.shape[0]), rotation_templates=(t, t, t), vertical_templates=(t, t, t))
+    model = HandFeatureModel(
+        k=scaled_hand_k(obs.crop.shape[0]),
+        rotation_templates=(t, t, t),
+        vertical_templates=(t, t, t),
+    )
     f = hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask)
     assert f.shape == (len(HAND_FEATURE_NAMES),)
     assert np.all(np.isfinite(f))
     # the template cut from this very crop matches it perfectly
     assert f[HAND_FEATURE_NAMES.index("mr_centre")] == pytest.approx(1.0, abs=1e-4)
-    no_templates = hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5), obs.mask)
-    grey = hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5, symmetry_image="grey"))
+    no_templates = hand_frame_features(
+        obs.crop, obs.points, obs.theta, HandFeatureModel(k=5), obs.mask
+    )
+    grey = hand_frame_features(
+        obs.crop, obs.points, obs.theta, HandFeatureModel(k=5, symmetry_image="grey")
+    )
     assert grey[0] != no_templates[0]
     with pytest.raises(ValueError, match="mask"):
         hand_frame_features(obs.crop, obs.points, obs.theta, HandFeatureModel(k=5))

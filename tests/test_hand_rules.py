@@ -27,8 +27,16 @@ ROT_CLASSES = ["centre", "centre_to_right", "centre_to_left", "right_to_centre",
 
 def _rule(kind: str = "mean", lam: float = 0.6) -> dict:
     # class means of delta: centre 0, away -2, back +2 (the printed rule's signs)
-    return {"kind": kind, "tendency": "printed", "lambda": lam, "sign": 1.0, "scale": 1.0,
-            "classes": ROT_CLASSES, "mu": [0.0, -2.0, -2.0, 2.0, 2.0], "sigma": [0.3, 0.5, 0.5, 0.5, 0.5]}
+    return {
+        "kind": kind,
+        "tendency": "printed",
+        "lambda": lam,
+        "sign": 1.0,
+        "scale": 1.0,
+        "classes": ROT_CLASSES,
+        "mu": [0.0, -2.0, -2.0, 2.0, 2.0],
+        "sigma": [0.3, 0.5, 0.5, 0.5, 0.5],
+    }
 
 
 def test_majority_vote() -> None:
@@ -42,8 +50,8 @@ def test_majority_vote() -> None:
 @pytest.mark.parametrize("kind", ["mean", "gauss"])
 def test_two_curve_rule_rows(kind: str) -> None:
     rule = _rule(kind)
-    rising = np.linspace(0.0, 2.0, 10)   # delta = V(1) - V(10) = -2: away from the centre
-    falling = rising[::-1]               # delta = +2: back to the centre
+    rising = np.linspace(0.0, 2.0, 10)  # delta = V(1) - V(10) = -2: away from the centre
+    falling = rising[::-1]  # delta = +2: back to the centre
     flat = np.full(10, 1.0)
     assert two_curve_rotation(flat, ["centre"] * 10, rule)[0] == "centre"
     assert two_curve_rotation(rising, ["right"] * 7 + ["centre"] * 3, rule)[0] == "centre_to_right"
@@ -91,7 +99,7 @@ def test_ellipse_rules() -> None:
     assert ellipse_pose(0.3, rule) == "up"
     assert ellipse_pose(-0.1, rule) == "down"
     assert ellipse_pose(0.3, rule, neutral=0.3) == "centre"
-    rise = np.linspace(0.1, 0.5, 10)       # from the centre up
+    rise = np.linspace(0.1, 0.5, 10)  # from the centre up
     assert ellipse_intent(rise, rule)[0] == "centre_to_up"
     assert ellipse_intent(rise[::-1], rule)[0] == "up_to_centre"
     fall = np.linspace(0.1, -0.3, 10)
@@ -135,7 +143,12 @@ def _blobs(seed: int = 0, n: int = 60) -> tuple[np.ndarray, np.ndarray]:
 def _state(x: np.ndarray, y: np.ndarray) -> dict:
     scaler = {"mean": x.mean(axis=0).tolist(), "std": x.std(axis=0).tolist()}
     z = standardise(x, scaler)
-    return {"scaler": scaler, "mlp": fit_mlp(z, y, 10, 600, 0), "svm": fit_svm(z, y, 1.0), "kmeans": fit_kmeans(z, y, 0)}
+    return {
+        "scaler": scaler,
+        "mlp": fit_mlp(z, y, 10, 600, 0),
+        "svm": fit_svm(z, y, 1.0),
+        "kmeans": fit_kmeans(z, y, 0),
+    }
 
 
 def test_three_classifiers_fit_and_predict_held_out_blobs() -> None:
@@ -159,7 +172,9 @@ def test_svm_folded_to_linear_pairs_equals_scikit_learn() -> None:
     x = rng.standard_normal((150, 2))
     y = (x[:, 0] + 0.5 * rng.standard_normal(150) > 0).astype(int) + (x[:, 1] > 0.8).astype(int)
     state = {"scaler": {"mean": [0.0, 0.0], "std": [1.0, 1.0]}, "svm": fit_svm(x, y, 1.0)}
-    ref = SVC(kernel="poly", degree=1, gamma=1.0, coef0=1.0, C=1.0, decision_function_shape="ovo").fit(x, y)
+    ref = SVC(
+        kernel="poly", degree=1, gamma=1.0, coef0=1.0, C=1.0, decision_function_shape="ovo"
+    ).fit(x, y)
     xt = rng.standard_normal((300, 2))
     poses = ("centre", "right", "left")
     ours = classify_frames(xt, "svm", state)

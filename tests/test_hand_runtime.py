@@ -24,8 +24,8 @@ from wheelintent.core.skin_calibration import (
     skin_table,
 )
 
-SKIN = (105, 140, 200)      # BGR of the user's hand
-ARMREST = (60, 110, 190)    # BGR of a skin-coloured (wood) armrest: Chai & Ngan calls it skin too
+SKIN = (105, 140, 200)  # BGR of the user's hand
+ARMREST = (60, 110, 190)  # BGR of a skin-coloured (wood) armrest: Chai & Ngan calls it skin too
 WALL = (120, 125, 120)
 
 
@@ -36,7 +36,9 @@ def _scene(hand_in_box: bool = True, rng_seed: int = 0) -> np.ndarray:
     img[:] = WALL
     img[170:, :200] = ARMREST
     if hand_in_box:
-        img[95:150, 20:250] = SKIN  # forearm + hand, the box (0.38..0.6 x 0.4..0.58 of the frame) inside it
+        img[95:150, 20:250] = (
+            SKIN  # forearm + hand, the box (0.38..0.6 x 0.4..0.58 of the frame) inside it
+        )
     noise = rng.normal(0, 3, img.shape)
     return np.clip(img + noise, 0, 255).astype(np.uint8)
 
@@ -53,10 +55,14 @@ def _calibrated(frames, params):
     return calibrate(fg, bg, params)
 
 
-def test_calibration_learns_the_hand_from_the_box_and_leaves_the_skin_coloured_armrest_out() -> None:
+def test_calibration_learns_the_hand_from_the_box_and_leaves_the_skin_coloured_armrest_out() -> (
+    None
+):
     params = CalibrationParams()
     frames = [_scene(rng_seed=i) for i in range(5)]
-    assert _colour_is_skin(default_skin_model(), ARMREST), "the scene must be hard: the fixed rule takes the armrest"
+    assert _colour_is_skin(default_skin_model(), ARMREST), (
+        "the scene must be hard: the fixed rule takes the armrest"
+    )
     hists = _calibrated(frames, params)
     model = skin_model(hists, params)
     assert _colour_is_skin(model, SKIN)
@@ -109,9 +115,24 @@ def test_calibration_params_refuse_bad_values() -> None:
     assert box_pixels((100, 200, 3), (0.25, 0.5, 0.75, 1.0)) == (50, 50, 150, 100)
 
 
-ROT = {"kind": "angle", "family": "rotation", "feature": "hand_height", "sign": 1.0, "centre_level": 0.45,
-       "tau": 0.02, "tau_floor": 0.0, "pose_threshold": 0.05, "n_end": 3}
-VER = {"kind": "ellipse", "centre_level": -0.1, "lambda1": 0.09, "lambda2": 0.04, "tendency": "robust"}
+ROT = {
+    "kind": "angle",
+    "family": "rotation",
+    "feature": "hand_height",
+    "sign": 1.0,
+    "centre_level": 0.45,
+    "tau": 0.02,
+    "tau_floor": 0.0,
+    "pose_threshold": 0.05,
+    "n_end": 3,
+}
+VER = {
+    "kind": "ellipse",
+    "centre_level": -0.1,
+    "lambda1": 0.09,
+    "lambda2": 0.04,
+    "tendency": "robust",
+}
 
 
 def _step(a: float, b: float, n: int = 10) -> np.ndarray:
@@ -119,8 +140,8 @@ def _step(a: float, b: float, n: int = 10) -> np.ndarray:
 
 
 def test_a_turn_that_also_moves_phi_a_little_is_a_turn_with_the_guard_and_a_tilt_without() -> None:
-    phi = _step(-0.1, -0.05)      # the ellipse angle moves a little as the hand turns
-    height = _step(0.45, 0.55)    # the hand height moves a lot: a turn to the right
+    phi = _step(-0.1, -0.05)  # the ellipse angle moves a little as the hand turns
+    height = _step(0.45, 0.55)  # the hand height moves a lot: a turn to the right
     guarded = hand_window_decision(phi, height, ROT, {**VER, "dominance": 1.0})
     assert guarded.family == "rotation" and guarded.motion_class == "centre_to_right"
     assert guarded.direction == "right"
@@ -133,7 +154,9 @@ def test_a_turn_that_also_moves_phi_a_little_is_a_turn_with_the_guard_and_a_tilt
 def test_a_tilt_stays_a_tilt_a_still_hand_is_centre_and_the_neutral_moves_the_centre() -> None:
     tilt = hand_window_decision(_step(-0.1, 0.1), _step(0.45, 0.46), ROT, {**VER, "dominance": 1.0})
     assert tilt.motion_class == "centre_to_up" and tilt.speed == "slower"
-    still = hand_window_decision(np.full(10, -0.1), np.full(10, 0.45), ROT, {**VER, "dominance": 1.0})
+    still = hand_window_decision(
+        np.full(10, -0.1), np.full(10, 0.45), ROT, {**VER, "dominance": 1.0}
+    )
     assert still.motion_class == "centre" and still.direction == "straight"
     # a hand whose own rest height is 0.55 (the user's neutral) that comes down to 0.45: back from the right?
     back = hand_window_decision(np.full(10, -0.1), _step(0.55, 0.45), ROT, VER, None, 0.55)
@@ -160,10 +183,16 @@ def test_the_hand_stage_schema_requires_every_field_and_refuses_foreign_rule_kin
     rules = BUNDLE_SCHEMA["properties"]["decision"]["properties"]["rules"]
     ok = {"rotation": ROT, "vertical": {**VER, "dominance": 0.9}}
     assert check(ok, rules) == []
-    assert check({"rotation": {**ROT, "sign": 2}, "vertical": VER}, rules)      # sign is +-1
-    assert check({"rotation": {k: v for k, v in ROT.items() if k != "sign"}}, rules)  # sign required
-    assert check({"rotation": ROT, "vertical": {**VER, "lambda2": 0}}, rules)   # a zero dead band fires on jitter
-    assert check({"rotation": {**ROT, "feature": "yaw", "sign": 1}}, rules)     # the head's angle rule has no sign
+    assert check({"rotation": {**ROT, "sign": 2}, "vertical": VER}, rules)  # sign is +-1
+    assert check(
+        {"rotation": {k: v for k, v in ROT.items() if k != "sign"}}, rules
+    )  # sign required
+    assert check(
+        {"rotation": ROT, "vertical": {**VER, "lambda2": 0}}, rules
+    )  # a zero dead band fires on jitter
+    assert check(
+        {"rotation": {**ROT, "feature": "yaw", "sign": 1}}, rules
+    )  # the head's angle rule has no sign
 
 
 def test_a_hand_at_the_left_border_or_jumping_in_size_cannot_be_read() -> None:
@@ -207,22 +236,44 @@ def test_the_confidence_table_turns_each_margin_into_the_training_share_right() 
     table = {"still": [-1.4, 7.7], "rotation": [5.1, 0.0], "vertical": [-0.9, 4.4]}
     still = Decision("centre", None, 0.45, "straight", "keep", "still")
     got = calibrate_decision(still, table)
-    assert got.motion_class == "centre" and got.confidence == pytest.approx(1 / (1 + np.exp(1.4 - 7.7 * 0.45)))
-    assert got.confidence > 0.85  # half-way in its still band: the training still windows there were right
+    assert got.motion_class == "centre" and got.confidence == pytest.approx(
+        1 / (1 + np.exp(1.4 - 7.7 * 0.45))
+    )
+    assert (
+        got.confidence > 0.85
+    )  # half-way in its still band: the training still windows there were right
     tilt = Decision("centre_to_up", "vertical", 0.05, "straight", "slower", "vertical")
     assert calibrate_decision(tilt, table).confidence < 0.5  # a tilt just over lambda2: a coin toss
-    assert calibrate_decision(Decision(None, None, 0.0, None, None, "x"), table).motion_class is None
+    assert (
+        calibrate_decision(Decision(None, None, 0.0, None, None, "x"), table).motion_class is None
+    )
     assert calibrate_decision(still, None) == still
-    commands = {"centre_to_right": {"direction": "right", "speed": "keep"},
-                "left_to_centre": {"direction": "right", "speed": "keep"},
-                "centre_to_up": {"direction": "straight", "speed": "slower"}}
-    rows = ([{"decided": "centre", "label": "centre", "window": "ok", "confidence": 0.8}] * 5
-            + [{"decided": "centre", "label": "centre_to_up", "window": "ok", "confidence": 0.1}] * 5
-            + [{"decided": "left_to_centre", "label": "centre_to_right", "window": "ok", "confidence": 1.0}] * 4
-            + [{"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.1}]
-            + [{"decided": None, "label": "centre", "window": "ok", "confidence": 0.0}])
+    commands = {
+        "centre_to_right": {"direction": "right", "speed": "keep"},
+        "left_to_centre": {"direction": "right", "speed": "keep"},
+        "centre_to_up": {"direction": "straight", "speed": "slower"},
+    }
+    rows = (
+        [{"decided": "centre", "label": "centre", "window": "ok", "confidence": 0.8}] * 5
+        + [{"decided": "centre", "label": "centre_to_up", "window": "ok", "confidence": 0.1}] * 5
+        + [
+            {
+                "decided": "left_to_centre",
+                "label": "centre_to_right",
+                "window": "ok",
+                "confidence": 1.0,
+            }
+        ]
+        * 4
+        + [{"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.1}]
+        + [{"decided": None, "label": "centre", "window": "ok", "confidence": 0.0}]
+    )
     t = fit_table(rows, commands, "test")
     assert set(t) == {"still", "rotation", "fitted_on"}  # no vertical decision: no vertical entry
-    assert calibrated_confidence(0.8, t["still"]) > 0.9 > 0.1 > calibrated_confidence(0.1, t["still"])
+    assert (
+        calibrated_confidence(0.8, t["still"]) > 0.9 > 0.1 > calibrated_confidence(0.1, t["still"])
+    )
     # the same intent (right) counts as right: left->centre commands what centre->right does
-    assert calibrated_confidence(1.0, t["rotation"]) > 0.7 > calibrated_confidence(0.1, t["rotation"])
+    assert (
+        calibrated_confidence(1.0, t["rotation"]) > 0.7 > calibrated_confidence(0.1, t["rotation"])
+    )

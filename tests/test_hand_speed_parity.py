@@ -38,7 +38,9 @@ def now() -> list[tuple[object, ...]]:
     """(obs, features, grey features, digest) of today's code on every fixture frame, in fixture order."""
     params = HandParams(hand_length_frac=0.5625)
     rot, vert = hand_fixture.templates()
-    model = HandFeatureModel(k=scaled_hand_k(params.crop_size[1]), rotation_templates=rot, vertical_templates=vert)
+    model = HandFeatureModel(
+        k=scaled_hand_k(params.crop_size[1]), rotation_templates=rot, vertical_templates=vert
+    )
     grey = HandFeatureModel(k=model.k, symmetry_image="grey")
     out: list[tuple[object, ...]] = []
     track, last = HandTrack(), -1
@@ -47,8 +49,16 @@ def now() -> list[tuple[object, ...]]:
             track, last = HandTrack(), si
         for tracked in (False, True):
             obs, nxt = observe_hand(frame, params, track if tracked else None)
-            f = hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask) if obs.ok else None
-            g = hand_frame_features(obs.crop, obs.points, obs.theta, grey, obs.mask) if obs.ok else None
+            f = (
+                hand_frame_features(obs.crop, obs.points, obs.theta, model, obs.mask)
+                if obs.ok
+                else None
+            )
+            g = (
+                hand_frame_features(obs.crop, obs.points, obs.theta, grey, obs.mask)
+                if obs.ok
+                else None
+            )
             out.append((obs, f, g, hand_fixture.frame_digest(frame)))
             if tracked:
                 track = nxt
@@ -57,7 +67,9 @@ def now() -> list[tuple[object, ...]]:
 
 def test_synth_renders_the_frozen_frames(frozen, now) -> None:
     assert len(now) == len(frozen["reason"])
-    assert [d for *_, d in now] == frozen["digest"].tolist(), "synth renders other frames: regenerate the fixture"
+    assert [d for *_, d in now] == frozen["digest"].tolist(), (
+        "synth renders other frames: regenerate the fixture"
+    )
     assert {"ok", "at_edge", "lost", "no_skin"} <= set(frozen["reason"].tolist())
 
 
@@ -72,13 +84,19 @@ def _same_observation(obs, frozen, i: int) -> None:
         assert obs.theta == pytest.approx(float(frozen["theta"][i]), abs=1e-9), i
     if not obs.ok:
         return
-    np.testing.assert_allclose(obs.crop, frozen["crop"][i].astype(np.float32), atol=4e-3, err_msg=str(i))
-    np.testing.assert_allclose(obs.mask, frozen["mask"][i].astype(np.float32), atol=1e-3, err_msg=str(i))
+    np.testing.assert_allclose(
+        obs.crop, frozen["crop"][i].astype(np.float32), atol=4e-3, err_msg=str(i)
+    )
+    np.testing.assert_allclose(
+        obs.mask, frozen["mask"][i].astype(np.float32), atol=1e-3, err_msg=str(i)
+    )
     assert obs.crop.dtype == obs.mask.dtype == obs.points.dtype == np.float32
     assert len(obs.points) == frozen["n_points"][i], i
     order = np.lexsort((obs.points[:, 1], obs.points[:, 0]))
     sample = obs.points[order][::7][:600]
-    np.testing.assert_allclose(sample, frozen["points_sorted"][i][:len(sample)], atol=1e-5, err_msg=str(i))
+    np.testing.assert_allclose(
+        sample, frozen["points_sorted"][i][: len(sample)], atol=1e-5, err_msg=str(i)
+    )
 
 
 def test_observation_matches_the_old_code(frozen, now) -> None:
@@ -98,6 +116,8 @@ def test_features_match_the_old_code(frozen, now) -> None:
             want = frozen[key][i]
             assert got.dtype == np.float64 and got.shape == want.shape
             assert got[phi] == want[phi], (i, key)
-            np.testing.assert_allclose(got[rest], want[rest], rtol=1e-4, atol=1e-4, err_msg=f"{i} {key}")
+            np.testing.assert_allclose(
+                got[rest], want[rest], rtol=1e-4, atol=1e-4, err_msg=f"{i} {key}"
+            )
             np.testing.assert_allclose(got[HOG], want[HOG], atol=1e-3, err_msg=f"{i} {key}")
     assert n_ok >= 30

@@ -39,7 +39,9 @@ class _NoseLeftCascade:
     mapping of boxes back and the naming of sides, not OpenCV.
     """
 
-    def detectMultiScale3(self, img, scaleFactor, minNeighbors, minSize, maxSize, outputRejectLevels):  # noqa: N802
+    def detectMultiScale3(
+        self, img, scaleFactor, minNeighbors, minSize, maxSize, outputRejectLevels
+    ):  # noqa: N802
         h, w = img.shape[:2]
         ys, xs = np.nonzero(img > 200)
         if len(xs) == 0 or xs.mean() >= w / 2:
@@ -57,7 +59,7 @@ class _Never:
 
 def _blob_frame(x: int) -> np.ndarray:
     frame = np.full((288, 384, 3), 60, np.uint8)
-    frame[130:150, x - 10:x + 10] = 250
+    frame[130:150, x - 10 : x + 10] = 250
     return frame
 
 
@@ -86,7 +88,10 @@ def test_table_3_6() -> None:
     assert table_3_6(none, small, small) == "centre"
     assert table_3_6(none, none, none) is None
     # the variant: the largest margin among the cascades that fired (ties -> centre)
-    assert largest_margin(small, big, none) == "right" and largest_margin(big, small, small) == "centre"
+    assert (
+        largest_margin(small, big, none) == "right"
+        and largest_margin(big, small, small) == "centre"
+    )
     assert largest_margin(none, small, CascadeAnswer((0, 0, 5, 5), 3)) == "centre"
     assert largest_margin(none, none, none) is None
 
@@ -117,10 +122,13 @@ def test_rule_gives_the_five_classes(sides: tuple[str, str]) -> None:
         score_curve_rule(np.full((3, 10), np.nan), 0.35, sides)
 
 
-def _obs(pose: str, margins: tuple[float, float, float], scores: tuple[float, float, float] | None = None) -> JiaHuObservation:
+def _obs(
+    pose: str, margins: tuple[float, float, float], scores: tuple[float, float, float] | None = None
+) -> JiaHuObservation:
     fr, ri, le = (CascadeAnswer((0, 0, 10, 10) if m >= 3 else None, m) for m in margins)
-    return JiaHuObservation(True, "ok", (0, 0, 10, 10), fr, ri, le, pose,
-                            None if scores is None else np.array(scores))
+    return JiaHuObservation(
+        True, "ok", (0, 0, 10, 10), fr, ri, le, pose, None if scores is None else np.array(scores)
+    )
 
 
 def test_original_misreads_back_motions_and_modified_does_not() -> None:
@@ -143,12 +151,19 @@ def test_vertical_original_and_modified_on_nose_scores() -> None:
     assert original_intent(obs, "head_vertical", threshold=0.3) == "centre"
     assert score_curve_rule(vertical_curves(obs), 0.35, VER)[0] == "up_to_centre"
     # the original reads a window ending on the down template as centre_to_down
-    obs_down = [_obs("centre", (10, 0, 0), (0.9 - 0.05 * i, 0.4, 0.4 + 0.05 * i)) for i in range(10)]
+    obs_down = [
+        _obs("centre", (10, 0, 0), (0.9 - 0.05 * i, 0.4, 0.4 + 0.05 * i)) for i in range(10)
+    ]
     assert original_intent(obs_down, "head_vertical", threshold=0.3) == "centre_to_down"
     # below the learned NCC threshold: no pose, no guess
     assert original_intent(obs_down, "head_vertical", threshold=0.95) is None
     # not frontal in the last frame: the nose templates are not used (table 3-6)
-    assert original_intent(obs_down[:-1] + [_obs("left", (0, 0, 5), (0.1, 0.9, 0.1))], "head_vertical", 0.3) is None
+    assert (
+        original_intent(
+            obs_down[:-1] + [_obs("left", (0, 0, 5), (0.1, 0.9, 0.1))], "head_vertical", 0.3
+        )
+        is None
+    )
     # a frame without nose scores is interpolated from its neighbours; three missing: no curve
     gap = obs[:4] + [_obs("centre", (10, 0, 0))] + obs[5:]
     np.testing.assert_allclose(vertical_curves(gap)[:, 4], [0.66, 0.70, 0.4])
@@ -161,7 +176,10 @@ def test_learn_lambda_separates_still_from_moving() -> None:
     for _ in range(20):
         cs.append(np.stack([_curve(0.9, 0.9)] * 3) + rng.normal(0, 0.03, (3, 10)))
         ys.append("centre")
-        cs.append(np.stack([_curve(0.9, 0.3), _curve(0.2, 0.8), _curve(0.5, 0.5)]) + rng.normal(0, 0.03, (3, 10)))
+        cs.append(
+            np.stack([_curve(0.9, 0.3), _curve(0.2, 0.8), _curve(0.5, 0.5)])
+            + rng.normal(0, 0.03, (3, 10))
+        )
         ys.append("centre_to_up")
     lam = learn_lambda(cs, ys, VER)
     assert 0.1 < lam < 1.1
@@ -173,7 +191,10 @@ def test_methods_follow_the_interface_and_say_none_without_a_face() -> None:
     rot_m = JiaHuRotation(modified=True).fit([], [])
     assert isinstance(rot, Method) and rot.task == "head_rotation"
     assert rot.name == "jia_hu" and rot_m.name == "jia_hu_modified"
-    assert JiaHuVertical(modified=True).name == "jia_hu_modified" and JiaHuVertical().task == "head_vertical"
+    assert (
+        JiaHuVertical(modified=True).name == "jia_hu_modified"
+        and JiaHuVertical().task == "head_vertical"
+    )
     rng = np.random.default_rng(1)
     blank = np.full((576, 768, 3), 90, np.uint8)
     noise = rng.integers(0, 256, (576, 768, 3), dtype=np.uint8)
@@ -213,6 +234,7 @@ def test_save_and_load_round_trip(tmp_path) -> None:
 
 def _render(yaws: list[float], pitch: float = 0.0, subject: int = 0) -> list[np.ndarray]:
     import wheelintent.synth as synth
+
     rng = np.random.default_rng(0)
     s = synth.make_subject(subject, 0)
     scene = synth.SceneConfig.random(np.random.default_rng(3))
@@ -228,7 +250,9 @@ def test_real_cascades_on_rendered_heads_give_the_subjects_own_side() -> None:
         tr.reset()
         got.append(tr.step(im))
     assert [frame_pose(o, "largest_margin") for o in got] == ["centre", "right", "left"]
-    assert got[0].rotation_pose == "centre"  # table 3-6: the frontal cascade fires on the centred face
+    assert (
+        got[0].rotation_pose == "centre"
+    )  # table 3-6: the frontal cascade fires on the centred face
     assert got[1].right.margin > 3 * max(1.0, got[1].left.margin)
     assert got[2].left.margin > 3 * max(1.0, got[2].right.margin)
 

@@ -32,8 +32,16 @@ def _landmarks(yaw: float, pitch: float, mouth_open: float = 0.0) -> np.ndarray:
     v = V0 - 0.31 * np.tan(np.radians(pitch))
     ex, ey = 300.0, 250.0
     mouth_y = ey + h + mouth_open
-    return np.array([[ex - d / 2, ey], [ex + d / 2, ey], [ex + u * d, ey + v * h],
-                     [ex - 22, mouth_y], [ex + 22, mouth_y]], np.float64)
+    return np.array(
+        [
+            [ex - d / 2, ey],
+            [ex + d / 2, ey],
+            [ex + u * d, ey + v * h],
+            [ex - 22, mouth_y],
+            [ex + 22, mouth_y],
+        ],
+        np.float64,
+    )
 
 
 def _items(rng: np.random.Generator) -> list[dict]:
@@ -43,17 +51,42 @@ def _items(rng: np.random.Generator) -> list[dict]:
     for subj in ("a", "b"):
         for k in range(12):
             jaw = k % 2
-            lms = [_landmarks(rng.normal(0, 0.4), rng.normal(0, 0.4), jaw * rng.uniform(0, 6)) for _ in range(10)]
-            items.append({"subject": subj, "family": "rotation" if k < 6 else "vertical", "label": "centre",
-                          "shape": shape, "landmarks": lms, "jaw": str(jaw), "source": "sequence"})
-        for fam, label, key in (("rotation", "centre_to_right", 0), ("rotation", "centre_to_left", 0),
-                                ("vertical", "centre_to_up", 1), ("vertical", "centre_to_down", 1)):
+            lms = [
+                _landmarks(rng.normal(0, 0.4), rng.normal(0, 0.4), jaw * rng.uniform(0, 6))
+                for _ in range(10)
+            ]
+            items.append(
+                {
+                    "subject": subj,
+                    "family": "rotation" if k < 6 else "vertical",
+                    "label": "centre",
+                    "shape": shape,
+                    "landmarks": lms,
+                    "jaw": str(jaw),
+                    "source": "sequence",
+                }
+            )
+        for fam, label, key in (
+            ("rotation", "centre_to_right", 0),
+            ("rotation", "centre_to_left", 0),
+            ("vertical", "centre_to_up", 1),
+            ("vertical", "centre_to_down", 1),
+        ):
             sign = 1 if label.endswith(("right", "up")) else -1
             for _ in range(3):
                 ramp = np.clip(np.arange(10) - 3, 0, 5) / 5 * 15 * sign
                 lms = [_landmarks(r if key == 0 else 0.0, r if key == 1 else 0.0) for r in ramp]
-                items.append({"subject": subj, "family": fam, "label": label, "shape": shape, "landmarks": lms,
-                              "jaw": "0", "source": "sequence"})
+                items.append(
+                    {
+                        "subject": subj,
+                        "family": fam,
+                        "label": label,
+                        "shape": shape,
+                        "landmarks": lms,
+                        "jaw": "0",
+                        "source": "sequence",
+                    }
+                )
     return items
 
 
@@ -64,7 +97,9 @@ def fitted() -> LandmarkRecogniser:
 
 @pytest.fixture(scope="module")
 def bundle_dir(tmp_path_factory: pytest.TempPathFactory, fitted: LandmarkRecogniser) -> Path:
-    return write_landmark_bundle(fitted, tmp_path_factory.mktemp("lmk") / "b", provenance={"command": "test"})
+    return write_landmark_bundle(
+        fitted, tmp_path_factory.mktemp("lmk") / "b", provenance={"command": "test"}
+    )
 
 
 def test_fit_learns_rules_from_still_windows(fitted: LandmarkRecogniser) -> None:
@@ -80,12 +115,25 @@ def test_talking_moves_ratio_pitch_but_not_eyes_pitch() -> None:
     from wheelintent.core.landmark_pose import landmark_pose
 
     shut, open_ = _landmarks(0, 0), _landmarks(0, 0, mouth_open=8.0)
-    assert abs(landmark_pose(open_, (576, 768), "ratio")[1] - landmark_pose(shut, (576, 768), "ratio")[1]) > 3.0
-    assert abs(landmark_pose(open_, (576, 768), "eyes")[1] - landmark_pose(shut, (576, 768), "eyes")[1]) < 1e-6
+    assert (
+        abs(
+            landmark_pose(open_, (576, 768), "ratio")[1]
+            - landmark_pose(shut, (576, 768), "ratio")[1]
+        )
+        > 3.0
+    )
+    assert (
+        abs(
+            landmark_pose(open_, (576, 768), "eyes")[1] - landmark_pose(shut, (576, 768), "eyes")[1]
+        )
+        < 1e-6
+    )
     assert EYES_W0 > 0
 
 
-def test_exported_bundle_verifies_and_passes_its_self_test(bundle_dir: Path, fitted: LandmarkRecogniser, tmp_path: Path) -> None:
+def test_exported_bundle_verifies_and_passes_its_self_test(
+    bundle_dir: Path, fitted: LandmarkRecogniser, tmp_path: Path
+) -> None:
     meta = json.loads((bundle_dir / "bundle.json").read_text())
     assert meta["stage"]["name"] == "observe_landmarks"
     assert {g["role"] for g in meta["graphs"]} == {"face_pnet", "face_rnet", "face_onet"}
@@ -111,7 +159,9 @@ def test_a_tampered_detector_graph_is_refused(bundle_dir: Path, tmp_path: Path) 
         load_bundle(b, trust=DEV)
 
 
-def test_a_detector_graph_swapped_with_its_hash_updated_fails_the_self_test(bundle_dir: Path, tmp_path: Path) -> None:
+def test_a_detector_graph_swapped_with_its_hash_updated_fails_the_self_test(
+    bundle_dir: Path, tmp_path: Path
+) -> None:
     """Same inputs and outputs, zeroed O-Net weights, bundle.json hash updated: the self-test sees no face."""
     import onnx
     from onnx import numpy_helper
@@ -125,14 +175,18 @@ def test_a_detector_graph_swapped_with_its_hash_updated_fails_the_self_test(bund
     data = model.SerializeToString()
     (b / "face_onet.onnx").write_bytes(data)
     meta = json.loads((b / "bundle.json").read_text())
-    next(g for g in meta["graphs"] if g["name"] == "face_onet")["sha256"] = hashlib.sha256(data).hexdigest()
+    next(g for g in meta["graphs"] if g["name"] == "face_onet")["sha256"] = hashlib.sha256(
+        data
+    ).hexdigest()
     (b / "bundle.json").write_text(json.dumps(meta))
     with pytest.raises(BundleError, match="self-test"):
         OnnxRecogniser(load_bundle(b, trust=DEV))
 
 
 @pytest.mark.parametrize("gain", [-0.5, 9.0, "1", True])
-def test_a_lift_gain_out_of_range_is_refused(bundle_dir: Path, tmp_path: Path, gain: object) -> None:
+def test_a_lift_gain_out_of_range_is_refused(
+    bundle_dir: Path, tmp_path: Path, gain: object
+) -> None:
     b = Path(shutil.copytree(bundle_dir, tmp_path / "lift"))
     meta = json.loads((b / "bundle.json").read_text())
     meta["stage"]["params"]["lift_gain"] = gain
@@ -187,12 +241,17 @@ def test_recentre_forgets_the_driver(bundle_dir: Path) -> None:
 
 
 # ------------------------------------------------------------------ the shipped default bundle
-needs_default = pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built")
+needs_default = pytest.mark.skipif(
+    not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built"
+)
 
 
 @needs_default
 def test_shipped_default_is_the_pinned_landmark_bundle() -> None:
-    assert hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest() == PINNED_BUNDLE_SHA256["head-default"]
+    assert (
+        hashlib.sha256((DEFAULT / "bundle.json").read_bytes()).hexdigest()
+        == PINNED_BUNDLE_SHA256["head-default"]
+    )
     b = load_bundle(DEFAULT)
     assert b.trust.how == "pinned" and b.stage == "observe_landmarks"
     OnnxRecogniser(b)  # its self-test passes
@@ -212,8 +271,17 @@ def clips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     from wheelintent.dataset import load_dataset
     from wheelintent.synth.generate import generate_dataset
 
-    d = generate_dataset(tmp_path_factory.mktemp("lmk-clips") / "d", "head", subjects=1, seed=4242,
-                         frames_per_pose=0, sequences_per_class=0, clips=5, clip_seconds=6.0, subject_offset=4242)
+    d = generate_dataset(
+        tmp_path_factory.mktemp("lmk-clips") / "d",
+        "head",
+        subjects=1,
+        seed=4242,
+        frames_per_pose=0,
+        sequences_per_class=0,
+        clips=5,
+        clip_seconds=6.0,
+        subject_offset=4242,
+    )
     # the clip kinds cycle with the subject (synth/motion.py CLIP_KINDS): keyed by the kind in the file name
     return {c.path.stem.rsplit("-", 1)[-1]: c.path for c in load_dataset(d).clips}
 
@@ -224,14 +292,18 @@ def _fired(recs: list[dict]) -> list[dict]:
 
 @pytest.mark.slow
 @needs_default
-def test_default_bundle_still_clip_fires_nothing_turns_and_nods_fire_their_intents(clips, capsys) -> None:
+def test_default_bundle_still_clip_fires_nothing_turns_and_nods_fire_their_intents(
+    clips, capsys
+) -> None:
     still = _run(capsys, clips["stationary"])
     assert sum(r["observation"]["ok"] for r in still) > 0.9 * len(still)
     assert not _fired(still)
     turn = _fired(_run(capsys, clips["rotation"]))
     assert {c["direction"] for c in turn if c["speed"] == "keep"} >= {"left", "right"}
     nod = _fired(_run(capsys, clips["vertical"]))
-    assert nod and all(c["direction"] == "straight" and c["speed"] in ("faster", "slower") for c in nod)
+    assert nod and all(
+        c["direction"] == "straight" and c["speed"] in ("faster", "slower") for c in nod
+    )
 
 
 def _truth_speeds(clip: Path, after_s: float) -> set[str]:
@@ -239,7 +311,11 @@ def _truth_speeds(clip: Path, after_s: float) -> set[str]:
     ``after_s`` (the neutral-learning seconds) and moves the pitch by 8 degrees or more."""
     import csv
 
-    rows = [r for r in csv.DictReader(open(clip.parent.parent / "truth.csv")) if r["ref"].startswith(f"clips/{clip.name}#")]
+    rows = [
+        r
+        for r in csv.DictReader(open(clip.parent.parent / "truth.csv"))
+        if r["ref"].startswith(f"clips/{clip.name}#")
+    ]
     rows.sort(key=lambda r: int(r["ref"].rsplit("#", 1)[1]))
     rate = json.loads((clip.parent.parent / "dataset.json").read_text())["frame_rate"]
     speeds, run = set(), []
@@ -257,7 +333,9 @@ def _truth_speeds(clip: Path, after_s: float) -> set[str]:
 
 @pytest.mark.slow
 @needs_default
-def test_default_bundle_turning_clip_fires_no_speed_intent_and_nods_fire_what_truth_says(clips, capsys) -> None:
+def test_default_bundle_turning_clip_fires_no_speed_intent_and_nods_fire_what_truth_says(
+    clips, capsys
+) -> None:
     """Before (pitch alone, no eye-line lift): on the turning clip one window's pitch change passed the vertical
     tau while the yaw settled, and a speed intent fired. The nodding clip nods down during the neutral's 2 s
     (not decidable), back up, then up: truth gives 'slower' twice."""
@@ -265,7 +343,11 @@ def test_default_bundle_turning_clip_fires_no_speed_intent_and_nods_fire_what_tr
     assert turn and all(c["speed"] == "keep" for c in turn)
     nod = _fired(_run(capsys, clips["vertical"]))
     expected = _truth_speeds(clips["vertical"], after_s=2.0)
-    assert expected and {c["speed"] for c in nod} == expected and all(c["direction"] == "straight" for c in nod)
+    assert (
+        expected
+        and {c["speed"] for c in nod} == expected
+        and all(c["direction"] == "straight" for c in nod)
+    )
 
 
 @pytest.mark.slow
@@ -287,7 +369,7 @@ def test_a_second_face_crossing_the_frame_never_steers(tmp_path: Path, capsys) -
     for yaw in list(np.linspace(-25, 25, 13)) + list(np.linspace(25, -25, 13)):
         img, t = render_head(other, float(yaw), 0.0, scene, rng, noise=False)
         x, y, w, h = (int(v) for v in t.box)
-        heads.append(cv2.resize(img[y:y + h, x:x + w], (int(w * 0.6), int(h * 0.6))))
+        heads.append(cv2.resize(img[y : y + h, x : x + w], (int(w * 0.6), int(h * 0.6))))
     folder = tmp_path / "frames"
     folder.mkdir()
     n = 0
@@ -299,12 +381,14 @@ def test_a_second_face_crossing_the_frame_never_steers(tmp_path: Path, capsys) -
             x = int(20 + (i - 30) * 5) if i < 90 else 40 + (i % 26) * 3
             x = min(x, frame.shape[1] - pw - 1)
             y = 40
-            frame[y:y + ph, x:x + pw] = p
+            frame[y : y + ph, x : x + pw] = p
         cv2.imwrite(str(folder / f"{n:04d}.png"), frame)
         n += 1
     recs = _run(capsys, folder, fps=25)
     assert len(recs) == 150
     assert not _fired(recs), "a second face steered the chair"
     assert not any(r["command"]["action"] == "drive" for r in recs)
-    assert sum(r["observation"]["ok"] for r in recs[60:90]) >= 20  # the driver is kept while the other passes
+    assert (
+        sum(r["observation"]["ok"] for r in recs[60:90]) >= 20
+    )  # the driver is kept while the other passes
     assert not any(r["observation"]["ok"] for r in recs[95:])  # never switched to the other face

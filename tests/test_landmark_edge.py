@@ -12,7 +12,10 @@ SHAPE = (576, 768, 3)
 
 
 def _face(eye_y: float, box_top: float) -> Face:
-    lm = np.array([[330, eye_y], [430, eye_y], [380, eye_y + 60], [345, eye_y + 110], [415, eye_y + 110]], np.float32)
+    lm = np.array(
+        [[330, eye_y], [430, eye_y], [380, eye_y + 60], [345, eye_y + 110], [415, eye_y + 110]],
+        np.float32,
+    )
     return Face((230.0, box_top, 530.0, box_top + 420.0), 0.99, lm)
 
 
@@ -23,15 +26,23 @@ def test_box_over_the_top_edge_but_face_in_view_is_not_at_edge() -> None:
 
 def test_face_cut_by_the_top_or_bottom_is_at_edge() -> None:
     assert at_edge(_face(eye_y=20.0, box_top=-100.0), SHAPE, 0.005)  # the eyes 20 px below the top
-    assert at_edge(_face(eye_y=440.0, box_top=300.0), SHAPE, 0.005)  # the mouth at 550, 26 px above the bottom
-    assert at_edge(_face(eye_y=140.0, box_top=-20.0), (576, 440, 3), 0.005)  # the right mouth corner at 415
+    assert at_edge(
+        _face(eye_y=440.0, box_top=300.0), SHAPE, 0.005
+    )  # the mouth at 550, 26 px above the bottom
+    assert at_edge(
+        _face(eye_y=140.0, box_top=-20.0), (576, 440, 3), 0.005
+    )  # the right mouth corner at 415
 
 
 def test_a_cut_forehead_or_chin_is_not_at_edge() -> None:
     """Before: the whole-face rule (0.5 h above the eyes, 0.65 h below the mouth) reported at_edge on 18% of
     the fully-in-view frames of the hard selfie scenes, where the chin nears the bottom edge."""
-    assert not at_edge(_face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005)  # brows at the top edge, eyes in view
-    assert not at_edge(_face(eye_y=400.0, box_top=260.0), SHAPE, 0.005)  # chin at 576: mouth 66 px above
+    assert not at_edge(
+        _face(eye_y=40.0, box_top=-100.0), SHAPE, 0.005
+    )  # brows at the top edge, eyes in view
+    assert not at_edge(
+        _face(eye_y=400.0, box_top=260.0), SHAPE, 0.005
+    )  # chin at 576: mouth 66 px above
 
 
 def test_a_small_face_alone_never_becomes_the_driver() -> None:

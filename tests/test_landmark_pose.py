@@ -30,10 +30,14 @@ def _rot(yaw: float, pitch: float) -> np.ndarray:
 def _ratio_face() -> np.ndarray:
     """The ratio model's own generic face: eye distance 1, eye-mouth distance h, nose NOSE_DEPTH in front."""
     h = NOSE_DEPTH / NOSE_HEIGHT
-    return np.array([[-0.5, 0, 0], [0.5, 0, 0], [0, -V0 * h, NOSE_DEPTH], [-0.4, -h, 0], [0.4, -h, 0]])
+    return np.array(
+        [[-0.5, 0, 0], [0.5, 0, 0], [0, -V0 * h, NOSE_DEPTH], [-0.4, -h, 0], [0.4, -h, 0]]
+    )
 
 
-def _ortho(pts3: np.ndarray, yaw: float, pitch: float, scale: float = 60.0, at=(200.0, 150.0)) -> np.ndarray:
+def _ortho(
+    pts3: np.ndarray, yaw: float, pitch: float, scale: float = 60.0, at=(200.0, 150.0)
+) -> np.ndarray:
     p = pts3 @ _rot(yaw, pitch).T
     return np.column_stack([at[0] + scale * p[:, 0], at[1] - scale * p[:, 1]])
 
@@ -90,7 +94,9 @@ def test_degenerate_points_give_nan() -> None:
         assert all(math.isnan(v) for v in pnp_pose(p, (300, 400)))
 
 
-@pytest.mark.parametrize("yaw,pitch", [(0.0, 0.0), (25.0, 0.0), (-25.0, 0.0), (0.0, 20.0), (0.0, -20.0)])
+@pytest.mark.parametrize(
+    "yaw,pitch", [(0.0, 0.0), (25.0, 0.0), (-25.0, 0.0), (0.0, 20.0), (0.0, -20.0)]
+)
 def test_pnp_recovers_a_perspective_view_of_its_model(yaw: float, pitch: float) -> None:
     f, W, H = 640.0, 640, 480
     cam = FACE_3D @ _rot(yaw, pitch).T
@@ -114,13 +120,17 @@ def test_lifted_pitch_adds_the_eye_lines_rise_in_eye_distances() -> None:
 
     pitch = np.zeros(10)
     d = np.full(10, 50.0)
-    y = 300.0 - np.linspace(0.0, 10.0, 10)  # the eyes rise by 10 px = 0.2 eye distances over the window
+    y = 300.0 - np.linspace(
+        0.0, 10.0, 10
+    )  # the eyes rise by 10 px = 0.2 eye distances over the window
     out = lifted_pitch(pitch, y, d, 1.0)
     assert out[-1] - out[0] == pytest.approx(np.degrees(0.2))
     assert abs(out.mean()) < 1e-9  # relative to the window's own mean height
     assert lifted_pitch(pitch, y, d, 0.5)[-1] == pytest.approx(0.5 * out[-1])
     # scale: the same rise at twice the size is half the lift; gain 0 is the pitch alone
-    assert lifted_pitch(pitch, 300.0 - np.linspace(0, 10, 10), d * 2, 1.0)[-1] == pytest.approx(out[-1] / 2)
+    assert lifted_pitch(pitch, 300.0 - np.linspace(0, 10, 10), d * 2, 1.0)[-1] == pytest.approx(
+        out[-1] / 2
+    )
     assert np.array_equal(lifted_pitch(pitch + 3.0, y, d, 0.0), pitch + 3.0)
 
 
@@ -143,9 +153,15 @@ def test_a_turn_travels_a_hand_over_the_face_does_not() -> None:
 
     yaw = np.linspace(0.0, 12.0, 10)
     d = np.full(10, 60.0)
-    eyes_with = 300.0 - np.linspace(0.0, 0.3 * 60.0, 10)  # 0.3 eye distances = 17 degrees of travel, leftwards
+    eyes_with = 300.0 - np.linspace(
+        0.0, 0.3 * 60.0, 10
+    )  # 0.3 eye distances = 17 degrees of travel, leftwards
     assert turn_travels(yaw, eyes_with, d, 0.5)
     assert not turn_travels(yaw, np.full(10, 300.0), d, 0.5)  # landmarks moved, the eyes did not
-    assert not turn_travels(yaw, 300.0 + np.linspace(0.0, 18.0, 10), d, 0.5)  # eyes travel the other way
+    assert not turn_travels(
+        yaw, 300.0 + np.linspace(0.0, 18.0, 10), d, 0.5
+    )  # eyes travel the other way
     assert not turn_travels(yaw, np.full(10, np.nan), d, 0.5)
-    assert eye_travel(eyes_with, d)[-1] - eye_travel(eyes_with, d)[0] == pytest.approx(np.degrees(0.3))
+    assert eye_travel(eyes_with, d)[-1] - eye_travel(eyes_with, d)[0] == pytest.approx(
+        np.degrees(0.3)
+    )

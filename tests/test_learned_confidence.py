@@ -16,8 +16,9 @@ from wheelintent.training.curve_classifier import CurveClassifier  # noqa: E402
 def _runtime_choice(p: np.ndarray, classes, min_conf: float):
     stage = HeadStage.__new__(HeadStage)  # only the learned-graph path: the graph returns p
     stage._learned = {"rotation": lambda w: p.astype(np.float32)}
-    return stage._learned_class("rotation", np.zeros((10, 9)), rule={"classes": list(classes),
-                                                                     "min_confidence": min_conf})
+    return stage._learned_class(
+        "rotation", np.zeros((10, 9)), rule={"classes": list(classes), "min_confidence": min_conf}
+    )
 
 
 def _training_choice(p: np.ndarray, classes, min_conf: float):
@@ -34,7 +35,11 @@ def test_the_intent_group_is_what_must_be_sure() -> None:
     assert learned_choice(p, classes, 0.75) == (None, 0.0)
     assert learned_choice([np.nan, 1, 0, 0, 0], classes, 0.0) == (None, 0.0)
     # before: the runtime held (0.40 < 0.6) where training decided centre_to_right
-    assert _runtime_choice(p, classes, 0.6)[0] == _training_choice(p, classes, 0.6) == "centre_to_right"
+    assert (
+        _runtime_choice(p, classes, 0.6)[0]
+        == _training_choice(p, classes, 0.6)
+        == "centre_to_right"
+    )
 
 
 def test_training_and_runtime_agree_on_random_probabilities() -> None:

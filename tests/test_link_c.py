@@ -17,19 +17,32 @@ from wheelintent.firmware_link.c_runner import (
 )
 from wheelintent.firmware_link.vectors import load_vectors
 
-pytestmark = pytest.mark.skipif(find_compiler() is None, reason="gcc/cc not installed: C codec not built")
+pytestmark = pytest.mark.skipif(
+    find_compiler() is None, reason="gcc/cc not installed: C codec not built"
+)
 
 
 def test_library_compiles_standalone_with_strict_flags_and_only_allowed_headers(tmp_path):
     cc = find_compiler()
     obj = tmp_path / "wheelintent_link.o"
-    proc = subprocess.run([cc, *CFLAGS, "-ffreestanding", "-c", "-o", str(obj), str(C_DIR / "wheelintent_link.c")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [cc, *CFLAGS, "-ffreestanding", "-c", "-o", str(obj), str(C_DIR / "wheelintent_link.c")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
-    includes = [line.strip() for name in ("wheelintent_link.c", "wheelintent_link.h")
-                for line in (C_DIR / name).read_text().splitlines() if line.startswith("#include")]
-    assert set(includes) <= {'#include "wheelintent_link.h"', "#include <stdint.h>", "#include <stddef.h>",
-                             "#include <string.h>"}, includes
+    includes = [
+        line.strip()
+        for name in ("wheelintent_link.c", "wheelintent_link.h")
+        for line in (C_DIR / name).read_text().splitlines()
+        if line.startswith("#include")
+    ]
+    assert set(includes) <= {
+        '#include "wheelintent_link.h"',
+        "#include <stdint.h>",
+        "#include <stddef.h>",
+        "#include <string.h>",
+    }, includes
     source = (C_DIR / "wheelintent_link.c").read_text()
     for banned in ("malloc", "calloc", "realloc", "free(", "static uint8_t", "printf"):
         assert banned not in source, f"{banned} in the reference codec"

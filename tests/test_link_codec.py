@@ -105,16 +105,19 @@ def test_direction_filter_rejects_the_other_sides_types():
     assert isinstance(bad, BadFrame) and bad.reason is DropReason.TYPE and bad.seq == 1
 
 
-@pytest.mark.parametrize("msg, field", [
-    (Intent(Direction.LEFT, Speed.KEEP, 10001, 0), "confidence_e4"),
-    (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "é"), "motion_class"),
-    (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "x" * 17), "motion_class"),
-    (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "tab\there"), "motion_class"),
-    (Config(watchdog_ms=501), "watchdog_ms"),
-    (Config(max_level=0), "max_level"),
-    (Config(decel_pm_s=3000, stop_decel_pm_s=2000), "stop_decel_pm_s"),
-    (Heartbeat(True, 70000, 0), "Heartbeat"),
-])
+@pytest.mark.parametrize(
+    "msg, field",
+    [
+        (Intent(Direction.LEFT, Speed.KEEP, 10001, 0), "confidence_e4"),
+        (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "é"), "motion_class"),
+        (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "x" * 17), "motion_class"),
+        (Intent(Direction.LEFT, Speed.KEEP, 1, 0, "tab\there"), "motion_class"),
+        (Config(watchdog_ms=501), "watchdog_ms"),
+        (Config(max_level=0), "max_level"),
+        (Config(decel_pm_s=3000, stop_decel_pm_s=2000), "stop_decel_pm_s"),
+        (Heartbeat(True, 70000, 0), "Heartbeat"),
+    ],
+)
 def test_encoder_refuses_out_of_range_fields_naming_them(msg, field):
     with pytest.raises(PayloadError, match=field):
         encode_frame(msg, 0)
@@ -125,7 +128,10 @@ def test_encoder_refuses_bad_seq_and_unknown_nack_reason():
         encode_frame(Stop(), 256)
     with pytest.raises(PayloadError, match="reason"):
         encode_frame(Nack(1, 3, 99), 0)  # type: ignore[arg-type]
-    assert decode_frame(encode_frame(Nack(1, 3, NackReason.STALE), 0)[:-1]).msg.reason is NackReason.STALE
+    assert (
+        decode_frame(encode_frame(Nack(1, 3, NackReason.STALE), 0)[:-1]).msg.reason
+        is NackReason.STALE
+    )
 
 
 def test_stop_reason_is_cut_on_a_character_boundary():
@@ -136,7 +142,8 @@ def test_stop_reason_is_cut_on_a_character_boundary():
 
 def test_shipped_vectors_file_is_current():
     assert load_vectors() == json.loads(json.dumps(build_vectors())), (
-        f"{VECTORS_PATH} is out of date: run python -m wheelintent.firmware_link.vectors")
+        f"{VECTORS_PATH} is out of date: run python -m wheelintent.firmware_link.vectors"
+    )
 
 
 def test_every_valid_vector_decodes_to_its_fields_and_re_encodes_byte_exact():
@@ -149,7 +156,9 @@ def test_every_valid_vector_decodes_to_its_fields_and_re_encodes_byte_exact():
         types.add(msg.TYPE)
         assert encode_frame(msg, vec["seq"], vec["version"]) == wire, vec["name"]
         [frame] = FrameDecoder().feed(wire)
-        assert isinstance(frame, Frame) and frame.msg == msg and frame.seq == vec["seq"], vec["name"]
+        assert isinstance(frame, Frame) and frame.msg == msg and frame.seq == vec["seq"], vec[
+            "name"
+        ]
     assert types == HOST_TYPES | MCU_TYPES
 
 

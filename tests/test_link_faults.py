@@ -19,14 +19,23 @@ SCENARIOS = {
     "duplicate": {"duplicate": 0.3},
     "truncate": {"truncate": 0.1},
     "reorder_delay": {"reorder": 0.2, "delay": 0.003, "jitter": 0.01, "reorder_delay": 0.03},
-    "everything": {"drop": 0.01, "corrupt": 0.01, "noise": 0.01, "duplicate": 0.1, "truncate": 0.05,
-                   "reorder": 0.1, "jitter": 0.005},
+    "everything": {
+        "drop": 0.01,
+        "corrupt": 0.01,
+        "noise": 0.01,
+        "duplicate": 0.1,
+        "truncate": 0.05,
+        "reorder": 0.1,
+        "jitter": 0.005,
+    },
 }
 DIRECTIONS = ["straight", "left", "right"]
 SPEEDS = ["keep", "faster", "slower"]
 
 
-def _perception_loop(link: HostLink, seconds: float, sent: dict[int, tuple], acked: set[int]) -> int:
+def _perception_loop(
+    link: HostLink, seconds: float, sent: dict[int, tuple], acked: set[int]
+) -> int:
     """50 Hz heartbeats, an INTENT every 5th frame; returns how many INTENTs were ACKed."""
     end = time.monotonic() + seconds
     i = 0
@@ -88,8 +97,10 @@ def test_faulty_line_never_applies_corrupt_or_stale_commands_and_recovers(scenar
         beats = [m.host_time_ms for _t, _s, m in applied if isinstance(m, Heartbeat)]
         assert beats == sorted(set(beats)), "a HEARTBEAT was applied twice or out of order"
         injected = dict(h2m.injected + m2h.injected)
-        print(f"\n{scenario}: injected {injected}; MCU dropped {dropped}, applied {len(intents)}/{len(sent)} "
-              f"intents ({len(acked)} ACKed), host {dict(link.stats)}; worst age at apply {worst * 1000:.0f} ms")
+        print(
+            f"\n{scenario}: injected {injected}; MCU dropped {dropped}, applied {len(intents)}/{len(sent)} "
+            f"intents ({len(acked)} ACKed), host {dict(link.stats)}; worst age at apply {worst * 1000:.0f} ms"
+        )
         assert sum(injected.values()) > 0
         if scenario in ("corrupt", "noise", "truncate"):
             assert sum(dropped.values()) > 0
@@ -105,7 +116,9 @@ def test_faulty_line_never_applies_corrupt_or_stale_commands_and_recovers(scenar
             link.heartbeat(True, 50.0)
             time.sleep(0.02)
             ok += link.send_intent("straight", "keep", 0.9, "healed", time.monotonic())
-        print(f"{scenario}: recovered {time.monotonic() - t0:.2f} s after the line healed, {ok}/5 ACKed")
+        print(
+            f"{scenario}: recovered {time.monotonic() - t0:.2f} s after the line healed, {ok}/5 ACKed"
+        )
         assert ok == 5
         link.close()
     finally:

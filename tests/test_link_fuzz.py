@@ -19,7 +19,9 @@ from wheelintent.firmware_link.codec import BadFrame, DropReason, Frame, FrameDe
 from wheelintent.firmware_link.crc import crc16
 from wheelintent.firmware_link.messages import MAX_PAYLOAD, Direction, Heartbeat, Intent, Speed
 
-frames = st.tuples(messages(), st.integers(0, 255)).map(lambda ms: (ms[0], ms[1], encode_frame(*ms)))
+frames = st.tuples(messages(), st.integers(0, 255)).map(
+    lambda ms: (ms[0], ms[1], encode_frame(*ms))
+)
 
 
 @settings(max_examples=400)
@@ -51,8 +53,9 @@ def test_bit_flips_are_rejected(frame, data):
     msg, seq, wire = frame
     body = bytearray(wire[:-1])
     nflips = data.draw(st.integers(1, 3))
-    positions = data.draw(st.lists(st.integers(0, len(body) * 8 - 1), min_size=nflips, max_size=nflips,
-                                   unique=True))
+    positions = data.draw(
+        st.lists(st.integers(0, len(body) * 8 - 1), min_size=nflips, max_size=nflips, unique=True)
+    )
     for p in positions:
         body[p // 8] ^= 1 << (p % 8)
     out = FrameDecoder().feed(bytes(body) + b"\x00")
@@ -115,8 +118,11 @@ def test_c_decoder_agrees_with_python_on_random_bytes(c_runner, data):
 
 
 @settings(max_examples=300, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(frames, min_size=1, max_size=4), st.lists(st.binary(max_size=70), min_size=1, max_size=4),
-       st.data())
+@given(
+    st.lists(frames, min_size=1, max_size=4),
+    st.lists(st.binary(max_size=70), min_size=1, max_size=4),
+    st.data(),
+)
 def test_c_decoder_agrees_with_python_on_frames_garbage_and_bit_flips(c_runner, fs, garbage, data):
     stream = bytearray()
     for (_m, _s, wire), junk in zip(fs, (garbage * len(fs))[: len(fs)], strict=True):
@@ -138,7 +144,9 @@ def test_c_encoder_is_byte_exact_with_python(c_runner, frame):
 
 def test_c_decoder_resyncs_after_an_over_long_run(c_runner):
     wire = encode_frame(Intent(Direction.RIGHT, Speed.SLOWER, 5, 77, "nod"), 4)
-    lines = c_runner.decode(bytes([0x41] * 500) + b"\x00" + wire + bytes(range(1, 100)) + b"\x00" + wire)
+    lines = c_runner.decode(
+        bytes([0x41] * 500) + b"\x00" + wire + bytes(range(1, 100)) + b"\x00" + wire
+    )
     assert lines[0] == "ERR length" and lines[1].startswith("OK 1 3 4 2 2 5 77")
     assert lines[2] == "ERR length" and lines[3] == lines[1]
     assert c_runner.decode(encode_frame(Heartbeat(True, 1, 2), 0)[:-1]) == []  # no delimiter yet

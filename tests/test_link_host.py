@@ -84,7 +84,9 @@ class ManualClock:
             self.follow_real()
 
 
-def advance_once_waiting(clock: ManualClock, thread: threading.Thread, dt: float, unchanged=None) -> None:
+def advance_once_waiting(
+    clock: ManualClock, thread: threading.Thread, dt: float, unchanged=None
+) -> None:
     """Move the clock by ``dt`` once ``thread`` has read it again (so its deadline is already set).
 
     With ``unchanged`` (a function of the state): first move to 1 ms short of ``dt``, let the thread
@@ -96,7 +98,9 @@ def advance_once_waiting(clock: ManualClock, thread: threading.Thread, dt: float
         before = unchanged()
         clock.advance(dt - 0.001)
         seen = clock.reads[thread.ident]
-        assert wait_for(lambda: clock.reads[thread.ident] >= seen + 2), f"{thread.name} never looked again"
+        assert wait_for(lambda: clock.reads[thread.ident] >= seen + 2), (
+            f"{thread.name} never looked again"
+        )
         assert unchanged() == before, f"{thread.name} acted before {dt:g} s of the clock"
         dt = 0.001
     clock.advance(dt)
@@ -105,7 +109,9 @@ def advance_once_waiting(clock: ManualClock, thread: threading.Thread, dt: float
 def in_thread(fn) -> tuple[threading.Thread, dict]:
     """Start ``fn`` in a thread; its return value lands in the dict under "ok"."""
     result: dict = {}
-    worker = threading.Thread(target=lambda: result.setdefault("ok", fn()), name="sender", daemon=True)
+    worker = threading.Thread(
+        target=lambda: result.setdefault("ok", fn()), name="sender", daemon=True
+    )
     worker.start()
     return worker, result
 
@@ -185,8 +191,12 @@ def test_handshake_and_every_message(transport):
         now = time.monotonic()
         assert link.send_intent("left", "faster", 0.87, "turn_left", now - 0.04)
         [intent] = transport.applied(Intent)
-        assert (intent.direction.name, intent.speed.name, intent.confidence_e4, intent.motion_class) == (
-            "LEFT", "FASTER", 8700, "turn_left")
+        assert (
+            intent.direction.name,
+            intent.speed.name,
+            intent.confidence_e4,
+            intent.motion_class,
+        ) == ("LEFT", "FASTER", 8700, "turn_left")
         assert intent.window_timestamp_ms == int(round((now - 0.04) * 1000)) & 0xFFFFFFFF
         assert transport.sim.level == 1
         status = link.wait_status(1.0)
@@ -204,8 +214,12 @@ def test_loop_url_has_no_microcontroller_and_says_so():
     t0 = clock.t
     with pytest.raises(LinkError, match="no answer to HELLO on loop://") as err:
         HostLink.open("loop://", handshake_timeout=0.3, clock=clock)
-    assert clock.t - t0 >= 0.3  # it waited the whole handshake_timeout of its clock before giving up
-    assert "bad: {'type'" in str(err.value)  # it heard its own HELLOs echoed: host types are refused
+    assert (
+        clock.t - t0 >= 0.3
+    )  # it waited the whole handshake_timeout of its clock before giving up
+    assert "bad: {'type'" in str(
+        err.value
+    )  # it heard its own HELLOs echoed: host types are refused
 
 
 def test_open_reports_a_missing_port_clearly():
@@ -216,7 +230,9 @@ def test_open_reports_a_missing_port_clearly():
 def test_no_common_version_is_a_clear_link_error():
     t = Transport("vline", min_version=2, max_version=3)
     try:
-        with pytest.raises(LinkError, match=r"no common protocol version: host speaks 1..1, MCU 2..3"):
+        with pytest.raises(
+            LinkError, match=r"no common protocol version: host speaks 1..1, MCU 2..3"
+        ):
             HostLink.open(t.url, **FAST)
     finally:
         t.close()
@@ -248,10 +264,16 @@ def test_lost_acks_are_retried_with_the_same_seq_and_applied_once(clocked):
         link.heartbeat(True, 30)
         clocked.set_mcu_faults(DropAcks(2))
         t0 = clock.t
-        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
-        assert wait_for(lambda: len(clocked.applied(Intent)) == 1)  # the 1st attempt, its ACK dropped
+        worker, result = in_thread(
+            lambda: link.send_intent("straight", "faster", 0.9, "nod", clock())
+        )
+        assert wait_for(
+            lambda: len(clocked.applied(Intent)) == 1
+        )  # the 1st attempt, its ACK dropped
         for attempt in (1, 2):  # no ACK within ack_timeout of the clock: the same INTENT again
-            advance_once_waiting(clock, worker, FAST["ack_timeout"], unchanged=lambda: link.stats["retries"])
+            advance_once_waiting(
+                clock, worker, FAST["ack_timeout"], unchanged=lambda: link.stats["retries"]
+            )
             assert wait_for(lambda n=attempt: link.stats["retries"] == n)
         worker.join(timeout=5)
         assert result["ok"] is True
@@ -281,8 +303,12 @@ def test_retries_exhausted_send_stop_mark_down_then_recover(clocked):
         clocked.set_mcu_faults(FaultModel(drop=1.0))  # the MCU is heard no more
         clock.advance(0.01)  # a newer window
         t0 = clock.t
-        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
-        assert wait_for(lambda: len(clocked.applied(Intent)) == 2)  # the 1st attempt reached the MCU
+        worker, result = in_thread(
+            lambda: link.send_intent("straight", "faster", 0.9, "nod", clock())
+        )
+        assert wait_for(
+            lambda: len(clocked.applied(Intent)) == 2
+        )  # the 1st attempt reached the MCU
         for attempt in range(1, 5):
             advance_once_waiting(clock, worker, FAST["ack_timeout"])
             if attempt < 4:
@@ -292,7 +318,9 @@ def test_retries_exhausted_send_stop_mark_down_then_recover(clocked):
         assert result["ok"] is False and link.stats["retries"] == 3
         assert clock.t - t0 == pytest.approx(4 * FAST["ack_timeout"])  # 4 attempts x ack_timeout
         assert not link.is_up and "no ACK for INTENT after 4 attempt(s)" in link.down_reason
-        assert wait_for(lambda: clocked.applied(Stop) and clocked.applied(Stop)[-1] == Stop("link down"))
+        assert wait_for(
+            lambda: clocked.applied(Stop) and clocked.applied(Stop)[-1] == Stop("link down")
+        )
         assert sim.level == 0 and sim.watchdog_trips == 0
         assert not link.send_intent("straight", "faster", 0.9, "nod", clock())  # refused, no wait
         clocked.set_mcu_faults(None)  # the line heals
@@ -317,7 +345,9 @@ def test_reconnect_re_applies_the_hosts_config_before_driving(vline):
     with HostLink.open(vline.url, **FAST) as link:
         assert link.send_config(max_speed_pm=300, max_level=3)
         with vline.sim._lock:
-            vline.sim._reset_session(session=False)  # reboot: the MCU is back on full-speed defaults
+            vline.sim._reset_session(
+                session=False
+            )  # reboot: the MCU is back on full-speed defaults
         assert not link.send_intent("straight", "faster", 0.9, "nod", time.monotonic())
         assert wait_for(lambda: (link.heartbeat(True, 30), link.is_up)[1], timeout=3.0, step=0.02)
         assert vline.sim.config.max_speed_pm == 300 and vline.sim.config.max_level == 3
@@ -338,7 +368,9 @@ def test_silence_from_the_mcu_marks_the_link_down(vline):
         clock.advance(0.02)
         assert not link.is_up and "nothing received from the MCU" in link.down_reason
         t0 = clock.t
-        stopper, _ = in_thread(lambda: link.stop("no answer"))  # always sendable: returns, never raises
+        stopper, _ = in_thread(
+            lambda: link.stop("no answer")
+        )  # always sendable: returns, never raises
         for _ in range(FAST["retries"] + 1):  # no ACK: it gives up after its attempts
             advance_once_waiting(clock, stopper, FAST["ack_timeout"])
         stopper.join(timeout=5)
@@ -353,12 +385,21 @@ def test_bad_arguments_are_refused_with_the_field_named(vline):
     with HostLink.open(vline.url, **FAST) as link:
         now = time.monotonic()
         for kwargs, field in [
-            ({"direction": "up"}, "direction"), ({"speed": "fast"}, "speed"),
-            ({"confidence": 1.5}, "confidence"), ({"confidence": math.nan}, "confidence"),
-            ({"motion_class": "x" * 17}, "motion_class"), ({"window_timestamp": time.time()}, "time.monotonic"),
+            ({"direction": "up"}, "direction"),
+            ({"speed": "fast"}, "speed"),
+            ({"confidence": 1.5}, "confidence"),
+            ({"confidence": math.nan}, "confidence"),
+            ({"motion_class": "x" * 17}, "motion_class"),
+            ({"window_timestamp": time.time()}, "time.monotonic"),
         ]:
-            args = {"direction": "left", "speed": "keep", "confidence": 0.5, "motion_class": "nod",
-                    "window_timestamp": now, **kwargs}
+            args = {
+                "direction": "left",
+                "speed": "keep",
+                "confidence": 0.5,
+                "motion_class": "nod",
+                "window_timestamp": now,
+                **kwargs,
+            }
             with pytest.raises(ValueError, match=field):
                 link.send_intent(**args)
         with pytest.raises(ValueError, match="unknown CONFIG field"):
@@ -394,7 +435,9 @@ def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
             assert link.config.watchdog_ms == 300
             beats = 0
 
-            def beat() -> None:  # one frame of the perception loop at 50 Hz, the MCU has it before the next
+            def beat() -> (
+                None
+            ):  # one frame of the perception loop at 50 Hz, the MCU has it before the next
                 nonlocal beats
                 clock.advance(0.02)
                 link.heartbeat(True, 50)
@@ -418,11 +461,15 @@ def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
                 clock.advance(0.01)
                 sim_steps(clock, t.sim)
             trip = t.sim.trips[-1]
-            print(f"\npty: watchdog tripped {trip.trip_delay * 1000:.1f} ms after the last heartbeat "
-                  f"(limit 300 ms), chair standing {trip.stop_delay * 1000:.1f} ms after it "
-                  f"(from {trip.speed_at_trip:.0f} pm at 2000 pm/s)")
+            print(
+                f"\npty: watchdog tripped {trip.trip_delay * 1000:.1f} ms after the last heartbeat "
+                f"(limit 300 ms), chair standing {trip.stop_delay * 1000:.1f} ms after it "
+                f"(from {trip.speed_at_trip:.0f} pm at 2000 pm/s)"
+            )
             assert trip.last_feed == pytest.approx(last_beat)
-            assert 0.300 <= trip.trip_delay <= 0.310 + 1e-9  # the first 10 ms step past the deadline
+            assert (
+                0.300 <= trip.trip_delay <= 0.310 + 1e-9
+            )  # the first 10 ms step past the deadline
             assert trip.stop_delay <= 0.300 + trip.speed_at_trip / 2000 + 0.02
             assert t.sim.watchdog_trips == 1 and t.sim.level == 0
             for _ in range(200):  # STATUS goes out on the MCU's clock
@@ -437,17 +484,23 @@ def test_watchdog_stops_the_chair_within_its_deadline_over_a_pty():
 
 
 def test_stop_goes_out_at_once_while_another_thread_waits_for_an_ack(vline):
-    clock = ManualClock()  # held after the handshake: the INTENT's first ACK wait would last for ever
+    clock = (
+        ManualClock()
+    )  # held after the handshake: the INTENT's first ACK wait would last for ever
     clock.follow_real()
     with HostLink.open(vline.url, clock=clock, **FAST) as link, clock.real_at_exit():
         clock.hold()  # opened in real time (HELLO resent every 100 ms); held from here
         link.heartbeat(True, 30)
         vline.line.set_faults("b", DropAcks(100))  # INTENT ACKs never arrive
-        worker, result = in_thread(lambda: link.send_intent("straight", "faster", 0.9, "nod", clock()))
+        worker, result = in_thread(
+            lambda: link.send_intent("straight", "faster", 0.9, "nod", clock())
+        )
         assert wait_for(lambda: len(vline.applied(Intent)) == 1)  # the INTENT waits for its ACK
         stopper, _ = in_thread(lambda: link.stop("user pressed stop"))
         stopper.join(timeout=5)
-        assert not stopper.is_alive() and worker.is_alive()  # STOP ACKed while the INTENT still waits
+        assert (
+            not stopper.is_alive() and worker.is_alive()
+        )  # STOP ACKed while the INTENT still waits
         assert link.stats["stop_acked"] == 1
         advance_once_waiting(clock, worker, FAST["ack_timeout"])  # the INTENT's ACK wait runs out
         worker.join(timeout=5)
@@ -469,7 +522,10 @@ def test_host_over_socket_url_to_a_simulator_listening_on_tcp():
     probe.close()
     sims = []
     server = threading.Thread(
-        target=lambda: sims.append(McuSim(SocketPort.listen("127.0.0.1", tcp_port, accept_timeout=5.0)).start()))
+        target=lambda: sims.append(
+            McuSim(SocketPort.listen("127.0.0.1", tcp_port, accept_timeout=5.0)).start()
+        )
+    )
     server.start()
     link = None
     deadline = time.monotonic() + 5.0

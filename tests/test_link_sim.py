@@ -72,8 +72,13 @@ class Rig:
 
     def replies(self, kind=None):
         self.sim.step()
-        out = [r.msg for r in self.decoder.feed(self.host.read(self.host.in_waiting or 1)
-                                                 if self.host.in_waiting else b"") if isinstance(r, Frame)]
+        out = [
+            r.msg
+            for r in self.decoder.feed(
+                self.host.read(self.host.in_waiting or 1) if self.host.in_waiting else b""
+            )
+            if isinstance(r, Frame)
+        ]
         return [m for m in out if kind is None or isinstance(m, kind)]
 
     def hello(self):
@@ -87,7 +92,9 @@ class Rig:
         self.sim.step()
 
     def intent(self, direction=Direction.STRAIGHT, speed=Speed.KEEP, ts=None, seq=None):
-        s = self.send(Intent(direction, speed, 9000, self.host_ms - 20 if ts is None else ts, "test"), seq)
+        s = self.send(
+            Intent(direction, speed, 9000, self.host_ms - 20 if ts is None else ts, "test"), seq
+        )
         answers = [m for m in self.replies((Ack, Nack)) if m.acked_seq == s]
         assert len(answers) == 1, answers
         return answers[0]
@@ -255,8 +262,10 @@ def test_watchdog_stops_within_its_deadline_and_never_resumes_alone(rig):
     last = rig.clock.t
     rig.advance(1.0, step=0.001)
     [trip] = rig.sim.trips
-    print(f"\nfake clock: watchdog tripped {trip.trip_delay * 1000:.1f} ms after the last heartbeat, "
-          f"standstill after {trip.stop_delay * 1000:.1f} ms (from {trip.speed_at_trip:.0f} pm)")
+    print(
+        f"\nfake clock: watchdog tripped {trip.trip_delay * 1000:.1f} ms after the last heartbeat, "
+        f"standstill after {trip.stop_delay * 1000:.1f} ms (from {trip.speed_at_trip:.0f} pm)"
+    )
     assert trip.last_feed == last
     assert 0.300 <= trip.trip_delay <= 0.302
     assert trip.stop_delay <= 0.300 + 1000 / 2000 + 0.003
@@ -309,7 +318,9 @@ def test_corrupted_frames_are_counted_by_reason_and_never_applied(rig):
     rig.hello()
     rig.heartbeat()
     rig.advance(0.02)
-    wire = bytearray(encode_frame(Intent(Direction.LEFT, Speed.FASTER, 9000, rig.host_ms - 5, "x"), 50))
+    wire = bytearray(
+        encode_frame(Intent(Direction.LEFT, Speed.FASTER, 9000, rig.host_ms - 5, "x"), 50)
+    )
     wire[7] ^= 0x10
     rig.host.write(bytes(wire))
     rig.host.write(encode_frame(Heartbeat(True, 3000, rig.host_ms), 51, version=9))
@@ -325,7 +336,12 @@ def test_corrupted_frames_are_counted_by_reason_and_never_applied(rig):
 _actions = st.one_of(
     st.tuples(st.just("advance"), st.floats(0.001, 0.4)),
     st.tuples(st.just("hb"), st.booleans(), st.sampled_from([0, 300, 3000])),
-    st.tuples(st.just("intent"), st.sampled_from(Direction), st.sampled_from(Speed), st.integers(-300, 900)),
+    st.tuples(
+        st.just("intent"),
+        st.sampled_from(Direction),
+        st.sampled_from(Speed),
+        st.integers(-300, 900),
+    ),
     st.tuples(st.just("dup_last")),
     st.tuples(st.just("flip_last"), st.integers(0, 10_000)),
     st.tuples(st.just("stop")),
@@ -386,11 +402,15 @@ def test_safety_invariants_hold_for_any_host_behaviour(actions):
                 silent = r.clock.t - sim.last_feed
                 if silent > cfg.watchdog_ms / 1000 + 1000 / cfg.stop_decel_pm_s + 0.02:
                     assert sim.speed == 0, f"still moving {silent:.3f} s after the last valid frame"
-            since = list(sim.applied)[len(sim.applied) - (sim.applied_total - applied_before):]  # bounded record
+            since = list(sim.applied)[
+                len(sim.applied) - (sim.applied_total - applied_before) :
+            ]  # bounded record
             new = [m for _t, _s, m in since if isinstance(m, Intent)]
             for m in new:
                 if last_intents:
-                    assert wrap_diff(m.window_timestamp_ms, last_intents[-1]) > 0, "older window applied"
+                    assert wrap_diff(m.window_timestamp_ms, last_intents[-1]) > 0, (
+                        "older window applied"
+                    )
                 last_intents.append(m.window_timestamp_ms)
             if any(isinstance(m, Hello) for _t, _s, m in since):
                 last_intents.clear()

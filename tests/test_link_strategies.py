@@ -40,8 +40,14 @@ def messages():
     return st.one_of(
         st.builds(Hello, u8, u8, u16, u32),
         st.builds(Heartbeat, st.booleans(), u16, u32),
-        st.builds(Intent, st.sampled_from(Direction), st.sampled_from(Speed), st.integers(0, 10000), u32,
-                  printable),
+        st.builds(
+            Intent,
+            st.sampled_from(Direction),
+            st.sampled_from(Speed),
+            st.integers(0, 10000),
+            u32,
+            printable,
+        ),
         st.builds(Stop, st.text(max_size=12)),
         configs(),
         st.builds(Caps, u8, u8, u8, u8, u16, u8, u16, u16),

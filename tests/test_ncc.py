@@ -11,12 +11,14 @@ from wheelintent.core.ncc import best_match, classify_by_templates, ncc_map, ncc
 def _formula_at(image: np.ndarray, template: np.ndarray, x: int, y: int) -> float:
     """Eq 3-45 written out term by term for one placement (no vectorisation at all)."""
     h, w = template.shape
-    region = image[y:y + h, x:x + w].astype(np.float64)
+    region = image[y : y + h, x : x + w].astype(np.float64)
     g = template.astype(np.float64)
     gm, rm = g.mean(), region.mean()
     num = sum((g[k, j] - gm) * (region[k, j] - rm) for k in range(h) for j in range(w))
-    den = np.sqrt(sum((g[k, j] - gm) ** 2 for k in range(h) for j in range(w))
-                  * sum((region[k, j] - rm) ** 2 for k in range(h) for j in range(w)))
+    den = np.sqrt(
+        sum((g[k, j] - gm) ** 2 for k in range(h) for j in range(w))
+        * sum((region[k, j] - rm) ** 2 for k in range(h) for j in range(w))
+    )
     return float(num / den)
 
 
@@ -29,7 +31,7 @@ def test_opencv_equals_formula(seed: int) -> None:
     ref = ncc_map_reference(image, template)
     assert fast.shape == ref.shape == (10, 12)
     np.testing.assert_allclose(fast, ref, atol=2e-5)
-    for (x, y) in [(0, 0), (11, 9), (5, 3)]:
+    for x, y in [(0, 0), (11, 9), (5, 3)]:
         assert ref[y, x] == pytest.approx(_formula_at(image, template, x, y), abs=1e-9)
 
 
@@ -45,7 +47,10 @@ def test_invariant_to_gain_and_offset_and_finds_the_patch() -> None:
     assert loc2 == (30, 12) and score2 == pytest.approx(1.0, abs=1e-4)
     # an inverted patch anti-correlates
     assert ncc_map(image, -template)[12, 30] == pytest.approx(-1.0, abs=1e-4)
-    assert ncc_map(image, template).max() <= 1.0 + 1e-5 and ncc_map(image, template).min() >= -1.0 - 1e-5
+    assert (
+        ncc_map(image, template).max() <= 1.0 + 1e-5
+        and ncc_map(image, template).min() >= -1.0 - 1e-5
+    )
 
 
 def test_classify_by_templates_threshold() -> None:

@@ -39,8 +39,16 @@ def _toy(n: int, seed: int, size: int = 32) -> tuple[np.ndarray, np.ndarray]:
 @pytest.fixture(scope="module")
 def toy_net() -> tuple[PoseNet, np.ndarray, np.ndarray]:
     x, y = _toy(600, 0)
-    net = PoseNet(channels=(8, 16, 16), hidden=32, input_pool=1, epochs=12, max_rot_deg=0.0, max_shift=0.0,
-                  max_scale=0.0, seed=0).fit(x, y)
+    net = PoseNet(
+        channels=(8, 16, 16),
+        hidden=32,
+        input_pool=1,
+        epochs=12,
+        max_rot_deg=0.0,
+        max_shift=0.0,
+        max_scale=0.0,
+        seed=0,
+    ).fit(x, y)
     return net, x, y
 
 
@@ -49,7 +57,9 @@ def test_pose_net_learns_toy_angles(toy_net) -> None:
     xt, yt = _toy(200, 1)
     err = np.abs(net.predict(xt) - yt).mean(axis=0)
     base = np.abs(yt - yt.mean(axis=0)).mean(axis=0)
-    print(f"toy held-out MAE yaw {err[0]:.2f}, pitch {err[1]:.2f} deg (predicting the mean: {base[0]:.1f}, {base[1]:.1f})")
+    print(
+        f"toy held-out MAE yaw {err[0]:.2f}, pitch {err[1]:.2f} deg (predicting the mean: {base[0]:.1f}, {base[1]:.1f})"
+    )
     assert err.max() < 0.35 * base.min()
     assert net.loss_curve_[-1] < net.loss_curve_[0]
     assert net.weights_.n_params < 100_000
@@ -69,21 +79,51 @@ def test_numpy_torch_and_onnx_agree(toy_net) -> None:
 
 def test_training_is_seeded() -> None:
     x, y = _toy(64, 3, size=16)
-    a = PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=5).fit(x, y).weights_.arrays()
-    b = PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=5).fit(x, y).weights_.arrays()
-    c = PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=6).fit(x, y).weights_.arrays()
+    a = (
+        PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=5)
+        .fit(x, y)
+        .weights_.arrays()
+    )
+    b = (
+        PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=5)
+        .fit(x, y)
+        .weights_.arrays()
+    )
+    c = (
+        PoseNet(channels=(4, 8), hidden=8, input_pool=1, epochs=2, seed=6)
+        .fit(x, y)
+        .weights_.arrays()
+    )
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert not all(np.array_equal(a[k], c[k]) for k in a)
 
 
 def test_input_pool_matches_onnx_average_pool() -> None:
     rng = np.random.default_rng(0)
-    w = PoseNetWeights(24, ((rng.normal(size=(4, 1, 3, 3)).astype(np.float32), rng.normal(size=4).astype(np.float32)),),
-                       ((rng.normal(size=(2, 4 * 6 * 6)).astype(np.float32), rng.normal(size=2).astype(np.float32)),), 2)
-    sess = ort.InferenceSession(graphs.pose_net_graph(w).SerializeToString(), providers=["CPUExecutionProvider"])
+    w = PoseNetWeights(
+        24,
+        (
+            (
+                rng.normal(size=(4, 1, 3, 3)).astype(np.float32),
+                rng.normal(size=4).astype(np.float32),
+            ),
+        ),
+        (
+            (
+                rng.normal(size=(2, 4 * 6 * 6)).astype(np.float32),
+                rng.normal(size=2).astype(np.float32),
+            ),
+        ),
+        2,
+    )
+    sess = ort.InferenceSession(
+        graphs.pose_net_graph(w).SerializeToString(), providers=["CPUExecutionProvider"]
+    )
     for _ in range(5):
         c = rng.normal(size=(24, 24)).astype(np.float32)
-        np.testing.assert_allclose(sess.run(None, {"crop": c})[0], pose_forward(c, w), atol=1e-4, rtol=1e-4)
+        np.testing.assert_allclose(
+            sess.run(None, {"crop": c})[0], pose_forward(c, w), atol=1e-4, rtol=1e-4
+        )
     again = PoseNetWeights.from_arrays(24, w.arrays(), 2)
     c = rng.normal(size=(24, 24)).astype(np.float32)
     np.testing.assert_array_equal(pose_forward(c, again), pose_forward(c, w))
@@ -94,12 +134,18 @@ def test_bad_weights_and_inputs_are_refused() -> None:
     with pytest.raises(ValueError, match="fc 0"):
         PoseNetWeights(16, (good_conv,), ((np.zeros((2, 5), np.float32), np.zeros(2, np.float32)),))
     with pytest.raises(ValueError, match="2 outputs|expected 2"):
-        PoseNetWeights(16, (good_conv,), ((np.zeros((3, 4 * 8 * 8), np.float32), np.zeros(3, np.float32)),))
-    w = PoseNetWeights(16, (good_conv,), ((np.zeros((2, 4 * 8 * 8), np.float32), np.zeros(2, np.float32)),))
+        PoseNetWeights(
+            16, (good_conv,), ((np.zeros((3, 4 * 8 * 8), np.float32), np.zeros(3, np.float32)),)
+        )
+    w = PoseNetWeights(
+        16, (good_conv,), ((np.zeros((2, 4 * 8 * 8), np.float32), np.zeros(2, np.float32)),)
+    )
     with pytest.raises(ValueError, match="expects 16x16"):
         pose_forward(np.zeros((20, 20), np.float32), w)
     with pytest.raises(ValueError, match="finite"):
-        PoseNet(epochs=1).fit(np.zeros((10, 16, 16), np.float32), np.full((10, 2), np.nan, np.float32))
+        PoseNet(epochs=1).fit(
+            np.zeros((10, 16, 16), np.float32), np.full((10, 2), np.nan, np.float32)
+        )
 
 
 # ------------------------------------------------------------------ synthetic subjects (slow)
@@ -115,14 +161,34 @@ def held_out(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("pose")
     # the net generalises with the number of subjects far more than with frames per subject
-    train = synth.generate_dataset(root / "train", "head", subjects=12, seed=21, clips=0, frames_per_pose=3,
-                                   sequences_per_class=1, size=(192, 256))
-    test = synth.generate_dataset(root / "test", "head", subjects=2, seed=22, subject_offset=60, clips=1,
-                                  clip_seconds=3.0, frames_per_pose=4, sequences_per_class=2, size=(192, 256))
+    train = synth.generate_dataset(
+        root / "train",
+        "head",
+        subjects=12,
+        seed=21,
+        clips=0,
+        frames_per_pose=3,
+        sequences_per_class=1,
+        size=(192, 256),
+    )
+    test = synth.generate_dataset(
+        root / "test",
+        "head",
+        subjects=2,
+        seed=22,
+        subject_offset=60,
+        clips=1,
+        clip_seconds=3.0,
+        frames_per_pose=4,
+        sequences_per_class=2,
+        size=(192, 256),
+    )
     rec = HeadRecogniser(pose_epochs=12, seed=0).fit(load_dataset(train))
     state = rec.save(root / "state")
     # a small training set: the bundle's self-test comes from its own labelled sequences
-    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []}, selftest_data=train)
+    bundle = write_bundle(
+        state, root / "bundle", provenance={"training_data": []}, selftest_data=train
+    )
     return rec, state, bundle, load_dataset(test)
 
 
@@ -157,18 +223,25 @@ def test_held_out_pose_error_and_intents(held_out) -> None:
     abs_mae = np.abs(np.concatenate(diffs)).mean(axis=0)
     err = np.abs(np.concatenate([d - d.mean(axis=0) for d in diffs]))
     truths = [np.concatenate([t for s2, _, t in ok if s2.subject == subj]) for subj in by_subject]
-    spread = np.abs(np.concatenate([t - t.mean(axis=0) for t in truths])).mean(axis=0)  # predicting the mean
+    spread = np.abs(np.concatenate([t - t.mean(axis=0) for t in truths])).mean(
+        axis=0
+    )  # predicting the mean
     mae = err.mean(axis=0)
     acc = {}
-    for fam, fn, name in (("rotation", rotation_intent_of_window, "yaw_angle"), ("vertical", vertical_intent_of_window, "pitch_angle")):
+    for fam, fn, name in (
+        ("rotation", rotation_intent_of_window, "yaw_angle"),
+        ("vertical", vertical_intent_of_window, "pitch_angle"),
+    ):
         rule = rec.rules_[f"{fam}_intent"][name]
         got = [(s.label, fn(w, rule)[0]) for s, w, _ in ok if s.family == fam]
         acc[fam] = float(np.mean([a == b for a, b in got]))
         assert all(b == "centre" for a, b in got if a == "centre"), f"{fam}: a still window fired"
-    print(f"held-out (2 subjects, 12 training subjects): yaw/pitch MAE {mae[0]:.2f} / {mae[1]:.2f} deg "
-          f"without each subject's bias ({abs_mae[0]:.2f} / {abs_mae[1]:.2f} absolute) "
-          f"(spread {spread[0]:.1f} / {spread[1]:.1f}); intent accuracy rotation {acc['rotation']:.3f}, "
-          f"vertical {acc['vertical']:.3f}")
+    print(
+        f"held-out (2 subjects, 12 training subjects): yaw/pitch MAE {mae[0]:.2f} / {mae[1]:.2f} deg "
+        f"without each subject's bias ({abs_mae[0]:.2f} / {abs_mae[1]:.2f} absolute) "
+        f"(spread {spread[0]:.1f} / {spread[1]:.1f}); intent accuracy rotation {acc['rotation']:.3f}, "
+        f"vertical {acc['vertical']:.3f}"
+    )
     # measured: MAE 3.3 / 4.0 deg (predicting the mean: 4.5 / 4.6), accuracy 0.90 / 0.75; on 24 training
     # subjects and 4 held out (docs/HEAD_METHODS.md "Learned pose") 2.6 / 3.0 deg, 87.5 / 89.2%
     assert mae[0] < 5.0 and mae[1] < 6.0
@@ -184,7 +257,7 @@ def test_held_out_stationary_clip_fires_nothing(held_out) -> None:
     for clip in clips:
         frames = video_frames(clip.path)
         assert len(frames) >= 20
-        got = [rec.decide(frames[i:i + 10]).motion_class for i in range(0, len(frames) - 9, 2)]
+        got = [rec.decide(frames[i : i + 10]).motion_class for i in range(0, len(frames) - 9, 2)]
         fired = [c for c in got if c not in (None, "centre")]
         print(f"{clip.path.name}: {len(fired)} of {len(got)} windows fired {fired}")
         assert "centre" in got
@@ -203,7 +276,10 @@ def test_bundle_pose_graph_matches_the_reference(held_out) -> None:
     meta = json.loads((bundle_dir / "bundle.json").read_text())
     roles = {g["name"]: g["role"] for g in meta["graphs"]}
     assert roles.get("pose_net") == "pose_net" and meta["features"]["pose_graph"] == "pose_net"
-    assert meta["decision"]["rules"]["chosen"] == {"rotation": "yaw_angle", "vertical": "pitch_angle"}
+    assert meta["decision"]["rules"]["chosen"] == {
+        "rotation": "yaw_angle",
+        "vertical": "pitch_angle",
+    }
     from wheelintent.runtime.trust import Trust
 
     onnx_rec = OnnxRecogniser(load_bundle(bundle_dir, trust=Trust(allow_unsigned=True)))

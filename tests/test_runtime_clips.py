@@ -27,8 +27,16 @@ def test_true_motions_finds_turns_and_nods_not_sway() -> None:
 
 
 def test_score_counts_hits_once_and_false_intents() -> None:
-    motions = [Motion("rotation", "right", 2.0, 2.6, 12.0), Motion("vertical", "faster", 5.0, 5.8, -10.0)]
-    fired = [(2.4, "rotation", "right"), (3.0, "rotation", "right"), (5.5, "rotation", "left"), (6.2, "vertical", "faster")]
+    motions = [
+        Motion("rotation", "right", 2.0, 2.6, 12.0),
+        Motion("vertical", "faster", 5.0, 5.8, -10.0),
+    ]
+    fired = [
+        (2.4, "rotation", "right"),
+        (3.0, "rotation", "right"),
+        (5.5, "rotation", "left"),
+        (6.2, "vertical", "faster"),
+    ]
     s = score_clip(fired, motions, stationary=False, late_s=0.8)
     assert s == {"fired": 4, "false": 1, "of_uncounted_motions": 0, "motions": 2, "hit": 2}
     assert score_clip(fired, motions, stationary=True)["false"] == 4
@@ -41,21 +49,46 @@ import wheelintent.synth as synth  # noqa: E402
 
 
 @pytest.mark.slow
-def test_cli_runs_the_shipped_bundle_over_clips(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_cli_runs_the_shipped_bundle_over_clips(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     from wheelintent.cli import main
 
-    data = synth.generate_dataset(tmp_path / "d", "head", subjects=1, seed=9, subject_offset=90, clips=2,
-                                  clip_seconds=5.0, frames_per_pose=0, sequences_per_class=0, size=(288, 384))
-    assert main(["evaluate-clips", "--data", str(data), "--report", str(tmp_path / "r"), "--quiet"]) == 0
+    data = synth.generate_dataset(
+        tmp_path / "d",
+        "head",
+        subjects=1,
+        seed=9,
+        subject_offset=90,
+        clips=2,
+        clip_seconds=5.0,
+        frames_per_pose=0,
+        sequences_per_class=0,
+        size=(288, 384),
+    )
+    assert (
+        main(["evaluate-clips", "--data", str(data), "--report", str(tmp_path / "r"), "--quiet"])
+        == 0
+    )
     rep = json.loads((tmp_path / "r" / "clips_report.json").read_text())
     rows = {r["content"]: r for r in rep["clips"]}
     assert set(rows) == {"stationary", "rotation"} and all(r["truth"] for r in rows.values())
     assert rows["stationary"]["fired"] == 0  # a still head fires nothing
     assert rows["rotation"]["motions"] >= 1 and rows["rotation"]["true_motions"]
     assert "stationary: 1 clips" in capsys.readouterr().out
-    assert (tmp_path / "r" / "clips_report.md").read_text().startswith("# The runtime on long clips")
+    assert (
+        (tmp_path / "r" / "clips_report.md").read_text().startswith("# The runtime on long clips")
+    )
     # no clips: a clear error
-    empty = synth.generate_dataset(tmp_path / "e", "head", subjects=1, seed=9, clips=0, frames_per_pose=1,
-                                   sequences_per_class=0, size=(96, 128))
+    empty = synth.generate_dataset(
+        tmp_path / "e",
+        "head",
+        subjects=1,
+        seed=9,
+        clips=0,
+        frames_per_pose=1,
+        sequences_per_class=0,
+        size=(96, 128),
+    )
     assert main(["evaluate-clips", "--data", str(empty), "--report", str(tmp_path / "x")]) == 1
     assert "no head clips" in capsys.readouterr().err

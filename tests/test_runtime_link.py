@@ -41,8 +41,11 @@ def test_intent_heartbeat_and_stop_reach_the_mcu(link_and_sim) -> None:
     sink = LinkSink(link, 25.0)
     ok = {"observation": {"ok": True}}
     frames(sink)
-    sink.window(ok, Command("drive", "confirmed", "centre_to_down", "straight", "faster", 0.9, 2),
-                time.monotonic())
+    sink.window(
+        ok,
+        Command("drive", "confirmed", "centre_to_down", "straight", "faster", 0.9, 2),
+        time.monotonic(),
+    )
     assert wait_for(lambda: sim.snapshot()["level"] == 1)
     assert sink.failures == 0
     for _ in range(5):  # heartbeats keep the MCU's watchdog fed
@@ -51,7 +54,9 @@ def test_intent_heartbeat_and_stop_reach_the_mcu(link_and_sim) -> None:
     assert sim.snapshot()["watchdog_trips"] == 0 and sim.snapshot()["level"] == 1
     sink.window({"observation": {"ok": False}}, Command("stop", "lost"), time.monotonic())
     assert wait_for(lambda: sim.snapshot()["level"] == 0)
-    assert wait_for(lambda: link.stats["stop_acked"] >= 1)  # the confirmation, from the sender thread
+    assert wait_for(
+        lambda: link.stats["stop_acked"] >= 1
+    )  # the confirmation, from the sender thread
     n = sink.stops
     sink.window({"observation": {"ok": False}}, Command("stop", "lost"), time.monotonic())
     assert sink.stops == n  # STOP is sent when stopping starts, not on every window
@@ -65,7 +70,11 @@ def test_watchdog_stop_goes_over_the_link(link_and_sim) -> None:
     sink = LinkSink(link, 25.0)
     ok = {"observation": {"ok": True}}
     frames(sink)
-    sink.window(ok, Command("drive", "confirmed", "up_to_centre", "straight", "faster", 0.9, 2), time.monotonic())
+    sink.window(
+        ok,
+        Command("drive", "confirmed", "up_to_centre", "straight", "faster", 0.9, 2),
+        time.monotonic(),
+    )
     assert wait_for(lambda: sim.snapshot()["level"] == 1)
     before = link.stats["stop_acked"]
     sink.stop("frame_timeout")

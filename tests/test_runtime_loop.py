@@ -34,15 +34,23 @@ BLANK = np.full((240, 320, 3), (70, 80, 60), np.uint8)
 
 @pytest.fixture(scope="module")
 def bundle_dir(tmp_path_factory) -> Path:
-    return write_head_bundle(handmade_head_state(crop_size=24), tmp_path_factory.mktemp("b") / "b",
-                             provenance={"training_data": []}, policy={"neutral_seconds": 0.4})
+    return write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path_factory.mktemp("b") / "b",
+        provenance={"training_data": []},
+        policy={"neutral_seconds": 0.4},
+    )
 
 
 def runtime(bundle_dir: Path, **kw) -> tuple[Runtime, io.StringIO, LoggingLink]:
     out = io.StringIO()
     link = LoggingLink()
-    rt = Runtime(OnnxRecogniser(load_bundle(bundle_dir, trust=DEV)), [JsonLinesSink(out), LinkSink(link, 25.0)],
-                 source_rate=25.0, **kw)
+    rt = Runtime(
+        OnnxRecogniser(load_bundle(bundle_dir, trust=DEV)),
+        [JsonLinesSink(out), LinkSink(link, 25.0)],
+        source_rate=25.0,
+        **kw,
+    )
     return rt, out, link
 
 
@@ -60,7 +68,9 @@ def test_records_calibrate_then_decide_and_are_json(bundle_dir: Path) -> None:
 
 
 @pytest.mark.parametrize("bad", ["no_face", "unreadable"])
-def test_lost_face_or_unreadable_frame_stops_never_the_last_guess(bundle_dir: Path, bad: str) -> None:
+def test_lost_face_or_unreadable_frame_stops_never_the_last_guess(
+    bundle_dir: Path, bad: str
+) -> None:
     rt, _, link = runtime(bundle_dir)
     for i in range(25):
         rt.process(Frame(i, i / 25.0, head_frame()))
@@ -117,7 +127,9 @@ def test_a_stalled_camera_stops_the_chair_within_the_timeout(bundle_dir: Path) -
     assert any(json.loads(x).get("event") == "stop" for x in out.getvalue().splitlines())
 
 
-def test_file_sources_are_processed_every_frame_once_by_the_cli(bundle_dir: Path, tmp_path: Path) -> None:
+def test_file_sources_are_processed_every_frame_once_by_the_cli(
+    bundle_dir: Path, tmp_path: Path
+) -> None:
     from wheelintent.cli import main
 
     folder = tmp_path / "frames"
@@ -126,8 +138,25 @@ def test_file_sources_are_processed_every_frame_once_by_the_cli(bundle_dir: Path
         cv2.imwrite(str(folder / f"{i:03d}.png"), head_frame())
     out = tmp_path / "out.jsonl"
     video = tmp_path / "ann.mp4"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(folder), "--out", str(out),
-                 "--annotate", str(video), "--confirm", "3", "--allow-unsigned"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle_dir),
+                "--source",
+                str(folder),
+                "--out",
+                str(out),
+                "--annotate",
+                str(video),
+                "--confirm",
+                "3",
+                "--allow-unsigned",
+            ]
+        )
+        == 0
+    )
     recs = [json.loads(x) for x in out.read_text().splitlines()]
     assert [r["frame"] for r in recs] == list(range(30))
     assert not any(r["fired"] for r in recs)
@@ -171,15 +200,32 @@ def test_a_30fps_video_is_resampled_to_the_bundles_rate(bundle_dir: Path, tmp_pa
         vw.write(head_frame())
     vw.release()
     out = tmp_path / "o.jsonl"
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(path), "--out", str(out), "--allow-unsigned"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle_dir),
+                "--source",
+                str(path),
+                "--out",
+                str(out),
+                "--allow-unsigned",
+            ]
+        )
+        == 0
+    )
     recs = [json.loads(x) for x in out.read_text().splitlines()]
     assert len(recs) == 36 and all(r["window"]["resampled"] for r in recs)
     # 10 frames at 25 fps span 0.36 s = 10.8 frames at 30 fps: the first full window ends at frame 11
-    assert [r["window"]["reason"] for r in recs[:11]] == ["filling"] * 11 and recs[11]["window"]["valid"]
+    assert [r["window"]["reason"] for r in recs[:11]] == ["filling"] * 11 and recs[11]["window"][
+        "valid"
+    ]
 
 
 def test_recentre_stops_even_with_a_hold_policy_and_a_failing_sink_does_not_block_the_link(
-        bundle_dir: Path) -> None:
+    bundle_dir: Path,
+) -> None:
     from dataclasses import replace
 
     from wheelintent.runtime.safety import Policy
@@ -205,11 +251,22 @@ def test_a_head_carried_across_the_view_fires_nothing(bundle_dir: Path) -> None:
     rt, _, link = runtime(bundle_dir)
     for i in range(20):
         rt.process(Frame(i, i / 25.0, head_frame()))
-    recs = [rt.process(Frame(20 + i, (20 + i) / 25.0, head_frame(dx=-10 * i, turn=-i // 2))) for i in range(12)]
+    recs = [
+        rt.process(Frame(20 + i, (20 + i) / 25.0, head_frame(dx=-10 * i, turn=-i // 2)))
+        for i in range(12)
+    ]
     moving = [r for r in recs if r["window"]["valid"] and r["window"]["drift"] > 0.3]
     assert len(moving) >= 6, [r["window"] for r in recs]
-    assert all(r["reason"] == "head_translating" and r["command"]["action"] == "hold" for r in moving)
+    assert all(
+        r["reason"] == "head_translating" and r["command"]["action"] == "hold" for r in moving
+    )
     assert not any(r["fired"] for r in recs)
     # once the head rests at its new place for a window, its windows are read again
-    rest = [rt.process(Frame(32 + i, (32 + i) / 25.0, head_frame(dx=-110, turn=-5))) for i in range(12)]
-    assert rest[-1]["window"]["valid"] and rest[-1]["window"]["drift"] < 0.05 and rest[-1]["reason"] != "head_translating"
+    rest = [
+        rt.process(Frame(32 + i, (32 + i) / 25.0, head_frame(dx=-110, turn=-5))) for i in range(12)
+    ]
+    assert (
+        rest[-1]["window"]["valid"]
+        and rest[-1]["window"]["drift"] < 0.05
+        and rest[-1]["reason"] != "head_translating"
+    )

@@ -15,8 +15,20 @@ pytest.importorskip("onnx")
 from wheelintent.export.bundle_writer import write_head_bundle  # noqa: E402
 from wheelintent.export.handmade import handmade_head_state  # noqa: E402
 
-RUNTIME_MODULES = ["annotate", "bundle", "capture", "cli", "jsoncheck", "loop", "neutral", "onnxinfo",
-                   "recogniser", "safety", "sinks", "window"]
+RUNTIME_MODULES = [
+    "annotate",
+    "bundle",
+    "capture",
+    "cli",
+    "jsoncheck",
+    "loop",
+    "neutral",
+    "onnxinfo",
+    "recogniser",
+    "safety",
+    "sinks",
+    "window",
+]
 
 SCRIPT = textwrap.dedent("""
     import importlib, importlib.abc, json, sys
@@ -56,11 +68,16 @@ SCRIPT = textwrap.dedent("""
 
 
 def test_runtime_runs_without_heavy_packages(tmp_path: Path) -> None:
-    bundle = write_head_bundle(handmade_head_state(crop_size=24), tmp_path / "b",
-                               provenance={"training_data": []}, policy={"neutral_seconds": 0.0})
+    bundle = write_head_bundle(
+        handmade_head_state(crop_size=24),
+        tmp_path / "b",
+        provenance={"training_data": []},
+        policy={"neutral_seconds": 0.0},
+    )
     script = "MODULES = " + json.dumps(RUNTIME_MODULES) + "\n" + SCRIPT
-    proc = subprocess.run([sys.executable, "-c", script, str(bundle)], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", script, str(bundle)], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["frames"] == 15 and out["observed"] == 15 and out["banned_loaded"] == []
@@ -69,5 +86,7 @@ def test_runtime_runs_without_heavy_packages(tmp_path: Path) -> None:
 
 def test_poison_really_blocks(tmp_path: Path) -> None:
     script = SCRIPT.split("import numpy")[0] + "import sklearn\n"
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode != 0 and "banned" in proc.stderr

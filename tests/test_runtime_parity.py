@@ -39,13 +39,24 @@ def trained(tmp_path_factory):
     from wheelintent.training.head_recogniser import HeadRecogniser
 
     root = tmp_path_factory.mktemp("parity")
-    data = synth.generate_dataset(root / "data", "head", subjects=2, seed=2, frames_per_pose=3,
-                                  sequences_per_class=2, clips=1, clip_seconds=3.0, size=(288, 384))
+    data = synth.generate_dataset(
+        root / "data",
+        "head",
+        subjects=2,
+        seed=2,
+        frames_per_pose=3,
+        sequences_per_class=2,
+        clips=1,
+        clip_seconds=3.0,
+        size=(288, 384),
+    )
     ds = load_dataset(data)
     rec = HeadRecogniser(seed=0).fit(ds)
     state = rec.save(root / "state")
     # two training subjects make a weak recogniser: its self-test comes from its own labelled sequences
-    bundle = write_bundle(state, root / "bundle", provenance={"training_data": []}, selftest_data=data)
+    bundle = write_bundle(
+        state, root / "bundle", provenance={"training_data": []}, selftest_data=data
+    )
     return ds, rec, bundle
 
 
@@ -76,7 +87,12 @@ def test_features_and_decisions_match_on_every_window(trained) -> None:
             continue  # a window with a lost face: the runtime stops there (tested elsewhere)
         a = decide(ref, rules)
         b = onnx_rec.decide(got)
-        assert (a.motion_class, a.family, a.direction, a.speed) == (b.motion_class, b.family, b.direction, b.speed), seq.sequence_id
+        assert (a.motion_class, a.family, a.direction, a.speed) == (
+            b.motion_class,
+            b.family,
+            b.direction,
+            b.speed,
+        ), seq.sequence_id
         assert a.confidence == pytest.approx(b.confidence, abs=1e-3)
         n_windows += 1
         n_decided += a.motion_class is not None
@@ -84,7 +100,9 @@ def test_features_and_decisions_match_on_every_window(trained) -> None:
     # bar only keeps the test from passing on a handful of windows. A face threshold learned from
     # two tiny training subjects loses the face in about a quarter of the windows.
     assert n_windows >= 0.6 * len(ds.sequences) and n_decided > 0
-    print(f"parity: {n_windows} windows, worst relative feature difference {worst:.2e} (tolerance {tol})")
+    print(
+        f"parity: {n_windows} windows, worst relative feature difference {worst:.2e} (tolerance {tol})"
+    )
 
 
 def test_cli_decides_on_a_synthetic_clip(trained, capsys) -> None:
@@ -92,7 +110,21 @@ def test_cli_decides_on_a_synthetic_clip(trained, capsys) -> None:
 
     ds, _, bundle_dir = trained
     clip = ds.clips[0]
-    assert main(["run", "--bundle", str(bundle_dir), "--source", str(clip.path), "--port", "log:", "--allow-unsigned"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--bundle",
+                str(bundle_dir),
+                "--source",
+                str(clip.path),
+                "--port",
+                "log:",
+                "--allow-unsigned",
+            ]
+        )
+        == 0
+    )
     recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert [r["frame"] for r in recs] == list(range(len(recs))) and len(recs) >= 70
     assert sum(r["raw"] is not None for r in recs) > 0
@@ -102,12 +134,23 @@ def test_cli_decides_on_a_synthetic_clip(trained, capsys) -> None:
 DEFAULT = Path(__file__).resolve().parents[1] / "models" / "head-default"
 
 
-@pytest.mark.skipif(not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built yet")
+@pytest.mark.skipif(
+    not (DEFAULT / "bundle.json").is_file(), reason="models/head-default is not built yet"
+)
 def test_default_bundle_fires_no_intent_on_a_new_stationary_subject(tmp_path, capsys) -> None:
     from wheelintent.cli import main
 
-    data = synth.generate_dataset(tmp_path / "still", "head", subjects=1, seed=77, frames_per_pose=1,
-                                  sequences_per_class=1, clips=1, clip_seconds=6.0, subject_offset=90)
+    data = synth.generate_dataset(
+        tmp_path / "still",
+        "head",
+        subjects=1,
+        seed=77,
+        frames_per_pose=1,
+        sequences_per_class=1,
+        clips=1,
+        clip_seconds=6.0,
+        subject_offset=90,
+    )
     clips = [c for c in load_dataset(data).clips if c.content == "stationary"]
     assert clips, "the synthetic set's first clip is expected to be stationary"
     assert main(["run", "--bundle", str(DEFAULT), "--source", str(clips[0].path)]) == 0

@@ -10,8 +10,10 @@ import pytest
 from wheelintent.core.intents import DIRECTION, SPEED
 from wheelintent.runtime.safety import Policy, SafetyGate, Watchdog
 
-COMMANDS = {**{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
-            **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()}}
+COMMANDS = {
+    **{c: {"direction": d, "speed": "keep"} for c, d in DIRECTION.items()},
+    **{c: {"direction": "straight", "speed": s} for c, s in SPEED.items()},
+}
 
 
 def gate(**kw) -> SafetyGate:
@@ -35,8 +37,12 @@ def test_back_motion_maps_to_the_opposite_intent() -> None:
 
 def test_a_different_class_restarts_the_count() -> None:
     g = gate(confirm_windows=2)
-    seq = [("centre_to_right", "none"), ("centre_to_left", "none"), ("centre_to_right", "none"),
-           ("centre_to_right", "drive")]
+    seq = [
+        ("centre_to_right", "none"),
+        ("centre_to_left", "none"),
+        ("centre_to_right", "none"),
+        ("centre_to_right", "drive"),
+    ]
     for cls, want in seq:
         assert g.step(True, "r", cls, 0.9).action == want
 
@@ -91,7 +97,9 @@ def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
         assert not fired
         t_last = time.monotonic()
         assert event.wait(1.0)
-        assert 0.3 <= fired[0] - t_last + 0.02 <= 0.3 + 0.01 + 0.5  # timeout + period + scheduling slack
+        assert (
+            0.3 <= fired[0] - t_last + 0.02 <= 0.3 + 0.01 + 0.5
+        )  # timeout + period + scheduling slack
         time.sleep(0.4)
         assert len(fired) == 1  # once per stall
         dog.kick()
@@ -103,9 +111,17 @@ def test_watchdog_stops_within_a_bounded_time_and_rearms() -> None:
 
 def test_refractory_after_a_fire_then_fires_again() -> None:
     g = gate(confirm_windows=1, refractory_windows=3)
-    got = [g.step(True, "r", cls, 0.9).action
-           for cls in ["centre_to_right", "right_to_centre", "right_to_centre", "right_to_centre",
-                       "right_to_centre", "centre_to_left"]]
+    got = [
+        g.step(True, "r", cls, 0.9).action
+        for cls in [
+            "centre_to_right",
+            "right_to_centre",
+            "right_to_centre",
+            "right_to_centre",
+            "right_to_centre",
+            "centre_to_left",
+        ]
+    ]
     assert got == ["drive", "none", "none", "none", "drive", "none"]
     # an unsafe window during the refractory period still stops at once
     g = gate(confirm_windows=1, refractory_windows=5)
@@ -116,8 +132,15 @@ def test_refractory_after_a_fire_then_fires_again() -> None:
 def test_one_long_motion_is_one_command_until_the_head_rests() -> None:
     """A slow nod outlasts the refractory windows: a second 'faster' (a second speed level) waits for a still window."""
     g = gate(confirm_windows=1, refractory_windows=2)
-    seq = ["centre_to_down", "centre_to_down", "centre_to_down", "centre_to_down", "up_to_centre",
-           "centre", "centre_to_down"]
+    seq = [
+        "centre_to_down",
+        "centre_to_down",
+        "centre_to_down",
+        "centre_to_down",
+        "up_to_centre",
+        "centre",
+        "centre_to_down",
+    ]
     got = [(c.action, c.reason) for c in (g.step(True, "vertical", cls, 0.9) for cls in seq)]
     assert [a for a, _ in got] == ["drive", "none", "none", "none", "none", "none", "drive"]
     assert got[3][1] == "same_intent_until_still" and got[4][1] == "same_intent_until_still"

@@ -86,8 +86,14 @@ def test_windows_carry_the_face_boxs_drift() -> None:
     boxes = [(100 + 4 * i, 50, 80, 100) for i in range(12)]
     for i, b in enumerate(boxes):
         w = win.push(FrameFeatures(i, i / 25.0, True, "ok", np.array([1.0, 2.0], np.float32), b))
-    assert w.ok and w.drift == pytest.approx(36 / 80)  # the last 10 boxes: 9 x 4 px over an 80 px face
+    assert w.ok and w.drift == pytest.approx(
+        36 / 80
+    )  # the last 10 boxes: 9 x 4 px over an 80 px face
     still = FeatureWindow(10, 25.0, 30.0)  # resampled path
     for i in range(14):
-        w = still.push(FrameFeatures(i, i / 30.0, True, "ok", np.array([1.0, 2.0], np.float32), (100, 50, 80, 100)))
+        w = still.push(
+            FrameFeatures(
+                i, i / 30.0, True, "ok", np.array([1.0, 2.0], np.float32), (100, 50, 80, 100)
+            )
+        )
     assert w.ok and w.resampled and w.drift == 0.0

@@ -22,8 +22,17 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def hand_set(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth_hand") / "set"
-    return generate_dataset(out, "hand", subjects=2, seed=4, frames_per_pose=2, sequences_per_class=1,
-                            clips=1, clip_seconds=0.8, size=SIZE)
+    return generate_dataset(
+        out,
+        "hand",
+        subjects=2,
+        seed=4,
+        frames_per_pose=2,
+        sequences_per_class=1,
+        clips=1,
+        clip_seconds=0.8,
+        size=SIZE,
+    )
 
 
 def _truth(root: Path) -> dict[str, dict]:
@@ -36,7 +45,9 @@ def test_hand_set_is_valid_and_complete(hand_set: Path) -> None:
     assert problems == [] and ds is not None
     assert {f.indicator for f in ds.frames} == {"hand"}
     assert ds.subjects == ["synth-hand-s000", "synth-hand-s001"]
-    assert {(s.family, s.label) for s in ds.sequences} == {(f, lab) for f, labs in LABELS.items() for lab in labs}
+    assert {(s.family, s.label) for s in ds.sequences} == {
+        (f, lab) for f, labs in LABELS.items() for lab in labs
+    }
 
 
 def _skin_mask(img: np.ndarray, bg: np.ndarray) -> np.ndarray:
@@ -52,10 +63,10 @@ def test_forearm_enters_from_the_left_and_fingers_point_right() -> None:
 
     mask = _skin_mask(img, _hand_base(scene))
     cols = np.nonzero(mask.any(axis=0))[0]
-    assert cols.min() == 0                      # the forearm reaches the image's left edge
-    assert cols.max() < SIZE[1] - 1             # the fingertips end inside the frame
+    assert cols.min() == 0  # the forearm reaches the image's left edge
+    assert cols.max() < SIZE[1] - 1  # the fingertips end inside the frame
     assert t.point is not None and t.box is not None
-    assert t.point[0] > t.box[0] + 0.8 * t.box[2]   # the middle fingertip is the hand's right end
+    assert t.point[0] > t.box[0] + 0.8 * t.box[2]  # the middle fingertip is the hand's right end
 
 
 def test_extension_lifts_the_fingertips_and_rotation_changes_the_silhouette() -> None:
@@ -79,9 +90,19 @@ def test_hand_sequences_follow_their_labels(hand_set: Path) -> None:
     truth = _truth(hand_set)
     for seq in ds.sequences:
         key = "yaw_deg" if seq.family == "rotation" else "pitch_deg"
-        v = np.array([float(truth[f.path.relative_to(hand_set).as_posix()][key]) for f in seq.frames])
-        sign = {"centre_to_right": 1, "centre_to_up": 1, "centre_to_left": -1, "centre_to_down": -1,
-                "right_to_centre": -1, "up_to_centre": -1, "left_to_centre": 1, "down_to_centre": 1}
+        v = np.array(
+            [float(truth[f.path.relative_to(hand_set).as_posix()][key]) for f in seq.frames]
+        )
+        sign = {
+            "centre_to_right": 1,
+            "centre_to_up": 1,
+            "centre_to_left": -1,
+            "centre_to_down": -1,
+            "right_to_centre": -1,
+            "up_to_centre": -1,
+            "left_to_centre": 1,
+            "down_to_centre": 1,
+        }
         if seq.label == "centre":
             assert np.ptp(v) < 5
         else:

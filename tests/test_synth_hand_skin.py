@@ -33,24 +33,37 @@ def test_the_skin_truth_covers_the_hand_and_not_the_sleeve() -> None:
     base = make_subject(4, 0, "hand")
     bare = dataclasses.replace(base, sleeve=False)
     sleeved = dataclasses.replace(base, sleeve=True)
-    _, t, skin_bare = render_hand_skin(bare, 0.0, 0.0, _scene(2), np.random.default_rng(0), noise=False)
-    _, _, skin_sleeve = render_hand_skin(sleeved, 0.0, 0.0, _scene(2), np.random.default_rng(0), noise=False)
+    _, t, skin_bare = render_hand_skin(
+        bare, 0.0, 0.0, _scene(2), np.random.default_rng(0), noise=False
+    )
+    _, _, skin_sleeve = render_hand_skin(
+        sleeved, 0.0, 0.0, _scene(2), np.random.default_rng(0), noise=False
+    )
     x, y, w, h = t.box
     # the visible hand's box is mostly skin; outside the hand and arm nothing is
-    assert skin_bare[y:y + h, x:x + w].mean() > 0.5
-    assert not skin_bare[:, x + w + 2:].any()
+    assert skin_bare[y : y + h, x : x + w].mean() > 0.5
+    assert not skin_bare[:, x + w + 2 :].any()
     # the sleeve hides forearm skin: fewer skin pixels, all of them skin without the sleeve too
     assert skin_sleeve.sum() < 0.95 * skin_bare.sum()
     assert (skin_sleeve & ~skin_bare).sum() <= 0.01 * skin_sleeve.sum()
     cols = np.flatnonzero(skin_sleeve.any(axis=0))
-    assert cols.min() > 0 and np.flatnonzero(skin_bare.any(axis=0)).min() == 0  # the bare arm reaches the edge
+    assert (
+        cols.min() > 0 and np.flatnonzero(skin_bare.any(axis=0)).min() == 0
+    )  # the bare arm reaches the edge
 
 
 def test_the_skin_truth_is_where_the_frame_shows_the_hand() -> None:
     s = dataclasses.replace(make_subject(5, 0, "hand"), sleeve=False)
     frame, _, skin = render_hand_skin(s, 0.0, 0.0, _scene(3), np.random.default_rng(0), noise=False)
-    empty, _, none = render_hand_skin(s, 0.0, 0.0, _scene(3), np.random.default_rng(0),
-                                      Expression(shift_cm=(-60.0, 0.0, 0.0)), noise=False)
+    empty, _, none = render_hand_skin(
+        s,
+        0.0,
+        0.0,
+        _scene(3),
+        np.random.default_rng(0),
+        Expression(shift_cm=(-60.0, 0.0, 0.0)),
+        noise=False,
+    )
     assert not none.any()
     inner = cv2.erode(skin.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     outer = cv2.dilate(skin.astype(np.uint8), np.ones((5, 5), np.uint8)) == 0

@@ -117,7 +117,9 @@ def run_frames(
     """
     recogniser.recentre()  # a new recording: fresh tracking and, for the landmark stage, a new driver
     if skin is not None:
-        recogniser.stage.set_user_skin(skin)  # the subject's calibration box, learned once (hand stage)
+        recogniser.stage.set_user_skin(
+            skin
+        )  # the subject's calibration box, learned once (hand stage)
     sink = _Last()
     rt = Runtime(recogniser, [sink], policy=replace(policy, neutral_seconds=0.0), source_rate=rate)
     if neutral is not None:
@@ -203,7 +205,9 @@ def subject_neutrals(
     return out
 
 
-def _subject_skin(recogniser: OnnxRecogniser, images: Sequence[np.ndarray]) -> tuple[Any, str | None]:
+def _subject_skin(
+    recogniser: OnnxRecogniser, images: Sequence[np.ndarray]
+) -> tuple[Any, str | None]:
     """The hand stage's skin calibration from a subject's centre frames (the hand at rest in the box).
 
     (None, None) for a stage without calibration; (None, why) when it is refused (the windows are then
@@ -261,7 +265,9 @@ def window_images(
         try:
             images = read_video_frames(first.path, idx)
         except ImageReadError as exc:
-            raise EvaluationError(f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}") from exc
+            raise EvaluationError(
+                f"sequences.csv line {rec.line} ({rec.sequence_id}): {exc}"
+            ) from exc
     held = need - have
     return [images[0]] * held + list(images), rate, held
 
@@ -337,7 +343,12 @@ def score_windows(
             return p if p in LABELS[fam] else None  # noqa: B023 - used at once
 
         entry = score(
-            "bundle", _task(bundle, fam), "intent", truth, [in_family(r["gated"]) for r in fr], LABELS[fam]
+            "bundle",
+            _task(bundle, fam),
+            "intent",
+            truth,
+            [in_family(r["gated"]) for r in fr],
+            LABELS[fam],
         )
         raw_entry = score(
             "bundle",
@@ -360,9 +371,22 @@ def score_windows(
         entry["held_windows"] = sum(1 for r in fr if r["held_frames"])
         seen = [r for r in fr if r["in_view"]]
         if any(r["in_view"] is not None for r in fr):
-            sub = score("bundle", _task(bundle, fam), "intent", [r["label"] for r in seen],
-                        [in_family(r["gated"]) for r in seen], LABELS[fam]) if seen else None
-            entry["face_in_view"] = {"n": len(seen), "intent_accuracy": sub["intent_accuracy"] if sub else None}
+            sub = (
+                score(
+                    "bundle",
+                    _task(bundle, fam),
+                    "intent",
+                    [r["label"] for r in seen],
+                    [in_family(r["gated"]) for r in seen],
+                    LABELS[fam],
+                )
+                if seen
+                else None
+            )
+            entry["face_in_view"] = {
+                "n": len(seen),
+                "intent_accuracy": sub["intent_accuracy"] if sub else None,
+            }
         out[fam] = entry
     return out, rows
 
@@ -391,7 +415,9 @@ class PoseReading:
 
 
 def read_poses(
-    recogniser: OnnxRecogniser, pairs: Sequence[tuple[Dataset, FrameRecord]], progress: bool = False,
+    recogniser: OnnxRecogniser,
+    pairs: Sequence[tuple[Dataset, FrameRecord]],
+    progress: bool = False,
     skins: dict[str, Any] | None = None,
 ) -> list[PoseReading]:
     """Every image alone (fresh tracking) through OnnxRecogniser.frame; its yaw / pitch features.
@@ -552,10 +578,16 @@ def evaluate_bundle(
             if neutral == "subject"
             else {s: {"neutral": None, "source": "the bundle's training centre"} for s in subjects}
         )
-        if neutral != "subject":  # the hand stage's skin calibration is the user's, whatever the neutral
+        if (
+            neutral != "subject"
+        ):  # the hand stage's skin calibration is the user's, whatever the neutral
             for subj in subjects:
-                images = [read_frame_record(f) for ds in datasets for f in ds.frames
-                          if f.subject == subj and f.indicator == ind and f.pose == "centre"]
+                images = [
+                    read_frame_record(f)
+                    for ds in datasets
+                    for f in ds.frames
+                    if f.subject == subj and f.indicator == ind and f.pose == "centre"
+                ]
                 skin, note = _subject_skin(recogniser, images)
                 if note is not None:
                     neutrals[subj].update(skin=skin, skin_source=note)
@@ -569,7 +601,9 @@ def evaluate_bundle(
         rep["tasks"] = [_task(bundle, fam) for fam in rep["windows"]]
     if frames:
         skins = {s: v["skin"] for s, v in neutrals.items() if v.get("skin") is not None}
-        rep["poses"] = score_poses(bundle, read_poses(recogniser, frames, progress, skins), pose_threshold)
+        rep["poses"] = score_poses(
+            bundle, read_poses(recogniser, frames, progress, skins), pose_threshold
+        )
     if clips:
         rep["clips"] = runtime_clips.evaluate_clips(
             bundle, datasets, late_s=late_s, progress=progress
@@ -636,8 +670,11 @@ def render_markdown(rep: dict[str, Any]) -> str:
             out += ["", f"{fam}, 3 intents (rows true, columns decided):", "", *_confusion_md(c)]
             if e.get("face_in_view"):
                 v = e["face_in_view"]
-                out += ["", f"Windows with the face fully in view in every frame (truth.csv): {v['n']}, "
-                            f"intent accuracy **{_pct(v['intent_accuracy'])}**"]
+                out += [
+                    "",
+                    f"Windows with the face fully in view in every frame (truth.csv): {v['n']}, "
+                    f"intent accuracy **{_pct(v['intent_accuracy'])}**",
+                ]
             if e.get("held_windows"):
                 out += ["", f"Windows with the first frame held: {e['held_windows']}"]
             if e["refused_by"]:
@@ -696,8 +733,12 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
         lines.append(
             f"windows {fam}: {e['n']}, intent accuracy (3 intents) {_pct(e['intent_accuracy'])}, "
             f"undecided {e['undecided']}, other family {e['other_family']}"
-            + (f"; face fully in view: {e['face_in_view']['n']}, "
-               f"{_pct(e['face_in_view']['intent_accuracy'])}" if e.get("face_in_view") else "")
+            + (
+                f"; face fully in view: {e['face_in_view']['n']}, "
+                f"{_pct(e['face_in_view']['intent_accuracy'])}"
+                if e.get("face_in_view")
+                else ""
+            )
         )
     for name, g in (rep.get("poses") or {}).items():
         if isinstance(g, dict):

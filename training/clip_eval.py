@@ -70,8 +70,9 @@ def clip_windows(
         cap.release()
 
 
-def first_windows(path: Path, dataset_rate: float | None, nominal_rate: float, stride: int,
-                  limit: int) -> list[list[np.ndarray]]:
+def first_windows(
+    path: Path, dataset_rate: float | None, nominal_rate: float, stride: int, limit: int
+) -> list[list[np.ndarray]]:
     """The first ``limit`` windows of :func:`clip_windows` over one clip, read at the clip's own rate."""
     windows = clip_windows(path, clip_rate(path, dataset_rate), nominal_rate, stride)
     try:

@@ -62,8 +62,12 @@ CNN = "learned_cnn"
 #: the k tried by the inner leave-one-subject-out of ``--k inner``
 K_CANDIDATES = (1, 2, 3, 5, 8)
 #: rotation method -> (feature column of rotation_features, rule kind)
-_ROTATION_RULES = {"cog_mean": (0, "mean"), "cog_gauss": (0, "gauss"),
-                   "intercept_mean": (1, "mean"), "intercept_gauss": (1, "gauss")}
+_ROTATION_RULES = {
+    "cog_mean": (0, "mean"),
+    "cog_gauss": (0, "gauss"),
+    "intercept_mean": (1, "mean"),
+    "intercept_gauss": (1, "gauss"),
+}
 
 
 class PoseFitter:
@@ -153,8 +157,12 @@ def rotation_rule_accuracy(
         if len(classes) < 2:
             continue
         v = [values[tr & (poses_a == p)] for p in classes]
-        rule = {"kind": kind, "classes": classes, "mu": [float(x.mean()) for x in v],
-                "sigma": [float(max(x.std(ddof=1) if len(x) > 1 else 0.0, 1e-6)) for x in v]}
+        rule = {
+            "kind": kind,
+            "classes": classes,
+            "mu": [float(x.mean()) for x in v],
+            "sigma": [float(max(x.std(ddof=1) if len(x) > 1 else 0.0, 1e-6)) for x in v],
+        }
         hits += [
             classify_rotation_pose(float(values[j]), rule)[0] == poses_a[j]
             for j in np.flatnonzero(subj_a == held)
@@ -191,8 +199,9 @@ def _whole_image_recogniser(crop_size: int, k: int | None) -> HeadRecogniser:
     )
 
 
-def _fold_recognisers(train: Sequence[PoseSample], crop_size: int,
-                      chosen: dict[str, int]) -> tuple[HeadRecogniser, dict[str, HeadRecogniser]]:
+def _fold_recognisers(
+    train: Sequence[PoseSample], crop_size: int, chosen: dict[str, int]
+) -> tuple[HeadRecogniser, dict[str, HeadRecogniser]]:
     """One recogniser per k chosen in the inner LOSO, fitted on the fold's training subjects; per
     method its own."""
     recs = {kk: _whole_image_recogniser(crop_size, kk) for kk in sorted(set(chosen.values()))}
@@ -230,20 +239,37 @@ def _predict_fold(
         pred[LEARNED].append(str(clf.predict(hog_features(s.image)[None, :])[0]))
 
 
-def _score_folds(truth: list[str], pred: dict[str, list[str | None]], subj_of: list[str],
-                 with_cnn: bool) -> list[dict[str, Any]]:
+def _score_folds(
+    truth: list[str], pred: dict[str, list[str | None]], subj_of: list[str], with_cnn: bool
+) -> list[dict[str, Any]]:
     """Score the pooled held-out predictions of every method: rotation, up/straight, 4-way; per
     subject too."""
     results: list[dict[str, Any]] = []
     rot_idx = [j for j, t in enumerate(truth) if t in ROTATION_POSES]
     up_idx = [j for j, t in enumerate(truth) if t in UP_POSES]
     for m in ROTATION_METHODS:
-        results.append(score(m, "head_rotation", "pose", [truth[j] for j in rot_idx],
-                             [pred[m][j] for j in rot_idx], ROTATION_POSES))
+        results.append(
+            score(
+                m,
+                "head_rotation",
+                "pose",
+                [truth[j] for j in rot_idx],
+                [pred[m][j] for j in rot_idx],
+                ROTATION_POSES,
+            )
+        )
     if any(truth[j] == "up" for j in up_idx):
         for r in UP_RULES:
-            results.append(score(r, "head_vertical", "pose", [truth[j] for j in up_idx],
-                                 [pred[r][j] for j in up_idx], UP_POSES))
+            results.append(
+                score(
+                    r,
+                    "head_vertical",
+                    "pose",
+                    [truth[j] for j in up_idx],
+                    [pred[r][j] for j in up_idx],
+                    UP_POSES,
+                )
+            )
         for m in ROTATION_METHODS:
             for r in UP_RULES:
                 four = [
@@ -375,8 +401,10 @@ def loso(
     if feats_k is not None:
         extra["k_inner"] = {"candidates": list(K_CANDIDATES), "chosen_per_fold": chosen_k}
     if pose_fitter is not None:
-        extra["learned_cnn"] = {"fitted_subjects_per_fold": fitted_subjects,
-                                "config": _config_dict(cnn_config)}
+        extra["learned_cnn"] = {
+            "fitted_subjects_per_fold": fitted_subjects,
+            "config": _config_dict(cnn_config),
+        }
     return {
         "format": "wheelintent.cmu_report/1",
         "subjects": subjects,
@@ -451,9 +479,13 @@ def render_markdown(rep: dict[str, Any]) -> str:
         cols = ([max(thesis, key=lambda r: r["accuracy"])] if thesis else []) + [
             r for r in four if r["method"] in (LEARNED, CNN)
         ]
-        lines += ["", "## 4-way pose per held-out subject", "",
-                  "| Held-out subject | " + " | ".join(r["method"] for r in cols) + " |",
-                  "| --- |" + " --- |" * len(cols)]
+        lines += [
+            "",
+            "## 4-way pose per held-out subject",
+            "",
+            "| Held-out subject | " + " | ".join(r["method"] for r in cols) + " |",
+            "| --- |" + " --- |" * len(cols),
+        ]
         for subj in rep["subjects"]:
             lines.append(
                 f"| {subj} | "

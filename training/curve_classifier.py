@@ -133,9 +133,16 @@ def fit_temperature(logits: np.ndarray, y: np.ndarray) -> float:
 class CurveClassifier:
     """Logistic regression over curve descriptors, with leave-subjects-out C and temperature."""
 
-    def __init__(self, task: str, feature_names: Sequence[str], min_confidence: float = 0.5,
-                 cs: Sequence[float] = (0.1, 1.0, 10.0), folds: int = 4, seed: int = 0,
-                 features: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        task: str,
+        feature_names: Sequence[str],
+        min_confidence: float = 0.5,
+        cs: Sequence[float] = (0.1, 1.0, 10.0),
+        folds: int = 4,
+        seed: int = 0,
+        features: Sequence[str] | None = None,
+    ) -> None:
         if task not in TASK_FEATURES:
             raise CurveClassifierError(f"task {task!r} is not one of {', '.join(TASK_FEATURES)}")
         self.auto_features = features is None
@@ -222,8 +229,12 @@ class CurveClassifier:
         model = self._pipeline(best_c).fit(x, y)
         self.temperature_ = fit_temperature(oof_logits, y) if oof_logits is not None else 1.0
         scaler, lr = model[0], model[-1]
-        self._set_numbers(scaler.mean_, scaler.scale_, lr.coef_ / self.temperature_,
-                          lr.intercept_ / self.temperature_)
+        self._set_numbers(
+            scaler.mean_,
+            scaler.scale_,
+            lr.coef_ / self.temperature_,
+            lr.intercept_ / self.temperature_,
+        )
         self.classes_ = tuple(present)
         self.C_ = best_c
         self.n_train_ = int(len(y))
@@ -286,13 +297,21 @@ class CurveClassifier:
     def to_state(self) -> dict[str, Any]:
         """JSON-able learned state."""
         return {
-            "format": STATE_FORMAT, "task": self.task, "feature_names": list(self.feature_names),
-            "features": list(self.features), "descriptor": list(DESCRIPTOR_NAMES),
+            "format": STATE_FORMAT,
+            "task": self.task,
+            "feature_names": list(self.feature_names),
+            "features": list(self.features),
+            "descriptor": list(DESCRIPTOR_NAMES),
             "descriptor_weights": descriptor_weights().tolist(),
-            "min_confidence": self.min_confidence, "classes": list(self.classes_), "C": self.C_,
-            "temperature": self.temperature_, "n_train": self.n_train_,
-            "scaler_mean": self.scaler_mean_.tolist(), "scaler_scale": self.scaler_scale_.tolist(),
-            "coef": self.coef_.tolist(), "intercept": self.intercept_.tolist(),
+            "min_confidence": self.min_confidence,
+            "classes": list(self.classes_),
+            "C": self.C_,
+            "temperature": self.temperature_,
+            "n_train": self.n_train_,
+            "scaler_mean": self.scaler_mean_.tolist(),
+            "scaler_scale": self.scaler_scale_.tolist(),
+            "coef": self.coef_.tolist(),
+            "intercept": self.intercept_.tolist(),
         }
 
     @classmethod
@@ -305,8 +324,12 @@ class CurveClassifier:
                 f"{state.get('format')!r}, expected {STATE_FORMAT!r}"
             )
         try:
-            self = cls(state["task"], state["feature_names"], float(state["min_confidence"]),
-                       features=state["features"])
+            self = cls(
+                state["task"],
+                state["feature_names"],
+                float(state["min_confidence"]),
+                features=state["features"],
+            )
             self._set_numbers(
                 state["scaler_mean"], state["scaler_scale"], state["coef"], state["intercept"]
             )
@@ -343,8 +366,14 @@ class LearnedCurveMethod:
 
     levels = ("intent",)
 
-    def __init__(self, source: Any, task: str, min_confidence: float = 0.5,
-                 classifier: CurveClassifier | None = None, name: str | None = None) -> None:
+    def __init__(
+        self,
+        source: Any,
+        task: str,
+        min_confidence: float = 0.5,
+        classifier: CurveClassifier | None = None,
+        name: str | None = None,
+    ) -> None:
         if not hasattr(source, "intent_curves"):
             raise CurveClassifierError(
                 f"{source!r} exposes no intent_curves: cannot measure curves"
@@ -385,7 +414,8 @@ class LearnedCurveMethod:
             raise CurveClassifierError(f"{self.name}: no training window could be measured")
         arr = np.stack([np.asarray(curves[i], dtype=np.float64) for i in keep])
         self.classifier_ = CurveClassifier(self.task, self.feature_names, self.min_confidence).fit(
-            arr, [labels[i] for i in keep], [groups[i] for i in keep])
+            arr, [labels[i] for i in keep], [groups[i] for i in keep]
+        )
         return self
 
     def intent_curves(self, windows: Sequence[Sequence[np.ndarray]]) -> list[np.ndarray | None]:
@@ -454,8 +484,13 @@ def load_learned_methods(
     return out
 
 
-def _still_windows(ds: Any, stride: int = 10, per_clip: int = 40, nominal_rate: float = 25.0,
-                   indicator: str = "head") -> tuple[list, list]:
+def _still_windows(
+    ds: Any,
+    stride: int = 10,
+    per_clip: int = 40,
+    nominal_rate: float = 25.0,
+    indicator: str = "head",
+) -> tuple[list, list]:
     """Windows slid over the stationary clips of one indicator of a dataset (extra 'centre' training
     curves)."""
     wins, subjects = [], []
@@ -499,13 +534,13 @@ def fit_learned_methods(
             continue
         curves: list[np.ndarray | None] = []
         for i in range(0, len(seqs), 8):  # batches: never every training image in memory
-            curves += list(src.intent_curves([read_window(s.frames) for s in seqs[i:i + 8]]))
+            curves += list(src.intent_curves([read_window(s.frames) for s in seqs[i : i + 8]]))
         labels = [s.label for s in seqs]
         groups = [s.subject for s in seqs]
         for d in datasets if still_clips else []:
             w, subj = _still_windows(d)
             for i in range(0, len(w), 8):
-                curves += list(src.intent_curves(w[i:i + 8]))
+                curves += list(src.intent_curves(w[i : i + 8]))
             labels += ["centre"] * len(w)
             groups += subj
         try:

@@ -188,10 +188,12 @@ def load_eval_data(dirs: Sequence[str | Path], indicator: str | None = None) -> 
         if indicator is not None and ind != indicator:
             data.frames[task], data.windows[task] = [], []
             continue
-        data.frames[task] = [f for ds in datasets for f in ds.frames
-                             if f.indicator == ind and f.pose in poses]
-        data.windows[task] = [s for ds in datasets for s in ds.sequences
-                              if s.indicator == ind and s.family == family]
+        data.frames[task] = [
+            f for ds in datasets for f in ds.frames if f.indicator == ind and f.pose in poses
+        ]
+        data.windows[task] = [
+            s for ds in datasets for s in ds.sequences if s.indicator == ind and s.family == family
+        ]
         # a task is labelled only if the data has its own classes, not just the shared centre
         if {f.pose for f in data.frames[task]} <= {"centre"}:
             data.frames[task] = []
@@ -203,7 +205,7 @@ def load_eval_data(dirs: Sequence[str | Path], indicator: str | None = None) -> 
 def batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
     """Consecutive slices of at most ``size`` items (so that images never all sit in memory)."""
     for i in range(0, len(items), size):
-        yield items[i:i + size]
+        yield items[i : i + size]
 
 
 def _check_predictions(method: Method, got: Sequence[Any], want: int, what: str) -> list[Any]:
@@ -239,19 +241,35 @@ def _in_batches(
     return out
 
 
-def predict_poses(method: Method, records: Sequence[FrameRecord], batch: int = 32,
-                  progress: bool = False) -> list[str | None]:
+def predict_poses(
+    method: Method, records: Sequence[FrameRecord], batch: int = 32, progress: bool = False
+) -> list[str | None]:
     """Run ``method.predict_pose`` over frames.csv rows in batches."""
     return _in_batches(
-        method, records, read_frame_record, method.predict_pose, "predict_pose", "pose", batch, progress
+        method,
+        records,
+        read_frame_record,
+        method.predict_pose,
+        "predict_pose",
+        "pose",
+        batch,
+        progress,
     )
 
 
-def window_curves(method: CurveMethod, records: Sequence[SequenceRecord], batch: int = 8,
-                  progress: bool = False) -> list[np.ndarray | None]:
+def window_curves(
+    method: CurveMethod, records: Sequence[SequenceRecord], batch: int = 8, progress: bool = False
+) -> list[np.ndarray | None]:
     """The intention curve of each window, through the method's own feature extraction."""
     return _in_batches(
-        method, records, read_sequence_record, method.intent_curves, "intent_curves", "curves", batch, progress
+        method,
+        records,
+        read_sequence_record,
+        method.intent_curves,
+        "intent_curves",
+        "curves",
+        batch,
+        progress,
     )
 
 
@@ -263,7 +281,11 @@ def predict_windows(
     transform: Callable[[list[np.ndarray]], list[np.ndarray]] | None = None,
 ) -> list[str | None]:
     """Run ``method.predict_intent`` over sequences.csv rows in batches (optionally transformed)."""
-    read = read_sequence_record if transform is None else (lambda r: transform(read_sequence_record(r)))
+    read = (
+        read_sequence_record
+        if transform is None
+        else (lambda r: transform(read_sequence_record(r)))
+    )
     return _in_batches(
         method, records, read, method.predict_intent, "predict_intent", "intent", batch, progress
     )
@@ -280,8 +302,9 @@ class CurveCache:
     store: dict[tuple[int, str], list[np.ndarray | None]] = field(default_factory=dict)
     poses: dict[tuple[int, str], list[np.ndarray | None]] = field(default_factory=dict)
 
-    def get_pose(self, method: FeatureMethod, task: str, records: Sequence[FrameRecord],
-                 progress: bool) -> list[np.ndarray | None]:
+    def get_pose(
+        self, method: FeatureMethod, task: str, records: Sequence[FrameRecord], progress: bool
+    ) -> list[np.ndarray | None]:
         key = (id(getattr(method, "curve_source", method)), task)
         if key not in self.poses:
             out: list[np.ndarray | None] = []
@@ -300,8 +323,9 @@ class CurveCache:
             self.poses[key] = out
         return self.poses[key]
 
-    def get(self, method: CurveMethod, task: str, records: Sequence[SequenceRecord],
-            progress: bool) -> list[np.ndarray | None]:
+    def get(
+        self, method: CurveMethod, task: str, records: Sequence[SequenceRecord], progress: bool
+    ) -> list[np.ndarray | None]:
         source = getattr(method, "curve_source", method)
         key = (id(source), task)
         if key not in self.store:
@@ -324,8 +348,9 @@ def _check_methods(methods: Sequence[Method]) -> None:
         )
 
 
-def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: CurveCache,
-                progress: bool) -> dict[str, Any]:
+def _score_pose(
+    m: Method, task: str, frames: Sequence[FrameRecord], cache: CurveCache, progress: bool
+) -> dict[str, Any]:
     """Single-frame pose of one method (level ``pose``), through its shared frame features when it
     has them."""
     if isinstance(m, FeatureMethod):
@@ -338,9 +363,16 @@ def _score_pose(m: Method, task: str, frames: Sequence[FrameRecord], cache: Curv
     return score(m.name, task, "pose", [f.pose for f in frames], pred, TASK_POSES[task])
 
 
-def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: dict[str, Any],
-               curves: list[np.ndarray | None] | None, skips: Sequence[int], seed: int,
-               progress: bool) -> list[dict[str, Any]]:
+def _skip_rows(
+    m: Method,
+    task: str,
+    windows: Sequence[SequenceRecord],
+    entry: dict[str, Any],
+    curves: list[np.ndarray | None] | None,
+    skips: Sequence[int],
+    seed: int,
+    progress: bool,
+) -> list[dict[str, Any]]:
     """The frame-skipping experiment (5.4) of one method: thin and refill the curve, else blend
     frames."""
     truth = [s.label for s in windows]
@@ -377,8 +409,14 @@ def _skip_rows(m: Method, task: str, windows: Sequence[SequenceRecord], entry: d
     return rows
 
 
-def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (1, 2, 3, 4, 5),
-             seed: int = 0, curves_per_class: int = 5, progress: bool = False) -> dict[str, Any]:
+def evaluate(
+    methods: Sequence[Method],
+    data: EvalData,
+    skips: Sequence[int] = (1, 2, 3, 4, 5),
+    seed: int = 0,
+    curves_per_class: int = 5,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Score every method on every labelled task of ``data``; return the report dictionary.
 
     Long clips (clips.csv) are not scored here: a clip is scored as the chair would run it, by
@@ -414,8 +452,13 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
                 pred = _check_predictions(
                     m, m.predict_curves(curves), len(curves), "predict_curves"
                 )
-                figures.setdefault(task, {"feature_names": list(m.feature_names),
-                                          "curves": _pick_curves(curves, truth, curves_per_class)})
+                figures.setdefault(
+                    task,
+                    {
+                        "feature_names": list(m.feature_names),
+                        "curves": _pick_curves(curves, truth, curves_per_class),
+                    },
+                )
             else:
                 pred = predict_windows(m, windows, progress=progress)
             entry = score(m.name, task, "intent", truth, pred, LABELS[TASK_FAMILY[task]])
@@ -424,7 +467,8 @@ def evaluate(methods: Sequence[Method], data: EvalData, skips: Sequence[int] = (
     if not results:
         raise EvaluationError(
             "nothing to evaluate: the data has no labelled frames or windows "
-            f"for the methods given ({', '.join(sorted({m.task for m in methods}))})")
+            f"for the methods given ({', '.join(sorted({m.task for m in methods}))})"
+        )
     return {
         "format": "wheelintent.report/1",
         "subjects": data.subjects,
@@ -571,8 +615,12 @@ def fit_comparison_methods(
     except DatasetError as exc:
         raise EvaluationError(str(exc)) from exc
     require_held_out(sorted({s for ds in datasets for s in ds.subjects}), eval_subjects)
-    poses = [PoseSample(read_frame_record(f), f.subject, f.pose) for ds in datasets for f in ds.frames
-             if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]]
+    poses = [
+        PoseSample(read_frame_record(f), f.subject, f.pose)
+        for ds in datasets
+        for f in ds.frames
+        if f.indicator == "head" and f.pose in TASK_POSES["head_vertical"]
+    ]
     for modified in (False, True):
         try:
             jh = JiaHuVertical(modified=modified).fit(poses, [])
@@ -623,8 +671,13 @@ def register(sub: argparse._SubParsersAction) -> None:
             "or a state directory of `wheelintent train`"
         ),
     )
-    p.add_argument("--data", required=True, action="append", metavar="DIR",
-                   help="evaluation dataset (repeat for several); docs/DATASET.md")
+    p.add_argument(
+        "--data",
+        required=True,
+        action="append",
+        metavar="DIR",
+        help="evaluation dataset (repeat for several); docs/DATASET.md",
+    )
     p.add_argument("--report", required=True, metavar="OUT_DIR", help="where to write the report")
     b = p.add_argument_group("exported bundles")
     b.add_argument(
@@ -657,12 +710,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     s = p.add_argument_group("state directories")
     s.add_argument("--methods", nargs="+", metavar="NAME", help="evaluate only these methods")
-    s.add_argument("--skip", type=int, nargs="+", default=[1, 2, 3, 4, 5], choices=range(1, 6),
-                   metavar="N", help="frame-skipping steps to run, 1..5 (default: all)")
-    s.add_argument("--train-data", action="append", metavar="DIR",
-                   help="training data for the methods the state does not hold: the learned curve "
-                        "classifier (when the state has no learned_*.json) and, with --comparison, "
-                        "Jia and Hu; its subjects count as training subjects in the held-out check")
+    s.add_argument(
+        "--skip",
+        type=int,
+        nargs="+",
+        default=[1, 2, 3, 4, 5],
+        choices=range(1, 6),
+        metavar="N",
+        help="frame-skipping steps to run, 1..5 (default: all)",
+    )
+    s.add_argument(
+        "--train-data",
+        action="append",
+        metavar="DIR",
+        help="training data for the methods the state does not hold: the learned curve "
+        "classifier (when the state has no learned_*.json) and, with --comparison, "
+        "Jia and Hu; its subjects count as training subjects in the held-out check",
+    )
     s.add_argument(
         "--comparison",
         action="store_true",
@@ -692,8 +756,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
-    given = [flag for flag, v in (("--methods", args.methods), ("--train-data", args.train_data),
-                                  ("--comparison", args.comparison)) if v]
+    given = [
+        flag
+        for flag, v in (
+            ("--methods", args.methods),
+            ("--train-data", args.train_data),
+            ("--comparison", args.comparison),
+        )
+        if v
+    ]
     if given:
         raise EvaluationError(
             f"{', '.join(given)}: only for a state directory; {args.bundle} is an exported bundle"
@@ -704,12 +775,21 @@ def _cmd_evaluate_bundle(args: argparse.Namespace) -> int:
         bundle.meta.get("provenance") or {}
     )
     if train_subj is None:
-        print(f"warning: {args.bundle} records no training subjects: cannot check that the "
-              "evaluation subjects are held out", file=sys.stderr)
+        print(
+            f"warning: {args.bundle} records no training subjects: cannot check that the "
+            "evaluation subjects are held out",
+            file=sys.stderr,
+        )
     require_held_out(train_subj, sorted({s for d in datasets for s in d.subjects}))
-    rep = bundle_eval.evaluate_bundle(bundle, recogniser, datasets, neutral=args.neutral,
-                                      pose_threshold=args.pose_threshold, late_s=args.late,
-                                      progress=not args.quiet)
+    rep = bundle_eval.evaluate_bundle(
+        bundle,
+        recogniser,
+        datasets,
+        neutral=args.neutral,
+        pose_threshold=args.pose_threshold,
+        late_s=args.late,
+        progress=not args.quiet,
+    )
     rep["training_subjects"] = train_subj
     out = bundle_eval.write_report(rep, args.report)
     print("\n".join(bundle_eval.summary_lines(rep)))
@@ -722,14 +802,21 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
     methods, meta = load_methods(args.bundle, None)
     train_subj = training_subjects(meta)
     if train_subj is None:
-        print(f"warning: {args.bundle} records no training subjects: cannot check that the "
-              "evaluation subjects are held out", file=sys.stderr)
+        print(
+            f"warning: {args.bundle} records no training subjects: cannot check that the "
+            "evaluation subjects are held out",
+            file=sys.stderr,
+        )
     require_held_out(train_subj, data.subjects)
     if args.train_data:
         have = {m.name for m in methods}
-        extra = [m for m in curve_classifier.fit_learned_methods(methods, args.train_data,
-                                                                 eval_subjects=data.subjects)
-                 if m.name not in have]
+        extra = [
+            m
+            for m in curve_classifier.fit_learned_methods(
+                methods, args.train_data, eval_subjects=data.subjects
+            )
+            if m.name not in have
+        ]
         methods = methods + extra
     if args.comparison:
         methods = methods + fit_comparison_methods(args.train_data or [], data.subjects)
@@ -737,8 +824,9 @@ def _cmd_evaluate_state(args: argparse.Namespace) -> int:
         known = {m.name for m in methods}
         unknown = [n for n in args.methods if n not in known]
         if unknown:
-            raise EvaluationError(f"unknown method(s) {', '.join(unknown)}; available: "
-                                  f"{', '.join(sorted(known))}")
+            raise EvaluationError(
+                f"unknown method(s) {', '.join(unknown)}; available: {', '.join(sorted(known))}"
+            )
         methods = [m for m in methods if m.name in args.methods]
     hand_state = meta.get("indicator") == "hand"
     if data.clips and not hand_state:

@@ -28,8 +28,9 @@ def kept_count(n: int, length: int = WINDOW) -> int:
     return len(kept_indices(n, length))
 
 
-def refill(xs: Sequence[float], ys: Sequence[np.ndarray], rng: np.random.Generator,
-           length: int = WINDOW) -> tuple[list[float], list[np.ndarray]]:
+def refill(
+    xs: Sequence[float], ys: Sequence[np.ndarray], rng: np.random.Generator, length: int = WINDOW
+) -> tuple[list[float], list[np.ndarray]]:
     """Random interpolation of section 5.4 until the curve holds ``length`` points (x sorted)."""
     if len(xs) != len(ys) or not xs:
         raise ValueError("refill needs as many x as y values, at least one")

@@ -1,19 +1,19 @@
 """The hand methods of thesis chapter 4 as ``training.methods.Method`` wrappers.
 
 Every wrapper shares one fitted :class:`HandRecogniser` and picks its own single-frame and
-window rule (core.hand_decision; docs/HAND_METHODS.md):
+window rule (core.hand_decision; docs/HAND_METHODS.md; the two-curve rules read the printed tendency):
 
 | method | task | single frame | window |
 | --- | --- | --- | --- |
-| mlp_mean / svm_mean / kmeans_mean | hand_rotation | MLP / SVM / k-means on (mean, std) | two-curve rule 4-30 (nearest mean), printed tendency |
-| mlp_gauss / svm_gauss / kmeans_gauss | hand_rotation | the same | rule 4-31 (Gaussian), printed tendency |
+| mlp_mean / svm_mean / kmeans_mean | hand_rotation | MLP / SVM / k-means on (mean, std) | rule 4-30 (nearest mean) |
+| mlp_gauss / svm_gauss / kmeans_gauss | hand_rotation | the same | rule 4-31 (Gaussian) |
 | <above>_robust | hand_rotation | the same | the same rule on the robust tendency |
 | templates_rotation(_robust) | hand_rotation | finger templates, best NCC (4.3.6) | rebuilt rule 3-50 on M_m(i) |
-| height (beyond the thesis) | hand_rotation | hand height / Hp within a threshold of the centre | angle rule of core.decision on the hand-height curve |
+| height (beyond the thesis) | hand_rotation | hand height / Hp near the centre | angle rule on the hand-height curve |
 | ellipse(_robust) | hand_vertical | ellipse mask, eq 4-33 | rebuilt rule 4-35 |
 | templates_vertical(_robust) | hand_vertical | finger templates (4.4.1) | rebuilt rule 3-50 |
 | hog(_robust) | hand_vertical | largest of horizontal / diagonal 1 / diagonal 2 (4.5) | rebuilt rule 4-39 on S_n(i) |
-| hog_mean | hand_vertical | nearest class mean of the three HOG components (beyond the thesis) | as hog |
+| hog_mean | hand_vertical | nearest mean of the 3 HOG components (beyond the thesis) | as hog |
 | learned_rotation / learned_vertical (+ _any) | both | — | the learned curve classifier (beyond the thesis) |
 """
 
@@ -133,8 +133,9 @@ def hand_methods(recogniser: HandRecogniser, names: Sequence[str] | None = None)
     included."""
     out: list[Any] = [HandMethod(n, recogniser) for n in (names or METHOD_NAMES)]
     for task, clf in getattr(recogniser, "learned_", {}).items():
-        src = next((m for m in out if isinstance(m, HandMethod) and m.task == task), None) or \
-            HandMethod(next(n for n, t, _, _ in METHOD_TABLE if t == task), recogniser)
+        src = next(
+            (m for m in out if isinstance(m, HandMethod) and m.task == task), None
+        ) or HandMethod(next(n for n, t, _, _ in METHOD_TABLE if t == task), recogniser)
         m = LearnedCurveMethod(
             src, task, clf.min_confidence, clf, name=f"learned_{TASK_FAMILY[task]}"
         )
@@ -150,8 +151,13 @@ def load_methods(state_dir: str | Path) -> list[Any]:
     return hand_methods(HandRecogniser.load(state_dir))
 
 
-def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], stride: int = 10,
-                      per_clip: int = 40, nominal_rate: float = 25.0) -> list[dict[str, Any]]:
+def stationary_report(
+    methods: Sequence[Any],
+    clips: Sequence[tuple[Any, Any]],
+    stride: int = 10,
+    per_clip: int = 40,
+    nominal_rate: float = 25.0,
+) -> list[dict[str, Any]]:
     """On windows slid over stationary hand clips: per method, the windows that fire a motion
     (should be 0)."""
     wins = []
@@ -171,6 +177,13 @@ def stationary_report(methods: Sequence[Any], clips: Sequence[tuple[Any, Any]], 
             curves[src] = list(m.intent_curves(wins))
         pred = m.predict_curves(curves[src])
         fired = sum(1 for p in pred if p is not None and p != "centre")
-        rows.append({"method": m.name, "task": m.task, "windows": len(wins), "fired": fired,
-                     "undecided": sum(1 for p in pred if p is None)})
+        rows.append(
+            {
+                "method": m.name,
+                "task": m.task,
+                "windows": len(wins),
+                "fired": fired,
+                "undecided": sum(1 for p in pred if p is None),
+            }
+        )
     return rows

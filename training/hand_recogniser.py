@@ -89,6 +89,7 @@ def _col(name: str) -> int:
 # ------------------------------------------------------------------------------------------
 # the three single-frame classifiers (4.3.2-4.3.4), JSON state and numpy prediction
 
+
 def standardise(x: np.ndarray, state: dict[str, Any]) -> np.ndarray:
     """(x - mean) / std of the training 2-D features."""
     return (np.asarray(x, dtype=np.float64) - np.asarray(state["mean"])) / np.asarray(state["std"])
@@ -96,8 +97,10 @@ def standardise(x: np.ndarray, state: dict[str, Any]) -> np.ndarray:
 
 def mlp_forward(z: np.ndarray, s: dict[str, Any]) -> np.ndarray:
     """Eq 4-10/4-11: sigmoid(W2 sigmoid(W1 z + b1) + b2) for standardised (N, 2) inputs."""
+
     def sig(a: np.ndarray) -> np.ndarray:
         return 1.0 / (1.0 + np.exp(-a))
+
     h = sig(z @ np.asarray(s["w1"]).T + np.asarray(s["b1"]))
     return sig(h @ np.asarray(s["w2"]).T + np.asarray(s["b2"]))
 
@@ -217,6 +220,7 @@ def fit_kmeans(z: np.ndarray, y: np.ndarray, seed: int) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------
 # learning thresholds
 
+
 def _best(candidates: Sequence[float], accuracy) -> float:
     """The candidate with the highest training accuracy (ties: the largest, i.e. the most
     cautious)."""
@@ -316,7 +320,6 @@ class HandRecogniser:
         ]
         still, still_subj = [], []
         if self.learned:
-
             for d in datasets:
                 w, subj = _still_windows(d, indicator="hand")
                 still += w
@@ -513,12 +516,21 @@ class HandRecogniser:
             if rule.get("kind") != "ellipse":
                 continue
             ratios = [change_ratios(c[:, pi], rot["sign"] * c[:, hi], rule, rot) for _, c in both]
-            cands = [0.0] + sorted({round(rv / rh, 4) for rv, rh in ratios if rh > 0 and 0 < rv / rh < 10})
+            cands = [0.0] + sorted(
+                {round(rv / rh, 4) for rv, rh in ratios if rh > 0 and 0 < rv / rh < 10}
+            )
 
             def acc(d: float, rule=rule) -> float:
                 r = {**rule, "dominance": d}
-                return float(np.mean([hand_window_decision(c[:, pi], c[:, hi], rot, r).motion_class == w.label
-                                      for w, c in both]))
+                return float(
+                    np.mean(
+                        [
+                            hand_window_decision(c[:, pi], c[:, hi], rot, r).motion_class == w.label
+                            for w, c in both
+                        ]
+                    )
+                )
+
             scores = [acc(d) for d in cands]
             rule["dominance"] = float(cands[int(np.argmax(scores))])
 
@@ -547,10 +559,12 @@ class HandRecogniser:
         mean, std = rx.mean(axis=0), np.maximum(rx.std(axis=0), 1e-9)
         scaler = {"mean": mean.tolist(), "std": std.tolist()}
         z = (rx - mean) / std
-        self.classifiers_ = {"scaler": scaler,
-                             "mlp": fit_mlp(z, ry, self.mlp_hidden, self.mlp_epochs, self.seed),
-                             "svm": fit_svm(z, ry, self.svm_c),
-                             "kmeans": fit_kmeans(z, ry, self.seed)}
+        self.classifiers_ = {
+            "scaler": scaler,
+            "mlp": fit_mlp(z, ry, self.mlp_hidden, self.mlp_epochs, self.seed),
+            "svm": fit_svm(z, ry, self.svm_c),
+            "kmeans": fit_kmeans(z, ry, self.seed),
+        }
         return float(std[0])
 
     def _fit_two_curve_rules(self, rules: dict[str, Any], rot_w: list, scale: float) -> None:
@@ -679,6 +693,7 @@ class HandRecogniser:
         def acc1(lam: float) -> float:
             r = {"centre_level": c_level, "lambda1": lam}
             return float(np.mean([ellipse_pose(v, r) == q for q, v in pv]))
+
         lam1 = _best(_grid([v - c_level for _, v in pv]), acc1)
         rules["vertical_pose"]["ellipse"] = {
             "kind": "ellipse",
@@ -942,7 +957,7 @@ def make_template(region: np.ndarray, margin: float = TEMPLATE_MARGIN) -> np.nda
     zero mean, unit variance."""
     r = np.asarray(region, dtype=np.float32)
     my, mx = int(round(margin * r.shape[0])), int(round(margin * r.shape[1]))
-    t = r[my:r.shape[0] - my, mx:r.shape[1] - mx]
+    t = r[my : r.shape[0] - my, mx : r.shape[1] - mx]
     s = float(t.std())
     if s < 1e-6:
         raise HandTrainingError("a finger template is flat (zero variance)")

@@ -13,7 +13,7 @@ eigenspaces and every rule once) and picks its own single-frame and window rule:
 | pca | head_vertical | three eigenspaces, eq 3-35 | rebuilt rule 3-38 on the printed tendency |
 | pca_robust | head_vertical | eq 3-35 | rebuilt rule 3-38 on the robust tendency |
 | pca_mean / pca_mean_robust | head_vertical | eq 3-35 | nearest class mean of the three deltas |
-| yaw_angle (beyond the thesis) | head_rotation | learned yaw within a threshold of the neutral | angle rule on the yaw curve (core.decision) |
+| yaw_angle (beyond the thesis) | head_rotation | learned yaw near the neutral | angle rule on the yaw curve |
 | pitch_angle (beyond the thesis) | head_vertical | learned pitch, the same | angle rule on the pitch curve |
 
 The angle methods need a pose net, which ``HeadRecogniser.fit`` trains when the data gives

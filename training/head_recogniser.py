@@ -79,10 +79,14 @@ ROTATION_POSES = ("centre", "left", "right")
 #: pose at the start and end of each motion class
 _ENDS = {
     "centre": ("centre", "centre"),
-    "centre_to_right": ("centre", "right"), "centre_to_left": ("centre", "left"),
-    "right_to_centre": ("right", "centre"), "left_to_centre": ("left", "centre"),
-    "centre_to_up": ("centre", "up"), "centre_to_down": ("centre", "down"),
-    "up_to_centre": ("up", "centre"), "down_to_centre": ("down", "centre"),
+    "centre_to_right": ("centre", "right"),
+    "centre_to_left": ("centre", "left"),
+    "right_to_centre": ("right", "centre"),
+    "left_to_centre": ("left", "centre"),
+    "centre_to_up": ("centre", "up"),
+    "centre_to_down": ("centre", "down"),
+    "up_to_centre": ("up", "centre"),
+    "down_to_centre": ("down", "centre"),
 }
 
 
@@ -327,16 +331,25 @@ class HeadRecogniser:
                 truth.update(read_truth_angles(ds.root))
             except TruthError as exc:
                 raise HeadTrainingError(str(exc)) from None
-        pose_angles = [(r.yaw_deg, r.pitch_deg) if r.yaw_deg is not None and r.pitch_deg is not None
-                       else truth.get((str(Path(r.path).resolve()), None)) for r in frames]
+        pose_angles = [
+            (r.yaw_deg, r.pitch_deg)
+            if r.yaw_deg is not None and r.pitch_deg is not None
+            else truth.get((str(Path(r.path).resolve()), None))
+            for r in frames
+        ]
         window_angles = []
         for r in seqs:
             got = [truth.get((str(Path(f.path).resolve()), f.index)) for f in r.frames]
             window_angles.append(
                 None if any(g is None for g in got) else np.asarray(got, np.float32)
             )
-        return self.fit_samples(_LazyRows(frames, _pose_sample), _LazyRows(seqs, _window_sample), skin_pixels=skin_pixels,
-                                pose_angles=pose_angles, window_angles=window_angles)
+        return self.fit_samples(
+            _LazyRows(frames, _pose_sample),
+            _LazyRows(seqs, _window_sample),
+            skin_pixels=skin_pixels,
+            pose_angles=pose_angles,
+            window_angles=window_angles,
+        )
 
     def _read_skin_pixels(self, records: list) -> dict[str, list]:
 
@@ -455,7 +468,7 @@ class HeadRecogniser:
         ) in (
             oof_pose.items()
         ):  # the angle rules learn from held-out-subject estimates (see _fold_pose_nets)
-            pose_feats[p][:, len(THESIS_FEATURE_NAMES):] = ang
+            pose_feats[p][:, len(THESIS_FEATURE_NAMES) :] = ang
         rules = self._fit_pose_rules(pose_feats, crops, vertical)
         if len(windows) and not wins.features:
             raise HeadTrainingError(
@@ -499,8 +512,12 @@ class HeadRecogniser:
         )
         self.feature_model_ = HeadFeatureModel(self.crop_size, k)
 
-    def _localise_poses(self, poses: Sequence[PoseSample], windows: Sequence[WindowSample],
-                        pose_angles: Sequence[tuple[float, float] | None] | None) -> _PoseCrops:
+    def _localise_poses(
+        self,
+        poses: Sequence[PoseSample],
+        windows: Sequence[WindowSample],
+        pose_angles: Sequence[tuple[float, float] | None] | None,
+    ) -> _PoseCrops:
         """Pass 1: the face crop of each pose frame (else of each window's ends), without
         verification."""
         out = _PoseCrops()
@@ -580,8 +597,7 @@ class HeadRecogniser:
             self.face_report_ = {
                 "threshold": None,
                 "why": (
-                    "one training subject: no held-out faces "
-                    "to learn the eigenface threshold from"
+                    "one training subject: no held-out faces to learn the eigenface threshold from"
                 ),
             }
         elif self.verify_face and localise == "skin":
@@ -620,8 +636,10 @@ class HeadRecogniser:
         """Pass 2: each window's per-frame features, tracked and verified (crops kept for the pose
         net)."""
         out = _WindowFeatures()
-        out.keep_crops = self.pose_net and (bool(crops.angle_crops) or (
-            window_angles is not None and any(a is not None for a in window_angles)))
+        out.keep_crops = self.pose_net and (
+            bool(crops.angle_crops)
+            or (window_angles is not None and any(a is not None for a in window_angles))
+        )
         n_bad_windows = 0
         for i_win, ws in enumerate(track(windows, len(windows), "windows", self.progress)):
             out.subjects.append(ws.subject)
@@ -664,8 +682,11 @@ class HeadRecogniser:
             nets = self._fold_pose_nets(
                 all_angle_crops, all_angles, np.asarray(crops.angle_subjects)
             )
-            pose_all = [(p, s_, c) for p, cs in crops.by_pose.items()
-                        for s_, c in zip(crops.subjects_by_pose.get(p, []), cs, strict=False)]
+            pose_all = [
+                (p, s_, c)
+                for p, cs in crops.by_pose.items()
+                for s_, c in zip(crops.subjects_by_pose.get(p, []), cs, strict=False)
+            ]
             for w, frame_crops, sub in zip(
                 wins.features, wins.crops, wins.window_subjects, strict=True
             ):
@@ -682,8 +703,9 @@ class HeadRecogniser:
             del self.pose_net_
         return oof_pose
 
-    def _fit_pose_rules(self, pose_feats: dict[str, np.ndarray], crops: _PoseCrops,
-                        vertical: tuple[Eigenspace, ...]) -> dict[str, Any]:
+    def _fit_pose_rules(
+        self, pose_feats: dict[str, np.ndarray], crops: _PoseCrops, vertical: tuple[Eigenspace, ...]
+    ) -> dict[str, Any]:
         """The single-frame rules: rotation (3-21..3-24) per feature, and lambda of eq 3-35."""
         rules: dict[str, Any] = {
             "rotation_pose": {},
@@ -698,8 +720,12 @@ class HeadRecogniser:
                 stats = [_stats(pose_feats[p][:, j]) for p in rot_poses]
                 for kind in ("mean", "gauss"):
                     rules["rotation_pose"][f"{feat}_{kind}"] = {
-                        "feature": feat, "kind": kind, "classes": rot_poses,
-                        "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats]}
+                        "feature": feat,
+                        "kind": kind,
+                        "classes": rot_poses,
+                        "mu": [s[0] for s in stats],
+                        "sigma": [s[1] for s in stats],
+                    }
         if vertical:
             # lambda of eq 3-35 from held-out subjects' distances to their own pose (in-sample ones
             # are biased low)
@@ -956,9 +982,15 @@ class HeadRecogniser:
                 suffix = "" if tend == "printed" else "_robust"
                 for kind in ("mean", "gauss"):
                     rules["rotation_intent"][f"{feat}_{kind}{suffix}"] = {
-                        "feature": feat, "kind": kind, "tendency": tend, "groups": groups,
-                        "mu": [s[0] for s in stats], "sigma": [s[1] for s in stats],
-                        "centre_level": centre_level[feat], "n_end": 3}
+                        "feature": feat,
+                        "kind": kind,
+                        "tendency": tend,
+                        "groups": groups,
+                        "mu": [s[0] for s in stats],
+                        "sigma": [s[1] for s in stats],
+                        "centre_level": centre_level[feat],
+                        "n_end": 3,
+                    }
             # beyond the thesis: a dead band learned on the centre windows, robust tendency
             still = [abs(tendency(v, "robust")) for v, lab in curves if lab == "centre"]
             right = [tendency(v, "robust") for v, lab in curves if lab in ROTATION_GROUPS["right"]]
@@ -975,8 +1007,14 @@ class HeadRecogniser:
                 moving = np.abs(np.concatenate([right, left]))
                 tau = float(0.5 * np.quantile(moving, 0.05))
             rules["rotation_intent"][f"{feat}_deadband"] = {
-                "feature": feat, "kind": "deadband", "tendency": "robust", "deadband": tau,
-                "right_sign": sign, "centre_level": centre_level[feat], "n_end": 3}
+                "feature": feat,
+                "kind": "deadband",
+                "tendency": "robust",
+                "deadband": tau,
+                "right_sign": sign,
+                "centre_level": centre_level[feat],
+                "n_end": 3,
+            }
 
     def _fit_vertical_intent(self, rules: dict, ver: list) -> None:
         labels = sorted({lab for _, lab in ver})
@@ -1193,8 +1231,7 @@ class HeadRecogniser:
                 "params": fm.pose.n_params,
             },
             "crop_normalisation": (
-                "grey, INTER_AREA resize to "
-                "crop_size^2, zero mean, unit variance"
+                "grey, INTER_AREA resize to crop_size^2, zero mean, unit variance"
             ),
             "skin": self.skin_.to_dict(),
             "skin_models": {n: m.to_dict() for n, m in self.skin_models_.items()},
@@ -1247,7 +1284,7 @@ class HeadRecogniser:
         )
         pose = None
         if state.get("pose_net"):
-            parr = {n[len("pose_"):]: get(n) for n in state["arrays"] if n.startswith("pose_")}
+            parr = {n[len("pose_") :]: get(n) for n in state["arrays"] if n.startswith("pose_")}
             try:
                 pose = PoseNetWeights.from_arrays(
                     int(state["pose_net"]["crop_size"]),

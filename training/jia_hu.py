@@ -143,8 +143,14 @@ def _group(rects: np.ndarray, min_neighbors: int) -> tuple[Box | None, int]:
     return (box if n >= min_neighbors else None), n
 
 
-def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuParams,
-                min_size: int, max_size: int, flip: bool = False) -> CascadeAnswer:
+def run_cascade(
+    cascade: cv2.CascadeClassifier,
+    grey: np.ndarray,
+    params: JiaHuParams,
+    min_size: int,
+    max_size: int,
+    flip: bool = False,
+) -> CascadeAnswer:
     """Viola-Jones detection in a grey region (3.5.1); ``flip`` mirrors it first and maps boxes
     back."""
     img = cv2.flip(grey, 1) if flip else grey
@@ -152,8 +158,13 @@ def run_cascade(cascade: cv2.CascadeClassifier, grey: np.ndarray, params: JiaHuP
     if side < min_size:
         return CascadeAnswer(None, 0.0)
     rects, _levels, _weights = cascade.detectMultiScale3(
-        img, scaleFactor=params.scale_factor, minNeighbors=0, minSize=(min_size, min_size),
-        maxSize=(max_size, max_size), outputRejectLevels=True)
+        img,
+        scaleFactor=params.scale_factor,
+        minNeighbors=0,
+        minSize=(min_size, min_size),
+        maxSize=(max_size, max_size),
+        outputRejectLevels=True,
+    )
     box, n = _group(np.asarray(rects), params.min_neighbors)
     if box is not None and flip:
         x, y, w, h = box
@@ -240,7 +251,7 @@ def nose_region(face: np.ndarray, nose_box: tuple[float, float, float, float]) -
     """The nose template's region of a face patch (fractions x, y, w, h of the patch)."""
     s = face.shape[0]
     x, y, w, h = (int(round(v * s)) for v in nose_box)
-    return face[y:y + h, x:x + w]
+    return face[y : y + h, x : x + w]
 
 
 def nose_scores(face: np.ndarray, templates: Sequence[np.ndarray]) -> np.ndarray | None:
@@ -253,12 +264,19 @@ def nose_scores(face: np.ndarray, templates: Sequence[np.ndarray]) -> np.ndarray
 class JiaHuTracker:
     """Frame-by-frame state of the method: the CamShift window and the face's hue histogram."""
 
-    def __init__(self, params: JiaHuParams, templates: Sequence[np.ndarray] | None = None,
-                 cascades: tuple[object, object] | None = None) -> None:
+    def __init__(
+        self,
+        params: JiaHuParams,
+        templates: Sequence[np.ndarray] | None = None,
+        cascades: tuple[object, object] | None = None,
+    ) -> None:
         self.params = params
         self.templates = list(templates) if templates is not None else None
-        front, prof = cascades if cascades is not None else (load_cascade(FRONTAL_CASCADE),
-                                                             load_cascade(PROFILE_CASCADE))
+        front, prof = (
+            cascades
+            if cascades is not None
+            else (load_cascade(FRONTAL_CASCADE), load_cascade(PROFILE_CASCADE))
+        )
         self._frontal = front
         self._profile = prof
         self.reset()
@@ -269,12 +287,13 @@ class JiaHuTracker:
         self._window: Box | None = None  # CamShift window, work pixels
         self._face_wh: tuple[int, int] | None = None  # last detected face size, work pixels
 
-    def _detect(self, grey: np.ndarray, region: Box,
-                face_side: int | None = None) -> tuple[CascadeAnswer, CascadeAnswer, CascadeAnswer]:
+    def _detect(
+        self, grey: np.ndarray, region: Box, face_side: int | None = None
+    ) -> tuple[CascadeAnswer, CascadeAnswer, CascadeAnswer]:
         """The three cascades in a region; ``face_side`` (tracking) limits the sizes around it."""
         p = self.params
         x, y, w, h = region
-        sub = grey[y:y + h, x:x + w]
+        sub = grey[y : y + h, x : x + w]
         lo = max(20, int(round(p.min_face_frac * grey.shape[0])))
         hi = max(lo + 1, int(round(p.max_face_frac * grey.shape[0])))
         if face_side is not None:
@@ -291,7 +310,7 @@ class JiaHuTracker:
     def _start_track(self, hsv: np.ndarray, box: Box) -> None:
         p = self.params
         x, y, w, h = box
-        roi = hsv[y:y + h, x:x + w]
+        roi = hsv[y : y + h, x : x + w]
         mask = cv2.inRange(roi, (0, p.min_saturation, p.min_value), (180, 255, 255))
         hist = cv2.calcHist([roi], [0], mask, [p.hue_bins], [0, 180])
         cv2.normalize(hist, hist, 0, 255, cv2.NORM_MINMAX)
@@ -385,8 +404,12 @@ def observe_window(frames: Sequence[np.ndarray], tracker: JiaHuTracker) -> list[
     return [tracker.step(fr) for fr in frames]
 
 
-def original_intent(obs: Sequence[JiaHuObservation], task: str, threshold: float | None = None,
-                    second_layer: str = "table_3_6") -> str | None:
+def original_intent(
+    obs: Sequence[JiaHuObservation],
+    task: str,
+    threshold: float | None = None,
+    second_layer: str = "table_3_6",
+) -> str | None:
     """Jia and Hu's decision from the LAST frame only: pose p -> centre_to_p, centre -> centre."""
     if not obs:
         raise ValueError("original_intent: empty window")
@@ -594,8 +617,11 @@ class _Base:
             "lambda": self.lambda_,
         }
         if isinstance(self, JiaHuVertical):
-            state.update(threshold=self.threshold_, template_subject=self.template_subject_,
-                         templates=f"{self.state_stem}.templates.npy")
+            state.update(
+                threshold=self.threshold_,
+                template_subject=self.template_subject_,
+                templates=f"{self.state_stem}.templates.npy",
+            )
             np.save(
                 d / state["templates"],
                 np.stack(self.templates_).astype(np.float32),
@@ -665,10 +691,15 @@ class JiaHuVertical(_Base):
             )
         best = None
         for s in sorted(candidates):
-            tpl = [np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
-                   for k in VERTICAL_CURVES]
-            others = [(p.pose, f) for p, f in zip(vp, patches, strict=True)
-                      if f is not None and (p.subject != s or len(candidates) == 1)]
+            tpl = [
+                np.mean([nose_region(f, self.params.nose_box) for f in by_subject[s][k]], axis=0)
+                for k in VERTICAL_CURVES
+            ]
+            others = [
+                (p.pose, f)
+                for p, f in zip(vp, patches, strict=True)
+                if f is not None and (p.subject != s or len(candidates) == 1)
+            ]
             sc = [(y, nose_scores(f, tpl)) for y, f in others]
             sc = [(y, v) for y, v in sc if v is not None]
             acc = (
@@ -786,8 +817,10 @@ def _all_variants() -> list[_Base]:
     methods: list[_Base] = []
     for sl in ("table_3_6", "largest_margin"):
         p = JiaHuParams(second_layer=sl)
-        methods += jia_hu_methods(p) + [JiaHuRotation(modified=True, params=p, learn=True),
-                                        JiaHuVertical(modified=True, params=p, learn=True)]
+        methods += jia_hu_methods(p) + [
+            JiaHuRotation(modified=True, params=p, learn=True),
+            JiaHuVertical(modified=True, params=p, learn=True),
+        ]
     return methods
 
 
@@ -839,8 +872,14 @@ def _score_variants(
         extra = f" lambda={m.lambda_:.3f}"
         fi = [i for i, r in enumerate(frames) if r.pose in TASK_POSES[m.task]]
         if {frames[i].pose for i in fi} - {"centre"}:
-            r = score(m.name, m.task, "pose", [frames[i].pose for i in fi],
-                      [m.decide_pose(frame_obs[i]) for i in fi], TASK_POSES[m.task])
+            r = score(
+                m.name,
+                m.task,
+                "pose",
+                [frames[i].pose for i in fi],
+                [m.decide_pose(frame_obs[i]) for i in fi],
+                TASK_POSES[m.task],
+            )
             results.append(r)
             print(
                 f"{m.name:30s} {m.task:14s} pose   n={r['n']:4d} "
@@ -848,11 +887,19 @@ def _score_variants(
             )
         si = [i for i, r in enumerate(seqs) if r.family == m.family]
         if si:
-            r = score(m.name, m.task, "intent", [seqs[i].label for i in si],
-                      [m.decide_intent(window_obs[i]) for i in si], LABELS[m.family])
+            r = score(
+                m.name,
+                m.task,
+                "intent",
+                [seqs[i].label for i in si],
+                [m.decide_intent(window_obs[i]) for i in si],
+                LABELS[m.family],
+            )
             results.append(r)
-            print(f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
-                  f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}")
+            print(
+                f"{m.name:30s} {m.task:14s} intent n={r['n']:4d} acc={r['accuracy']:.3f} "
+                f"intent3={r['intent_accuracy']:.3f} undecided={r['undecided']}{extra}"
+            )
             print(
                 "    "
                 + json.dumps({k: f"{v['correct']}/{v['n']}" for k, v in r["per_class"].items()})
@@ -877,8 +924,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     ref = _share_templates(methods, tr_frames, params)
     tracker = JiaHuTracker(params, ref.templates_)
-    print(f"templates from {ref.template_subject_}, NCC threshold {ref.threshold_:.3f} "
-          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(
+        f"templates from {ref.template_subject_}, NCC threshold {ref.threshold_:.3f} "
+        f"({time.perf_counter() - t0:.0f} s)",
+        flush=True,
+    )
     tr_obs = _observe_windows(tr_seqs, tracker)
     for m in methods:
         sel = [i for i, r in enumerate(tr_seqs) if r.family == m.family]

@@ -25,7 +25,8 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
 - ``centre_level``: the median angle of those still windows (the runtime uses the user's neutral);
 - the windows are scored as the runtime's gate takes them: a decision under ``min_confidence``
   (the exported policy's; scripts/build_default_bundle.sh exports 0.6) is undecided;
-- ``n_end`` (2..4) and the cross-talk ``dominance`` of both rules (yaw vs pitch and pitch vs yaw; a grid): the values with the
+- ``n_end`` (2..4) and the cross-talk ``dominance`` of both rules (yaw vs pitch and pitch vs yaw; a
+  grid): the values with the
   best training accuracy (5 classes for n_end, 3 intents for dominance; ties -> the larger
   dominance, the safer).
 
@@ -90,7 +91,9 @@ def read_scene_tags(root: str | Path) -> dict[str, dict[str, str]]:
         return {row["ref"]: row for row in csv.DictReader(fh)}
 
 
-def resample_indices(n_frames: int, source_rate: float, rate: float, window: int, stride_s: float) -> list[list[int]]:
+def resample_indices(
+    n_frames: int, source_rate: float, rate: float, window: int, stride_s: float
+) -> list[list[int]]:
     """Frame indices of the windows of a clip resampled to ``rate`` (nearest frame), one every ``stride_s`` seconds."""
     out = []
     t0 = 0.0
@@ -110,12 +113,25 @@ def resample_indices(n_frames: int, source_rate: float, rate: float, window: int
 class LandmarkRecogniser:
     """Angle rules for the landmark stage, learned on training subjects (module docstring)."""
 
-    def __init__(self, pose_method: str = "auto", tau_quantile: float | str = "auto", tau_margin: float = 1.2,
-                 tau_floor: float = 3.0, dominance: float | str = "auto", n_end: int | str = "auto",
-                 frame_rate: float = 25.0, window: int = 10, clip_stride_s: float = 0.2,
-                 detector: dict[str, Any] | None = None, driver: dict[str, Any] | None = None,
-                 min_face_px: int = 20, lift_gain: float | str = "auto", min_confidence: float = 0.6,
-                 turn_travel: float | str = "auto", progress: bool = False) -> None:
+    def __init__(
+        self,
+        pose_method: str = "auto",
+        tau_quantile: float | str = "auto",
+        tau_margin: float = 1.2,
+        tau_floor: float = 3.0,
+        dominance: float | str = "auto",
+        n_end: int | str = "auto",
+        frame_rate: float = 25.0,
+        window: int = 10,
+        clip_stride_s: float = 0.2,
+        detector: dict[str, Any] | None = None,
+        driver: dict[str, Any] | None = None,
+        min_face_px: int = 20,
+        lift_gain: float | str = "auto",
+        min_confidence: float = 0.6,
+        turn_travel: float | str = "auto",
+        progress: bool = False,
+    ) -> None:
         self.pose_method = pose_method
         self.turn_travel = turn_travel
         self.min_confidence = min_confidence
@@ -134,9 +150,26 @@ class LandmarkRecogniser:
         self.progress = progress
 
     def get_params(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in ("pose_method", "tau_quantile", "tau_margin", "tau_floor", "dominance",
-                                              "n_end", "frame_rate", "window", "clip_stride_s", "detector", "driver",
-                                              "min_face_px", "lift_gain", "min_confidence", "turn_travel")}
+        return {
+            k: getattr(self, k)
+            for k in (
+                "pose_method",
+                "tau_quantile",
+                "tau_margin",
+                "tau_floor",
+                "dominance",
+                "n_end",
+                "frame_rate",
+                "window",
+                "clip_stride_s",
+                "detector",
+                "driver",
+                "min_face_px",
+                "lift_gain",
+                "min_confidence",
+                "turn_travel",
+            )
+        }
 
     # ------------------------------------------------------------------ measuring
     def _stage(self):
@@ -166,9 +199,17 @@ class LandmarkRecogniser:
                 stage.forget_driver()
                 imgs = read_window(seq.frames)
                 lms = [self._observe(stage, im) for im in imgs]
-                items.append({"subject": seq.subject, "family": seq.family, "label": seq.label,
-                              "shape": imgs[0].shape, "landmarks": lms,
-                              "jaw": tags.get(seq.sequence_id, {}).get("jaw", ""), "source": "sequence"})
+                items.append(
+                    {
+                        "subject": seq.subject,
+                        "family": seq.family,
+                        "label": seq.label,
+                        "shape": imgs[0].shape,
+                        "landmarks": lms,
+                        "jaw": tags.get(seq.sequence_id, {}).get("jaw", ""),
+                        "source": "sequence",
+                    }
+                )
             clips = [c for c in ds.clips if c.indicator == "head" and c.content == "stationary"]
             for clip in _progress(clips, len(clips), f"clips {ds.root.name}", self.progress):
                 cap = cv2.VideoCapture(str(clip.path))
@@ -182,16 +223,33 @@ class LandmarkRecogniser:
                     shape = im.shape
                     lms.append(self._observe(stage, im))
                 cap.release()
-                rel = clip.path.relative_to(ds.root).as_posix() if clip.path.is_relative_to(ds.root) else str(clip.path)
+                rel = (
+                    clip.path.relative_to(ds.root).as_posix()
+                    if clip.path.is_relative_to(ds.root)
+                    else str(clip.path)
+                )
                 jaw = tags.get(rel, {}).get("jaw", "")
-                for idx in resample_indices(len(lms), rate, self.frame_rate, self.window, self.clip_stride_s):
-                    items.append({"subject": clip.subject, "family": "still", "label": "centre", "shape": shape,
-                                  "landmarks": [lms[i] for i in idx], "jaw": jaw, "source": "clip"})
+                for idx in resample_indices(
+                    len(lms), rate, self.frame_rate, self.window, self.clip_stride_s
+                ):
+                    items.append(
+                        {
+                            "subject": clip.subject,
+                            "family": "still",
+                            "label": "centre",
+                            "shape": shape,
+                            "landmarks": [lms[i] for i in idx],
+                            "jaw": jaw,
+                            "source": "clip",
+                        }
+                    )
         return items
 
     # ------------------------------------------------------------------ learning
     @staticmethod
-    def _angles(items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0) -> list[np.ndarray | None]:
+    def _angles(
+        items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0
+    ) -> list[np.ndarray | None]:
         """(N, 4) yaw, pitch (with the eye line's lift), the eyes' x and their distance (pixels) of each window by
         ``method``, as the runtime's stage decides on them; None where a frame has no face (the runtime would
         not decide)."""
@@ -207,23 +265,45 @@ class LandmarkRecogniser:
             out.append(a if np.all(np.isfinite(a)) else None)
         return out
 
-    def _rules(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
-               dominance: float, n_end: int, quantile: float | dict[str, float]) -> dict[str, Any]:
+    def _rules(
+        self,
+        items: Sequence[dict[str, Any]],
+        angles: Sequence[np.ndarray | None],
+        dominance: float,
+        n_end: int,
+        quantile: float | dict[str, float],
+    ) -> dict[str, Any]:
         """Angle rules from the still windows (tau, centre level) with this dominance and n_end."""
-        still = [a for it, a in zip(items, angles, strict=True) if a is not None and it["label"] == "centre"]
+        still = [
+            a
+            for it, a in zip(items, angles, strict=True)
+            if a is not None and it["label"] == "centre"
+        ]
         if len(still) < 5:
-            raise LandmarkTrainingError(f"only {len(still)} still training windows with a face in every frame: "
-                                        "need at least 5 to learn the still band tau")
+            raise LandmarkTrainingError(
+                f"only {len(still)} still training windows with a face in every frame: "
+                "need at least 5 to learn the still band tau"
+            )
         rules: dict[str, Any] = {}
         for fam, feat, col in (("rotation", "yaw", 0), ("vertical", "pitch", 1)):
             ch = np.abs([angle_change(a[:, col]) for a in still])
             q = quantile[fam] if isinstance(quantile, dict) else quantile
             tau = float(np.quantile(ch, q) * self.tau_margin)
-            rule = {"kind": "angle", "family": fam, "feature": feat, "tendency": "robust",
-                    "tau": max(tau, float(self.tau_floor)), "tau_learned": tau, "tau_floor": float(self.tau_floor),
-                    "centre_level": float(np.median([a[:, col].mean() for a in still])), "n_end": int(n_end)}
+            rule = {
+                "kind": "angle",
+                "family": fam,
+                "feature": feat,
+                "tendency": "robust",
+                "tau": max(tau, float(self.tau_floor)),
+                "tau_learned": tau,
+                "tau_floor": float(self.tau_floor),
+                "centre_level": float(np.median([a[:, col].mean() for a in still])),
+                "n_end": int(n_end),
+            }
             # the cross-talk guard both ways: a nod seen as a slight turn, a turn seen as a slight nod
-            rule.update(other_feature="pitch" if fam == "rotation" else "yaw", dominance=float(dominance))
+            rule.update(
+                other_feature="pitch" if fam == "rotation" else "yaw", dominance=float(dominance)
+            )
             rules[fam] = rule
         rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
         return rules
@@ -246,9 +326,14 @@ class LandmarkRecogniser:
             return 0.0
         return float(np.clip(TRAVEL_MARGIN * min(ratios), 0.0, 1.0))
 
-    def _per_family_quantiles(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None],
-                              neutrals: dict[str, np.ndarray], top: dict[str, Any],
-                              quants: Sequence[float]) -> dict[str, Any]:
+    def _per_family_quantiles(
+        self,
+        items: Sequence[dict[str, Any]],
+        angles: Sequence[np.ndarray | None],
+        neutrals: dict[str, np.ndarray],
+        top: dict[str, Any],
+        quants: Sequence[float],
+    ) -> dict[str, Any]:
         """The chosen setting with each family's still-band quantile chosen on its own (one family's nods need a
         wide band, the other's turns need not), keeping every still window centre; ties -> the larger quantile."""
         q = {"rotation": top["quantile"], "vertical": top["quantile"]}
@@ -256,8 +341,12 @@ class LandmarkRecogniser:
         for fam in ("rotation", "vertical"):
             for cand in quants:
                 trial = dict(best["quantile"], **{fam: cand})
-                sc = self._score(items, angles, self._rules(items, angles, top["dominance"], top["n_end"], trial),
-                                 neutrals)
+                sc = self._score(
+                    items,
+                    angles,
+                    self._rules(items, angles, top["dominance"], top["n_end"], trial),
+                    neutrals,
+                )
                 if sc.get("acc3_still", 1.0) < 1.0:
                     continue
                 key = (round(sc["acc3_mean"], 9), cand)
@@ -266,7 +355,9 @@ class LandmarkRecogniser:
         return best
 
     @staticmethod
-    def _neutrals(items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None]) -> dict[str, np.ndarray]:
+    def _neutrals(
+        items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None]
+    ) -> dict[str, np.ndarray]:
         """Per subject: the median (yaw, pitch) of its still windows' frames (the user's neutral)."""
         per: dict[str, list[np.ndarray]] = {}
         for it, a in zip(items, angles, strict=True):
@@ -274,8 +365,13 @@ class LandmarkRecogniser:
                 per.setdefault(it["subject"], []).append(a)
         return {s: np.median(np.concatenate(v)[:, :2], axis=0) for s, v in per.items()}
 
-    def _score(self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None], rules: dict[str, Any],
-               neutrals: dict[str, np.ndarray]) -> dict[str, float]:
+    def _score(
+        self,
+        items: Sequence[dict[str, Any]],
+        angles: Sequence[np.ndarray | None],
+        rules: dict[str, Any],
+        neutrals: dict[str, np.ndarray],
+    ) -> dict[str, float]:
         """Training accuracy (3 intents and 5 classes per family; undecided = wrong) over the windows with the face
         in every frame (on the others the runtime holds, whatever the rules)."""
         from wheelintent.core.decision import decide
@@ -284,7 +380,9 @@ class LandmarkRecogniser:
         hits5: list[int] = []
         for it, a in zip(items, angles, strict=True):
             key = it["family"]
-            if a is None:  # a frame without the face: the runtime holds whatever the rule; no rule can change it
+            if (
+                a is None
+            ):  # a frame without the face: the runtime holds whatever the rule; no rule can change it
                 continue
             w = np.full((len(a), len(HEAD_FEATURE_NAMES)), np.nan)
             w[:, FEATURE_INDEX["yaw"]], w[:, FEATURE_INDEX["pitch"]] = a[:, 0], a[:, 1]
@@ -294,9 +392,18 @@ class LandmarkRecogniser:
                 neu[FEATURE_INDEX["yaw"]], neu[FEATURE_INDEX["pitch"]] = neutrals[it["subject"]]
             d = decide(w, rules, neu)
             # a decision under the runtime's min_confidence is held by its safety gate: undecided
-            got = intent_of(d.motion_class) if d.motion_class and d.confidence >= self.min_confidence else None
-            if (got is not None and d.family == "rotation" and d.motion_class != "centre" and getattr(self, "_travel", 0.0) > 0
-                    and not turn_travels(a[:, 0], a[:, 2], a[:, 3], self._travel)):
+            got = (
+                intent_of(d.motion_class)
+                if d.motion_class and d.confidence >= self.min_confidence
+                else None
+            )
+            if (
+                got is not None
+                and d.family == "rotation"
+                and d.motion_class != "centre"
+                and getattr(self, "_travel", 0.0) > 0
+                and not turn_travels(a[:, 0], a[:, 2], a[:, 3], self._travel)
+            ):
                 got = None  # the runtime's stage holds a turn whose eyes did not travel
             want = intent_of(it["label"])
             # a still window is right when it moves nothing (centre, or held by the gate)
@@ -314,10 +421,14 @@ class LandmarkRecogniser:
         items = self.measure(dss)
         return self.fit_items(items, dss)
 
-    def fit_items(self, items: Sequence[dict[str, Any]], datasets: Sequence[Dataset] = ()) -> LandmarkRecogniser:
+    def fit_items(
+        self, items: Sequence[dict[str, Any]], datasets: Sequence[Dataset] = ()
+    ) -> LandmarkRecogniser:
         """Learn from measured windows (:meth:`measure`)."""
         if not items:
-            raise LandmarkTrainingError("no head windows in the training data (sequences.csv or stationary clips)")
+            raise LandmarkTrainingError(
+                "no head windows in the training data (sequences.csv or stationary clips)"
+            )
         methods = CANDIDATE_METHODS if self.pose_method == "auto" else (self.pose_method,)
         doms = DOMINANCE_GRID if self.dominance == "auto" else (float(self.dominance),)
         n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
@@ -331,12 +442,21 @@ class LandmarkRecogniser:
             neutrals = self._neutrals(items, ang)
             talk = {}
             for jaw in ("0", "1"):
-                still = [a for it, a in zip(items, ang, strict=True)
-                         if a is not None and it["label"] == "centre" and it["jaw"] == jaw]
+                still = [
+                    a
+                    for it, a in zip(items, ang, strict=True)
+                    if a is not None and it["label"] == "centre" and it["jaw"] == jaw
+                ]
                 if still:
-                    talk[f"jaw{jaw}"] = {"windows": len(still),
-                                         "pitch_change_q95": float(np.quantile(np.abs([angle_change(a[:, 1]) for a in still]), 0.95)),
-                                         "yaw_change_q95": float(np.quantile(np.abs([angle_change(a[:, 0]) for a in still]), 0.95))}
+                    talk[f"jaw{jaw}"] = {
+                        "windows": len(still),
+                        "pitch_change_q95": float(
+                            np.quantile(np.abs([angle_change(a[:, 1]) for a in still]), 0.95)
+                        ),
+                        "yaw_change_q95": float(
+                            np.quantile(np.abs([angle_change(a[:, 0]) for a in still]), 0.95)
+                        ),
+                    }
             grid = []
             for q in quants:
                 for n_end in n_ends:
@@ -347,13 +467,31 @@ class LandmarkRecogniser:
             # every still training window must stay centre; among those settings the best 3-intent accuracy
             # (ties: the larger quantile and dominance, the safer), then n_end by 5-class accuracy
             safe = [g for g in grid if g.get("acc3_still", 1.0) >= 1.0] or grid
-            top_q = max(safe, key=lambda g: (round(g["acc3_mean"], 9), g["quantile"], g["dominance"]))
-            top = max((g for g in safe if g["dominance"] == top_q["dominance"] and g["quantile"] == top_q["quantile"]),
-                      key=lambda g: (round(g["acc5"], 9), -abs(g["n_end"] - 3)))
+            top_q = max(
+                safe, key=lambda g: (round(g["acc3_mean"], 9), g["quantile"], g["dominance"])
+            )
+            top = max(
+                (
+                    g
+                    for g in safe
+                    if g["dominance"] == top_q["dominance"] and g["quantile"] == top_q["quantile"]
+                ),
+                key=lambda g: (round(g["acc5"], 9), -abs(g["n_end"] - 3)),
+            )
             top = self._per_family_quantiles(items, ang, neutrals, top, quants)
-            report[f"{m}, lift {gain:g}"] = {"pose_method": m, "lift_gain": gain, "still_by_jaw": talk, "best": top, "grid": grid,
-                         "tau": {f: self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])[f]["tau"]
-                                 for f in ("rotation", "vertical")}}
+            report[f"{m}, lift {gain:g}"] = {
+                "pose_method": m,
+                "lift_gain": gain,
+                "still_by_jaw": talk,
+                "best": top,
+                "grid": grid,
+                "tau": {
+                    f: self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])[f][
+                        "tau"
+                    ]
+                    for f in ("rotation", "vertical")
+                },
+            }
             key = (round(top["acc3_mean"], 9), m == "eyes", -gain)
             if best is None or key > best[0]:
                 best = (key, m, gain, top)
@@ -371,21 +509,35 @@ class LandmarkRecogniser:
         self.summary_: dict[str, Any] = {
             "training_subjects": sorted({it["subject"] for it in items}),
             "training_data": [str(d.root) for d in datasets],
-            "windows": {k: sum(1 for it in items if it["family"] == k) for k in ("rotation", "vertical", "still")},
+            "windows": {
+                k: sum(1 for it in items if it["family"] == k)
+                for k in ("rotation", "vertical", "still")
+            },
             "windows_with_face": sum(1 for a in ang if a is not None),
             "image_sizes": self.image_sizes_,
             "methods": report,
-            "chosen": {"pose_method": method, "lift_gain": gain, "turn_travel_ratio": self._travel, "tau_quantile": top["quantile"], "dominance": top["dominance"],
-                       "n_end": top["n_end"],
-                       "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")}},
+            "chosen": {
+                "pose_method": method,
+                "lift_gain": gain,
+                "turn_travel_ratio": self._travel,
+                "tau_quantile": top["quantile"],
+                "dominance": top["dominance"],
+                "n_end": top["n_end"],
+                "training_accuracy": {k: v for k, v in top.items() if k.startswith("acc")},
+            },
         }
         return self
 
     # ------------------------------------------------------------------ state
     def stage_params(self) -> dict[str, Any]:
         """bundle.json ``stage.params`` of the fitted recogniser."""
-        return {"detector": self.detector_, "driver": self.driver_, "pose_method": self.pose_method_,
-                "lift_gain": self.lift_gain_, "turn_travel_ratio": self.turn_travel_ratio_}
+        return {
+            "detector": self.detector_,
+            "driver": self.driver_,
+            "pose_method": self.pose_method_,
+            "lift_gain": self.lift_gain_,
+            "turn_travel_ratio": self.turn_travel_ratio_,
+        }
 
     def save(self, out_dir: str | Path) -> Path:
         """Write ``out_dir/state.json`` (plain JSON)."""
@@ -393,11 +545,22 @@ class LandmarkRecogniser:
             raise LandmarkTrainingError("the recogniser is not fitted")
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        state = {"format": STATE_FORMAT, "method": "landmarks", "params": self.get_params(),
-                 "pose_method": self.pose_method_, "lift_gain": self.lift_gain_,
-                 "turn_travel_ratio": self.turn_travel_ratio_, "rules": self.rules_, "detector": self.detector_,
-                 "driver": self.driver_, "image_sizes": self.image_sizes_, "summary": self.summary_}
-        (out / STATE_FILE).write_text(json.dumps(state, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        state = {
+            "format": STATE_FORMAT,
+            "method": "landmarks",
+            "params": self.get_params(),
+            "pose_method": self.pose_method_,
+            "lift_gain": self.lift_gain_,
+            "turn_travel_ratio": self.turn_travel_ratio_,
+            "rules": self.rules_,
+            "detector": self.detector_,
+            "driver": self.driver_,
+            "image_sizes": self.image_sizes_,
+            "summary": self.summary_,
+        }
+        (out / STATE_FILE).write_text(
+            json.dumps(state, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+        )
         return out
 
     @classmethod
@@ -409,7 +572,9 @@ class LandmarkRecogniser:
         except (OSError, ValueError) as exc:
             raise LandmarkTrainingError(f"{path}: {exc}") from None
         if state.get("format") != STATE_FORMAT:
-            raise LandmarkTrainingError(f"{path}: format {state.get('format')!r} is not {STATE_FORMAT!r}")
+            raise LandmarkTrainingError(
+                f"{path}: format {state.get('format')!r} is not {STATE_FORMAT!r}"
+            )
         self = cls(**{k: v for k, v in state["params"].items() if k != "progress"})
         self.pose_method_ = state["pose_method"]
         self.lift_gain_ = float(state.get("lift_gain", 0.0))
@@ -425,6 +590,9 @@ class LandmarkRecogniser:
 def is_landmark_state(state_dir: str | Path) -> bool:
     """Whether a state directory holds a landmark recogniser's state."""
     try:
-        return json.loads((Path(state_dir) / STATE_FILE).read_text(encoding="utf-8")).get("format") == STATE_FORMAT
+        return (
+            json.loads((Path(state_dir) / STATE_FILE).read_text(encoding="utf-8")).get("format")
+            == STATE_FORMAT
+        )
     except (OSError, ValueError):
         return False

@@ -23,8 +23,12 @@ TASK_POSES: dict[str, tuple[str, ...]] = {
     "hand_rotation": ("centre", "left", "right"),
     "hand_vertical": ("centre", "up", "down"),
 }
-TASK_FAMILY = {"head_rotation": "rotation", "head_vertical": "vertical",
-               "hand_rotation": "rotation", "hand_vertical": "vertical"}
+TASK_FAMILY = {
+    "head_rotation": "rotation",
+    "head_vertical": "vertical",
+    "hand_rotation": "rotation",
+    "hand_vertical": "vertical",
+}
 #: the indicator (dataset column ``indicator``) each task reads
 TASK_INDICATOR = {
     "head_rotation": "head",
@@ -38,8 +42,11 @@ def constructor_params(estimator: object) -> dict[str, Any]:
     """scikit-learn's ``get_params``: every ``__init__`` parameter (keyword-only too) and its
     value."""
     sig = inspect.signature(type(estimator).__init__)
-    return {name: getattr(estimator, name) for name, p in sig.parameters.items()
-            if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+    return {
+        name: getattr(estimator, name)
+        for name, p in sig.parameters.items()
+        if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    }
 
 
 @dataclass

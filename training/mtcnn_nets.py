@@ -146,7 +146,14 @@ def export_onnx(net: nn.Module, name: str, out: str | Path, opset: int = 17) -> 
     else:
         dims = {"x": {0: batch}}
     with torch.no_grad():
-        prog = torch.onnx.export(net, (example,), dynamo=True, opset_version=opset,
-                                 input_names=["image"], output_names=list(NET_OUTPUTS[name]),
-                                 dynamic_shapes=dims, external_data=False)
+        prog = torch.onnx.export(
+            net,
+            (example,),
+            dynamo=True,
+            opset_version=opset,
+            input_names=["image"],
+            output_names=list(NET_OUTPUTS[name]),
+            dynamic_shapes=dims,
+            external_data=False,
+        )
     prog.save(str(out))

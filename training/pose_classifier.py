@@ -193,7 +193,7 @@ def train_network(x: np.ndarray, y: np.ndarray, cfg: CnnConfig, seed: int) -> An
     for _ in range(cfg.epochs):
         order = torch.randperm(len(xt), generator=gen)
         for b in range(0, len(xt), cfg.batch_size):
-            idx = order[b:b + cfg.batch_size]
+            idx = order[b : b + cfg.batch_size]
             if len(idx) < 2:  # BatchNorm needs two images
                 continue
             xb, yb = _augment(xt[idx], yt[idx], cfg, gen)
@@ -213,8 +213,12 @@ class CnnPoseClassifier:
         self.nets_: list[Any] = []
         self.fit_subjects_: tuple[str, ...] = ()
 
-    def fit(self, images: Sequence[np.ndarray], labels: Sequence[str],
-            subjects: Sequence[str] | None = None) -> CnnPoseClassifier:
+    def fit(
+        self,
+        images: Sequence[np.ndarray],
+        labels: Sequence[str],
+        subjects: Sequence[str] | None = None,
+    ) -> CnnPoseClassifier:
         """Train one network per seed; ``subjects`` (optional) is recorded so callers can check who
         was trained on."""
         x = prepare_images(images)

@@ -181,6 +181,7 @@ class PoseNet:
             if self.progress:
                 try:
                     from tqdm import tqdm
+
                     epochs = tqdm(epochs, desc="pose net", file=sys.stderr, leave=False)
                 except ImportError:  # pragma: no cover
                     pass

@@ -102,14 +102,22 @@ def thesis_table(rep: dict[str, Any], task: str, level: str, by: str = "intent")
     lines = []
     train_counts = (rep.get("training_counts") or {}).get(task, {}).get(level)
     if level == "intent" and by == "intent":
-        lines += [f"### Table {num}: {title} (three intents, as the thesis counts them)", "", head,
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"### Table {num}: {title} (three intents, as the thesis counts them)",
+            "",
+            head,
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for r in entries:
             lines.append(f"| **{r['method']}** | | | | | | |")
             lines += _class_rows(r["per_intent"], INTENT_ORDER[task], None)
     elif level == "intent":
-        lines += [f"### Table {num}b: {title} (five motion classes)", "", head,
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"### Table {num}b: {title} (five motion classes)",
+            "",
+            head,
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for r in entries:
             lines.append(f"| **{r['method']}** | | | | | | |")
             lines += _class_rows(r["per_class"], LABELS[TASK_FAMILY[task]], train_counts)
@@ -129,16 +137,20 @@ def thesis_table(rep: dict[str, Any], task: str, level: str, by: str = "intent")
 def confusion_md(r: dict[str, Any]) -> list[str]:
     """A confusion matrix as a markdown table (rows true, columns predicted, then none)."""
     conf = r["confusion"]
-    lines = ["| true \\ predicted | " + " | ".join(conf["columns"]) + " |",
-             "| --- |" + " --- |" * len(conf["columns"])]
+    lines = [
+        "| true \\ predicted | " + " | ".join(conf["columns"]) + " |",
+        "| --- |" + " --- |" * len(conf["columns"]),
+    ]
     for label, row in zip(conf["rows"], conf["matrix"], strict=True):
         lines.append(f"| {label} | " + " | ".join(str(v) for v in row) + " |")
     return lines
 
 
 def summary_rows(rep: dict[str, Any]) -> list[str]:
-    lines = ["| Method | Task | Level | n | Accuracy | Intent accuracy (3 intents) | Undecided |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| Method | Task | Level | n | Accuracy | Intent accuracy (3 intents) | Undecided |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rep["results"]:
         lines.append(
             f"| {r['method']} | {r['task']} | {r['level']} | {r['n']} | {_pct(r['accuracy'])} | "
@@ -176,13 +188,9 @@ def skip_table(rep: dict[str, Any]) -> list[str]:
 
 #: report.md's caption of each figure file
 FIGURE_CAPTIONS = {
-    "curves_head_rotation.png": (
-        "Intention curves per motion "
-        "class (test data), as figure 3-10."
-    ),
+    "curves_head_rotation.png": ("Intention curves per motion class (test data), as figure 3-10."),
     "curves_head_vertical.png": (
-        "Intention curves (eigenspace distances) per "
-        "motion class (test data), as figure 3-13."
+        "Intention curves (eigenspace distances) per motion class (test data), as figure 3-13."
     ),
     "curves_hand_rotation.png": (
         "Intention curves per motion class (test data): symmetry means (figure 4-7) "
@@ -193,8 +201,7 @@ FIGURE_CAPTIONS = {
         "finger-template matches (figure 4-11), HOG components (figure 4-16)."
     ),
     "frame_skipping.png": (
-        "Intent accuracy against the skip "
-        "step n (section 5.4, figures 5-7/5-8)."
+        "Intent accuracy against the skip step n (section 5.4, figures 5-7/5-8)."
     ),
     "accuracy.png": "Accuracy of every method at pose and intent level.",
 }
@@ -275,8 +282,7 @@ def _stationary_md(rep: dict[str, Any]) -> list[str]:
         "| Method | Task | Windows | Fired a motion | Undecided (hold) |",
         "| --- | --- | --- | --- | --- |",
         *[
-            f"| {r['method']} | {r['task']} | {r['windows']} "
-            f"| {r['fired']} | {r['undecided']} |"
+            f"| {r['method']} | {r['task']} | {r['windows']} | {r['fired']} | {r['undecided']} |"
             for r in rep["stationary"]
         ],
         "",
@@ -301,7 +307,9 @@ def render_markdown(rep: dict[str, Any], figures: list[str]) -> str:
             out += thesis_table(rep, task, level)
             if level == "intent":
                 out += thesis_table(rep, task, level, by="class")
-    out += _confusions_md(rep) + _frame_skipping_md(rep) + _stationary_md(rep) + _figures_md(figures)
+    out += (
+        _confusions_md(rep) + _frame_skipping_md(rep) + _stationary_md(rep) + _figures_md(figures)
+    )
     return "\n".join(out) + "\n"
 
 
@@ -382,8 +390,14 @@ def _plot_skip(rep: dict[str, Any], path: Path) -> bool:
                 for r in rows
                 if r["task"] == task and r["method"] == m
             )
-            ax.plot([g[0] for g in got], [100 * (g[1] or 0) for g in got], marker="os^vD"[i % 5],
-                    linestyle=("-", "--", ":")[(i // 5) % 3], color=colours(i % 20), label=m)
+            ax.plot(
+                [g[0] for g in got],
+                [100 * (g[1] or 0) for g in got],
+                marker="os^vD"[i % 5],
+                linestyle=("-", "--", ":")[(i // 5) % 3],
+                color=colours(i % 20),
+                label=m,
+            )
         ax.set_xticks(sorted({r["n"] for r in rows}))
         ax.set_xlabel("every n-th frame kept")
         ax.set_ylabel("intent accuracy (%)")

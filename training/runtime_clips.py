@@ -77,8 +77,9 @@ class Motion:
     degrees: float
 
 
-def true_motions(angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_deg: float = 5.0,
-                 smooth: int = 5) -> list[Motion]:
+def true_motions(
+    angles: np.ndarray, rate: float, speed_deg_s: float = 8.0, min_deg: float = 5.0, smooth: int = 5
+) -> list[Motion]:
     """The motions in per-frame (yaw, pitch) truth: runs faster than speed_deg_s, moving at least
     min_deg.
 
@@ -174,6 +175,7 @@ def score_clip(
     An intent that matches one of the ``uncounted`` motions (begun while the neutral pose was
     learned) is neither a hit nor false.
     """
+
     def match(ms: Sequence[Motion], t: float, fam: str | None, intent: str | None) -> int | None:
         return next(
             (
@@ -239,13 +241,17 @@ def _observed(rec: _Recorder, visible: list[float | None]) -> dict[str, Any]:
     }
     if n and all(v is not None for v in visible):
         inview = [o for o, v in zip(rec.observed, visible, strict=True) if v >= FULLY_IN_VIEW]  # type: ignore[operator]
-        out.update(in_view_frames=len(inview), observed_in_view=sum(inview),
-                   observed_in_view_share=sum(inview) / len(inview) if inview else None)
+        out.update(
+            in_view_frames=len(inview),
+            observed_in_view=sum(inview),
+            observed_in_view_share=sum(inview) / len(inview) if inview else None,
+        )
     return out
 
 
-def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8,
-                   progress: bool = False) -> dict[str, Any]:
+def evaluate_clips(
+    bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float = 0.8, progress: bool = False
+) -> dict[str, Any]:
     """Run the bundle over every head clip of the datasets; per-clip rows and totals per clip
     content."""
 
@@ -258,7 +264,9 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
         visibles = {str(ds.root): read_truth_visible(ds.root) for ds in datasets}
     except TruthError as exc:
         raise ClipRunError(str(exc)) from None
-    calibrating = float(bundle.policy.get("neutral_seconds", 0.0)) + skin_calibration_seconds(bundle)
+    calibrating = float(bundle.policy.get("neutral_seconds", 0.0)) + skin_calibration_seconds(
+        bundle
+    )
     for ds, clip in clips:
         rec, rate, frames = run_clip(bundle, clip.path)
         resolved = str(Path(clip.path).resolve())
@@ -313,8 +321,14 @@ def evaluate_clips(bundle: Bundle, datasets: Sequence[Dataset], *, late_s: float
                 f"{r['wrong_family']}), motions hit {s['hit']}/{s['motions']}",
                 file=sys.stderr,
             )
-    return {"format": "wheelintent.runtime_clips/2", "bundle": str(bundle.root), "late_s": late_s,
-            "policy": bundle.policy, "clips": rows, "totals": clip_totals(rows)}
+    return {
+        "format": "wheelintent.runtime_clips/2",
+        "bundle": str(bundle.root),
+        "late_s": late_s,
+        "policy": bundle.policy,
+        "clips": rows,
+        "totals": clip_totals(rows),
+    }
 
 
 def clip_totals(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:

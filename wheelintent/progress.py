@@ -34,8 +34,15 @@ class LineBar:
     On a terminal it rewrites one line at most twice a second; in a log it writes a line every 5 s.
     """
 
-    def __init__(self, total: int, desc: str, unit: str = "frame", stream: TextIO | None = None,
-                 clock=time.monotonic, every_s: float | None = None) -> None:
+    def __init__(
+        self,
+        total: int,
+        desc: str,
+        unit: str = "frame",
+        stream: TextIO | None = None,
+        clock=time.monotonic,
+        every_s: float | None = None,
+    ) -> None:
         self.total, self.desc, self.unit = max(int(total), 0), desc, unit
         self.stream = stream if stream is not None else sys.stderr
         self.clock = clock
@@ -59,7 +66,9 @@ class LineBar:
         now = self.clock()
         if now - self._last >= self.every_s or self.n >= self.total:
             self._last = now
-            self.stream.write(("\r" if self._tty else "") + self.line() + ("" if self._tty else "\n"))
+            self.stream.write(
+                ("\r" if self._tty else "") + self.line() + ("" if self._tty else "\n")
+            )
             self.stream.flush()
 
     def close(self) -> None:
@@ -93,7 +102,9 @@ def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "item"
         bar.close()
 
 
-def track(items: Iterable[T], total: int, desc: str, enabled: bool = True, unit: str = "item") -> Iterator[T]:
+def track(
+    items: Iterable[T], total: int, desc: str, enabled: bool = True, unit: str = "item"
+) -> Iterator[T]:
     """Yield ``items`` while a bar counts them."""
     with progress_bar(total, desc, enabled, unit) as bar:
         for item in items:
