@@ -35,12 +35,18 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from wheelintent.core.intents import WINDOW
 
 log = logging.getLogger("wheelintent.runtime")
 
-ACTIONS = ("drive", "none", "hold", "stop")
+#: what the gate tells the chair for one window: drive (a confirmed intent), none (keep what it does),
+#: hold (keep the state, do not act on this window), stop
+Action = Literal["drive", "none", "hold", "stop"]
+#: what the policy does when unsure
+Fallback = Literal["stop", "hold"]
+ACTIONS: tuple[str, ...] = get_args(Action)
 
 
 @dataclass(frozen=True)
@@ -51,8 +57,8 @@ class Policy:
     (``export.bundle_writer.DEFAULT_POLICY``).
     """
 
-    on_no_observation: str = "stop"
-    on_low_confidence: str = "hold"
+    on_no_observation: Fallback = "stop"
+    on_low_confidence: Fallback = "hold"
     min_confidence: float = 0.1
     confirm_windows: int = 2
     frame_timeout_s: float = 0.5
@@ -62,7 +68,7 @@ class Policy:
 
     def __post_init__(self) -> None:
         for name in ("on_no_observation", "on_low_confidence"):
-            if getattr(self, name) not in ("stop", "hold"):
+            if getattr(self, name) not in get_args(Fallback):
                 raise ValueError(
                     f"policy.{name} = {getattr(self, name)!r}: must be 'stop' or 'hold'"
                 )
@@ -86,7 +92,7 @@ class Policy:
 class Command:
     """What the gate lets through for one window."""
 
-    action: str
+    action: Action
     reason: str
     motion_class: str | None = None
     direction: str | None = None
