@@ -325,8 +325,6 @@ def _report(out: Path, args: argparse.Namespace) -> int:
 
 def _confidence_table(path: str | None) -> dict | None:
     """The --confidence-table JSON object (None without the option); a clear error if unreadable."""
-    from wheelintent.cli import CliError
-
     if path is None:
         return None
     try:
