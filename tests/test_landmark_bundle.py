@@ -92,7 +92,23 @@ def _items(rng: np.random.Generator) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def fitted() -> LandmarkRecogniser:
-    return LandmarkRecogniser().fit_items(_items(np.random.default_rng(0)))
+    # the shipped gain: the grid over LIFT_GRID (5 x the fit) is tested on its own below (slow)
+    return LandmarkRecogniser(lift_gain=1.25).fit_items(_items(np.random.default_rng(0)))
+
+
+@pytest.mark.slow
+def test_the_lift_gain_is_chosen_by_training_accuracy() -> None:
+    """Nods whose eye line does not move: the lift adds nothing and the smallest gain wins the tie; nods whose
+    eye line sinks and rises with them (as a head pivoting about the neck): a positive gain is chosen."""
+    items = _items(np.random.default_rng(1))
+    assert LandmarkRecogniser().fit_items(items).lift_gain_ == 0.0
+    for it in items:
+        if it["family"] == "vertical" and it["label"] != "centre":
+            sign = 1 if it["label"].endswith("up") else -1
+            ramp = np.clip(np.arange(10) - 3, 0, 5) / 5 * sign
+            # a small pitch reading (2 degrees) with the eye line rising 0.25 eye distances (60 px)
+            it["landmarks"] = [_landmarks(0.0, 2.0 * r) - np.array([0.0, 15.0 * r]) for r in ramp]
+    assert LandmarkRecogniser().fit_items(items).lift_gain_ > 0.0
 
 
 @pytest.fixture(scope="module")
