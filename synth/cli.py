@@ -90,11 +90,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scene",
         choices=("plain", "hard", "mixed"),
-        default="mixed",
+        default=None,
         help="plain: rooms with nothing skin-coloured, centred faces (the scenes of sets made before); "
         "hard: skin-coloured rooms and shirts, selfie framing, faces off-centre or partly out of "
         "view, a second person behind, a hand on the face, exposure steps, motion blur, in most "
-        "recordings; mixed: the same at the rates of real footage (default: mixed; heads only)",
+        "recordings; mixed: the same at the rates of real footage; for the hand: skin-like armrests "
+        "and sleeves, a lap or floor behind, window light, the other hand (default: mixed for "
+        "heads, plain for hands)",
     )
     p.add_argument(
         "--small",
@@ -142,7 +144,7 @@ def _synth(args: argparse.Namespace) -> int:
             opts[key] = v
     t0 = time.perf_counter()
     try:
-        scene = args.scene if args.indicator == "head" else "plain"
+        scene = args.scene or ("mixed" if args.indicator == "head" else "plain")
         out = generate_dataset(
             args.out,
             args.indicator,

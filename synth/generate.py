@@ -29,6 +29,7 @@ import numpy as np
 
 from wheelintent.dataset import DatasetWriter
 from wheelintent.progress import progress_bar
+from wheelintent.synth.hand_hard import HandHard
 from wheelintent.synth.hard import (
     RATES,
     SCENE_MODES,
@@ -96,6 +97,10 @@ SCENE_COLUMNS = (
     "hand_on_face",
     "exposure_steps",
 )
+#: scenes.csv's extra columns in a hand set with hard scenes (HandHard.tags; never in other sets).
+HAND_COLUMNS = ("behind", "window", "window_side", "other_hand")
+#: Probability that a hand recording has a hard scene (a HandHard), per scene mode.
+HAND_RATES = {"plain": 0.0, "hard": 1.0, "mixed": 0.35}
 VIDEO_FOURCC = "mp4v"
 VIDEO_EXT = ".mp4"
 #: Clip contents as tagged in clips.csv; a clip where the subject leaves the frame is stationary.
@@ -107,9 +112,8 @@ CLIP_CONTENT = {
     "leaves": "stationary",
 }
 
-Renderer = Callable[
-    [Subject, float, float, SceneConfig, np.random.Generator, Expression], tuple[np.ndarray, Truth]
-]
+#: (subject, yaw, pitch, scene, rng, expression[, hard]) -> (frame, truth); ``hard`` only for hands
+Renderer = Callable[..., tuple[np.ndarray, Truth]]
 
 
 def auto_exposure(scene: SceneConfig, s: Subject) -> SceneConfig:
@@ -129,7 +133,7 @@ def _renderer(indicator: str) -> Renderer:
     if indicator == "hand":
         from wheelintent.synth.hand_render import render_hand
 
-        return lambda s, y, p, sc, rng, ex: render_hand(s, y, p, sc, rng, ex)
+        return lambda s, y, p, sc, rng, ex, hard=None: render_hand(s, y, p, sc, rng, ex, hard=hard)
     raise ValueError(f"indicator must be 'head' or 'hand', not {indicator!r}")
 
 
@@ -244,8 +248,15 @@ def _frame(
     ex: Expression,
     ev: Events | None,
     i: int,
+    hand: HandHard | None = None,
 ) -> tuple[np.ndarray, Truth, Truth | None]:
-    """Render one frame: a person further back first (when the recording has one), then the subject."""
+    """Render one frame: a person further back first (when the recording has one), then the subject.
+
+    ``hand`` is a hand recording's hard scene (synth.hand_hard), None for plain scenes and heads.
+    """
+    if hand is not None:
+        img, t = render(s, yaw, pitch, scene, rng, ex, hand)
+        return img, t, None
     if ev is None or ev.person == "none" or ev.person_subject is None or ev.person_scene is None:
         img, t = render(s, yaw, pitch, scene, rng, ex)
         return img, t, None
@@ -313,7 +324,9 @@ def generate_dataset(
     ``synth-<indicator>-sNNN``), so two calls with disjoint ranges give disjoint people.
     ``scene`` is ``plain`` (the rooms as before: nothing skin-coloured, centred faces),
     ``hard`` or ``mixed`` (skin-coloured rooms, selfie framing, faces partly out of view, a
-    second person, a hand on the face, exposure steps, motion blur; docs/SYNTH.md).
+    second person, a hand on the face, exposure steps, motion blur; docs/SYNTH.md). For the
+    hand, ``hard`` gives every recording a hard scene (synth.hand_hard: skin-like armrests and
+    sleeves, a lap or the floor behind, window light, the other hand) and ``mixed`` some of them.
     """
     out = Path(out)
     if indicator not in ("head", "hand"):
@@ -342,8 +355,6 @@ def generate_dataset(
         )
     if scene not in SCENE_MODES:
         raise ValueError(f"scene must be one of {', '.join(SCENE_MODES)}, not {scene!r}")
-    if scene != "plain" and indicator != "head":
-        raise ValueError(f"scene {scene!r} is for heads; hand scenes are plain")
     if frames_per_pose == 0 and sequences_per_class == 0 and clips == 0:
         raise ValueError(
             "nothing to write: frames_per_pose, sequences_per_class and clips are all 0"
@@ -363,7 +374,9 @@ def generate_dataset(
         angle_convention="yaw_deg > 0: turned to the subject's own right (nose to the image's left); "
         "pitch_deg > 0: facing up",
         scene=scene,
-        scene_rates=RATES[scene],
+        scene_rates=RATES[scene]
+        if indicator == "head" or scene == "plain"
+        else {"hand_hard": HAND_RATES[scene]},
         notes=[
             "truth.csv: per-frame yaw/pitch, box of the visible head or hand, nose tip or middle "
             "fingertip position, visible fraction; face box (may leave the frame) and in_view (the "
@@ -399,9 +412,10 @@ def generate_dataset(
             ):
                 bar.update(n)
     writer.close()
+    hand_cols = HAND_COLUMNS if indicator == "hand" and scene != "plain" else ()
     for name, rows, cols in (
         ("truth.csv", truth, TRUTH_COLUMNS),
-        ("scenes.csv", scenes, SCENE_COLUMNS),
+        ("scenes.csv", scenes, SCENE_COLUMNS + hand_cols),
     ):
         with (out / name).open("w", newline="", encoding="utf-8") as fh:
             wr = csv.DictWriter(fh, fieldnames=list(cols), lineterminator="\n")
@@ -410,12 +424,28 @@ def generate_dataset(
     return out
 
 
-def _scene_row(ref: str, kind: str, sid: str, style: Style, ev: Events | None) -> dict:
-    """One row of scenes.csv."""
+def _scene_row(
+    ref: str, kind: str, sid: str, style: Style, ev: Events | None, job: _Job | None = None
+) -> dict:
+    """One row of scenes.csv (with a hand set's hard scene, ``job.hand_mode`` not plain)."""
     tags = {"background_person": "none", "hand_on_face": "0", "exposure_steps": "0"}
     if ev is not None:
         tags = ev.tags()
-    return {"ref": ref, "kind": kind, "subject": sid, **style.tags(), **tags}
+    row = {"ref": ref, "kind": kind, "subject": sid, **style.tags(), **tags}
+    if job is not None and job.hand_mode != "plain":
+        row["scene"] = job.hand_mode
+        row.update({"behind": "room", "window": "0.00", "window_side": "", "other_hand": "0.00"})
+        if job.hand is not None:
+            row.update(job.hand.tags())
+    return row
+
+
+def _hand_hard(job: _Job, *key: int) -> HandHard | None:
+    """A hand recording's hard scene (or None: plain), from its own stream ``[seed, k, code, 6, *key]``."""
+    if job.hand_mode == "plain":
+        return None
+    rng = np.random.default_rng([job.seed, job.k, job.code, 6, *key])
+    return HandHard.random(rng) if rng.random() < HAND_RATES[job.hand_mode] else None
 
 
 @dataclass
@@ -436,6 +466,8 @@ class _Job:
     mode: str
     sessions: list[SceneConfig]
     styles: list[Style]
+    hand_mode: str = "plain"  # a hand set's scene mode (heads: "plain"; the head's is ``mode``)
+    hand: HandHard | None = None  # the current hand recording's hard scene
 
     @property
     def hard(self) -> bool:
@@ -466,6 +498,8 @@ def _subject(
     """
     s = make_subject(k, seed, indicator)
     code = 1 if indicator == "head" else 2
+    hand_mode = mode if indicator == "hand" else "plain"
+    mode = mode if indicator == "head" else "plain"  # the head's styles and events
     rng = np.random.default_rng([seed, k, code, 1])
     sessions = [auto_exposure(SceneConfig.random(rng, size, indicator), s) for _ in range(2)]
     styles = []
@@ -489,6 +523,7 @@ def _subject(
         mode,
         sessions,
         styles,
+        hand_mode,
     )
     yield from _pose_frames(job, frames_per_pose)
     yield from _windows(job, sequences_per_class)
@@ -507,6 +542,7 @@ def _pose_frames(job: _Job, frames_per_pose: int) -> Iterator[int]:
                 "rotation", "centre", job.frame_rate, r, s.sway_deg * 0.3, s.blink_rate, s.talk_prob
             )
             fi = int(r.integers(10))
+            job.hand = _hand_hard(job, 1, POSES.index(pose), j)
             ev = (
                 draw_events(
                     np.random.default_rng([seed, k, code, 5, 1, POSES.index(pose), j]),
@@ -529,6 +565,7 @@ def _pose_frames(job: _Job, frames_per_pose: int) -> Iterator[int]:
                 _expr(tr, fi, job.styles[j % 2], ev, None, 0) if job.hard else _expr(tr, fi),
                 ev,
                 0,
+                job.hand,
             )
             rel = f"poses/{sid}/{pose}_{j:03d}.jpg"
             _write_jpeg(job.out / rel, img, scene.jpeg_quality)
@@ -538,7 +575,7 @@ def _pose_frames(job: _Job, frames_per_pose: int) -> Iterator[int]:
             job.truth.append(
                 _truth_row(rel, sid, job.indicator, t, bg, gain=float(ev.gain[0]) if ev else 1.0)
             )
-            job.scenes.append(_scene_row(rel, "frame", sid, job.styles[j % 2], ev))
+            job.scenes.append(_scene_row(rel, "frame", sid, job.styles[j % 2], ev, job))
         yield frames_per_pose
 
 
@@ -555,6 +592,7 @@ def _windows(job: _Job, sequences_per_class: int) -> Iterator[int]:
                     family, label, job.frame_rate, r, s.sway_deg, s.blink_rate, s.talk_prob
                 )
                 seq_id = f"{sid}-{family}-{label}-{j:03d}"
+                job.hand = _hand_hard(job, 2, fi, li, j)
                 ev, streak = None, None
                 if job.hard:
                     ev = draw_events(
@@ -569,7 +607,16 @@ def _windows(job: _Job, sequences_per_class: int) -> Iterator[int]:
                 for i in range(len(tr.t)):
                     ex = _expr(tr, i, job.styles[si], ev, streak) if job.hard else _expr(tr, i)
                     img, t, bg = _frame(
-                        job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i
+                        job.render,
+                        s,
+                        float(tr.yaw[i]),
+                        float(tr.pitch[i]),
+                        scene,
+                        r,
+                        ex,
+                        ev,
+                        i,
+                        job.hand,
                     )
                     rel = f"frames/{seq_id}/{i:02d}.jpg"
                     _write_jpeg(job.out / rel, img, scene.jpeg_quality)
@@ -587,7 +634,7 @@ def _windows(job: _Job, sequences_per_class: int) -> Iterator[int]:
                         )
                     )
                 job.writer.add_sequence(seq_id, sid, job.indicator, family, label, paths)
-                job.scenes.append(_scene_row(seq_id, "sequence", sid, job.styles[si], ev))
+                job.scenes.append(_scene_row(seq_id, "sequence", sid, job.styles[si], ev, job))
                 yield len(tr.t)
 
 
@@ -603,6 +650,7 @@ def _clips(job: _Job, clips: int, clip_seconds: float, size: tuple[int, int]) ->
         sr = np.random.default_rng([seed, k, code, 5, 3, c])
         style = draw_style(sr, mode)
         scene = styled_scene(scene, style, sr, s)
+        job.hand = _hand_hard(job, 3, c)
         ev, streak = None, None
         if job.hard:
             ev = draw_events(sr, mode, tr.t, scene, 0)
@@ -621,7 +669,16 @@ def _clips(job: _Job, clips: int, clip_seconds: float, size: tuple[int, int]) ->
             for i in range(len(tr.t)):
                 ex = _expr(tr, i, style, ev, streak) if job.hard else _expr(tr, i)
                 img, t, bg = _frame(
-                    job.render, s, float(tr.yaw[i]), float(tr.pitch[i]), scene, r, ex, ev, i
+                    job.render,
+                    s,
+                    float(tr.yaw[i]),
+                    float(tr.pitch[i]),
+                    scene,
+                    r,
+                    ex,
+                    ev,
+                    i,
+                    job.hand,
                 )
                 vw.write(img)
                 job.truth.append(
@@ -639,5 +696,5 @@ def _clips(job: _Job, clips: int, clip_seconds: float, size: tuple[int, int]) ->
         finally:
             vw.release()
         job.writer.add_clip(rel, sid, job.indicator, CLIP_CONTENT[kind])
-        job.scenes.append(_scene_row(rel, "clip", sid, style, ev))
+        job.scenes.append(_scene_row(rel, "clip", sid, style, ev, job))
         yield len(tr.t)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from wheelintent.synth.scene import SKIN_BACKDROPS
+from wheelintent.synth.scene import SKIN_BACKDROPS, is_skin_like
 from wheelintent.synth.subjects import MONK_SCALE
 
 BEHIND = ("room", "lap", "floor")
@@ -100,6 +100,30 @@ class HandHard:
             seed=int(rng.integers(2**31)),
         )
 
+    def tags(self) -> dict[str, str]:
+        """The style as scenes.csv columns (docs/SYNTH.md): the armrest as ``backdrop`` and the
+        sleeve as ``shirt`` ("skin-like" or "#rrggbb"), plus the hand columns ``behind``,
+        ``window``, ``window_side`` and ``other_hand``."""
+        return {
+            "backdrop": colour_tag(self.armrest_srgb, "room"),
+            "shirt": colour_tag(self.sleeve_srgb, "own"),
+            "behind": self.behind
+            if self.behind == "room"
+            else f"{self.behind} {colour_tag(self.behind_srgb, '')}",
+            "window": f"{self.window:.2f}",
+            "window_side": "right" if self.window_side > 0 else "left",
+            "other_hand": f"{self.other_hand:.2f}",
+        }
+
     def with_other_hand(self, amount: float) -> HandHard:
         """The same style with the other hand ``amount`` (0..1) into the view."""
         return replace(self, other_hand=float(np.clip(amount, 0.0, 1.0)))
+
+
+def colour_tag(srgb: tuple[int, int, int] | None, none: str) -> str:
+    """A surface colour for scenes.csv: "skin-like" (synth.scene.is_skin_like), else "#rrggbb"; ``none`` if unset."""
+    if srgb is None:
+        return none
+    if bool(is_skin_like((np.asarray(srgb, np.float32) / 255.0) ** 2.2)):
+        return "skin-like"
+    return "#{:02x}{:02x}{:02x}".format(*srgb)
