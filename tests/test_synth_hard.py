@@ -453,5 +453,7 @@ def test_line_progress_bar_without_tqdm() -> None:
 def test_bad_scene_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="scene"):
         generate_dataset(tmp_path / "x", "head", scene="dark")
-    with pytest.raises(ValueError, match="hand"):
-        generate_dataset(tmp_path / "y", "hand", scene="hard")
+    with pytest.raises(
+        ValueError, match="scene"
+    ):  # hands take hard scenes (test_synth_hand_scene.py)
+        generate_dataset(tmp_path / "y", "hand", scene="dark")
