@@ -672,7 +672,7 @@ def render_markdown(rep: dict[str, Any]) -> str:
                 v = e["face_in_view"]
                 out += [
                     "",
-                    f"Windows with the face fully in view in every frame (truth.csv): {v['n']}, "
+                    f"Windows with the face (or hand) fully in view in every frame (truth.csv): {v['n']}, "
                     f"intent accuracy **{_pct(v['intent_accuracy'])}**",
                 ]
             if e.get("held_windows"):
@@ -734,7 +734,7 @@ def summary_lines(rep: dict[str, Any]) -> list[str]:
             f"windows {fam}: {e['n']}, intent accuracy (3 intents) {_pct(e['intent_accuracy'])}, "
             f"undecided {e['undecided']}, other family {e['other_family']}"
             + (
-                f"; face fully in view: {e['face_in_view']['n']}, "
+                f"; fully in view: {e['face_in_view']['n']}, "
                 f"{_pct(e['face_in_view']['intent_accuracy'])}"
                 if e.get("face_in_view")
                 else ""
