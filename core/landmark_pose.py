@@ -46,6 +46,8 @@ import math
 import cv2
 import numpy as np
 
+from wheelintent.core.decision import angle_change
+
 METHODS = ("ratio", "eyes", "pnp")
 #: ratio model: nose-tip depth in front of the eye-mouth plane / inter-ocular distance
 NOSE_DEPTH = 0.55
@@ -193,8 +195,6 @@ def eye_travel(eye_pos: np.ndarray, eye_d: np.ndarray) -> np.ndarray:
 def turn_travels(yaw: np.ndarray, eye_x: np.ndarray, eye_d: np.ndarray, ratio: float) -> bool:
     """Whether a window's yaw change is a head turn, not landmarks moved by something over the face: a turn
     pivots about the neck, so the eyes travel sideways with it, by at least ``ratio`` x the yaw change."""
-    from wheelintent.core.decision import angle_change
-
     dy = angle_change(np.asarray(yaw, np.float64))
     ds = angle_change(eye_travel(eye_x, eye_d))
     if not (math.isfinite(dy) and math.isfinite(ds)):
@@ -210,16 +210,12 @@ def lifted_pitch(
     p = np.asarray(pitch, np.float64)
     if gain == 0:
         return p
-    y = np.asarray(eye_y, np.float64)
-    if y.shape != p.shape:
-        raise ValueError(f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match")
-    try:
-        rise = eye_travel(y, eye_d)
-    except ValueError as exc:
+    y, d = np.asarray(eye_y, np.float64), np.asarray(eye_d, np.float64)
+    if not y.shape == d.shape == p.shape:
         raise ValueError(
-            f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d must match"
-        ) from exc
-    return p + gain * rise
+            f"lifted_pitch: pitch {p.shape}, eye_y {y.shape} and eye_d {d.shape} must match"
+        )
+    return p + gain * eye_travel(y, d)
 
 
 def landmark_pose(

@@ -183,13 +183,11 @@ def selftest_masks(
     import cv2
 
     from wheelintent.core.skin import default_skin_model, skin_mask
-    from wheelintent.synth import SceneConfig, make_subject
+    from wheelintent.export.selftest import selftest_scene
     from wheelintent.synth.hand_render import render_hand
 
     h, w = (int(v) for v in image_size)
-    scene = SceneConfig(size=(h, w), seed=seed)
-    subj = make_subject(subject, seed)
-    rng = np.random.default_rng(seed)
+    scene, subj, rng = selftest_scene(image_size, subject, seed)
     sw = params.seg_width
     sh = max(1, int(round(h * sw / w)))
     out = []

@@ -101,14 +101,12 @@ def selftest_frames(
     """(K, 72, 72, 3) uint8 frames of :data:`SELFTEST_POSES`: rendered, the face found by the stage, cut around it."""
     import cv2
 
-    from wheelintent.export.selftest import SelfTestError
+    from wheelintent.export.selftest import SelfTestError, selftest_scene
     from wheelintent.runtime.landmark_stage import SELFTEST_FACE_FRAC, SELFTEST_SHAPE
-    from wheelintent.synth import SceneConfig, make_subject, render_head
+    from wheelintent.synth import render_head
 
     h, w = (int(v) for v in image_size)
-    scene = SceneConfig(size=(h, w), seed=seed)
-    subj = make_subject(subject, seed)
-    rng = np.random.default_rng(seed)
+    scene, subj, rng = selftest_scene(image_size, subject, seed)
     side = SELFTEST_SHAPE[0]
     out = []
     for name, yaw0, pitch0 in SELFTEST_POSES:

@@ -80,6 +80,20 @@ def selftest_block(
     }
 
 
+def selftest_scene(
+    image_size: tuple[int, int], subject: int, seed: int
+) -> tuple[Any, Any, np.random.Generator]:
+    """The scene, the synthetic subject and the random stream every exporter renders its self-test samples with."""
+    from wheelintent.synth import SceneConfig, make_subject
+
+    h, w = (int(v) for v in image_size)
+    return (
+        SceneConfig(size=(h, w), seed=seed),
+        make_subject(subject, seed),
+        np.random.default_rng(seed),
+    )
+
+
 def rendered_crops(
     observe: Callable[[np.ndarray], np.ndarray | None],
     image_size: tuple[int, int],
@@ -90,12 +104,10 @@ def rendered_crops(
     seed: int = 7,
 ) -> np.ndarray:
     """Crops of :data:`SELFTEST_POSES` rendered at ``image_size`` and cut by ``observe`` (frame -> crop or None)."""
-    from wheelintent.synth import SceneConfig, make_subject, render_head
+    from wheelintent.synth import render_head
 
     h, w = (int(v) for v in image_size)
-    scene = SceneConfig(size=(h, w), seed=seed)
-    subj = make_subject(subject, seed)
-    rng = np.random.default_rng(seed)
+    scene, subj, rng = selftest_scene(image_size, subject, seed)
     crops = []
     for name, yaw0, pitch0 in SELFTEST_POSES:
         yaw, pitch = selftest_pose(name, yaw0, pitch0, turn_deg, nod_deg)
