@@ -43,17 +43,21 @@ from typing import Any
 
 import numpy as np
 
-from wheelintent.core.decision import Decision, calibrate_decision, decide
+from wheelintent.core.decision import Decision
 from wheelintent.core.driver import DriverParams, DriverTracker, TrackOutcome
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
+from wheelintent.core.landmark_decision import (  # noqa: F401 - the reasons, re-exported
+    UNLIFTED,
+    UNTRAVELLED,
+    TravelCurves,
+    decide_travelled,
+)
 from wheelintent.core.landmark_pose import (
     METHODS,
     eye_line,
     landmark_pose,
     lifted_pitch,
-    nod_travels,
-    turn_travels,
 )
 from wheelintent.runtime.bundle import BUNDLE_JSON, BundleError
 from wheelintent.runtime.face_detector import NEEDS, FaceDetector
@@ -74,10 +78,6 @@ LANDMARK_FEATURE_NAMES: tuple[str, ...] = (
 _YAW, _PITCH, _EYE_X, _EYE_Y, _EYE_D = (
     LANDMARK_FEATURE_NAMES.index(n) for n in ("yaw", "pitch", "eye_x", "eye_y", "eye_d")
 )
-#: the decision's reason when a turn's eyes did not travel with it
-UNTRAVELLED = "turn_without_travel"
-#: the reason of a nod whose eye line did not rise or sink with it (stage param ``nod_travel_ratio``)
-UNLIFTED = "nod_without_lift"
 #: the bundle graph role of each detector net
 GRAPH_ROLES: dict[str, str] = {
     "pnet": "face_pnet",
@@ -272,9 +272,9 @@ class LandmarkStage:
     def decide(
         self, window: np.ndarray, rules: dict[str, Any], neutral: np.ndarray | None
     ) -> Decision:
-        """``core.decision.decide`` on the window laid into the head feature layout (yaw, pitch with the eye
-        line's lift; rest NaN); with ``rules["confidence"]`` (export/confidence_table.py) the confidence is the
-        training share right at the rule's margin."""
+        """``core.landmark_decision.decide_travelled`` on the window laid into the head feature layout (yaw, pitch
+        with the eye line's lift; rest NaN): the angle rules, then the travel checks; with ``rules["confidence"]``
+        (export/confidence_table.py) the confidence is the training share right at the rule's margin."""
         w = np.array(window, np.float64)
         if w.ndim != 2 or w.shape[1] != len(self.names):
             raise ValueError(
@@ -288,16 +288,13 @@ class LandmarkStage:
                 full[:, FEATURE_INDEX[name]] = w[:, i]
                 if full_neutral is not None:
                     full_neutral[FEATURE_INDEX[name]] = float(np.asarray(neutral)[i])
-        d = calibrate_decision(decide(full, rules, full_neutral), rules.get("confidence"))
-        if d.motion_class in (None, "centre"):
-            return d
-        # a head motion pivots about the neck: the eyes travel with a turn, the eye line with a nod
-        checks = {
-            "rotation": (turn_travels, _YAW, _EYE_X, self.turn_travel_ratio, UNTRAVELLED),
-            "vertical": (nod_travels, _PITCH, _EYE_Y, self.nod_travel_ratio, UNLIFTED),
-        }
-        if d.family in checks:
-            travels, angle, eye, ratio, reason = checks[d.family]
-            if ratio > 0 and not travels(w[:, angle], w[:, eye], w[:, _EYE_D], ratio):
-                return Decision(None, d.family, 0.0, None, None, reason)
-        return d
+        curves = TravelCurves(w[:, _YAW], w[:, _PITCH], w[:, _EYE_X], w[:, _EYE_Y], w[:, _EYE_D])
+        return decide_travelled(
+            full,
+            rules,
+            full_neutral,
+            curves,
+            self.turn_travel_ratio,
+            self.nod_travel_ratio,
+            rules.get("confidence"),
+        )

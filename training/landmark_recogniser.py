@@ -57,12 +57,11 @@ from wheelintent.core.driver import DriverParams
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.intents import intent_of
+from wheelintent.core.landmark_decision import TravelCurves, decide_travelled
 from wheelintent.core.landmark_pose import (
     eye_line,
     landmark_pose,
     lifted_pitch,
-    nod_travels,
-    turn_travels,
 )
 from wheelintent.dataset import Dataset, load_dataset, read_window
 
@@ -409,8 +408,6 @@ class LandmarkRecogniser:
     ) -> dict[str, float]:
         """Training accuracy (3 intents and 5 classes per family; undecided = wrong) over the windows with the face
         in every frame (on the others the runtime holds, whatever the rules)."""
-        from wheelintent.core.decision import decide
-
         hits: dict[str, list[int]] = {"rotation": [], "vertical": [], "still": []}
         hits5: list[int] = []
         for it, a in zip(items, angles, strict=True):
@@ -425,29 +422,21 @@ class LandmarkRecogniser:
             if it["subject"] in neutrals:
                 neu = np.full(len(HEAD_FEATURE_NAMES), np.nan)
                 neu[FEATURE_INDEX["yaw"]], neu[FEATURE_INDEX["pitch"]] = neutrals[it["subject"]]
-            d = decide(w, rules, neu)
+            curves = TravelCurves(a[:, 0], a[:, 1], a[:, 2], a[:, 5], a[:, 3])
+            d = decide_travelled(
+                w,
+                rules,
+                neu,
+                curves,
+                getattr(self, "_travel", 0.0),
+                getattr(self, "_nod_travel", 0.0),
+            )
             # a decision under the runtime's min_confidence is held by its safety gate: undecided
             got = (
                 intent_of(d.motion_class)
                 if d.motion_class and d.confidence >= self.min_confidence
                 else None
             )
-            if (
-                got is not None
-                and d.family == "rotation"
-                and d.motion_class != "centre"
-                and getattr(self, "_travel", 0.0) > 0
-                and not turn_travels(a[:, 0], a[:, 2], a[:, 3], self._travel)
-            ):
-                got = None  # the runtime's stage holds a turn whose eyes did not travel
-            if (
-                got is not None
-                and d.family == "vertical"
-                and d.motion_class != "centre"
-                and getattr(self, "_nod_travel", 0.0) > 0
-                and not nod_travels(a[:, 1], a[:, 5], a[:, 3], self._nod_travel)
-            ):
-                got = None  # ... and a nod whose eye line did not rise or sink with it
             want = intent_of(it["label"])
             # a still window is right when it moves nothing (centre, or held by the gate)
             hits[key].append(int(got == want or (key == "still" and got is None)))
