@@ -10,6 +10,11 @@ neutral pose as the evaluator learns them), and fits, per kind of decision (``st
 ``decision.rules.confidence``; the runtime's confidence is then that estimate (docs/HAND_METHODS.md,
 docs/FACE_DETECTOR.md).
 
+A motion kind with fewer than ``MIN_WRONG`` wrong training decisions (typically every training motion of that
+kind was right), or whose fit is flat (b = 0: the margin does not tell its right decisions from its wrong ones),
+is left out and keeps its rule's margin: its fit would make every such motion nearly equally sure, and the gate
+could never hold a doubtful one (the runtime's loader refuses a flat entry).
+
     python -m wheelintent.export.confidence_table --bundle out/hand/raw --data out/hand/train --out table.json
     python -m wheelintent.export.confidence_table --bundle out/lmk/raw --data out/lmk/tr576 --data ... --out t.json
 
@@ -28,6 +33,9 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.decision import CONFIDENCE_KINDS
+
+#: a motion kind is fitted only with at least this many wrong training decisions of it (else it keeps its margin)
+MIN_WRONG = 3
 
 
 def fit_logistic(
@@ -100,12 +108,23 @@ def fit_table(
             f"confidence kinds {list(kinds)}: must include 'still', from {list(CONFIDENCE_KINDS)}"
         )
     table: dict[str, Any] = {}
+    flat = []
     for kind, (x, y) in confidence_samples(rows, commands).items():
-        if x and kind in kinds:
-            table[kind] = [round(v, 6) for v in fit_logistic(x, y)]
+        if not x or kind not in kinds:
+            continue
+        a, b = fit_logistic(x, y)
+        if kind != "still" and (b <= 0 or len(y) - sum(y) < MIN_WRONG):
+            # too few wrong motions of this kind to learn where the margin stops being sure (typically every
+            # training motion was right), or a margin that does not tell them apart: the fit would make each
+            # such motion nearly equally sure and the gate could never hold a doubtful one, so the kind keeps
+            # its rule's margin (the runtime's loader refuses a flat entry)
+            flat.append(kind)
+            continue
+        table[kind] = [round(a, 6), round(b, 6)]
     if "still" not in table:
         raise ValueError("the training windows hold no still decision to fit the confidence on")
-    table["fitted_on"] = source
+    kept = f"; {', '.join(flat)} kept the margin" if flat else ""
+    table["fitted_on"] = source + kept
     return table
 
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import onnxruntime as ort
 
+from wheelintent.core.decision import calibrated_confidence
 from wheelintent.core.features import POSE_FEATURE_NAMES
 from wheelintent.runtime.jsoncheck import StrictJSONError, check, loads_strict
 from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports, session_options
@@ -303,6 +304,15 @@ def rules_problem(rules: dict[str, Any]) -> str | None:
             and len(set(rule["classes"])) != len(rule["classes"])
         ):
             return f"decision.rules.{fam}.classes names a class twice"
+    table = rules.get("confidence") or {}
+    for kind in ("rotation", "vertical"):
+        if kind in table and float(table[kind][1]) <= 0:
+            sure = calibrated_confidence(0.0, table[kind])
+            return (
+                f"decision.rules.confidence.{kind} has slope {table[kind][1]}: every {kind} decision would be "
+                f"{sure:.0%} sure whatever its margin, so the safety gate could never hold a doubtful motion; "
+                "rebuild the table (export/confidence_table.py leaves such a kind out: it keeps its margin)"
+            )
     return None
 
 

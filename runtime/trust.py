@@ -43,7 +43,7 @@ PINNED_BUNDLE_SHA256: dict[str, str] = {
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
     # the hand bundle: stage observe_hand, rules height / ellipse_robust (scripts/build_hand_bundle.sh)
-    "hand-default": "bc0d982634fce0801c1eefb1fb5e1ef020a3f8b68495b91646f6c7b5ec2d3301",
+    "hand-default": "295cff61d763b9e2f17d14b8d9e6532c71444207938992a2b8f738f7665fa351",
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.

@@ -24,17 +24,20 @@ mkdir -p "$WORK"
 for d in train test; do $WI data check "$WORK/$d" > /dev/null; done
 [ -f "$WORK/state/state.json" ] || $WI train --indicator hand --data "$WORK/train" --out "$WORK/state" --quiet
 # the window confidence (docs/HAND_METHODS.md "Confidence"): the bundle with each rule's own margin, scored on
-# the TRAINING windows through the runtime, gives the logistic share-right table per kind of decision
+# the TRAINING windows through the runtime and on windows slid over the training stationary clips (a still
+# hand's false turns are the wrong rotations the fit needs; a kind with too few wrong ones keeps its margin),
+# gives the logistic share-right table per kind of decision, and the gate: the lowest min_confidence >= 0.6
+# that lets through no more wrong training intents than the margin gate 0.6 did (export/confidence_table.py,
+# as scripts/build_default_bundle.sh does); MIN_CONFIDENCE=X overrides it. An intent is confirmed by 3 windows.
 rm -rf "$WORK/raw"
 $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
   --confirm 3 --out "$WORK/raw" > /dev/null
-.venv/bin/python -m wheelintent.export.confidence_table --bundle "$WORK/raw" --data "$WORK/train" \
-  --out "$WORK/confidence.json"
+.venv/bin/python -m wheelintent.export.confidence_table --bundle "$WORK/raw" --data "$WORK/train" --still-clips \
+  --old-gate 0.6 --out "$WORK/confidence.json" --gate-out "$WORK/gate.json"
+GATE=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['min_confidence'])" "$WORK/gate.json")
 rm -rf "$OUT"
-# an intent confirmed by 3 windows; a window whose estimated share right is under 0.9 holds (chosen on the
-# training windows and clips: docs/HAND_METHODS.md "Confidence")
 $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
-  --confirm 3 --min-confidence ${MIN_CONFIDENCE:-0.9} --confidence-table "$WORK/confidence.json" --out "$OUT"
+  --confirm 3 --min-confidence "${MIN_CONFIDENCE:-$GATE}" --confidence-table "$WORK/confidence.json" --out "$OUT"
 echo "wrote $OUT"
 echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"hand-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
 echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"

@@ -140,7 +140,7 @@ def test_a_confidence_table_is_shipped_used_and_checked(
 
     table = {
         "still": [-1.4, 7.7],
-        "rotation": [5.1, 0.0],
+        "rotation": [-2.0, 6.0],
         "vertical": [-0.9, 4.4],
         "fitted_on": "test",
     }
@@ -161,6 +161,13 @@ def test_a_confidence_table_is_shipped_used_and_checked(
     out2 = _tampered(bundle_dir, tmp_path / "b", broken)
     with pytest.raises(BundleError, match="confidence"):
         load_bundle(out2, trust=trust_of(out2))
+
+    def flat(meta, _):  # noqa: ANN001 - every rotation 99% sure whatever its margin: the gate could hold none
+        meta["decision"]["rules"]["confidence"] = dict(table, rotation=[5.1, 0.0])
+
+    out3 = _tampered(bundle_dir, tmp_path / "c", flat)
+    with pytest.raises(BundleError, match=r"confidence\.rotation has slope 0\.0.*99% sure"):
+        load_bundle(out3, trust=trust_of(out3))
 
 
 def test_a_swapped_graph_is_refused(bundle_dir: Path, tmp_path: Path) -> None:

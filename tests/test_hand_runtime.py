@@ -232,7 +232,7 @@ def test_the_confidence_table_turns_each_margin_into_the_training_share_right() 
     # a larger margin is never less sure: a falling fit becomes the share right of all
     a, b = fit_logistic([0.1, 0.2, 0.8, 0.9], [True, True, False, True])
     assert b == 0.0 and calibrated_confidence(0.5, (a, b)) == pytest.approx(0.75, abs=0.01)
-    table = {"still": [-1.4, 7.7], "rotation": [5.1, 0.0], "vertical": [-0.9, 4.4]}
+    table = {"still": [-1.4, 7.7], "rotation": [-2.0, 6.0], "vertical": [-0.9, 4.4]}
     still = Decision("centre", None, 0.45, "straight", "keep", "still")
     got = calibrate_decision(still, table)
     assert got.motion_class == "centre" and got.confidence == pytest.approx(
@@ -264,11 +264,22 @@ def test_the_confidence_table_turns_each_margin_into_the_training_share_right() 
             }
         ]
         * 4
-        + [{"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.1}]
+        + [{"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.1}] * 3
         + [{"decided": None, "label": "centre", "window": "ok", "confidence": 0.0}]
     )
     t = fit_table(rows, commands, "test")
     assert set(t) == {"still", "rotation", "fitted_on"}  # no vertical decision: no vertical entry
+    # too few wrong rotations to learn where the margin stops being sure: rotation keeps its margin
+    sure = [r for r in rows if r["decided"] != "centre_to_right"] + [
+        {
+            "decided": "centre_to_right",
+            "label": "centre_to_right",
+            "window": "ok",
+            "confidence": 0.2,
+        }
+    ]
+    flat = fit_table(sure, commands, "test")
+    assert "rotation" not in flat and flat["fitted_on"] == "test; rotation kept the margin"
     assert (
         calibrated_confidence(0.8, t["still"]) > 0.9 > 0.1 > calibrated_confidence(0.1, t["still"])
     )

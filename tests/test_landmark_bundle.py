@@ -357,7 +357,12 @@ def test_a_still_only_table_is_fitted_and_bad_kinds_are_refused() -> None:
     ]
     t = fit_table(rows, commands, "test", kinds=("still",))
     assert set(t) == {"still", "fitted_on"}
-    assert set(fit_table(rows, commands, "test")) == {"still", "rotation", "fitted_on"}
+    # every turn right: too few wrong ones to learn from, so turns keep their margin
+    assert set(fit_table(rows, commands, "test")) == {"still", "fitted_on"}
+    wrong = [
+        {"decided": "centre_to_right", "label": "centre", "window": "ok", "confidence": 0.05}
+    ] * 3
+    assert set(fit_table(rows + wrong, commands, "test")) == {"still", "rotation", "fitted_on"}
     with pytest.raises(ValueError, match="still"):
         fit_table(rows, commands, "test", kinds=("rotation",))
 
