@@ -3,7 +3,9 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_face_detector.py speed --synth DIR [--frames 100]
-        [--mediapipe-python PY] [--json OUT]
+        [--mediapipe-python PY] [--json OUT] [--compare REF [--rounds 3]]
+    .venv/bin/python benchmarks/bench_face_detector.py profile --synth DIR [--frames 60]
+        [--sizes 576x768,720x1280] [--compare REF [--rounds 3]]
     .venv/bin/python benchmarks/bench_face_detector.py accuracy [--aws DIR] [--cmu DIR] [--synth DIR]
 
 ``speed`` (one core: the process pins itself to one CPU, onnxruntime and OpenCV single-threaded)
@@ -14,6 +16,22 @@ plus the landmark pose), each as the stage's ``observe`` measures it end to end;
 resident memory of this process; and, with ``--mediapipe-python`` (a Python with mediapipe
 0.10.x, which still has ``solutions.face_mesh``), FaceMesh on the same frames through the
 sidecar of ``benchmarks/bench_head_frame.py`` (mediapipe is not a project dependency).
+
+``profile`` runs the default bundle (``models/head-default``) through the runtime's own objects
+(``load_bundle``, ``OnnxRecogniser``, ``Runtime``: the loop of ``wheelintent run``) over the same
+frames at each ``--sizes`` (HxW; a size other than the set's own is the frame scaled to the new height
+and padded sideways by replicating its border, so the face grows with the frame), and splits each
+*tracked* frame into its stages (medians, ms): ``crop`` (cut and resize to 48x48, normalise),
+``onet`` (the O-Net session), ``refine_rest`` (the rest of ``refine_faces``: square, regression,
+landmarks in the frame), ``tracker_rest`` (``DriverTracker.step`` without the refine: plausibility,
+driver checks, the border rule), ``pose`` (``LandmarkStage.features_of``: the landmark pose and the
+feature vector), ``observe`` (the stage end to end), ``decide`` (window, rules, gate), ``loop_rest``
+(the rest of ``Runtime.process``: the record, a null sink) and ``frame`` (all of ``Runtime.process``).
+
+``--compare REF`` (``speed`` and ``profile``): the same measurement in child processes, alternately
+on the package at git ``REF`` (``benchmarks/bench_face_ref.py``) and on this tree, ``--rounds`` times
+each, with the same Python, libraries and model files; for ``speed`` FaceMesh runs once per round on
+the same frames, and the table gives OLD and NEW against it.
 
 ``accuracy`` prints, for each data set given:
 
@@ -49,7 +67,9 @@ import collections  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
 import resource  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -62,6 +82,9 @@ from wheelintent.runtime.face_detector import FaceDetector  # noqa: E402
 from wheelintent.runtime.landmark_stage import LandmarkStage  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_face_ref import child_env, imported_from, ref_tree  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def pin_one_core() -> int:
@@ -69,6 +92,17 @@ def pin_one_core() -> int:
     os.sched_setaffinity(0, {cpu})
     cv2.setNumThreads(1)
     return cpu
+
+
+def peak_mb() -> float:
+    """Peak resident memory of this process image (VmHWM: ru_maxrss carries a parent's peak across exec)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def clip_frames(root: Path, limit: int | None = None):
@@ -105,7 +139,7 @@ def bench_speed(args) -> dict:
         stage.observe(im)
         dt = time.perf_counter() - t
         (acq if stage.last.acquired else trk).append(dt)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = peak_mb()
     frames = [im for _, _, im, _ in clip_frames(Path(args.synth), args.frames)]
     full = []
     for f in frames[:: max(1, len(frames) // 40)]:
@@ -126,12 +160,188 @@ def bench_speed(args) -> dict:
         "acquire": det.params.acquire,
         "track_crops": det.params.track_crops,
         "redetect_every": stage.tracker.params.redetect_every,
+        "imported_from": imported_from(),
     }
     if args.mediapipe_python:
         from bench_head_frame import bench_mediapipe  # the one FaceMesh sidecar of the benchmarks
 
         res["mediapipe"] = bench_mediapipe(frames, 1, args.mediapipe_python, cpu)
     return res
+
+
+def sized(im: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The frame at (H, W): scaled to height H, then padded (border replicated) or cut sideways to width W."""
+    H, W = size
+    if im.shape[:2] == (H, W):
+        return im
+    w = int(round(im.shape[1] * H / im.shape[0]))
+    im = cv2.resize(
+        im, (w, H), interpolation=cv2.INTER_AREA if H < im.shape[0] else cv2.INTER_LINEAR
+    )
+    if w >= W:
+        x = (w - W) // 2
+        return np.ascontiguousarray(im[:, x : x + W])
+    left = (W - w) // 2
+    return cv2.copyMakeBorder(im, 0, 0, left, W - w - left, cv2.BORDER_REPLICATE)
+
+
+PROFILE_STAGES = (
+    "crop",
+    "onet",
+    "refine_rest",
+    "tracker_rest",
+    "pose",
+    "observe",
+    "decide",
+    "loop_rest",
+    "frame",
+)
+
+
+def bench_profile(args) -> dict:
+    """The stages of a tracked frame through the runtime's own objects (module docstring, ``profile``)."""
+    from dataclasses import replace
+
+    from wheelintent.core import face_detect
+    from wheelintent.runtime.bundle import load_bundle
+    from wheelintent.runtime.capture import Frame
+    from wheelintent.runtime.loop import Runtime
+    from wheelintent.runtime.recogniser import OnnxRecogniser
+    from wheelintent.runtime.safety import Policy
+
+    cpu = pin_one_core()
+    rec = OnnxRecogniser(load_bundle(args.bundle, threads=1))
+    stage = rec.stage
+    spent: dict[str, float] = collections.defaultdict(float)
+
+    def timed(name, fn):
+        def run(*a, **k):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] += time.perf_counter() - t
+
+        return run
+
+    face_detect.crop_patches = timed("crop", face_detect.crop_patches)
+    stage.detector.nets["onet"] = timed("onet", stage.detector.nets["onet"])
+    stage.tracker.refine = timed("refine", stage.tracker.refine)
+    stage.features_of = timed("pose", stage.features_of)
+    policy = replace(Policy.from_dict(rec.bundle.policy), neutral_seconds=0.0)
+    out: dict = {"cpu": cpu, "imported_from": imported_from(), "sizes": {}}
+    for size in args.sizes:
+        rows: dict[str, list[float]] = {k: [] for k in PROFILE_STAGES}
+        acq = []
+        for _rep in range(args.repeats):
+            cur, rt, n = None, None, 0
+            for c, _i, im, _t in clip_frames(Path(args.synth), args.frames):
+                if c["path"] != cur:
+                    cur = c["path"]
+                    rec.recentre()
+                    rt = Runtime(rec, [], policy=policy, source_rate=25.0)
+                img = sized(im, size)
+                spent.clear()
+                t = time.perf_counter()
+                r = rt.process(Frame(n, n / 25.0, img))
+                wall = time.perf_counter() - t
+                n += 1
+                last = stage.last
+                if last is None or last.face is None:
+                    continue
+                ms = {k: 1e3 * v for k, v in spent.items()}
+                tm = r["timing"]
+                if last.acquired:
+                    acq.append(tm["observe_ms"])
+                    continue
+                if not last.ok or "refine" not in ms or r["raw"] is None:
+                    continue  # a tracked frame whose window was decided
+                rows["crop"].append(ms["crop"])
+                rows["onet"].append(ms["onet"])
+                rows["refine_rest"].append(ms["refine"] - ms["crop"] - ms["onet"])
+                rows["pose"].append(ms.get("pose", 0.0))
+                rows["tracker_rest"].append(tm["observe_ms"] - ms["refine"] - ms.get("pose", 0.0))
+                rows["observe"].append(tm["observe_ms"])
+                rows["decide"].append(tm["decide_ms"])
+                rows["loop_rest"].append(1e3 * wall - tm["observe_ms"] - tm["decide_ms"])
+                rows["frame"].append(1e3 * wall)
+        out["sizes"]["x".join(map(str, size))] = {
+            "tracked_frames": len(rows["frame"]),
+            "acquisition_frames": len(acq),
+            "acquisition_ms": float(np.median(acq)) if acq else None,
+            "median_ms": {k: float(np.median(v)) if v else None for k, v in rows.items()},
+        }
+    out["peak_mb"] = peak_mb()
+    return out
+
+
+def run_child(argv: list[str], tree: Path | None) -> dict:
+    """This script in a child process (on the package in ``tree``, or this one), its JSON result."""
+    with tempfile.TemporaryDirectory(prefix="bench_face_child_") as d:
+        out = Path(d) / "res.json"
+        proc = subprocess.run(
+            [sys.executable, __file__, *argv, "--json", str(out)],
+            env=child_env(tree),
+            capture_output=True,
+            text=True,
+        )
+        if proc.returncode != 0:
+            raise SystemExit(f"child {argv[0]} failed:\n{proc.stderr[-2000:]}")
+        return json.loads(out.read_text())
+
+
+def compare(args, argv: list[str]) -> dict:
+    """OLD (git ``args.compare``) and NEW (this tree) alternately in child processes, ``args.rounds`` times."""
+    tree = ref_tree(args.compare)
+    frames = None
+    if args.cmd == "speed" and args.mediapipe_python:
+        frames = [im for _, _, im, _ in clip_frames(Path(args.synth), args.frames)]
+    rounds = []
+    for k in range(args.rounds):
+        got = {}
+        for label, t in (
+            (("old", tree), ("new", None)) if k % 2 == 0 else (("new", None), ("old", tree))
+        ):
+            got[label] = run_child(argv, t)
+            where = got[label]["imported_from"]
+            if (t is None) != where.startswith(str(ROOT)):
+                raise SystemExit(f"{label} child imported wheelintent from {where}")
+        if frames is not None:
+            from bench_head_frame import bench_mediapipe
+
+            got["mediapipe"] = bench_mediapipe(
+                frames, 1, args.mediapipe_python, min(os.sched_getaffinity(0))
+            )
+        got["load"] = os.getloadavg()[0]
+        rounds.append(got)
+        print_round(args, k, got)
+    return {"compare": args.compare, "rounds": rounds}
+
+
+def print_round(args, k: int, got: dict) -> None:
+    """One round of ``--compare`` as table rows (stderr, so that stdout stays the JSON)."""
+    if args.cmd == "speed":
+        mp = got.get("mediapipe", {}).get("tracking", {}).get("median_ms")
+        for label in ("old", "new"):
+            r = got[label]
+            ratio = f"{r['tracked_frame_ms'] / mp:.3f}" if mp else "-"
+            print(
+                f"round {k + 1} {label}: acquisition {r['acquisition_frame_ms']:.2f} ms "
+                f"({r['acquisition_frames']}), tracked {r['tracked_frame_ms']:.3f} ms, FaceMesh tracked "
+                f"{mp if mp is None else round(mp, 3)} ms, tracked / FaceMesh {ratio}, "
+                f"peak {r['peak_rss_mb_streaming']:.1f} MB (load {got['load']:.1f})",
+                file=sys.stderr,
+            )
+        return
+    for size in got["new"]["sizes"]:
+        print(f"round {k + 1} {size} (load {got['load']:.1f}):", file=sys.stderr)
+        for stage in (*PROFILE_STAGES, "acquisition_ms"):
+            vals = []
+            for label in ("old", "new"):
+                s = got[label]["sizes"][size]
+                v = s["acquisition_ms"] if stage == "acquisition_ms" else s["median_ms"][stage]
+                vals.append("-" if v is None else f"{v:7.3f}")
+            print(f"  {stage:14s} old {vals[0]}  new {vals[1]}", file=sys.stderr)
 
 
 def _rule(dy: float, dp: float, deg: float) -> str:
@@ -429,6 +639,22 @@ def main(argv: list[str] | None = None) -> int:
         default="centerface",
         help="the acquisition search",
     )
+    for q in (s,):
+        q.add_argument(
+            "--compare", default=None, metavar="REF", help="OLD = this git ref, NEW = this tree"
+        )
+        q.add_argument("--rounds", type=int, default=3, help="rounds of --compare")
+    pr = sub.add_parser("profile")
+    pr.add_argument("--synth", required=True, help="a rendered set whose clips are run")
+    pr.add_argument("--frames", type=int, default=60, help="frames per clip")
+    pr.add_argument("--sizes", default="576x768,720x1280", help="frame sizes HxW, comma-separated")
+    pr.add_argument("--repeats", type=int, default=1, help="passes over the frames per size")
+    pr.add_argument("--bundle", default=str(ROOT / "models" / "head-default"))
+    pr.add_argument("--json", default=None)
+    pr.add_argument(
+        "--compare", default=None, metavar="REF", help="OLD = this git ref, NEW = this tree"
+    )
+    pr.add_argument("--rounds", type=int, default=3, help="rounds of --compare")
     a = sub.add_parser("accuracy")
     a.add_argument("--aws", default=None)
     a.add_argument("--cmu", default=None)
@@ -445,8 +671,25 @@ def main(argv: list[str] | None = None) -> int:
         default="centerface",
         help="the acquisition search",
     )
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = ap.parse_args(argv)
-    if args.cmd == "speed":
+    if args.cmd == "profile":
+        args.sizes = [tuple(int(v) for v in z.split("x")) for z in args.sizes.split(",")]
+    if getattr(args, "compare", None):
+        child_argv = []
+        skip = {"--compare": 1, "--rounds": 1, "--json": 1, "--mediapipe-python": 1}
+        it = iter(argv)
+        for a_ in it:
+            key = a_.split("=")[0]
+            if key in skip:
+                if "=" not in a_:
+                    next(it, None)
+                continue
+            child_argv.append(a_)
+        res = compare(args, child_argv)
+    elif args.cmd == "profile":
+        res = bench_profile(args)
+    elif args.cmd == "speed":
         res = bench_speed(args)
     else:
         det = FaceDetector.from_dir(params=DetectParams(acquire=args.acquire))

@@ -206,9 +206,26 @@ def normalise(patch_bgr: np.ndarray) -> np.ndarray:
     ]
 
 
-def resample(patch: np.ndarray, size: int) -> np.ndarray:
-    """A patch resized to size x size: area averaging when shrinking (facenet-pytorch's choice), else bilinear."""
-    interp = cv2.INTER_AREA if max(patch.shape[:2]) > size else cv2.INTER_LINEAR
+#: O-Net's crops (acquisition's last stage and every tracked frame) that shrink by more than this whole
+#: factor are first resized bilinearly to this many times O-Net's side (:func:`resample`, ``two_step``)
+SHRINK_STEP = 3
+
+
+def resample(patch: np.ndarray, size: int, two_step: bool = False) -> np.ndarray:
+    """A patch resized to size x size: area averaging when shrinking (facenet-pytorch's choice), else bilinear.
+
+    With ``two_step``, a patch more than :data:`SHRINK_STEP` times larger than ``size`` goes bilinear to
+    ``SHRINK_STEP * size``, then area averaging by that whole factor (OpenCV's fast path). A direct area
+    average reads every pixel of the patch: 0.45 ms for a 380-pixel selfie face, 0.14 ms in two steps.
+    O-Net's landmarks then move by 0.12-0.19 px on average, less than when its box moves by one pixel
+    (0.31-0.34 px; docs/FACE_DETECTOR.md, "Speed"). R-Net's 24-pixel crops keep the direct average.
+    """
+    big = max(patch.shape[:2])
+    if two_step and big > SHRINK_STEP * size:
+        mid = SHRINK_STEP * size
+        patch = cv2.resize(patch, (mid, mid), interpolation=cv2.INTER_LINEAR)
+        return cv2.resize(patch, (size, size), interpolation=cv2.INTER_AREA)
+    interp = cv2.INTER_AREA if big > size else cv2.INTER_LINEAR
     return cv2.resize(patch, (size, size), interpolation=interp)
 
 
@@ -269,8 +286,11 @@ def square(boxes: np.ndarray) -> np.ndarray:
     )
 
 
-def crop_patches(image: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
-    """(N, 3, size, size) normalised crops of boxes of a BGR image, black outside the image."""
+def crop_patches(
+    image: np.ndarray, boxes: np.ndarray, size: int, two_step: bool = False
+) -> np.ndarray:
+    """(N, 3, size, size) normalised crops of boxes of a BGR image, black outside the image (``two_step``:
+    :func:`resample`'s)."""
     H, W = image.shape[:2]
     out = np.empty((len(boxes), 3, size, size), np.float32)
     for k, (x1, y1, x2, y2) in enumerate(np.asarray(boxes[:, :4], np.float64)):
@@ -283,7 +303,7 @@ def crop_patches(image: np.ndarray, boxes: np.ndarray, size: int) -> np.ndarray:
             sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
             if sx2 > sx1 and sy2 > sy1:
                 tmp[sy1 - iy1 : sy2 - iy1, sx1 - ix1 : sx2 - ix1] = image[sy1:sy2, sx1:sx2]
-        out[k] = normalise(resample(tmp, size))
+        out[k] = normalise(resample(tmp, size, two_step))
     return out
 
 
@@ -348,7 +368,7 @@ def output_stage(
     """Stage 3: O-Net on 48x48 crops -> faces with landmarks (landmarks are fractions of the input box)."""
     if len(cands) == 0:
         return []
-    reg, lm, prob = onet(crop_patches(image, cands, 48))
+    reg, lm, prob = onet(crop_patches(image, cands, 48, two_step=True))
     reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
     ok = np.flatnonzero(score > threshold)
     if ok.size == 0:
@@ -461,20 +481,21 @@ def refine_faces(
     if len(boxes) == 0:
         return []
     sq = square(np.asarray(boxes, np.float32).reshape(-1, 4))
-    k = p.track_crops
+    n, k = len(sq), p.track_crops
     views = np.concatenate([jitter_boxes(b, k, p.track_jitter) for b in sq])
-    reg, lm, prob = onet(crop_patches(img, views, 48))
+    reg, lm, prob = onet(crop_patches(img, views, 48, two_step=True))
     reg, lm, score = np.asarray(reg), np.asarray(lm), np.asarray(prob)[:, 1]
     vb = views.astype(np.float64)
-    w, h = (vb[:, 2] - vb[:, 0])[:, None], (vb[:, 3] - vb[:, 1])[:, None]
+    w, h = vb[:, 2:3] - vb[:, :1], vb[:, 3:4] - vb[:, 1:2]
     pts = np.stack([vb[:, :1] + lm[:, :5] * w, vb[:, 1:2] + lm[:, 5:] * h], axis=2)  # (n*k, 5, 2)
     nb = regress(vb, reg).astype(np.float64)
-    out: list[Face | None] = []
-    for i in range(len(sq)):
-        sl = slice(i * k, (i + 1) * k)
-        s = float(np.mean(score[sl]))
-        if s <= p.track_threshold:
-            out.append(None)
-            continue
-        out.append(Face(_box4(nb[sl].mean(axis=0)), s, pts[sl].mean(axis=0).astype(np.float32)))
-    return out
+    if k > 1:  # the mean of each box's k views
+        score = score.reshape(n, k).mean(axis=1)
+        nb = nb.reshape(n, k, 4).mean(axis=1)
+        pts = pts.reshape(n, k, 5, 2).mean(axis=1)
+    pts = pts.astype(np.float32)
+    scores = [float(v) for v in score]
+    return [
+        Face(_box4(nb[i]), scores[i], pts[i]) if scores[i] > p.track_threshold else None
+        for i in range(n)
+    ]
