@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_runtime.py [--bundle DIR] [--frames 200] [--source CLIP | --drawn]
+        [--compare REF [--rounds 3]]
 
 Frames are 576x768 (the thesis's size): a stationary synthetic head clip of a new subject
 rendered by ``wheelintent.synth`` (``--drawn``: simple drawn head-like frames instead), or
@@ -19,9 +20,18 @@ Printed figures:
   (frame in hand -> command);
 - whole-loop frames per second (read + process + sink);
 - peak memory of the child (``VmHWM`` from /proc/self/status: Linux's ``ru_maxrss``
-  carries the parent's peak across ``exec``, so it would count the parent's torch/onnx);
+  carries the parent's peak across ``exec``, so it would count the parent's torch/onnx), and at the
+  end of the run its two parts: ``RssAnon`` (the process's own memory: heaps, sessions, frames) and
+  ``RssFile`` (pages of the shared libraries mapped in: numpy, OpenCV, onnxruntime). The second
+  depends on the library files' state in the page cache, not on the code: the same code measured
+  45 MB of library pages with a venv installed hours earlier and 84 MB with one just installed
+  (docs/EVALUATION.md, "Speed and memory");
 - start-up: process start -> first decision, minus the time spent on the window's own 10
   frames (goal <= 0.5 s).
+
+``--compare REF``: the same child, alternately on the package at git ``REF``
+(benchmarks/bench_face_ref.py) and on this tree, ``--rounds`` times each, on the same clip and
+bundle; a table of OLD and NEW.
 
 The bundle defaults to ``models/head-default`` when it exists, else a hand-made bundle with
 the thesis's sizes (64x64 crop, 15 eigenfaces, 3 x 10 per pose) written to a temp dir.
@@ -44,6 +54,19 @@ from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GOALS = {"decide_ms": 1.0, "peak_mb": 150.0, "startup_s": 0.5}
+
+
+def _rss_parts() -> dict[str, float]:
+    """RssAnon and RssFile of this process now, MB (empty where /proc is missing)."""
+    out = {}
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            key = line.split(":")[0]
+            if key in ("RssAnon", "RssFile"):
+                out[key] = int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return out
 
 
 def _peak_mb(resource) -> float:
@@ -149,6 +172,8 @@ def child(bundle: str, clip: str, t_launch: float, max_frames: int) -> None:
         "face_distance_calls_per_frame": len(fd_times) / max(1, n),
         "fps": n / wall,
         "peak_mb": _peak_mb(resource),
+        "rss_end_mb": _rss_parts(),
+        "imported_from": str(Path(sys.modules["wheelintent.core"].__file__).resolve().parent),
         "startup_s": (first_decision - t_launch - window_frames_s) if first_decision else None,
         "load_s": t_loaded - t_launch,
         "observed": sum(1 for r in rows["features"] if r > 0) / max(1, n),
@@ -213,6 +238,74 @@ def _drawn_frames(n: int) -> tuple[list, str]:
     return frames, "drawn head-like frames (sideways sway)"
 
 
+def run_child(args, bundle: str, clip: str, tree: Path | None) -> dict | None:
+    """One measured child process (on the package in ``tree``, or this tree's); its figures."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_face_ref import child_env
+
+    t_launch = time.time()
+    proc = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--frames",
+            str(args.frames),
+            "--child",
+            bundle,
+            clip,
+            repr(t_launch),
+        ],
+        capture_output=True,
+        text=True,
+        env=child_env(tree),
+    )
+    if proc.returncode != 0:
+        print(proc.stderr, file=sys.stderr)
+        return None
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def compare(args, bundle: str, clip: str, what: str, source: str) -> int:
+    """OLD (git ``args.compare``) and NEW (this tree) children alternately, ``args.rounds`` times each."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_face_ref import ref_tree
+
+    tree = ref_tree(args.compare)
+    new = ref_tree(args.new_ref) if args.new_ref else None
+    print(
+        f"bundle: {what}\nframes: {args.frames} x 576x768 from {source}; OLD = {args.compare}, "
+        f"NEW = {args.new_ref or 'this tree'}; Python {sys.executable}"
+    )
+    print(
+        "round  code  peak MB  (anon + file at end)  first decision s  frame ms  observe ms  decide ms  load"
+    )
+    rows = []
+    for k in range(args.rounds):
+        order = (("OLD", tree), ("NEW", new)) if k % 2 == 0 else (("NEW", new), ("OLD", tree))
+        for label, t in order:
+            res = run_child(args, bundle, clip, t)
+            if res is None:
+                return 1
+            want = str(ROOT) if t is None else str(t.parent)
+            if not res["imported_from"].startswith(want):
+                print(
+                    f"{label} child imported wheelintent from {res['imported_from']}",
+                    file=sys.stderr,
+                )
+                return 1
+            parts = res["rss_end_mb"]
+            med = res["median_ms"]
+            print(
+                f"{k + 1:5d}  {label:4s}  {res['peak_mb']:7.1f}  ({parts.get('RssAnon', 0):5.1f} + "
+                f"{parts.get('RssFile', 0):5.1f})        {res['startup_s'] or float('nan'):8.3f}       "
+                f"{med['frame']:7.3f}   {med['observe']:8.3f}   {med['decide']:7.3f}   {os.getloadavg()[0]:4.1f}"
+            )
+            rows.append({"round": k + 1, "code": label, **res})
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
@@ -228,6 +321,16 @@ def main() -> int:
         "--drawn", action="store_true", help="drawn head-like frames instead of a synthetic clip"
     )
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    ap.add_argument(
+        "--compare", default=None, metavar="REF", help="OLD = this git ref, NEW = this tree"
+    )
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of --compare")
+    ap.add_argument(
+        "--new-ref",
+        default=None,
+        metavar="REF",
+        help="with --compare: NEW = this git ref instead of this tree (to run under another venv's Python)",
+    )
     ap.add_argument(
         "--child", nargs=3, metavar=("BUNDLE", "CLIP", "T_LAUNCH"), help=argparse.SUPPRESS
     )
@@ -264,25 +367,11 @@ def main() -> int:
         for f in frames:
             vw.write(f)
         vw.release()
-    t_launch = time.time()
-    proc = subprocess.run(
-        [
-            sys.executable,
-            __file__,
-            "--frames",
-            str(args.frames),
-            "--child",
-            bundle,
-            clip,
-            repr(t_launch),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    if proc.returncode != 0:
-        print(proc.stderr, file=sys.stderr)
+    if args.compare:
+        return compare(args, bundle, clip, what, source)
+    res = run_child(args, bundle, clip, None)
+    if res is None:
         return 1
-    res = json.loads(proc.stdout.strip().splitlines()[-1])
     med, p95 = res["median_ms"], res["p95_ms"]
     print(f"bundle: {what}")
     print(
@@ -315,6 +404,12 @@ def main() -> int:
         )
     else:
         print("no decision was made (no valid window): start-up not measured")
+    parts = res["rss_end_mb"]
+    if parts:
+        print(
+            f"  at the end: {parts['RssAnon']:.1f} MB the process's own (RssAnon) + {parts['RssFile']:.1f} MB "
+            "of mapped library pages (RssFile, depends on the page cache)"
+        )
     print(f"heavy modules in the runtime process: {res['heavy_modules_loaded'] or 'none'}")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
