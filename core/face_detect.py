@@ -26,6 +26,7 @@ are padded with black, as the original implementation does.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -199,11 +200,15 @@ def pyramid_scales(height: int, width: int, min_face: float, factor: float) -> l
     return scales
 
 
-def normalise(patch_bgr: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 BGR -> (3, H, W) float32 RGB (pixel - 127.5) / 128, MTCNN's input."""
-    return ((patch_bgr.astype(np.float32) - 127.5) * np.float32(1.0 / 128.0)).transpose(2, 0, 1)[
-        ::-1
-    ]
+def normalise(patch_bgr: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 BGR -> (3, H, W) float32 RGB (pixel - 127.5) / 128, MTCNN's input (into ``out`` if given)."""
+    rgb = patch_bgr.transpose(2, 0, 1)[::-1]
+    if out is None:
+        out = np.empty(rgb.shape, np.float32)
+    out[...] = rgb
+    out -= np.float32(127.5)
+    out *= np.float32(1.0 / 128.0)  # a power of two: the same float32 values as (x - 127.5) / 128
+    return out
 
 
 #: O-Net's crops (acquisition's last stage and every tracked frame) that shrink by more than this whole
@@ -293,9 +298,9 @@ def crop_patches(
     :func:`resample`'s)."""
     H, W = image.shape[:2]
     out = np.empty((len(boxes), 3, size, size), np.float32)
-    for k, (x1, y1, x2, y2) in enumerate(np.asarray(boxes[:, :4], np.float64)):
-        ix1, iy1 = int(np.floor(x1)), int(np.floor(y1))
-        ix2, iy2 = max(ix1 + 1, int(np.ceil(x2))), max(iy1 + 1, int(np.ceil(y2)))
+    for k, (x1, y1, x2, y2) in enumerate(np.asarray(boxes[:, :4], np.float64).tolist()):
+        ix1, iy1 = math.floor(x1), math.floor(y1)
+        ix2, iy2 = max(ix1 + 1, math.ceil(x2)), max(iy1 + 1, math.ceil(y2))
         if ix1 >= 0 and iy1 >= 0 and ix2 <= W and iy2 <= H:
             tmp = image[iy1:iy2, ix1:ix2]
         else:
@@ -303,7 +308,7 @@ def crop_patches(
             sx1, sy1, sx2, sy2 = max(0, ix1), max(0, iy1), min(W, ix2), min(H, iy2)
             if sx2 > sx1 and sy2 > sy1:
                 tmp[sy1 - iy1 : sy2 - iy1, sx1 - ix1 : sx2 - ix1] = image[sy1:sy2, sx1:sx2]
-        out[k] = normalise(resample(tmp, size, two_step))
+        normalise(resample(tmp, size, two_step), out[k])
     return out
 
 

@@ -173,3 +173,22 @@ def test_refine_faces_drops_each_box_whose_views_score_too_low() -> None:
     got = refine_faces(img, [(10, 10, 40, 40), (50, 50, 90, 90)], onet, DetectParams(track_crops=3))
     assert got[0] is not None and got[0].score == pytest.approx(0.9)
     assert got[1] is None
+
+
+def test_normalise_gives_the_nets_input_bit_for_bit() -> None:
+    patch = np.random.default_rng(2).integers(0, 256, (48, 48, 3)).astype(np.uint8)
+    want = ((patch.astype(np.float32) - 127.5) / 128).transpose(2, 0, 1)[::-1]
+    got = face_detect.normalise(patch)
+    assert got.flags.c_contiguous and got.dtype == np.float32
+    np.testing.assert_array_equal(got, want)
+    into = np.full((2, 3, 48, 48), np.nan, np.float32)
+    face_detect.normalise(patch, into[1])
+    np.testing.assert_array_equal(into[1], want)
+    assert np.isnan(into[0]).all()
+    # crop_patches' channels are RGB: the blue of a BGR patch comes last
+    blue = np.zeros((48, 48, 3), np.uint8)
+    blue[..., 0] = 255
+    (crop,) = crop_patches(blue, np.array([[0, 0, 48, 48]], np.float32), 48)
+    assert crop[2].min() == pytest.approx(127.5 / 128) and crop[0].max() == pytest.approx(
+        -127.5 / 128
+    )
