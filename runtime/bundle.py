@@ -24,12 +24,7 @@ import onnxruntime as ort
 
 from wheelintent.core.features import POSE_FEATURE_NAMES
 from wheelintent.runtime.jsoncheck import StrictJSONError, check, loads_strict
-from wheelintent.runtime.onnxinfo import (
-    OnnxFormatError,
-    opset_imports,
-    release_heap,
-    session_options,
-)
+from wheelintent.runtime.onnxinfo import OnnxFormatError, opset_imports, session_options
 from wheelintent.runtime.schema import BUNDLE_SCHEMA, FEATURE_STAGES, ONNX_OPSET, SCHEMA_VERSION
 from wheelintent.runtime.trust import Trust, TrustError, Verdict
 
@@ -404,5 +399,4 @@ def load_bundle(root: str | Path, *, threads: int = 1, trust: Trust | None = Non
             raise BundleError(path, f"onnxruntime cannot load it: {exc}") from None
         _check_io(spec, session)
         bundle.sessions[spec.name] = session
-    release_heap()  # what building the sessions freed (runtime/onnxinfo.py)
     return bundle

@@ -19,7 +19,7 @@ import numpy as np
 import onnxruntime as ort
 
 from wheelintent.core.face_detect import DetectParams, Face, detect_faces, refine_faces
-from wheelintent.runtime.onnxinfo import release_heap, session_options
+from wheelintent.runtime.onnxinfo import session_options
 
 #: the detector's graphs: name -> the outputs core.face_detect expects, in order
 GRAPHS: dict[str, tuple[str, ...]] = {
@@ -129,7 +129,6 @@ class FaceDetector:
                 sessions[name] = ort.InferenceSession(
                     data, session_options(threads), providers=["CPUExecutionProvider"]
                 )
-        release_heap()
         return cls(sessions, p)
 
     def detect(self, frame: np.ndarray) -> list[Face]:

@@ -1,6 +1,5 @@
 """ONNX without the ``onnx`` package: a model file's opset imports, and the onnxruntime session options
-of the runtime's small per-frame graphs (one home for the bundle loader and the face detector), and
-:func:`release_heap` for after the sessions are built.
+of the runtime's small per-frame graphs (one home for the bundle loader and the face detector).
 
 The runtime may not import ``onnx`` (a training extra), and onnxruntime does not report a
 model's opset. A ModelProto is a protobuf message; its field 8 (``opset_import``) is a
@@ -9,8 +8,6 @@ walks the top-level fields only, skipping everything else by its wire type.
 """
 
 from __future__ import annotations
-
-import ctypes
 
 import onnxruntime as ort
 
@@ -84,21 +81,3 @@ def session_options(threads: int = 1) -> ort.SessionOptions:
     opts.enable_mem_pattern = False
     opts.log_severity_level = 3
     return opts
-
-
-def release_heap() -> bool:
-    """Give the C heap's free pages back to the system (glibc's ``malloc_trim``); False where there is none.
-
-    Building a session frees what its graph optimisations copied, but glibc keeps freed pages inside
-    its heap, resident: CenterFace's session at ORT_ENABLE_ALL held 27 MB against 15 MB at
-    ORT_ENABLE_EXTENDED, and 12 of those were free heap. Called once the loaders have built their
-    sessions, before the first frame, so that the run's peak does not stack on them (docs/FACE_DETECTOR.md).
-    """
-    try:
-        trim = ctypes.CDLL(None).malloc_trim
-    except (AttributeError, OSError):  # not glibc (musl, macOS, Windows): nothing to do
-        return False
-    trim.argtypes = [ctypes.c_size_t]
-    trim.restype = ctypes.c_int
-    trim(0)
-    return True
