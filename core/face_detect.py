@@ -223,7 +223,8 @@ def resample(patch: np.ndarray, size: int, two_step: bool = False) -> np.ndarray
     ``SHRINK_STEP * size``, then area averaging by that whole factor (OpenCV's fast path). A direct area
     average reads every pixel of the patch: 0.45 ms for a 380-pixel selfie face, 0.14 ms in two steps.
     O-Net's landmarks then move by 0.12-0.19 px on average, less than when its box moves by one pixel
-    (0.31-0.34 px; docs/FACE_DETECTOR.md, "Speed"). R-Net's 24-pixel crops keep the direct average.
+    (0.31-0.34 px; docs/FACE_DETECTOR.md, "Speed of a tracked frame"). R-Net's 24-pixel crops keep the
+    direct average.
     """
     big = max(patch.shape[:2])
     if two_step and big > SHRINK_STEP * size:
@@ -501,6 +502,6 @@ def refine_faces(
     pts = pts.astype(np.float32)
     scores = [float(v) for v in score]
     return [
-        Face(_box4(nb[i]), scores[i], pts[i]) if scores[i] > p.track_threshold else None
+        Face(_box4(nb[i]), scores[i], pts[i].copy()) if scores[i] > p.track_threshold else None
         for i in range(n)
     ]

@@ -159,6 +159,7 @@ def test_refine_faces_keeps_the_boxes_and_landmarks_of_its_views(k: int) -> None
         np.testing.assert_allclose(g.box, box, atol=1e-3)
         assert g.score == pytest.approx(score, abs=1e-6)
         np.testing.assert_allclose(g.landmarks, pts, atol=1e-3)
+    assert not np.shares_memory(got[0].landmarks, got[1].landmarks)  # each face owns its points
 
 
 def test_refine_faces_drops_each_box_whose_views_score_too_low() -> None:
