@@ -36,7 +36,10 @@ render te1280 --subjects 2 --seed 1701 --subject-offset 1700 --scene hard --fps 
 waitall
 TRAIN=(--data "$WORK/tr576" --data "$WORK/tr360" --data "$WORK/tr1280")
 for d in tr576 tr360 tr1280 te576 te360 te1280; do $WI data check "$WORK/$d" > /dev/null; done
-$WI train --indicator head --method landmarks --acquire centerface "${TRAIN[@]}" --out "$WORK/state" --quiet
+# dominance 1 both ways: a turn only when the yaw moved more than the pitch, a nod only when the pitch moved more
+# than the yaw (docs/FACE_DETECTOR.md, session 6: "auto" chose 0.5 on the training windows, and on the dev clips
+# nods then fired turns)
+$WI train --indicator head --method landmarks --acquire centerface --dominance 1 "${TRAIN[@]}" --out "$WORK/state" --quiet
 # 1. the bundle with each rule's margin as its confidence; 2. the confidence of a still decision fitted on the
 # TRAINING windows and on windows slid over the training stationary clips (a motion keeps its margin: every
 # training turn was right, so a fitted turn confidence would call any turn sure), and the gate: the lowest

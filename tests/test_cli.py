@@ -96,3 +96,13 @@ def test_no_subpackage_imports_the_console_command() -> None:
                 if any(n == "wheelintent.cli" or n.startswith("wheelintent.cli.") for n in names):
                     offenders.append(f"{path.relative_to(root)}:{node.lineno}")
     assert offenders == []
+
+
+def test_train_dominance_takes_auto_or_a_number() -> None:
+    from wheelintent.errors import CliError
+    from wheelintent.training.cli import dominance_arg
+
+    assert dominance_arg("auto") == "auto" and dominance_arg("1") == 1.0
+    for bad in ("-0.5", "nan", "lots"):
+        with pytest.raises(CliError, match="--dominance"):
+            dominance_arg(bad)

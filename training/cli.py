@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import sys
 
 from wheelintent.errors import CliError
@@ -71,6 +72,12 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
         choices=["centerface", "mtcnn"],
         help="--method landmarks: the face search on acquisition frames, 'centerface' (CenterFace boxes scored "
         "by O-Net; default) or 'mtcnn' (the full cascade); O-Net tracks in both (docs/FACE_DETECTOR.md)",
+    )
+    p.add_argument(
+        "--dominance",
+        default="auto",
+        help="--method landmarks: the cross-talk dominance of both angle rules (a turn only when the yaw moved at "
+        "least this many times the pitch, a nod likewise), or 'auto' (default: chosen by training accuracy)",
     )
     p.add_argument(
         "--crop-size", type=int, default=64, help="face crop side in pixels (default 64)"
@@ -276,12 +283,29 @@ def _train_hand(args: argparse.Namespace, datasets: list) -> int:
     return 0
 
 
+def dominance_arg(text: str) -> float | str:
+    """``--dominance``: "auto", or a number >= 0 (a CliError naming the value otherwise)."""
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value >= 0:
+        raise CliError(f"--dominance {text!r}: a number >= 0 or 'auto'")
+    return value
+
+
 def _train_landmarks(args: argparse.Namespace, datasets: list) -> int:
     """``--method landmarks``: learn the angle rules of the landmark stage on the training subjects."""
     from wheelintent.dataset import ImageReadError
     from wheelintent.training.landmark_recogniser import LandmarkRecogniser, LandmarkTrainingError
 
-    rec = LandmarkRecogniser(detector={"acquire": args.acquire}, progress=not args.quiet)
+    rec = LandmarkRecogniser(
+        detector={"acquire": args.acquire},
+        dominance=dominance_arg(args.dominance),
+        progress=not args.quiet,
+    )
     try:
         rec.fit(datasets)
     except (LandmarkTrainingError, ImageReadError) as exc:
