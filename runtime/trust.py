@@ -39,11 +39,11 @@ SIGNATURE_FORMAT = "wheelintent.sig/1"
 #: prints it). A shipped bundle is trusted by this pin, not by a key.
 PINNED_BUNDLE_SHA256: dict[str, str] = {
     # the default: MTCNN face detector + landmark pose, angle rules learned (scripts/build_default_bundle.sh)
-    "head-default": "495537073f0d471a4c338d3501fc134a9067bdbc4a1b0750b353cc0639e88ffd",
+    "head-default": "d35b505ea287aa5c49c9357a422c4ea4b9ae7dee0a05858c5ffdc2811033076c",
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
     # the hand bundle: stage observe_hand, rules height / ellipse_robust (scripts/build_hand_bundle.sh)
-    "hand-default": "295cff61d763b9e2f17d14b8d9e6532c71444207938992a2b8f738f7665fa351",
+    "hand-default": "ec3cc91831cd55a267e66ce10a06b47d978657ff144ba63013792937897daa7d",
 }
 
 #: What every output record carries when an unsigned or untrusted bundle runs under the development flag.

@@ -26,9 +26,11 @@ for d in train test; do $WI data check "$WORK/$d" > /dev/null; done
 # the window confidence (docs/HAND_METHODS.md "Confidence"): the bundle with each rule's own margin, scored on
 # the TRAINING windows through the runtime and on windows slid over the training stationary clips (a still
 # hand's false turns are the wrong rotations the fit needs; a kind with too few wrong ones keeps its margin),
-# gives the logistic share-right table per kind of decision, and the gate: the lowest min_confidence >= 0.6
-# that lets through no more wrong training intents than the margin gate 0.6 did (export/confidence_table.py,
-# as scripts/build_default_bundle.sh does); MIN_CONFIDENCE=X overrides it. An intent is confirmed by 3 windows.
+# gives the logistic share-right table per kind of decision. The gate stays 0.9, the hand's gate since session 4:
+# on these training windows (gate.json) 0.9 lets through 5 wrong intents against 9 at 0.8, the lowest gate
+# confidence_table.py's rule would take (no more wrong than the margin gate 0.6), with as many right ones (329)
+# as that margin gate; a still hand on the hard held-out set fired 2 tilts at 0.8 (docs/HAND_METHODS.md).
+# MIN_CONFIDENCE=X overrides it. An intent is confirmed by 3 windows.
 rm -rf "$WORK/raw"
 $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
   --confirm 3 --out "$WORK/raw" > /dev/null
@@ -37,7 +39,8 @@ $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --v
 GATE=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['min_confidence'])" "$WORK/gate.json")
 rm -rf "$OUT"
 $WI export --state "$WORK/state" --data "$WORK/train" --rotation-rule height --vertical-rule ellipse_robust \
-  --confirm 3 --min-confidence "${MIN_CONFIDENCE:-$GATE}" --confidence-table "$WORK/confidence.json" --out "$OUT"
+  --confirm 3 --min-confidence "${MIN_CONFIDENCE:-0.9}" --confidence-table "$WORK/confidence.json" --out "$OUT"
+echo "gate: min_confidence ${MIN_CONFIDENCE:-0.9} (confidence_table.py's rule alone: $GATE)"
 echo "wrote $OUT"
 echo "ship it: pin its bundle.json SHA-256 in runtime/trust.py PINNED_BUNDLE_SHA256[\"hand-default\"]: $(sha256sum "$OUT/bundle.json" | cut -d' ' -f1)"
 echo "then score it on the held-out subjects exactly as the runtime runs it (docs/EVALUATION.md):"
