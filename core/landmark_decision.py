@@ -7,11 +7,14 @@ One home for what ``runtime.landmark_stage.LandmarkStage.decide`` does and what
    rotation, thesis 3.1), its confidence replaced by the bundle's table where it has one;
 2. a head motion pivots about the neck, so the eyes travel with it: a turn whose eyes did not
    travel sideways (``core.landmark_pose.turn_travels``) or a nod whose eye line did not rise or
-   sink (``nod_travels``) is refused;
-3. a refused turn is no turn: the landmarks of a nod (or of a hand over the face) can swing the
+   sink (``nod_travels``) is refused; so is one whose eyes travelled far more than a pivot about
+   the neck carries them (``TravelBounds`` maxima, ``core.landmark_pose.travel_ratio``): the body
+   carried the head across the view (leaning, leaving), and the yaw or pitch read on the way is no
+   intent (``head_translating``);
+3. a turn refused for want of eye travel is no turn: the landmarks of a nod (or of a hand over the face) can swing the
    yaw, so the vertical rule then reads the window as if no turn had been seen. Its nod must pass
    its own check; a still answer, or a refused nod, holds with the turn's reason (the yaw moved
-   and nothing explains it, so the window stays unsure).
+   and nothing explains it, so the window stays unsure). A translated head holds at once.
 
 Every function is pure.
 """
@@ -24,12 +27,24 @@ from typing import Any
 import numpy as np
 
 from wheelintent.core.decision import Decision, calibrate_decision, decide
-from wheelintent.core.landmark_pose import nod_travels, turn_travels
+from wheelintent.core.landmark_pose import nod_travels, travel_ratio, turn_travels
 
 #: the decision's reason when a turn's eyes did not travel with it
 UNTRAVELLED = "turn_without_travel"
 #: the reason of a nod whose eye line did not rise or sink with it
 UNLIFTED = "nod_without_lift"
+#: the reason of a motion whose eyes travelled far more than the head's pivot carries them
+TRANSLATED = "head_translating"
+
+
+@dataclass(frozen=True)
+class TravelBounds:
+    """The eye travel per degree a turn and a nod must show (minima) and may show (maxima); 0 = no check."""
+
+    turn_min: float = 0.0
+    nod_min: float = 0.0
+    turn_max: float = 0.0
+    nod_max: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -44,18 +59,24 @@ class TravelCurves:
     eye_d: np.ndarray
 
 
-def travel_refusal(
-    d: Decision, curves: TravelCurves, turn_ratio: float, nod_ratio: float
-) -> str | None:
-    """Why a decided motion is refused (its eyes did not travel with it); None if it travelled, is still, or its
-    family has no check (ratio 0)."""
+def travel_refusal(d: Decision, curves: TravelCurves, bounds: TravelBounds) -> str | None:
+    """Why a decided motion is refused (its eyes did not travel with it, or travelled as a body carries the head
+    across the view); None if it travelled as a head motion does, is still, or its family has no check."""
     if d.motion_class in (None, "centre"):
         return None
-    c = curves
-    if d.family == "rotation" and turn_ratio > 0:
-        return None if turn_travels(c.yaw, c.eye_x, c.eye_d, turn_ratio) else UNTRAVELLED
-    if d.family == "vertical" and nod_ratio > 0:
-        return None if nod_travels(c.pitch, c.eye_y, c.eye_d, nod_ratio) else UNLIFTED
+    c, b = curves, bounds
+    if d.family == "rotation":
+        lo, hi, angle, eye, short = b.turn_min, b.turn_max, c.yaw, c.eye_x, UNTRAVELLED
+    elif d.family == "vertical":
+        lo, hi, angle, eye, short = b.nod_min, b.nod_max, c.pitch, c.eye_y, UNLIFTED
+    else:
+        return None
+    if lo > 0:
+        travels = turn_travels if d.family == "rotation" else nod_travels
+        if not travels(angle, eye, c.eye_d, lo):
+            return short
+    if hi > 0 and not travel_ratio(angle, eye, c.eye_d) <= hi:
+        return TRANSLATED
     return None
 
 
@@ -69,19 +90,18 @@ def decide_travelled(
     rules: dict[str, Any],
     neutral: np.ndarray | None,
     curves: TravelCurves,
-    turn_ratio: float,
-    nod_ratio: float,
+    bounds: TravelBounds,
     table: dict[str, Any] | None = None,
 ) -> Decision:
     """The decision of an (N, F) head-layout window (module docstring, steps 1-3); motion_class None = hold."""
     d = calibrate_decision(decide(window, rules, neutral), table)
-    refused = travel_refusal(d, curves, turn_ratio, nod_ratio)
+    refused = travel_refusal(d, curves, bounds)
     if refused is None:
         return d
-    if d.family == "rotation" and rules.get("vertical"):
+    if refused == UNTRAVELLED and rules.get("vertical"):
         # the yaw swing is no turn, so it cannot stand against the nod either: no dominance guard
         unguarded = dict(rules, vertical=dict(rules["vertical"], dominance=0.0))
         v = calibrate_decision(decide(window, unguarded, neutral, {"rotation": _no_turn}), table)
-        if v.family == "vertical" and travel_refusal(v, curves, turn_ratio, nod_ratio) is None:
+        if v.family == "vertical" and travel_refusal(v, curves, bounds) is None:
             return v
     return Decision(None, d.family, 0.0, None, None, refused)

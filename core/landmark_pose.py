@@ -192,6 +192,16 @@ def eye_travel(eye_pos: np.ndarray, eye_d: np.ndarray) -> np.ndarray:
     return np.degrees(-(q - q.mean()) / float(np.median(d)))
 
 
+def travel_ratio(angle: np.ndarray, eye_pos: np.ndarray, eye_d: np.ndarray) -> float:
+    """How far the eyes travelled with a window's angle change, per degree of it, signed (> 0: with the motion, as
+    a head pivoting about the neck carries them); NaN when the angle did not change or cannot be measured."""
+    da = angle_change(np.asarray(angle, np.float64))
+    ds = angle_change(eye_travel(eye_pos, eye_d))
+    if not (math.isfinite(da) and math.isfinite(ds)) or abs(da) < 1e-6:
+        return math.nan
+    return ds * math.copysign(1.0, da) / abs(da)
+
+
 def turn_travels(yaw: np.ndarray, eye_x: np.ndarray, eye_d: np.ndarray, ratio: float) -> bool:
     """Whether a window's yaw change is a head turn, not landmarks moved by something over the face: a turn
     pivots about the neck, so the eyes travel sideways with it, by at least ``ratio`` x the yaw change."""
@@ -230,14 +240,36 @@ def lifted_pitch(
     return p + gain * eye_travel(y, d)
 
 
+def bearing_deg(landmarks: np.ndarray, image_shape: tuple[int, ...], focal_frac: float) -> float:
+    """The face's horizontal bearing from the optical axis, degrees (> 0: right of the image centre), for a pinhole
+    camera of focal length ``focal_frac`` x the image's longer side."""
+    H, W = image_shape[:2]
+    cx = float(np.mean(np.asarray(landmarks, np.float64).reshape(5, 2)[:, 0]))
+    return math.degrees(math.atan((cx - W / 2) / (focal_frac * max(H, W))))
+
+
 def landmark_pose(
-    landmarks: np.ndarray, image_shape: tuple[int, ...], method: str = "ratio"
+    landmarks: np.ndarray,
+    image_shape: tuple[int, ...],
+    method: str = "ratio",
+    focal_frac: float = 0.0,
 ) -> tuple[float, float, float]:
-    """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio", "eyes" or "pnp")."""
+    """(yaw, pitch, roll) degrees of a face's 5 landmarks by ``method`` ("ratio", "eyes" or "pnp").
+
+    ``focal_frac`` > 0 (the "ratio" and "eyes" models): the yaw is turned from the camera's ray to the face
+    into the camera's axis by adding the face's bearing (:func:`bearing_deg`). The landmarks show the head
+    relative to the ray, so a head that slides sideways without turning (leaning, leaving the view) would
+    otherwise read as a turn of the bearing's change: 12 degrees for a selfie face sliding a fifth of a
+    640-pixel frame. "pnp" has the camera's geometry in it already.
+    """
     if method == "ratio":
-        return ratio_pose(landmarks)
-    if method == "eyes":
-        return eyes_pose(landmarks)
-    if method == "pnp":
+        yaw, pitch, roll = ratio_pose(landmarks)
+    elif method == "eyes":
+        yaw, pitch, roll = eyes_pose(landmarks)
+    elif method == "pnp":
         return pnp_pose(landmarks, image_shape)
-    raise ValueError(f"landmark pose method {method!r} is not one of {', '.join(METHODS)}")
+    else:
+        raise ValueError(f"landmark pose method {method!r} is not one of {', '.join(METHODS)}")
+    if focal_frac > 0 and math.isfinite(yaw):
+        yaw += bearing_deg(landmarks, image_shape, focal_frac)
+    return yaw, pitch, roll

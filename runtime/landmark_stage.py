@@ -15,7 +15,10 @@ height, its midpoint's x and the eye distance, all as fractions of the frame's h
 nod's lift, ``core.landmark_pose.lifted_pitch``, with ``stage.params.lift_gain``, 0 = pitch
 alone; and the turn's sideways travel, ``core.landmark_pose.turn_travels``, with
 ``stage.params.turn_travel_ratio``, 0 = no check: a turn whose eyes did not travel is unsure;
-``stage.params.nod_travel_ratio`` likewise for a nod whose eye line did not rise or sink with it).
+``stage.params.nod_travel_ratio`` likewise for a nod whose eye line did not rise or sink with it;
+``turn_travel_max`` / ``nod_travel_max``, 0 = no check: a motion whose eyes travelled more than this
+per degree is the body carrying the head across the view, ``head_translating``; ``bearing_focal``, 0 = off:
+the yaw taken about the camera's axis, not the ray to the face, ``core.landmark_pose.landmark_pose``).
 
 Per window: ``core.decision.decide`` with the bundle's angle rules (kind ``"angle"`` on yaw
 and pitch) and the user's neutral vector, exactly as for the pose-net bundles: the window is
@@ -28,7 +31,7 @@ search (``stage.params.detector.acquire``): ``face_pnet``, ``face_rnet``, ``face
 "centerface"; ``stage.name =
 "observe_landmarks"``, ``stage.params = {"detector": DetectParams, "driver": DriverParams,
 "pose_method": "ratio" | "eyes" | "pnp", "lift_gain": >= 0, "turn_travel_ratio": >= 0,
-"nod_travel_ratio": >= 0}``,
+"nod_travel_ratio": >= 0, "turn_travel_max": >= 0, "nod_travel_max": >= 0, "bearing_focal": >= 0}``,
 ``features.names = LANDMARK_FEATURE_NAMES``.
 
 Self-test (runtime/selftest.py): the bundle's samples are small BGR frames
@@ -50,6 +53,7 @@ from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.landmark_decision import (  # noqa: F401 - the reasons, re-exported
     UNLIFTED,
     UNTRAVELLED,
+    TravelBounds,
     TravelCurves,
     decide_travelled,
 )
@@ -112,6 +116,9 @@ class LandmarkStage:
                 "lift_gain",
                 "turn_travel_ratio",
                 "nod_travel_ratio",
+                "turn_travel_max",
+                "nod_travel_max",
+                "bearing_focal",
             }
         )
         if unknown:
@@ -150,10 +157,19 @@ class LandmarkStage:
                     f"{STAGE_NAME!r} gives yaw and pitch only (kinds {', '.join(RULE_KINDS)})",
                 )
         gains = {}
-        for key in ("lift_gain", "turn_travel_ratio", "nod_travel_ratio"):
+        for key, top in (
+            ("lift_gain", 5.0),
+            ("turn_travel_ratio", 5.0),
+            ("nod_travel_ratio", 5.0),
+            ("turn_travel_max", 50.0),
+            ("nod_travel_max", 50.0),
+            ("bearing_focal", 5.0),
+        ):
             v = params.get(key, 0.0)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 5.0:
-                raise BundleError(BUNDLE_JSON, f"stage.params.{key} {v!r} must be a number in 0..5")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= top:
+                raise BundleError(
+                    BUNDLE_JSON, f"stage.params.{key} {v!r} must be a number in 0..{top:g}"
+                )
             gains[key] = float(v)
         self._setup(
             FaceDetector(sessions, detect),
@@ -162,6 +178,9 @@ class LandmarkStage:
             gains["lift_gain"],
             gains["turn_travel_ratio"],
             gains["nod_travel_ratio"],
+            gains["turn_travel_max"],
+            gains["nod_travel_max"],
+            gains["bearing_focal"],
         )
 
     @classmethod
@@ -173,6 +192,9 @@ class LandmarkStage:
         lift_gain: float = 0.0,
         turn_travel_ratio: float = 0.0,
         nod_travel_ratio: float = 0.0,
+        turn_travel_max: float = 0.0,
+        nod_travel_max: float = 0.0,
+        bearing_focal: float = 0.0,
     ) -> LandmarkStage:
         """A stage from a loaded detector (tests, benchmarks), without a bundle."""
         if pose_method not in METHODS:
@@ -185,6 +207,9 @@ class LandmarkStage:
             float(lift_gain),
             float(turn_travel_ratio),
             float(nod_travel_ratio),
+            float(turn_travel_max),
+            float(nod_travel_max),
+            float(bearing_focal),
         )
         return self
 
@@ -196,12 +221,18 @@ class LandmarkStage:
         lift_gain: float,
         turn_travel_ratio: float = 0.0,
         nod_travel_ratio: float = 0.0,
+        turn_travel_max: float = 0.0,
+        nod_travel_max: float = 0.0,
+        bearing_focal: float = 0.0,
     ) -> None:
         self.detector = detector
         self.pose_method = method
         self.lift_gain = lift_gain
         self.turn_travel_ratio = turn_travel_ratio
         self.nod_travel_ratio = nod_travel_ratio
+        self.turn_travel_max = turn_travel_max
+        self.nod_travel_max = nod_travel_max
+        self.bearing_focal = bearing_focal
         self.tracker = DriverTracker(detector.detect, detector.refine, driver)
         #: the last frame's tracking outcome (acquired or tracked, other faces seen)
         self.last: TrackOutcome | None = None
@@ -241,9 +272,14 @@ class LandmarkStage:
 
     selftest_shape = SELFTEST_SHAPE
 
-    def features_of(self, face: Any, shape: tuple[int, ...]) -> np.ndarray | None:
-        """The feature vector of one detected face in a frame of this shape (None if its pose is degenerate)."""
-        yaw, pitch, roll = landmark_pose(face.landmarks, shape, self.pose_method)
+    def features_of(
+        self, face: Any, shape: tuple[int, ...], bearing: bool = True
+    ) -> np.ndarray | None:
+        """The feature vector of one detected face in a frame of this shape (None if its pose is degenerate);
+        ``bearing=False``: the yaw about the ray to the face (a frame cut out of a larger one has lost the camera's
+        geometry)."""
+        focal = self.bearing_focal if bearing else 0.0
+        yaw, pitch, roll = landmark_pose(face.landmarks, shape, self.pose_method, focal)
         if not (np.isfinite(yaw) and np.isfinite(pitch)):
             return None
         H, W = shape[:2]
@@ -264,7 +300,8 @@ class LandmarkStage:
         if not faces:
             raise ValueError("the face detector finds no face in it")
         (face,) = self.detector.refine(img, [faces[0].box])
-        feats = self.features_of(face if face is not None else faces[0], img.shape)
+        # a self-test frame is a small cut-out of a rendered frame: its own centre is not the camera's axis
+        feats = self.features_of(face if face is not None else faces[0], img.shape, bearing=False)
         if feats is None:
             raise ValueError("degenerate landmarks")
         return feats
@@ -294,7 +331,11 @@ class LandmarkStage:
             rules,
             full_neutral,
             curves,
-            self.turn_travel_ratio,
-            self.nod_travel_ratio,
+            TravelBounds(
+                self.turn_travel_ratio,
+                self.nod_travel_ratio,
+                self.turn_travel_max,
+                self.nod_travel_max,
+            ),
             rules.get("confidence"),
         )

@@ -247,6 +247,12 @@ LANDMARK_PARAMS = {
         "turn_travel_ratio": _num(0, 5),
         # optional (without it: no check): a nod whose eye line travels less than this x its pitch change is unsure
         "nod_travel_ratio": _num(0, 5),
+        # optional (without it: no check): a turn (nod) whose eyes travel more than this x its angle change is the
+        # body carrying the head across the view, not a head motion
+        "turn_travel_max": _num(0, 50),
+        "nod_travel_max": _num(0, 50),
+        # optional (without it: 0, off): the yaw about the camera's axis, focal length = this x the longer side
+        "bearing_focal": _num(0, 5),
     },
 }
 

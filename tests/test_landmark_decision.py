@@ -7,11 +7,14 @@ import numpy as np
 from wheelintent.core.decision import Decision
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.landmark_decision import (
+    TRANSLATED,
     UNLIFTED,
     UNTRAVELLED,
+    TravelBounds,
     TravelCurves,
     decide_travelled,
 )
+from wheelintent.core.landmark_pose import travel_ratio
 
 ROT = {
     "kind": "angle",
@@ -44,9 +47,12 @@ def _decide(
     eye_y: np.ndarray,
     turn: float = 0.5,
     nod: float = 0.3,
+    turn_max: float = 0.0,
+    nod_max: float = 0.0,
 ) -> Decision:
     curves = TravelCurves(yaw, pitch, eye_x, eye_y, EYE_D)
-    return decide_travelled(_window(yaw, pitch), RULES, None, curves, turn, nod)
+    bounds = TravelBounds(turn, nod, turn_max, nod_max)
+    return decide_travelled(_window(yaw, pitch), RULES, None, curves, bounds)
 
 
 # a nod up by 14 degrees whose landmarks also swung the yaw by 10 (the rotation rule reads a turn first:
@@ -100,5 +106,30 @@ def test_a_refused_turn_does_not_stand_against_the_nod() -> None:
     }
     yaw = np.linspace(0.0, 16.0, N)
     curves = TravelCurves(yaw, PITCH_UP, STILL, EYES_RISE, EYE_D)
-    d = decide_travelled(_window(yaw, PITCH_UP), rules, None, curves, 0.5, 0.3)
+    d = decide_travelled(_window(yaw, PITCH_UP), rules, None, curves, TravelBounds(0.5, 0.3))
     assert (d.family, d.speed) == ("vertical", "slower")
+
+
+def test_a_head_carried_across_the_view_is_no_turn() -> None:
+    """Leaving the view: the face slides 0.9 eye distances sideways (about 52 degrees of eye travel) while the yaw
+    read on the way moves 6 degrees. A pivot about the neck carries the eyes 0.6-2.4 degrees per degree of yaw;
+    this is the body carrying the head, and the window holds (without the maximum it is a turn)."""
+    yaw = np.linspace(0.0, 6.0, N)
+    sliding = 0.5 - np.linspace(0.0, 0.09, N)
+    assert travel_ratio(yaw, sliding, EYE_D) > 8
+    d = _decide(yaw, np.zeros(N), sliding, STILL, turn_max=3.0)
+    assert d.motion_class is None and d.reason == TRANSLATED
+    assert _decide(yaw, np.zeros(N), sliding, STILL).direction == "right"
+    # a turn whose eyes travel 1.5 degrees per degree passes both bounds
+    pivot = 0.5 - np.linspace(0.0, 0.1 * np.radians(1.5 * 6.0), N)
+    assert 1.4 < travel_ratio(yaw, pivot, EYE_D) < 1.6
+    assert _decide(yaw, np.zeros(N), pivot, STILL, turn_max=3.0).direction == "right"
+
+
+def test_a_nod_carried_by_the_body_is_no_nod() -> None:
+    """Leaning forward: the eye line sinks 0.9 eye distances while the pitch moves 14 degrees."""
+    sinking = 0.5 + np.linspace(0.0, 0.09, N)
+    pitch_down = -PITCH_UP
+    d = _decide(np.zeros(N), pitch_down, STILL, sinking, nod_max=3.0)
+    assert d.motion_class is None and d.reason == TRANSLATED
+    assert _decide(np.zeros(N), pitch_down, STILL, sinking).speed == "faster"

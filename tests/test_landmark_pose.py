@@ -165,3 +165,23 @@ def test_a_turn_travels_a_hand_over_the_face_does_not() -> None:
     assert eye_travel(eyes_with, d)[-1] - eye_travel(eyes_with, d)[0] == pytest.approx(
         np.degrees(0.3)
     )
+
+
+def test_the_yaw_is_taken_about_the_camera_axis() -> None:
+    """A frontal face at the image centre reads the same with or without the bearing; the same face a fifth of a
+    640-pixel frame to the left reads its bearing less (the camera sees it from its right side)."""
+    import math
+
+    from wheelintent.core.landmark_pose import bearing_deg, landmark_pose
+
+    face = np.array([[290.0, 150.0], [350.0, 150.0], [320.0, 185.0], [298.0, 215.0], [342.0, 215.0]])
+    shape = (360, 640, 3)
+    assert bearing_deg(face, shape, 0.8) == pytest.approx(0.0, abs=1e-9)
+    assert landmark_pose(face, shape, "eyes", 0.8) == pytest.approx(landmark_pose(face, shape, "eyes"))
+    left = face - [128.0, 0.0]
+    want = math.degrees(math.atan(-128.0 / (0.8 * 640)))
+    assert bearing_deg(left, shape, 0.8) == pytest.approx(want)
+    y0 = landmark_pose(left, shape, "eyes")[0]
+    assert landmark_pose(left, shape, "eyes", 0.8)[0] == pytest.approx(y0 + want)
+    # pnp has the camera in it: no second correction
+    assert landmark_pose(left, shape, "pnp", 0.8) == landmark_pose(left, shape, "pnp")

@@ -16,6 +16,9 @@ its yaw / pitch curves into intents (``core.decision`` kind ``"angle"``):
   and sinks with a nod; ``TRAVEL_MARGIN`` x the smallest eye-line travel / pitch-change ratio over the
   training nods (the lifted pitch the rule decides on, for each candidate lift gain). A hand on the
   face that moves the nose landmark moves the pitch but not the eyes;
+- ``turn_travel_max_`` / ``nod_travel_max_`` (``travel_max=True``): ``TRAVEL_MAX_MARGIN`` x the largest
+  of those ratios over the training turns / nods. Eyes that travel more per degree were carried by the
+  body (leaning, leaving the view), not by the head's pivot: the runtime holds (``head_translating``);
 - ``pose_method_``: ``"ratio"`` (pitch from the nose between the eye and mouth lines) or
   ``"eyes"`` (pitch from the nose below the eyes: the mouth, which moves when the user talks,
   unused), whichever gives the better training accuracy (3 intents, both families, still
@@ -57,7 +60,7 @@ from wheelintent.core.driver import DriverParams
 from wheelintent.core.face_detect import DetectParams
 from wheelintent.core.features import FEATURE_INDEX, HEAD_FEATURE_NAMES
 from wheelintent.core.intents import intent_of
-from wheelintent.core.landmark_decision import TravelCurves, decide_travelled
+from wheelintent.core.landmark_decision import TravelBounds, TravelCurves, decide_travelled
 from wheelintent.core.landmark_pose import (
     eye_line,
     landmark_pose,
@@ -77,6 +80,11 @@ N_END_GRID = (2, 3, 4)
 LIFT_GRID = (0.0, 0.5, 0.75, 1.0, 1.25)
 #: the turn-travel check's ratio is this share of the smallest eyes-travel / yaw-change ratio of the training turns
 TRAVEL_MARGIN = 0.8
+#: the travel checks' maxima are this multiple of the largest eyes-travel / angle-change ratio of the training motions
+TRAVEL_MAX_MARGIN = 1.25
+#: the yaw about the camera's axis (core.landmark_pose.landmark_pose): a generic focal length of 0.8 x the longer
+#: image side (a horizontal field of view of 64 degrees on the longer side: webcams and phones span about 55-75)
+BEARING_FOCAL = 0.8
 
 
 class LandmarkTrainingError(ValueError):
@@ -140,9 +148,13 @@ class LandmarkRecogniser:
         min_confidence: float = 0.6,
         turn_travel: float | str = "auto",
         nod_travel: float | str = "auto",
+        travel_max: bool = True,
+        bearing_focal: float = BEARING_FOCAL,
         progress: bool = False,
     ) -> None:
         self.pose_method = pose_method
+        self.travel_max = travel_max
+        self.bearing_focal = bearing_focal
         self.turn_travel = turn_travel
         self.nod_travel = nod_travel
         self.min_confidence = min_confidence
@@ -180,6 +192,8 @@ class LandmarkRecogniser:
                 "min_confidence",
                 "turn_travel",
                 "nod_travel",
+                "travel_max",
+                "bearing_focal",
             )
         }
 
@@ -258,9 +272,8 @@ class LandmarkRecogniser:
         return items
 
     # ------------------------------------------------------------------ learning
-    @staticmethod
     def _angles(
-        items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0
+        self, items: Sequence[dict[str, Any]], method: str, lift_gain: float = 0.0
     ) -> list[np.ndarray | None]:
         """(N, 6) yaw, pitch (with the eye line's lift), the eyes' x and their distance (pixels), the pose's own
         pitch (before the lift) and the eyes' y of each window by
@@ -271,7 +284,10 @@ class LandmarkRecogniser:
             if any(lm is None for lm in it["landmarks"]):
                 out.append(None)
                 continue
-            a = np.array([landmark_pose(lm, it["shape"], method)[:2] for lm in it["landmarks"]])
+            focal = float(self.bearing_focal)
+            a = np.array(
+                [landmark_pose(lm, it["shape"], method, focal)[:2] for lm in it["landmarks"]]
+            )
             eyes = np.array([eye_line(lm) for lm in it["landmarks"]])
             own = a[:, 1].copy()
             a[:, 1] = lifted_pitch(own, eyes[:, 1], eyes[:, 2], lift_gain)
@@ -338,7 +354,28 @@ class LandmarkRecogniser:
         return self._travel_ratio(items, angles, "vertical", 1, 5)
 
     @staticmethod
+    def _travel_ratios(
+        items: Sequence[dict[str, Any]],
+        angles: Sequence[np.ndarray | None],
+        family: str,
+        angle_col: int,
+        eye_col: int,
+    ) -> list[float]:
+        """Eye travel / angle change (core.landmark_pose.travel_ratio) over the training motions of ``family``."""
+        from wheelintent.core.landmark_pose import travel_ratio
+
+        ratios = []
+        for it, a in zip(items, angles, strict=True):
+            if a is None or it["family"] != family or it["label"] == "centre":
+                continue
+            r = travel_ratio(a[:, angle_col], a[:, eye_col], a[:, 3])
+            if np.isfinite(r):
+                ratios.append(r)
+        return ratios
+
+    @classmethod
     def _travel_ratio(
+        cls,
         items: Sequence[dict[str, Any]],
         angles: Sequence[np.ndarray | None],
         family: str,
@@ -346,19 +383,26 @@ class LandmarkRecogniser:
         eye_col: int,
     ) -> float:
         """TRAVEL_MARGIN x the smallest eye travel / angle change over the training motions of ``family``."""
-        from wheelintent.core.decision import angle_change
-        from wheelintent.core.landmark_pose import eye_travel
-
-        ratios = []
-        for it, a in zip(items, angles, strict=True):
-            if a is None or it["family"] != family or it["label"] == "centre":
-                continue
-            dy, ds = angle_change(a[:, angle_col]), angle_change(eye_travel(a[:, eye_col], a[:, 3]))
-            if abs(dy) > 1e-6 and np.isfinite(ds):
-                ratios.append(ds * np.sign(dy) / abs(dy))
+        ratios = cls._travel_ratios(items, angles, family, angle_col, eye_col)
         if not ratios:
             return 0.0
         return float(np.clip(TRAVEL_MARGIN * min(ratios), 0.0, 1.0))
+
+    @classmethod
+    def _travel_max_of(
+        cls,
+        items: Sequence[dict[str, Any]],
+        angles: Sequence[np.ndarray | None],
+        family: str,
+        angle_col: int,
+        eye_col: int,
+    ) -> float:
+        """TRAVEL_MAX_MARGIN x the largest eye travel / angle change over the training motions of ``family`` (0:
+        none): beyond it the eyes travelled as a body carries the head across the view, not as the head pivots."""
+        ratios = cls._travel_ratios(items, angles, family, angle_col, eye_col)
+        if not ratios:
+            return 0.0
+        return float(np.clip(TRAVEL_MAX_MARGIN * max(ratios), 0.0, 50.0))
 
     def _per_family_quantiles(
         self,
@@ -423,14 +467,13 @@ class LandmarkRecogniser:
                 neu = np.full(len(HEAD_FEATURE_NAMES), np.nan)
                 neu[FEATURE_INDEX["yaw"]], neu[FEATURE_INDEX["pitch"]] = neutrals[it["subject"]]
             curves = TravelCurves(a[:, 0], a[:, 1], a[:, 2], a[:, 5], a[:, 3])
-            d = decide_travelled(
-                w,
-                rules,
-                neu,
-                curves,
+            bounds = TravelBounds(
                 getattr(self, "_travel", 0.0),
                 getattr(self, "_nod_travel", 0.0),
+                getattr(self, "_travel_max", 0.0),
+                getattr(self, "_nod_travel_max", 0.0),
             )
+            d = decide_travelled(w, rules, neu, curves, bounds)
             # a decision under the runtime's min_confidence is held by its safety gate: undecided
             got = (
                 intent_of(d.motion_class)
@@ -467,12 +510,21 @@ class LandmarkRecogniser:
         quants = QUANTILE_GRID if self.tau_quantile == "auto" else (float(self.tau_quantile),)
         gains = LIFT_GRID if self.lift_gain == "auto" else (float(self.lift_gain),)
         self._travel = self._turn_travel_ratio(items)
+        self._travel_max = (
+            self._travel_max_of(items, self._angles(items, "eyes"), "rotation", 0, 2)
+            if self.travel_max
+            else 0.0
+        )
         nod_ratios: dict[tuple[str, float], float] = {}
+        nod_maxima: dict[tuple[str, float], float] = {}
         report: dict[str, Any] = {}
         best: tuple | None = None
         for m, gain in ((m, g) for m in methods for g in gains):
             ang = self._angles(items, m, gain)
             self._nod_travel = nod_ratios[(m, gain)] = self._nod_travel_ratio(items, ang)
+            self._nod_travel_max = nod_maxima[(m, gain)] = (
+                self._travel_max_of(items, ang, "vertical", 1, 5) if self.travel_max else 0.0
+            )
             neutrals = self._neutrals(items, ang)
             talk = {}
             for jaw in ("0", "1"):
@@ -536,6 +588,8 @@ class LandmarkRecogniser:
         self.lift_gain_ = gain
         self.turn_travel_ratio_ = self._travel
         self._nod_travel = self.nod_travel_ratio_ = nod_ratios[(method, gain)]
+        self.turn_travel_max_ = self._travel_max
+        self._nod_travel_max = self.nod_travel_max_ = nod_maxima[(method, gain)]
         self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])
         self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
@@ -556,6 +610,8 @@ class LandmarkRecogniser:
                 "lift_gain": gain,
                 "turn_travel_ratio": self._travel,
                 "nod_travel_ratio": self._nod_travel,
+                "turn_travel_max": self._travel_max,
+                "nod_travel_max": self._nod_travel_max,
                 "tau_quantile": top["quantile"],
                 "dominance": top["dominance"],
                 "n_end": top["n_end"],
@@ -574,6 +630,9 @@ class LandmarkRecogniser:
             "lift_gain": self.lift_gain_,
             "turn_travel_ratio": self.turn_travel_ratio_,
             "nod_travel_ratio": self.nod_travel_ratio_,
+            "turn_travel_max": self.turn_travel_max_,
+            "nod_travel_max": self.nod_travel_max_,
+            "bearing_focal": float(self.bearing_focal),
         }
 
     def save(self, out_dir: str | Path) -> Path:
@@ -590,6 +649,8 @@ class LandmarkRecogniser:
             "lift_gain": self.lift_gain_,
             "turn_travel_ratio": self.turn_travel_ratio_,
             "nod_travel_ratio": self.nod_travel_ratio_,
+            "turn_travel_max": self.turn_travel_max_,
+            "nod_travel_max": self.nod_travel_max_,
             "rules": self.rules_,
             "detector": self.detector_,
             "driver": self.driver_,
@@ -613,11 +674,17 @@ class LandmarkRecogniser:
             raise LandmarkTrainingError(
                 f"{path}: format {state.get('format')!r} is not {STATE_FORMAT!r}"
             )
-        self = cls(**{k: v for k, v in state["params"].items() if k != "progress"})
+        params = {k: v for k, v in state["params"].items() if k != "progress"}
+        params.setdefault(
+            "bearing_focal", 0.0
+        )  # a state from before the bearing: its rules read the ray's yaw
+        self = cls(**params)
         self.pose_method_ = state["pose_method"]
         self.lift_gain_ = float(state.get("lift_gain", 0.0))
         self.turn_travel_ratio_ = float(state.get("turn_travel_ratio", 0.0))
         self.nod_travel_ratio_ = float(state.get("nod_travel_ratio", 0.0))
+        self.turn_travel_max_ = float(state.get("turn_travel_max", 0.0))
+        self.nod_travel_max_ = float(state.get("nod_travel_max", 0.0))
         self.rules_ = state["rules"]
         self.detector_ = state["detector"]
         self.driver_ = state["driver"]
