@@ -39,7 +39,7 @@ SIGNATURE_FORMAT = "wheelintent.sig/1"
 #: prints it). A shipped bundle is trusted by this pin, not by a key.
 PINNED_BUNDLE_SHA256: dict[str, str] = {
     # the default: MTCNN face detector + landmark pose, angle rules learned (scripts/build_default_bundle.sh)
-    "head-default": "d35b505ea287aa5c49c9357a422c4ea4b9ae7dee0a05858c5ffdc2811033076c",
+    "head-default": "9ba4c50d693a38ddedd49e22d71d023ec7fbe329001b5c8a208205a523e07d3d",
     # the thesis's skin / pose-CNN bundle (scripts/build_skin_bundle.sh), kept selectable and evaluated
     "head-skin": "dd729f545b7346bf86de5853ee3f11a85e3b3bcf5a135f9148191b469ec0e355",
     # the hand bundle: stage observe_hand, rules height / ellipse_robust (scripts/build_hand_bundle.sh)
