@@ -174,10 +174,14 @@ def test_the_yaw_is_taken_about_the_camera_axis() -> None:
 
     from wheelintent.core.landmark_pose import bearing_deg, landmark_pose
 
-    face = np.array([[290.0, 150.0], [350.0, 150.0], [320.0, 185.0], [298.0, 215.0], [342.0, 215.0]])
+    face = np.array(
+        [[290.0, 150.0], [350.0, 150.0], [320.0, 185.0], [298.0, 215.0], [342.0, 215.0]]
+    )
     shape = (360, 640, 3)
     assert bearing_deg(face, shape, 0.8) == pytest.approx(0.0, abs=1e-9)
-    assert landmark_pose(face, shape, "eyes", 0.8) == pytest.approx(landmark_pose(face, shape, "eyes"))
+    assert landmark_pose(face, shape, "eyes", 0.8) == pytest.approx(
+        landmark_pose(face, shape, "eyes")
+    )
     left = face - [128.0, 0.0]
     want = math.degrees(math.atan(-128.0 / (0.8 * 640)))
     assert bearing_deg(left, shape, 0.8) == pytest.approx(want)
