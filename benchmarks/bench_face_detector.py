@@ -83,6 +83,7 @@ from wheelintent.runtime.landmark_stage import LandmarkStage  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_face_ref import child_env, imported_from, ref_tree  # noqa: E402
+from bench_runtime import _peak_mb  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -95,14 +96,8 @@ def pin_one_core() -> int:
 
 
 def peak_mb() -> float:
-    """Peak resident memory of this process image (VmHWM: ru_maxrss carries a parent's peak across exec)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak resident memory of this process image (bench_runtime's measure)."""
+    return _peak_mb(resource)
 
 
 def clip_frames(root: Path, limit: int | None = None):

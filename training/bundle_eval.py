@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -272,24 +272,24 @@ def window_images(
     return [images[0]] * held + list(images), rate, held
 
 
-def _window_in_view(rec: SequenceRecord, visible: dict) -> bool | None:
-    """Whether truth.csv has the face fully in view in every frame of a window (None: no truth for it)."""
-    vs = [visible.get((str(f.path.resolve()), f.index)) for f in rec.frames]
-    if any(v is None for v in vs):
-        return None
-    return all(v >= runtime_clips.FULLY_IN_VIEW for v in vs)
-
-
 #: a hand over less than this share of the face counts as none (truth.csv hand_cover)
 UNCOVERED = 0.05
 
 
-def _window_uncovered(rec: SequenceRecord, cover: dict) -> bool | None:
-    """Whether truth.csv has no hand over the face in any frame of a window (None: no truth for it)."""
-    cs = [cover.get((str(f.path.resolve()), f.index)) for f in rec.frames]
-    if any(c is None for c in cs):
+def _every_frame(rec: SequenceRecord, truth: dict, holds: Callable[[float], bool]) -> bool | None:
+    """Whether a truth.csv column ``holds`` in every frame of a window (None: no truth for some frame)."""
+    vs = [truth.get((str(f.path.resolve()), f.index)) for f in rec.frames]
+    if any(v is None for v in vs):
         return None
-    return all(c < UNCOVERED for c in cs)
+    return all(holds(v) for v in vs)
+
+
+def _in_view(v: float) -> bool:
+    return v >= runtime_clips.FULLY_IN_VIEW
+
+
+def _uncovered(c: float) -> bool:
+    return c < UNCOVERED
 
 
 def window_answer(record: dict[str, Any]) -> tuple[str | None, str | None]:
@@ -341,8 +341,8 @@ def score_windows(
                 "confidence": raw.get("confidence"),
                 "frame_rate": rate,
                 "held_frames": held,
-                "in_view": _window_in_view(rec, visibles[str(ds.root)]),
-                "uncovered": _window_uncovered(rec, covers[str(ds.root)]),
+                "in_view": _every_frame(rec, visibles[str(ds.root)], _in_view),
+                "uncovered": _every_frame(rec, covers[str(ds.root)], _uncovered),
             }
         )
         bar.update(1)

@@ -338,32 +338,19 @@ class LandmarkRecogniser:
         rules["chosen"] = {"rotation": "yaw_angle", "vertical": "pitch_angle"}
         return rules
 
-    def _turn_travel_ratio(self, items: Sequence[dict[str, Any]]) -> float:
-        """The turn-travel check's ratio (module docstring): 0 without training turns, or with ``turn_travel=0``."""
-        if self.turn_travel != "auto":
-            return float(self.turn_travel)
-        return self._travel_ratio(items, self._angles(items, "eyes"), "rotation", 0, 2)
-
-    def _nod_travel_ratio(
-        self, items: Sequence[dict[str, Any]], angles: Sequence[np.ndarray | None]
-    ) -> float:
-        """The nod-travel check's ratio (module docstring) on ``angles``' lifted pitch: 0 without training nods,
-        or with ``nod_travel=0``."""
-        if self.nod_travel != "auto":
-            return float(self.nod_travel)
-        return self._travel_ratio(items, angles, "vertical", 1, 5)
-
-    @staticmethod
-    def _travel_ratios(
+    def _travel_checks(
+        self,
         items: Sequence[dict[str, Any]],
         angles: Sequence[np.ndarray | None],
         family: str,
-        angle_col: int,
-        eye_col: int,
-    ) -> list[float]:
-        """Eye travel / angle change (core.landmark_pose.travel_ratio) over the training motions of ``family``."""
+    ) -> tuple[float, float]:
+        """(minimum, maximum) eye travel per degree of the ``family``'s travel check (module docstring) on
+        ``angles``: ``TRAVEL_MARGIN`` x the smallest ratio over its training motions and ``TRAVEL_MAX_MARGIN`` x
+        the largest; 0 without training motions. A fixed ``turn_travel`` / ``nod_travel`` replaces the minimum,
+        ``travel_max=False`` sets the maximum to 0 (no check)."""
         from wheelintent.core.landmark_pose import travel_ratio
 
+        angle_col, eye_col = (0, 2) if family == "rotation" else (1, 5)
         ratios = []
         for it, a in zip(items, angles, strict=True):
             if a is None or it["family"] != family or it["label"] == "centre":
@@ -371,38 +358,15 @@ class LandmarkRecogniser:
             r = travel_ratio(a[:, angle_col], a[:, eye_col], a[:, 3])
             if np.isfinite(r):
                 ratios.append(r)
-        return ratios
-
-    @classmethod
-    def _travel_ratio(
-        cls,
-        items: Sequence[dict[str, Any]],
-        angles: Sequence[np.ndarray | None],
-        family: str,
-        angle_col: int,
-        eye_col: int,
-    ) -> float:
-        """TRAVEL_MARGIN x the smallest eye travel / angle change over the training motions of ``family``."""
-        ratios = cls._travel_ratios(items, angles, family, angle_col, eye_col)
-        if not ratios:
-            return 0.0
-        return float(np.clip(TRAVEL_MARGIN * min(ratios), 0.0, 1.0))
-
-    @classmethod
-    def _travel_max_of(
-        cls,
-        items: Sequence[dict[str, Any]],
-        angles: Sequence[np.ndarray | None],
-        family: str,
-        angle_col: int,
-        eye_col: int,
-    ) -> float:
-        """TRAVEL_MAX_MARGIN x the largest eye travel / angle change over the training motions of ``family`` (0:
-        none): beyond it the eyes travelled as a body carries the head across the view, not as the head pivots."""
-        ratios = cls._travel_ratios(items, angles, family, angle_col, eye_col)
-        if not ratios:
-            return 0.0
-        return float(np.clip(TRAVEL_MAX_MARGIN * max(ratios), 0.0, 50.0))
+        fixed = self.turn_travel if family == "rotation" else self.nod_travel
+        if fixed != "auto":
+            lo = float(fixed)
+        else:
+            lo = float(np.clip(TRAVEL_MARGIN * min(ratios), 0.0, 1.0)) if ratios else 0.0
+        hi = 0.0
+        if self.travel_max and ratios:
+            hi = float(np.clip(TRAVEL_MAX_MARGIN * max(ratios), 0.0, 50.0))
+        return lo, hi
 
     def _per_family_quantiles(
         self,
@@ -509,22 +473,16 @@ class LandmarkRecogniser:
         n_ends = N_END_GRID if self.n_end == "auto" else (int(self.n_end),)
         quants = QUANTILE_GRID if self.tau_quantile == "auto" else (float(self.tau_quantile),)
         gains = LIFT_GRID if self.lift_gain == "auto" else (float(self.lift_gain),)
-        self._travel = self._turn_travel_ratio(items)
-        self._travel_max = (
-            self._travel_max_of(items, self._angles(items, "eyes"), "rotation", 0, 2)
-            if self.travel_max
-            else 0.0
+        self._travel, self._travel_max = self._travel_checks(
+            items, self._angles(items, "eyes"), "rotation"
         )
-        nod_ratios: dict[tuple[str, float], float] = {}
-        nod_maxima: dict[tuple[str, float], float] = {}
+        nod_checks: dict[tuple[str, float], tuple[float, float]] = {}
         report: dict[str, Any] = {}
         best: tuple | None = None
         for m, gain in ((m, g) for m in methods for g in gains):
             ang = self._angles(items, m, gain)
-            self._nod_travel = nod_ratios[(m, gain)] = self._nod_travel_ratio(items, ang)
-            self._nod_travel_max = nod_maxima[(m, gain)] = (
-                self._travel_max_of(items, ang, "vertical", 1, 5) if self.travel_max else 0.0
-            )
+            nod_checks[(m, gain)] = self._travel_checks(items, ang, "vertical")
+            self._nod_travel, self._nod_travel_max = nod_checks[(m, gain)]
             neutrals = self._neutrals(items, ang)
             talk = {}
             for jaw in ("0", "1"):
@@ -587,9 +545,9 @@ class LandmarkRecogniser:
         self.pose_method_ = method
         self.lift_gain_ = gain
         self.turn_travel_ratio_ = self._travel
-        self._nod_travel = self.nod_travel_ratio_ = nod_ratios[(method, gain)]
         self.turn_travel_max_ = self._travel_max
-        self._nod_travel_max = self.nod_travel_max_ = nod_maxima[(method, gain)]
+        self._nod_travel, self._nod_travel_max = nod_checks[(method, gain)]
+        self.nod_travel_ratio_, self.nod_travel_max_ = self._nod_travel, self._nod_travel_max
         self.rules_ = self._rules(items, ang, top["dominance"], top["n_end"], top["quantile"])
         self.detector_ = DetectParams.from_dict(self.detector or {}).to_dict()
         self.driver_ = asdict(DriverParams.from_dict(self.driver or {}))
